@@ -1,0 +1,5 @@
+"""Allow ``python -m hinfwalk``."""
+
+from hinfwalk.cli import main
+
+raise SystemExit(main())

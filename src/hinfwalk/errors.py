@@ -1,0 +1,47 @@
+"""Typed exceptions of hinfwalk.
+
+Every error a user can cause or meet ends in one of these, with a message that
+says what went wrong and what to change.
+"""
+
+from __future__ import annotations
+
+
+class HinfwalkError(Exception):
+    """Base class of every hinfwalk error."""
+
+
+class ModelFormatError(HinfwalkError, ValueError):
+    """A model file or model matrices are malformed (missing field, wrong shape, NaN)."""
+
+
+class InputError(HinfwalkError, ValueError):
+    """An argument is invalid (wrong shape, NaN/Inf, out of range)."""
+
+
+class RobotError(HinfwalkError, ValueError):
+    """A robot description or pose cannot be used (unknown frame, unreachable pose)."""
+
+
+class DesignError(HinfwalkError):
+    """Base class of the errors of a controller synthesis."""
+
+
+class NotStabilizableError(DesignError):
+    """The pair (A_r, B) is not stabilizable: no state feedback can stabilize it."""
+
+
+class InfeasibleError(DesignError):
+    """The synthesis SDP is infeasible (or a bound is too tight to be met)."""
+
+
+class SolverError(DesignError):
+    """The SDP solver failed, or is not installed."""
+
+
+class InaccurateSolutionError(SolverError):
+    """The solver returned an 'inaccurate' status; the result is not trusted."""
+
+
+class CertificateError(DesignError):
+    """The returned gain failed its a-posteriori certificate (unstable, or norm above bound)."""

@@ -1,0 +1,19 @@
+"""Mechanics to linear model: robots, contacts, linearization, uncertainty."""
+
+from hinfwalk.model.linear import (
+    ConstrainedLinearModel,
+    Uncertainty,
+    load_model,
+    model_from_dict,
+    model_to_dict,
+    save_model,
+)
+
+__all__ = [
+    "ConstrainedLinearModel",
+    "Uncertainty",
+    "load_model",
+    "model_from_dict",
+    "model_to_dict",
+    "save_model",
+]
