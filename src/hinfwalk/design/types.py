@@ -1,0 +1,215 @@
+"""Result types of a synthesis: :class:`Controller` and its parts.
+
+``controller.json`` is :meth:`Controller.to_dict` written as JSON. Its keys are a
+contract other tools read: ``method``, ``K``, ``gamma``, ``alpha``, ``beta``,
+``closed_loop`` (``A``, ``B``, ``C``, ``D``), ``certificate`` (``max_real_eig``,
+``hinf_norm``, ``lmi_margin``, ``cond_P``, ...) and ``solver`` (``name``,
+``status``, ``solve_time_s``, ``wall_time_s``, ``iterations``, ``n_variables``).
+Extend compatibly: add keys, never rename or remove.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hinfwalk.errors import ModelFormatError
+
+
+def _clean(value: Any) -> Any:
+    """Make a value JSON-serialisable (arrays to lists, non-finite floats to strings)."""
+    if isinstance(value, np.ndarray):
+        return _clean(value.tolist())
+    if isinstance(value, np.generic):
+        return _clean(value.item())
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return "inf" if value > 0 else ("-inf" if value < 0 else "nan")
+    return value
+
+
+def _num(value: Any) -> float:
+    if isinstance(value, str):
+        return float(value)
+    return float(value)
+
+
+@dataclass(frozen=True)
+class StateSpace:
+    """Continuous state space ``x' = A x + B w``, ``z = C x + D w``."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+    def to_dict(self) -> dict[str, list]:
+        return {k: np.asarray(getattr(self, k)).tolist() for k in ("A", "B", "C", "D")}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> StateSpace:
+        return cls(*(np.asarray(d[k], dtype=float) for k in ("A", "B", "C", "D")))
+
+
+@dataclass(frozen=True)
+class SolverInfo:
+    """What the SDP solver did.
+
+    ``n_variables`` is CVXPY's count of scalar decision variables (Table 2 of the
+    paper). ``tried`` lists every solver attempted in order; ``name`` is the one
+    whose answer was used.
+    """
+
+    name: str
+    status: str
+    solve_time_s: float
+    wall_time_s: float
+    iterations: int | None
+    n_variables: int
+    tried: list[str] = field(default_factory=list)
+    messages: list[str] = field(default_factory=list)
+    n_solves: int = 1
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """A-posteriori evidence computed on the returned gain.
+
+    Attributes
+    ----------
+    max_real_eig : float
+        Largest real part of the closed loop's eigenvalues (must be < 0).
+    hinf_norm : float
+        Exact H-infinity norm rho -> z of the nominal closed loop (Hamiltonian bisection).
+    lmi_margin : float
+        Largest eigenvalue of the synthesis LMI evaluated at the returned (P, U, gamma)
+        (must be < 0; more negative is a wider margin).
+    cond_P : float
+        Condition number of the Lyapunov matrix P.
+    gamma : float
+        The design's bound, repeated here for convenience.
+    valid : bool
+        Whether every check passed.
+    extra : dict
+        Further checks (achieved gain norm, worst torque, sampled-data results, ...).
+    """
+
+    max_real_eig: float
+    hinf_norm: float
+    lmi_margin: float
+    cond_P: float
+    gamma: float
+    valid: bool
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Controller:
+    """A synthesized gain with its evidence.
+
+    ``u = u0 + K r`` for state-feedback methods; for ``"observer"`` the closed loop
+    includes the observer's states, and ``extra`` holds the observer gains.
+    """
+
+    method: str
+    K: np.ndarray
+    gamma: float
+    alpha: float | None
+    beta: float | None
+    closed_loop: StateSpace
+    certificate: Certificate
+    solver: SolverInfo
+    model_name: str = ""
+    options: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        cert = asdict(self.certificate)
+        cert.update(cert.pop("extra"))
+        return _clean(
+            {
+                "format": "hinfwalk.controller",
+                "format_version": 1,
+                "method": self.method,
+                "model_name": self.model_name,
+                "K": np.asarray(self.K),
+                "gamma": self.gamma,
+                "alpha": self.alpha,
+                "beta": self.beta,
+                "options": self.options,
+                "closed_loop": self.closed_loop.to_dict(),
+                "certificate": cert,
+                "solver": asdict(self.solver),
+                "extra": self.extra,
+            }
+        )
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "controller") -> Controller:
+        try:
+            cert = dict(d["certificate"])
+            base = {
+                k: cert.pop(k)
+                for k in ("max_real_eig", "hinf_norm", "lmi_margin", "cond_P", "gamma", "valid")
+                if k in cert
+            }
+            certificate = Certificate(
+                max_real_eig=_num(base["max_real_eig"]),
+                hinf_norm=_num(base["hinf_norm"]),
+                lmi_margin=_num(base.get("lmi_margin", "nan")),
+                cond_P=_num(base.get("cond_P", "nan")),
+                gamma=_num(base.get("gamma", d["gamma"])),
+                valid=bool(base.get("valid", True)),
+                extra=cert,
+            )
+            s = d["solver"]
+            solver = SolverInfo(**s)
+            return cls(
+                method=d["method"],
+                K=np.asarray(d["K"], dtype=float),
+                gamma=_num(d["gamma"]),
+                alpha=d.get("alpha"),
+                beta=d.get("beta"),
+                closed_loop=StateSpace.from_dict(d["closed_loop"]),
+                certificate=certificate,
+                solver=solver,
+                model_name=d.get("model_name", ""),
+                options=d.get("options", {}),
+                extra=d.get("extra", {}),
+            )
+        except KeyError as exc:
+            raise ModelFormatError(f"{source}: required field {exc} is missing") from None
+        except (TypeError, ValueError) as exc:
+            raise ModelFormatError(f"{source}: malformed controller file: {exc}") from None
+
+
+def save_controller(ctrl: Controller, path: str | Path) -> Path:
+    """Write ``controller.json`` atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(ctrl.to_dict(), indent=1))
+    tmp.replace(path)
+    return path
+
+
+def load_controller(path: str | Path) -> Controller:
+    """Read ``controller.json``."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "controller.json"
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise ModelFormatError(f"cannot read controller file {path}: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise ModelFormatError(f"{path} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    return Controller.from_dict(data, source=str(path))
