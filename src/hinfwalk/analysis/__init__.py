@@ -1,0 +1,23 @@
+"""Analysis of a fixed closed loop: exact H-infinity norms, BRL bounds, realizations,
+sampled-data checks.
+"""
+
+from hinfwalk.analysis.norms import (
+    balance_system,
+    hinf_norm,
+    hinf_norm_peak,
+    is_hurwitz,
+    max_real_eig,
+    sigma_max_at,
+    validate_system,
+)
+
+__all__ = [
+    "balance_system",
+    "hinf_norm",
+    "hinf_norm_peak",
+    "is_hurwitz",
+    "max_real_eig",
+    "sigma_max_at",
+    "validate_system",
+]
