@@ -40,9 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("design", help="synthesize a controller (controller.json)")
     d.add_argument("--model", required=True, help="model.json (or built-in robot name)")
-    d.add_argument(
-        "--method", default="robust", choices=["hinf", "robust", "clqr", "observer"]
-    )
+    d.add_argument("--method", default="robust", choices=["hinf", "robust", "clqr", "observer"])
     d.add_argument("--alpha", type=float)
     d.add_argument("--beta", type=float)
     d.add_argument("--solver", default=None, help="CLARABEL (default), SCS, CVXOPT, MOSEK")

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from hinfwalk._io import dumps, write_atomic
 from hinfwalk.errors import ModelFormatError
 
 
@@ -193,12 +194,7 @@ class Controller:
 
 def save_controller(ctrl: Controller, path: str | Path) -> Path:
     """Write ``controller.json`` atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(ctrl.to_dict(), indent=1))
-    tmp.replace(path)
-    return path
+    return write_atomic(path, dumps(ctrl.to_dict()))
 
 
 def load_controller(path: str | Path) -> Controller:

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from hinfwalk._io import dumps, write_atomic
 from hinfwalk.errors import ModelFormatError
 
 __all__ = [
@@ -38,7 +39,9 @@ __all__ = [
 FORMAT_VERSION = 1
 
 
-def as_matrix(value: Any, name: str, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
+def as_matrix(
+    value: Any, name: str, shape: tuple[int | None, int | None] | None = None
+) -> np.ndarray:
     """Convert ``value`` to a finite 2-D float array, or raise :class:`ModelFormatError`.
 
     Parameters
@@ -138,7 +141,9 @@ class Uncertainty:
         )
 
     def to_dict(self) -> dict[str, list]:
-        return {k: np.asarray(getattr(self, k)).tolist() for k in ("M1", "N1", "M2", "N2", "M3", "N3")}
+        return {
+            k: np.asarray(getattr(self, k)).tolist() for k in ("M1", "N1", "M2", "N2", "M3", "N3")
+        }
 
 
 @dataclass(frozen=True)
@@ -191,7 +196,9 @@ class ConstrainedLinearModel:
         if A_r.shape[1] != n:
             raise ModelFormatError(f"field 'A_r' must be square (n x n); got shape {A_r.shape}")
         if n == 0:
-            raise ModelFormatError("field 'A_r' is empty; the model needs at least one active state")
+            raise ModelFormatError(
+                "field 'A_r' is empty; the model needs at least one active state"
+            )
         B = as_matrix(self.B, "B", (n, None))
         A_rho = as_matrix(self.A_rho, "A_rho", (n, None))
         C = as_matrix(self.C, "C", (None, n))
@@ -211,10 +218,12 @@ class ConstrainedLinearModel:
                     self, "N_perp", as_matrix(self.N_perp, "N_perp", (Nm.shape[0], A_rho.shape[1]))
                 )
         elif self.N_perp is not None:
-            object.__setattr__(self, "N_perp", as_matrix(self.N_perp, "N_perp", (None, A_rho.shape[1])))
+            object.__setattr__(
+                self, "N_perp", as_matrix(self.N_perp, "N_perp", (None, A_rho.shape[1]))
+            )
         if self.x0 is not None:
-            size = None if self.N is None else self.N.shape[0]
-            object.__setattr__(self, "x0", _as_vector(self.x0, "x0", size))
+            # [v; q]: nv + nq entries (nq > nv for a free-flyer base), so not checked against N
+            object.__setattr__(self, "x0", _as_vector(self.x0, "x0"))
         if self.u0 is not None:
             object.__setattr__(self, "u0", _as_vector(self.u0, "u0", B.shape[1]))
 
@@ -294,8 +303,21 @@ def model_to_dict(model: ConstrainedLinearModel) -> dict[str, Any]:
 
 
 _KNOWN = {
-    "format", "format_version", "name", "dims", "A_r", "B", "A_rho", "C", "N", "N_perp",
-    "x0", "u0", "uncertainty", "parameters", "pose",
+    "format",
+    "format_version",
+    "name",
+    "dims",
+    "A_r",
+    "B",
+    "A_rho",
+    "C",
+    "N",
+    "N_perp",
+    "x0",
+    "u0",
+    "uncertainty",
+    "parameters",
+    "pose",
 }
 
 
@@ -331,7 +353,8 @@ def model_from_dict(data: Any, source: str = "model") -> ConstrainedLinearModel:
         missing = [k for k in ("M1", "N1", "M2", "N2", "M3", "N3") if k not in u]
         if missing:
             raise ModelFormatError(
-                f"{source}: field 'uncertainty' lacks {', '.join('uncertainty.' + k for k in missing)}"
+                f"{source}: field 'uncertainty' lacks "
+                f"{', '.join('uncertainty.' + k for k in missing)}"
                 " (all six blocks M1 (n x k1), N1 (k1 x n), M2 (n x k2), N2 (k2 x m), "
                 "M3 (n x k3), N3 (k3 x s) are needed)"
             )
@@ -371,12 +394,7 @@ def model_from_dict(data: Any, source: str = "model") -> ConstrainedLinearModel:
 
 def save_model(model: ConstrainedLinearModel, path: str | Path) -> Path:
     """Write ``model.json`` atomically (temporary file, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(model_to_dict(model), indent=1))
-    tmp.replace(path)
-    return path
+    return write_atomic(path, dumps(model_to_dict(model)))
 
 
 def load_model(path: str | Path) -> ConstrainedLinearModel:

@@ -1,0 +1,164 @@
+"""Default norm-bounded uncertainty from sampled physical uncertainty.
+
+Appendix A's blocks cannot be used (their signs were lost), so the default blocks
+``M_i, N_i`` of (10) are fitted to the model changes caused by physical
+uncertainty:
+
+1. draw ``count`` parameter sets uniformly in a box (default: every link mass
+   +-3 %, the leg and body lengths +-1 %, each foot's x position +-5 mm);
+2. rebuild the robot, re-solve its pose and statics, relinearize, and express the
+   result in the *nominal* coordinates ``r, rho`` (``dA_r = N^T A' N - A_r``,
+   ``dB = N^T B' - B``, ``dA_rho = N^T A' N_perp - A_rho``): the controller only
+   knows the nominal bases;
+3. fit each block ``dX = M F N`` with ``||F||_2 <= 1``: ``U`` (left) and ``V``
+   (right) span the stacked samples' column and row spaces, ``M = s U``,
+   ``N = V^T`` with ``s = max_k ||U^T dX_k V||_2``, so that every sample is
+   exactly ``M F_k N`` with ``||F_k|| <= 1`` (see :func:`fit_block`).
+
+The sizes follow from the data. For the default flat quadruped only the three
+velocity rows of each matrix change (``M_i`` has three non-zero columns, as in
+the paper) and the blocks come out as M1 6x3, N1 3x6 (the paper's shapes),
+M2 6x4, N2 4x4, M3 6x4, N3 4x8: the paper's N2 (2x4) and N3 (3x8) are narrower
+than the samples' row spaces. Passing ``ranks=(3, 2, 3)`` gives the paper's
+shapes, and the part of each sample they leave out is reported as
+``uncovered``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hinfwalk.model.linear import Uncertainty
+
+__all__ = ["fit_block", "fit_uncertainty", "default_flat_quadruped_uncertainty"]
+
+
+def fit_block(
+    samples: list[np.ndarray], rank: int | None = None, *, rtol: float = 1e-9
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Fit ``M`` (rows x k), ``N`` (k x cols) so each sample projects to ``M F N``, ``||F|| <= 1``.
+
+    Parameters
+    ----------
+    samples : list of ndarray
+        Sampled changes ``dX_k`` of one matrix.
+    rank : int, optional
+        Size ``k`` of ``F``. ``None`` (default) covers every sample exactly: the left and
+        right subspaces take the numerical ranks ``a``, ``b`` of the stacked samples,
+        ``k = max(a, b)``, and the shorter side is padded with zeros (``M`` gets zero
+        columns or ``N`` zero rows), so ``F`` stays square as in (10).
+
+    Returns
+    -------
+    M, N : ndarray
+    info : dict
+        ``scale`` s, ``uncovered`` (max relative Frobenius residual outside the
+        subspaces; 0 up to rounding when ``rank`` is None), ``max_F`` (largest
+        ``||F_k||_2``, 1 by construction), ``rank_left``, ``rank_right``.
+    """
+    D = np.array(samples)
+    rows, cols = D.shape[1:]
+    Ul, sl, _ = np.linalg.svd(np.hstack(list(D)), full_matrices=False)
+    _, sr, Vr = np.linalg.svd(np.vstack(list(D)), full_matrices=False)
+    if rank is None:
+        a = max(1, int(np.sum(sl > rtol * max(sl[0], 1e-300))))
+        b = max(1, int(np.sum(sr > rtol * max(sr[0], 1e-300))))
+    else:
+        a = b = min(rank, rows, cols)
+    U, V = Ul[:, :a], Vr[:b].T
+    Phi = np.einsum("ir,kij,jc->krc", U, D, V)
+    norms = np.array([np.linalg.norm(P, 2) for P in Phi])
+    s = float(norms.max()) if norms.size and norms.max() > 0 else 1e-12
+    resid = [
+        np.linalg.norm(Dk - U @ P @ V.T) / max(np.linalg.norm(Dk), 1e-300)
+        for Dk, P in zip(D, Phi, strict=True)
+    ]
+    k = max(a, b)
+    M = np.zeros((rows, k))
+    M[:, :a] = s * U
+    N = np.zeros((k, cols))
+    N[:b] = V.T
+    info = {
+        "scale": s,
+        "uncovered": float(max(resid)),
+        "max_F": float(norms.max() / s),
+        "rank_left": a,
+        "rank_right": b,
+    }
+    return M, N, info
+
+
+def fit_uncertainty(
+    dA_r: list[np.ndarray],
+    dB: list[np.ndarray],
+    dA_rho: list[np.ndarray],
+    ranks: tuple[int | None, int | None, int | None] = (None, None, None),
+) -> tuple[Uncertainty, dict]:
+    """Fit the three blocks of (10) to sampled model changes (see :func:`fit_block`)."""
+    M1, N1, i1 = fit_block(dA_r, ranks[0])
+    M2, N2, i2 = fit_block(dB, ranks[1])
+    M3, N3, i3 = fit_block(dA_rho, ranks[2])
+    return Uncertainty(M1, N1, M2, N2, M3, N3), {"A_r": i1, "B": i2, "A_rho": i3}
+
+
+def default_flat_quadruped_uncertainty(
+    pose=None,
+    params=None,
+    *,
+    count: int = 64,
+    mass_rel: float = 0.03,
+    length_rel: float = 0.01,
+    foot_dx: float = 0.005,
+    ranks: tuple[int | None, int | None, int | None] = (None, None, None),
+    seed: int = 0,
+) -> tuple[Uncertainty, dict]:
+    """The documented default uncertainty of the flat quadruped (see the module docstring)."""
+    from dataclasses import replace
+
+    from hinfwalk.model.flat_quadruped import FlatQuadrupedParams, Pose, flat_quadruped_robot
+    from hinfwalk.model.linearize import constraint_bases, linearize, solve_statics
+
+    pose = pose or Pose()
+    params = params or FlatQuadrupedParams()
+    robot, q0 = flat_quadruped_robot(pose, params)
+    st = solve_statics(robot, q0)
+    A, Bx, _ = linearize(robot, q0, st.u0)
+    _, N, Np = constraint_bases(robot, q0)
+    A_r, B, A_rho = N.T @ A @ N, N.T @ Bx, N.T @ A @ Np
+    feet_x = robot.contact_positions(q0)[:, 0]
+
+    rng = np.random.default_rng(seed)
+    dAr, dB, dArho = [], [], []
+    for _ in range(count):
+        # per-body mass factors: body, front thigh, front shank, rear thigh, rear shank
+        mf = 1 + mass_rel * rng.uniform(-1, 1, 5)
+        lf = 1 + length_rel * rng.uniform(-1, 1, 2)
+        p2 = replace(params, l1=params.l1 * lf[0], l2=params.l2 * lf[1])
+        pose2 = replace(pose, feet_x=tuple(feet_x + foot_dx * rng.uniform(-1, 1, 2)))
+        rob2, q2 = flat_quadruped_robot(pose2, p2)
+        # joints: 1 x, 2 z, 3 pitch (body), 4/5 front hip/knee, 6/7 rear hip/knee
+        for body, f in zip((3, 4, 5, 6, 7), mf, strict=True):
+            rob2.model.inertias[body] = pin_scaled(rob2.model.inertias[body], f)
+        rob2.data = rob2.model.createData()
+        st2 = solve_statics(rob2, q2)
+        A2, Bx2, _ = linearize(rob2, q2, st2.u0)
+        dAr.append(N.T @ A2 @ N - A_r)
+        dB.append(N.T @ Bx2 - B)
+        dArho.append(N.T @ A2 @ Np - A_rho)
+    unc, info = fit_uncertainty(dAr, dB, dArho, ranks)
+    info = {
+        "source": "fitted to sampled physical uncertainty",
+        "samples": count,
+        "seed": seed,
+        "box": {"mass_rel": mass_rel, "length_rel": length_rel, "foot_dx_m": foot_dx},
+        "ranks": list(ranks),
+        "blocks": info,
+    }
+    return unc, info
+
+
+def pin_scaled(inertia, factor: float):
+    """A Pinocchio inertia with its mass and rotational inertia scaled by ``factor``."""
+    import pinocchio as pin
+
+    return pin.Inertia(inertia.mass * factor, inertia.lever.copy(), inertia.inertia * factor)
