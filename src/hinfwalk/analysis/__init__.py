@@ -2,6 +2,7 @@
 sampled-data checks.
 """
 
+from hinfwalk.analysis.brl import BrlResult, brl_bound, brl_lmi, brl_margin
 from hinfwalk.analysis.norms import (
     balance_system,
     hinf_norm,
@@ -13,6 +14,10 @@ from hinfwalk.analysis.norms import (
 )
 
 __all__ = [
+    "BrlResult",
+    "brl_bound",
+    "brl_lmi",
+    "brl_margin",
     "balance_system",
     "hinf_norm",
     "hinf_norm_peak",
