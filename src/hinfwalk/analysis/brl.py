@@ -216,7 +216,9 @@ def brl_bound(
     """
     A, B, C, D = validate_system(A, B, C, D)
     if scaling not in ("riccati", "diagonal", "none"):
-        raise InputError(f"argument 'scaling' must be 'riccati', 'diagonal' or 'none'; got {scaling!r}")
+        raise InputError(
+            f"argument 'scaling' must be 'riccati', 'diagonal' or 'none'; got {scaling!r}"
+        )
     solvers = [solver] if isinstance(solver, str) else list(solver)
     if not solvers:
         raise InputError("argument 'solver' must name at least one CVXPY solver")
