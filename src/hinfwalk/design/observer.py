@@ -1,0 +1,673 @@
+"""The observer-based H-infinity baseline of reference [26], rebuilt (``method="observer"``).
+
+Reference [26] of the paper (Robotics 2025, 14(5), 64) designs a Luenberger-type
+observer of the constrained system together with the controller; the controller
+compensates the *estimated* static states; the bilinear terms of the joint synthesis
+are bounded with Young's relation, whose scalar is chosen by a grid search (one SDP
+per grid point). Its text is not available here: this module rebuilds the method
+from that description. The formulation and its derivation are in ``docs/observer.md``;
+the short version:
+
+* plant ``r' = A_r r + B u + A_rho rho_t``, ``rho_t = rho + d(t)`` (``rho`` constant,
+  ``d`` the disturbance of Section 5), measurement ``y = r``, output ``z = C r``;
+* only ``w = V_q^T rho`` (``q = rank A_rho``, ``V_q`` an orthonormal basis of the row
+  space of ``A_rho``) acts on ``r``, and only ``w`` is observable; the observer
+  estimates ``xi = [r; w]`` of ``xi' = A_a xi + B_a u``, ``A_a = [[A_r, A_w], [0, 0]]``,
+  ``A_w = A_rho V_q``::
+
+      xi_hat' = A_a xi_hat + B_a u + L (y - C_a xi_hat),    C_a = [I, 0];
+
+  its estimate of the static states is ``rho_hat = V_q w_hat``;
+* control ``u = K r_hat + K_w w_hat = K r_hat + K_rho rho_hat`` (``K_rho = K_w V_q^T``),
+  with the compensation ``K_w = -B^+ A_w`` (least-squares cancellation of the static
+  states' action, default) or ``K_w`` a decision variable;
+* in the coordinates ``(r_hat, eps)``, ``eps = [r - r_hat; -w_hat]``, the closed loop is
+  block triangular, ``rho_t`` enters only the observer error, and the only bilinear
+  term of the Bounded-Real-Lemma inequality is the coupling ``L_r = S_r X^-1 Y``; it is
+  bounded with Young's relation with a fixed scalar ``eps``, which makes the synthesis
+  an LMI (O3); ``eps`` is chosen on a log grid.
+
+:func:`design_observer` runs the grid, keeps the best feasible point and returns a
+:class:`~hinfwalk.design.types.Controller` whose closed loop (state
+``[r; r_hat; w_hat]``, input ``rho_t``, output ``z``) and certificate are computed
+on the returned gains. :func:`observer_closed_loop` builds that closed loop for any
+gains.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+
+from hinfwalk.design import certificate as cert_mod
+from hinfwalk.design.lmi import Scaling
+from hinfwalk.design.sdp import count_variables, solve_sdp, solver_list, sym
+from hinfwalk.design.types import Controller, SolverInfo, StateSpace
+from hinfwalk.errors import (
+    DesignError,
+    InaccurateSolutionError,
+    InfeasibleError,
+    InputError,
+    SolverError,
+)
+from hinfwalk.model.linear import ConstrainedLinearModel
+
+__all__ = [
+    "DEFAULT_EPS_GRID",
+    "ObserverPoint",
+    "design_observer",
+    "observer_closed_loop",
+    "observer_lmi",
+    "observer_lmi_exact",
+    "static_basis",
+    "young_bound",
+]
+
+#: Default Young-scalar grid (scaled coordinates): 9 points, log-spaced over 1e-1..1e3.
+DEFAULT_EPS_GRID: tuple[float, ...] = tuple(float(x) for x in np.logspace(-1, 3, 9))
+#: Margin of the strict inequalities, in scaled coordinates.
+DEFAULT_MARGIN = 1e-7
+#: Relative rank tolerance for ``rank A_rho``.
+RANK_RTOL = 1e-9
+
+
+def static_basis(A_rho: np.ndarray, rtol: float = RANK_RTOL) -> np.ndarray:
+    """Orthonormal basis ``V_q`` (s x q) of the row space of ``A_rho``.
+
+    ``w = V_q^T rho`` are the static states that act on ``r`` (``A_rho rho = A_w w``,
+    ``A_w = A_rho V_q``, full column rank); the rest of ``rho`` (the null space of
+    ``A_rho``) has no effect on ``r`` and cannot be observed from ``y = r``.
+    """
+    A_rho = np.asarray(A_rho, dtype=float)
+    s = A_rho.shape[1]
+    if A_rho.size == 0:
+        return np.zeros((s, 0))
+    _, sv, Vt = np.linalg.svd(A_rho)
+    if sv.size == 0 or sv[0] == 0:
+        return np.zeros((s, 0))
+    q = int(np.sum(sv > rtol * sv[0]))
+    return Vt[:q].T.copy()
+
+
+def young_bound(X: np.ndarray, Y: np.ndarray, eps: float) -> np.ndarray:
+    """``eps X^T X + Y^T Y / eps - (X^T Y + Y^T X)``, which Young's relation says is PSD.
+
+    It equals ``(sqrt(eps) X - Y / sqrt(eps))^T (sqrt(eps) X - Y / sqrt(eps))``.
+    """
+    X = np.asarray(X, dtype=float)
+    Y = np.asarray(Y, dtype=float)
+    return eps * X.T @ X + Y.T @ Y / eps - (X.T @ Y + Y.T @ X)
+
+
+# --------------------------------------------------------------------------- model pieces
+@dataclass(frozen=True)
+class _Aug:
+    """Augmented observer model in some coordinates."""
+
+    A_r: np.ndarray
+    B: np.ndarray
+    A_rho: np.ndarray
+    C: np.ndarray
+    V: np.ndarray  # s x q, orthonormal basis of the row space of A_rho
+    A_w: np.ndarray  # n x q
+    A_a: np.ndarray  # (n+q) x (n+q)
+    C_a: np.ndarray  # n x (n+q) = [I, 0] = S_r
+    S_w: np.ndarray  # q x (n+q) = [0, I]
+    E: np.ndarray  # (n+q) x s = [A_rho; 0]
+
+    @property
+    def n(self) -> int:
+        return self.A_r.shape[0]
+
+    @property
+    def q(self) -> int:
+        return self.V.shape[1]
+
+    @classmethod
+    def build(cls, A_r, B, A_rho, C, V=None) -> _Aug:
+        n = A_r.shape[0]
+        s = A_rho.shape[1]
+        V = static_basis(A_rho) if V is None else V
+        q = V.shape[1]
+        A_w = A_rho @ V
+        A_a = np.block([[A_r, A_w], [np.zeros((q, n)), np.zeros((q, q))]])
+        C_a = np.hstack([np.eye(n), np.zeros((n, q))])
+        S_w = np.hstack([np.zeros((q, n)), np.eye(q)])
+        E = np.vstack([A_rho, np.zeros((q, s))])
+        return cls(A_r, B, A_rho, C, V, A_w, A_a, C_a, S_w, E)
+
+
+def _is_expr(x: Any) -> bool:
+    return isinstance(x, cp.Expression)
+
+
+def _bmat(blocks: list[list[Any]]) -> Any:
+    if any(_is_expr(b) for row in blocks for b in row):
+        return cp.bmat(blocks)
+    return np.block([[np.asarray(b, dtype=float) for b in row] for row in blocks])
+
+
+def observer_lmi(aug: _Aug, P, U, X, Y, K_w, gamma, eps: float, decay: float = 0.0) -> Any:
+    """Left-hand side of the observer-design LMI (O3) of ``docs/observer.md``.
+
+    Works on numbers (returns an array) and on CVXPY expressions (returns a block
+    matrix). ``P, U`` are the controller's (dual) Lyapunov matrix and ``U = K P``;
+    ``X, Y`` the observer's (primal) Lyapunov matrix and ``Y = X L``; ``K_w`` the
+    compensation; ``eps`` Young's scalar (a number); ``decay`` the decay rate
+    ``lambda >= 0`` (adds ``2 lambda P`` and ``2 lambda X`` to the diagonal, (O4)).
+    The LMI is ``(O3) < 0``.
+    """
+    n, q = aug.n, aug.q
+    na = n + q
+    s = aug.A_rho.shape[1]
+    p = aug.C.shape[0]
+    Z = np.zeros
+    R = aug.A_w + aug.B @ K_w  # residual static action on r_hat (n x q)
+    G12 = -(R @ aug.S_w)  # the linear part of the coupling Gamma = [L_r, -R]
+    Pi1 = aug.A_r @ P + aug.B @ U
+    Pi1 = Pi1 + Pi1.T + 2 * decay * P  # (O3) controller block, dual form; (O4) decay
+    XA = X @ aug.A_a - Y @ aug.C_a
+    Pi2 = XA + XA.T + 2 * decay * X  # (O3) observer block, primal: He(X (A_a - L C_a)); (O4)
+    XE = X @ aug.E
+    CSr = aug.C @ aug.C_a  # z = C r_hat + C e_r
+    se = math.sqrt(eps)
+    YC = Y @ aug.C_a
+    blocks = [
+        [Pi1, G12, Z((n, s)), P @ aug.C.T, se * aug.C_a, Z((n, na))],
+        [G12.T, Pi2, XE, CSr.T, Z((na, na)), YC.T],
+        [Z((s, n)), XE.T, -gamma * np.eye(s), Z((s, p)), Z((s, na)), Z((s, na))],
+        [aug.C @ P, CSr, Z((p, s)), -gamma * np.eye(p), Z((p, na)), Z((p, na))],
+        [se * aug.C_a.T, Z((na, na)), Z((na, s)), Z((na, p)), -X, Z((na, na))],
+        [Z((na, n)), YC, Z((na, s)), Z((na, p)), Z((na, na)), -eps * X],
+    ]
+    return _bmat(blocks)
+
+
+def observer_lmi_exact(aug: _Aug, P, U, X, Y, K_w, gamma) -> np.ndarray:
+    """The exact Bounded-Real-Lemma matrix (O2) before Young's relation (numbers only).
+
+    Congruence-transformed BRL of the closed loop in ``(r_hat, eps)`` with the
+    block-diagonal Lyapunov matrix ``diag(P^-1, X)``; its coupling block is
+    ``Gamma = [L_r, -R]``, ``L_r = S_r X^-1 Y``. ``(O3) < 0`` implies ``(O2) < 0``.
+    """
+    n = aug.n
+    s = aug.A_rho.shape[1]
+    p = aug.C.shape[0]
+    L = np.linalg.solve(X, Y)
+    R = aug.A_w + aug.B @ K_w
+    Gam = L[:n] @ aug.C_a - R @ aug.S_w
+    Pi1 = aug.A_r @ P + aug.B @ U
+    XA = X @ (aug.A_a - L @ aug.C_a)
+    CSr = aug.C @ aug.C_a
+    Z = np.zeros
+    return np.block([
+        [Pi1 + Pi1.T, Gam, Z((n, s)), P @ aug.C.T],
+        [Gam.T, XA + XA.T, X @ aug.E, CSr.T],
+        [Z((s, n)), (X @ aug.E).T, -gamma * np.eye(s), Z((s, p))],
+        [aug.C @ P, CSr, Z((p, s)), -gamma * np.eye(p)],
+    ])
+
+
+# --------------------------------------------------------------------------- closed loop
+def observer_closed_loop(
+    model: ConstrainedLinearModel,
+    K: np.ndarray,
+    K_rho: np.ndarray,
+    L: np.ndarray,
+    *,
+    basis: np.ndarray | None = None,
+    feedback: str = "estimate",
+) -> StateSpace:
+    """Closed loop of the plant, the observer and ``u = K r_hat + K_rho rho_hat``.
+
+    The true ``rho`` is constant; the observer estimates it. The input of the returned
+    state space is ``rho_t = rho + d(t)`` (the static states plus the disturbance of
+    Section 5, entering through ``A_rho``, as in the other designs), its output is
+    ``z = C r``, and its state is ``[r; r_hat; w_hat]`` with ``w_hat = V_q^T rho_hat``
+    (the observer's estimate of the static states in the orthonormal basis ``V_q`` of
+    the row space of ``A_rho``, see :func:`static_basis`; ``rho_hat = V_q w_hat``).
+    Start the simulation from ``r_hat(0) = 0, w_hat(0) = 0`` (no prior knowledge) and
+    apply the constant ``rho`` as a step input.
+
+    Why not ``rho_hat`` in ``R^s``: the part of ``rho`` in the null space of
+    ``A_rho`` never affects ``r`` and cannot be observed; carrying it would add
+    ``s - q`` eigenvalues at 0 (uncontrollable and unobservable), which is harmless in
+    a simulation but makes the closed loop's ``A`` singular.
+
+    Parameters
+    ----------
+    model
+        The constrained linear model (``A_r, B, A_rho, C``).
+    K : (m, n)
+        Gain on ``r_hat`` (or on the measured ``r`` with ``feedback="measured"``).
+    K_rho : (m, s)
+        Compensation gain on ``rho_hat``.
+    L : (n + s, n)
+        Observer gain of ``[r_hat; rho_hat]``: ``r_hat' = A_r r_hat + A_rho rho_hat +
+        B u + L[:n] (y - r_hat)``, ``rho_hat' = L[n:] (y - r_hat)``. Its ``rho`` rows must
+        lie in the row space of ``A_rho`` (``L[n:] = V_q L_w``), as the gains returned by
+        :func:`design_observer` do; other components cannot be estimated and would be
+        dropped, so they raise.
+    basis : (s, q), optional
+        ``V_q``; default :func:`static_basis` of ``A_rho``.
+    feedback : {"estimate", "measured"}
+        ``u = K r_hat + ...`` (the observer-based controller, default) or
+        ``u = K y + ...``.
+
+    Returns
+    -------
+    StateSpace
+        ``A`` (2n+q, 2n+q), ``B`` (2n+q, s), ``C`` (p, 2n+q), ``D = 0``.
+
+    Raises
+    ------
+    InputError
+        Wrong shapes, non-finite entries, or ``L[n:]`` outside the row space of ``A_rho``.
+    """
+    A_r = np.asarray(model.A_r, dtype=float)
+    B = np.asarray(model.B, dtype=float)
+    A_rho = np.asarray(model.A_rho, dtype=float)
+    C = np.asarray(model.C, dtype=float)
+    n, m = B.shape
+    s = A_rho.shape[1]
+    K = _check(K, "K", (m, n))
+    K_rho = _check(K_rho, "K_rho", (m, s))
+    L = _check(L, "L", (n + s, n))
+    V = static_basis(A_rho) if basis is None else _check(basis, "basis", (s, None))
+    q = V.shape[1]
+    L_rho = L[n:]
+    L_w = V.T @ L_rho
+    scale = max(1.0, float(np.linalg.norm(L_rho)))
+    if np.linalg.norm(L_rho - V @ L_w) > 1e-8 * scale:
+        raise InputError(
+            "L[n:] (the static-state rows of the observer gain) must lie in the row space "
+            "of A_rho (L[n:] = V_q L_w): the part of rho in the null space of A_rho cannot "
+            "be observed from y = r"
+        )
+    if feedback not in ("estimate", "measured"):
+        raise InputError(f"feedback must be 'estimate' or 'measured', got {feedback!r}")
+    L_r = L[:n]
+    A_w = A_rho @ V
+    K_w = K_rho @ V
+    # u = Kr r + Kh r_hat + K_w w_hat
+    Kr, Kh = (np.zeros_like(K), K) if feedback == "estimate" else (K, np.zeros_like(K))
+    A = np.block([
+        [A_r + B @ Kr, B @ Kh, B @ K_w],
+        [L_r + B @ Kr, A_r + B @ Kh - L_r, A_w + B @ K_w],
+        [L_w, -L_w, np.zeros((q, q))],
+    ])
+    Bcl = np.vstack([A_rho, np.zeros((n + q, s))])
+    Ccl = np.hstack([C, np.zeros((C.shape[0], n + q))])
+    return StateSpace(A, Bcl, Ccl, np.zeros((C.shape[0], s)))
+
+
+def _check(value: Any, name: str, shape: tuple[int | None, int | None]) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a numeric matrix of shape {shape}") from None
+    bad = arr.ndim != 2 or any(
+        e is not None and g != e for g, e in zip(arr.shape, shape, strict=True)
+    )
+    if bad:
+        raise InputError(f"{name} has shape {arr.shape}, expected {shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} contains NaN or Inf")
+    return arr
+
+
+# --------------------------------------------------------------------------- one grid point
+@dataclass
+class ObserverPoint:
+    """One grid point's SDP: Young's scalar, status and (when solved) its variables."""
+
+    eps: float
+    status: str
+    gamma: float | None = None
+    solve_time_s: float = 0.0
+    iterations: int | None = None
+    solver: str | None = None
+    message: str = ""
+    values: dict[str, np.ndarray] | None = None
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "eps": self.eps,
+            "status": self.status,
+            "gamma": self.gamma,
+            "solve_time_s": self.solve_time_s,
+            "iterations": self.iterations,
+            "solver": self.solver,
+            "message": self.message,
+        }
+
+
+def _build_problem(aug: _Aug, eps: float, *, alpha: float, beta: float, compensation: str,
+                   margin: float, decay: float = 0.0, max_cond: float | None = None,
+                   ) -> tuple[cp.Problem, dict[str, Any]]:
+    n, q, m = aug.n, aug.q, aug.B.shape[1]
+    na = n + q
+    P = cp.Variable((n, n), symmetric=True, name="P")
+    U = cp.Variable((m, n), name="U")
+    X = cp.Variable((na, na), symmetric=True, name="X")
+    Y = cp.Variable((na, n), name="Y")
+    g = cp.Variable(name="gamma")
+    eta = cp.Variable(name="eta")
+    if compensation == "design":
+        K_w: Any = cp.Variable((m, q), name="K_w")
+    else:
+        K_w = -np.linalg.pinv(aug.B) @ aug.A_w if q else np.zeros((m, 0))
+    M = observer_lmi(aug, P, U, X, Y, K_w, g, eps, decay)
+    dim = M.shape[0]
+    cons = [
+        sym(M) << -margin * np.eye(dim),  # (O3) < 0
+        P >> eta * np.eye(n),  # P > eta I
+        X >> eta * np.eye(na),  # X > eta I
+        eta >= margin,
+        g >= margin,
+    ]
+    if max_cond is not None:
+        cons += [P << max_cond * eta * np.eye(n), X << max_cond * eta * np.eye(na)]
+    reg = cp.sum_squares(U) + cp.sum_squares(Y)
+    if compensation == "design":
+        reg = reg + cp.sum_squares(K_w)
+    obj = alpha * g + beta * reg - eta
+    prob = cp.Problem(cp.Minimize(obj), cons)
+    return prob, {"P": P, "U": U, "X": X, "Y": Y, "gamma": g, "eta": eta, "K_w": K_w}
+
+
+def _solve_point(aug: _Aug, eps: float, *, alpha, beta, compensation, margin, solver, tol,
+                 decay: float = 0.0, max_cond: float | None = None,
+                 ) -> tuple[ObserverPoint, int]:
+    prob, var = _build_problem(aug, eps, alpha=alpha, beta=beta, compensation=compensation,
+                               margin=margin, decay=decay, max_cond=max_cond)
+    nvar = count_variables(prob)
+    t0 = time.perf_counter()
+    try:
+        out = solve_sdp(prob, solver, tol=tol, what=f"observer SDP (O3) at eps = {eps:.4g}")
+    except (InfeasibleError, InaccurateSolutionError, SolverError, DesignError) as exc:
+        # no SdpOutcome on failure: the solver's own time when CVXPY kept it, else wall time
+        st = _stat_time(prob)
+        st = st if st > 0 else time.perf_counter() - t0
+        status = ("infeasible" if isinstance(exc, InfeasibleError) else
+                  "inaccurate" if isinstance(exc, InaccurateSolutionError) else
+                  "solver_error" if isinstance(exc, SolverError) else "unbounded")
+        return ObserverPoint(eps, status, message=str(exc), solve_time_s=st), nvar
+    vals = {k: (np.asarray(v.value, dtype=float) if isinstance(v, cp.Variable) else np.asarray(v))
+            for k, v in var.items()}
+    for k in ("P", "X"):
+        vals[k] = (vals[k] + vals[k].T) / 2
+    pt = ObserverPoint(eps, out.status, gamma=float(vals["gamma"]), solve_time_s=out.solve_time_s,
+                       iterations=out.iterations, solver=out.name, values=vals)
+    return pt, nvar
+
+
+def _stat_time(prob: cp.Problem) -> float:
+    try:
+        st = prob.solver_stats.solve_time if prob.solver_stats is not None else None
+    except Exception:  # noqa: BLE001 - no stats after a failure
+        st = None
+    return float(st) if st is not None else 0.0
+
+
+# --------------------------------------------------------------------------- the design
+def _positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        need = "non-negative" if allow_zero else "positive"
+        raise InputError(f"{name} must be a {need} finite number, got {value!r}")
+    return v
+
+
+def _eps_grid(eps_grid: Any) -> list[float]:
+    if eps_grid is None:
+        return list(DEFAULT_EPS_GRID)
+    try:
+        arr = np.atleast_1d(np.asarray(eps_grid, dtype=float)).ravel()
+    except (TypeError, ValueError):
+        raise InputError(f"eps_grid must be a list of positive numbers, got {eps_grid!r}") from None
+    if arr.size == 0:
+        raise InputError("eps_grid is empty; give at least one positive Young scalar")
+    if arr.size > 200:
+        raise InputError(f"eps_grid has {arr.size} points; at most 200 (one SDP each)")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InputError(f"eps_grid must hold positive finite numbers, got {arr.tolist()}")
+    return [float(x) for x in arr]
+
+
+_KNOWN_OPTIONS = {"tol", "decay_rate", "max_cond", "compensation", "margin", "rtol", "scale"}
+
+
+def design_observer(
+    model: ConstrainedLinearModel,
+    *,
+    alpha: float | None = None,
+    beta: float | None = None,
+    solver: str | Sequence[str] | None = None,
+    eps_grid: Sequence[float] | None = None,
+    **options: Any,
+) -> Controller:
+    """Observer-based H-infinity design of [26], rebuilt: LMI (O3) on a grid of Young scalars.
+
+    Parameters
+    ----------
+    model
+        The constrained linear model; ``y = r`` is measured, ``z = C r`` is the output.
+    alpha, beta
+        Weights of the objective ``alpha gamma + beta (||U||_F^2 + ||Y||_F^2) - eta``
+        (scaled coordinates, see ``docs/observer.md``); defaults 1 and 1e-3.
+    solver
+        SDP solver name or list (fallback), see :func:`hinfwalk.design.sdp.solve_sdp`.
+    eps_grid
+        Young scalars (scaled coordinates) to try, one SDP each; default
+        :data:`DEFAULT_EPS_GRID` (9 points, 1e-1..1e3).
+    **options
+        ``tol`` (solver tolerance), ``decay_rate`` (guaranteed decay rate of the closed
+        loop including the observer, rad/s, default 1.0; 0 for none), ``max_cond``
+        (``cond(P), cond(X) <= max_cond``, default 1e4; ``None`` for none),
+        ``compensation`` (``"pinv"``: ``K_w = -B^+ A_w``, default; ``"design"``: ``K_w``
+        a decision variable), ``margin`` (strictness, default 1e-7), ``rtol``
+        (certificate tolerance), ``scale`` (default True).
+
+    Returns
+    -------
+    Controller
+        ``method="observer"``; ``K`` the gain on ``r_hat``; ``gamma`` the bound of the
+        winning grid point (original units); ``closed_loop`` from ``rho_t`` to ``z`` with
+        state ``[r; r_hat; w_hat]`` (:func:`observer_closed_loop`); ``extra`` with
+        ``K_rho``, ``L``, ``eps_grid``, ``grid`` (every point's eps, status, gamma),
+        ``eps_best`` and the reduced quantities; ``solver.solve_time_s`` is the sum of the
+        solver times over the whole grid, ``solver.n_solves`` the grid size.
+
+    Raises
+    ------
+    InputError
+        Bad arguments (weights, grid, options), or ``A_rho = 0`` (nothing to estimate).
+    NotStabilizableError
+        ``(A_r, B)`` is not stabilizable.
+    InfeasibleError
+        No grid point is feasible.
+    SolverError
+        The solver failed at every grid point (and none was infeasible).
+    CertificateError
+        No solved grid point passes the certificate on its returned gains.
+    """
+    t0 = time.perf_counter()
+    from hinfwalk.design.api import check_stabilizable
+
+    if not isinstance(model, ConstrainedLinearModel):
+        raise InputError(
+            f"model must be a ConstrainedLinearModel (see hinfwalk.load_model), got "
+            f"{type(model).__name__}"
+        )
+    unknown = set(options) - _KNOWN_OPTIONS
+    if unknown:
+        raise InputError(
+            f"unknown option(s) {', '.join(sorted(unknown))} for method 'observer'; known: "
+            f"{', '.join(sorted(_KNOWN_OPTIONS))}"
+        )
+    a_w = 1.0 if alpha is None else _positive(alpha, "alpha")
+    b_w = 1e-3 if beta is None else _positive(beta, "beta", allow_zero=True)
+    grid = _eps_grid(eps_grid)
+    tol = options.get("tol")
+    decay = _positive(options.get("decay_rate", 1.0), "decay_rate", allow_zero=True)
+    max_cond = options.get("max_cond", 1e4)
+    if max_cond is not None:
+        max_cond = _positive(max_cond, "max_cond")
+        if max_cond < 1:
+            raise InputError(f"max_cond must be >= 1, got {max_cond}")
+    compensation = options.get("compensation", "pinv")
+    if compensation not in ("pinv", "design"):
+        raise InputError(f"compensation must be 'pinv' or 'design', got {compensation!r}")
+    margin = _positive(options.get("margin", DEFAULT_MARGIN), "margin")
+    rtol = _positive(options.get("rtol", cert_mod.DEFAULT_RTOL), "rtol")
+    scale = bool(options.get("scale", True))
+
+    A_r = np.asarray(model.A_r, dtype=float)
+    B = np.asarray(model.B, dtype=float)
+    A_rho = np.asarray(model.A_rho, dtype=float)
+    C = np.asarray(model.C, dtype=float)
+    n, m = B.shape
+    solver_list(solver)  # validates the name(s) early
+    check_stabilizable(A_r, B)
+    sc = Scaling.for_model(A_r, B, A_rho, C) if scale else Scaling.identity(n, m)
+    As, Bs, Rs, Cs, _ = sc.scale_data(A_r, B, A_rho, C)
+    V = static_basis(Rs)
+    q = V.shape[1]
+    if q == 0:
+        raise InputError(
+            "A_rho is zero: the model has no static states acting on r, so there is nothing "
+            "for the observer to estimate; use method 'hinf' or 'clqr'"
+        )
+    aug = _Aug.build(As, Bs, Rs, Cs, V)
+    decay_s = decay * sc.tau  # eigenvalues scale with tau
+
+    points: list[ObserverPoint] = []
+    nvar = 0
+    for eps in grid:
+        pt, nvar = _solve_point(aug, eps, alpha=a_w, beta=b_w, compensation=compensation,
+                                margin=margin, solver=solver, tol=tol, decay=decay_s,
+                                max_cond=max_cond)
+        points.append(pt)
+
+    solved = sorted((p for p in points if p.values is not None), key=lambda p: p.gamma)
+    if not solved:
+        detail = "; ".join(f"eps={p.eps:.3g}: {p.status}" for p in points)
+        if any(p.status == "infeasible" for p in points):
+            raise InfeasibleError(
+                f"observer design: the SDP (O3) is infeasible at every grid point ({detail}). "
+                "Widen eps_grid, lower decay_rate, or raise max_cond"
+            )
+        raise SolverError(
+            f"observer design: no grid point was solved ({detail}; first message: "
+            f"{points[0].message}). Try another solver, a wider eps_grid, a lower decay_rate "
+            "or a larger max_cond"
+        )
+
+    winner = None
+    for pt in solved:
+        res = _finish(model, sc, aug, pt, rtol=rtol, decay=decay)
+        if res["certificate"].valid:
+            winner = (pt, res)
+            break
+        pt.status = "certificate_failed"
+        pt.message = "; ".join(res["certificate"].extra.get("checks_failed", []))
+    if winner is None:
+        pt, res = solved[0], _finish(model, sc, aug, solved[0], rtol=rtol, decay=decay)
+        cert_mod.require_valid(
+            res["certificate"], "observer",
+            hint="No grid point passed. Try a tighter tol, another solver or a lower max_cond.",
+        )
+        raise AssertionError("unreachable")  # pragma: no cover
+    pt, res = winner
+    tried: list[str] = []
+    for p in points:
+        if p.solver and p.solver not in tried:
+            tried.append(p.solver)
+    for name in solver_list(solver):
+        if name not in tried:
+            tried.append(name)
+    info = SolverInfo(
+        name=pt.solver or "", status=str(pt.status),
+        solve_time_s=float(sum(p.solve_time_s for p in points)),
+        wall_time_s=time.perf_counter() - t0, iterations=pt.iterations, n_variables=int(nvar),
+        tried=tried, messages=[f"eps={p.eps:.4g}: {p.status}: {p.message}" for p in points
+                               if p.status != "optimal"],
+        n_solves=len(points),
+    )
+    extra = dict(res["extra"])
+    extra.update({
+        "eps_grid": grid,
+        "grid": [p.summary() | {"gamma": (None if p.gamma is None else
+                                          float(sc.gamma_orig(p.gamma)))} for p in points],
+        "eps_best": pt.eps,
+        "gamma_scaled": pt.gamma,
+        "scaling": sc.to_dict(),
+    })
+    opts = {"tol": tol, "decay_rate": decay, "max_cond": max_cond, "compensation": compensation,
+            "margin": margin, "scale": scale, "feedback": "estimate"}
+    return Controller(
+        method="observer", K=res["K"], gamma=res["gamma"], alpha=a_w, beta=b_w,
+        closed_loop=res["closed_loop"], certificate=res["certificate"], solver=info,
+        model_name=model.name, options=opts, extra=extra,
+    )
+
+
+def _finish(model: ConstrainedLinearModel, sc: Scaling, aug: _Aug, pt: ObserverPoint, *,
+            rtol: float, decay: float) -> dict[str, Any]:
+    """Map one solved point back to the original coordinates and certify it."""
+    v = pt.values
+    assert v is not None
+    n = aug.n
+    T, S, tau, a = sc.T, sc.S, sc.tau, sc.a
+    V = aug.V
+    Ks = np.linalg.solve(v["P"], v["U"].T).T  # K~ = U~ P~^-1
+    Ls = np.linalg.solve(v["X"], v["Y"])  # L~ = X~^-1 Y~
+    Kws = np.asarray(v["K_w"], dtype=float)
+    # back to the original coordinates (docs/observer.md, "Scaling")
+    K = S[:, None] * Ks / T[None, :]
+    K_w = S[:, None] * Kws / a
+    L_r = (T[:, None] * Ls[:n] / T[None, :]) / tau
+    L_w = a * Ls[n:] / T[None, :] / tau
+    K_rho = K_w @ V.T
+    L = np.vstack([L_r, V @ L_w])
+    gamma = float(sc.gamma_orig(pt.gamma))
+    cl = observer_closed_loop(model, K, K_rho, L, basis=V)
+    M3 = np.asarray(observer_lmi(aug, v["P"], v["U"], v["X"], v["Y"], Kws, pt.gamma, pt.eps,
+                                 decay * tau))
+    M2 = observer_lmi_exact(aug, v["P"], v["U"], v["X"], v["Y"], Kws, pt.gamma)
+    Pinv = np.linalg.inv(v["P"])
+    Lyap = np.block([[Pinv, np.zeros((n, aug.q + n))],
+                     [np.zeros((n + aug.q, n)), v["X"]]])
+    try:
+        dc = -cl.C @ np.linalg.solve(cl.A, cl.B)
+        dc_norm = float(np.linalg.norm(dc, 2))
+    except np.linalg.LinAlgError:
+        dc_norm = math.inf
+    eig = np.linalg.eigvals(cl.A)
+    extra_cert = {
+        "lmi_margin_exact_brl": float(np.max(np.linalg.eigvalsh((M2 + M2.T) / 2))),
+        "cond_P_controller": float(np.linalg.cond(v["P"])),
+        "cond_X_observer": float(np.linalg.cond(v["X"])),
+        "decay_rate_required": decay,
+        "decay_rate_achieved": float(-np.max(eig.real)),
+        "dc_gain_norm": dc_norm,
+        "lmi_coordinates": "scaled",
+        "young_eps": pt.eps,
+    }
+    cert = cert_mod.certify(cl, gamma, lmi_value=M3, P=Lyap, rtol=rtol, extra=extra_cert)
+    extra = {
+        "K_rho": K_rho, "L": L, "K_w": K_w, "L_r": L_r, "L_w": L_w, "static_basis": V,
+        "n_static_estimated": aug.q, "state": "[r; r_hat; w_hat], rho_hat = static_basis @ w_hat",
+        "input": "rho_t = rho + d(t) (through A_rho)",
+    }
+    return {"K": K, "gamma": gamma, "closed_loop": cl, "certificate": cert, "extra": extra}
