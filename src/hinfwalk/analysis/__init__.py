@@ -12,6 +12,14 @@ from hinfwalk.analysis.norms import (
     sigma_max_at,
     validate_system,
 )
+from hinfwalk.analysis.realizations import (
+    closed_loop,
+    kappa_sweep,
+    perturbed_matrices,
+    realization_study,
+    sample_F,
+    sample_realizations,
+)
 
 __all__ = [
     "BrlResult",
@@ -24,5 +32,11 @@ __all__ = [
     "is_hurwitz",
     "max_real_eig",
     "sigma_max_at",
+    "closed_loop",
+    "kappa_sweep",
+    "perturbed_matrices",
+    "realization_study",
+    "sample_F",
+    "sample_realizations",
     "validate_system",
 ]
