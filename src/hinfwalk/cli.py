@@ -36,6 +36,21 @@ def build_parser() -> argparse.ArgumentParser:
         "--feet", type=float, nargs="+", metavar="X", help="foot x positions [m], front first"
     )
     m.add_argument("--uncertainty", help="JSON file with the blocks M1..N3 to use instead")
+    m.add_argument("--q", help="standing configuration (JSON list or numbers; URDF robots)")
+    m.add_argument("--srdf", help="SRDF with the reference group state (URDF)")
+    m.add_argument("--reference", help="SRDF group state to start from (default: standing)")
+    m.add_argument(
+        "--base",
+        choices=["auto", "free-flyer", "urdf"],
+        default="auto",
+        help="floating base: added free flyer, or the URDF's own effort-0 joints (URDF)",
+    )
+    m.add_argument("--lock", nargs="+", metavar="JOINT", help="joints frozen at the reference")
+    m.add_argument("--samples", type=int, help="uncertainty samples of a URDF robot (default 32)")
+    m.add_argument("--seed", type=int, default=0, help="seed of the uncertainty sampling")
+    m.add_argument(
+        "--no-uncertainty", action="store_true", help="no uncertainty blocks (URDF robots)"
+    )
     m.add_argument("--out", required=True, help="output folder")
 
     d = sub.add_parser("design", help="synthesize a controller (controller.json)")
