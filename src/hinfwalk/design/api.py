@@ -1,0 +1,390 @@
+"""``hinfwalk.design(model, method=...)``: the one entry point of the synthesis.
+
+Also :func:`pareto_sweep` (issue 7: gamma against a gain / torque bound),
+:func:`check_stabilizable` (PBH test) and :func:`random_model` (a random
+stabilizable stand-in with the flat quadruped's shapes, for tests and benchmarks).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+import warnings
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from hinfwalk.design import certificate as cert_mod
+from hinfwalk.design.types import Controller
+from hinfwalk.errors import InfeasibleError, InputError, NotStabilizableError
+from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
+
+__all__ = [
+    "DEFAULT_ALPHA",
+    "DEFAULT_BETA",
+    "METHODS",
+    "check_stabilizable",
+    "design",
+    "pareto_sweep",
+    "random_model",
+]
+
+METHODS = ("hinf", "robust", "clqr", "observer")
+#: The paper's recommendation (Section 5.4).
+DEFAULT_BETA = 1e-3
+#: Default alpha; see docs/design.md ("Choosing alpha").
+DEFAULT_ALPHA = 1.0
+
+
+def _positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        need = "non-negative" if allow_zero else "positive"
+        raise InputError(f"{name} must be a {need} finite number, got {value!r}")
+    return v
+
+
+def check_stabilizable(A: np.ndarray, B: np.ndarray, *, tol: float = 1e-9) -> None:
+    """PBH test on the modes with ``Re(lambda) >= 0``.
+
+    ``(A, B)`` is stabilizable iff ``rank [A - lambda I, B] = n`` for every eigenvalue
+    with non-negative real part. The rank is decided on the smallest singular value
+    relative to ``max(||A||, ||B||, 1)``.
+
+    Raises
+    ------
+    NotStabilizableError
+        Naming the unreachable mode.
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    n = A.shape[0]
+    scale = max(np.linalg.norm(A, 2), np.linalg.norm(B, 2) if B.size else 0.0, 1.0)
+    for lam in np.linalg.eigvals(A):
+        if lam.real < -1e-9 * scale:
+            continue
+        Mpbh = np.hstack([A - lam * np.eye(n), B.astype(complex)])
+        smin = np.linalg.svd(Mpbh, compute_uv=False)[-1]
+        if smin <= tol * scale:
+            raise NotStabilizableError(
+                f"(A_r, B) is not stabilizable: the mode lambda = {lam.real:.6g}"
+                f"{lam.imag:+.6g}j (Re >= 0) cannot be reached from the input (PBH: smallest "
+                f"singular value of [A_r - lambda I, B] is {smin:.3g}). No state feedback can "
+                "stabilize it: check B (actuated joints) and the pose of the model"
+            )
+
+
+def _as_model(model: Any) -> ConstrainedLinearModel:
+    if isinstance(model, ConstrainedLinearModel):
+        return model
+    if isinstance(model, dict):
+        from hinfwalk.model.linear import model_from_dict
+
+        return model_from_dict(model)
+    raise InputError(
+        f"model must be a ConstrainedLinearModel (see hinfwalk.load_model), got "
+        f"{type(model).__name__}"
+    )
+
+
+def _torque(max_torque: Any, m: int) -> np.ndarray | None:
+    if max_torque is None:
+        return None
+    arr = np.atleast_1d(np.asarray(max_torque, dtype=float))
+    if arr.size == 1:
+        arr = np.full(m, float(arr[0]))
+    if arr.shape != (m,):
+        raise InputError(
+            f"max_torque must be one value or one per joint ({m}); got {arr.size} values"
+        )
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InputError(f"max_torque must be positive and finite, got {arr.tolist()}")
+    return arr
+
+
+def design(
+    model: ConstrainedLinearModel,
+    method: str = "robust",
+    *,
+    alpha: float | None = None,
+    beta: float | None = None,
+    solver: str | Sequence[str] | None = None,
+    tol: float | None = None,
+    max_gain: float | None = None,
+    max_torque: float | Sequence[float] | None = None,
+    rate: float | None = 1000.0,
+    Q: np.ndarray | None = None,
+    R: np.ndarray | None = None,
+    **options: Any,
+) -> Controller:
+    """Synthesize a state-feedback gain ``u = K r`` with a certificate.
+
+    Parameters
+    ----------
+    model
+        The constrained linear model (or a ``model.json`` dictionary).
+    method
+        ``"hinf"`` (problem (14), LMI (13)), ``"robust"`` (problem (21), LMI (15)),
+        ``"clqr"`` (LQR on ``(A_r, B)``) or ``"observer"`` (the observer-based
+        baseline, :mod:`hinfwalk.design.observer`).
+    alpha, beta
+        Weights of ``alpha gamma + beta tr(U^T U) - eta`` (defaults
+        :data:`DEFAULT_ALPHA`, :data:`DEFAULT_BETA`).
+    solver
+        ``"CLARABEL"`` (default), ``"SCS"``, ``"CVXOPT"``, ``"MOSEK"`` or a list tried in
+        order (fallback).
+    tol
+        Solver tolerance (gap and feasibility).
+    max_gain
+        ``||K||_2 <= max_gain`` (hinf / robust).
+    max_torque
+        ``|(K r)_i| <= max_torque_i`` over the ellipsoid ``r^T P^-1 r <= 1``; one value or
+        one per joint (hinf / robust).
+    rate
+        Control rate [Hz] of the sampled-data check (zero-order hold, one sample of
+        delay); ``None`` skips it. A design unstable at its rate gives a warning.
+    Q, R
+        CLQR weights (default ``2000 I``, ``0.5 I``).
+    **options
+        ``max_cond`` (cond(P) bound), ``p_max`` (``P <= p_max I``),
+        ``ellipsoid_points`` (states the torque ellipsoid must contain),
+        ``objective`` (``"paper"`` or ``"gamma"``), ``margin`` (strict-inequality
+        margin, default 1e-8 in scaled coordinates), ``scale`` (default True),
+        ``rtol`` (certificate tolerance, default 1e-5), ``robust_samples`` (sampled
+        realizations checked for ``"robust"``, default 16); for ``"observer"`` the
+        options of :func:`hinfwalk.design.observer.design_observer`.
+
+    Returns
+    -------
+    Controller
+        With ``certificate.valid`` True.
+
+    Raises
+    ------
+    InputError, ModelFormatError
+        Bad arguments / model.
+    NotStabilizableError
+        ``(A_r, B)`` is not stabilizable.
+    InfeasibleError
+        The SDP is infeasible (naming the bound to loosen, if any).
+    SolverError, InaccurateSolutionError
+        The solver failed, is missing, or was inaccurate.
+    CertificateError
+        The returned gain failed its certificate.
+
+    Examples
+    --------
+    >>> from hinfwalk.design.api import random_model
+    >>> ctrl = design(random_model(0), "hinf", rate=None)
+    >>> ctrl.certificate.valid
+    True
+    """
+    t0 = time.perf_counter()
+    model = _as_model(model)
+    if not isinstance(method, str) or method not in METHODS:
+        raise InputError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
+    if rate is not None:
+        rate = _positive(rate, "rate")
+    if method in ("clqr",):
+        bad = [k for k, v in (("max_gain", max_gain), ("max_torque", max_torque)) if v is not None]
+        bad += [k for k in ("max_cond", "p_max", "ellipsoid_points") if k in options]
+        if bad:
+            raise InputError(
+                f"{', '.join(bad)} are options of the 'hinf' and 'robust' designs, not of 'clqr'"
+            )
+    check_stabilizable(model.A_r, model.B)
+
+    if method == "clqr":
+        unknown = set(options) - {"rtol"}
+        if unknown:
+            raise InputError(f"unknown option(s) for clqr: {', '.join(sorted(unknown))}")
+        from hinfwalk.design.clqr import design_clqr
+
+        ctrl = design_clqr(model, Q=Q, R=R, **options)
+    elif method == "observer":
+        try:
+            from hinfwalk.design.observer import design_observer
+        except ImportError as exc:
+            raise InputError(
+                f"method 'observer' is not available in this installation ({exc})"
+            ) from None
+        a = DEFAULT_ALPHA if alpha is None else _positive(alpha, "alpha")
+        b = DEFAULT_BETA if beta is None else _positive(beta, "beta", allow_zero=True)
+        ctrl = design_observer(model, alpha=a, beta=b, solver=solver, **options)
+    else:
+        if Q is not None or R is not None:
+            raise InputError("Q and R are weights of method 'clqr'")
+        a = DEFAULT_ALPHA if alpha is None else _positive(alpha, "alpha")
+        b = DEFAULT_BETA if beta is None else _positive(beta, "beta", allow_zero=True)
+        known = {"max_cond", "p_max", "ellipsoid_points", "objective", "margin", "scale",
+                 "rtol", "robust_samples"}
+        unknown = set(options) - known
+        if unknown:
+            raise InputError(
+                f"unknown option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known))}"
+            )
+        kw = dict(options)
+        if max_gain is not None:
+            kw["max_gain"] = _positive(max_gain, "max_gain")
+        kw["max_torque"] = _torque(max_torque, model.n_input)
+        if kw.get("max_cond") is not None:
+            kw["max_cond"] = _positive(kw["max_cond"], "max_cond")
+            if kw["max_cond"] < 1:
+                raise InputError(f"max_cond must be >= 1, got {kw['max_cond']}")
+        if kw.get("p_max") is not None:
+            kw["p_max"] = _positive(kw["p_max"], "p_max")
+        if kw.get("ellipsoid_points") is not None:
+            pts = np.atleast_2d(np.asarray(kw["ellipsoid_points"], dtype=float))
+            if pts.shape[1] != model.n_active or not np.all(np.isfinite(pts)):
+                raise InputError(
+                    f"ellipsoid_points must be finite rows of length {model.n_active}; got "
+                    f"shape {pts.shape}"
+                )
+            kw["ellipsoid_points"] = pts
+        if "margin" in kw:
+            kw["margin"] = _positive(kw["margin"], "margin", allow_zero=True)
+        if method == "hinf":
+            from hinfwalk.design.hinf import design_hinf
+
+            ctrl = design_hinf(model, alpha=a, beta=b, solver=solver, tol=tol, **kw)
+        else:
+            from hinfwalk.design.robust import design_robust
+
+            ctrl = design_robust(model, alpha=a, beta=b, solver=solver, tol=tol, **kw)
+
+    if method != "observer" and rate is not None:
+        sampled = cert_mod.sampled_check(model.A_r, model.B, model.A_rho, model.C, ctrl.K, rate)
+        if sampled is not None:
+            cert = dataclasses.replace(
+                ctrl.certificate, extra={**ctrl.certificate.extra, "sampled": sampled}
+            )
+            ctrl = dataclasses.replace(ctrl, certificate=cert)
+            if not sampled.get("stable", True):
+                msg = (
+                    f"{method} design is NOT stable when sampled at {rate:g} Hz (zero-order hold, "
+                    f"one sample of delay; spectral radius {sampled.get('spectral_radius', math.nan):.4g},"
+                    f" delay margin {sampled.get('delay_margin_s', math.nan):.3g} s): bound the gain "
+                    "(max_gain) or raise the rate"
+                )
+                warnings.warn(msg, stacklevel=2)
+    solver_info = dataclasses.replace(ctrl.solver, wall_time_s=time.perf_counter() - t0)
+    opts = dict(ctrl.options)
+    if rate is not None:
+        opts["rate"] = rate
+    return dataclasses.replace(ctrl, solver=solver_info, options=opts)
+
+
+def _steady_state(A_cl: np.ndarray, A_rho: np.ndarray, rho: np.ndarray) -> float:
+    """``||r(inf)|| = ||(A_r + B K)^-1 A_rho rho||`` for constant rho."""
+    return float(np.linalg.norm(np.linalg.solve(A_cl, A_rho @ rho)))
+
+
+def default_rho(model: ConstrainedLinearModel) -> np.ndarray:
+    """The static offset of the steady-state error: ``model.extra['rho']`` if present,
+    else ``0.412 * ones(s) / sqrt(s)`` (the paper's ``||rho|| = 0.412``)."""
+    if "rho" in model.extra:
+        return np.asarray(model.extra["rho"], dtype=float).reshape(-1)
+    s = model.n_static
+    return 0.412 * np.ones(s) / math.sqrt(s)
+
+
+def pareto_sweep(
+    model: ConstrainedLinearModel,
+    method: str = "robust",
+    *,
+    max_gains: Sequence[float] | None = None,
+    max_torques: Sequence[float] | None = None,
+    rho: np.ndarray | None = None,
+    **design_kw: Any,
+) -> list[dict[str, Any]]:
+    """The trade-off between attenuation and effort (issue 7, part 2).
+
+    For each bound (``max_gains`` and/or ``max_torques``, each value a separate
+    design) returns a dict with ``bound`` (``"max_gain"`` / ``"max_torque"``),
+    ``value``, ``feasible``, and when feasible ``gamma``, ``hinf_norm`` (exact),
+    ``gain_norm_2``, ``worst_torque`` (max over joints) and ``steady_state_error``
+    ``||(A_r + B K)^-1 A_rho rho||`` (``rho`` default :func:`default_rho`), ``K``.
+    Infeasible bounds are reported, not raised.
+    """
+    model = _as_model(model)
+    rho = default_rho(model) if rho is None else np.asarray(rho, dtype=float).reshape(-1)
+    if rho.shape != (model.n_static,):
+        raise InputError(f"rho must have {model.n_static} entries, got {rho.size}")
+    design_kw.setdefault("rate", None)
+    runs: list[tuple[str, float]] = [("max_gain", float(g)) for g in (max_gains or [])]
+    runs += [("max_torque", float(t)) for t in (max_torques or [])]
+    if not runs:
+        raise InputError("give max_gains and/or max_torques to sweep")
+    out = []
+    for key, val in runs:
+        row: dict[str, Any] = {"bound": key, "value": val}
+        try:
+            ctrl = design(model, method, **{key: val}, **design_kw)
+        except InfeasibleError as exc:
+            row.update(feasible=False, message=str(exc))
+            out.append(row)
+            continue
+        c = ctrl.certificate
+        row.update(
+            feasible=True,
+            gamma=ctrl.gamma,
+            hinf_norm=c.hinf_norm,
+            gain_norm_2=c.extra.get("gain_norm_2"),
+            worst_torque=max(c.extra.get("worst_torque", [math.nan])),
+            steady_state_error=_steady_state(ctrl.closed_loop.A, model.A_rho, rho),
+            K=ctrl.K,
+        )
+        out.append(row)
+    return out
+
+
+def random_model(
+    seed: int = 0,
+    n_dof: int = 3,
+    m: int = 4,
+    s: int = 8,
+    *,
+    with_uncertainty: bool = True,
+    unstable: bool = True,
+) -> ConstrainedLinearModel:
+    """A random stabilizable model shaped like the flat quadruped (n = 2 n_dof).
+
+    Mechanical structure ``r = [v; q]``: ``v' = D v + G q + B1 u + R1 rho``,
+    ``q' = v``, in a random orthonormal basis; ``B1`` (n_dof x m) has full row rank
+    (so the pair is controllable), ``G`` has an unstable (gravity-like) part when
+    ``unstable``. Uncertainty blocks have the paper's shapes (M1 n x 3, N1 3 x n,
+    M2 n x 2, N2 2 x m, M3 n x 3, N3 3 x s) and magnitudes (M ~ 1e-3, N ~ 0.5).
+    """
+    rng = np.random.default_rng(seed)
+    k = n_dof
+    n = 2 * k
+    G = rng.normal(size=(k, k)) * 10
+    G = (G + G.T) / 2 + (15.0 if unstable else -15.0) * np.eye(k) / 2
+    D = -0.5 * np.eye(k) + 0.2 * rng.normal(size=(k, k))
+    A = np.block([[D, G], [np.eye(k), np.zeros((k, k))]])
+    B1 = rng.normal(size=(k, m)) * 3
+    Bx = np.vstack([B1, np.zeros((k, m))])
+    Rx = np.vstack([rng.normal(size=(k, s)) * 10, np.zeros((k, s))])
+    Qb, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    A_r, B, A_rho = Qb.T @ A @ Qb, Qb.T @ Bx, Qb.T @ Rx
+    unc = None
+    if with_uncertainty:
+        unc = Uncertainty(
+            M1=1e-3 * rng.normal(size=(n, 3)), N1=0.5 * rng.normal(size=(3, n)),
+            M2=1e-3 * rng.normal(size=(n, 2)), N2=0.5 * rng.normal(size=(2, m)),
+            M3=1e-3 * rng.normal(size=(n, 3)), N3=0.5 * rng.normal(size=(3, s)),
+        )
+    return ConstrainedLinearModel(
+        name=f"random-{seed}", A_r=A_r, B=B, A_rho=A_rho, C=np.eye(n), uncertainty=unc,
+        parameters={"random_seed": seed},
+    )
+
+
+def _stderr(msg: str) -> None:  # used by the CLI
+    print(msg, file=sys.stderr)

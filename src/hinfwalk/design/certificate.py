@@ -1,0 +1,231 @@
+"""A-posteriori certificates computed on the returned gain.
+
+A design never returns a gain it has not checked: :func:`certify` evaluates, on the
+closed loop built from the returned K,
+
+* ``max_real_eig``: the largest real part of its eigenvalues (must be < 0);
+* ``hinf_norm``: its exact H-infinity norm rho -> z (Hamiltonian bisection of
+  :mod:`hinfwalk.analysis.norms`);
+* ``lmi_margin``: the largest eigenvalue of the synthesis LMI at the returned
+  variables (informative: < 0 up to the solver's tolerance);
+* ``cond_P``: the condition number of the Lyapunov matrix;
+
+and the certificate is *valid* iff the loop is stable and
+``hinf_norm <= gamma (1 + rtol)``. :func:`require_valid` raises
+:class:`~hinfwalk.errors.CertificateError` otherwise.
+
+These helpers are public so that every method (the observer baseline too) uses the
+same checks.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from hinfwalk.design.types import Certificate, StateSpace
+from hinfwalk.errors import CertificateError
+
+__all__ = [
+    "DEFAULT_RTOL",
+    "certify",
+    "gain_checks",
+    "hinf_norm",
+    "max_real_eig",
+    "require_valid",
+    "robust_samples",
+    "sampled_check",
+]
+
+#: Relative tolerance of the check ``hinf_norm <= gamma (1 + rtol)``.
+DEFAULT_RTOL = 1e-5
+
+
+def max_real_eig(A: np.ndarray) -> float:
+    """Largest real part of the eigenvalues of ``A``."""
+    try:
+        from hinfwalk.analysis.norms import max_real_eig as _mre
+
+        return float(_mre(A))
+    except ImportError:
+        A = np.asarray(A, dtype=float)
+        return float(np.max(np.linalg.eigvals(A).real)) if A.size else -math.inf
+
+
+def hinf_norm(A, B, C, D=None, *, rtol: float = 1e-8) -> float:
+    """Exact H-infinity norm of ``(A, B, C, D)``; ``inf`` when ``A`` is not Hurwitz.
+
+    Uses :func:`hinfwalk.analysis.norms.hinf_norm` (own Hamiltonian bisection); falls
+    back on python-control's ``linfnorm`` (Slycot) when that module is absent.
+    """
+    try:
+        from hinfwalk.analysis.norms import hinf_norm as _hn
+    except ImportError:
+        _hn = None
+    if _hn is not None:
+        return float(_hn(A, B, C, D, rtol=rtol))
+    import control
+
+    A = np.asarray(A, dtype=float)
+    if max_real_eig(A) >= 0:
+        return math.inf
+    D = np.zeros((np.shape(C)[0], np.shape(B)[1])) if D is None else D
+    return float(control.linfnorm(control.ss(A, B, C, D), tol=rtol)[0])
+
+
+def certify(
+    closed_loop: StateSpace,
+    gamma: float,
+    *,
+    lmi_value: np.ndarray | None = None,
+    P: np.ndarray | None = None,
+    rtol: float = DEFAULT_RTOL,
+    extra: dict[str, Any] | None = None,
+    norm: float | None = None,
+) -> Certificate:
+    """Certificate of a closed loop ``(A, B, C, D)`` (rho -> z) against the bound ``gamma``.
+
+    Parameters
+    ----------
+    closed_loop
+        The closed loop from rho to z (for observer designs: including the observer).
+    gamma
+        The design's bound.
+    lmi_value
+        The synthesis LMI's left-hand side evaluated at the returned variables
+        (numbers); ``lmi_margin`` is its largest eigenvalue. ``None`` gives NaN.
+    P
+        The Lyapunov matrix, for ``cond_P`` (NaN when ``None``).
+    rtol
+        Relative tolerance of ``hinf_norm <= gamma (1 + rtol)``.
+    extra
+        Further checks, stored in ``Certificate.extra``. A key ``"checks_failed"``
+        (list of str) there makes the certificate invalid.
+    norm
+        A precomputed exact norm (skips the computation).
+
+    Returns
+    -------
+    Certificate
+    """
+    A, B, C, D = (np.asarray(x, dtype=float) for x in (closed_loop.A, closed_loop.B,
+                                                      closed_loop.C, closed_loop.D))
+    mre = max_real_eig(A)
+    stable = mre < 0
+    hn = (hinf_norm(A, B, C, D) if stable else math.inf) if norm is None else float(norm)
+    margin = math.nan
+    if lmi_value is not None:
+        L = np.asarray(lmi_value, dtype=float)
+        margin = float(np.max(np.linalg.eigvalsh((L + L.T) / 2)))
+    condP = math.nan
+    if P is not None:
+        condP = float(np.linalg.cond(np.asarray(P, dtype=float)))
+    ex = dict(extra or {})
+    failed = list(ex.get("checks_failed", []))
+    if not stable:
+        failed.append(f"closed loop unstable (max real eigenvalue {mre:.3e} >= 0)")
+    elif not hn <= gamma * (1 + rtol):
+        failed.append(f"exact H-infinity norm {hn:.6g} exceeds the bound gamma = {gamma:.6g}")
+    ex["checks_failed"] = failed
+    ex.setdefault("rtol", rtol)
+    return Certificate(
+        max_real_eig=mre,
+        hinf_norm=hn,
+        lmi_margin=margin,
+        cond_P=condP,
+        gamma=float(gamma),
+        valid=not failed,
+        extra=ex,
+    )
+
+
+def require_valid(cert: Certificate, method: str, hint: str = "") -> Certificate:
+    """Return ``cert`` if valid, else raise :class:`CertificateError` naming what failed."""
+    if cert.valid:
+        return cert
+    msg = "; ".join(cert.extra.get("checks_failed", [])) or "certificate invalid"
+    raise CertificateError(
+        f"{method} design: the returned gain fails its certificate ({msg}; lmi_margin "
+        f"{cert.lmi_margin:.3e}, cond(P) {cert.cond_P:.3e}). "
+        + (hint or "Try another solver, a tighter tol, or bound the gain (max_gain) / P's "
+           "conditioning (max_cond).")
+    )
+
+
+def gain_checks(K: np.ndarray, P: np.ndarray | None = None, u_max=None) -> dict[str, Any]:
+    """Achieved gain norms and the worst torque over the ellipsoid ``r^T P^-1 r <= 1``.
+
+    Returns
+    -------
+    dict
+        ``gain_norm_2`` (``||K||_2``), ``gain_norm_fro``, and with ``P``:
+        ``worst_torque`` (list, ``sqrt(K_i P K_i^T)`` per joint, the largest ``|(K r)_i|``
+        over the ellipsoid), plus ``torque_bound`` when ``u_max`` is given.
+    """
+    K = np.asarray(K, dtype=float)
+    out: dict[str, Any] = {
+        "gain_norm_2": float(np.linalg.norm(K, 2)),
+        "gain_norm_fro": float(np.linalg.norm(K, "fro")),
+    }
+    if P is not None:
+        P = np.asarray(P, dtype=float)
+        wt = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", K, P, K), 0.0))
+        out["worst_torque"] = wt.tolist()
+    if u_max is not None:
+        out["torque_bound"] = np.broadcast_to(np.asarray(u_max, dtype=float), (K.shape[0],)).tolist()
+    return out
+
+
+def robust_samples(
+    A_r, B, A_rho, C, unc, K, gamma: float, *, n: int = 16, seed: int = 0, kappa: float = 1.0
+) -> dict[str, Any]:
+    """Exact norms of ``n`` uncertain closed loops with ``||F_i||_2 = kappa`` (random).
+
+    Half the samples use rank-one ``F_i = kappa u v^T`` (extreme points of the unit
+    ball), half scaled random orthogonal-ish matrices.
+    """
+    rng = np.random.default_rng(seed)
+    norms, stab = [], []
+
+    def draw(k, l, i):
+        if i % 2 == 0:
+            u = rng.normal(size=(k, 1))
+            v = rng.normal(size=(l, 1))
+            F = u @ v.T
+        else:
+            F = rng.normal(size=(k, l))
+        nF = np.linalg.norm(F, 2)
+        return kappa * F / nF if nF > 0 else F
+
+    for i in range(n):
+        F1 = draw(unc.M1.shape[1], unc.N1.shape[0], i)
+        F2 = draw(unc.M2.shape[1], unc.N2.shape[0], i)
+        F3 = draw(unc.M3.shape[1], unc.N3.shape[0], i)
+        Ai = A_r + unc.M1 @ F1 @ unc.N1 + (B + unc.M2 @ F2 @ unc.N2) @ K
+        Ri = A_rho + unc.M3 @ F3 @ unc.N3
+        mre = max_real_eig(Ai)
+        stab.append(mre < 0)
+        norms.append(hinf_norm(Ai, Ri, C) if mre < 0 else math.inf)
+    return {
+        "n": n,
+        "kappa": kappa,
+        "all_stable": bool(all(stab)),
+        "max_hinf_norm": float(max(norms)) if norms else math.nan,
+        "min_hinf_norm": float(min(norms)) if norms else math.nan,
+    }
+
+
+def sampled_check(A_r, B, A_rho, C, K, rate: float | None) -> dict[str, Any] | None:
+    """The sampled-data check of :mod:`hinfwalk.analysis.sampled` at ``rate`` Hz.
+
+    ``None`` when ``rate`` is ``None`` or that module is not available.
+    """
+    if rate is None:
+        return None
+    try:
+        from hinfwalk.analysis.sampled import sampled_certificate
+    except ImportError:
+        return None
+    return dict(sampled_certificate(A_r, B, A_rho, C, K, rate))

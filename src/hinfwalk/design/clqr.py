@@ -1,0 +1,100 @@
+"""The constrained LQR baseline: LQR on the active-state model ``(A_r, B)``.
+
+``X`` solves the continuous algebraic Riccati equation
+``A_r^T X + X A_r - X B R^-1 B^T X + Q = 0`` (:func:`scipy.linalg.solve_continuous_are`)
+and ``u = K r`` with ``K = -R^-1 B^T X`` (python-control's ``lqr`` returns
+``-K``: it uses ``u = -K r``). Defaults: ``Q = 2000 I_n``, ``R = 0.5 I_m``.
+
+CLQR has no H-infinity bound of its own: the controller's ``gamma`` is set to the
+exact H-infinity norm rho -> z of its closed loop (so the check ``norm <= gamma`` is
+trivially met and the certificate reduces to stability). ``lmi_margin`` is NaN (no
+LMI); the relative Riccati residual is in ``certificate.extra["riccati_residual"]``
+and ``cond_P`` is ``cond(X)``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.linalg
+
+from hinfwalk.design import certificate as cert_mod
+from hinfwalk.design.types import Controller, SolverInfo, StateSpace
+from hinfwalk.errors import InputError, SolverError
+
+__all__ = ["clqr_gain", "design_clqr", "DEFAULT_Q_WEIGHT", "DEFAULT_R_WEIGHT"]
+
+DEFAULT_Q_WEIGHT = 2000.0
+DEFAULT_R_WEIGHT = 0.5
+
+
+def _weight(W, k: int, default: float, name: str) -> np.ndarray:
+    if W is None:
+        return default * np.eye(k)
+    W = np.asarray(W, dtype=float)
+    if W.ndim == 0:
+        W = float(W) * np.eye(k)
+    elif W.ndim == 1:
+        W = np.diag(W)
+    if W.shape != (k, k):
+        raise InputError(f"{name} must be {k} x {k} (or a scalar / a vector of {k}); got {W.shape}")
+    if not np.all(np.isfinite(W)):
+        raise InputError(f"{name} contains NaN or Inf")
+    if not np.allclose(W, W.T, atol=1e-12 * max(1.0, np.abs(W).max())):
+        raise InputError(f"{name} must be symmetric")
+    ev = np.linalg.eigvalsh(W)
+    if name == "R" and ev.min() <= 0:
+        raise InputError(f"R must be positive definite (smallest eigenvalue {ev.min():.3g})")
+    if name == "Q" and ev.min() < -1e-12 * max(1.0, ev.max()):
+        raise InputError(f"Q must be positive semidefinite (smallest eigenvalue {ev.min():.3g})")
+    return W
+
+
+def clqr_gain(A_r, B, Q=None, R=None) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(K, X, solve_time)``: LQR gain with ``u = K r``, ``K = -R^-1 B^T X``."""
+    n, m = np.shape(B)
+    Qm = _weight(Q, n, DEFAULT_Q_WEIGHT, "Q")
+    Rm = _weight(R, m, DEFAULT_R_WEIGHT, "R")
+    t0 = time.perf_counter()
+    try:
+        X = scipy.linalg.solve_continuous_are(A_r, B, Qm, Rm)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise SolverError(
+            f"clqr: the Riccati equation has no stabilizing solution ({exc}); check that "
+            "(A_r, B) is stabilizable and (A_r, Q) detectable (use a positive definite Q)"
+        ) from None
+    dt = time.perf_counter() - t0
+    X = (X + X.T) / 2
+    K = -np.linalg.solve(Rm, B.T @ X)
+    return K, X, dt
+
+
+def design_clqr(model, *, Q=None, R=None, rtol: float = cert_mod.DEFAULT_RTOL) -> Controller:
+    """CLQR design. See :func:`hinfwalk.design.design`."""
+    t0 = time.perf_counter()
+    A_r, B, A_rho, C = model.A_r, model.B, model.A_rho, model.C
+    n, m = B.shape
+    Qm = _weight(Q, n, DEFAULT_Q_WEIGHT, "Q")
+    Rm = _weight(R, m, DEFAULT_R_WEIGHT, "R")
+    K, X, dt = clqr_gain(A_r, B, Qm, Rm)
+    res = A_r.T @ X + X @ A_r - X @ B @ np.linalg.solve(Rm, B.T @ X) + Qm
+    resid = float(np.linalg.norm(res) / max(np.linalg.norm(Qm), 1e-300))
+    cl = StateSpace(A_r + B @ K, np.array(A_rho), np.array(C), np.zeros((C.shape[0], A_rho.shape[1])))
+    mre = cert_mod.max_real_eig(cl.A)
+    norm = cert_mod.hinf_norm(cl.A, cl.B, cl.C, cl.D) if mre < 0 else float("inf")
+    extra = cert_mod.gain_checks(K, np.linalg.inv(X))
+    extra["riccati_residual"] = resid
+    extra["gamma_is_exact_norm"] = True
+    cert = cert_mod.certify(cl, norm, P=X, rtol=rtol, extra=extra, norm=norm)
+    cert_mod.require_valid(cert, "clqr", hint="The Riccati solution did not stabilize the loop.")
+    info = SolverInfo(
+        name="scipy.solve_continuous_are", status="optimal", solve_time_s=dt,
+        wall_time_s=time.perf_counter() - t0, iterations=None, n_variables=0,
+        tried=["scipy.solve_continuous_are"],
+    )
+    return Controller(
+        method="clqr", K=K, gamma=norm, alpha=None, beta=None, closed_loop=cl,
+        certificate=cert, solver=info, model_name=model.name,
+        options={"Q": Qm, "R": Rm}, extra={"X": X, "riccati_unknowns": n * (n + 1) // 2},
+    )

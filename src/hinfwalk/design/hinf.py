@@ -1,0 +1,365 @@
+"""The nominal H-infinity design (problem (14), LMI (13)) and the shared SDP core.
+
+:func:`solve_brl` builds and solves problem (14) (``robust=False``) or problem (21)
+(``robust=True``, LMI (15)) with the optional bounds of issue 7, in the scaled
+coordinates of :class:`~hinfwalk.design.lmi.Scaling`, and returns the variables
+mapped back to the original coordinates. :func:`design_hinf` and
+:func:`hinfwalk.design.robust.design_robust` wrap it into a certified
+:class:`~hinfwalk.design.types.Controller`. The formulation and the derivation of
+each bound are in ``docs/design.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+
+from hinfwalk.design import certificate as cert_mod
+from hinfwalk.design.lmi import Scaling, gain_bound_lmi, lmi13, lmi15, torque_bound_lmis
+from hinfwalk.design.sdp import SdpOutcome, solve_sdp, sym
+from hinfwalk.design.types import Controller, SolverInfo, StateSpace
+from hinfwalk.errors import InfeasibleError, InputError
+
+__all__ = ["BrlSolution", "DEFAULT_MARGIN", "design_hinf", "solve_brl"]
+
+#: Margin that turns the strict inequalities into non-strict ones, in the scaled
+#: coordinates (where the data have unit norm): ``LMI <= -margin I``,
+#: ``gamma >= margin``, ``eta >= margin``, ``eps_i >= margin``.
+DEFAULT_MARGIN = 1e-8
+#: cond(P~) above which a warning says K = U P^-1 was computed from a nearly singular P.
+COND_WARN = 1e10
+
+
+@dataclass
+class BrlSolution:
+    """Solution of (14) / (21) in the original coordinates (``K = U P^-1``)."""
+
+    K: np.ndarray
+    P: np.ndarray
+    U: np.ndarray
+    gamma: float
+    eta: float
+    eps: tuple[float, float, float] | None
+    lmi_value: np.ndarray
+    lmi_value_scaled: np.ndarray
+    cond_P_scaled: float
+    outcome: SdpOutcome
+    scaling: Scaling
+    bounds: dict[str, Any] = field(default_factory=dict)
+
+
+def _bounds_text(bounds: dict[str, Any]) -> str:
+    return ", ".join(f"{k}={v}" for k, v in bounds.items() if v is not None)
+
+
+def solve_brl(
+    A_r: np.ndarray,
+    B: np.ndarray,
+    A_rho: np.ndarray,
+    C: np.ndarray,
+    unc=None,
+    *,
+    robust: bool = False,
+    alpha: float = 1.0,
+    beta: float = 1e-3,
+    solver: str | Sequence[str] | None = None,
+    tol: float | None = None,
+    max_gain: float | None = None,
+    max_torque: np.ndarray | None = None,
+    max_cond: float | None = None,
+    p_max: float | None = None,
+    ellipsoid_points: np.ndarray | None = None,
+    margin: float = DEFAULT_MARGIN,
+    scale: bool = True,
+    objective: str = "paper",
+    _diagnose: bool = True,
+) -> BrlSolution:
+    """Solve problem (14) (or (21) with ``robust=True``) with optional bounds.
+
+    Parameters
+    ----------
+    A_r, B, A_rho, C
+        Model matrices (validated by the caller).
+    unc
+        Uncertainty blocks (attributes ``M1..N3``); required when ``robust``.
+    robust
+        Use LMI (15) with the Young scalars ``eps_1..eps_3`` as decision variables.
+    alpha, beta
+        Weights of the paper's objective ``alpha gamma + beta tr(U^T U) - eta``.
+    solver, tol
+        See :func:`hinfwalk.design.sdp.solve_sdp`.
+    max_gain
+        ``||K||_2 <= max_gain`` via ``P >= eta I`` and ``||U||_2 <= max_gain eta``.
+    max_torque
+        Per-joint bound (length m) on ``|(K r)_i|`` for r in ``{r^T P^-1 r <= 1}``.
+    max_cond
+        ``cond(P) <= max_cond`` via ``eta I <= P <= max_cond eta I``.
+    p_max
+        ``P <= p_max I`` (bounds the ``-eta`` term).
+    ellipsoid_points
+        Array (k, n) of states that must lie in the ellipsoid ``r^T P^-1 r <= 1``.
+    margin
+        Margin of the strict inequalities (scaled coordinates).
+    scale
+        Solve in the scaled coordinates of :class:`Scaling` (exact; default) or in
+        the original ones.
+    objective
+        ``"paper"``: ``alpha gamma + beta tr(U^T U) - eta`` in the original coordinates;
+        ``"gamma"``: minimise gamma alone (needs a bound to be well posed).
+
+    Raises
+    ------
+    InfeasibleError
+        Naming the bound to loosen when the problem is feasible without it.
+    """
+    n, m = B.shape
+    s, p = A_rho.shape[1], C.shape[0]
+    sc = Scaling.for_model(A_r, B, A_rho, C, unc) if scale else Scaling.identity(n, m)
+    As, Bs, Rs, Cs, us = sc.scale_data(A_r, B, A_rho, C, unc)
+    kap = sc.kappa
+    T, S = sc.T, sc.S
+    Tm, Sm = np.diag(T), np.diag(S)
+    Tinv2 = np.diag(1.0 / T**2)
+
+    Ps = cp.Variable((n, n), symmetric=True, name="P")
+    Us = cp.Variable((m, n), name="U")
+    gs = cp.Variable(name="gamma")
+    es = cp.Variable(name="eta")  # eta = kappa * es in original coordinates
+    eps = cp.Variable(3, name="eps") if robust else None
+
+    if robust:
+        L = lmi15(As, Bs, Rs, Cs, us, Ps, Us, gs, eps[0], eps[1], eps[2])
+    else:
+        L = lmi13(As, Bs, Rs, Cs, Ps, Us, gs)
+    dim = L.shape[0]
+    cons = [
+        sym(L) << -margin * np.eye(dim),  # (13) / (15) < 0
+        Ps - es * Tinv2 >> 0,  # P > eta I   (P = kappa T P~ T, eta = kappa es)
+        es >= margin,  # eta > 0
+        gs >= margin,  # gamma > 0
+    ]
+    if robust:
+        cons.append(eps >= margin)  # eps_i > 0
+    bounds: dict[str, Any] = {}
+    bound_cons: dict[str, list] = {}
+    U_orig_over_kappa = Sm @ Us @ Tm  # U / kappa
+    if max_gain is not None:
+        bounds["max_gain"] = float(max_gain)
+        # ||U||_2 <= k eta  and  P >= eta I  =>  ||K||_2 <= k      (docs/design.md, B1)
+        bound_cons["max_gain"] = [sym(gain_bound_lmi(U_orig_over_kappa, es, float(max_gain))) >> 0]
+    if max_torque is not None:
+        ut = np.broadcast_to(np.asarray(max_torque, dtype=float), (m,))
+        bounds["max_torque"] = ut.tolist()
+        # [[u_i^2, U_i], [U_i^T, P]] >= 0, congruence diag(1, T^-1) and / kappa   (B2)
+        bound_cons["max_torque"] = [
+            sym(Lt) >> 0 for Lt in torque_bound_lmis(Sm @ Us, Ps, ut / math.sqrt(kap))
+        ]
+    if max_cond is not None:
+        bounds["max_cond"] = float(max_cond)
+        # eta I <= P <= max_cond eta I  =>  cond(P) <= max_cond      (B3)
+        bound_cons["max_cond"] = [sym(Tm @ Ps @ Tm) << float(max_cond) * es * np.eye(n)]
+    if p_max is not None:
+        bounds["p_max"] = float(p_max)
+        bound_cons["p_max"] = [sym(Tm @ Ps @ Tm) << (float(p_max) / kap) * np.eye(n)]
+    if ellipsoid_points is not None:
+        pts = np.atleast_2d(np.asarray(ellipsoid_points, dtype=float))
+        bounds["ellipsoid_points"] = pts.shape[0]
+        lst = []
+        for r0 in pts:
+            rt = (r0 / T).reshape(-1, 1)
+            lst.append(sym(cp.bmat([[np.array([[kap]]), rt.T], [rt, Ps]])) >> 0)  # r0^T P^-1 r0 <= 1
+        bound_cons["ellipsoid_points"] = lst
+    all_cons = cons + [c for v in bound_cons.values() for c in v]
+
+    if objective == "paper":
+        obj = (
+            alpha * (sc.c / sc.a) * gs
+            + beta * kap**2 * cp.sum_squares(U_orig_over_kappa)
+            - kap * es
+        )
+    elif objective == "gamma":
+        obj = gs
+    else:
+        raise InputError(f"objective must be 'paper' or 'gamma', got {objective!r}")
+    problem = cp.Problem(cp.Minimize(obj), all_cons)
+    name = "problem (21) (robust H-infinity, LMI (15))" if robust else "problem (14) (H-infinity, LMI (13))"
+    try:
+        outcome = solve_sdp(problem, solver, tol=tol, what=name)
+    except InfeasibleError as exc:
+        if not (bounds and _diagnose):
+            if robust:
+                raise InfeasibleError(
+                    f"{exc} The uncertainty may be too large for any gain: scale the M blocks "
+                    "down or use method='hinf'."
+                ) from None
+            raise
+        raise _diagnose_infeasible(
+            exc, A_r, B, A_rho, C, unc, robust=robust, alpha=alpha, beta=beta, solver=solver,
+            tol=tol, bounds=bounds, margin=margin, scale=scale, objective=objective,
+            max_torque=max_torque, ellipsoid_points=ellipsoid_points,
+        ) from None
+
+    Pv = np.asarray(Ps.value, dtype=float)
+    Pv = (Pv + Pv.T) / 2
+    Uv = np.asarray(Us.value, dtype=float)
+    Ks = np.linalg.solve(Pv, Uv.T).T  # K~ = U~ P~^-1 (P~ symmetric)
+    K = sc.K_orig(Ks)
+    P = sc.P_orig(Pv)
+    P = (P + P.T) / 2
+    U = sc.U_orig(Uv)
+    gamma = float(sc.gamma_orig(float(gs.value)))
+    eta = float(kap * float(es.value))
+    eps_o = None
+    if robust:
+        eps_o = sc.eps_orig(np.asarray(eps.value, dtype=float))
+        Lo = lmi15(A_r, B, A_rho, C, unc, P, U, gamma, *eps_o)
+        Ls = lmi15(As, Bs, Rs, Cs, us, Pv, Uv, float(gs.value), *np.asarray(eps.value, dtype=float))
+    else:
+        Lo = lmi13(A_r, B, A_rho, C, P, U, gamma)
+        Ls = lmi13(As, Bs, Rs, Cs, Pv, Uv, float(gs.value))
+    return BrlSolution(
+        K=K, P=P, U=U, gamma=gamma, eta=eta, eps=eps_o, lmi_value=np.asarray(Lo),
+        lmi_value_scaled=np.asarray(Ls), cond_P_scaled=float(np.linalg.cond(Pv)),
+        outcome=outcome, scaling=sc, bounds=bounds,
+    )
+
+
+def _diagnose_infeasible(exc, A_r, B, A_rho, C, unc, *, bounds, max_torque, ellipsoid_points,
+                         **kw) -> InfeasibleError:
+    """Error path only: re-solve without each bound to name the one(s) to loosen."""
+    base = dict(max_gain=None, max_torque=None, max_cond=None, p_max=None, ellipsoid_points=None)
+    try:
+        free = solve_brl(A_r, B, A_rho, C, unc, _diagnose=False, **base, **kw)
+    except Exception:  # noqa: BLE001 - the unbounded problem fails as well
+        return InfeasibleError(f"{exc} The problem is infeasible even without the bounds "
+                               f"({_bounds_text(bounds)}).")
+    culprits = []
+    for key in bounds:
+        one = dict(base)
+        if key == "max_torque":
+            one["max_torque"] = max_torque
+        elif key == "ellipsoid_points":
+            one["ellipsoid_points"] = ellipsoid_points
+        else:
+            one[key] = bounds[key]
+        try:
+            solve_brl(A_r, B, A_rho, C, unc, _diagnose=False, **one, **kw)
+        except InfeasibleError:
+            culprits.append(key)
+        except Exception:  # noqa: BLE001
+            pass
+    free_info = (f"without bounds the design has ||K||_2 = {np.linalg.norm(free.K, 2):.4g}, "
+                 f"gamma = {free.gamma:.4g}, max worst torque over its ellipsoid = "
+                 f"{max(cert_mod.gain_checks(free.K, free.P)['worst_torque']):.4g}")
+    if culprits:
+        names = ", ".join(f"{k}={bounds[k]}" for k in culprits)
+        return InfeasibleError(
+            f"the bound {names} is too tight to be met: loosen {' / '.join(culprits)} "
+            f"({free_info})"
+        )
+    return InfeasibleError(
+        f"the bounds {_bounds_text(bounds)} cannot be met together (each alone is feasible): "
+        f"loosen one of {', '.join(bounds)} ({free_info})"
+    )
+
+
+def certify_brl(sol: BrlSolution, A_r, B, A_rho, C, unc=None, *, robust: bool,
+                rtol: float = cert_mod.DEFAULT_RTOL, robust_samples: int = 16,
+                max_torque=None) -> tuple[StateSpace, Any]:
+    """Closed loop and certificate of a :class:`BrlSolution` (checks bounds too)."""
+    Acl = A_r + B @ sol.K
+    cl = StateSpace(Acl, np.array(A_rho, dtype=float), np.array(C, dtype=float),
+                    np.zeros((C.shape[0], A_rho.shape[1])))
+    extra: dict[str, Any] = cert_mod.gain_checks(sol.K, sol.P, max_torque)
+    failed: list[str] = []
+    btol = 1e-4
+    if "max_gain" in sol.bounds:
+        kb = sol.bounds["max_gain"]
+        extra["max_gain"] = kb
+        if extra["gain_norm_2"] > kb * (1 + btol):
+            failed.append(f"||K||_2 = {extra['gain_norm_2']:.6g} exceeds max_gain = {kb:.6g}")
+    if max_torque is not None:
+        for i, (w, u) in enumerate(zip(extra["worst_torque"], extra["torque_bound"], strict=True)):
+            if w > u * (1 + btol):
+                failed.append(f"worst torque of joint {i} over the ellipsoid {w:.6g} exceeds {u:.6g}")
+    if "max_cond" in sol.bounds and np.linalg.cond(sol.P) > sol.bounds["max_cond"] * (1 + btol):
+        failed.append(f"cond(P) = {np.linalg.cond(sol.P):.4g} exceeds max_cond")
+    extra["eta"] = sol.eta
+    extra["lmi_margin_scaled"] = float(np.max(np.linalg.eigvalsh(
+        (sol.lmi_value_scaled + sol.lmi_value_scaled.T) / 2)))
+    extra["cond_P_scaled"] = sol.cond_P_scaled
+    if sol.eps is not None:
+        extra["eps"] = list(sol.eps)
+    cert0 = cert_mod.certify(cl, sol.gamma, lmi_value=sol.lmi_value, P=sol.P, rtol=rtol,
+                             extra={"checks_failed": failed})
+    if robust and unc is not None and robust_samples > 0 and cert0.max_real_eig < 0:
+        rs = cert_mod.robust_samples(A_r, B, A_rho, C, unc, sol.K, sol.gamma, n=robust_samples)
+        extra["robust_samples"] = rs
+        if not rs["all_stable"]:
+            failed.append("an uncertain realization (||F_i|| = 1) is unstable")
+        elif rs["max_hinf_norm"] > sol.gamma * (1 + rtol):
+            failed.append(f"an uncertain realization has norm {rs['max_hinf_norm']:.6g} > gamma")
+    extra["checks_failed"] = failed  # certify() appends its own (stability, norm)
+    cert = cert_mod.certify(cl, sol.gamma, lmi_value=sol.lmi_value, P=sol.P, rtol=rtol,
+                            extra=extra, norm=cert0.hinf_norm)
+    return cl, cert
+
+
+def brl_controller(model, *, robust: bool, alpha: float, beta: float, solver=None, tol=None,
+                   max_gain=None, max_torque=None, max_cond=None, p_max=None,
+                   ellipsoid_points=None, margin: float = DEFAULT_MARGIN, scale: bool = True,
+                   objective: str = "paper", rtol: float = cert_mod.DEFAULT_RTOL,
+                   robust_samples: int = 16) -> Controller:
+    """Solve, certify and package (14) / (21) for a validated model."""
+    t0 = time.perf_counter()
+    unc = model.uncertainty if robust else None
+    sol = solve_brl(
+        model.A_r, model.B, model.A_rho, model.C, unc, robust=robust, alpha=alpha, beta=beta,
+        solver=solver, tol=tol, max_gain=max_gain, max_torque=max_torque, max_cond=max_cond,
+        p_max=p_max, ellipsoid_points=ellipsoid_points, margin=margin, scale=scale,
+        objective=objective,
+    )
+    method = "robust" if robust else "hinf"
+    cl, cert = certify_brl(sol, model.A_r, model.B, model.A_rho, model.C, unc, robust=robust,
+                           rtol=rtol, robust_samples=robust_samples, max_torque=max_torque)
+    cert_mod.require_valid(cert, method)
+    if sol.cond_P_scaled > COND_WARN:
+        warnings.warn(
+            f"{method} design: cond(P) = {sol.cond_P_scaled:.2e} in scaled coordinates; "
+            f"K = U P^-1 is large (||K||_2 = {np.linalg.norm(sol.K, 2):.3g}). The certificate "
+            "holds, but consider max_gain or max_cond for a gain a robot can use.",
+            stacklevel=3,
+        )
+    o = sol.outcome
+    info = SolverInfo(
+        name=o.name, status=o.status, solve_time_s=o.solve_time_s,
+        wall_time_s=time.perf_counter() - t0, iterations=o.iterations,
+        n_variables=o.n_variables, tried=o.tried, messages=o.messages,
+    )
+    options = {
+        "objective": objective, "margin": margin, "scale": scale, "tol": tol,
+        **{k: v for k, v in sol.bounds.items()},
+    }
+    extra = {
+        "P": sol.P, "U": sol.U, "eta": sol.eta, "scaling": sol.scaling.to_dict(),
+        "objective_value": o.value,
+    }
+    if sol.eps is not None:
+        extra["eps"] = list(sol.eps)
+    return Controller(
+        method=method, K=sol.K, gamma=sol.gamma, alpha=float(alpha), beta=float(beta),
+        closed_loop=cl, certificate=cert, solver=info, model_name=model.name,
+        options=options, extra=extra,
+    )
+
+
+def design_hinf(model, *, alpha: float, beta: float, **options: Any) -> Controller:
+    """Nominal H-infinity design: problem (14) with LMI (13). See :func:`hinfwalk.design.design`."""
+    return brl_controller(model, robust=False, alpha=alpha, beta=beta, **options)

@@ -1,0 +1,318 @@
+"""Running the synthesis SDPs: solver choice, fallback, tolerances and status handling.
+
+Every SDP of :mod:`hinfwalk.design` (and of the observer baseline) is solved with
+:func:`solve_sdp`. It tries the solvers in order, maps CVXPY's statuses onto the
+typed errors of :mod:`hinfwalk.errors` and returns an :class:`SdpOutcome` with
+what the solver reported (its own solve time, iterations, CVXPY's count of scalar
+decision variables, the list of solvers tried).
+
+Status policy
+-------------
+``optimal``
+    accepted.
+``optimal_inaccurate``
+    not accepted: the next solver of the list is tried; if none answers,
+    :class:`~hinfwalk.errors.InaccurateSolutionError`.
+``infeasible`` / ``infeasible_inaccurate``
+    the next solver is tried; if none answers, :class:`~hinfwalk.errors.InfeasibleError`.
+``unbounded`` / ``unbounded_inaccurate``
+    :class:`~hinfwalk.errors.DesignError` (the objective can be decreased without
+    limit; bound ``P`` or raise ``beta``).
+solver exception or not installed
+    next solver; then :class:`~hinfwalk.errors.SolverError`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+
+from hinfwalk.errors import (
+    DesignError,
+    InaccurateSolutionError,
+    InfeasibleError,
+    InputError,
+    SolverError,
+)
+
+__all__ = [
+    "DEFAULT_SOLVER",
+    "KNOWN_SOLVERS",
+    "SdpOutcome",
+    "available_solvers",
+    "count_variables",
+    "solver_list",
+    "solver_options",
+    "solve_sdp",
+    "sym",
+]
+
+#: Solver used when none is given.
+DEFAULT_SOLVER = "CLARABEL"
+#: SDP-capable solvers hinfwalk knows how to tune.
+KNOWN_SOLVERS = ("CLARABEL", "SCS", "CVXOPT", "MOSEK")
+
+
+def available_solvers() -> list[str]:
+    """SDP-capable solvers installed (and, for MOSEK, licensed) here, in preference order."""
+    installed = set(cp.installed_solvers())
+    out = [s for s in KNOWN_SOLVERS if s in installed]
+    if "MOSEK" in out and not _mosek_licensed():
+        out.remove("MOSEK")
+    return out
+
+
+def _mosek_licensed() -> bool:
+    try:  # pragma: no cover - MOSEK is not installed in CI
+        import mosek
+
+        env = mosek.Env()
+        env.checkoutlicense(mosek.feature.pts)
+        return True
+    except Exception:  # noqa: BLE001 - any failure means "not usable"
+        return False
+
+
+def solver_list(solver: str | Sequence[str] | None) -> list[str]:
+    """Normalise a solver argument to a list of upper-case names.
+
+    Parameters
+    ----------
+    solver
+        ``None`` (the default, :data:`DEFAULT_SOLVER`), a name, a comma-separated
+        string of names (``"CLARABEL,SCS"``) or a sequence of names, tried in order.
+
+    Raises
+    ------
+    InputError
+        If a name is not an SDP solver hinfwalk knows.
+    """
+    if solver is None:
+        return [DEFAULT_SOLVER]
+    if isinstance(solver, str):
+        names = [s.strip() for s in solver.split(",") if s.strip()]
+    else:
+        try:
+            names = [str(s).strip() for s in solver]
+        except TypeError:
+            raise InputError(
+                f"solver must be a name or a list of names, got {type(solver).__name__}"
+            ) from None
+    if not names:
+        raise InputError("solver list is empty; give e.g. 'CLARABEL' or ['CLARABEL', 'SCS']")
+    out = []
+    for s in names:
+        up = s.upper()
+        if up not in KNOWN_SOLVERS:
+            raise InputError(
+                f"unknown SDP solver '{s}'; use one of {', '.join(KNOWN_SOLVERS)} "
+                f"(installed here: {', '.join(available_solvers()) or 'none'})"
+            )
+        out.append(up)
+    return out
+
+
+def solver_options(name: str, tol: float | None) -> dict[str, Any]:
+    """Keyword arguments for ``problem.solve`` that set the solver's tolerances.
+
+    ``tol`` sets the solver's gap and feasibility tolerances (absolute and relative
+    alike); ``None`` keeps hinfwalk's defaults (1e-9 for the interior-point solvers,
+    1e-7 for SCS, which is first order).
+    """
+    if tol is not None and not (np.isfinite(tol) and tol > 0):
+        raise InputError(f"tol must be a positive finite number, got {tol!r}")
+    if name == "CLARABEL":
+        t = 1e-9 if tol is None else tol
+        return {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t, "max_iter": 400}
+    if name == "SCS":
+        t = 1e-7 if tol is None else tol
+        return {"eps_abs": t, "eps_rel": t, "max_iters": 200_000}
+    if name == "CVXOPT":
+        t = 1e-9 if tol is None else tol
+        return {"abstol": t, "reltol": t, "feastol": t, "max_iters": 400}
+    if name == "MOSEK":  # pragma: no cover
+        t = 1e-9 if tol is None else tol
+        return {
+            "mosek_params": {
+                "MSK_DPAR_INTPNT_CO_TOL_PFEAS": t,
+                "MSK_DPAR_INTPNT_CO_TOL_DFEAS": t,
+                "MSK_DPAR_INTPNT_CO_TOL_REL_GAP": t,
+            }
+        }
+    return {}
+
+
+def count_variables(problem: cp.Problem) -> int:
+    """CVXPY's count of scalar decision variables, ``sum(v.size for v in problem.variables())``.
+
+    A symmetric ``n x n`` variable counts ``n*n`` (CVXPY's ``size``), which is how the
+    paper's Table 2 arrives at 62 for problem (14) with ``n = 6, m = 4``
+    (36 + 24 + 1 + 1).
+    """
+    return int(sum(v.size for v in problem.variables()))
+
+
+def sym(X: Any) -> Any:
+    """``(X + X^T) / 2``: makes a CVXPY block matrix symbolically symmetric for ``>>``."""
+    return (X + X.T) / 2
+
+
+@dataclass
+class SdpOutcome:
+    """What :func:`solve_sdp` got.
+
+    Attributes
+    ----------
+    name : str
+        Solver whose answer is used.
+    status : str
+        CVXPY status (``"optimal"``).
+    value : float
+        Optimal objective value.
+    solve_time_s : float
+        The solver's own solve time (``problem.solver_stats.solve_time``; wall time of
+        ``problem.solve`` when the solver reports none).
+    wall_time_s : float
+        Wall time of every ``problem.solve`` call made (all solvers tried).
+    iterations : int or None
+        ``problem.solver_stats.num_iters``.
+    n_variables : int
+        :func:`count_variables`.
+    tried : list of str
+        Every solver attempted, in order.
+    messages : list of str
+        One line per failed attempt.
+    """
+
+    name: str
+    status: str
+    value: float
+    solve_time_s: float
+    wall_time_s: float
+    iterations: int | None
+    n_variables: int
+    tried: list[str] = field(default_factory=list)
+    messages: list[str] = field(default_factory=list)
+
+
+def solve_sdp(
+    problem: cp.Problem,
+    solver: str | Sequence[str] | None = None,
+    *,
+    tol: float | None = None,
+    what: str = "the synthesis SDP",
+    hint_infeasible: str = "",
+    verbose: bool = False,
+    extra_options: dict[str, Any] | None = None,
+) -> SdpOutcome:
+    """Solve ``problem`` with the first solver of ``solver`` that returns ``optimal``.
+
+    Parameters
+    ----------
+    problem
+        A CVXPY problem.
+    solver
+        See :func:`solver_list`; tried in order (fallback).
+    tol
+        Solver tolerance, see :func:`solver_options`.
+    what
+        Name of the problem, used in error messages.
+    hint_infeasible
+        Appended to the infeasibility message (what the user may change).
+    verbose
+        Passed to CVXPY.
+    extra_options
+        Further solver keyword arguments (override :func:`solver_options`).
+
+    Returns
+    -------
+    SdpOutcome
+
+    Raises
+    ------
+    InfeasibleError
+        Every solver that answered reported infeasibility.
+    InaccurateSolutionError
+        The best answer was ``optimal_inaccurate``.
+    DesignError
+        The problem is unbounded.
+    SolverError
+        No solver is installed or every solver failed.
+    """
+    names = solver_list(solver)
+    installed = set(available_solvers())
+    tried: list[str] = []
+    messages: list[str] = []
+    statuses: list[str] = []
+    wall = 0.0
+    nvar = count_variables(problem)
+    for name in names:
+        tried.append(name)
+        if name not in installed:
+            messages.append(f"{name}: not installed (or not licensed)")
+            statuses.append("not_installed")
+            continue
+        opts = solver_options(name, tol)
+        if extra_options:
+            opts.update(extra_options)
+        t0 = time.perf_counter()
+        try:
+            problem.solve(solver=name, verbose=verbose, **opts)
+        except cp.error.SolverError as exc:
+            wall += time.perf_counter() - t0
+            messages.append(
+                f"{name}: solver error: {str(exc).splitlines()[0] if str(exc) else exc!r}"
+            )
+            statuses.append("error")
+            continue
+        except Exception as exc:  # noqa: BLE001 - a solver crash must become a SolverError
+            wall += time.perf_counter() - t0
+            messages.append(f"{name}: {type(exc).__name__}: {exc}")
+            statuses.append("error")
+            continue
+        dt = time.perf_counter() - t0
+        wall += dt
+        status = str(problem.status)
+        statuses.append(status)
+        if status == cp.OPTIMAL:
+            stats = problem.solver_stats
+            st = getattr(stats, "solve_time", None)
+            return SdpOutcome(
+                name=name,
+                status=status,
+                value=float(problem.value),
+                solve_time_s=float(st) if st is not None else dt,
+                wall_time_s=wall,
+                iterations=(int(stats.num_iters) if stats.num_iters is not None else None),
+                n_variables=nvar,
+                tried=tried,
+                messages=messages,
+            )
+        messages.append(f"{name}: status {status}")
+    detail = "; ".join(messages)
+    if any(s in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) for s in statuses) and not any(
+        s == cp.OPTIMAL_INACCURATE for s in statuses
+    ):
+        raise InfeasibleError(f"{what} is infeasible ({detail}). {hint_infeasible}".strip())
+    if any(s in (cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE) for s in statuses):
+        raise DesignError(
+            f"{what} is unbounded ({detail}): the objective decreases without limit; "
+            "bound P (option p_max), raise beta, or lower alpha's counterpart -eta"
+        )
+    if any(s == cp.OPTIMAL_INACCURATE for s in statuses):
+        raise InaccurateSolutionError(
+            f"{what}: the solver's answer is inaccurate ({detail}); the result is not trusted. "
+            "Try another solver (e.g. solver=['CLARABEL', 'CVXOPT', 'SCS']), loosen tol, or "
+            "add a gain bound (max_gain) / conditioning bound (max_cond) to keep P well conditioned"
+        )
+    if all(s == "not_installed" for s in statuses):
+        raise SolverError(
+            f"{what}: none of the solvers {', '.join(names)} is installed here; installed: "
+            f"{', '.join(sorted(installed)) or 'none'} (pip install clarabel scs cvxopt)"
+        )
+    raise SolverError(f"{what}: every solver failed ({detail}); try another solver")
