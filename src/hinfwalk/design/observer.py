@@ -69,8 +69,8 @@ __all__ = [
     "young_bound",
 ]
 
-#: Default Young-scalar grid (scaled coordinates): 9 points, log-spaced over 1e-1..1e3.
-DEFAULT_EPS_GRID: tuple[float, ...] = tuple(float(x) for x in np.logspace(-1, 3, 9))
+#: Default Young-scalar grid (scaled coordinates): 13 points, log-spaced over 10^-0.5..10^2.5.
+DEFAULT_EPS_GRID: tuple[float, ...] = tuple(float(x) for x in np.logspace(-0.5, 2.5, 13))
 #: Margin of the strict inequalities, in scaled coordinates.
 DEFAULT_MARGIN = 1e-7
 #: Relative rank tolerance for ``rank A_rho``.
@@ -469,7 +469,7 @@ def design_observer(
         SDP solver name or list (fallback), see :func:`hinfwalk.design.sdp.solve_sdp`.
     eps_grid
         Young scalars (scaled coordinates) to try, one SDP each; default
-        :data:`DEFAULT_EPS_GRID` (9 points, 1e-1..1e3).
+        :data:`DEFAULT_EPS_GRID` (13 points, 0.32..316).
     **options
         ``tol`` (solver tolerance), ``decay_rate`` (guaranteed decay rate of the closed
         loop including the observer, rad/s, default 1.0; 0 for none), ``max_cond``
@@ -541,7 +541,10 @@ def design_observer(
     check_stabilizable(A_r, B)
     sc = Scaling.for_model(A_r, B, A_rho, C) if scale else Scaling.identity(n, m)
     As, Bs, Rs, Cs, _ = sc.scale_data(A_r, B, A_rho, C)
-    V = static_basis(Rs)
+    # basis of the original A_rho's row space (the same as the scaled one's: A_rho~ is
+    # A_rho times an invertible matrix on the left), so that observer_closed_loop(model,
+    # K, K_rho, L) rebuilds the very same realization without being given the basis
+    V = static_basis(A_rho)
     q = V.shape[1]
     if q == 0:
         raise InputError(

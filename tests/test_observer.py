@@ -1,0 +1,279 @@
+"""Tests of the observer-based baseline (hinfwalk.design.observer).
+
+Independent routes: python-control / Slycot (``control.linfnorm``) for the exact norm,
+the matrix exponential for the step response, the separation-principle closed form of
+the steady state, a second realization (the (r_hat, eps) coordinates of the LMI) for the
+closed loop, and the closed form of Young's remainder.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from hinfwalk.design import observer as ob
+from hinfwalk.design.types import load_controller, save_controller
+from hinfwalk.errors import InfeasibleError, InputError, NotStabilizableError
+from hinfwalk.model.linear import ConstrainedLinearModel
+
+GRID = [3.0, 10.0]  # tiny grid: the optimum of the models below lies in 1..30
+
+
+def _generic(seed: int) -> ConstrainedLinearModel:
+    """Random stabilizable model with the flat quadruped's shapes; A_rho (rank 6) is
+    NOT in the range of B, so the compensation cannot cancel rho exactly."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(6, 6))
+    A += (0.5 - np.max(np.linalg.eigvals(A).real)) * np.eye(6)  # some unstable modes
+    return ConstrainedLinearModel(f"gen{seed}", A, rng.normal(size=(6, 4)),
+                                  rng.normal(size=(6, 8)), np.eye(6))
+
+
+def _quadruped():
+    try:
+        from hinfwalk.model.flat_quadruped import flat_quadruped_model
+    except ImportError as exc:  # pragma: no cover
+        pytest.skip(f"flat quadruped model not available: {exc}")
+    return flat_quadruped_model(uncertainty=None)
+
+
+def _linf(cl) -> float:
+    return float(control.linfnorm(control.ss(cl.A, cl.B, cl.C, cl.D), tol=1e-10)[0])
+
+
+def _check_certificate(ctrl, model):
+    cl = ctrl.closed_loop
+    n, s = model.n_active, model.n_static
+    q = ctrl.extra["n_static_estimated"]
+    assert cl.A.shape == (2 * n + q, 2 * n + q) and cl.B.shape == (2 * n + q, s)
+    assert ctrl.certificate.valid
+    eig = np.linalg.eigvals(cl.A)
+    assert np.max(eig.real) < 0
+    assert ctrl.certificate.max_real_eig == pytest.approx(np.max(eig.real), rel=1e-8)
+    # the guaranteed decay rate holds
+    assert np.max(eig.real) <= -ctrl.options["decay_rate"] * (1 - 1e-6)
+    hn = _linf(cl)  # Slycot, independent of hinfwalk.analysis.norms
+    assert hn == pytest.approx(ctrl.certificate.hinf_norm, rel=1e-6)
+    assert hn <= ctrl.gamma * (1 + 1e-5)
+    assert ctrl.certificate.lmi_margin < 0
+    assert ctrl.certificate.extra["lmi_margin_exact_brl"] < 0
+    # the closed loop is the one rebuilt from the returned gains
+    cl2 = ob.observer_closed_loop(model, ctrl.K, ctrl.extra["K_rho"], ctrl.extra["L"])
+    np.testing.assert_allclose(cl2.A, cl.A, atol=1e-9 * max(1.0, np.abs(cl.A).max()))
+
+
+def _step_final(cl, rho, t_end):
+    """r(t_end) for x(0) = 0 and the constant input rho, by the matrix exponential."""
+    nx = cl.A.shape[0]
+    big = np.zeros((nx + 1, nx + 1))
+    big[:nx, :nx] = cl.A
+    big[:nx, nx] = cl.B @ rho
+    x = sla.expm(big * t_end)[:nx, nx]
+    return cl.C @ x
+
+
+# ---------------------------------------------------------------------------- Young
+def test_young_bound_is_psd_and_equals_its_square_form():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        k, a, b = rng.integers(1, 7, size=3)
+        X = rng.normal(size=(k, a)) * rng.uniform(0.1, 10)
+        Y = rng.normal(size=(k, a)) * rng.uniform(0.1, 10)
+        eps = 10 ** rng.uniform(-3, 3)
+        R = ob.young_bound(X, Y, eps)
+        D = np.sqrt(eps) * X - Y / np.sqrt(eps)
+        np.testing.assert_allclose(R, D.T @ D, atol=1e-9 * max(1.0, np.abs(R).max()))
+        assert np.min(np.linalg.eigvalsh(R)) >= -1e-9 * max(1.0, np.abs(R).max())
+
+
+def test_lmi_o3_schur_complement_is_exact_brl_plus_young_remainder():
+    """Schur complement of (O3) over its two Young blocks = (O2) + a PSD Young remainder."""
+    rng = np.random.default_rng(2)
+    model = _generic(3)
+    aug = ob._Aug.build(np.asarray(model.A_r), np.asarray(model.B), np.asarray(model.A_rho),
+                        np.asarray(model.C))
+    n, q, m = aug.n, aug.q, model.n_input
+    na = n + q
+    G = rng.normal(size=(n, n))
+    P = G @ G.T + np.eye(n)
+    H = rng.normal(size=(na, na))
+    X = H @ H.T + np.eye(na)
+    U, Y = rng.normal(size=(m, n)), rng.normal(size=(na, n))
+    K_w, gamma, eps = rng.normal(size=(m, q)), 2.5, 0.7
+    M3 = np.asarray(ob.observer_lmi(aug, P, U, X, Y, K_w, gamma, eps))
+    assert np.allclose(M3, M3.T)
+    M2 = ob.observer_lmi_exact(aug, P, U, X, Y, K_w, gamma)
+    k = M2.shape[0]
+    A11, A12, A22 = M3[:k, :k], M3[:k, k:], M3[k:, k:]
+    schur = A11 - A12 @ np.linalg.solve(A22, A12.T)
+    # Young: Phi = X^-1/2 [Sr^T, 0], Psi = X^-1/2 [0, Y Ca]  (docs/observer.md)
+    Xih = sla.inv(sla.sqrtm(X)).real
+    Phi = np.zeros((na, k))
+    Psi = np.zeros((na, k))
+    Phi[:, :n] = Xih @ aug.C_a.T
+    Psi[:, n:n + na] = Xih @ Y @ aug.C_a
+    rem = ob.young_bound(Phi, Psi, eps)
+    np.testing.assert_allclose(schur, M2 + rem, atol=1e-8 * np.abs(M2).max())
+
+
+def test_closed_loop_equals_the_lmi_realization():
+    """[r; r_hat; w_hat] (observer_closed_loop) and (r_hat, e_r, -w_hat) of the LMI have the
+    same transfer function (an independent realization)."""
+    rng = np.random.default_rng(4)
+    model = _generic(5)
+    A_r, B, A_rho, C = (np.asarray(x) for x in (model.A_r, model.B, model.A_rho, model.C))
+    n, m = B.shape
+    V = ob.static_basis(A_rho)
+    q = V.shape[1]
+    K = rng.normal(size=(m, n))
+    K_w = rng.normal(size=(m, q))
+    L_r, L_w = rng.normal(size=(n, n)), rng.normal(size=(q, n))
+    cl = ob.observer_closed_loop(model, K, K_w @ V.T, np.vstack([L_r, V @ L_w]))
+    aug = ob._Aug.build(A_r, B, A_rho, C, V)
+    L = np.vstack([L_r, L_w])
+    Ao = aug.A_a - L @ aug.C_a
+    R = aug.A_w + B @ K_w
+    A2 = np.block([[A_r + B @ K, L_r @ aug.C_a - R @ aug.S_w], [np.zeros((n + q, n)), Ao]])
+    B2 = np.vstack([np.zeros((n, A_rho.shape[1])), aug.E])
+    C2 = np.hstack([C, C @ aug.C_a])
+    for w in (0.0, 0.3, 2.0, 17.0):
+        G1 = cl.C @ np.linalg.solve(1j * w * np.eye(cl.A.shape[0]) - cl.A, cl.B)
+        G2 = C2 @ np.linalg.solve(1j * w * np.eye(A2.shape[0]) - A2, B2)
+        np.testing.assert_allclose(G1, G2, atol=1e-9 * max(1.0, np.abs(G1).max()))
+
+
+def test_closed_loop_rejects_unobservable_rho_gain():
+    model = _generic(0)
+    n, m, s = 6, 4, 8
+    A_rho = np.zeros((n, s))
+    A_rho[:, :5] = np.random.default_rng(0).normal(size=(n, 5))  # rank 5 < s
+    model = ConstrainedLinearModel("r5", model.A_r, model.B, A_rho, model.C)
+    L = np.ones((n + s, n))
+    with pytest.raises(InputError, match="row space"):
+        ob.observer_closed_loop(model, np.zeros((m, n)), np.zeros((m, s)), L)
+    with pytest.raises(InputError, match="shape"):
+        ob.observer_closed_loop(model, np.zeros((m, n + 1)), np.zeros((m, s)), L)
+
+
+# ---------------------------------------------------------------------------- designs
+@pytest.mark.parametrize("seed", [0, 1])
+def test_design_random_certificate_and_steady_state(seed):
+    model = _generic(seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ctrl = ob.design_observer(model, eps_grid=GRID)
+    _check_certificate(ctrl, model)
+    A_r, B, A_rho = (np.asarray(x) for x in (model.A_r, model.B, model.A_rho))
+    rho = np.random.default_rng(seed).normal(size=8)
+    rho *= 0.412 / np.linalg.norm(rho)
+    cl = ctrl.closed_loop
+    dc = -cl.C @ np.linalg.solve(cl.A, cl.B) @ rho
+    # separation: e -> 0, so r_ss = -(A_r + B K)^-1 (A_rho + B K_rho) rho
+    r_ss = -np.linalg.solve(A_r + B @ ctrl.K, (A_rho + B @ ctrl.extra["K_rho"]) @ rho)
+    np.testing.assert_allclose(dc, r_ss, atol=1e-8 * max(1.0, np.abs(r_ss).max()))
+    t_end = 40.0 / ctrl.certificate.extra["decay_rate_achieved"]
+    np.testing.assert_allclose(_step_final(cl, rho, t_end), dc,
+                               atol=1e-6 * max(1, np.abs(dc).max()))
+
+
+def test_design_flat_quadruped_compensates_rho():
+    model = _quadruped()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ctrl = ob.design_observer(model, eps_grid=GRID)
+    _check_certificate(ctrl, model)
+    assert ctrl.method == "observer"
+    assert ctrl.K.shape == (4, 6) and ctrl.extra["K_rho"].shape == (4, 8)
+    assert ctrl.extra["L"].shape == (14, 6)
+    rho = np.linspace(1.0, -1.0, 8)
+    rho *= 0.412 / np.linalg.norm(rho)
+    cl = ctrl.closed_loop
+    dc = -cl.C @ np.linalg.solve(cl.A, cl.B) @ rho
+    # A_rho lies in the range of B here: the compensation cancels rho exactly
+    B, A_rho = np.asarray(model.B), np.asarray(model.A_rho)
+    assert np.linalg.norm(A_rho - B @ np.linalg.pinv(B) @ A_rho) < 1e-8 * np.linalg.norm(A_rho)
+    assert np.linalg.norm(dc) < 1e-9
+    t_end = 40.0 / ctrl.certificate.extra["decay_rate_achieved"]
+    assert np.linalg.norm(_step_final(cl, rho, t_end)) < 1e-7
+    # CVXPY's count: P 36 + U 24 + X 81 + Y 54 + gamma + eta (q = rank A_rho = 3)
+    assert ctrl.extra["n_static_estimated"] == np.linalg.matrix_rank(A_rho)
+    q = ctrl.extra["n_static_estimated"]
+    assert ctrl.solver.n_variables == 36 + 24 + (6 + q) ** 2 + (6 + q) * 6 + 2
+
+
+def test_grid_reporting_is_complete(tmp_path):
+    model = _generic(2)
+    grid = [0.1, 3.0, 10.0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ctrl = ob.design_observer(model, eps_grid=grid)
+    rows = ctrl.extra["grid"]
+    assert ctrl.extra["eps_grid"] == grid
+    assert [r["eps"] for r in rows] == grid
+    assert ctrl.solver.n_solves == len(grid)
+    for r in rows:
+        assert set(r) >= {"eps", "status", "gamma", "solve_time_s"}
+        assert (r["gamma"] is None) == (r["status"] not in ("optimal", "certificate_failed"))
+    ok = [r for r in rows if r["status"] == "optimal"]
+    best = min(ok, key=lambda r: r["gamma"])
+    assert ctrl.extra["eps_best"] == best["eps"]
+    assert ctrl.gamma == pytest.approx(best["gamma"])
+    assert ctrl.solver.solve_time_s == pytest.approx(sum(r["solve_time_s"] for r in rows))
+    assert ctrl.solver.n_variables > 100
+    # controller.json round trip keeps the observer gains
+    save_controller(ctrl, tmp_path / "controller.json")
+    back = load_controller(tmp_path)
+    np.testing.assert_allclose(np.asarray(back.extra["L"]), ctrl.extra["L"])
+    np.testing.assert_allclose(back.closed_loop.A, ctrl.closed_loop.A)
+
+
+def test_design_through_api_dispatch():
+    from hinfwalk.design.api import design
+
+    model = _generic(1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ctrl = design(model, method="observer", eps_grid=[3.0])
+    assert ctrl.method == "observer" and ctrl.certificate.valid
+
+
+# ---------------------------------------------------------------------------- errors
+def test_bad_inputs():
+    model = _generic(0)
+    for bad in ([], [0.0], [-1.0], [float("nan")], "abc"):
+        with pytest.raises(InputError):
+            ob.design_observer(model, eps_grid=bad)
+    with pytest.raises(InputError, match="unknown option"):
+        ob.design_observer(model, eps_grid=[1.0], bogus=1)
+    with pytest.raises(InputError):
+        ob.design_observer(model, eps_grid=[1.0], alpha=-1)
+    with pytest.raises(InputError):
+        ob.design_observer(model, eps_grid=[1.0], compensation="nope")
+    with pytest.raises(InputError):
+        ob.design_observer(model, eps_grid=[1.0], solver="NOPE")
+    with pytest.raises(InputError, match="A_rho is zero"):
+        ob.design_observer(ConstrainedLinearModel("z", model.A_r, model.B, np.zeros((6, 8)),
+                                                  model.C), eps_grid=[1.0])
+    with pytest.raises(InputError):
+        ob.design_observer({"A_r": 1}, eps_grid=[1.0])
+
+
+def test_not_stabilizable():
+    A = np.diag([1.0, 2.0, -1.0])
+    B = np.array([[1.0], [0.0], [0.0]])
+    model = ConstrainedLinearModel("ns", A, B, np.ones((3, 2)), np.eye(3))
+    with pytest.raises(NotStabilizableError):
+        ob.design_observer(model, eps_grid=[1.0])
+
+
+def test_infeasible_everywhere():
+    model = _generic(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(InfeasibleError):  # a decay rate no gain within cond <= 10 reaches
+            ob.design_observer(model, eps_grid=[1.0], solver="CVXOPT", decay_rate=1e3,
+                               max_cond=10.0)
