@@ -1,0 +1,519 @@
+"""Figures of ``hinfwalk reproduce`` (Figs. 2-12 of the paper and the Pareto front).
+
+Plotting only: every function takes the plain data an experiment of
+:mod:`hinfwalk.experiments.paper` returned and writes one PNG. Matplotlib is used
+through its object-oriented API with the Agg canvas (no pyplot, no global backend
+change), so the module is safe to import in scripts, notebooks and tests.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+__all__ = [
+    "FIGURES",
+    "plot_robot",
+    "plot_response",
+    "plot_disturbance_input",
+    "plot_disturbance_response",
+    "plot_realizations",
+    "plot_kappa",
+    "plot_alpha_sweep",
+    "plot_pareto",
+]
+
+#: File names of the figures, keyed by the paper's figure (``"pareto"`` is issue 7's).
+FIGURES = {
+    "fig2": "fig02_robot.png",
+    "fig3": "fig03_proposed_response.png",
+    "fig4": "fig04_clqr_response.png",
+    "fig5": "fig05_sines_input.png",
+    "fig6": "fig06_sines_response.png",
+    "fig7": "fig07_square_input.png",
+    "fig8": "fig08_square_response.png",
+    "fig9": "fig09_realizations.png",
+    "fig10": "fig10_kappa_sweep.png",
+    "fig11": "fig11_alpha_beta0.001.png",
+    "fig12": "fig12_alpha_beta0.01.png",
+    "pareto": "fig13_pareto.png",
+}
+
+_STATE_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
+                 "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"]
+_R_UNITS = "active-state error $r_i$ (null-space coordinates: m, rad, m/s, rad/s mixed)"
+
+
+def _figure(w: float = 8.0, h: float = 4.5) -> Figure:
+    fig = Figure(figsize=(w, h), dpi=110)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    return path
+
+
+def _fmt(v: Any, digits: int = 3) -> str:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return str(v)
+    if not math.isfinite(f):
+        return str(f)
+    if f == 0:
+        return "0"
+    if 1e-3 <= abs(f) < 1e4:
+        return f"{f:.{digits}g}"
+    return f"{f:.{max(digits - 1, 1)}e}"
+
+
+def _thin(t: np.ndarray, *ys: np.ndarray, t_max: float | None = None, points: int = 4000):
+    """Keep at most ``points`` samples up to ``t_max`` (the first 50 always kept)."""
+    t = np.asarray(t)
+    keep = np.ones(t.size, bool) if t_max is None else t <= t_max + 1e-12
+    idx = np.flatnonzero(keep)
+    if idx.size > points:
+        stride = int(math.ceil(idx.size / points))
+        idx = np.union1d(idx[:50], idx[::stride])
+    return (t[idx],) + tuple(np.asarray(y)[idx] for y in ys)
+
+
+# --------------------------------------------------------------------------- Fig. 2
+def plot_robot(pose: dict, path: str | Path, *, offset: Sequence[float] | None = None,
+               params: dict | None = None, title: str | None = None) -> Path:
+    """Fig. 2: the flat quadruped drawn in its standing pose (from ``model.pose``).
+
+    Parameters
+    ----------
+    pose : dict
+        ``body``, ``pitch``, ``hips``, ``knees``, ``feet`` ([x, z] pairs, front first).
+    path : path
+    offset : sequence of 4 floats, optional
+        The foot offset ``[dx_f, dz_f, dx_r, dz_r]`` [m] of the static states of the
+        experiments: the real feet are drawn where it puts them.
+    params : dict, optional
+        ``l1``, ``l2``, ``m1``, ``m2`` for the legend.
+    """
+    fig = _figure(7.5, 5.2)
+    ax = fig.add_subplot(1, 1, 1)
+    hips = np.asarray(pose["hips"], float)
+    knees = np.asarray(pose["knees"], float)
+    feet = np.asarray(pose["feet"], float)
+    body = np.asarray(pose["body"], float)
+    xs = np.concatenate([hips[:, 0], knees[:, 0], feet[:, 0]])
+    span = xs.max() - xs.min()
+    ground_x = (xs.min() - 0.25 * span, xs.max() + 0.25 * span)
+    ax.axhline(0.0, color="0.3", lw=1.2)
+    for gx in np.linspace(*ground_x, 40):
+        ax.plot([gx, gx - 0.015], [0, -0.02], color="0.5", lw=0.7)
+    ax.plot(hips[:, 0], hips[:, 1], color="#333333", lw=9, solid_capstyle="round",
+            label="body ($l_2$ between the hips)", zorder=3)
+    labels = (("front", r"$\Theta_1$", r"$\Theta_3$"), ("rear", r"$\Theta_2$", r"$\Theta_4$"))
+    for i, (name, th_hip, th_knee) in enumerate(labels):
+        color = "#1f77b4" if i == 0 else "#d62728"
+        ax.plot([hips[i, 0], knees[i, 0], feet[i, 0]], [hips[i, 1], knees[i, 1], feet[i, 1]],
+                color=color, lw=4, solid_capstyle="round", zorder=4,
+                label=f"{name} leg (two links of length $l_1$)")
+        ax.plot(*hips[i], "o", ms=9, mfc="white", mec="k", zorder=5)
+        ax.plot(*knees[i], "o", ms=8, mfc="white", mec="k", zorder=5)
+        ax.plot(*feet[i], "v", ms=9, color="k", zorder=5)
+        ax.annotate(f"hip {th_hip}", hips[i], textcoords="offset points",
+                    xytext=(8 if i == 0 else -50, 8), fontsize=9)
+        ax.annotate(f"knee {th_knee}", knees[i], textcoords="offset points",
+                    xytext=(8 if i == 0 else -62, 0), fontsize=9)
+    ax.plot(*body, "+", ms=12, color="k", mew=2, zorder=6)
+    ax.annotate(f"body centre ({body[0]:.2f}, {body[1]:.2f}) m", body, textcoords="offset points",
+                xytext=(-60, 16), fontsize=9)
+    if offset is not None:
+        off = np.asarray(offset, float).reshape(2, 2)
+        real = feet + off
+        ax.plot(real[:, 0], real[:, 1], "o", ms=9, mfc="none", mec="#2ca02c", mew=2, zorder=6,
+                label="real contact (foot offset = static state $\\rho$)")
+        for i in range(2):
+            if np.linalg.norm(off[i]) > 1e-9:
+                ax.annotate("", real[i], feet[i], arrowprops=dict(arrowstyle="->", color="#2ca02c",
+                                                                  lw=1.5))
+    ax.set_aspect("equal")
+    ax.set_xlim(*ground_x)
+    top = max(hips[:, 1].max(), body[1]) + 0.12
+    ax.set_ylim(-0.06, top)
+    ax.set_xlabel("x [m] (forward)")
+    ax.set_ylabel("z [m] (height)")
+    txt = ""
+    if params:
+        txt = (f"$l_1$ = {params.get('l1', '?')} m, $l_2$ = {params.get('l2', '?')} m, "
+               f"$m_1$ = {params.get('m1', '?')} kg, $m_2$ = {params.get('m2', '?')} kg")
+    ax.set_title(title or ("Fig. 2: flat quadruped in its standing pose"
+                           + (f"\n{txt}" if txt else "")), fontsize=11)
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+# ----------------------------------------------------------------------- Figs. 3, 4
+def plot_response(resp: dict, path: str | Path, *, title: str, t_max: float = 10.0,
+                  note: str | None = None) -> Path:
+    """Figs. 3-4: the active-state errors ``r_i(t)`` of one design, ``||r||`` beside.
+
+    ``resp`` holds ``t``, ``z`` (T x n) and ``summary`` (``z_final`` ...).
+    """
+    fig = _figure(9.5, 4.6)
+    ax = fig.add_subplot(1, 2, 1)
+    t, z = _thin(resp["t"], resp["z"], t_max=t_max)
+    for i in range(z.shape[1]):
+        ax.plot(t, z[:, i], color=_STATE_COLORS[i % 10], lw=1.4, label=f"$r_{i + 1}$")
+    ax.axhline(0, color="k", lw=0.6)
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel(_R_UNITS, fontsize=8)
+    ax.legend(ncol=3, fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.set_title("state errors", fontsize=10)
+    ax2 = fig.add_subplot(1, 2, 2)
+    tf, zf = _thin(resp["t"], np.linalg.norm(resp["z"], axis=1), points=6000)
+    ax2.semilogy(tf, np.maximum(zf, 1e-300), color="k", lw=1.4, label=r"$\|r(t)\|$")
+    s = resp.get("summary", {})
+    if s.get("z_steady_closed_form") is not None and float(s["z_steady_closed_form"]) > 0:
+        ax2.axhline(float(s["z_steady_closed_form"]), color="#d62728", ls="--", lw=1.2,
+                    label=r"$\|(A_r{+}BK)^{-1}A_\rho\rho\|$ = " + _fmt(s["z_steady_closed_form"]))
+    ax2.set_xlabel("time t [s]")
+    ax2.set_ylabel(r"$\|r(t)\|$ (log scale)")
+    ax2.grid(alpha=0.3, which="both")
+    ax2.legend(fontsize=8, loc="upper right")
+    ax2.set_title(f"norm, to the end of the run (steady state {_fmt(s.get('z_final'))})",
+                  fontsize=10)
+    fig.suptitle(title + (f"\n{note}" if note else ""), fontsize=11)
+    return _save(fig, path)
+
+
+# ----------------------------------------------------------------------- Figs. 5, 7
+def plot_disturbance_input(resp: dict, path: str | Path, *, title: str,
+                           t_max: float = 60.0) -> Path:
+    """Figs. 5 and 7: the signal ``d(t)`` and the total input ``w(t) = rho + d(t) e``."""
+    fig = _figure(9.5, 4.4)
+    ax = fig.add_subplot(1, 2, 1)
+    t, d, w = _thin(resp["t"], resp["d"], resp["w"], t_max=t_max)
+    ax.plot(t, d, color="k", lw=1.4)
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel("d(t) [same units as $\\rho$]")
+    ax.set_title(resp.get("formula", "d(t)"), fontsize=10)
+    ax.grid(alpha=0.3)
+    ax2 = fig.add_subplot(1, 2, 2)
+    active = [i for i in range(w.shape[1]) if np.ptp(w[:, i]) > 1e-12 or abs(w[0, i]) > 1e-12]
+    for i in active:
+        ax2.plot(t, w[:, i], color=_STATE_COLORS[i % 10], lw=1.2, label=f"$w_{i + 1}$")
+    ax2.set_xlabel("time t [s]")
+    ax2.set_ylabel(r"total static input $w(t) = \rho + d(t)\,e$")
+    hidden = w.shape[1] - len(active)
+    ax2.set_title("input channels (shifted by $\\rho$)"
+                  + (f"; {hidden} channels identically 0 not drawn" if hidden else ""),
+                  fontsize=9)
+    ax2.legend(ncol=2, fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=11)
+    return _save(fig, path)
+
+
+# ----------------------------------------------------------------------- Figs. 6, 8
+def plot_disturbance_response(responses: dict[str, dict], path: str | Path, *, title: str,
+                              t_max: float = 60.0) -> Path:
+    """Figs. 6 and 8: the state errors under the disturbance, one panel per design."""
+    names = list(responses)
+    fig = _figure(9.5, 3.3 * len(names) + 0.6)
+    for k, name in enumerate(names):
+        resp = responses[name]
+        ax = fig.add_subplot(len(names), 1, k + 1)
+        t, z = _thin(resp["t"], resp["z"], t_max=t_max)
+        for i in range(z.shape[1]):
+            ax.plot(t, z[:, i], color=_STATE_COLORS[i % 10], lw=1.2, label=f"$r_{i + 1}$")
+        s = resp.get("summary", {})
+        ax.set_title(f"{resp.get('label', name)}: after the transients max $\\|r\\|$ = "
+                     f"{_fmt(s.get('z_peak_window'))}, RMS {_fmt(s.get('z_rms_window'))}",
+                     fontsize=10)
+        ax.set_ylabel("$r_i$ [mixed units]")
+        ax.grid(alpha=0.3)
+        ax.legend(ncol=6, fontsize=8, loc="upper right")
+        ax.axhline(0, color="k", lw=0.6)
+    ax.set_xlabel("time t [s]")
+    fig.suptitle(title, fontsize=11)
+    return _save(fig, path)
+
+
+# --------------------------------------------------------------------------- Fig. 9
+def plot_realizations(study: dict, path: str | Path, *, title: str | None = None) -> Path:
+    """Fig. 9: histogram of the realizations' bounds gamma_i, the design's gamma marked.
+
+    ``study``: ``gammas`` (list), ``gamma`` (design bound), optional ``exact``
+    (exact norms of the realizations), ``kappa``.
+    """
+    g = np.asarray(study["gammas"], float)
+    g = g[np.isfinite(g)]
+    gamma = float(study["gamma"])
+    fig = _figure(10.0, 4.4)
+    ax = fig.add_subplot(1, 2, 1)
+    ax.hist(g, bins=min(30, max(5, g.size // 5)), color="#1f77b4", edgecolor="white")
+    ax.set_xlabel(r"BRL bound $\gamma_i$ of a realization")
+    ax.set_ylabel("number of realizations")
+    ax.set_title(f"{g.size} realizations, $\\gamma_i \\in$ [{_fmt(g.min(), 5)}, "
+                 f"{_fmt(g.max(), 5)}]", fontsize=10)
+    ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4), useOffset=False)
+    ax.grid(alpha=0.3)
+    if g.max() >= gamma * 0.98:
+        ax.axvline(gamma, color="#d62728", lw=2, label=f"design $\\gamma$ = {_fmt(gamma)}")
+        ax.legend(fontsize=8)
+    ax2 = fig.add_subplot(1, 2, 2)
+    ax2.semilogx(g, np.random.default_rng(0).uniform(-0.3, 0.3, g.size), "o", ms=3,
+                 color="#1f77b4", alpha=0.6, label=r"$\gamma_i$ (vertical jitter)")
+    ax2.axvline(gamma, color="#d62728", lw=2, label=f"design bound $\\gamma$ = {_fmt(gamma)}")
+    if study.get("exact") is not None:
+        ex = np.asarray(study["exact"], float)
+        ax2.semilogx(ex, np.random.default_rng(1).uniform(0.7, 1.3, ex.size), "x", ms=3,
+                     color="#2ca02c", alpha=0.6, label=r"exact $\|G_i\|_\infty$")
+    ax2.set_yticks([])
+    ax2.set_ylim(-1, 2)
+    ax2.set_xlabel(r"H$_\infty$ bound (log scale)")
+    ax2.set_title(f"design $\\gamma$ / mean $\\gamma_i$ = {_fmt(gamma / g.mean())}", fontsize=10)
+    ax2.legend(fontsize=8, loc="upper left")
+    ax2.grid(alpha=0.3, which="both", axis="x")
+    fig.suptitle(title or (f"Fig. 9: bounds of particular realizations of the robust design's "
+                           f"closed loop ($\\|F_i\\|_2 \\leq$ {study.get('kappa', 1)})"),
+                 fontsize=11)
+    return _save(fig, path)
+
+
+# -------------------------------------------------------------------------- Fig. 10
+def plot_kappa(sweep: dict, path: str | Path, *, title: str | None = None) -> Path:
+    """Fig. 10: gamma_i against the uncertainty scale kappa (same K, designed for kappa = 1).
+
+    ``sweep``: ``kappas`` (list), ``gammas`` (list of lists, one per kappa),
+    ``gamma`` (design bound), optional ``spread`` and ``fit`` (``slope``, ``intercept``,
+    ``r2``) of the spread against kappa.
+    """
+    fig = _figure(10.0, 4.4)
+    ax = fig.add_subplot(1, 2, 1)
+    kap = np.asarray(sweep["kappas"], float)
+    for k, gs in zip(kap, sweep["gammas"], strict=True):
+        gs = np.asarray(gs, float)
+        ax.plot(np.full(gs.size, k), gs, "o", ms=3, color="#1f77b4", alpha=0.5)
+    if sweep.get("gamma") is not None:
+        ax.axhline(float(sweep["gamma"]), color="#d62728", lw=1.5,
+                   label=f"design $\\gamma$ = {_fmt(sweep['gamma'])} (for $\\kappa$ = 1)")
+        ax.legend(fontsize=8)
+    ax.set_xlabel(r"uncertainty scale $\kappa$ ($\|F_i\|_2 \leq \kappa$)")
+    ax.set_ylabel(r"BRL bound $\gamma_i$")
+    ax.set_title("bounds of the realizations", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax2 = fig.add_subplot(1, 2, 2)
+    spread = np.asarray(sweep.get("spread", [np.ptp(np.asarray(g, float))
+                                             for g in sweep["gammas"]]), float)
+    ax2.plot(kap, spread, "o", color="k", label=r"spread $\max\gamma_i - \min\gamma_i$")
+    fit = sweep.get("fit") or {}
+    if fit.get("slope") is not None and math.isfinite(float(fit["slope"])):
+        kk = np.linspace(0, kap.max(), 50)
+        ax2.plot(kk, float(fit["slope"]) * kk + float(fit.get("intercept", 0.0)), "--",
+                 color="#d62728", label=f"linear fit, $R^2$ = {_fmt(fit.get('r2'), 4)}")
+    ax2.set_xlabel(r"uncertainty scale $\kappa$")
+    ax2.set_ylabel(r"spread of $\gamma_i$")
+    ax2.set_title("spread against $\\kappa$", fontsize=10)
+    ax2.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4))
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.suptitle(title or "Fig. 10: realizations of the uncertain model for growing $\\kappa$",
+                 fontsize=11)
+    return _save(fig, path)
+
+
+# ---------------------------------------------------------------------- Figs. 11, 12
+def plot_alpha_sweep(sweep: dict, path: str | Path, *, title: str | None = None) -> Path:
+    """Figs. 11-12: ``||K||_F`` (log, blue) and ``gamma`` (red) against ``alpha`` (log).
+
+    Failed designs of the sweep are marked with grey crosses on the alpha axis.
+    """
+    a = np.asarray(sweep["alpha"], float)
+    ok = np.asarray(sweep["ok"], bool)
+    kf = np.asarray(sweep["gain_fro"], float)
+    g = np.asarray(sweep["gamma"], float)
+    fig = _figure(8.0, 4.6)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.loglog(a[ok], kf[ok], "o-", color="#1f77b4", label=r"$\|K\|_F$ (left, log)")
+    ax.set_xlabel(r"$\alpha$ (weight of $\gamma$; log scale)")
+    ax.set_ylabel(r"$\|K\|_F$ (log scale)", color="#1f77b4")
+    ax.tick_params(axis="y", colors="#1f77b4")
+    ax.grid(alpha=0.3, which="both")
+    ax2 = ax.twinx()
+    ax2.semilogx(a[ok], g[ok], "s-", color="#d62728", label=r"$\gamma$ (right)")
+    if "hinf_norm" in sweep:
+        hn = np.asarray(sweep["hinf_norm"], float)
+        ax2.semilogx(a[ok], hn[ok], "^:", color="#ff9896", label=r"exact $\|G\|_\infty$ (right)")
+    ax2.set_ylabel(r"attenuation bound $\gamma$", color="#d62728")
+    ax2.tick_params(axis="y", colors="#d62728")
+    if (~ok).any():
+        ax.plot(a[~ok], np.full((~ok).sum(), np.nanmin(kf[ok]) if ok.any() else 1.0), "x",
+                color="0.4", ms=9, mew=2, label="design failed (see report)")
+    lines = ax.get_legend_handles_labels()
+    lines2 = ax2.get_legend_handles_labels()
+    ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=8, loc="center left")
+    beta = sweep.get("beta")
+    fig.suptitle(title or f"regularization sweep of problem (14), $\\beta$ = {beta:g}",
+                 fontsize=11)
+    return _save(fig, path)
+
+
+# -------------------------------------------------------------------------- Pareto
+def plot_pareto(pareto: dict, path: str | Path, *, alpha_sweep: dict | None = None,
+                title: str | None = None) -> Path:
+    """Issue 7: gamma, exact norm and steady-state error against the gain / torque bound.
+
+    ``pareto``: ``rows`` (from :func:`hinfwalk.design.api.pareto_sweep`), with
+    ``bound`` (``"max_gain"`` / ``"max_torque"``), ``value``, ``feasible``, ``gamma``,
+    ``hinf_norm``, ``steady_state_error``, ``gain_norm_2``. With ``alpha_sweep`` the
+    alpha slider's (``||K||_2``, gamma) points are drawn beside for comparison.
+    """
+    rows = pareto.get("rows", [])
+    kinds = [k for k in ("max_gain", "max_torque") if any(r["bound"] == k for r in rows)]
+    ncol = max(len(kinds), 1) + (1 if alpha_sweep else 0)
+    fig = _figure(5.0 * ncol, 4.6)
+    xlabel = {"max_gain": r"gain bound $k_{max}$ on $\|K\|_2$ (log)",
+              "max_torque": r"torque bound $u_{max}$ [N m] (log)"}
+    for c, kind in enumerate(kinds):
+        ax = fig.add_subplot(1, ncol, c + 1)
+        rs = [r for r in rows if r["bound"] == kind]
+        feas = [r for r in rs if r.get("feasible")]
+        x = np.array([r["value"] for r in feas], float)
+        if feas:
+            ax.loglog(x, [r["gamma"] for r in feas], "s-", color="#d62728",
+                      label=r"design bound $\gamma$")
+            ax.loglog(x, [r["hinf_norm"] for r in feas], "^-", color="#ff7f0e",
+                      label=r"exact $\|G\|_\infty$")
+            ax.loglog(x, [max(r["steady_state_error"], 1e-300) for r in feas], "o-",
+                      color="#1f77b4", label=r"steady-state error $\|r(\infty)\|$")
+        bad = [r["value"] for r in rs if not r.get("feasible")]
+        if bad:
+            ax.plot(bad, np.full(len(bad), ax.get_ylim()[0] if feas else 1.0), "x", color="0.3",
+                    ms=9, mew=2, label="infeasible")
+        ax.set_xlabel(xlabel[kind])
+        ax.set_ylabel("attenuation / error (log)")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+        ax.set_title("attenuation against effort", fontsize=10)
+    if alpha_sweep:
+        ax = fig.add_subplot(1, ncol, ncol)
+        ok = np.asarray(alpha_sweep["ok"], bool)
+        k2 = np.asarray(alpha_sweep.get("gain_2", alpha_sweep["gain_fro"]), float)[ok]
+        g = np.asarray(alpha_sweep["gamma"], float)[ok]
+        hn = np.asarray(alpha_sweep.get("hinf_norm", g), float)[ok]
+        ax.loglog(k2, g, "s-", color="#d62728", label=r"$\gamma$ ($\alpha$ slider)")
+        ax.loglog(k2, hn, "^-", color="#ff7f0e", label=r"exact $\|G\|_\infty$ ($\alpha$ slider)")
+        for a_, x_, y_ in zip(np.asarray(alpha_sweep["alpha"], float)[ok], k2, g, strict=True):
+            ax.annotate(f"α={a_:.0e}", (x_, y_), fontsize=6, textcoords="offset points",
+                        xytext=(3, 3))
+        if kinds and any(r.get("feasible") for r in rows if r["bound"] == "max_gain"):
+            feas = [r for r in rows if r["bound"] == "max_gain" and r.get("feasible")]
+            ax.loglog([r.get("gain_norm_2") or r["value"] for r in feas],
+                      [r["gamma"] for r in feas], "o--", color="#2ca02c",
+                      label=r"$\gamma$ (gain bound)")
+        ax.set_xlabel(r"achieved $\|K\|_2$ (log)")
+        ax.set_ylabel(r"$\gamma$ (log)")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+        ax.set_title(rf"$\alpha$ slider ($\beta$ = {alpha_sweep.get('beta', 0):g}) "
+                     "against the gain bound", fontsize=10)
+    fig.suptitle(title or "Pareto front of the gain-bounded design (issue 7)", fontsize=11)
+    return _save(fig, path)
+
+
+# ------------------------------------------------------------------ all figures
+def make_figures(results: dict, out: str | Path,
+                 progress=None) -> tuple[dict[str, str], dict[str, str]]:
+    """Write every figure that the results allow into ``out``.
+
+    Parameters
+    ----------
+    results : dict
+        :func:`hinfwalk.experiments.paper.run_all`'s output (with ``_arrays``).
+    out : path
+    progress : callable, optional
+
+    Returns
+    -------
+    written : dict
+        figure key -> file name.
+    skipped : dict
+        figure key -> why it was not drawn.
+    """
+    out = Path(out)
+    arrays = results.get("_arrays", {})
+    resp = arrays.get("responses", {})
+    written: dict[str, str] = {}
+    skipped: dict[str, str] = {}
+
+    def draw(key: str, fn, *args, **kw) -> None:
+        try:
+            fn(*args, out / FIGURES[key], **kw)
+            written[key] = FIGURES[key]
+            if progress:
+                progress(f"figure {FIGURES[key]}")
+        except Exception as exc:  # noqa: BLE001 - one figure's failure is reported, not fatal
+            skipped[key] = f"{type(exc).__name__}: {exc}"
+
+    model = results.get("model") or {}
+    if model.get("pose"):
+        draw("fig2", plot_robot, model["pose"], offset=model.get("contact_offset_m"),
+             params=model.get("parameters"))
+    else:
+        skipped["fig2"] = "the model has no pose"
+    labels = {n: d.get("label", n) for n, d in (results.get("designs") or {}).items()}
+    rho_n = model.get("rho_norm", float("nan"))
+    for key, name in (("fig3", "proposed"), ("fig4", "clqr")):
+        if name in resp:
+            draw(key, plot_response, resp[name]["none"],
+                 title=f"Fig. {key[3:]}: active-state errors, {labels.get(name, name)}",
+                 note=f"static states rho from a foot offset, ||rho|| = {rho_n:.3g}; "
+                      "model known exactly")
+        else:
+            skipped[key] = f"design '{name}' not available"
+    for kin, kresp, dname in (("fig5", "fig6", "sines"), ("fig7", "fig8", "square")):
+        if "proposed" in resp:
+            r = dict(resp["proposed"][dname])
+            draw(kin, plot_disturbance_input, r,
+                 title=f"Fig. {kin[3:]}: disturbance added on top of the static states")
+            panels = {n: {**resp[n][dname], "label": labels.get(n, n)}
+                      for n in ("proposed", "proposed_bounded", "clqr") if n in resp}
+            draw(kresp, plot_disturbance_response, panels,
+                 title=f"Fig. {kresp[3:]}: active-state errors under "
+                       f"{resp['proposed'][dname].get('formula', dname)}")
+        else:
+            skipped[kin] = skipped[kresp] = "design 'proposed' not available"
+    rz = results.get("realizations") or {}
+    if rz.get("available") and rz.get("gammas"):
+        draw("fig9", plot_realizations, rz)
+    else:
+        skipped["fig9"] = rz.get("reason", "realization study not available")
+    kz = results.get("kappa_sweep") or {}
+    if kz.get("available"):
+        draw("fig10", plot_kappa, kz)
+    else:
+        skipped["fig10"] = kz.get("reason", "kappa sweep not available")
+    sweeps = results.get("alpha_sweeps") or []
+    for key, beta in (("fig11", 1e-3), ("fig12", 1e-2)):
+        sw = next((s for s in sweeps if abs(s["beta"] - beta) < 1e-12), None)
+        if sw is not None and any(sw["ok"]):
+            draw(key, plot_alpha_sweep, sw,
+                 title=f"Fig. {key[3:]}: effect of alpha on problem (14), beta = {beta:g}")
+        else:
+            skipped[key] = f"no successful design in the alpha sweep at beta = {beta:g}"
+    par = results.get("pareto") or {}
+    if par.get("rows"):
+        draw("pareto", plot_pareto, par, alpha_sweep=sweeps[0] if sweeps else None)
+    else:
+        skipped["pareto"] = par.get("error", "Pareto sweep not available")
+    return written, skipped

@@ -1,0 +1,910 @@
+"""The experiments of Section 5 of the paper, each a function returning plain data.
+
+Every function takes what earlier stages produced (the model, the controllers) and
+returns dictionaries of numbers, lists and numpy arrays; nothing here plots or
+writes files (see :mod:`hinfwalk.experiments.figures` and
+:mod:`hinfwalk.experiments.report`). :func:`run_all` chains them for
+``hinfwalk reproduce``.
+
+The set-up (documented in ``docs/experiments.md``):
+
+* **static states** ``rho``: the feet stand where the model does not put them, the
+  offset ``[dx_f, dz_f, dx_r, dz_r]`` along
+  :data:`~hinfwalk.simulate.linear.DEFAULT_CONTACT_OFFSET` (front foot on a step
+  and ahead, rear foot behind: a wider stance than modelled) scaled so that
+  ``||rho|| = 0.412`` (the paper's value);
+* **initial error** ``r(0)``: the body 2 cm high, 1 cm forward and pitched by
+  0.05 rad, the legs following with the feet on the ground
+  (:data:`~hinfwalk.simulate.linear.DEFAULT_CONFIGURATION_ERROR`);
+* **disturbances** ``d(t)`` enter along ``rho / ||rho||`` on top of ``rho``;
+* **designs**: ``proposed`` is problem (14) at the default weights (the paper's
+  Section 5.1), ``proposed_bounded`` the same with ``||K||_2 <= k_max`` (issue 7),
+  ``robust`` problem (21), ``clqr`` the constrained LQR (``Q = 2000 I``,
+  ``R = 0.5 I``), ``observer`` the rebuilt observer-based baseline [26]; all SDPs
+  with one solver.
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+import sys
+import time
+import traceback
+import warnings
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hinfwalk.errors import HinfwalkError
+from hinfwalk.model.linear import ConstrainedLinearModel
+from hinfwalk.simulate.linear import (
+    DEFAULT_CONFIGURATION_ERROR,
+    DEFAULT_CONTACT_OFFSET,
+    RHO_NORM,
+    closed_loop_of,
+    initial_active_state,
+    simulate,
+    static_state,
+)
+from hinfwalk.simulate.signals import DISTURBANCES
+
+__all__ = [
+    "Settings",
+    "DESIGNS",
+    "PAPER",
+    "setup",
+    "run_designs",
+    "controller_summary",
+    "responses",
+    "table2",
+    "rms_gains",
+    "brl_vs_exact",
+    "realizations",
+    "kappa_sweep",
+    "alpha_sweeps",
+    "pareto",
+    "robot_section",
+    "spatial_section",
+    "claims",
+    "run_all",
+]
+
+#: The designs compared, in report order: (name, method, extra design options, label).
+DESIGNS: tuple[tuple[str, str, dict, str], ...] = (
+    ("proposed", "hinf", {}, "proposed H-inf, problem (14)"),
+    ("proposed_bounded", "hinf", {"max_gain": None}, "proposed H-inf with ||K||_2 <= k_max"),
+    ("robust", "robust", {}, "robust H-inf, problem (21)"),
+    ("clqr", "clqr", {}, "CLQR (Q = 2000 I, R = 0.5 I)"),
+    ("observer", "observer", {}, "observer-based H-inf [26] (rebuilt)"),
+)
+
+#: The paper's numbers (NOTES.md's table), for the report's comparison. They are the
+#: paper's claims, never our results.
+PAPER: dict[str, Any] = {
+    "n_variables": {"proposed": 62, "clqr": 60, "observer": 369},
+    "solve_time_s": {"proposed": 0.103, "clqr": 0.022, "observer": 28.207},
+    "steady_state_error": {"proposed": 0.0036, "clqr": 0.2094, "observer": 0.0007},
+    "rho_norm": 0.412,
+    "clqr_weights": {"Q": "2000 I6", "R": "0.5 I4"},
+    "robust_gamma": 0.092,
+    "realization_range": [0.02167, 0.02178],
+    "betas": [0.001, 0.01],
+    "spatial_n_variables": 288,
+    "cost_exponent": 4,
+}
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything that defines a run of the experiments (all of it goes in report.json).
+
+    Attributes
+    ----------
+    seed : int
+        Seed of the random realizations (the only random draw).
+    quick : bool
+        Reduced grids and counts (CI).
+    solver : str or None
+        The SDP solver of every design and analysis (None: each module's default,
+        Clarabel).
+    offset : tuple of 4 floats
+        Direction of the foot offset that defines ``rho``.
+    rho_norm : float
+        ``||rho||``.
+    configuration_error : tuple of 7 floats
+        Initial configuration error (projected onto the constraint tangent).
+    direction : {"rho", "ones"}
+        How the scalar disturbance enters the static-state channels.
+    dt : float
+        Simulation grid step [s].
+    bounded_gain : float
+        ``k_max`` of the ``proposed_bounded`` design.
+    realizations, kappas, count_per_kappa, alphas, betas, pareto_gains, pareto_torques
+        Sizes of the studies.
+    """
+
+    seed: int = 0
+    quick: bool = False
+    solver: str | None = None
+    offset: tuple[float, ...] = DEFAULT_CONTACT_OFFSET
+    rho_norm: float = RHO_NORM
+    configuration_error: tuple[float, ...] = DEFAULT_CONFIGURATION_ERROR
+    direction: str = "rho"
+    dt: float = 1e-3
+    bounded_gain: float = 1e3
+    realizations: int = 200
+    kappas: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
+    count_per_kappa: int = 30
+    alphas: tuple[float, ...] = tuple(float(a) for a in np.logspace(-3, 3, 13))
+    betas: tuple[float, ...] = (1e-3, 1e-2)
+    pareto_gains: tuple[float, ...] = (30.0, 100.0, 300.0, 1e3, 3e3, 1e4, 1e5)
+    pareto_torques: tuple[float, ...] = (10.0, 30.0, 100.0, 300.0, 1000.0)
+    sections: tuple[str, ...] = ("robot", "spatial")
+
+    @classmethod
+    def make(cls, *, seed: int = 0, quick: bool = False, solver: str | None = None,
+             **kw: Any) -> Settings:
+        """Defaults for a full or a ``quick`` run, overridden by ``kw``."""
+        base: dict[str, Any] = {"seed": seed, "quick": quick, "solver": solver}
+        if quick:
+            base.update(
+                dt=2e-3,
+                realizations=20,
+                kappas=(0.5, 1.0, 2.0),
+                count_per_kappa=6,
+                alphas=tuple(float(a) for a in np.logspace(-2, 2, 5)),
+                pareto_gains=(100.0, 1e3, 1e4),
+                pareto_torques=(30.0, 300.0),
+            )
+        base.update(kw)
+        return cls(**base)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+
+@dataclass
+class Setup:
+    """The model and the experiment's fixed inputs (from :func:`setup`)."""
+
+    model: ConstrainedLinearModel
+    rho: np.ndarray
+    r0: np.ndarray
+    offset_m: np.ndarray
+    info: dict = field(default_factory=dict)
+
+
+def _solver_kw(settings: Settings) -> dict[str, Any]:
+    return {} if settings.solver is None else {"solver": settings.solver}
+
+
+def setup(settings: Settings, model: ConstrainedLinearModel | None = None) -> Setup:
+    """Build the flat quadruped (unless given), ``rho`` and ``r(0)``.
+
+    Returns
+    -------
+    Setup
+        ``offset_m`` is the foot offset [m] whose static state is ``rho``.
+    """
+    from hinfwalk.model.flat_quadruped import flat_quadruped_model
+    from hinfwalk.model.linearize import static_state_from_contact_offset
+
+    model = model if model is not None else flat_quadruped_model()
+    rho = static_state(model, settings.offset, settings.rho_norm)
+    try:
+        unit = static_state_from_contact_offset(model, np.asarray(settings.offset, float))
+        offset_m = np.asarray(settings.offset, float) * settings.rho_norm / np.linalg.norm(unit)
+    except HinfwalkError:
+        offset_m = np.full(len(settings.offset), math.nan)
+    r0 = initial_active_state(model, settings.configuration_error)
+    info = {
+        "name": model.name,
+        "dims": {"n_active": model.n_active, "n_input": model.n_input,
+                 "n_static": model.n_static, "n_output": model.n_output},
+        "pose": model.pose,
+        "parameters": {k: v for k, v in (model.parameters or {}).items()
+                       if k in ("l1", "m1", "l2", "m2", "gravity")},
+        "u0": None if model.u0 is None else np.asarray(model.u0).tolist(),
+        "open_loop_eigenvalues_real": sorted(np.linalg.eigvals(model.A_r).real.tolist()),
+        "rho": rho.tolist(),
+        "rho_norm": float(np.linalg.norm(rho)),
+        "contact_offset_direction": list(settings.offset),
+        "contact_offset_m": offset_m.tolist(),
+        "r0": r0.tolist(),
+        "r0_norm": float(np.linalg.norm(r0)),
+        "configuration_error": list(settings.configuration_error),
+        "disturbance_direction": settings.direction,
+    }
+    return Setup(model, rho, r0, offset_m, info)
+
+
+# ------------------------------------------------------------------------ designs
+def controller_summary(ctrl) -> dict[str, Any]:
+    """The scalars of a :class:`~hinfwalk.design.types.Controller` (no matrices but K)."""
+    c = ctrl.certificate
+    sampled = c.extra.get("sampled") if isinstance(c.extra, dict) else None
+    K = np.asarray(ctrl.K, dtype=float)
+    return {
+        "method": ctrl.method,
+        "alpha": ctrl.alpha,
+        "beta": ctrl.beta,
+        "gamma": float(ctrl.gamma),
+        "K": K.tolist(),
+        "gain_fro": float(np.linalg.norm(K)),
+        "gain_2": float(np.linalg.norm(K, 2)),
+        "closed_loop_states": int(np.asarray(ctrl.closed_loop.A).shape[0]),
+        "certificate": {
+            "valid": bool(c.valid),
+            "max_real_eig": float(c.max_real_eig),
+            "hinf_norm": float(c.hinf_norm),
+            "lmi_margin": float(c.lmi_margin),
+            "cond_P": float(c.cond_P),
+            "sampled": sampled,
+        },
+        "solver": {
+            "name": ctrl.solver.name,
+            "status": ctrl.solver.status,
+            "solve_time_s": float(ctrl.solver.solve_time_s),
+            "wall_time_s": float(ctrl.solver.wall_time_s),
+            "iterations": ctrl.solver.iterations,
+            "n_variables": int(ctrl.solver.n_variables),
+            "n_solves": int(getattr(ctrl.solver, "n_solves", 1)),
+            "tried": list(ctrl.solver.tried),
+        },
+        "options": dict(ctrl.options),
+        "observer": (
+            {"eps_best": ctrl.extra.get("eps_best"), "eps_grid": ctrl.extra.get("eps_grid"),
+             "state": ctrl.extra.get("state")}
+            if ctrl.method == "observer" else None
+        ),
+    }
+
+
+def run_designs(setup_: Setup, settings: Settings,
+                progress: Callable[[str], None] | None = None) -> dict[str, dict[str, Any]]:
+    """Design every controller of :data:`DESIGNS` once, with the run's solver.
+
+    Returns
+    -------
+    dict
+        name -> ``{"label", "method", "ok", "controller" (Controller or None),
+        "summary" (dict or None), "error" (str or None), "wall_time_s"}``. A design
+        that raises a :class:`~hinfwalk.errors.HinfwalkError` is reported with
+        ``ok = False`` and the message.
+    """
+    from hinfwalk.design import design
+
+    out: dict[str, dict[str, Any]] = {}
+    for name, method, extra, label in DESIGNS:
+        kw: dict[str, Any] = dict(extra)
+        if "max_gain" in kw:
+            kw["max_gain"] = settings.bounded_gain
+            label = label.replace("k_max", f"{settings.bounded_gain:g}")
+        if method != "clqr":
+            kw.update(_solver_kw(settings))
+        t0 = time.perf_counter()
+        entry: dict[str, Any] = {"label": label, "method": method, "options": kw}
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                ctrl = design(setup_.model, method, **kw)
+            entry.update(ok=True, controller=ctrl, summary=controller_summary(ctrl), error=None,
+                         warnings=[str(w.message) for w in caught])
+        except HinfwalkError as exc:
+            entry.update(ok=False, controller=None, summary=None,
+                         error=f"{type(exc).__name__}: {exc}", warnings=[])
+        entry["wall_time_s"] = time.perf_counter() - t0
+        out[name] = entry
+        if progress:
+            if entry["ok"]:
+                s = entry["summary"]
+                progress(f"design {name}: gamma {s['gamma']:.4g}, ||K||_F {s['gain_fro']:.3g}, "
+                         f"{s['solver']['n_variables']} variables, solver "
+                         f"{s['solver']['solve_time_s']:.3f} s [{entry['wall_time_s']:.2f} s]")
+            else:
+                progress(f"design {name}: FAILED ({entry['error'][:160]})")
+    return out
+
+
+def _ok(designs: dict, name: str):
+    d = designs.get(name)
+    return d["controller"] if d and d.get("ok") else None
+
+
+# ---------------------------------------------------------------------- responses
+def responses(setup_: Setup, designs: dict, settings: Settings) -> dict[str, dict[str, Any]]:
+    """Figs. 3-8: every design's response to ``rho`` alone and with each disturbance.
+
+    Returns
+    -------
+    dict
+        name -> disturbance -> ``{"t", "z", "w", "d" (arrays), "summary" (dict),
+        "label", "formula"}``.
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for name, entry in designs.items():
+        ctrl = entry.get("controller")
+        if ctrl is None:
+            continue
+        system = closed_loop_of(ctrl, setup_.model)
+        out[name] = {}
+        for dname, dist in DISTURBANCES.items():
+            res = simulate(system, setup_.rho, disturbance=dname, direction=settings.direction,
+                           x0=setup_.r0, t_final=20.0 if dname == "none" else 60.0,
+                           dt=settings.dt)
+            out[name][dname] = {
+                "t": res.t, "z": res.z, "w": res.w, "d": res.d,
+                "summary": res.summary(), "label": entry["label"], "formula": dist.formula,
+            }
+    return out
+
+
+def table2(designs: dict, resp: dict) -> dict[str, Any]:
+    """Table 2: steady-state error, decision variables and solver time per design.
+
+    The steady-state error is ``||r(t_end)||`` of the simulated response to ``rho``
+    (``d = 0``) after the transients have decayed, beside the closed form
+    ``||C (A_r + B K)^{-1} A_rho rho||``.
+    """
+    rows: dict[str, Any] = {}
+    for name, entry in designs.items():
+        row: dict[str, Any] = {"label": entry["label"], "ok": entry["ok"]}
+        if entry["ok"]:
+            s = entry["summary"]
+            r = resp.get(name, {}).get("none", {}).get("summary", {})
+            row.update(
+                steady_state_error=r.get("z_final"),
+                steady_state_error_closed_form=r.get("z_steady_closed_form"),
+                t_end_s=r.get("t_end"),
+                transients_decayed=r.get("transients_decayed"),
+                n_variables=s["solver"]["n_variables"],
+                solve_time_s=s["solver"]["solve_time_s"],
+                wall_time_s=s["solver"]["wall_time_s"],
+                n_solves=s["solver"]["n_solves"],
+                iterations=s["solver"]["iterations"],
+                solver=s["solver"]["name"],
+                status=s["solver"]["status"],
+                gamma=s["gamma"],
+                hinf_norm=s["certificate"]["hinf_norm"],
+                gain_fro=s["gain_fro"],
+                stable_at_rate=(s["certificate"]["sampled"] or {}).get("stable"),
+            )
+        else:
+            row["error"] = entry["error"]
+        rows[name] = row
+    return {"rows": rows, "paper": {k: PAPER[k] for k in
+                                    ("n_variables", "solve_time_s", "steady_state_error")}}
+
+
+def rms_gains(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
+    """Section 2 / 5.2: measured ``||z||_M / ||w||_M`` beside the H-infinity norm and gamma."""
+    from hinfwalk.analysis.sweeps import rms_gain_study
+
+    out: dict[str, Any] = {}
+    for name in ("proposed", "proposed_bounded", "clqr", "observer"):
+        ctrl = _ok(designs, name)
+        if ctrl is None:
+            continue
+        system = closed_loop_of(ctrl, setup_.model)
+        periods = 3 if settings.quick else 6
+        out[name] = rms_gain_study(system, setup_.rho, gamma=ctrl.gamma,
+                                   direction=settings.direction, periods=periods,
+                                   dt=settings.dt)
+    return out
+
+
+def brl_vs_exact(designs: dict, settings: Settings) -> dict[str, Any]:
+    """Section 4.3: the BRL bound of each closed loop (K fixed) beside its exact norm."""
+    from hinfwalk.analysis.brl import brl_bound
+
+    out: dict[str, Any] = {}
+    for name, entry in designs.items():
+        ctrl = entry.get("controller")
+        if ctrl is None:
+            continue
+        cl = ctrl.closed_loop
+        t0 = time.perf_counter()
+        try:
+            kw = {} if settings.solver is None else {"solver": settings.solver}
+            b = brl_bound(cl.A, cl.B, cl.C, cl.D, **kw)
+            out[name] = {"brl_gamma": b.gamma, "exact_norm": b.exact_norm,
+                         "design_gamma": float(ctrl.gamma), "status": b.status,
+                         "solver": b.solver, "lmi_margin": b.lmi_margin,
+                         "ratio_brl_to_exact": (b.gamma / b.exact_norm if b.exact_norm > 0
+                                                else math.nan),
+                         "time_s": time.perf_counter() - t0}
+        except HinfwalkError as exc:
+            out[name] = {"error": f"{type(exc).__name__}: {exc}", "exact_norm":
+                         float(ctrl.certificate.hinf_norm), "design_gamma": float(ctrl.gamma)}
+    return out
+
+
+# ------------------------------------------------------------------- uncertainty
+def _study_controller(designs: dict) -> tuple[str | None, Any, str]:
+    ctrl = _ok(designs, "robust")
+    if ctrl is not None:
+        return "robust", ctrl, ""
+    for alt in ("proposed_bounded", "proposed"):
+        ctrl = _ok(designs, alt)
+        if ctrl is not None:
+            return alt, ctrl, (
+                f"the robust design failed ({designs['robust']['error'][:200]}); the study uses "
+                f"the '{alt}' design's K instead, whose gamma is a bound for the nominal model "
+                "only"
+            )
+    return None, None, "no design available"
+
+
+def realizations(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
+    """Section 5.3, Fig. 9: the design's gamma against the BRL bounds gamma_i of
+    ``settings.realizations`` realizations with ``||F_i||_2 <= 1``."""
+    from hinfwalk.analysis.realizations import realization_study
+
+    name, ctrl, note = _study_controller(designs)
+    if ctrl is None or setup_.model.uncertainty is None:
+        return {"available": False, "reason": note or "the model has no uncertainty blocks"}
+    solver = settings.solver or ("CLARABEL", "CVXOPT")
+    st = realization_study(setup_.model, ctrl.K, 1.0, settings.realizations, settings.seed,
+                           solver, with_brl=True)
+    g = [x for x in st["gamma_brl"] if x is not None and math.isfinite(x)]
+    ex = st["hinf_norm"]
+    pairs = [(gi, ei) for gi, ei in zip(st["gamma_brl"], ex, strict=True)
+             if gi is not None and math.isfinite(gi)]
+    gs = st["gamma_brl_stats"]
+    gamma = float(ctrl.gamma)
+    return {
+        "available": True,
+        "design": name,
+        "note": note,
+        "kappa": 1.0,
+        "gamma": gamma,
+        "count": st["count"],
+        "count_brl": len(g),
+        "seed": settings.seed,
+        "gammas": g,
+        "exact": ex,
+        "min": gs["min"], "max": gs["max"], "mean": gs["mean"], "std": gs["std"],
+        "relative_spread": (gs["max"] - gs["min"]) / gs["mean"] if g else math.nan,
+        "exact_stats": st["hinf_norm_stats"],
+        "nominal_hinf_norm": st["nominal_hinf_norm"],
+        "n_unstable": st["n_unstable"],
+        "all_below_gamma": bool(g and max(g) <= gamma * (1 + 1e-6)),
+        "all_above_exact": bool(pairs and all(gi >= ei * (1 - 1e-6) for gi, ei in pairs)),
+        "gamma_over_mean": gamma / gs["mean"] if g else math.nan,
+        "brl_failures": st["brl_failures"][:10],
+        "n_brl_failures": len(st["brl_failures"]),
+    }
+
+
+def _linear_fit(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if x.size < 2:
+        return {"slope": math.nan, "intercept": math.nan, "r2": math.nan}
+    A = np.vstack([x, np.ones_like(x)]).T
+    (a, b), *_ = np.linalg.lstsq(A, y, rcond=None)
+    res = y - (a * x + b)
+    tot = float(np.sum((y - y.mean()) ** 2))
+    r2 = 1.0 - float(np.sum(res**2)) / tot if tot > 0 else math.nan
+    return {"slope": float(a), "intercept": float(b), "r2": r2}
+
+
+def kappa_sweep(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
+    """Fig. 10: BRL bounds of realizations for growing ``kappa``, same K (designed for 1)."""
+    from hinfwalk.analysis.realizations import kappa_sweep as _sweep
+
+    name, ctrl, note = _study_controller(designs)
+    if ctrl is None or setup_.model.uncertainty is None:
+        return {"available": False, "reason": note or "the model has no uncertainty blocks"}
+    solver = settings.solver or ("CLARABEL", "CVXOPT")
+    sw = _sweep(setup_.model, ctrl.K, settings.kappas, settings.count_per_kappa, settings.seed,
+                with_brl=True, solver=solver)
+    gammas = [[x for x in st["gamma_brl"] if x is not None and math.isfinite(x)]
+              for st in sw["studies"]]
+    spread = [float(np.ptp(g)) if g else math.nan for g in gammas]
+    kap = np.asarray(sw["kappas"], float)
+    return {
+        "available": True,
+        "design": name,
+        "note": note,
+        "gamma": float(ctrl.gamma),
+        "kappas": sw["kappas"],
+        "count_per_kappa": sw["count_per_kappa"],
+        "seed": settings.seed,
+        "gammas": gammas,
+        "min": [min(g) if g else math.nan for g in gammas],
+        "max": [max(g) if g else math.nan for g in gammas],
+        "mean": [float(np.mean(g)) if g else math.nan for g in gammas],
+        "spread": spread,
+        "exact_spread": sw["spread"],
+        "n_unstable": sw["n_unstable"],
+        "fit": _linear_fit(kap, np.asarray(spread, float)),
+        "exact_fit": _linear_fit(kap, np.asarray(sw["spread"], float)),
+        "nominal_hinf_norm": sw.get("nominal_hinf_norm"),
+    }
+
+
+# ---------------------------------------------------------------------- sweeps
+def alpha_sweeps(setup_: Setup, settings: Settings,
+                 progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+    """Figs. 11-12: ``||K||_F`` and ``gamma`` against ``alpha`` for each ``beta``."""
+    from hinfwalk.analysis.sweeps import alpha_sweep
+
+    return [alpha_sweep(setup_.model, settings.alphas, b, method="hinf", rho=setup_.rho,
+                        progress=progress, **_solver_kw(settings)) for b in settings.betas]
+
+
+def pareto(setup_: Setup, settings: Settings) -> dict[str, Any]:
+    """Issue 7: gamma, exact norm and steady-state error against ``max_gain`` / ``max_torque``."""
+    from hinfwalk.design.api import pareto_sweep
+
+    rows = pareto_sweep(setup_.model, "hinf", max_gains=list(settings.pareto_gains),
+                        max_torques=list(settings.pareto_torques), rho=setup_.rho,
+                        **_solver_kw(settings))
+    for r in rows:
+        if "K" in r:
+            r["K"] = np.asarray(r["K"]).tolist()
+    return {"method": "hinf", "rows": rows}
+
+
+# -------------------------------------------------------------- other sections
+def robot_section(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
+    """Issue 5's nonlinear and MuJoCo table (if that module is installed)."""
+    try:
+        from hinfwalk.experiments.robot_runs import robot_runs
+    except ImportError as exc:
+        return {"available": False, "reason": f"hinfwalk.experiments.robot_runs missing ({exc})"}
+    ctrls = {n: e["controller"] for n, e in designs.items() if e.get("ok")}
+    data = robot_runs(ctrls, setup_.model, quick=settings.quick)
+    return {"available": True, **(data if isinstance(data, dict) else {"result": data})}
+
+
+def spatial_section(settings: Settings) -> dict[str, Any]:
+    """Issue 6's spatial quadruped section (if that module is installed)."""
+    try:
+        from hinfwalk.experiments.spatial import spatial_section as _spatial
+    except ImportError as exc:
+        return {"available": False, "reason": f"hinfwalk.experiments.spatial missing ({exc})"}
+    data = _spatial(robot="go2", quick=settings.quick)
+    return {"available": True, **(data if isinstance(data, dict) else {"result": data})}
+
+
+# ---------------------------------------------------------------------- claims
+def _get(d: Any, *keys: Any, default: Any = None) -> Any:
+    for k in keys:
+        if isinstance(d, dict) and k in d:
+            d = d[k]
+        elif isinstance(d, list) and isinstance(k, int) and -len(d) <= k < len(d):
+            d = d[k]
+        else:
+            return default
+    return d
+
+
+def _f(x: Any, digits: int = 3) -> str:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return "n/a"
+    if not math.isfinite(v):
+        return str(v)
+    if v != 0 and (abs(v) < 1e-3 or abs(v) >= 1e4):
+        return f"{v:.{max(digits - 1, 1)}e}"
+    return f"{v:.{digits}g}"
+
+
+def _monotone(y: list[float], increasing: bool, rtol: float = 1e-3) -> bool:
+    v = [x for x in y if x is not None and math.isfinite(x)]
+    if len(v) < 2:
+        return False
+    steps = np.diff(v)
+    tol = rtol * np.maximum(np.abs(v[:-1]), 1e-300)
+    return bool(np.all(steps >= -tol) if increasing else np.all(steps <= tol))
+
+
+def claims(results: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each row of NOTES.md's table of the paper's claims, beside our numbers.
+
+    Returns
+    -------
+    list of dict
+        ``id``, ``claim``, ``paper``, ``ours``, ``reproduced`` (True / False / None when
+        it could not be tested), ``why`` (one sentence where they differ).
+    """
+    t2 = _get(results, "table2", "rows", default={})
+    out: list[dict[str, Any]] = []
+
+    def add(cid: str, claim: str, paper: str, ours: str, ok: bool | None, why: str) -> None:
+        out.append({"id": cid, "claim": claim, "paper": paper, "ours": ours,
+                    "reproduced": ok, "why": why})
+
+    nv = {k: _get(t2, k, "n_variables") for k in ("proposed", "clqr", "observer")}
+    ok = None
+    why = "a design is missing"
+    if nv["proposed"] is not None and nv["observer"] is not None:
+        ok = nv["proposed"] == PAPER["n_variables"]["proposed"] and nv["observer"] > 2 * nv[
+            "proposed"]
+        why = (f"proposed {nv['proposed']} (paper 62: CVXPY counts P 6x6, U 4x6, gamma, eta); "
+               f"our CLQR solves the Riccati equation, not an SDP ({nv['clqr']} SDP variables); "
+               f"our observer rebuild of [26] has {nv['observer']} "
+               f"({_f(nv['observer'] / max(nv['proposed'], 1))}x the proposed, paper 6x)")
+    add("n_variables", "CVXPY-counted decision variables: proposed / CLQR / observer-based",
+        "62 / 60 / 369", " / ".join(str(nv[k]) for k in ("proposed", "clqr", "observer")), ok, why)
+
+    st = {k: _get(t2, k, "solve_time_s") for k in ("proposed", "clqr", "observer")}
+    ok, why = None, "a design is missing"
+    if None not in st.values():
+        r_obs = st["observer"] / st["proposed"] if st["proposed"] else math.nan
+        r_clqr = st["proposed"] / st["clqr"] if st["clqr"] else math.nan
+        ok = bool(r_obs > 5 and r_clqr > 1)
+        solver = _get(t2, "proposed", "solver")
+        why = (f"with {solver} (not MOSEK) the observer-based design takes {_f(r_obs)}x the "
+               f"proposed one (paper 280x) and the proposed {_f(r_clqr)}x CLQR (paper 5x, ours a "
+               f"Riccati solve); the observer time sums its "
+               f"{_get(t2, 'observer', 'n_solves')} grid SDPs")
+    add("solve_time", "solver time: proposed / CLQR / observer-based",
+        "0.103 s / 0.022 s / 28.207 s", " / ".join(f"{_f(st[k])} s" if st[k] is not None
+                                                   else "n/a" for k in st), ok, why)
+
+    ss = {k: _get(t2, k, "steady_state_error") for k in ("proposed", "clqr", "observer")}
+    ssb = _get(t2, "proposed_bounded", "steady_state_error")
+    ok, why = None, "a design is missing"
+    if ss["proposed"] is not None and ss["clqr"] is not None:
+        ratio = ss["clqr"] / max(ss["proposed"], 1e-300)
+        ok = bool(ratio > 10)
+        why = (f"CLQR leaves {_f(ratio)}x the proposed design's error (paper 58x); ours is "
+               f"smaller in absolute terms because the unbounded problem (14) returns "
+               f"||K||_F = {_f(_get(t2, 'proposed', 'gain_fro'))}")
+        if ssb is not None:
+            why += (f"; with ||K||_2 <= {_f(_get(results, 'settings', 'bounded_gain'))} the "
+                    f"error is {_f(ssb)}")
+        if ss["observer"] is not None:
+            why += ("; the observer-based design, which compensates rho, leaves "
+                    f"{_f(ss['observer'])}"
+                    f" ({'below' if ss['observer'] < ss['proposed'] else 'above'} the proposed, "
+                    "paper below)")
+    add("steady_state", "steady-state error ||r(inf)||, ||rho|| = 0.412: proposed / CLQR / "
+        "observer-based", "0.0036 / 0.2094 / 0.0007",
+        " / ".join(_f(ss[k]) for k in ss), ok, why)
+
+    opts = _get(results, "designs", "clqr", "options", default={}) or {}
+    add("clqr_weights", "CLQR weights", "Q = 2000 I6, R = 0.5 I (I4: B has 4 columns)",
+        "Q = 2000 I6, R = 0.5 I4 (the defaults of method 'clqr')",
+        True if _get(results, "designs", "clqr", "ok") else None,
+        "same weights; the paper's text says I3x3, which cannot multiply 4 inputs" + (
+            f" (options {opts})" if opts else ""))
+
+    rg = _get(results, "rms_gain", "proposed", default=[]) or []
+    resp = _get(results, "responses", "proposed", default={}) or {}
+    r0n = _get(results, "model", "r0_norm")
+    ok, why, ours = None, "the proposed design is missing", "n/a"
+    if rg and resp:
+        below = all(r["below_bound"] for r in rg)
+        peaks = {d: _get(resp, d, "z_peak_window") for d in ("sines", "square")}
+        dominated = all(p is not None and r0n is not None and p < 0.1 * r0n
+                        for p in peaks.values())
+        ok = bool(below and dominated)
+        gains = ", ".join(f"{r['disturbance']}/{r['input']}: {_f(r['gain'])}" for r in rg)
+        ours = (f"RMS gains {gains} <= ||G||inf = {_f(rg[0]['hinf_norm'])} <= gamma = "
+                f"{_f(rg[0]['gamma'])}; after the transients max ||r|| = "
+                f"{_f(peaks['sines'])} (sines), {_f(peaks['square'])} (square) "
+                f"vs ||r(0)|| = {_f(r0n)}")
+        why = ("the measured RMS gain stays under the H-inf bound and the error is dominated by "
+               "the initial transient, as in the paper" if ok else
+               "the disturbed error is not small against the initial error or a measured gain "
+               "exceeds the bound")
+    add("disturbances", "disturbances d(t) = 0.1 sin t + 0.1 sin 2t and 0.1 sign(sin(sin 0.2t)) "
+        "on top of rho are attenuated; the error is dominated by the initial transient",
+        "Figs. 5-8: attenuated", ours, ok, why)
+
+    rz = _get(results, "realizations", default={}) or {}
+    if rz.get("available"):
+        spread = rz["relative_spread"]
+        ok = bool(rz["all_below_gamma"] and rz["gamma_over_mean"] > 1.2 and spread < 0.02)
+        ours = (f"gamma = {_f(rz['gamma'])} ({rz['design']}); {rz['count_brl']} gamma_i in "
+                f"[{_f(rz['min'], 5)}, {_f(rz['max'], 5)}], mean {_f(rz['mean'], 5)}, relative "
+                f"spread {_f(spread)}")
+        why = (f"gamma overestimates every gamma_i by {_f(rz['gamma_over_mean'])}x (paper 4.2x) "
+               "and "
+               f"the gamma_i spread by {_f(100 * spread)} % (paper 0.5 %)")
+        if rz.get("note"):
+            why += "; " + rz["note"]
+    else:
+        ok, ours, why = None, "n/a", rz.get("reason", "not run")
+    add("realizations", "robust design's gamma vs the realizations' gamma_i (kappa = 1)",
+        "gamma = 0.092; all gamma_i in [0.02167, 0.02178]", ours, ok, why)
+
+    kz = _get(results, "kappa_sweep", default={}) or {}
+    if kz.get("available"):
+        fit = kz["fit"]
+        ok = bool(fit["r2"] > 0.95 and fit["slope"] > 0)
+        ours = (f"spread of gamma_i over kappa {kz['kappas']}: "
+                f"{', '.join(_f(s) for s in kz['spread'])}; linear fit slope {_f(fit['slope'])}, "
+                f"R^2 = {_f(fit['r2'], 4)}")
+        why = ("the spread grows linearly with kappa (R^2 > 0.95)" if ok else
+               "the spread is not linear in kappa over this range (R^2 <= 0.95 or not growing)")
+    else:
+        ok, ours, why = None, "n/a", kz.get("reason", "not run")
+    add("kappa", "spread of gamma_i grows linearly with kappa (K designed for kappa = 1)",
+        "Fig. 10: linear growth", ours, ok, why)
+
+    sw = _get(results, "alpha_sweeps", default=[]) or []
+    if sw:
+        parts, oks = [], []
+        for s in sw:
+            okm = [k for k, o in zip(s["gain_fro"], s["ok"], strict=True) if o]
+            gm = [g for g, o in zip(s["gamma"], s["ok"], strict=True) if o]
+            inc = _monotone(okm, True)
+            dec = _monotone(gm, False)
+            oks.append(inc and dec)
+            parts.append(f"beta {s['beta']:g}: ||K||_F {_f(min(okm) if okm else math.nan)}.."
+                         f"{_f(max(okm) if okm else math.nan)} "
+                         f"({'increasing' if inc else 'not monotone'}), gamma "
+                         f"{_f(max(gm) if gm else math.nan)}..{_f(min(gm) if gm else math.nan)} "
+                         f"({'decreasing' if dec else 'not monotone'}), "
+                         f"{sum(s['ok'])}/{len(s['ok'])} designs ok")
+        ok = bool(all(oks))
+        why = ("alpha trades gamma against ||K|| for both beta" if ok else
+               "along the alpha grid ||K||_F or gamma is not monotone, or designs failed")
+        add("alpha", "alpha is a slider between attenuation and gain; beta its sensitivity",
+            "Figs. 11-12 (beta = 0.001, 0.01)", "; ".join(parts), ok, why)
+        s0 = sw[0]
+        gm = [g for g, o in zip(s0["gamma"], s0["ok"], strict=True) if o]
+        ok = bool(_monotone(gm, False) and len(gm) >= 2 and max(gm) / max(min(gm), 1e-300) > 2)
+        add("recommendation", "fix beta = 0.001 and choose alpha for the wanted gamma",
+            "beta = 0.001", f"at beta = {s0['beta']:g} gamma spans {_f(min(gm) if gm else None)}"
+            f"..{_f(max(gm) if gm else None)} over alpha in [{_f(min(s0['alpha']))}, "
+            f"{_f(max(s0['alpha']))}]", ok,
+            "gamma decreases monotonically with alpha over a wide range, so alpha selects gamma"
+            if ok else "gamma does not span a usable range monotonically at beta = 0.001")
+    else:
+        add("alpha", "alpha is a slider between attenuation and gain; beta its sensitivity",
+            "Figs. 11-12", "n/a", None, "not run")
+        add("recommendation", "fix beta = 0.001 and choose alpha for the wanted gamma",
+            "beta = 0.001", "n/a", None, "not run")
+
+    sp = _get(results, "spatial", default={}) or {}
+    nvs = None
+    for path in (("n_variables", "hinf"), ("designs", "hinf", "n_variables"),
+                 ("designs", "proposed", "n_variables"), ("n_variables",)):
+        v = _get(sp, *path)
+        if isinstance(v, int | float):
+            nvs = v
+            break
+    exps = _cost_exponent(t2)
+    ours = ("fitted exponent of solver time in decision variables (proposed vs observer): "
+            f"{_f(exps)}")
+    if nvs is not None:
+        ours += f"; spatial quadruped proposed design: {int(nvs)} decision variables"
+    ok = None if nvs is None else bool(int(nvs) == PAPER["spatial_n_variables"])
+    why = ("spatial section not available" if nvs is None else
+           "the same counting rule (P 12x12, U m x 12, gamma, eta) gives the paper's 288"
+           if ok else "the spatial robot's sizes differ from the paper's (12 inputs assumed there)")
+    why += ("; two points only give a rough exponent (paper: O(p^4))" if math.isfinite(exps)
+            else "")
+    add("cost", "cost O(p^4) in decision variables p; spatial quadruped: 288 decision variables",
+        "O(p^4); 288", ours, ok, why)
+    return out
+
+
+def _cost_exponent(t2: dict) -> float:
+    a, b = _get(t2, "proposed"), _get(t2, "observer")
+    try:
+        pa, pb = float(a["n_variables"]), float(b["n_variables"])
+        ta = float(a["solve_time_s"])
+        tb = float(b["solve_time_s"]) / max(int(b.get("n_solves") or 1), 1)
+        return math.log(tb / ta) / math.log(pb / pa)
+    except (TypeError, KeyError, ValueError, ZeroDivisionError):
+        return math.nan
+
+
+# ---------------------------------------------------------------------- run_all
+def _versions() -> dict[str, str]:
+    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for mod in ("numpy", "scipy", "cvxpy", "clarabel", "control", "pinocchio", "mujoco",
+                "matplotlib"):
+        try:
+            m = __import__(mod)
+            out[mod] = str(getattr(m, "__version__", "?"))
+        except Exception:  # noqa: BLE001 - a missing optional module is just reported
+            out[mod] = "not installed"
+    try:
+        from importlib.metadata import version
+
+        out["hinfwalk"] = version("hinfwalk")
+    except Exception:  # noqa: BLE001
+        out["hinfwalk"] = "?"
+    return out
+
+
+def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
+            model: ConstrainedLinearModel | None = None) -> dict[str, Any]:
+    """Run every experiment; return all results as plain data.
+
+    Each stage is timed; a stage that raises an unexpected exception is recorded
+    under ``errors`` (with its traceback's last line) and the run goes on, so the
+    report says what failed instead of not being written.
+
+    Returns
+    -------
+    dict
+        ``settings``, ``meta`` (versions, stage timings), ``model``, ``designs``
+        (summaries), ``table2``, ``responses`` (summaries), ``rms_gain``,
+        ``brl_vs_exact``, ``realizations``, ``kappa_sweep``, ``alpha_sweeps``,
+        ``pareto``, ``robot``, ``spatial``, ``claims``, ``errors``, and under
+        ``_arrays`` the time series and the Controller objects for the figures
+        (not written to report.json).
+    """
+    say = progress or (lambda msg: None)
+    t_start = time.perf_counter()
+    results: dict[str, Any] = {"settings": settings.to_dict(), "errors": {}}
+    timings: dict[str, float] = {}
+    arrays: dict[str, Any] = {}
+
+    def stage(name: str, fn: Callable[[], Any], default: Any = None) -> Any:
+        say(f"[{name}] ...")
+        t0 = time.perf_counter()
+        try:
+            value = fn()
+        except Exception as exc:  # noqa: BLE001 - recorded in the report, run goes on
+            tb = traceback.format_exc().strip().splitlines()
+            where = tb[-3].strip() if len(tb) > 2 else ""
+            results["errors"][name] = f"{type(exc).__name__}: {exc} ({where})"
+            value = default
+            say(f"[{name}] FAILED: {type(exc).__name__}: {exc}")
+        timings[name] = time.perf_counter() - t0
+        say(f"[{name}] done in {timings[name]:.1f} s")
+        return value
+
+    su = stage("model", lambda: setup(settings, model))
+    if su is None:
+        results["meta"] = {"versions": _versions(), "stage_times_s": timings}
+        results["claims"] = []
+        results["_arrays"] = arrays
+        return results
+    results["model"] = su.info
+    arrays["setup"] = su
+    designs = stage("designs", lambda: run_designs(su, settings, say), {}) or {}
+    arrays["designs"] = designs
+    results["designs"] = {
+        n: {"label": e["label"], "method": e["method"], "ok": e["ok"], "error": e["error"],
+            "warnings": e.get("warnings", []), "wall_time_s": e["wall_time_s"],
+            "options": {k: v for k, v in e.get("options", {}).items()},
+            **({"summary": e["summary"]} if e["ok"] else {})}
+        for n, e in designs.items()
+    }
+    resp = stage("responses", lambda: responses(su, designs, settings), {}) or {}
+    arrays["responses"] = resp
+    results["responses"] = {n: {d: r["summary"] for d, r in v.items()} for n, v in resp.items()}
+    results["table2"] = table2(designs, resp)
+    results["rms_gain"] = stage("rms_gain", lambda: rms_gains(su, designs, settings), {})
+    results["brl_vs_exact"] = stage("brl_vs_exact", lambda: brl_vs_exact(designs, settings), {})
+    results["realizations"] = stage("realizations", lambda: realizations(su, designs, settings),
+                                    {"available": False, "reason": "stage failed"})
+    results["kappa_sweep"] = stage("kappa_sweep", lambda: kappa_sweep(su, designs, settings),
+                                   {"available": False, "reason": "stage failed"})
+    results["alpha_sweeps"] = stage("alpha_sweeps", lambda: alpha_sweeps(su, settings, say), [])
+    results["pareto"] = stage("pareto", lambda: pareto(su, settings),
+                              {"method": "hinf", "rows": [], "error": "stage failed"})
+    if "robot" in settings.sections:
+        results["robot"] = stage("robot", lambda: robot_section(su, designs, settings),
+                                 {"available": False, "reason": "stage failed"})
+    else:
+        results["robot"] = {"available": False, "reason": "section skipped (--skip robot)"}
+    if "spatial" in settings.sections:
+        results["spatial"] = stage("spatial", lambda: spatial_section(settings),
+                                   {"available": False, "reason": "stage failed"})
+    else:
+        results["spatial"] = {"available": False, "reason": "section skipped (--skip spatial)"}
+    results["claims"] = claims(results)
+    results["meta"] = {
+        "versions": _versions(),
+        "stage_times_s": timings,
+        "total_time_s": time.perf_counter() - t_start,
+        "deterministic": "every number but the timings is a function of the settings",
+    }
+    results["_arrays"] = arrays
+    return results
