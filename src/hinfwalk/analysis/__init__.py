@@ -20,6 +20,16 @@ from hinfwalk.analysis.realizations import (
     sample_F,
     sample_realizations,
 )
+from hinfwalk.analysis.sampled import (
+    delay_crossings,
+    delay_margin,
+    discrete_hinf_norm,
+    discrete_hinf_norm_peak,
+    discretize_zoh,
+    sampled_certificate,
+    sampled_closed_loop,
+    spectral_radius,
+)
 
 __all__ = [
     "BrlResult",
@@ -38,5 +48,13 @@ __all__ = [
     "realization_study",
     "sample_F",
     "sample_realizations",
+    "delay_crossings",
+    "delay_margin",
+    "discrete_hinf_norm",
+    "discrete_hinf_norm_peak",
+    "discretize_zoh",
+    "sampled_certificate",
+    "sampled_closed_loop",
+    "spectral_radius",
     "validate_system",
 ]

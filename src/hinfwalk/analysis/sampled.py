@@ -1,0 +1,339 @@
+"""The controller at its sampling rate: ZOH discretization, one sample of delay,
+discrete H-infinity norm, and the delay margin of the continuous design (issue 7).
+
+Sampled loop (rate ``f``, period ``h = 1/f``): the plant
+``r' = A_r r + B u + A_rho rho`` sees inputs held constant over each period
+(zero-order hold, ``rho`` included); the control computed from ``r[k]`` is applied
+``d`` samples later (``d = 1`` by default)::
+
+    r[k+1] = Ad r[k] + Bd u_app[k] + Ed rho[k],      u_app[k] = K r[k - d]
+
+With ``d = 1`` the state is augmented with the held input ``v[k] = u_app[k]``::
+
+    [r; v][k+1] = [[Ad, Bd], [K, 0]] [r; v][k] + [Ed; 0] rho[k],   z[k] = [C 0] [r; v][k]
+
+See ``docs/analysis.md`` for the equations of the discrete norm (bilinear map) and
+of the delay margin (Chen-Gu-Nett crossing test).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+
+from hinfwalk.analysis.norms import _as_real_matrix, hinf_norm, hinf_norm_peak, validate_system
+from hinfwalk.errors import InputError
+
+__all__ = [
+    "discretize_zoh",
+    "sampled_closed_loop",
+    "spectral_radius",
+    "discrete_hinf_norm",
+    "discrete_hinf_norm_peak",
+    "delay_margin",
+    "delay_crossings",
+    "sampled_certificate",
+]
+
+
+def _square(A, name: str) -> np.ndarray:
+    A = _as_real_matrix(A, name, (None, None))
+    if A.shape[0] != A.shape[1] or A.shape[0] == 0:
+        raise InputError(
+            f"argument '{name}' must be a non-empty square matrix (n x n); got {A.shape}"
+        )
+    return A
+
+
+def _positive(value: float, name: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"argument '{name}' must be a positive number; got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise InputError(f"argument '{name}' must be a positive finite number; got {value!r}")
+    return v
+
+
+def discretize_zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretization ``(Ad, Bd) = (e^{A dt}, int_0^dt e^{A s} ds B)``.
+
+    Computed as one matrix exponential of the augmented matrix::
+
+        expm([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]]
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m)
+    dt : float
+        Sampling period in seconds.
+
+    Returns
+    -------
+    Ad : ndarray, shape (n, n)
+    Bd : ndarray, shape (n, m)
+    """
+    A = _square(A, "A")
+    n = A.shape[0]
+    B = _as_real_matrix(B, "B", (n, None))
+    dt = _positive(dt, "dt")
+    m = B.shape[1]
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A * dt
+    M[:n, n:] = B * dt
+    E = sla.expm(M)
+    return E[:n, :n].copy(), E[:n, n:].copy()
+
+
+def sampled_closed_loop(
+    A_r, B, A_rho, C, K, rate: float = 1000.0, delay_samples: int = 1
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Discrete closed loop of a gain sampled at ``rate`` Hz with ZOH and a delay.
+
+    Parameters
+    ----------
+    A_r : array_like, shape (n, n)
+    B : array_like, shape (n, m)
+    A_rho : array_like, shape (n, s)
+        The static states enter as an input held by the ZOH.
+    C : array_like, shape (p, n)
+    K : array_like, shape (m, n)
+        ``u = K r``.
+    rate : float
+        Sampling rate in Hz (period ``1/rate``).
+    delay_samples : int
+        Whole samples between measuring ``r[k]`` and applying ``K r[k]``
+        (``0``: instantaneous; ``1``: the control computed at ``k`` acts from ``k+1``).
+
+    Returns
+    -------
+    Ad, Bd, Cd, Dd : ndarray
+        State ``[r; v_1; ...; v_d]`` (``v_1`` the input now applied), input ``rho``,
+        output ``z = C r``.
+    """
+    A_r = _square(A_r, "A_r")
+    n = A_r.shape[0]
+    B = _as_real_matrix(B, "B", (n, None))
+    A_rho = _as_real_matrix(A_rho, "A_rho", (n, None))
+    C = _as_real_matrix(C, "C", (None, n))
+    m, s, p = B.shape[1], A_rho.shape[1], C.shape[0]
+    K = _as_real_matrix(K, "K", (m, n))
+    rate = _positive(rate, "rate")
+    if int(delay_samples) != delay_samples or delay_samples < 0:
+        raise InputError(f"argument 'delay_samples' must be an integer >= 0; got {delay_samples}")
+    d = int(delay_samples)
+    Ad, G = discretize_zoh(A_r, np.hstack([B, A_rho]), 1.0 / rate)
+    Bu, Ed = G[:, :m], G[:, m:]
+    if d == 0:
+        return Ad + Bu @ K, Ed, C.copy(), np.zeros((p, s))
+    N = n + d * m
+    Acl = np.zeros((N, N))
+    Acl[:n, :n] = Ad
+    Acl[:n, n:n + m] = Bu  # r[k+1] = Ad r + Bu v_1 + Ed rho
+    for i in range(d - 1):  # v_i[k+1] = v_{i+1}[k]
+        Acl[n + i * m:n + (i + 1) * m, n + (i + 1) * m:n + (i + 2) * m] = np.eye(m)
+    Acl[n + (d - 1) * m:, :n] = K  # v_d[k+1] = K r[k]
+    Bcl = np.zeros((N, s))
+    Bcl[:n] = Ed
+    Ccl = np.zeros((p, N))
+    Ccl[:, :n] = C
+    return Acl, Bcl, Ccl, np.zeros((p, s))
+
+
+def spectral_radius(A) -> float:
+    """Largest eigenvalue modulus of ``A``."""
+    A = _square(A, "A")
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
+def discrete_hinf_norm_peak(Ad, Bd, Cd, Dd=None, *, rtol: float = 1e-8) -> tuple[float, float]:
+    """H-infinity norm of a discrete system and the angle ``theta`` of its peak.
+
+    ``sup_{theta in [0, pi]} sigma_max(Cd (e^{j theta} I - Ad)^-1 Bd + Dd)``, computed
+    exactly through the bilinear map ``z = (1 + s)/(1 - s)``, which sends the unit
+    circle onto the imaginary axis (``theta = 2 arctan w``). The continuous
+    equivalent, with ``W = (I + Ad)^-1``::
+
+        Ac = W (Ad - I),   Bc = sqrt(2) W Bd,   Cc = sqrt(2) Cd W,   Dc = Dd - Cd W Bd
+
+    has the same norm; it is computed by :func:`hinf_norm_peak`. When ``Ad`` has an
+    eigenvalue near ``-1`` the realization ``(-Ad, -Bd, Cd, Dd)`` of ``G(-z)`` (same norm)
+    is used instead.
+
+    Returns
+    -------
+    norm : float
+        ``inf`` if the spectral radius of ``Ad`` is ``>= 1 - tiny``.
+    theta : float
+        Angle (rad/sample) of the peak; the physical frequency is ``theta / dt``.
+    """
+    Ad, Bd, Cd, Dd = validate_system(Ad, Bd, Cd, Dd)
+    n = Ad.shape[0]
+    if spectral_radius(Ad) >= 1.0 - 1e-13:
+        return math.inf, math.nan
+    I = np.eye(n)
+    flip = False
+    if np.linalg.cond(I + Ad) > 1e4 and np.linalg.cond(I - Ad) < np.linalg.cond(I + Ad):
+        Ad, Bd, flip = -Ad, -Bd, True
+    W = np.linalg.inv(I + Ad)
+    Ac = W @ (Ad - I)
+    r2 = math.sqrt(2.0)
+    Bc = r2 * (W @ Bd)
+    Cc = r2 * (Cd @ W)
+    Dc = Dd - Cd @ W @ Bd
+    norm, w = hinf_norm_peak(Ac, Bc, Cc, Dc, rtol=rtol)
+    theta = math.pi if math.isinf(w) else 2.0 * math.atan(w)
+    if flip:
+        theta = math.pi - theta
+    return norm, theta
+
+
+def discrete_hinf_norm(Ad, Bd, Cd, Dd=None, *, rtol: float = 1e-8) -> float:
+    """H-infinity norm of the discrete system ``(Ad, Bd, Cd, Dd)`` (see
+    :func:`discrete_hinf_norm_peak`); ``inf`` if it is not Schur stable."""
+    return discrete_hinf_norm_peak(Ad, Bd, Cd, Dd, rtol=rtol)[0]
+
+
+def delay_crossings(A0, A1, *, tol: float = 1e-6) -> list[tuple[float, float]]:
+    """Frequencies and delays where ``x' = A0 x + A1 x(t - tau)`` has a root ``j w``.
+
+    A root ``s = j w`` (``w > 0``) with ``z = e^{-j w tau}`` solves
+    ``det(j w I - A0 - z A1) = 0``; with its conjugate equation
+    ``det(-j w I - A0 - z^-1 A1) = 0`` this gives (Chen, Gu & Nett 1995) the
+    quadratic eigenvalue problem, with ``(+)`` the Kronecker sum::
+
+        (A1 (x) I) z^2 + (A0 (+) A0) z + (I (x) A1) = 0
+
+    whose unimodular eigenvalues ``z`` are the only candidates. For each, the
+    imaginary eigenvalues ``j w`` of ``A0 + z A1`` give ``tau = (-arg z mod 2 pi) / w``,
+    the smallest non-negative delay of that crossing.
+
+    Returns
+    -------
+    list of (omega, tau)
+        Sorted by ``tau``.
+    """
+    A0 = _square(A0, "A0")
+    n = A0.shape[0]
+    A1 = _as_real_matrix(A1, "A1", (n, n))
+    I = np.eye(n)
+    Q2 = np.kron(A1, I)
+    Q1 = np.kron(A0, I) + np.kron(I, A0)
+    Q0 = np.kron(I, A1)
+    N = n * n
+    # companion linearization: [[0, I], [-Q0, -Q1]] v = z [[I, 0], [0, Q2]] v
+    L = np.zeros((2 * N, 2 * N))
+    L[:N, N:] = np.eye(N)
+    L[N:, :N] = -Q0
+    L[N:, N:] = -Q1
+    R = np.eye(2 * N)
+    R[N:, N:] = Q2
+    zs = sla.eigvals(L, R)
+    zs = zs[np.isfinite(zs)]
+    scale = float(np.linalg.norm(A0, 2) + np.linalg.norm(A1, 2)) or 1.0
+    out: list[tuple[float, float]] = []
+    for z in zs:
+        if abs(abs(z) - 1.0) > tol:
+            continue
+        z = z / abs(z)
+        lam = np.linalg.eigvals(A0 + z * A1)
+        for s in lam:
+            if abs(s.real) > tol * scale or abs(s.imag) <= tol * scale:
+                continue
+            w = float(s.imag)
+            zz = z
+            if w < 0:  # the conjugate crossing: s* = -j|w| belongs to z*
+                w, zz = -w, np.conj(z)
+            tau = float(np.mod(-np.angle(zz), 2 * math.pi)) / w
+            out.append((w, tau))
+    out.sort(key=lambda t: t[1])
+    # merge duplicates
+    merged: list[tuple[float, float]] = []
+    for w, tau in out:
+        if merged and abs(merged[-1][1] - tau) <= 1e-9 * max(1.0, tau) and abs(
+            merged[-1][0] - w
+        ) <= 1e-6 * max(1.0, w):
+            continue
+        merged.append((w, tau))
+    return merged
+
+
+def delay_margin(A_r, B, K) -> float:
+    """Largest input delay (seconds) the continuous loop ``u = K r`` tolerates.
+
+    The loop ``r' = A_r r + B K r(t - tau)`` is stable for every ``tau`` in
+    ``[0, delay_margin)``: the first delay at which a characteristic root reaches
+    the imaginary axis (:func:`delay_crossings` with ``A0 = A_r``, ``A1 = B K``).
+
+    Returns
+    -------
+    float
+        ``0.0`` if ``A_r + B K`` is not Hurwitz; ``inf`` if no root ever crosses
+        (delay-independent stability).
+    """
+    A_r = _square(A_r, "A_r")
+    n = A_r.shape[0]
+    B = _as_real_matrix(B, "B", (n, None))
+    K = _as_real_matrix(K, "K", (B.shape[1], n))
+    A1 = B @ K
+    if np.max(np.linalg.eigvals(A_r + A1).real) >= 0:
+        return 0.0
+    cr = delay_crossings(A_r, A1)
+    return cr[0][1] if cr else math.inf
+
+
+def sampled_certificate(
+    A_r, B, A_rho, C, K, rate: float = 1000.0, delay_samples: int = 1
+) -> dict[str, Any]:
+    """Does the continuous design survive its control rate?
+
+    Parameters
+    ----------
+    A_r, B, A_rho, C, K
+        The model (9) and the gain ``u = K r``.
+    rate : float
+        Sampling rate in Hz.
+    delay_samples : int
+        Samples of computation delay (default 1).
+
+    Returns
+    -------
+    dict
+        ``rate_hz``, ``dt_s``, ``delay_samples``, ``stable`` (spectral radius ``< 1``),
+        ``spectral_radius``, ``hinf_norm_discrete`` (rho -> z, ``inf`` if unstable),
+        ``peak_frequency_hz``, ``hinf_norm_continuous``, ``delay_margin_s``,
+        ``effective_delay_s`` (``(delay_samples + 1/2) dt``: the delay plus the ZOH's
+        half sample) and ``delay_margin_ok`` (margin > effective delay).
+    """
+    rate = _positive(rate, "rate")
+    Ad, Bd, Cd, Dd = sampled_closed_loop(A_r, B, A_rho, C, K, rate, delay_samples)
+    rho = spectral_radius(Ad)
+    stable = bool(rho < 1.0)
+    if stable:
+        norm, theta = discrete_hinf_norm_peak(Ad, Bd, Cd, Dd)
+        peak_hz = theta * rate / (2 * math.pi)
+    else:
+        norm, peak_hz = math.inf, math.nan
+    A_r = np.asarray(A_r, dtype=float)
+    B = np.asarray(B, dtype=float)
+    K = np.asarray(K, dtype=float)
+    cont = hinf_norm(A_r + B @ K, A_rho, C)
+    dm = delay_margin(A_r, B, K)
+    eff = (int(delay_samples) + 0.5) / rate
+    return {
+        "rate_hz": rate,
+        "dt_s": 1.0 / rate,
+        "delay_samples": int(delay_samples),
+        "stable": stable,
+        "spectral_radius": rho,
+        "hinf_norm_discrete": float(norm),
+        "peak_frequency_hz": float(peak_hz),
+        "hinf_norm_continuous": float(cont),
+        "delay_margin_s": float(dm),
+        "effective_delay_s": eff,
+        "delay_margin_ok": bool(dm > eff),
+    }
