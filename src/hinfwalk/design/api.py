@@ -25,6 +25,7 @@ from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
 __all__ = [
     "DEFAULT_ALPHA",
     "DEFAULT_BETA",
+    "DEFAULT_MAX_COND",
     "METHODS",
     "check_stabilizable",
     "design",
@@ -37,6 +38,9 @@ METHODS = ("hinf", "robust", "clqr", "observer")
 DEFAULT_BETA = 1e-3
 #: Default alpha; see docs/design.md ("Choosing alpha").
 DEFAULT_ALPHA = 1.0
+#: Default bound on cond(P) of the hinf / robust designs (``max_cond=None`` removes it);
+#: see docs/design.md ("Numerics").
+DEFAULT_MAX_COND = 1e3
 
 
 def _positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
@@ -152,7 +156,9 @@ def design(
     Q, R
         CLQR weights (default ``2000 I``, ``0.5 I``).
     **options
-        ``max_cond`` (cond(P) bound), ``p_max`` (``P <= p_max I``),
+        ``max_cond`` (bound on cond(P), default :data:`DEFAULT_MAX_COND`; ``None``
+        gives the paper's problem exactly), ``max_pole`` (closed-loop poles in
+        ``|lambda| <= max_pole`` rad/s), ``p_max`` (``P <= p_max I``),
         ``ellipsoid_points`` (states the torque ellipsoid must contain),
         ``objective`` (``"paper"`` or ``"gamma"``), ``margin`` (strict-inequality
         margin, default 1e-8 in scaled coordinates), ``scale`` (default True),
@@ -193,7 +199,7 @@ def design(
         rate = _positive(rate, "rate")
     if method in ("clqr",):
         bad = [k for k, v in (("max_gain", max_gain), ("max_torque", max_torque)) if v is not None]
-        bad += [k for k in ("max_cond", "p_max", "ellipsoid_points") if k in options]
+        bad += [k for k in ("max_cond", "p_max", "ellipsoid_points", "max_pole") if k in options]
         if bad:
             raise InputError(
                 f"{', '.join(bad)} are options of the 'hinf' and 'robust' designs, not of 'clqr'"
@@ -222,8 +228,8 @@ def design(
             raise InputError("Q and R are weights of method 'clqr'")
         a = DEFAULT_ALPHA if alpha is None else _positive(alpha, "alpha")
         b = DEFAULT_BETA if beta is None else _positive(beta, "beta", allow_zero=True)
-        known = {"max_cond", "p_max", "ellipsoid_points", "objective", "margin", "scale",
-                 "rtol", "robust_samples"}
+        known = {"max_cond", "p_max", "ellipsoid_points", "max_pole", "objective", "margin",
+                 "scale", "rtol", "robust_samples"}
         unknown = set(options) - known
         if unknown:
             raise InputError(
@@ -233,6 +239,9 @@ def design(
         if max_gain is not None:
             kw["max_gain"] = _positive(max_gain, "max_gain")
         kw["max_torque"] = _torque(max_torque, model.n_input)
+        kw["max_cond"] = kw.get("max_cond", DEFAULT_MAX_COND)
+        if kw.get("max_pole") is not None:
+            kw["max_pole"] = _positive(kw["max_pole"], "max_pole")
         if kw.get("max_cond") is not None:
             kw["max_cond"] = _positive(kw["max_cond"], "max_cond")
             if kw["max_cond"] < 1:
@@ -266,11 +275,13 @@ def design(
             )
             ctrl = dataclasses.replace(ctrl, certificate=cert)
             if not sampled.get("stable", True):
+                sr = sampled.get("spectral_radius", math.nan)
+                dm = sampled.get("delay_margin_s", math.nan)
                 msg = (
-                    f"{method} design is NOT stable when sampled at {rate:g} Hz (zero-order hold, "
-                    f"one sample of delay; spectral radius {sampled.get('spectral_radius', math.nan):.4g},"
-                    f" delay margin {sampled.get('delay_margin_s', math.nan):.3g} s): bound the gain "
-                    "(max_gain) or raise the rate"
+                    f"{method} design is NOT stable when sampled at {rate:g} Hz (zero-order "
+                    f"hold, one sample of delay; spectral radius {sr:.4g}, delay margin "
+                    f"{dm:.3g} s): bound the closed-loop poles (max_pole, e.g. "
+                    f"{0.2 * rate:.3g} rad/s) or the gain (max_gain), or raise the rate"
                 )
                 warnings.warn(msg, stacklevel=2)
     solver_info = dataclasses.replace(ctrl.solver, wall_time_s=time.perf_counter() - t0)

@@ -174,7 +174,8 @@ def gain_checks(K: np.ndarray, P: np.ndarray | None = None, u_max=None) -> dict[
         wt = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", K, P, K), 0.0))
         out["worst_torque"] = wt.tolist()
     if u_max is not None:
-        out["torque_bound"] = np.broadcast_to(np.asarray(u_max, dtype=float), (K.shape[0],)).tolist()
+        ub = np.broadcast_to(np.asarray(u_max, dtype=float), (K.shape[0],))
+        out["torque_bound"] = ub.tolist()
     return out
 
 

@@ -80,7 +80,8 @@ def design_clqr(model, *, Q=None, R=None, rtol: float = cert_mod.DEFAULT_RTOL) -
     K, X, dt = clqr_gain(A_r, B, Qm, Rm)
     res = A_r.T @ X + X @ A_r - X @ B @ np.linalg.solve(Rm, B.T @ X) + Qm
     resid = float(np.linalg.norm(res) / max(np.linalg.norm(Qm), 1e-300))
-    cl = StateSpace(A_r + B @ K, np.array(A_rho), np.array(C), np.zeros((C.shape[0], A_rho.shape[1])))
+    D = np.zeros((C.shape[0], A_rho.shape[1]))
+    cl = StateSpace(A_r + B @ K, np.array(A_rho), np.array(C), D)
     mre = cert_mod.max_real_eig(cl.A)
     norm = cert_mod.hinf_norm(cl.A, cl.B, cl.C, cl.D) if mre < 0 else float("inf")
     extra = cert_mod.gain_checks(K, np.linalg.inv(X))

@@ -25,7 +25,13 @@ from hinfwalk.design import certificate as cert_mod
 from hinfwalk.design.lmi import Scaling, gain_bound_lmi, lmi13, lmi15, torque_bound_lmis
 from hinfwalk.design.sdp import SdpOutcome, solve_sdp, sym
 from hinfwalk.design.types import Controller, SolverInfo, StateSpace
-from hinfwalk.errors import InfeasibleError, InputError
+from hinfwalk.errors import (
+    DesignError,
+    InaccurateSolutionError,
+    InfeasibleError,
+    InputError,
+    SolverError,
+)
 
 __all__ = ["BrlSolution", "DEFAULT_MARGIN", "design_hinf", "solve_brl"]
 
@@ -76,6 +82,7 @@ def solve_brl(
     max_cond: float | None = None,
     p_max: float | None = None,
     ellipsoid_points: np.ndarray | None = None,
+    max_pole: float | None = None,
     margin: float = DEFAULT_MARGIN,
     scale: bool = True,
     objective: str = "paper",
@@ -105,6 +112,9 @@ def solve_brl(
         ``P <= p_max I`` (bounds the ``-eta`` term).
     ellipsoid_points
         Array (k, n) of states that must lie in the ellipsoid ``r^T P^-1 r <= 1``.
+    max_pole
+        Closed-loop eigenvalues in the disk ``|lambda| <= max_pole`` [rad/s]
+        (``[[-w P, A P + B U], [(A P + B U)^T, -w P]] < 0``, same P).
     margin
         Margin of the strict inequalities (scaled coordinates).
     scale
@@ -120,7 +130,6 @@ def solve_brl(
         Naming the bound to loosen when the problem is feasible without it.
     """
     n, m = B.shape
-    s, p = A_rho.shape[1], C.shape[0]
     sc = Scaling.for_model(A_r, B, A_rho, C, unc) if scale else Scaling.identity(n, m)
     As, Bs, Rs, Cs, us = sc.scale_data(A_r, B, A_rho, C, unc)
     kap = sc.kappa
@@ -174,8 +183,17 @@ def solve_brl(
         lst = []
         for r0 in pts:
             rt = (r0 / T).reshape(-1, 1)
-            lst.append(sym(cp.bmat([[np.array([[kap]]), rt.T], [rt, Ps]])) >> 0)  # r0^T P^-1 r0 <= 1
+            # r0^T P^-1 r0 <= 1                                        (B4)
+            lst.append(sym(cp.bmat([[np.array([[kap]]), rt.T], [rt, Ps]])) >> 0)
         bound_cons["ellipsoid_points"] = lst
+    if max_pole is not None:
+        bounds["max_pole"] = float(max_pole)
+        # disk region |lambda| <= w: [[-w P, A P + B U], [., -w P]] < 0     (B5)
+        w = float(max_pole) * sc.tau
+        X = As @ Ps + Bs @ Us
+        bound_cons["max_pole"] = [
+            sym(cp.bmat([[-w * Ps, X], [X.T, -w * Ps]])) << -margin * np.eye(2 * n)
+        ]
     all_cons = cons + [c for v in bound_cons.values() for c in v]
 
     if objective == "paper":
@@ -189,22 +207,29 @@ def solve_brl(
     else:
         raise InputError(f"objective must be 'paper' or 'gamma', got {objective!r}")
     problem = cp.Problem(cp.Minimize(obj), all_cons)
-    name = "problem (21) (robust H-infinity, LMI (15))" if robust else "problem (14) (H-infinity, LMI (13))"
+    name = (
+        "problem (21) (robust H-infinity, LMI (15))"
+        if robust
+        else "problem (14) (H-infinity, LMI (13))"
+    )
     try:
         outcome = solve_sdp(problem, solver, tol=tol, what=name)
-    except InfeasibleError as exc:
-        if not (bounds and _diagnose):
-            if robust:
-                raise InfeasibleError(
-                    f"{exc} The uncertainty may be too large for any gain: scale the M blocks "
-                    "down or use method='hinf'."
-                ) from None
+    except (InfeasibleError, SolverError, DesignError) as exc:
+        if not _diagnose or type(exc) is DesignError:
             raise
-        raise _diagnose_infeasible(
-            exc, A_r, B, A_rho, C, unc, robust=robust, alpha=alpha, beta=beta, solver=solver,
-            tol=tol, bounds=bounds, margin=margin, scale=scale, objective=objective,
-            max_torque=max_torque, ellipsoid_points=ellipsoid_points,
-        ) from None
+        if bounds:
+            err = _diagnose_bounds(
+                exc, A_r, B, A_rho, C, unc, robust=robust, alpha=alpha, beta=beta,
+                solver=solver, tol=tol, bounds=bounds, margin=margin, scale=scale,
+                objective=objective, max_torque=max_torque, ellipsoid_points=ellipsoid_points,
+            )
+            if err is not None:
+                raise err from None
+        if robust:
+            raise _diagnose_uncertainty(
+                exc, A_r, B, A_rho, C, unc, solver=solver, tol=tol, margin=margin, scale=scale
+            ) from None
+        raise
 
     Pv = np.asarray(Ps.value, dtype=float)
     Pv = (Pv + Pv.T) / 2
@@ -231,17 +256,59 @@ def solve_brl(
     )
 
 
-def _diagnose_infeasible(exc, A_r, B, A_rho, C, unc, *, bounds, max_torque, ellipsoid_points,
-                         **kw) -> InfeasibleError:
-    """Error path only: re-solve without each bound to name the one(s) to loosen."""
-    base = dict(max_gain=None, max_torque=None, max_cond=None, p_max=None, ellipsoid_points=None)
+def _status_of(exc: Exception) -> str:
+    return {InfeasibleError: "infeasible", InaccurateSolutionError: "inaccurate"}.get(
+        type(exc), "solver failure"
+    )
+
+
+def _diagnose_uncertainty(exc, A_r, B, A_rho, C, unc, **kw) -> Exception:
+    """Error path only: find the largest uncertainty scale for which (15) is solvable."""
+    try:
+        solve_brl(A_r, B, A_rho, C, None, robust=False, _diagnose=False, **kw)
+    except Exception:  # noqa: BLE001 - the nominal problem fails as well: report the original
+        return exc
+    lo, hi = 0.0, 1.0
+    for _ in range(7):
+        mid = 0.5 * (lo + hi)
+        try:
+            solve_brl(A_r, B, A_rho, C, unc.scaled(mid), robust=True, _diagnose=False, **kw)
+            lo = mid
+        except Exception:  # noqa: BLE001
+            hi = mid
+    return InfeasibleError(
+        f"{exc}. The nominal problem (14) is solvable, so the uncertainty is too large for "
+        f"Theorem 1's LMI (15) ({_status_of(exc)}): it is solvable with the M blocks scaled by "
+        f"about {lo:.3g} (model.with_uncertainty(model.uncertainty.scaled({lo:.3g}))). Reduce "
+        "the uncertainty or use method='hinf'."
+    )
+
+
+def _diagnose_bounds(exc, A_r, B, A_rho, C, unc, *, bounds, max_torque, ellipsoid_points,
+                     **kw) -> Exception | None:
+    """Error path only: re-solve without each bound to name the one(s) to loosen.
+
+    ``None`` when the problem fails without the bounds as well.
+    """
+    # max_cond is a default numerical guard: kept in the reference problem unless it is
+    # the culprit itself
+    base = dict(max_gain=None, max_torque=None, max_cond=bounds.get("max_cond"), p_max=None,
+                ellipsoid_points=None, max_pole=None)
+    culprits = []
     try:
         free = solve_brl(A_r, B, A_rho, C, unc, _diagnose=False, **base, **kw)
-    except Exception:  # noqa: BLE001 - the unbounded problem fails as well
-        return InfeasibleError(f"{exc} The problem is infeasible even without the bounds "
-                               f"({_bounds_text(bounds)}).")
-    culprits = []
+    except Exception:  # noqa: BLE001 - fails with max_cond alone (or even without it)
+        if base["max_cond"] is None:
+            return None
+        base["max_cond"] = None
+        try:
+            free = solve_brl(A_r, B, A_rho, C, unc, _diagnose=False, **base, **kw)
+        except Exception:  # noqa: BLE001 - the unbounded problem fails as well
+            return None
+        culprits.append("max_cond")
     for key in bounds:
+        if key == "max_cond":
+            continue
         one = dict(base)
         if key == "max_torque":
             one["max_torque"] = max_torque
@@ -251,10 +318,8 @@ def _diagnose_infeasible(exc, A_r, B, A_rho, C, unc, *, bounds, max_torque, elli
             one[key] = bounds[key]
         try:
             solve_brl(A_r, B, A_rho, C, unc, _diagnose=False, **one, **kw)
-        except InfeasibleError:
+        except (InfeasibleError, SolverError):
             culprits.append(key)
-        except Exception:  # noqa: BLE001
-            pass
     free_info = (f"without bounds the design has ||K||_2 = {np.linalg.norm(free.K, 2):.4g}, "
                  f"gamma = {free.gamma:.4g}, max worst torque over its ellipsoid = "
                  f"{max(cert_mod.gain_checks(free.K, free.P)['worst_torque']):.4g}")
@@ -262,7 +327,7 @@ def _diagnose_infeasible(exc, A_r, B, A_rho, C, unc, *, bounds, max_torque, elli
         names = ", ".join(f"{k}={bounds[k]}" for k in culprits)
         return InfeasibleError(
             f"the bound {names} is too tight to be met: loosen {' / '.join(culprits)} "
-            f"({free_info})"
+            f"(with it the SDP is {_status_of(exc)}; {free_info})"
         )
     return InfeasibleError(
         f"the bounds {_bounds_text(bounds)} cannot be met together (each alone is feasible): "
@@ -288,9 +353,12 @@ def certify_brl(sol: BrlSolution, A_r, B, A_rho, C, unc=None, *, robust: bool,
     if max_torque is not None:
         for i, (w, u) in enumerate(zip(extra["worst_torque"], extra["torque_bound"], strict=True)):
             if w > u * (1 + btol):
-                failed.append(f"worst torque of joint {i} over the ellipsoid {w:.6g} exceeds {u:.6g}")
+                failed.append(f"worst torque of joint {i} over the ellipsoid {w:.6g} > {u:.6g}")
     if "max_cond" in sol.bounds and np.linalg.cond(sol.P) > sol.bounds["max_cond"] * (1 + btol):
         failed.append(f"cond(P) = {np.linalg.cond(sol.P):.4g} exceeds max_cond")
+    extra["max_abs_pole"] = float(np.max(np.abs(np.linalg.eigvals(Acl))))
+    if "max_pole" in sol.bounds and extra["max_abs_pole"] > sol.bounds["max_pole"] * (1 + btol):
+        failed.append(f"a closed-loop pole has |lambda| = {extra['max_abs_pole']:.6g} > max_pole")
     extra["eta"] = sol.eta
     extra["lmi_margin_scaled"] = float(np.max(np.linalg.eigvalsh(
         (sol.lmi_value_scaled + sol.lmi_value_scaled.T) / 2)))
@@ -314,16 +382,17 @@ def certify_brl(sol: BrlSolution, A_r, B, A_rho, C, unc=None, *, robust: bool,
 
 def brl_controller(model, *, robust: bool, alpha: float, beta: float, solver=None, tol=None,
                    max_gain=None, max_torque=None, max_cond=None, p_max=None,
-                   ellipsoid_points=None, margin: float = DEFAULT_MARGIN, scale: bool = True,
-                   objective: str = "paper", rtol: float = cert_mod.DEFAULT_RTOL,
-                   robust_samples: int = 16) -> Controller:
+                   ellipsoid_points=None, max_pole=None, margin: float = DEFAULT_MARGIN,
+                   scale: bool = True, objective: str = "paper",
+                   rtol: float = cert_mod.DEFAULT_RTOL, robust_samples: int = 16) -> Controller:
     """Solve, certify and package (14) / (21) for a validated model."""
     t0 = time.perf_counter()
     unc = model.uncertainty if robust else None
     sol = solve_brl(
         model.A_r, model.B, model.A_rho, model.C, unc, robust=robust, alpha=alpha, beta=beta,
         solver=solver, tol=tol, max_gain=max_gain, max_torque=max_torque, max_cond=max_cond,
-        p_max=p_max, ellipsoid_points=ellipsoid_points, margin=margin, scale=scale,
+        p_max=p_max, ellipsoid_points=ellipsoid_points, max_pole=max_pole, margin=margin,
+        scale=scale,
         objective=objective,
     )
     method = "robust" if robust else "hinf"

@@ -146,27 +146,30 @@ def schur_complement(Mat: np.ndarray, k: int) -> np.ndarray:
     return M11 - M12 @ np.linalg.solve(M22, M21)
 
 
-def gain_bound_lmi(U, eta, k_max: float, U_map=None) -> Any:
-    """``[[k_max eta I_m, U], [U^T, k_max eta I_n]] >= 0``, i.e. ``||U||_2 <= k_max eta``.
+def gain_bound_lmi(U, eta, k_max: float) -> Any:
+    """``[[eta I_m, U / k_max], [U^T / k_max, eta I_n]] >= 0``, i.e. ``||U||_2 <= k_max eta``.
 
     With ``P >= eta I`` this gives ``||K||_2 = ||U P^-1||_2 <= ||U||_2 / eta <= k_max``.
     Linear in ``(U, eta)``; ``eta`` is the paper's own variable, so no normalisation of
-    ``P`` is needed.
+    ``P`` is needed. (Written with ``U / k_max`` so that a huge, inactive bound keeps
+    the data well scaled.)
     """
     m, n = U.shape
-    return bmat([[k_max * eta * _eye(m), U], [U.T, k_max * eta * _eye(n)]])
+    V = U / float(k_max)
+    return bmat([[eta * _eye(m), V], [V.T, eta * _eye(n)]])
 
 
 def torque_bound_lmis(U, P, u_max) -> list[Any]:
-    """``[[u_i^2, U_i], [U_i^T, P]] >= 0`` for each joint i (row ``U_i`` of ``U``).
+    """``[[1, U_i / u_i], [U_i^T / u_i, P]] >= 0`` for each joint i (row ``U_i`` of ``U``).
 
-    By a Schur complement this is ``U_i P^-1 U_i^T = K_i P K_i^T <= u_i^2``, i.e.
+    Equivalent (congruence) to ``[[u_i^2, U_i], [U_i^T, P]] >= 0``; by a Schur
+    complement this is ``U_i P^-1 U_i^T = K_i P K_i^T <= u_i^2``, i.e.
     ``max_{r^T P^-1 r <= 1} |K_i r| = sqrt(K_i P K_i^T) <= u_i``.
     """
     out = []
     for i, ui in enumerate(np.atleast_1d(u_max)):
-        Ui = U[i : i + 1, :]
-        out.append(bmat([[np.array([[float(ui) ** 2]]), Ui], [Ui.T, P]]))
+        Vi = U[i : i + 1, :] / float(ui)
+        out.append(bmat([[np.ones((1, 1)), Vi], [Vi.T, P]]))
     return out
 
 
@@ -284,7 +287,7 @@ class Scaling:
         return self.S[:, None] * Ks / self.T[None, :]
 
     def eps_orig(self, eps_s):
-        """Young scalars of the original data: ``eps_i = x^2 tau^2 m_i^2 eps~_i = m_i^2 eps~_i / (a c)``.
+        """Young scalars of the original data: ``eps_i = m_i^2 eps~_i / (a c)``.
 
         The congruence of :class:`Scaling`, extended by ``x tau m_i`` on the rows of
         ``-eps_i I``, maps ``eps~_i M~_i M~_i^T`` onto ``eps_i M_i M_i^T``. Used by the

@@ -122,13 +122,17 @@ def solver_options(name: str, tol: float | None) -> dict[str, Any]:
 
     ``tol`` sets the solver's gap and feasibility tolerances (absolute and relative
     alike); ``None`` keeps hinfwalk's defaults (1e-9 for the interior-point solvers,
-    1e-7 for SCS, which is first order).
+    1e-7 for SCS, which is first order). Clarabel also gets a static regularisation of
+    1e-7 (measured: fewer numerical failures on the bounded designs).
     """
     if tol is not None and not (np.isfinite(tol) and tol > 0):
         raise InputError(f"tol must be a positive finite number, got {tol!r}")
     if name == "CLARABEL":
         t = 1e-9 if tol is None else tol
-        return {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t, "max_iter": 400}
+        # static regularisation 1e-7 (Clarabel's default 1e-8): inactive bounds (a huge
+        # max_torque) otherwise end in NumericalError at the first iterations
+        return {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t, "max_iter": 400,
+                "static_regularization_constant": 1e-7}
     if name == "SCS":
         t = 1e-7 if tol is None else tol
         return {"eps_abs": t, "eps_rel": t, "max_iters": 200_000}
