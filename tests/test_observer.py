@@ -277,3 +277,27 @@ def test_infeasible_everywhere():
         with pytest.raises(InfeasibleError):  # a decay rate no gain within cond <= 10 reaches
             ob.design_observer(model, eps_grid=[1.0], solver="CVXOPT", decay_rate=1e3,
                                max_cond=10.0)
+
+
+def test_measured_feedback_variant_is_one_exact_sdp():
+    """u = K y + K_rho rho_hat: LMI (O5) has no bilinear term; one SDP, no grid."""
+    model = _quadruped()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est = ob.design_observer(model, eps_grid=GRID)
+        mea = ob.design_observer(model, eps_grid=GRID, feedback="measured")
+    cert = mea.certificate
+    assert cert.valid and cert.lmi_margin < 0
+    assert mea.solver.n_solves == 1 and mea.extra["eps_grid"] == []
+    assert mea.extra["grid"][0]["eps"] is None and mea.extra["eps_best"] is None
+    cl = mea.closed_loop
+    cl2 = ob.observer_closed_loop(model, mea.K, mea.extra["K_rho"], mea.extra["L"],
+                                  feedback="measured")
+    np.testing.assert_allclose(cl2.A, cl.A)
+    assert np.max(np.linalg.eigvals(cl.A).real) < 0
+    assert _linf(cl) <= mea.gamma * (1 + 1e-5)
+    # without Young's relation the bound is tighter than the grid's best
+    assert mea.gamma < est.gamma
+    # the LMI (O5) at the solution, evaluated independently: the Lyapunov part
+    # diag(P~^-1, X~) certifies the decay rate of the scaled closed loop
+    assert mea.certificate.extra["decay_rate_achieved"] >= mea.options["decay_rate"] * (1 - 1e-6)

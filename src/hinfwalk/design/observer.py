@@ -65,6 +65,7 @@ __all__ = [
     "observer_closed_loop",
     "observer_lmi",
     "observer_lmi_exact",
+    "observer_lmi_measured",
     "static_basis",
     "young_bound",
 ]
@@ -185,6 +186,34 @@ def observer_lmi(aug: _Aug, P, U, X, Y, K_w, gamma, eps: float, decay: float = 0
         [aug.C @ P, CSr, Z((p, s)), -gamma * np.eye(p), Z((p, na)), Z((p, na))],
         [se * aug.C_a.T, Z((na, na)), Z((na, s)), Z((na, p)), -X, Z((na, na))],
         [Z((na, n)), YC, Z((na, s)), Z((na, p)), Z((na, na)), -eps * X],
+    ]
+    return _bmat(blocks)
+
+
+def observer_lmi_measured(aug: _Aug, P, U, X, Y, K_w, gamma, decay: float = 0.0) -> Any:
+    """LMI (O5) of the variant ``u = K y + K_w w_hat`` (``feedback="measured"``).
+
+    In the coordinates ``(r, eps)`` the closed loop is
+    ``[[A_r + B K, -B K_w S_w], [0, A_a - L C_a]]`` with input ``[A_rho; E]`` and output
+    ``[C, 0]``; after the congruence with ``diag(P, I, I, I)`` every block is linear in
+    ``(P, U, X, Y, K_w, gamma)``: no bilinear term, hence no Young relation and no grid.
+    """
+    n, q = aug.n, aug.q
+    na = n + q
+    s = aug.A_rho.shape[1]
+    p = aug.C.shape[0]
+    Z = np.zeros
+    G12 = -(aug.B @ K_w @ aug.S_w)  # (O5) coupling, linear in K_w
+    Pi1 = aug.A_r @ P + aug.B @ U
+    Pi1 = Pi1 + Pi1.T + 2 * decay * P
+    XA = X @ aug.A_a - Y @ aug.C_a
+    Pi2 = XA + XA.T + 2 * decay * X
+    XE = X @ aug.E
+    blocks = [
+        [Pi1, G12, aug.A_rho, P @ aug.C.T],
+        [G12.T, Pi2, XE, Z((na, p))],
+        [aug.A_rho.T, XE.T, -gamma * np.eye(s), Z((s, p))],
+        [aug.C @ P, Z((p, na)), Z((p, s)), -gamma * np.eye(p)],
     ]
     return _bmat(blocks)
 
@@ -338,7 +367,7 @@ class ObserverPoint:
 
     def summary(self) -> dict[str, Any]:
         return {
-            "eps": self.eps,
+            "eps": None if math.isnan(self.eps) else self.eps,
             "status": self.status,
             "gamma": self.gamma,
             "solve_time_s": self.solve_time_s,
@@ -350,7 +379,7 @@ class ObserverPoint:
 
 def _build_problem(aug: _Aug, eps: float, *, alpha: float, beta: float, compensation: str,
                    margin: float, decay: float = 0.0, max_cond: float | None = None,
-                   ) -> tuple[cp.Problem, dict[str, Any]]:
+                   feedback: str = "estimate") -> tuple[cp.Problem, dict[str, Any]]:
     n, q, m = aug.n, aug.q, aug.B.shape[1]
     na = n + q
     P = cp.Variable((n, n), symmetric=True, name="P")
@@ -363,10 +392,13 @@ def _build_problem(aug: _Aug, eps: float, *, alpha: float, beta: float, compensa
         K_w: Any = cp.Variable((m, q), name="K_w")
     else:
         K_w = -np.linalg.pinv(aug.B) @ aug.A_w if q else np.zeros((m, 0))
-    M = observer_lmi(aug, P, U, X, Y, K_w, g, eps, decay)
+    if feedback == "measured":
+        M = observer_lmi_measured(aug, P, U, X, Y, K_w, g, decay)
+    else:
+        M = observer_lmi(aug, P, U, X, Y, K_w, g, eps, decay)
     dim = M.shape[0]
     cons = [
-        sym(M) << -margin * np.eye(dim),  # (O3) < 0
+        sym(M) << -margin * np.eye(dim),  # (O3) < 0  (or (O5) < 0)
         P >> eta * np.eye(n),  # P > eta I
         X >> eta * np.eye(na),  # X > eta I
         eta >= margin,
@@ -384,13 +416,16 @@ def _build_problem(aug: _Aug, eps: float, *, alpha: float, beta: float, compensa
 
 def _solve_point(aug: _Aug, eps: float, *, alpha, beta, compensation, margin, solver, tol,
                  decay: float = 0.0, max_cond: float | None = None,
-                 ) -> tuple[ObserverPoint, int]:
+                 feedback: str = "estimate") -> tuple[ObserverPoint, int]:
     prob, var = _build_problem(aug, eps, alpha=alpha, beta=beta, compensation=compensation,
-                               margin=margin, decay=decay, max_cond=max_cond)
+                               margin=margin, decay=decay, max_cond=max_cond,
+                               feedback=feedback)
     nvar = count_variables(prob)
     t0 = time.perf_counter()
     try:
-        out = solve_sdp(prob, solver, tol=tol, what=f"observer SDP (O3) at eps = {eps:.4g}")
+        what = ("observer SDP (O5)" if feedback == "measured"
+                else f"observer SDP (O3) at eps = {eps:.4g}")
+        out = solve_sdp(prob, solver, tol=tol, what=what)
     except (InfeasibleError, InaccurateSolutionError, SolverError, DesignError) as exc:
         # no SdpOutcome on failure: the solver's own time when CVXPY kept it, else wall time
         st = _stat_time(prob)
@@ -444,7 +479,8 @@ def _eps_grid(eps_grid: Any) -> list[float]:
     return [float(x) for x in arr]
 
 
-_KNOWN_OPTIONS = {"tol", "decay_rate", "max_cond", "compensation", "margin", "rtol", "scale"}
+_KNOWN_OPTIONS = {"tol", "decay_rate", "max_cond", "compensation", "margin", "rtol", "scale",
+                  "feedback"}
 
 
 def design_observer(
@@ -476,7 +512,10 @@ def design_observer(
         (``cond(P), cond(X) <= max_cond``, default 1e4; ``None`` for none),
         ``compensation`` (``"pinv"``: ``K_w = -B^+ A_w``, default; ``"design"``: ``K_w``
         a decision variable), ``margin`` (strictness, default 1e-7), ``rtol``
-        (certificate tolerance), ``scale`` (default True).
+        (certificate tolerance), ``scale`` (default True), ``feedback``
+        (``"estimate"``: ``u = K r_hat + K_rho rho_hat``, the observer-based controller
+        of [26], default; ``"measured"``: ``u = K y + K_rho rho_hat``, whose LMI (O5) has
+        no bilinear term, so one SDP is solved and ``eps_grid`` is ignored).
 
     Returns
     -------
@@ -531,6 +570,11 @@ def design_observer(
     margin = _positive(options.get("margin", DEFAULT_MARGIN), "margin")
     rtol = _positive(options.get("rtol", cert_mod.DEFAULT_RTOL), "rtol")
     scale = bool(options.get("scale", True))
+    feedback = options.get("feedback", "estimate")
+    if feedback not in ("estimate", "measured"):
+        raise InputError(f"feedback must be 'estimate' or 'measured', got {feedback!r}")
+    if feedback == "measured":
+        grid = [math.nan]  # (O5) is exact: no Young scalar, one SDP
 
     A_r = np.asarray(model.A_r, dtype=float)
     B = np.asarray(model.B, dtype=float)
@@ -559,7 +603,7 @@ def design_observer(
     for eps in grid:
         pt, nvar = _solve_point(aug, eps, alpha=a_w, beta=b_w, compensation=compensation,
                                 margin=margin, solver=solver, tol=tol, decay=decay_s,
-                                max_cond=max_cond)
+                                max_cond=max_cond, feedback=feedback)
         points.append(pt)
 
     solved = sorted((p for p in points if p.values is not None), key=lambda p: p.gamma)
@@ -578,14 +622,15 @@ def design_observer(
 
     winner = None
     for pt in solved:
-        res = _finish(model, sc, aug, pt, rtol=rtol, decay=decay)
+        res = _finish(model, sc, aug, pt, rtol=rtol, decay=decay, feedback=feedback)
         if res["certificate"].valid:
             winner = (pt, res)
             break
         pt.status = "certificate_failed"
         pt.message = "; ".join(res["certificate"].extra.get("checks_failed", []))
     if winner is None:
-        pt, res = solved[0], _finish(model, sc, aug, solved[0], rtol=rtol, decay=decay)
+        pt, res = solved[0], _finish(model, sc, aug, solved[0], rtol=rtol, decay=decay,
+                                     feedback=feedback)
         cert_mod.require_valid(
             res["certificate"], "observer",
             hint="No grid point passed. Try a tighter tol, another solver or a lower max_cond.",
@@ -609,15 +654,15 @@ def design_observer(
     )
     extra = dict(res["extra"])
     extra.update({
-        "eps_grid": grid,
+        "eps_grid": [] if feedback == "measured" else grid,
         "grid": [p.summary() | {"gamma": (None if p.gamma is None else
                                           float(sc.gamma_orig(p.gamma)))} for p in points],
-        "eps_best": pt.eps,
+        "eps_best": None if feedback == "measured" else pt.eps,
         "gamma_scaled": pt.gamma,
         "scaling": sc.to_dict(),
     })
     opts = {"tol": tol, "decay_rate": decay, "max_cond": max_cond, "compensation": compensation,
-            "margin": margin, "scale": scale, "feedback": "estimate"}
+            "margin": margin, "scale": scale, "feedback": feedback}
     return Controller(
         method="observer", K=res["K"], gamma=res["gamma"], alpha=a_w, beta=b_w,
         closed_loop=res["closed_loop"], certificate=res["certificate"], solver=info,
@@ -626,7 +671,7 @@ def design_observer(
 
 
 def _finish(model: ConstrainedLinearModel, sc: Scaling, aug: _Aug, pt: ObserverPoint, *,
-            rtol: float, decay: float) -> dict[str, Any]:
+            rtol: float, decay: float, feedback: str = "estimate") -> dict[str, Any]:
     """Map one solved point back to the original coordinates and certify it."""
     v = pt.values
     assert v is not None
@@ -644,10 +689,16 @@ def _finish(model: ConstrainedLinearModel, sc: Scaling, aug: _Aug, pt: ObserverP
     K_rho = K_w @ V.T
     L = np.vstack([L_r, V @ L_w])
     gamma = float(sc.gamma_orig(pt.gamma))
-    cl = observer_closed_loop(model, K, K_rho, L, basis=V)
-    M3 = np.asarray(observer_lmi(aug, v["P"], v["U"], v["X"], v["Y"], Kws, pt.gamma, pt.eps,
-                                 decay * tau))
-    M2 = observer_lmi_exact(aug, v["P"], v["U"], v["X"], v["Y"], Kws, pt.gamma)
+    cl = observer_closed_loop(model, K, K_rho, L, basis=V, feedback=feedback)
+    if feedback == "measured":
+        M3 = np.asarray(observer_lmi_measured(aug, v["P"], v["U"], v["X"], v["Y"], Kws,
+                                              pt.gamma, decay * tau))
+        M2 = np.asarray(observer_lmi_measured(aug, v["P"], v["U"], v["X"], v["Y"], Kws,
+                                              pt.gamma))
+    else:
+        M3 = np.asarray(observer_lmi(aug, v["P"], v["U"], v["X"], v["Y"], Kws, pt.gamma,
+                                     pt.eps, decay * tau))
+        M2 = observer_lmi_exact(aug, v["P"], v["U"], v["X"], v["Y"], Kws, pt.gamma)
     Pinv = np.linalg.inv(v["P"])
     Lyap = np.block([[Pinv, np.zeros((n, aug.q + n))],
                      [np.zeros((n + aug.q, n)), v["X"]]])
@@ -665,7 +716,7 @@ def _finish(model: ConstrainedLinearModel, sc: Scaling, aug: _Aug, pt: ObserverP
         "decay_rate_achieved": float(-np.max(eig.real)),
         "dc_gain_norm": dc_norm,
         "lmi_coordinates": "scaled",
-        "young_eps": pt.eps,
+        "young_eps": None if math.isnan(pt.eps) else pt.eps,
     }
     cert = cert_mod.certify(cl, gamma, lmi_value=M3, P=Lyap, rtol=rtol, extra=extra_cert)
     extra = {
