@@ -64,6 +64,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-torque", type=float, nargs="+", help="torque bound, one value or one per joint"
     )
     d.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz] (default 1000)")
+    d.add_argument(
+        "--max-cond", type=float, help="bound on cond(P) (default 1e3; see docs/design.md)"
+    )
+    d.add_argument(
+        "--no-max-cond", action="store_true", help="no bound on cond(P): the paper's problem"
+    )
+    d.add_argument("--max-pole", type=float, help="closed-loop poles in |lambda| <= this [rad/s]")
+    d.add_argument("--tol", type=float, help="solver tolerance")
+    d.add_argument(
+        "--uncertainty-scale", type=float, help="multiply the model's M blocks by this factor"
+    )
     d.add_argument("--out", required=True, help="output folder")
 
     s = sub.add_parser("simulate", help="simulate a closed loop")

@@ -279,7 +279,8 @@ def _diagnose_uncertainty(exc, A_r, B, A_rho, C, unc, **kw) -> Exception:
     return InfeasibleError(
         f"{exc}. The nominal problem (14) is solvable, so the uncertainty is too large for "
         f"Theorem 1's LMI (15) ({_status_of(exc)}): it is solvable with the M blocks scaled by "
-        f"about {lo:.3g} (model.with_uncertainty(model.uncertainty.scaled({lo:.3g}))). Reduce "
+        f"about {lo:.3g} (model.with_uncertainty(model.uncertainty.scaled({lo:.3g})), or the CLI "
+        f"option --uncertainty-scale {lo:.3g}). Reduce "
         "the uncertainty or use method='hinf'."
     )
 
