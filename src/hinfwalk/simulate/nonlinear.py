@@ -1,0 +1,735 @@
+"""The closed loop on the nonlinear multibody robot (Pinocchio, KKT dynamics).
+
+The *true* robot is a :class:`~hinfwalk.model.robot.ContactRobot` whose contact
+targets are the modelled ones plus the scenario's offset (and whose masses and
+lengths may differ from the model's). Its constrained dynamics
+(:meth:`ContactRobot.constrained_dynamics`, the KKT system of Section 3) are
+integrated with a fixed-step classical Runge-Kutta scheme at the control rate
+(default 1 kHz, optionally several substeps per control period); the controller is a
+zero-order hold: it samples the state at ``t_k``, computes ``u_k`` and holds it until
+``t_{k+1}``.
+
+**What the controller sees.** Like a controller on the robot, it measures ``q`` and
+``v`` (encoders and a base estimator) and knows only its model: ``x0 = [0; q0]``,
+``u0``, ``N``. It computes ``r = N^T [v; difference(q0, q)]`` and applies
+``u = u0 + K r``; the observer-based design runs its observer (discretized exactly
+for the held input) on the measurement ``y = r`` and applies
+``u = u0 + K r_hat + K_rho rho_hat``. It never sees the true contact points.
+
+**Constraint drift.** Two mechanisms keep the state on the true constraint manifold
+``h(q) = 0, J(q) v = 0``:
+
+* Baumgarte stabilization inside the dynamics, ``J qdd + Jdot v = -kd J v - kp h``
+  with ``kp = 2500 s^-2``, ``kd = 100 s^-1`` (a critically damped 50 rad/s
+  correction; ``h`` and ``Jv`` are zero on the manifold, so it changes nothing there);
+* a projection after every integration step: Gauss-Newton on the positions,
+  ``q <- q - J^+ h(q)`` until ``||h||_inf < 1e-13`` (at most 6 iterations), then the
+  Euclidean projection of the velocity onto ``J v = 0``, ``v <- v - J^+ J v``.
+
+The largest residuals before and after the projection are measured at every step
+and reported (``max_drift_position`` [m], ``max_drift_velocity`` [m/s] after the
+projection: what the simulation carries; ``max_step_drift_*`` before it: what one
+Runge-Kutta step makes).
+
+**Contacts.** The constraints are bilateral (the KKT system can pull the foot
+down); whether a real foot would stay is checked on the multipliers at every
+sample: the contact force on the robot ``(f_x, f_z)`` must have ``f_z > 0`` (else the
+foot would *lift*) and ``|f_x| <= mu f_z`` (else it would *slip*). A violation is
+reported with the foot, the kind and the first time; the simulation goes on (it is
+the bilateral model's answer), and the flag is never cleared.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import scipy.linalg as sla
+
+from hinfwalk.errors import InputError, RobotError
+from hinfwalk.model.robot import Contact, ContactRobot
+
+__all__ = [
+    "BAUMGARTE",
+    "Feedback",
+    "SimResult",
+    "robot_from_model",
+    "true_robot",
+    "consistent_state",
+    "project_state",
+    "simulate_nonlinear",
+    "contact_check",
+    "run_metrics",
+]
+
+#: Baumgarte gains (kp [1/s^2], kd [1/s]) of the nonlinear simulation.
+BAUMGARTE = (2500.0, 100.0)
+#: A state this far from the modelled equilibrium (max |dq|, m or rad) counts as a fall.
+DIVERGENCE_LIMIT = 1.0
+FOOT_NAMES = ("front", "rear")
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+# ----------------------------------------------------------------------------- robots
+def _flat_params(model, params: dict | None = None):
+    from hinfwalk.model.flat_quadruped import FlatQuadrupedParams
+
+    p = model.parameters or {}
+    need = ("l1", "m1", "l2", "m2")
+    if model.name != "flat-quadruped" or any(k not in p for k in need) or "pose" not in p:
+        raise InputError(
+            f"the nonlinear and MuJoCo engines simulate the built-in flat quadruped; model "
+            f"{model.name!r} has no flat-quadruped parameters/pose (use --engine linear, or a "
+            "model.json written by 'hinfwalk model flat-quadruped')"
+        )
+    vals = {k: float(p[k]) for k in need}
+    vals["gravity"] = float(p.get("gravity", 9.81))
+    if params:
+        vals.update({k: float(v) for k, v in params.items()})
+    return FlatQuadrupedParams(**vals)
+
+
+def _pose(model):
+    from hinfwalk.model.flat_quadruped import Pose
+
+    pd = dict(model.parameters["pose"])
+    feet = pd.get("feet_x")
+    return Pose(
+        height=float(pd.get("height", 0.45)),
+        pitch=float(pd.get("pitch", 0.0)),
+        feet_x=None if feet is None else (float(feet[0]), float(feet[1])),
+        knees=tuple(pd.get("knees", ("forward", "backward"))),
+        body_x=float(pd.get("body_x", 0.0)),
+    )
+
+
+def robot_from_model(model, params: dict | None = None) -> tuple[ContactRobot, np.ndarray]:
+    """The modelled robot (contacts at the modelled targets) of a flat-quadruped model.
+
+    Returns ``(robot, q0)`` with ``q0`` the model's equilibrium configuration.
+
+    Raises
+    ------
+    InputError
+        If the model is not the flat quadruped (no parameters / pose).
+    """
+    from hinfwalk.model.flat_quadruped import flat_quadruped_robot
+
+    p = _flat_params(model, None)
+    robot, q0 = flat_quadruped_robot(_pose(model), p)
+    if model.x0 is not None:
+        qm = np.asarray(model.x0, dtype=float)[robot.nv :]
+        if qm.shape == q0.shape and np.max(np.abs(qm - q0)) > 1e-9:
+            raise InputError(
+                "the model's x0 does not match its pose (the robot rebuilt from the pose stands "
+                f"at q = {np.round(q0, 6).tolist()}, model.x0 has {np.round(qm, 6).tolist()})"
+            )
+    if params:
+        from hinfwalk.model.flat_quadruped import build_flat_quadruped
+
+        true_model = build_flat_quadruped(_flat_params(model, params))
+        robot = ContactRobot(true_model, robot.contacts, robot.actuated, robot.name,
+                             robot.parameters)
+    return robot, q0
+
+
+def true_robot(model, offset: np.ndarray, params: dict | None = None) -> tuple[ContactRobot,
+                                                                                np.ndarray]:
+    """The true robot: true parameters, contact targets = modelled + ``offset``.
+
+    ``offset`` stacks the constrained rows of each contact (``[dx, dz]`` per foot).
+    Returns ``(robot, q0)`` with ``q0`` the *modelled* equilibrium (the controller's
+    reference; it need not satisfy the true constraints).
+    """
+    robot, q0 = robot_from_model(model, params)
+    offset = np.asarray(offset, dtype=float).ravel()
+    if offset.shape != (robot.n_constraints,):
+        raise InputError(
+            f"contact offset must have {robot.n_constraints} entries; got {offset.size}"
+        )
+    contacts, i = [], 0
+    for c in robot.contacts:
+        tgt = np.array(c.target, dtype=float)
+        for row in c.rows:
+            tgt[row] += offset[i]
+            i += 1
+        contacts.append(Contact(c.frame, c.rows, tgt, c.target_rotation))
+    return robot.with_contacts(contacts), q0
+
+
+class _KKT:
+    """The KKT dynamics of :meth:`ContactRobot.constrained_dynamics`, point contacts only,
+    with preallocated buffers and one kinematics pass (the same equations, about 2-3x
+    faster; ``tests/test_nonlinear.py`` checks it against the robot's own method)."""
+
+    def __init__(self, robot: ContactRobot) -> None:
+        if any(c.kind != "point" for c in robot.contacts):
+            raise InputError("the nonlinear simulation supports point contacts only")
+        self.robot = robot
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.fids = list(robot.frame_ids)
+        self.rows = [list(c.rows) for c in robot.contacts]
+        self.targets = [np.asarray(c.target, dtype=float) for c in robot.contacts]
+        nv, k = robot.nv, robot.n_constraints
+        self.nv, self.k = nv, k
+        self.kkt = np.zeros((nv + k, nv + k))
+        self.rhs = np.zeros(nv + k)
+        self.S = robot.S
+        self.il = np.tril_indices(nv, -1)
+        self.zero = np.zeros(nv)
+
+    def dynamics(self, q, v, tau, baumgarte=None, external=None):
+        """``(qdd, lam)`` as :meth:`ContactRobot.constrained_dynamics`."""
+        model, data, nv = self.model, self.data, self.nv
+        pin.forwardKinematics(model, data, q, v, self.zero)
+        pin.updateFramePlacements(model, data)
+        pin.computeJointJacobians(model, data)
+        K, rhs = self.kkt, self.rhs
+        i = nv
+        for fid, rows, tgt in zip(self.fids, self.rows, self.targets, strict=True):
+            Jf = pin.getFrameJacobian(model, data, fid, _LWA)[rows]
+            acc = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear[rows]
+            nr = len(rows)
+            K[i : i + nr, :nv] = Jf
+            K[:nv, i : i + nr] = -Jf.T
+            g = -acc
+            if baumgarte is not None:
+                kp, kd = baumgarte
+                g = g - kd * (Jf @ v) - kp * (data.oMf[fid].translation[rows] - tgt[rows])
+            rhs[i : i + nr] = g
+            i += nr
+        M = pin.crba(model, data, q)
+        K[:nv, :nv] = M
+        K[self.il] = M.T[self.il]
+        rhs[:nv] = self.S @ tau - pin.nonLinearEffects(model, data, q, v)
+        if external is not None:
+            rhs[:nv] += external
+        sol = np.linalg.solve(K, rhs)
+        return sol[:nv], sol[nv:]
+
+    def constraints(self, q):
+        """``(h(q), J(q))``."""
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        hs, Js = [], []
+        for fid, rows, tgt in zip(self.fids, self.rows, self.targets, strict=True):
+            hs.append(data.oMf[fid].translation[rows] - tgt[rows])
+            Js.append(pin.getFrameJacobian(model, data, fid, _LWA)[rows])
+        return np.concatenate(hs), np.vstack(Js)
+
+
+def _pinv_rows(J: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Least-norm solution of ``J x = b`` for a full-row-rank ``J``."""
+    return J.T @ np.linalg.solve(J @ J.T, b)
+
+
+def project_state(
+    robot: ContactRobot,
+    q: np.ndarray,
+    v: np.ndarray,
+    *,
+    tol: float = 1e-13,
+    max_iter: int = 6,
+    kkt: _KKT | None = None,
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Project ``(q, v)`` onto ``h(q) = 0``, ``J(q) v = 0``.
+
+    Gauss-Newton ``q <- q - J^+ h(q)`` until ``||h||_inf < tol``, then
+    ``v <- v - J^+ J v``. Returns ``(q, v, |h|_inf, |J v|_inf)`` after the projection.
+    """
+    kkt = kkt or _KKT(robot)
+    h, J = kkt.constraints(q)
+    for _ in range(max_iter):
+        if np.max(np.abs(h)) < tol:
+            break
+        q = robot.integrate(q, -_pinv_rows(J, h))
+        h, J = kkt.constraints(q)
+    v = v - _pinv_rows(J, J @ v)
+    return q, v, float(np.max(np.abs(h))), float(np.max(np.abs(J @ v)))
+
+
+def consistent_state(
+    robot: ContactRobot,
+    q_guess: np.ndarray,
+    v_guess: np.ndarray | None = None,
+    *,
+    keep_base: bool = True,
+    tol: float = 1e-13,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A state satisfying the robot's constraints near ``(q_guess, v_guess)``.
+
+    With ``keep_base`` the base coordinates are kept and the actuated joints solve
+    ``h(q) = 0`` (Newton on ``J_a``): the body is where it was put, the legs reach the
+    true feet. Then the velocity is projected onto ``J v = 0``.
+
+    Raises
+    ------
+    RobotError
+        If the legs cannot reach the contacts from there.
+    """
+    q = np.array(q_guess, dtype=float)
+    act = robot.actuated
+    for _ in range(50):
+        h = robot.constraint_residual(q)
+        if np.max(np.abs(h)) < tol:
+            break
+        J = robot.constraint_jacobian(q)
+        if keep_base:
+            Ja = J[:, act]
+            try:
+                step_a = np.linalg.solve(Ja, h) if Ja.shape[0] == Ja.shape[1] else _pinv_rows(Ja, h)
+            except np.linalg.LinAlgError:
+                raise RobotError("the legs are singular at the initial pose") from None
+            dq = np.zeros(robot.nv)
+            dq[act] = -step_a
+        else:
+            dq = -_pinv_rows(J, h)
+        q = robot.integrate(q, dq)
+    else:
+        raise RobotError(
+            "cannot place the robot on its true contacts from the requested initial pose "
+            f"(residual {np.max(np.abs(robot.constraint_residual(q))):.3g} m): reduce the "
+            "offset or the initial error"
+        )
+    v = np.zeros(robot.nv) if v_guess is None else np.asarray(v_guess, dtype=float)
+    J = robot.constraint_jacobian(q)
+    v = v - _pinv_rows(J, J @ v)
+    return q, v
+
+
+# ----------------------------------------------------------------------------- controller
+class Feedback:
+    """The controller as it would run on the robot, sampled at ``rate``.
+
+    Parameters
+    ----------
+    controller : Controller or ndarray
+        A :class:`~hinfwalk.design.types.Controller` or a bare gain ``K`` (m x n).
+        An ``"observer"`` controller (``extra`` with ``K_rho`` and ``L``) runs its
+        observer.
+    model : ConstrainedLinearModel
+        The controller's model (``N``, ``x0``, ``u0``).
+    rate : float
+        Control rate [Hz].
+    difference : callable
+        ``difference(q0, q)`` of the robot (tangent-space error).
+
+    Raises
+    ------
+    InputError
+        If ``K`` does not fit the model or the model lacks ``N``/``x0``/``u0``.
+    """
+
+    def __init__(self, controller, model, rate: float, difference=None) -> None:
+        if model.N is None or model.x0 is None or model.u0 is None:
+            raise InputError("the model needs N, x0 and u0 to run a controller on the robot")
+        K = np.asarray(getattr(controller, "K", controller), dtype=float)
+        n, m = model.n_active, model.n_input
+        if K.shape != (m, n):
+            raise InputError(
+                f"the controller's K is {K.shape[0]} x {K.shape[1]} but the model needs "
+                f"{m} x {n} (inputs x active states): was it designed for another model?"
+            )
+        if not np.all(np.isfinite(K)):
+            raise InputError("the controller's K contains NaN or Inf")
+        self.K = K
+        self.method = getattr(controller, "method", "gain")
+        self.N = np.asarray(model.N, dtype=float)
+        nv = self.N.shape[0] // 2
+        self.nv = nv
+        self.q0 = np.asarray(model.x0, dtype=float)[nv:]
+        self.u0 = np.asarray(model.u0, dtype=float)
+        self.rate = float(rate)
+        self._diff = difference or (lambda a, b: b - a)
+        extra = getattr(controller, "extra", {}) or {}
+        self.observer = self.method == "observer" or ("K_rho" in extra and "L" in extra)
+        if self.observer:
+            if "K_rho" not in extra or "L" not in extra:
+                raise InputError("an observer controller needs extra['K_rho'] and extra['L']")
+            s = model.n_static
+            self.K_rho = np.asarray(extra["K_rho"], dtype=float)
+            L = np.asarray(extra["L"], dtype=float)
+            if self.K_rho.shape != (m, s) or L.shape != (n + s, n):
+                raise InputError(
+                    f"observer gains K_rho {self.K_rho.shape} / L {L.shape} do not fit the model "
+                    f"(need ({m}, {s}) / ({n + s}, {n}))"
+                )
+            opts = getattr(controller, "options", {}) or {}
+            self.feedback_mode = extra.get("feedback", opts.get("feedback", "estimate"))
+            A_r, B, A_rho = (np.asarray(a, dtype=float) for a in (model.A_r, model.B, model.A_rho))
+            L_r, L_rho = L[:n], L[n:]
+            # xi_hat = [r_hat; rho_hat]; xi_hat' = F xi_hat + E [y; u~]
+            F = np.block([[A_r - L_r, A_rho], [-L_rho, np.zeros((s, s))]])
+            E = np.block([[L_r, B], [L_rho, np.zeros((s, m))]])
+            nx, ne = F.shape[0], E.shape[1]
+            Mx = np.zeros((nx + ne, nx + ne))
+            Mx[:nx, :nx], Mx[:nx, nx:] = F, E
+            Md = sla.expm(Mx / self.rate)
+            self._Phi, self._Gam = Md[:nx, :nx], Md[:nx, nx:]
+            self._n, self._s = n, s
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the observer state (estimate = the model's equilibrium)."""
+        if self.observer:
+            self.xi = np.zeros(self._n + self._s)
+
+    def active_state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``r = N^T [v; difference(q0, q)]`` from the measured state."""
+        return self.N.T @ np.concatenate([v, self._diff(self.q0, q)])
+
+    def __call__(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One control sample: returns ``(u, r)`` (and advances the observer one period)."""
+        r = self.active_state(q, v)
+        if not self.observer:
+            return self.u0 + self.K @ r, r
+        r_hat, rho_hat = self.xi[: self._n], self.xi[self._n :]
+        base = r if self.feedback_mode == "measured" else r_hat
+        du = self.K @ base + self.K_rho @ rho_hat
+        self.xi = self._Phi @ self.xi + self._Gam @ np.concatenate([r, du])
+        return self.u0 + du, r
+
+
+# ----------------------------------------------------------------------------- results
+@dataclass
+class SimResult:
+    """A simulated closed loop on the robot.
+
+    Attributes
+    ----------
+    engine : str
+        ``"nonlinear"`` or ``"mujoco"``.
+    scenario : dict
+        :meth:`Scenario.summary`.
+    method : str
+        The controller's method.
+    t : ndarray (T,)
+        Sample times [s] (the control samples).
+    q, v : ndarray (T, 7)
+        Configuration ``[x, z, pitch, hip_f, knee_f, hip_r, knee_r]`` (m, rad) and velocity.
+    r : ndarray (T, 6)
+        The controller's active-state error ``N^T [v; q - q0]``.
+    u : ndarray (T, 4)
+        Joint torques [N m] (held over each period).
+    forces : ndarray (T, 4)
+        Contact forces on the robot ``[fx_front, fz_front, fx_rear, fz_rear]`` [N].
+    d : ndarray (T,)
+        Scaled disturbance ``s d(t)`` (0 without one).
+    metrics : dict
+        See :func:`run_metrics`.
+    extra : dict
+        Engine-specific records.
+    """
+
+    engine: str
+    scenario: dict
+    method: str
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    r: np.ndarray
+    u: np.ndarray
+    forces: np.ndarray
+    d: np.ndarray
+    metrics: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+
+    COLUMNS = (
+        ["t"]
+        + [f"q_{c}" for c in ("x", "z", "pitch", "hip_f", "knee_f", "hip_r", "knee_r")]
+        + [f"v_{c}" for c in ("x", "z", "pitch", "hip_f", "knee_f", "hip_r", "knee_r")]
+        + [f"r_{i}" for i in range(6)]
+        + [f"u_{c}" for c in ("hip_f", "knee_f", "hip_r", "knee_r")]
+        + ["fx_front", "fz_front", "fx_rear", "fz_rear", "d"]
+    )
+
+    def table(self) -> np.ndarray:
+        """All records side by side, columns :attr:`COLUMNS` (for a generic robot, the
+        q/v/r/u blocks have the robot's sizes)."""
+        return np.column_stack([self.t, self.q, self.v, self.r, self.u, self.forces, self.d])
+
+    def columns(self) -> list[str]:
+        if self.q.shape[1] == 7 and self.r.shape[1] == 6 and self.u.shape[1] == 4:
+            return list(self.COLUMNS)
+        return (
+            ["t"]
+            + [f"q_{i}" for i in range(self.q.shape[1])]
+            + [f"v_{i}" for i in range(self.v.shape[1])]
+            + [f"r_{i}" for i in range(self.r.shape[1])]
+            + [f"u_{i}" for i in range(self.u.shape[1])]
+            + [f"f_{i}" for i in range(self.forces.shape[1])]
+            + ["d"]
+        )
+
+
+def contact_check(
+    t: np.ndarray, forces: np.ndarray, mu: float, *, normal_tol: float = 0.0
+) -> dict[str, Any]:
+    """Feasibility of contact forces: ``f_z > normal_tol`` and ``|f_x| <= mu f_z`` per foot.
+
+    Parameters
+    ----------
+    t : (T,)
+    forces : (T, 2 n_feet)
+        ``[fx, fz]`` per foot, the force of the ground on the robot.
+    mu : float
+        Friction coefficient.
+
+    Returns
+    -------
+    dict
+        ``feasible`` (bool), ``first_violation_time`` (s or None), ``events`` (per foot
+        and kind, the first time), ``min_normal_force`` [N], ``max_friction_ratio``
+        (``max |f_x| / f_z``; > mu means slip).
+    """
+    t = np.asarray(t, dtype=float)
+    F = np.asarray(forces, dtype=float)
+    events = []
+    first = None
+    fz_min = math.inf
+    ratio_max = 0.0
+    for i in range(F.shape[1] // 2):
+        fx, fz = F[:, 2 * i], F[:, 2 * i + 1]
+        fz_min = min(fz_min, float(np.min(fz))) if fz.size else fz_min
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(fz > 0, np.abs(fx) / np.where(fz > 0, fz, 1.0), math.inf)
+        ratio_max = max(ratio_max, float(np.max(ratio))) if ratio.size else ratio_max
+        name = FOOT_NAMES[i] if i < len(FOOT_NAMES) else f"foot{i}"
+        lift = np.flatnonzero(~(fz > normal_tol))
+        slip = np.flatnonzero((fz > normal_tol) & (np.abs(fx) > mu * fz))
+        for kind, idx in (("lift", lift), ("slip", slip)):
+            if idx.size:
+                tt = float(t[idx[0]])
+                events.append({"foot": name, "kind": kind, "time": tt, "samples": int(idx.size)})
+                first = tt if first is None else min(first, tt)
+    events.sort(key=lambda e: e["time"])
+    return {
+        "feasible": not events,
+        "first_violation_time": first,
+        "events": events,
+        "min_normal_force": fz_min,
+        "max_friction_ratio": ratio_max,
+        "friction": mu,
+    }
+
+
+def run_metrics(
+    t: np.ndarray,
+    r: np.ndarray,
+    u: np.ndarray,
+    u0: np.ndarray,
+    ss_window: float,
+) -> dict[str, Any]:
+    """Steady-state error (mean ``||r||`` over the final window) and torque peaks."""
+    t = np.asarray(t, dtype=float)
+    rn = np.linalg.norm(r, axis=1)
+    if t.size == 0:
+        return {"ss_error": math.nan, "peak_torque": math.nan}
+    keep = t >= t[-1] - ss_window - 1e-12
+    return {
+        "ss_error": float(np.mean(rn[keep])),
+        "ss_window_s": [float(t[keep][0]), float(t[-1])],
+        "r_final": float(rn[-1]),
+        "r_peak": float(np.max(rn)),
+        "peak_torque": float(np.max(np.abs(u))),
+        "peak_torque_per_joint": np.max(np.abs(u), axis=0).tolist(),
+        "peak_torque_feedback": float(np.max(np.abs(u - np.asarray(u0)[None, :]))),
+    }
+
+
+# ----------------------------------------------------------------------------- simulation
+def _setup(model, scenario, robot=None):
+    """True robot and consistent initial state of a scenario."""
+    robot_t, q0 = true_robot(model, scenario.offset, scenario.params)
+    q_guess = np.array(q0, dtype=float)
+    q_guess[:3] += np.asarray(scenario.body_error, dtype=float)
+    q_init, v_init = consistent_state(robot_t, q_guess, scenario.initial_velocity)
+    return robot_t, q0, q_init, v_init
+
+
+def simulate_nonlinear(
+    controller,
+    model,
+    scenario,
+    *,
+    rate: float = 1000.0,
+    substeps: int = 1,
+    baumgarte: tuple[float, float] | None = BAUMGARTE,
+    project: bool = True,
+    torque_limit: float | np.ndarray | None = None,
+    initial_state: tuple[np.ndarray, np.ndarray] | None = None,
+    stop_on_divergence: bool = True,
+) -> SimResult:
+    """Closed loop of a controller on the nonlinear flat quadruped.
+
+    Parameters
+    ----------
+    controller : Controller or ndarray
+        The design (or a bare ``K``; ``K = 0`` applies ``u0``).
+    model : ConstrainedLinearModel
+        The controller's model (the flat quadruped's).
+    scenario : Scenario or str
+        See :mod:`hinfwalk.simulate.scenarios`.
+    rate : float
+        Control rate [Hz]; the integration step is ``1 / (rate * substeps)``.
+    substeps : int
+        Runge-Kutta steps per control period.
+    baumgarte : (kp, kd) or None
+        Baumgarte gains (see the module docstring).
+    project : bool
+        Project onto the constraint manifold after every step.
+    torque_limit : float or array, optional
+        Clip the torques to ``+-torque_limit`` (motor saturation); default none
+        (the peak is reported instead).
+    initial_state : (q, v), optional
+        Start here instead of the scenario's state (it is projected onto the true
+        constraints).
+    stop_on_divergence : bool
+        Stop when the robot falls (``max |dq| > 1``) or the dynamics become singular.
+
+    Returns
+    -------
+    SimResult
+        ``metrics`` holds ``ss_error``, ``peak_torque``, ``contact_feasible``,
+        ``lift_or_slip_time``, ``contact`` (events), ``max_drift_position``,
+        ``max_drift_velocity``, ``max_step_drift_position``, ``diverged``, ``wall_time_s``.
+    """
+    from hinfwalk.simulate.scenarios import Scenario, make_scenario
+
+    t_wall = time.perf_counter()
+    if isinstance(scenario, str):
+        scenario = make_scenario(scenario, model)
+    if not isinstance(scenario, Scenario):
+        raise InputError(f"scenario must be a Scenario or a name, got {type(scenario).__name__}")
+    rate = float(rate)
+    if not (rate > 0 and math.isfinite(rate)):
+        raise InputError(f"rate must be positive, got {rate}")
+    substeps = int(substeps)
+    if substeps < 1:
+        raise InputError("substeps must be >= 1")
+    robot, q0, q, v = _setup(model, scenario)
+    if initial_state is not None:
+        q, v = (np.asarray(a, dtype=float) for a in initial_state)
+        q, v, _, _ = project_state(robot, q, v)
+    fb = Feedback(controller, model, rate, robot.difference)
+    if fb.u0.shape != (robot.nu,):
+        raise InputError(f"model u0 has {fb.u0.size} entries, the robot {robot.nu} motors")
+    lim = None if torque_limit is None else np.broadcast_to(
+        np.asarray(torque_limit, dtype=float), (robot.nu,))
+
+    n_steps = int(round(scenario.duration * rate))
+    h = 1.0 / (rate * substeps)
+    nv, nq = robot.nv, robot.nq
+    T = n_steps + 1
+    rec_t = np.zeros(T)
+    rec_q, rec_v = np.zeros((T, nq)), np.zeros((T, nv))
+    rec_r, rec_u = np.zeros((T, model.n_active)), np.zeros((T, robot.nu))
+    rec_f = np.zeros((T, robot.n_constraints))
+    rec_d = np.zeros(T)
+    bg = baumgarte
+
+    kkt = _KKT(robot)
+
+    def f(qq, vv, uu, tt):
+        return kkt.dynamics(qq, vv, uu, bg, scenario.external_force(tt, nv))
+
+    max_h = max_jv = 0.0
+    max_step_h = max_step_jv = 0.0
+    diverged = None
+    k_end = n_steps
+    for k in range(n_steps + 1):
+        tk = k / rate
+        u, r = fb(q, v)
+        if lim is not None:
+            u = np.clip(u, -lim, lim)
+        try:
+            a1, lam = f(q, v, u, tk)
+        except np.linalg.LinAlgError:
+            diverged = {"time": tk, "reason": "singular contact dynamics"}
+            k_end = k - 1
+            break
+        rec_t[k], rec_q[k], rec_v[k], rec_r[k], rec_u[k] = tk, q, v, r, u
+        rec_f[k] = lam  # rows (x, z) per foot: J^T lam is the force on the robot
+        rec_d[k] = scenario.disturbance_value(tk)
+        dq_norm = float(np.max(np.abs(robot.difference(q0, q))))
+        if not np.all(np.isfinite(q)) or dq_norm > DIVERGENCE_LIMIT:
+            diverged = {"time": tk, "reason": f"max |q - q0| = {dq_norm:.3g} > {DIVERGENCE_LIMIT}"}
+            k_end = k
+            if stop_on_divergence:
+                break
+        if k == n_steps:
+            break
+        try:
+            for j in range(substeps):
+                ts = tk + j * h
+                if j > 0:
+                    a1, _ = f(q, v, u, ts)
+                # classical RK4 on (q, v), q integrated in the tangent space
+                k1q, k1v = v, a1
+                q2, v2 = robot.integrate(q, 0.5 * h * k1q), v + 0.5 * h * k1v
+                k2v, _ = f(q2, v2, u, ts + 0.5 * h)
+                k2q = v2
+                q3, v3 = robot.integrate(q, 0.5 * h * k2q), v + 0.5 * h * k2v
+                k3v, _ = f(q3, v3, u, ts + 0.5 * h)
+                k3q = v3
+                q4, v4 = robot.integrate(q, h * k3q), v + h * k3v
+                k4v, _ = f(q4, v4, u, ts + h)
+                k4q = v4
+                q = robot.integrate(q, h / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q))
+                v = v + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+                hq, Jq = kkt.constraints(q)
+                hres, jv = float(np.max(np.abs(hq))), float(np.max(np.abs(Jq @ v)))
+                max_step_h, max_step_jv = max(max_step_h, hres), max(max_step_jv, jv)
+                if project:
+                    q, v, hres, jv = project_state(robot, q, v, kkt=kkt)
+                max_h, max_jv = max(max_h, hres), max(max_jv, jv)
+        except np.linalg.LinAlgError:
+            diverged = {"time": tk, "reason": "singular contact dynamics"}
+            k_end = k
+            break
+    sl = slice(0, k_end + 1)
+    res = SimResult(
+        engine="nonlinear",
+        scenario=scenario.summary(),
+        method=fb.method,
+        t=rec_t[sl],
+        q=rec_q[sl],
+        v=rec_v[sl],
+        r=rec_r[sl],
+        u=rec_u[sl],
+        forces=rec_f[sl],
+        d=rec_d[sl],
+    )
+    metrics = run_metrics(res.t, res.r, res.u, fb.u0, scenario.ss_window)
+    cc = contact_check(res.t, res.forces, scenario.friction)
+    metrics.update(
+        contact_feasible=cc["feasible"],
+        lift_or_slip_time=cc["first_violation_time"],
+        contact=cc,
+        max_drift_position=max_h,
+        max_drift_velocity=max_jv,
+        max_drift=max(max_h, max_jv),
+        max_step_drift_position=max_step_h,
+        max_step_drift_velocity=max_step_jv,
+        diverged=diverged is not None,
+        divergence=diverged,
+        completed=bool(diverged is None and res.t.size == n_steps + 1),
+        rate_hz=rate,
+        substeps=substeps,
+        integrator="RK4 fixed step, ZOH control",
+        baumgarte=None if baumgarte is None else list(baumgarte),
+        projection=project,
+        wall_time_s=time.perf_counter() - t_wall,
+    )
+    if diverged is not None:
+        metrics["ss_error"] = math.inf
+    res.metrics = metrics
+    res.extra = {"q0_model": q0, "u0_model": fb.u0, "targets": [c.target.tolist() for c in
+                                                                 robot.contacts]}
+    return res
