@@ -115,3 +115,28 @@ def test_unstable_and_errors():
 def test_first_order_closed_form():
     res = brl_bound([[-4.0]], [[2.0]], [[1.0]])
     assert res.gamma == pytest.approx(0.5, rel=1e-5)
+
+
+@pytest.mark.parametrize("top", [1e4, 1e6, 1e8])
+def test_pole_placement_gains_up_to_1e9(top):
+    """Closed loops with poles spread over 1..top (||K|| up to ~6e8): tight bounds
+    from every solver; the unscaled problem is what the scaling is for."""
+    import scipy.signal as sig
+
+    rng = np.random.default_rng(5)
+    A = rng.standard_normal((6, 6))
+    B = rng.standard_normal((6, 4))
+    Arho = rng.standard_normal((6, 8))
+    K = -sig.place_poles(A, B, -np.geomspace(1.0, top, 6)).gain_matrix
+    Acl = A + B @ K
+    gammas = []
+    # SCS (first order) reaches 'optimal' up to ~1e6 here, not at 6e8
+    for solver in ("CLARABEL", "CVXOPT", "SCS") if top <= 1e6 else ("CLARABEL", "CVXOPT"):
+        res = brl_bound(Acl, Arho, np.eye(6), solver=solver)
+        assert res.gamma >= res.exact_norm * (1 - 1e-7)
+        assert res.gap < 1e-4, solver
+        gammas.append(res.gamma)
+    assert max(gammas) / min(gammas) - 1 < 1e-5
+    if top <= 1e6:
+        ref = control.linfnorm(control.ss(Acl, Arho, np.eye(6), 0))[0]
+        assert res.exact_norm == pytest.approx(ref, rel=1e-6)

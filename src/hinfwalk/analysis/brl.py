@@ -138,7 +138,9 @@ def _riccati_similarity(A, B, C, D) -> np.ndarray | None:
     return None
 
 
-def _solve_once(A, B, C, D, solver: str, margin: float, opts: dict):
+def _solve_once(
+    A, B, C, D, solver: str, margin: float, opts: dict, precondition: bool = True
+):
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     X = cp.Variable((n, n), symmetric=True)
     g = cp.Variable()
@@ -151,6 +153,13 @@ def _solve_once(A, B, C, D, solver: str, margin: float, opts: dict):
         ]
     )
     Ls = 0.5 * (L + L.T)
+    if precondition:
+        # congruence of the constraint (not of X) by diag(W, I, I): in scaled
+        # coordinates X is near I, so |(A + A^T)_ii| is the size of row i of the
+        # (1,1) block; W = diag(1/sqrt(that)) brings fast modes to unit size
+        w = 1.0 / np.sqrt(np.maximum(1.0, np.abs(np.diag(A + A.T))))
+        Wb = np.diag(np.concatenate([w, np.ones(m + p)]))
+        Ls = Wb @ Ls @ Wb
     cons = [Ls << -margin * np.eye(n + m + p), X >> margin * np.eye(n)]
     prob = cp.Problem(cp.Minimize(g), cons)
     kw = dict(_SOLVER_OPTS.get(solver, {}))

@@ -204,8 +204,13 @@ def balance_system(A, B, C, D=None) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     """
     A, B, C, D = validate_system(A, B, C, D)
     s = _scale(A, B, C, D)
-    return s.A, s.B, s.C, s.D, {"T": _balance_states(A, B, C), "time_scale": s.time_scale,
-                                 "gain": s.gain}
+    return (
+        s.A,
+        s.B,
+        s.C,
+        s.D,
+        {"T": _balance_states(A, B, C), "time_scale": s.time_scale, "gain": s.gain},
+    )
 
 
 def _scale(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> _Scaled:
@@ -260,23 +265,26 @@ def _crossings(s: _Scaled, gamma: float, tol: float) -> np.ndarray:
     N = 2 * n + m + p
     M = np.zeros((N, N))
     M[:n, :n] = A
-    M[:n, 2 * n:2 * n + m] = Bs
-    M[n:2 * n, n:2 * n] = -A.T
-    M[n:2 * n, 2 * n + m:] = -Cs.T
-    M[2 * n + m:, :n] = Cs  # rows of y-equation: Cs x + Ds u - y = 0
-    M[2 * n + m:, 2 * n:2 * n + m] = Ds
-    M[2 * n + m:, 2 * n + m:] = -np.eye(p)
-    M[2 * n:2 * n + m, n:2 * n] = Bs.T  # rows of u-equation: Bs^T p + Ds^T y - u = 0
-    M[2 * n:2 * n + m, 2 * n:2 * n + m] = -np.eye(m)
-    M[2 * n:2 * n + m, 2 * n + m:] = Ds.T
+    M[:n, 2 * n : 2 * n + m] = Bs
+    M[n : 2 * n, n : 2 * n] = -A.T
+    M[n : 2 * n, 2 * n + m :] = -Cs.T
+    M[2 * n + m :, :n] = Cs  # rows of y-equation: Cs x + Ds u - y = 0
+    M[2 * n + m :, 2 * n : 2 * n + m] = Ds
+    M[2 * n + m :, 2 * n + m :] = -np.eye(p)
+    M[2 * n : 2 * n + m, n : 2 * n] = Bs.T  # rows of u-equation: Bs^T p + Ds^T y - u = 0
+    M[2 * n : 2 * n + m, 2 * n : 2 * n + m] = -np.eye(m)
+    M[2 * n : 2 * n + m, 2 * n + m :] = Ds.T
     E = np.zeros((N, N))
     E[: 2 * n, : 2 * n] = np.eye(2 * n)
     lam = sla.eigvals(M, E, overwrite_a=True, check_finite=False)
     lam = lam[np.isfinite(lam)]
     # the finite eigenvalues are those of a Hamiltonian matrix: pairs (l, -conj(l))
     on_axis = np.abs(lam.real) <= tol * np.maximum(np.abs(lam), 1e-6)
-    w = np.abs(lam[on_axis].imag)
-    return np.unique(np.round(w, 14))
+    w = np.sort(np.abs(lam[on_axis].imag))
+    if w.size < 2:
+        return w
+    keep = np.concatenate([[True], np.diff(w) > 1e-12 * np.maximum(w[1:], 1e-300)])
+    return w[keep]
 
 
 def hinf_norm_peak(
