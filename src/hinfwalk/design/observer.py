@@ -717,6 +717,9 @@ def _finish(model: ConstrainedLinearModel, sc: Scaling, aug: _Aug, pt: ObserverP
         "dc_gain_norm": dc_norm,
         "lmi_coordinates": "scaled",
         "young_eps": None if math.isnan(pt.eps) else pt.eps,
+        **cert_mod.gain_checks(K),
+        "observer_gain_norm_2": float(np.linalg.norm(L, 2)),
+        "compensation_gain_norm_2": float(np.linalg.norm(K_rho, 2)),
     }
     cert = cert_mod.certify(cl, gamma, lmi_value=M3, P=Lyap, rtol=rtol, extra=extra_cert)
     extra = {
