@@ -248,6 +248,7 @@ def simulate_mujoco(
     torque_limit: float | np.ndarray | None = None,
     initial_state: tuple[np.ndarray, np.ndarray] | None = None,
     stop_on_divergence: bool = True,
+    delay_samples: int = 1,
     xml: str | None = None,
 ) -> SimResult:
     """Closed loop of a controller on the flat quadruped in MuJoCo.
@@ -277,6 +278,9 @@ def simulate_mujoco(
     if not isinstance(scenario, Scenario):
         raise InputError(f"scenario must be a Scenario or a name, got {type(scenario).__name__}")
     rate = float(rate)
+    if delay_samples not in (0, 1):
+        raise InputError(f"delay_samples must be 0 or 1, got {delay_samples!r}")
+    u_prev = None
     n_sub = int(round(1.0 / (rate * timestep)))
     if n_sub < 1 or abs(n_sub * rate * timestep - 1.0) > 1e-9:
         raise InputError(
@@ -328,7 +332,9 @@ def simulate_mujoco(
     for k in range(n_steps + 1):
         tk = k * h
         qk, vk = d.qpos.copy(), d.qvel.copy()
-        u, r = fb(qk, vk)
+        u_cmd, r = fb(qk, vk)
+        u = u_cmd if delay_samples == 0 else (u_prev if k else u_cmd)
+        u_prev = u_cmd
         if lim is not None:
             u = np.clip(u, -lim, lim)
         # contact forces of this sample: the current state under this sample's torques
@@ -394,6 +400,7 @@ def simulate_mujoco(
         divergence=diverged,
         completed=bool(diverged is None and res.t.size == n_steps + 1),
         rate_hz=rate,
+        delay_samples=delay_samples,
         timestep_s=timestep,
         foot_radius_m=r_foot,
         solref=list(SOLREF),

@@ -6,8 +6,10 @@ lengths may differ from the model's). Its constrained dynamics
 (:meth:`ContactRobot.constrained_dynamics`, the KKT system of Section 3) are
 integrated with a fixed-step classical Runge-Kutta scheme at the control rate
 (default 1 kHz, optionally several substeps per control period); the controller is a
-zero-order hold: it samples the state at ``t_k``, computes ``u_k`` and holds it until
-``t_{k+1}``.
+zero-order hold: it samples the state at ``t_k``, computes ``u_k`` and holds it for one
+period, applied one sample later by default (``delay_samples=1``: the computation
+delay assumed by the design's sampled-data certificate, issue 7) or at once
+(``delay_samples=0``).
 
 **What the controller sees.** Like a controller on the robot, it measures ``q`` and
 ``v`` (encoders and a base estimator) and knows only its model: ``x0 = [0; q0]``,
@@ -387,13 +389,17 @@ class Feedback:
     def __call__(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One control sample: returns ``(u, r)`` (and advances the observer one period)."""
         r = self.active_state(q, v)
+        return self.step(r), r
+
+    def step(self, r: np.ndarray) -> np.ndarray:
+        """The torque for a measured active state ``r`` (advances the observer one period)."""
         if not self.observer:
-            return self.u0 + self.K @ r, r
+            return self.u0 + self.K @ r
         r_hat, rho_hat = self.xi[: self._n], self.xi[self._n :]
         base = r if self.feedback_mode == "measured" else r_hat
         du = self.K @ base + self.K_rho @ rho_hat
         self.xi = self._Phi @ self.xi + self._Gam @ np.concatenate([r, du])
-        return self.u0 + du, r
+        return self.u0 + du
 
 
 # ----------------------------------------------------------------------------- results
@@ -565,6 +571,7 @@ def simulate_nonlinear(
     torque_limit: float | np.ndarray | None = None,
     initial_state: tuple[np.ndarray, np.ndarray] | None = None,
     stop_on_divergence: bool = True,
+    delay_samples: int = 1,
 ) -> SimResult:
     """Closed loop of a controller on the nonlinear flat quadruped.
 
@@ -592,6 +599,10 @@ def simulate_nonlinear(
         constraints).
     stop_on_divergence : bool
         Stop when the robot falls (``max |dq| > 1``) or the dynamics become singular.
+    delay_samples : {0, 1}
+        Computation delay: with 1 (default, the assumption of the design's sampled-data
+        certificate) the torque computed from the sample at ``t_k`` is applied over
+        ``[t_{k+1}, t_{k+2})``; with 0 over ``[t_k, t_{k+1})``.
 
     Returns
     -------
@@ -608,6 +619,9 @@ def simulate_nonlinear(
     if not isinstance(scenario, Scenario):
         raise InputError(f"scenario must be a Scenario or a name, got {type(scenario).__name__}")
     rate = float(rate)
+    if delay_samples not in (0, 1):
+        raise InputError(f"delay_samples must be 0 or 1, got {delay_samples!r}")
+    u_prev = None
     if not (rate > 0 and math.isfinite(rate)):
         raise InputError(f"rate must be positive, got {rate}")
     substeps = int(substeps)
@@ -645,7 +659,9 @@ def simulate_nonlinear(
     k_end = n_steps
     for k in range(n_steps + 1):
         tk = k / rate
-        u, r = fb(q, v)
+        u_cmd, r = fb(q, v)
+        u = u_cmd if delay_samples == 0 else (u_prev if k else u_cmd)
+        u_prev = u_cmd
         if lim is not None:
             u = np.clip(u, -lim, lim)
         try:
@@ -721,6 +737,7 @@ def simulate_nonlinear(
         divergence=diverged,
         completed=bool(diverged is None and res.t.size == n_steps + 1),
         rate_hz=rate,
+        delay_samples=delay_samples,
         substeps=substeps,
         integrator="RK4 fixed step, ZOH control",
         baumgarte=None if baumgarte is None else list(baumgarte),

@@ -334,6 +334,9 @@ def make_scenario(
             f"unknown scenario field(s) {', '.join(sorted(bad))}; "
             f"known: {', '.join(sorted(fields))}"
         )
+    from hinfwalk.simulate.nonlinear import _flat_params
+
+    _flat_params(model)  # InputError for a model that is not the flat quadruped
     n_c = 4
     zero_offset = np.zeros(n_c)
     duration = _DURATION[key][1 if quick else 0]
