@@ -140,3 +140,27 @@ def test_pole_placement_gains_up_to_1e9(top):
     if top <= 1e6:
         ref = control.linfnorm(control.ss(Acl, Arho, np.eye(6), 0))[0]
         assert res.exact_norm == pytest.approx(ref, rel=1e-6)
+
+
+def test_extreme_gain_inaccurate_is_rejected_unless_verified():
+    """||K|| ~ 1.4e11: CLARABEL reports optimal_inaccurate. Rejected by default; with
+    accept_inaccurate the answer is kept only because it passes both checks."""
+    import scipy.signal as sig
+
+    rng = np.random.default_rng(5)
+    A = rng.standard_normal((6, 6))
+    B = rng.standard_normal((6, 4))
+    Arho = rng.standard_normal((6, 8))
+    K = -sig.place_poles(A, B, -np.geomspace(1.0, 1e10, 6)).gain_matrix
+    Acl = A + B @ K
+    try:
+        res = brl_bound(Acl, Arho, np.eye(6))
+    except InaccurateSolutionError as exc:
+        assert "optimal_inaccurate" in str(exc)
+    else:  # a solver version that reaches 'optimal' here is fine too
+        assert res.status == "optimal"
+    res = brl_bound(Acl, Arho, np.eye(6), accept_inaccurate=True)
+    assert res.gamma >= res.exact_norm * (1 - 1e-7)
+    assert res.gap < 1e-3 and res.lmi_margin < 0
+    if res.status == "optimal_inaccurate":
+        assert any("accepted" in msg for msg in res.messages)

@@ -184,6 +184,7 @@ def brl_bound(
     margin: float = 1e-7,
     verify_rtol: float = 1e-6,
     solver_options: dict | None = None,
+    accept_inaccurate: bool = False,
 ) -> BrlResult:
     """Smallest ``gamma`` of the Bounded-Real-Lemma LMI for a fixed system.
 
@@ -209,6 +210,11 @@ def brl_bound(
         The answer is rejected if ``gamma < exact_norm (1 - verify_rtol)``.
     solver_options : dict, optional
         Extra keyword arguments for the solver.
+    accept_inaccurate : bool
+        Accept an ``optimal_inaccurate`` answer if it passes both a-posteriori checks
+        (``gamma`` above the exact norm, LMI negative definite at the returned ``X``);
+        its ``status`` then stays ``"optimal_inaccurate"`` and a message says it was
+        verified. Off by default: an inaccurate status is not success.
 
     Returns
     -------
@@ -279,7 +285,10 @@ def brl_bound(
         except (ValueError, KeyError) as exc:
             messages.append(f"{name}: cannot be used: {exc}")
             continue
-        if status != "optimal" or Xs is None or gs is None:
+        if Xs is None or gs is None or status not in ("optimal", "optimal_inaccurate"):
+            messages.append(f"{name}: status {status!r} (not 'optimal'); answer discarded")
+            continue
+        if status == "optimal_inaccurate" and not accept_inaccurate:
             messages.append(f"{name}: status {status!r} (not 'optimal'); answer discarded")
             continue
         gamma = gs * g0
@@ -297,6 +306,11 @@ def brl_bound(
                 f"eigenvalue {marg:.3e}); the solution is not a certificate"
             )
             continue
+        if status == "optimal_inaccurate":
+            messages.append(
+                f"{name}: status 'optimal_inaccurate' accepted (accept_inaccurate=True): "
+                f"verified gamma >= exact norm and LMI margin {marg:.3e} < 0"
+            )
         Ti = np.linalg.inv(T)
         P = Ti.T @ Xs @ Ti
         P = 0.5 * (P + P.T)

@@ -191,6 +191,7 @@ def realization_study(
     with_brl: bool = True,
     on_boundary: bool = False,
     radial: str = "uniform",
+    brl_options: dict | None = None,
 ) -> dict[str, Any]:
     """Bounds of the closed loop over random admissible realizations (Fig. 9).
 
@@ -213,6 +214,8 @@ def realization_study(
         computed.
     on_boundary, radial
         See :func:`sample_F`.
+    brl_options : dict, optional
+        Extra keyword arguments of :func:`brl_bound` (e.g. ``accept_inaccurate``).
 
     Returns
     -------
@@ -242,7 +245,7 @@ def realization_study(
         g: float | None = None
         if with_brl and math.isfinite(norms[-1]):
             try:
-                g = brl_bound(cl.A, cl.B, cl.C, cl.D, solver=solver).gamma
+                g = brl_bound(cl.A, cl.B, cl.C, cl.D, solver=solver, **(brl_options or {})).gamma
             except HinfwalkError as exc:
                 failures.append(f"realization {i}: {exc}")
         elif with_brl:
