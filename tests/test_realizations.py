@@ -137,3 +137,15 @@ def test_model_without_uncertainty():
     model, K = _model()
     with pytest.raises(InputError, match="uncertainty"):
         realization_study(model.with_uncertainty(None), K, count=2)
+
+
+def test_flat_quadruped_realizations():
+    fq = pytest.importorskip("hinfwalk.model.flat_quadruped")
+    model = fq.flat_quadruped_model()
+    X = sla.solve_continuous_are(model.A_r, model.B, 2000 * np.eye(6), 0.5 * np.eye(4))
+    K = -np.linalg.solve(0.5 * np.eye(4), model.B.T @ X)
+    st = realization_study(model, K, kappa=0.1, count=4, seed=0)
+    for g, h in zip(st["gamma_brl"], st["hinf_norm"], strict=True):
+        if math.isfinite(h):
+            assert g >= h * (1 - 1e-7) and g <= h * (1 + 1e-3)
+    assert st["hinf_norm_stats"]["count"] + st["n_unstable"] == 4

@@ -207,3 +207,19 @@ def test_slow_rate_destabilizes():
     bad = sampled_certificate(A, B, Arho, C, K, rate=1.0 / (4 * tau))
     assert not bad["stable"] and bad["hinf_norm_discrete"] == math.inf
     assert not bad["delay_margin_ok"]
+
+
+def test_flat_quadruped_lqr_rate():
+    """On the built-in model with the paper's CLQR weights: the sampled loop is stable
+    when the effective delay is far below the delay margin, unstable far above."""
+    fq = pytest.importorskip("hinfwalk.model.flat_quadruped")
+    m = fq.flat_quadruped_model()
+    X = sla.solve_continuous_are(m.A_r, m.B, 2000 * np.eye(6), 0.5 * np.eye(4))
+    K = -np.linalg.solve(0.5 * np.eye(4), m.B.T @ X)
+    tau = delay_margin(m.A_r, m.B, K)
+    assert 0 < tau < math.inf
+    fast = sampled_certificate(m.A_r, m.B, m.A_rho, m.C, K, rate=20 * 1.5 / tau)
+    assert fast["stable"] and fast["delay_margin_ok"]
+    assert fast["hinf_norm_discrete"] == pytest.approx(fast["hinf_norm_continuous"], rel=0.1)
+    slow = sampled_certificate(m.A_r, m.B, m.A_rho, m.C, K, rate=0.5 * 1.5 / tau)
+    assert not slow["stable"] and not slow["delay_margin_ok"]
