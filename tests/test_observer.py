@@ -160,9 +160,15 @@ def test_closed_loop_rejects_unobservable_rho_gain():
 
 
 # ---------------------------------------------------------------------------- designs
-@pytest.mark.parametrize("seed", [0, 1])
-def test_design_random_certificate_and_steady_state(seed):
-    model = _generic(seed)
+def _mechanical(seed: int) -> ConstrainedLinearModel:
+    from hinfwalk.design.api import random_model
+
+    return random_model(seed, with_uncertainty=False)
+
+
+@pytest.mark.parametrize("make,seed", [(_generic, 0), (_generic, 1), (_mechanical, 0)])
+def test_design_random_certificate_and_steady_state(make, seed):
+    model = make(seed)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ctrl = ob.design_observer(model, eps_grid=GRID)
