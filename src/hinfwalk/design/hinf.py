@@ -269,7 +269,7 @@ def _diagnose_uncertainty(exc, A_r, B, A_rho, C, unc, **kw) -> Exception:
     except Exception:  # noqa: BLE001 - the nominal problem fails as well: report the original
         return exc
     lo, hi = 0.0, 1.0
-    for _ in range(7):
+    for _ in range(6):  # resolution 1/64
         mid = 0.5 * (lo + hi)
         try:
             solve_brl(A_r, B, A_rho, C, unc.scaled(mid), robust=True, _diagnose=False, **kw)

@@ -25,6 +25,7 @@ solver exception or not installed
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -121,9 +122,11 @@ def solver_options(name: str, tol: float | None) -> dict[str, Any]:
     """Keyword arguments for ``problem.solve`` that set the solver's tolerances.
 
     ``tol`` sets the solver's gap and feasibility tolerances (absolute and relative
-    alike); ``None`` keeps hinfwalk's defaults (1e-9 for the interior-point solvers,
-    1e-7 for SCS, which is first order). Clarabel also gets a static regularisation of
-    1e-7 (measured: fewer numerical failures on the bounded designs).
+    alike); ``None`` keeps hinfwalk's defaults (1e-9 for Clarabel and MOSEK, 1e-7 for
+    CVXOPT, whose KKT solver fails when asked for more, and for SCS, which is first
+    order). Clarabel also gets a static regularisation of 1e-7 (measured: fewer
+    numerical failures on the bounded designs) and at most 150 iterations (the designs
+    converge in 15-40; a failing solve then fails fast).
     """
     if tol is not None and not (np.isfinite(tol) and tol > 0):
         raise InputError(f"tol must be a positive finite number, got {tol!r}")
@@ -131,13 +134,13 @@ def solver_options(name: str, tol: float | None) -> dict[str, Any]:
         t = 1e-9 if tol is None else tol
         # static regularisation 1e-7 (Clarabel's default 1e-8): inactive bounds (a huge
         # max_torque) otherwise end in NumericalError at the first iterations
-        return {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t, "max_iter": 400,
+        return {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t, "max_iter": 150,
                 "static_regularization_constant": 1e-7}
     if name == "SCS":
         t = 1e-7 if tol is None else tol
         return {"eps_abs": t, "eps_rel": t, "max_iters": 200_000}
     if name == "CVXOPT":
-        t = 1e-9 if tol is None else tol
+        t = 1e-7 if tol is None else tol  # CVXOPT fails (KKT) when asked for 1e-9
         return {"abstol": t, "reltol": t, "feastol": t, "max_iters": 400}
     if name == "MOSEK":  # pragma: no cover
         t = 1e-9 if tol is None else tol
@@ -266,7 +269,9 @@ def solve_sdp(
             opts.update(extra_options)
         t0 = time.perf_counter()
         try:
-            problem.solve(solver=name, verbose=verbose, **opts)
+            with warnings.catch_warnings():  # the status is handled below
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                problem.solve(solver=name, verbose=verbose, **opts)
         except cp.error.SolverError as exc:
             wall += time.perf_counter() - t0
             messages.append(
@@ -316,7 +321,8 @@ def solve_sdp(
         )
     if all(s == "not_installed" for s in statuses):
         raise SolverError(
-            f"{what}: none of the solvers {', '.join(names)} is installed here; installed: "
+            f"{what}: solver(s) {', '.join(names)} not installed (or not licensed) here; "
+            "installed: "
             f"{', '.join(sorted(installed)) or 'none'} (pip install clarabel scs cvxopt)"
         )
     raise SolverError(f"{what}: every solver failed ({detail}); try another solver")
