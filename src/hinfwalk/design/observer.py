@@ -27,6 +27,10 @@ the short version:
   bounded with Young's relation with a fixed scalar ``eps``, which makes the synthesis
   an LMI (O3); ``eps`` is chosen on a log grid.
 
+With ``feedback="measured"`` (``u = K y + K_rho rho_hat``, y = r being measured) the
+coupling is linear, LMI (O5) is exact and one SDP replaces the grid: a variant that
+shows the grid is the price of feeding back ``r_hat``.
+
 :func:`design_observer` runs the grid, keeps the best feasible point and returns a
 :class:`~hinfwalk.design.types.Controller` whose closed loop (state
 ``[r; r_hat; w_hat]``, input ``rho_t``, output ``z``) and certificate are computed
