@@ -82,7 +82,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--model", help="model.json (default: the one named in controller.json)")
     s.add_argument("--engine", default="linear", choices=["linear", "nonlinear", "mujoco"])
     s.add_argument("--scenario", default="offset")
-    s.add_argument("--duration", type=float)
+    s.add_argument("--duration", type=float, help="simulated time [s] (default per scenario)")
+    s.add_argument("--rate", type=float, default=1000.0,
+                   help="control rate [Hz] of the robot engines (default 1000)")
+    s.add_argument("--delay", type=int, choices=[0, 1], default=1,
+                   help="computation delay in samples of the robot engines (default 1)")
     s.add_argument("--out", required=True)
 
     r = sub.add_parser("reproduce", help="run every experiment of the paper and write a report")

@@ -1,0 +1,285 @@
+"""``hinfwalk simulate --controller C --engine E --scenario S --out DIR``.
+
+Writes into ``DIR``:
+
+* ``trajectory.npz``: every recorded array (``t``, ``q``, ``v``, ``r``, ``u``,
+  ``forces``, ``d`` for the robot engines; ``t``, ``x``, ``z``, ``w``, ``d`` for the
+  linear one) and ``meta`` (a JSON string: engine, scenario, method, metrics, units);
+* ``trajectory.csv``: the same records side by side, ``#`` comment lines first
+  (engine, scenario, units), then one header line of column names;
+* ``trajectory.png``: a plot of the run;
+* ``summary.json``: the metrics (steady-state error, peak torque, contact feasibility
+  with the first lift/slip time, constraint drift, ...).
+
+The model is ``--model`` (a model.json or ``flat-quadruped``) if given, else the
+built-in flat quadruped when the controller was designed on it (its
+``model_name``). Engines: ``linear`` (the model's closed loop,
+:mod:`hinfwalk.simulate.linear`, scenarios ``offset``, ``sine``, ``square``, ``rest``),
+``nonlinear`` (:mod:`hinfwalk.simulate.nonlinear`) and ``mujoco``
+(:mod:`hinfwalk.simulate.mujoco_sim`), every scenario of
+:mod:`hinfwalk.simulate.scenarios`.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from hinfwalk._io import dumps, write_atomic
+from hinfwalk.errors import InputError
+
+ENGINES = ("linear", "nonlinear", "mujoco")
+#: Scenarios the linear model can represent, and the disturbance each one uses.
+LINEAR_SCENARIOS = {"rest": "none", "offset": "none", "sine": "sines", "square": "square"}
+
+
+def _clean(x):
+    from hinfwalk.design.types import _clean as clean
+
+    return clean(x)
+
+
+def resolve_model(controller, model_arg: str | None):
+    """The model a controller runs on (see the module docstring)."""
+    from hinfwalk.commands.design import load
+
+    if model_arg:
+        model = load(model_arg)
+    else:
+        name = controller.model_name or ""
+        if name not in ("", "flat-quadruped"):
+            raise InputError(
+                f"the controller was designed on model {name!r}: give its model.json with --model"
+            )
+        from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+        model = flat_quadruped_model()
+    K = np.asarray(controller.K)
+    if K.shape != (model.n_input, model.n_active):
+        raise InputError(
+            f"the controller's K is {K.shape[0]} x {K.shape[1]}, the model "
+            f"{model.name!r} needs {model.n_input} x {model.n_active} (inputs x active "
+            "states): give the model the controller was designed on (--model)"
+        )
+    return model
+
+
+def simulate_linear_engine(controller, model, scenario: str, duration: float | None):
+    """The linear closed loop of the paper's experiment: arrays and a summary."""
+    from hinfwalk.simulate import linear as lin
+    from hinfwalk.simulate.scenarios import ALIASES
+
+    key = ALIASES.get(scenario, scenario)
+    if key not in LINEAR_SCENARIOS:
+        raise InputError(
+            f"scenario {scenario!r} is not a linear-model experiment (the linear engine runs "
+            f"{', '.join(LINEAR_SCENARIOS)}); use --engine nonlinear or mujoco for it"
+        )
+    system = lin.closed_loop_of(controller, model)
+    rho = np.zeros(model.n_static) if key == "rest" else lin.static_state(model)
+    r0 = np.zeros(model.n_active) if key == "rest" else lin.initial_active_state(model)
+    kw = {"t_final": duration} if duration else {}
+    if duration:
+        kw["max_t_final"] = duration
+    resp = lin.simulate(
+        system, rho, disturbance=LINEAR_SCENARIOS[key], x0=r0,
+        direction="rho" if key != "rest" else "ones", **kw,
+    )
+    arrays = {"t": resp.t, "x": resp.x, "z": resp.z, "w": resp.w, "d": resp.d, "rho": resp.rho}
+    metrics = {
+        **resp.summary(),
+        "ss_error": resp.z_final if key != "sine" and key != "square" else resp.z_rms_window,
+        "peak_z": float(np.max(np.linalg.norm(resp.z, axis=1))),
+    }
+    return arrays, metrics
+
+
+def _csv_text(header_lines: list[str], columns: list[str], table: np.ndarray) -> str:
+    buf = io.StringIO()
+    for line in header_lines:
+        buf.write(f"# {line}\n")
+    np.savetxt(buf, table, delimiter=",", header=",".join(columns), comments="", fmt="%.10g")
+    return buf.getvalue()
+
+
+def plot_robot_run(res, path: Path, title: str) -> Path:
+    """PNG of a robot run: active-state error, joint angles, torques, contact forces."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = res.t
+    fig, ax = plt.subplots(2, 2, figsize=(12, 7.5), sharex=True)
+    a = ax[0, 0]
+    for i in range(res.r.shape[1]):
+        a.plot(t, res.r[:, i], lw=1, label=f"$r_{i + 1}$")
+    a.plot(t, np.linalg.norm(res.r, axis=1), "k", lw=1.8, label=r"$\|r\|$")
+    a.set_ylabel("active-state error r\n(m, rad; m/s, rad/s)")
+    a.legend(ncol=4, fontsize=8, loc="upper right")
+    a.set_title("active states (controller's view)")
+    a = ax[0, 1]
+    names = ["x [m]", "z [m]", "pitch [rad]", "hip front [rad]", "knee front [rad]",
+             "hip rear [rad]", "knee rear [rad]"]
+    q0 = np.asarray(res.extra.get("q0_model", res.q[0]))
+    for i in range(res.q.shape[1]):
+        a.plot(t, res.q[:, i] - q0[i], lw=1, label=names[i] if i < len(names) else f"q{i}")
+    a.set_ylabel("q - q0 (m, rad)")
+    a.legend(ncol=2, fontsize=8, loc="upper right")
+    a.set_title("configuration error")
+    a = ax[1, 0]
+    jn = ["hip front", "knee front", "hip rear", "knee rear"]
+    for i in range(res.u.shape[1]):
+        a.plot(t, res.u[:, i], lw=1, label=jn[i] if i < len(jn) else f"u{i}")
+    a.set_ylabel("joint torque u [N m]")
+    a.set_xlabel("time t [s]")
+    a.legend(ncol=2, fontsize=8, loc="upper right")
+    a.set_title(f"torques (peak {res.metrics.get('peak_torque', math.nan):.3g} N m)")
+    a = ax[1, 1]
+    mu = res.scenario.get("friction", 0.7)
+    for j, foot in enumerate(("front", "rear")):
+        if res.forces.shape[1] >= 2 * j + 2:
+            (ln,) = a.plot(t, res.forces[:, 2 * j + 1], lw=1.2, label=f"{foot} normal $f_z$")
+            a.plot(t, res.forces[:, 2 * j], "--", lw=1, color=ln.get_color(),
+                   label=f"{foot} tangential $f_x$")
+            a.plot(t, mu * res.forces[:, 2 * j + 1], ":", lw=0.8, color=ln.get_color(),
+                   label=rf"{foot} cone $\pm\mu f_z$")
+            a.plot(t, -mu * res.forces[:, 2 * j + 1], ":", lw=0.8, color=ln.get_color())
+    tv = res.metrics.get("lift_or_slip_time")
+    if tv is not None:
+        for b in ax.ravel():
+            b.axvline(tv, color="r", lw=1, ls="-.")
+        a.text(tv, a.get_ylim()[1], " first lift/slip", color="r", va="top", fontsize=8)
+    a.axhline(0, color="k", lw=0.5)
+    a.set_ylabel("ground force on the robot [N]")
+    a.set_xlabel("time t [s]")
+    a.legend(ncol=2, fontsize=7, loc="lower right")
+    feas = "feasible" if res.metrics.get("contact_feasible") else "LIFT/SLIP"
+    a.set_title(f"contact forces ({feas}, mu = {mu:g})")
+    for b in ax.ravel():
+        b.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_linear_run(arrays: dict, metrics: dict, path: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t, z, d = arrays["t"], arrays["z"], arrays["d"]
+    fig, ax = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True,
+                           gridspec_kw={"height_ratios": [3, 1]})
+    for i in range(z.shape[1]):
+        ax[0].plot(t, z[:, i], lw=1, label=f"$r_{i + 1}$")
+    ax[0].plot(t, np.linalg.norm(z, axis=1), "k", lw=1.8, label=r"$\|r\|$")
+    ax[0].set_ylabel("active-state error z = C r\n(m, rad; m/s, rad/s)")
+    ax[0].legend(ncol=4, fontsize=8, loc="upper right")
+    ax[0].set_title(f"linear model, ||rho|| = {metrics.get('rho_norm', math.nan):.3g}, "
+                    f"||r(end)|| = {metrics.get('z_final', math.nan):.3g}")
+    ax[1].plot(t, d, "C3", lw=1.2, label="d(t)")
+    ax[1].set_ylabel("disturbance d(t)\n(static-state units)")
+    ax[1].set_xlabel("time t [s]")
+    ax[1].legend(loc="upper right")
+    for b in ax:
+        b.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_robot_run(res, out: Path, title: str) -> dict[str, Path]:
+    """Write npz, CSV, PNG and summary.json of a robot run into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    meta = _clean({
+        "engine": res.engine, "scenario": res.scenario, "method": res.method,
+        "metrics": res.metrics,
+        "units": {"t": "s", "q": "m (x, z), rad (pitch, joints)", "v": "m/s, rad/s",
+                  "r": "tangent coordinates (m, rad; m/s, rad/s)", "u": "N m",
+                  "forces": "N, ground on robot, [fx_front, fz_front, fx_rear, fz_rear]",
+                  "d": "scaled disturbance s d(t) (static-state units)"},
+    })
+    npz = out / "trajectory.npz"
+    np.savez(npz, t=res.t, q=res.q, v=res.v, r=res.r, u=res.u, forces=res.forces, d=res.d,
+             meta=json.dumps(meta))
+    header = [
+        f"hinfwalk simulate: engine={res.engine} scenario={res.scenario.get('name')} "
+        f"method={res.method}",
+        "units: t s; q_x q_z m; q_pitch and joints rad; v m/s rad/s; r tangent coordinates; "
+        "u N m; f N (ground on robot); d static-state units",
+    ]
+    csv = out / "trajectory.csv"
+    write_atomic(csv, _csv_text(header, res.columns(), res.table()))
+    png = plot_robot_run(res, out / "trajectory.png", title)
+    summary = out / "summary.json"
+    write_atomic(summary, dumps(meta))
+    return {"npz": npz, "csv": csv, "png": png, "summary": summary}
+
+
+def run(args) -> int:
+    from hinfwalk.design.types import load_controller
+    from hinfwalk.simulate.scenarios import make_scenario
+
+    engine = args.engine
+    if engine not in ENGINES:
+        raise InputError(f"unknown engine {engine!r}; choose one of {', '.join(ENGINES)}")
+    duration = args.duration
+    if duration is not None and not (duration > 0 and math.isfinite(duration)):
+        raise InputError(f"--duration must be a positive number of seconds, got {duration}")
+    controller = load_controller(args.controller)
+    model = resolve_model(controller, args.model)
+    out = Path(args.out)
+    title = f"{controller.method} design, {engine} engine, scenario '{args.scenario}'"
+    if engine == "linear":
+        arrays, metrics = simulate_linear_engine(controller, model, args.scenario, duration)
+        out.mkdir(parents=True, exist_ok=True)
+        meta = _clean({"engine": "linear", "scenario": args.scenario,
+                       "method": controller.method, "metrics": metrics})
+        np.savez(out / "trajectory.npz", **arrays, meta=json.dumps(meta))
+        z = arrays["z"]
+        cols = ["t"] + [f"z_{i}" for i in range(z.shape[1])] + ["d"]
+        table = np.column_stack([arrays["t"], z, arrays["d"]])
+        header = [f"hinfwalk simulate: engine=linear scenario={args.scenario} "
+                  f"method={controller.method}",
+                  "units: t s; z = C r tangent coordinates (m, rad; m/s, rad/s); d static-state "
+                  "units"]
+        write_atomic(out / "trajectory.csv", _csv_text(header, cols, table))
+        plot_linear_run(arrays, metrics, out / "trajectory.png", title)
+        write_atomic(out / "summary.json", dumps(meta))
+        print(f"linear {args.scenario}: ||r(end)|| = {metrics['z_final']:.4g}; wrote {out}")
+        return 0
+    kw = {} if duration is None else {"duration": duration}
+    scenario = make_scenario(args.scenario, model, **kw)
+    sim_kw = {"rate": getattr(args, "rate", None) or 1000.0}
+    delay = getattr(args, "delay", None)
+    if delay is not None:
+        sim_kw["delay_samples"] = delay
+    if engine == "nonlinear":
+        from hinfwalk.simulate.nonlinear import simulate_nonlinear
+
+        res = simulate_nonlinear(controller, model, scenario, **sim_kw)
+    else:
+        from hinfwalk.simulate.mujoco_sim import simulate_mujoco
+
+        res = simulate_mujoco(controller, model, scenario, **sim_kw)
+    write_robot_run(res, out, title)
+    m = res.metrics
+    flag = "contacts feasible" if m["contact_feasible"] else (
+        f"FOOT LIFT/SLIP at t = {m['lift_or_slip_time']:.3f} s")
+    state = "DIVERGED (fell) at t = {:.3f} s".format(m["divergence"]["time"]) if m["diverged"] \
+        else f"ss error {m['ss_error']:.4g}"
+    print(f"{engine} {scenario.name}: {state}, peak torque {m['peak_torque']:.4g} N m, {flag}; "
+          f"wrote {out}")
+    return 0

@@ -1,0 +1,91 @@
+"""``hinfwalk simulate``: files written, their contents, and clear errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hinfwalk.cli import main
+from hinfwalk.design import design, save_controller
+from hinfwalk.model.flat_quadruped import flat_quadruped_model
+from hinfwalk.model.linear import save_model
+
+
+@pytest.fixture(scope="module")
+def controller_path(tmp_path_factory):
+    model = flat_quadruped_model()
+    ctrl = design(model, "clqr", Q=200.0, R=1.0)
+    path = tmp_path_factory.mktemp("ctrl") / "controller.json"
+    save_controller(ctrl, path)
+    return path
+
+
+@pytest.mark.parametrize("engine", ["nonlinear", "mujoco"])
+def test_robot_engines_write_npz_csv_png(tmp_path, controller_path, engine, capsys):
+    out = tmp_path / engine
+    rc = main(["simulate", "--controller", str(controller_path), "--engine", engine,
+               "--scenario", "push", "--duration", "0.3", "--out", str(out)])
+    assert rc == 0
+    assert "peak torque" in capsys.readouterr().out
+    for name in ("trajectory.npz", "trajectory.csv", "trajectory.png", "summary.json"):
+        assert (out / name).stat().st_size > 0
+    data = np.load(out / "trajectory.npz")
+    assert data["t"].shape == (301,) and data["q"].shape == (301, 7)
+    assert data["u"].shape == (301, 4) and data["forces"].shape == (301, 4)
+    meta = json.loads(str(data["meta"]))
+    assert meta["engine"] == engine and meta["scenario"]["name"] == "push"
+    # CSV: comment lines, a header, then the same numbers as the npz
+    lines = (out / "trajectory.csv").read_text().splitlines()
+    assert lines[0].startswith("# hinfwalk simulate") and lines[1].startswith("# units")
+    header = lines[2].split(",")
+    assert header[0] == "t" and "fz_front" in header and header[-1] == "d"
+    table = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=3)
+    assert table.shape == (301, len(header))
+    np.testing.assert_allclose(table[:, header.index("q_knee_r")], data["q"][:, 6], rtol=1e-9)
+    summary = json.loads((out / "summary.json").read_text())
+    assert {"ss_error", "peak_torque", "contact_feasible", "lift_or_slip_time"} <= set(
+        summary["metrics"])
+    assert (out / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_linear_engine_writes_files(tmp_path, controller_path):
+    out = tmp_path / "lin"
+    rc = main(["simulate", "--controller", str(controller_path), "--engine", "linear",
+               "--scenario", "offset", "--duration", "3", "--out", str(out)])
+    assert rc == 0
+    data = np.load(out / "trajectory.npz")
+    assert data["z"].shape[1] == 6
+    meta = json.loads(str(data["meta"]))
+    assert meta["metrics"]["rho_norm"] == pytest.approx(0.412)
+    assert (out / "trajectory.png").exists() and (out / "trajectory.csv").exists()
+
+
+def test_errors_are_clear(tmp_path, controller_path, capsys):
+    base = ["simulate", "--controller", str(controller_path), "--out", str(tmp_path / "x")]
+    assert main(base + ["--engine", "nonlinear", "--scenario", "moonwalk"]) == 2
+    assert "unknown scenario 'moonwalk'" in capsys.readouterr().err
+    assert main(base + ["--engine", "linear", "--scenario", "push"]) == 2
+    assert "use --engine nonlinear or mujoco" in capsys.readouterr().err
+    assert main(base + ["--engine", "nonlinear", "--duration", "-1"]) == 2
+    assert "--duration" in capsys.readouterr().err
+    # a controller whose K does not fit the model
+    from hinfwalk.design.api import random_model
+
+    other = random_model(0, n_dof=2)
+    mpath = tmp_path / "m" / "model.json"
+    save_model(other, mpath)
+    assert main(base + ["--model", str(mpath), "--engine", "linear"]) == 2
+    assert "needs 4 x 4" in capsys.readouterr().err
+    # a model that is not the flat quadruped cannot run on the robot engines
+    ok = random_model(1)
+    save_model(ok, tmp_path / "m2" / "model.json")
+    assert main(base + ["--model", str(tmp_path / "m2" / "model.json"),
+                        "--engine", "mujoco"]) == 2
+    assert "flat quadruped" in capsys.readouterr().err
+    # a malformed controller file
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    assert main(["simulate", "--controller", str(bad), "--out", str(tmp_path / "y")]) == 2
+    assert "missing" in capsys.readouterr().err
