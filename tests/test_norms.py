@@ -158,3 +158,13 @@ def test_input_errors():
         hinf_norm([[-1.0]], [[np.nan]], [[1.0]])
     with pytest.raises(InputError, match="rtol"):
         hinf_norm([[-1.0]], [[1.0]], [[1.0]], rtol=0.0)
+
+
+def test_slow_pole_of_a_fast_loop_is_stable():
+    # ||A|| ~ 1e9 with a slow pole at -1e-4: Hurwitz, norm 1/1e-4 from the slow channel
+    A = np.diag([-1e-4, -1e9, -3e8])
+    B = np.array([[1.0], [1.0], [0.0]])
+    C = np.array([[1.0, 0.0, 1.0]])
+    assert is_hurwitz(A)
+    assert hinf_norm(A, B, C) == pytest.approx(1e4, rel=1e-8)
+    assert not is_hurwitz(np.diag([-1e9, 0.0]))

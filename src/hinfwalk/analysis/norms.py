@@ -139,13 +139,14 @@ def max_real_eig(A) -> float:
 
 def _stability_threshold(A: np.ndarray) -> float:
     """The ``tiny`` below which an eigenvalue counts as stable (``Re < -tiny``)."""
-    return 1e-12 * max(1.0, float(np.linalg.norm(A, 1)))
+    # eigenvalues of a balanced matrix are accurate to about eps ||A|| (normal case)
+    return 100.0 * _EPS * max(1.0, float(np.linalg.norm(A, 1)))
 
 
 def is_hurwitz(A) -> bool:
     """Whether every eigenvalue of ``A`` has real part ``< -tiny``.
 
-    ``tiny = 1e-12 * max(1, ||A||_1)`` (computed after balancing).
+    ``tiny = 100 eps max(1, ||A||_1)`` (about ``2.2e-14 ||A||_1``, computed after balancing).
     """
     A = _as_real_matrix(A, "A", (None, None))
     Ab, _ = sla.matrix_balance(A, permute=True, separate=False)
@@ -395,7 +396,7 @@ def hinf_norm(A, B, C, D=None, *, rtol: float = 1e-8) -> float:
     -------
     float
         The norm; ``inf`` if ``A`` is not Hurwitz (``max Re eig(A) >= -tiny``,
-        ``tiny = 1e-12 max(1, ||A||_1)`` after balancing).
+        ``tiny = 100 eps max(1, ||A||_1)`` after balancing).
 
     Raises
     ------
