@@ -201,8 +201,9 @@ def brl_bound(
     scaling : {"riccati", "diagonal", "none"}
         Similarity applied before solving. ``"riccati"`` (default): diagonal balancing,
         unit-norm normalization, then ``T`` with ``T^T X_ric T = I``; falls back to
-        ``"diagonal"`` if the Riccati equation cannot be solved. ``"none"`` solves the
-        raw problem (for comparison only).
+        ``"diagonal"`` if the Riccati equation cannot be solved; both are followed by
+        the constraint preconditioning of ``docs/analysis.md``. ``"none"`` solves the
+        raw problem, unscaled and unpreconditioned (for comparison only).
     margin : float
         Strictness: the LMI is imposed ``<= -margin I`` and ``X >= margin I`` in the
         scaled coordinates (where the norm is 1 and ``X`` is near ``I``).
@@ -278,7 +279,10 @@ def brl_bound(
     for name in solvers:
         tried.append(name)
         try:
-            status, Xs, gs = _solve_once(As, Bs, Cs, Ds, name, margin, solver_options or {})
+            status, Xs, gs = _solve_once(
+                As, Bs, Cs, Ds, name, margin, solver_options or {},
+                precondition=(scaling != "none"),
+            )
         except cp.error.SolverError as exc:
             messages.append(f"{name}: solver error: {exc}")
             continue
