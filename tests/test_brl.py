@@ -95,7 +95,7 @@ def test_rejects_wrong_answer(monkeypatch):
     rng = np.random.default_rng(2)
     A, B, C, D = _random_stable(rng, 4, 2, 2)
 
-    def fake(As, Bs, Cs, Ds, solver, margin, opts):
+    def fake(As, Bs, Cs, Ds, solver, margin, opts, precondition=True):
         return "optimal", np.eye(As.shape[0]), -0.3  # negative gamma: nonsense
 
     monkeypatch.setattr(brl, "_solve_once", fake)
