@@ -22,11 +22,13 @@ __version__ = "0.1.0"
 
 
 def __getattr__(name: str):  # lazy: keep `import hinfwalk` light
-    if name in ("design", "Controller", "load_controller", "save_controller"):
-        from hinfwalk import design as _d
+    import importlib
 
-        return getattr(_d, name)
-    raise AttributeError(name)
+    if name == "design":  # the subpackage, callable as design(model, method=...)
+        return importlib.import_module("hinfwalk.design")
+    if name in ("Controller", "load_controller", "save_controller"):
+        return getattr(importlib.import_module("hinfwalk.design.types"), name)
+    raise AttributeError(f"module 'hinfwalk' has no attribute {name!r}")
 
 
 __all__ = [

@@ -1,7 +1,12 @@
 """Synthesis: one module per method (hinf, robust, clqr, observer).
 
-``design(model, method=...)`` lives in :mod:`hinfwalk.design.api`.
+``design(model, method=...)`` lives in :mod:`hinfwalk.design.api`. This package is
+itself callable, so that ``hinfwalk.design(model, method="robust")`` works although
+``hinfwalk.design`` is also the name of this subpackage.
 """
+
+import sys
+import types as _types
 
 from hinfwalk.design.types import (
     Certificate,
@@ -11,6 +16,16 @@ from hinfwalk.design.types import (
     load_controller,
     save_controller,
 )
+
+
+class _CallableModule(_types.ModuleType):
+    def __call__(self, *args, **kwargs):
+        from hinfwalk.design.api import design
+
+        return design(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
 
 
 def __getattr__(name: str):

@@ -5,15 +5,21 @@ Appendix A's blocks cannot be used (their signs were lost), so the default block
 uncertainty:
 
 1. draw ``count`` parameter sets uniformly in a box (default: every link mass
-   +-3 %, the leg and body lengths +-1 %, each foot's x position +-5 mm);
+   +-3 %, the leg and body lengths +-0.5 %, each foot's x position +-3 mm);
 2. rebuild the robot, re-solve its pose and statics, relinearize, and express the
    result in the *nominal* coordinates ``r, rho`` (``dA_r = N^T A' N - A_r``,
    ``dB = N^T B' - B``, ``dA_rho = N^T A' N_perp - A_rho``): the controller only
    knows the nominal bases;
 3. fit each block ``dX = M F N`` with ``||F||_2 <= 1``: ``U`` (left) and ``V``
-   (right) span the stacked samples' column and row spaces, ``M = s U``,
-   ``N = V^T`` with ``s = max_k ||U^T dX_k V||_2``, so that every sample is
-   exactly ``M F_k N`` with ``||F_k|| <= 1`` (see :func:`fit_block`).
+   (right) span the stacked samples' column and row spaces, weighted by the
+   square roots of their relative singular values, and scaled so that every
+   sample is exactly ``M F_k N`` with ``max_k ||F_k|| = 1`` (see :func:`fit_block`).
+
+The box is what Theorem 1 can carry on the flat quadruped: with lengths +-1 % and
+feet +-5 mm, LMI (15) is infeasible (it is solvable with the M blocks scaled by
+about 0.8), because the norm-bounded set {M F N} is much larger than the sampled
+parameter box (it contains every F, also those that cancel the weak direction of
+B, whose smallest non-zero singular value is 0.2).
 
 The sizes follow from the data. For the default flat quadruped only the three
 velocity rows of each matrix change (``M_i`` has three non-zero columns, as in
@@ -34,7 +40,11 @@ __all__ = ["fit_block", "fit_uncertainty", "default_flat_quadruped_uncertainty"]
 
 
 def fit_block(
-    samples: list[np.ndarray], rank: int | None = None, *, rtol: float = 1e-9
+    samples: list[np.ndarray],
+    rank: int | None = None,
+    *,
+    rtol: float = 1e-9,
+    shape: str = "data",
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Fit ``M`` (rows x k), ``N`` (k x cols) so each sample projects to ``M F N``, ``||F|| <= 1``.
 
@@ -66,16 +76,23 @@ def fit_block(
     else:
         a = b = min(rank, rows, cols)
     U, V = Ul[:, :a], Vr[:b].T
+    # shape the set like the data: directions the samples barely move get a thin
+    # uncertainty (an isotropic M = s U would grant every direction the largest change)
+    wl = np.sqrt(sl[:a] / sl[0]) if shape == "data" else np.ones(a)
+    wr = np.sqrt(sr[:b] / sr[0]) if shape == "data" else np.ones(b)
     Phi = np.einsum("ir,kij,jc->krc", U, D, V)
-    norms = np.array([np.linalg.norm(P, 2) for P in Phi])
+    Fs = Phi / wl[None, :, None] / wr[None, None, :]
+    norms = np.array([np.linalg.norm(F, 2) for F in Fs])
     s = float(norms.max()) if norms.size and norms.max() > 0 else 1e-12
     resid = [
         np.linalg.norm(Dk - U @ P @ V.T) / max(np.linalg.norm(Dk), 1e-300)
         for Dk, P in zip(D, Phi, strict=True)
     ]
+    U = U * (s * wl)[None, :]
+    V = V * wr[None, :]
     k = max(a, b)
     M = np.zeros((rows, k))
-    M[:, :a] = s * U
+    M[:, :a] = U
     N = np.zeros((k, cols))
     N[:b] = V.T
     info = {
@@ -107,8 +124,8 @@ def default_flat_quadruped_uncertainty(
     *,
     count: int = 64,
     mass_rel: float = 0.03,
-    length_rel: float = 0.01,
-    foot_dx: float = 0.005,
+    length_rel: float = 0.005,
+    foot_dx: float = 0.003,
     ranks: tuple[int | None, int | None, int | None] = (None, None, None),
     seed: int = 0,
 ) -> tuple[Uncertainty, dict]:
