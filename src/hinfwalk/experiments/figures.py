@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullFormatter
 
 __all__ = [
     "FIGURES",
@@ -47,11 +48,11 @@ FIGURES = {
 
 _STATE_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
                  "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"]
-_R_UNITS = "active-state error $r_i$ (null-space coordinates: m, rad, m/s, rad/s mixed)"
+_R_UNITS = "active-state error $r_i$ [mixed: m, rad, m/s, rad/s]"
 
 
 def _figure(w: float = 8.0, h: float = 4.5) -> Figure:
-    fig = Figure(figsize=(w, h), dpi=110)
+    fig = Figure(figsize=(w, h), dpi=110, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
@@ -133,7 +134,7 @@ def plot_robot(pose: dict, path: str | Path, *, offset: Sequence[float] | None =
                     xytext=(8 if i == 0 else -62, 0), fontsize=9)
     ax.plot(*body, "+", ms=12, color="k", mew=2, zorder=6)
     ax.annotate(f"body centre ({body[0]:.2f}, {body[1]:.2f}) m", body, textcoords="offset points",
-                xytext=(-60, 16), fontsize=9)
+                xytext=(-55, 14), fontsize=9)
     if offset is not None:
         off = np.asarray(offset, float).reshape(2, 2)
         real = feet + off
@@ -155,7 +156,8 @@ def plot_robot(pose: dict, path: str | Path, *, offset: Sequence[float] | None =
                f"$m_1$ = {params.get('m1', '?')} kg, $m_2$ = {params.get('m2', '?')} kg")
     ax.set_title(title or ("Fig. 2: flat quadruped in its standing pose"
                            + (f"\n{txt}" if txt else "")), fontsize=11)
-    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=8,
+              framealpha=0.9)
     ax.grid(alpha=0.3)
     return _save(fig, path)
 
@@ -174,10 +176,10 @@ def plot_response(resp: dict, path: str | Path, *, title: str, t_max: float = 10
         ax.plot(t, z[:, i], color=_STATE_COLORS[i % 10], lw=1.4, label=f"$r_{i + 1}$")
     ax.axhline(0, color="k", lw=0.6)
     ax.set_xlabel("time t [s]")
-    ax.set_ylabel(_R_UNITS, fontsize=8)
-    ax.legend(ncol=3, fontsize=8)
+    ax.set_ylabel(_R_UNITS, fontsize=9)
+    ax.legend(ncol=3, fontsize=8, loc="lower right")
     ax.grid(alpha=0.3)
-    ax.set_title("state errors", fontsize=10)
+    ax.set_title(f"state errors, first {t_max:g} s", fontsize=10)
     ax2 = fig.add_subplot(1, 2, 2)
     tf, zf = _thin(resp["t"], np.linalg.norm(resp["z"], axis=1), points=6000)
     ax2.semilogy(tf, np.maximum(zf, 1e-300), color="k", lw=1.4, label=r"$\|r(t)\|$")
@@ -189,7 +191,7 @@ def plot_response(resp: dict, path: str | Path, *, title: str, t_max: float = 10
     ax2.set_ylabel(r"$\|r(t)\|$ (log scale)")
     ax2.grid(alpha=0.3, which="both")
     ax2.legend(fontsize=8, loc="upper right")
-    ax2.set_title(f"norm, to the end of the run (steady state {_fmt(s.get('z_final'))})",
+    ax2.set_title(f"$\\|r(t)\\|$ over the whole run; at the end {_fmt(s.get('z_final'))}",
                   fontsize=10)
     fig.suptitle(title + (f"\n{note}" if note else ""), fontsize=11)
     return _save(fig, path)
@@ -217,7 +219,7 @@ def plot_disturbance_input(resp: dict, path: str | Path, *, title: str,
     ax2.set_title("input channels (shifted by $\\rho$)"
                   + (f"; {hidden} channels identically 0 not drawn" if hidden else ""),
                   fontsize=9)
-    ax2.legend(ncol=2, fontsize=8)
+    ax2.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.0, 0.5))
     ax2.grid(alpha=0.3)
     fig.suptitle(title, fontsize=11)
     return _save(fig, path)
@@ -241,7 +243,7 @@ def plot_disturbance_response(responses: dict[str, dict], path: str | Path, *, t
                      fontsize=10)
         ax.set_ylabel("$r_i$ [mixed units]")
         ax.grid(alpha=0.3)
-        ax.legend(ncol=6, fontsize=8, loc="upper right")
+        ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.0, 0.5))
         ax.axhline(0, color="k", lw=0.6)
     ax.set_xlabel("time t [s]")
     fig.suptitle(title, fontsize=11)
@@ -271,21 +273,29 @@ def plot_realizations(study: dict, path: str | Path, *, title: str | None = None
         ax.axvline(gamma, color="#d62728", lw=2, label=f"design $\\gamma$ = {_fmt(gamma)}")
         ax.legend(fontsize=8)
     ax2 = fig.add_subplot(1, 2, 2)
-    ax2.semilogx(g, np.random.default_rng(0).uniform(-0.3, 0.3, g.size), "o", ms=3,
-                 color="#1f77b4", alpha=0.6, label=r"$\gamma_i$ (vertical jitter)")
+    ax2.plot(g, np.random.default_rng(0).uniform(-0.3, 0.3, g.size), "o", ms=3,
+             color="#1f77b4", alpha=0.6, label=r"BRL bounds $\gamma_i$ (vertical jitter)")
     ax2.axvline(gamma, color="#d62728", lw=2, label=f"design bound $\\gamma$ = {_fmt(gamma)}")
+    top = max(gamma, float(g.max()))
     if study.get("exact") is not None:
         ex = np.asarray(study["exact"], float)
-        ax2.semilogx(ex, np.random.default_rng(1).uniform(0.7, 1.3, ex.size), "x", ms=3,
-                     color="#2ca02c", alpha=0.6, label=r"exact $\|G_i\|_\infty$")
+        ex = ex[np.isfinite(ex)]
+        ax2.plot(ex, np.random.default_rng(1).uniform(0.7, 1.3, ex.size), "x", ms=3,
+                 color="#2ca02c", alpha=0.6, label=r"exact $\|G_i\|_\infty$")
+        if ex.size:
+            top = max(top, float(ex.max()))
+    ax2.set_xlim(0, 1.1 * top)
     ax2.set_yticks([])
     ax2.set_ylim(-1, 2)
-    ax2.set_xlabel(r"H$_\infty$ bound (log scale)")
+    ax2.set_xlabel(r"H$_\infty$ bound (linear scale, from 0)")
     ax2.set_title(f"design $\\gamma$ / mean $\\gamma_i$ = {_fmt(gamma / g.mean())}", fontsize=10)
-    ax2.legend(fontsize=8, loc="upper left")
-    ax2.grid(alpha=0.3, which="both", axis="x")
-    fig.suptitle(title or (f"Fig. 9: bounds of particular realizations of the robust design's "
-                           f"closed loop ($\\|F_i\\|_2 \\leq$ {study.get('kappa', 1)})"),
+    ax2.legend(fontsize=8, loc="upper center")
+    ax2.grid(alpha=0.3, axis="x")
+    scale = study.get("uncertainty_scale", 1.0)
+    sc = "" if scale in (None, 1.0) else f", M blocks scaled by {_fmt(scale)}"
+    who = study.get("design", "robust")
+    fig.suptitle(title or (f"Fig. 9: BRL bounds of random realizations, {who} design's K "
+                           f"($\\|F_i\\|_2 \\leq$ {study.get('kappa', 1):g}{sc})"),
                  fontsize=11)
     return _save(fig, path)
 
@@ -304,13 +314,20 @@ def plot_kappa(sweep: dict, path: str | Path, *, title: str | None = None) -> Pa
     for k, gs in zip(kap, sweep["gammas"], strict=True):
         gs = np.asarray(gs, float)
         ax.plot(np.full(gs.size, k), gs, "o", ms=3, color="#1f77b4", alpha=0.5)
+    allg = np.concatenate([np.asarray(g, float) for g in sweep["gammas"]] or [np.zeros(0)])
+    ttl = "bounds of the realizations"
     if sweep.get("gamma") is not None:
-        ax.axhline(float(sweep["gamma"]), color="#d62728", lw=1.5,
-                   label=f"design $\\gamma$ = {_fmt(sweep['gamma'])} (for $\\kappa$ = 1)")
-        ax.legend(fontsize=8)
+        gam = float(sweep["gamma"])
+        if allg.size and gam <= 1.5 * float(allg.max()):
+            ax.axhline(gam, color="#d62728", lw=1.5,
+                       label=f"design $\\gamma$ = {_fmt(gam)} (for $\\kappa$ = 1)")
+            ax.legend(fontsize=8)
+        else:
+            ttl += f" (design $\\gamma$ = {_fmt(gam)}, far above)"
     ax.set_xlabel(r"uncertainty scale $\kappa$ ($\|F_i\|_2 \leq \kappa$)")
     ax.set_ylabel(r"BRL bound $\gamma_i$")
-    ax.set_title("bounds of the realizations", fontsize=10)
+    ax.ticklabel_format(axis="y", useOffset=False)
+    ax.set_title(ttl, fontsize=10)
     ax.grid(alpha=0.3)
     ax2 = fig.add_subplot(1, 2, 2)
     spread = np.asarray(sweep.get("spread", [np.ptp(np.asarray(g, float))
@@ -382,8 +399,8 @@ def plot_pareto(pareto: dict, path: str | Path, *, alpha_sweep: dict | None = No
     kinds = [k for k in ("max_gain", "max_torque") if any(r["bound"] == k for r in rows)]
     ncol = max(len(kinds), 1) + (1 if alpha_sweep else 0)
     fig = _figure(5.0 * ncol, 4.6)
-    xlabel = {"max_gain": r"gain bound $k_{max}$ on $\|K\|_2$ (log)",
-              "max_torque": r"torque bound $u_{max}$ [N m] (log)"}
+    xlabel = {"max_gain": r"gain bound $k_{max}$ on $\|K\|_2$",
+              "max_torque": r"torque bound $u_{max}$ [N m]"}
     for c, kind in enumerate(kinds):
         ax = fig.add_subplot(1, ncol, c + 1)
         rs = [r for r in rows if r["bound"] == kind]
@@ -400,11 +417,19 @@ def plot_pareto(pareto: dict, path: str | Path, *, alpha_sweep: dict | None = No
         if bad:
             ax.plot(bad, np.full(len(bad), ax.get_ylim()[0] if feas else 1.0), "x", color="0.3",
                     ms=9, mew=2, label="infeasible")
-        ax.set_xlabel(xlabel[kind])
+        vals = np.array([r["value"] for r in rs], float)
+        if vals.size and vals.max() / vals.min() > 12:
+            ax.set_xscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())
+            ax.set_xlabel(xlabel[kind] + " (log)")
+        else:
+            ax.set_xscale("linear")
+            ax.set_xlabel(xlabel[kind])
         ax.set_ylabel("attenuation / error (log)")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
-        ax.set_title("attenuation against effort", fontsize=10)
+        ax.set_title("bounded " + ("gain" if kind == "max_gain" else "torque over the ellipsoid"),
+                     fontsize=10)
     if alpha_sweep:
         ax = fig.add_subplot(1, ncol, ncol)
         ok = np.asarray(alpha_sweep["ok"], bool)
@@ -487,7 +512,7 @@ def make_figures(results: dict, out: str | Path,
             draw(kin, plot_disturbance_input, r,
                  title=f"Fig. {kin[3:]}: disturbance added on top of the static states")
             panels = {n: {**resp[n][dname], "label": labels.get(n, n)}
-                      for n in ("proposed", "proposed_bounded", "clqr") if n in resp}
+                      for n in ("proposed", "clqr") if n in resp}
             draw(kresp, plot_disturbance_response, panels,
                  title=f"Fig. {kresp[3:]}: active-state errors under "
                        f"{resp['proposed'][dname].get('formula', dname)}")

@@ -18,10 +18,12 @@ The set-up (documented in ``docs/experiments.md``):
   (:data:`~hinfwalk.simulate.linear.DEFAULT_CONFIGURATION_ERROR`);
 * **disturbances** ``d(t)`` enter along ``rho / ||rho||`` on top of ``rho``;
 * **designs**: ``proposed`` is problem (14) at the default weights (the paper's
-  Section 5.1), ``proposed_bounded`` the same with ``||K||_2 <= k_max`` (issue 7),
-  ``robust`` problem (21), ``clqr`` the constrained LQR (``Q = 2000 I``,
-  ``R = 0.5 I``), ``observer`` the rebuilt observer-based baseline [26]; all SDPs
-  with one solver.
+  Section 5.1, ``max_cond=None``), ``proposed_conditioned`` the library default
+  (``cond(P) <= 1e3``), ``proposed_rate`` with the closed-loop poles in
+  ``|lambda| <= 200`` rad/s (issue 7: runnable at 1 kHz), ``robust`` problem (21)
+  (on a scaled-down uncertainty if the full one is infeasible), ``clqr`` the
+  constrained LQR (``Q = 2000 I``, ``R = 0.5 I``), ``observer`` the rebuilt
+  observer-based baseline [26]; all SDPs with one solver.
 """
 
 from __future__ import annotations
@@ -74,8 +76,10 @@ __all__ = [
 
 #: The designs compared, in report order: (name, method, extra design options, label).
 DESIGNS: tuple[tuple[str, str, dict, str], ...] = (
-    ("proposed", "hinf", {}, "proposed H-inf, problem (14)"),
-    ("proposed_bounded", "hinf", {"max_gain": None}, "proposed H-inf with ||K||_2 <= k_max"),
+    ("proposed", "hinf", {"max_cond": None}, "proposed H-inf, problem (14) as in the paper"),
+    ("proposed_conditioned", "hinf", {}, "proposed H-inf, library default (cond(P) <= 1e3)"),
+    ("proposed_rate", "hinf", {"max_pole": None},
+     "proposed H-inf, poles |lambda| <= max_pole rad/s (for a 1 kHz controller)"),
     ("robust", "robust", {}, "robust H-inf, problem (21)"),
     ("clqr", "clqr", {}, "CLQR (Q = 2000 I, R = 0.5 I)"),
     ("observer", "observer", {}, "observer-based H-inf [26] (rebuilt)"),
@@ -120,9 +124,10 @@ class Settings:
         How the scalar disturbance enters the static-state channels.
     dt : float
         Simulation grid step [s].
-    bounded_gain : float
-        ``k_max`` of the ``proposed_bounded`` design.
-    realizations, kappas, count_per_kappa, alphas, betas, pareto_gains, pareto_torques
+    max_pole : float
+        Pole-radius bound [rad/s] of the ``proposed_rate`` design (a closed loop a
+        1 kHz sampled controller with one sample of delay can run).
+    realizations, kappas, count_per_kappa, alphas, betas, pareto_gain_factors, pareto_torques
         Sizes of the studies.
     """
 
@@ -134,13 +139,13 @@ class Settings:
     configuration_error: tuple[float, ...] = DEFAULT_CONFIGURATION_ERROR
     direction: str = "rho"
     dt: float = 1e-3
-    bounded_gain: float = 1e3
+    max_pole: float = 200.0
+    pareto_gain_factors: tuple[float, ...] = (0.3, 0.45, 0.6, 0.75, 0.9, 1.0, 1.5)
     realizations: int = 200
     kappas: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
     count_per_kappa: int = 30
     alphas: tuple[float, ...] = tuple(float(a) for a in np.logspace(-3, 3, 13))
     betas: tuple[float, ...] = (1e-3, 1e-2)
-    pareto_gains: tuple[float, ...] = (30.0, 100.0, 300.0, 1e3, 3e3, 1e4, 1e5)
     pareto_torques: tuple[float, ...] = (10.0, 30.0, 100.0, 300.0, 1000.0)
     sections: tuple[str, ...] = ("robot", "spatial")
 
@@ -151,12 +156,12 @@ class Settings:
         base: dict[str, Any] = {"seed": seed, "quick": quick, "solver": solver}
         if quick:
             base.update(
-                dt=2e-3,
+                dt=5e-3,
                 realizations=20,
                 kappas=(0.5, 1.0, 2.0),
                 count_per_kappa=6,
                 alphas=tuple(float(a) for a in np.logspace(-2, 2, 5)),
-                pareto_gains=(100.0, 1e3, 1e4),
+                pareto_gain_factors=(0.4, 0.7, 1.0),
                 pareto_torques=(30.0, 300.0),
             )
         base.update(kw)
@@ -263,47 +268,96 @@ def controller_summary(ctrl) -> dict[str, Any]:
     }
 
 
+def _suggested_scale(message: str) -> float | None:
+    """The uncertainty scale a design error message suggests ("scaled by about 0.156")."""
+    import re
+
+    m = re.search(r"scaled by about ([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)", message)
+    if not m:
+        return None
+    try:
+        f = float(m.group(1))
+    except ValueError:
+        return None
+    return f if 0 < f < 1 else None
+
+
 def run_designs(setup_: Setup, settings: Settings,
                 progress: Callable[[str], None] | None = None) -> dict[str, dict[str, Any]]:
     """Design every controller of :data:`DESIGNS` once, with the run's solver.
+
+    The robust design is first tried on the model's full uncertainty; if problem
+    (21) is infeasible there, it is retried with the ``M`` blocks scaled down (the
+    factor the design error suggests, else halving, at most three retries), and the
+    entry records the scale (``uncertainty_scale``) and the model it was certified
+    for (``model``); the realization studies then use that model.
 
     Returns
     -------
     dict
         name -> ``{"label", "method", "ok", "controller" (Controller or None),
-        "summary" (dict or None), "error" (str or None), "wall_time_s"}``. A design
-        that raises a :class:`~hinfwalk.errors.HinfwalkError` is reported with
-        ``ok = False`` and the message.
+        "summary" (dict or None), "error" (str or None), "wall_time_s",
+        "uncertainty_scale", "attempts", "model"}``. A design that raises a
+        :class:`~hinfwalk.errors.HinfwalkError` is reported with ``ok = False`` and
+        the message.
     """
     from hinfwalk.design import design
 
     out: dict[str, dict[str, Any]] = {}
     for name, method, extra, label in DESIGNS:
         kw: dict[str, Any] = dict(extra)
-        if "max_gain" in kw:
-            kw["max_gain"] = settings.bounded_gain
-            label = label.replace("k_max", f"{settings.bounded_gain:g}")
+        if "max_pole" in kw:
+            kw["max_pole"] = settings.max_pole
+            label = label.replace("max_pole", f"{settings.max_pole:g}")
         if method != "clqr":
             kw.update(_solver_kw(settings))
         t0 = time.perf_counter()
-        entry: dict[str, Any] = {"label": label, "method": method, "options": kw}
-        try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                ctrl = design(setup_.model, method, **kw)
-            entry.update(ok=True, controller=ctrl, summary=controller_summary(ctrl), error=None,
-                         warnings=[str(w.message) for w in caught])
-        except HinfwalkError as exc:
-            entry.update(ok=False, controller=None, summary=None,
-                         error=f"{type(exc).__name__}: {exc}", warnings=[])
+        entry: dict[str, Any] = {"label": label, "method": method, "options": kw,
+                                 "uncertainty_scale": 1.0, "attempts": [],
+                                 "model": setup_.model}
+        scale = 1.0
+        model = setup_.model
+        for _attempt in range(4):
+            ta = time.perf_counter()
+            try:
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    ctrl = design(model, method, **kw)
+                entry.update(ok=True, controller=ctrl, summary=controller_summary(ctrl),
+                             error=None, warnings=[str(w.message) for w in caught],
+                             uncertainty_scale=scale, model=model)
+                entry["attempts"].append({"uncertainty_scale": scale, "ok": True,
+                                          "time_s": time.perf_counter() - ta})
+                break
+            except HinfwalkError as exc:
+                msg = f"{type(exc).__name__}: {exc}"
+                entry["attempts"].append({"uncertainty_scale": scale, "ok": False,
+                                          "time_s": time.perf_counter() - ta,
+                                          "error": msg[:400]})
+                if not entry["attempts"][0].get("error_full"):
+                    entry["attempts"][0]["error_full"] = msg
+                entry.update(ok=False, controller=None, summary=None,
+                             error=entry["attempts"][0]["error_full"], warnings=[])
+                if method != "robust" or model.uncertainty is None:
+                    break
+                nxt = _suggested_scale(str(exc))
+                scale = 0.9 * nxt * scale if nxt is not None else 0.5 * scale
+                model = setup_.model.with_uncertainty(setup_.model.uncertainty.scaled(scale))
+                if progress:
+                    progress(f"design {name}: infeasible at uncertainty scale "
+                             f"{entry['attempts'][-1]['uncertainty_scale']:.3g}; retrying at "
+                             f"{scale:.3g}")
+        for a in entry["attempts"]:
+            a.pop("error_full", None)
         entry["wall_time_s"] = time.perf_counter() - t0
         out[name] = entry
         if progress:
             if entry["ok"]:
                 s = entry["summary"]
+                sc = (f", uncertainty scaled by {scale:.3g}" if scale != 1.0 else "")
                 progress(f"design {name}: gamma {s['gamma']:.4g}, ||K||_F {s['gain_fro']:.3g}, "
                          f"{s['solver']['n_variables']} variables, solver "
-                         f"{s['solver']['solve_time_s']:.3f} s [{entry['wall_time_s']:.2f} s]")
+                         f"{s['solver']['solve_time_s']:.3f} s{sc} [{entry['wall_time_s']:.2f} s]")
             else:
                 progress(f"design {name}: FAILED ({entry['error'][:160]})")
     return out
@@ -332,6 +386,8 @@ def responses(setup_: Setup, designs: dict, settings: Settings) -> dict[str, dic
         system = closed_loop_of(ctrl, setup_.model)
         out[name] = {}
         for dname, dist in DISTURBANCES.items():
+            if settings.quick and dname != "none" and name not in ("proposed", "clqr"):
+                continue  # quick: the disturbed runs of the figures only
             res = simulate(system, setup_.rho, disturbance=dname, direction=settings.direction,
                            x0=setup_.r0, t_final=20.0 if dname == "none" else 60.0,
                            dt=settings.dt)
@@ -384,12 +440,13 @@ def rms_gains(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any
     from hinfwalk.analysis.sweeps import rms_gain_study
 
     out: dict[str, Any] = {}
-    for name in ("proposed", "proposed_bounded", "clqr", "observer"):
+    names = ("proposed", "proposed_conditioned", "proposed_rate", "clqr", "observer")
+    for name in names[:1] + names[3:4] if settings.quick else names:
         ctrl = _ok(designs, name)
         if ctrl is None:
             continue
         system = closed_loop_of(ctrl, setup_.model)
-        periods = 3 if settings.quick else 6
+        periods = 2 if settings.quick else 6
         out[name] = rms_gain_study(system, setup_.rho, gamma=ctrl.gamma,
                                    direction=settings.direction, periods=periods,
                                    dt=settings.dt)
@@ -423,19 +480,26 @@ def brl_vs_exact(designs: dict, settings: Settings) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------- uncertainty
-def _study_controller(designs: dict) -> tuple[str | None, Any, str]:
+def _study_controller(designs: dict, setup_: Setup) -> tuple[str | None, Any, str, Any, float]:
+    """(name, controller, note, model, uncertainty scale) of the realization studies."""
+    rob = designs.get("robust") or {}
     ctrl = _ok(designs, "robust")
     if ctrl is not None:
-        return "robust", ctrl, ""
-    for alt in ("proposed_bounded", "proposed"):
+        scale = float(rob.get("uncertainty_scale", 1.0))
+        note = ""
+        if scale != 1.0:
+            note = (f"problem (21) is infeasible for the model's full uncertainty; the robust "
+                    f"design and the realizations use the M blocks scaled by {scale:.3g}")
+        return "robust", ctrl, note, rob.get("model", setup_.model), scale
+    for alt in ("proposed_conditioned", "proposed"):
         ctrl = _ok(designs, alt)
         if ctrl is not None:
             return alt, ctrl, (
-                f"the robust design failed ({designs['robust']['error'][:200]}); the study uses "
+                f"the robust design failed ({(rob.get('error') or '')[:200]}); the study uses "
                 f"the '{alt}' design's K instead, whose gamma is a bound for the nominal model "
                 "only"
-            )
-    return None, None, "no design available"
+            ), setup_.model, 1.0
+    return None, None, "no design available", setup_.model, 1.0
 
 
 def realizations(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
@@ -443,11 +507,11 @@ def realizations(setup_: Setup, designs: dict, settings: Settings) -> dict[str, 
     ``settings.realizations`` realizations with ``||F_i||_2 <= 1``."""
     from hinfwalk.analysis.realizations import realization_study
 
-    name, ctrl, note = _study_controller(designs)
-    if ctrl is None or setup_.model.uncertainty is None:
+    name, ctrl, note, model, scale = _study_controller(designs, setup_)
+    if ctrl is None or model.uncertainty is None:
         return {"available": False, "reason": note or "the model has no uncertainty blocks"}
     solver = settings.solver or ("CLARABEL", "CVXOPT")
-    st = realization_study(setup_.model, ctrl.K, 1.0, settings.realizations, settings.seed,
+    st = realization_study(model, ctrl.K, 1.0, settings.realizations, settings.seed,
                            solver, with_brl=True)
     g = [x for x in st["gamma_brl"] if x is not None and math.isfinite(x)]
     ex = st["hinf_norm"]
@@ -459,6 +523,7 @@ def realizations(setup_: Setup, designs: dict, settings: Settings) -> dict[str, 
         "available": True,
         "design": name,
         "note": note,
+        "uncertainty_scale": scale,
         "kappa": 1.0,
         "gamma": gamma,
         "count": st["count"],
@@ -496,11 +561,11 @@ def kappa_sweep(setup_: Setup, designs: dict, settings: Settings) -> dict[str, A
     """Fig. 10: BRL bounds of realizations for growing ``kappa``, same K (designed for 1)."""
     from hinfwalk.analysis.realizations import kappa_sweep as _sweep
 
-    name, ctrl, note = _study_controller(designs)
-    if ctrl is None or setup_.model.uncertainty is None:
+    name, ctrl, note, model, scale = _study_controller(designs, setup_)
+    if ctrl is None or model.uncertainty is None:
         return {"available": False, "reason": note or "the model has no uncertainty blocks"}
     solver = settings.solver or ("CLARABEL", "CVXOPT")
-    sw = _sweep(setup_.model, ctrl.K, settings.kappas, settings.count_per_kappa, settings.seed,
+    sw = _sweep(model, ctrl.K, settings.kappas, settings.count_per_kappa, settings.seed,
                 with_brl=True, solver=solver)
     gammas = [[x for x in st["gamma_brl"] if x is not None and math.isfinite(x)]
               for st in sw["studies"]]
@@ -510,6 +575,7 @@ def kappa_sweep(setup_: Setup, designs: dict, settings: Settings) -> dict[str, A
         "available": True,
         "design": name,
         "note": note,
+        "uncertainty_scale": scale,
         "gamma": float(ctrl.gamma),
         "kappas": sw["kappas"],
         "count_per_kappa": sw["count_per_kappa"],
@@ -537,17 +603,25 @@ def alpha_sweeps(setup_: Setup, settings: Settings,
                         progress=progress, **_solver_kw(settings)) for b in settings.betas]
 
 
-def pareto(setup_: Setup, settings: Settings) -> dict[str, Any]:
-    """Issue 7: gamma, exact norm and steady-state error against ``max_gain`` / ``max_torque``."""
+def pareto(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
+    """Issue 7: gamma, exact norm and steady-state error against ``max_gain`` / ``max_torque``.
+
+    The gain bounds are ``settings.pareto_gain_factors`` times ``||K||_2`` of the
+    library-default design (``proposed_conditioned``; factors above 1 leave the bound
+    inactive and show the unbounded end of the front).
+    """
     from hinfwalk.design.api import pareto_sweep
 
-    rows = pareto_sweep(setup_.model, "hinf", max_gains=list(settings.pareto_gains),
+    ref = _ok(designs, "proposed_conditioned") or _ok(designs, "proposed")
+    k_ref = float(np.linalg.norm(ref.K, 2)) if ref is not None else 1e3
+    gains = [float(f * k_ref) for f in settings.pareto_gain_factors]
+    rows = pareto_sweep(setup_.model, "hinf", max_gains=gains,
                         max_torques=list(settings.pareto_torques), rho=setup_.rho,
                         **_solver_kw(settings))
     for r in rows:
         if "K" in r:
             r["K"] = np.asarray(r["K"]).tolist()
-    return {"method": "hinf", "rows": rows}
+    return {"method": "hinf", "reference_gain_2": k_ref, "rows": rows}
 
 
 # -------------------------------------------------------------- other sections
@@ -636,35 +710,39 @@ def claims(results: dict[str, Any]) -> list[dict[str, Any]]:
 
     st = {k: _get(t2, k, "solve_time_s") for k in ("proposed", "clqr", "observer")}
     ok, why = None, "a design is missing"
-    if None not in st.values():
+    if st["proposed"] is not None and st["observer"] is not None:
         r_obs = st["observer"] / st["proposed"] if st["proposed"] else math.nan
-        r_clqr = st["proposed"] / st["clqr"] if st["clqr"] else math.nan
-        ok = bool(r_obs > 5 and r_clqr > 1)
+        ok = bool(r_obs > 10)
         solver = _get(t2, "proposed", "solver")
         why = (f"with {solver} (not MOSEK) the observer-based design takes {_f(r_obs)}x the "
-               f"proposed one (paper 280x) and the proposed {_f(r_clqr)}x CLQR (paper 5x, ours a "
-               f"Riccati solve); the observer time sums its "
-               f"{_get(t2, 'observer', 'n_solves')} grid SDPs")
+               f"proposed one's solver time (paper 280x; it sums its "
+               f"{_get(t2, 'observer', 'n_solves')} grid SDPs)")
+        if st["clqr"]:
+            why += (f"; the proposed takes {_f(st['proposed'] / st['clqr'])}x CLQR (paper 5x), "
+                    "but our CLQR is a Riccati solve, not an SDP, so that ratio is not comparable")
     add("solve_time", "solver time: proposed / CLQR / observer-based",
         "0.103 s / 0.022 s / 28.207 s", " / ".join(f"{_f(st[k])} s" if st[k] is not None
                                                    else "n/a" for k in st), ok, why)
 
     ss = {k: _get(t2, k, "steady_state_error") for k in ("proposed", "clqr", "observer")}
-    ssb = _get(t2, "proposed_bounded", "steady_state_error")
     ok, why = None, "a design is missing"
     if ss["proposed"] is not None and ss["clqr"] is not None:
         ratio = ss["clqr"] / max(ss["proposed"], 1e-300)
         ok = bool(ratio > 10)
-        why = (f"CLQR leaves {_f(ratio)}x the proposed design's error (paper 58x); ours is "
-               f"smaller in absolute terms because the unbounded problem (14) returns "
-               f"||K||_F = {_f(_get(t2, 'proposed', 'gain_fro'))}")
-        if ssb is not None:
-            why += (f"; with ||K||_2 <= {_f(_get(results, 'settings', 'bounded_gain'))} the "
-                    f"error is {_f(ssb)}")
+        why = (f"CLQR leaves {_f(ratio)}x the error of problem (14) (paper 58x), whose gain "
+               f"||K||_F = {_f(_get(t2, 'proposed', 'gain_fro'))} is far larger than the paper's "
+               "must have been")
+        for var, text in (("proposed_conditioned", "with cond(P) <= 1e3 (library default)"),
+                          ("proposed_rate", "with the poles in |lambda| <= "
+                           f"{_f(_get(results, 'settings', 'max_pole'))} rad/s")):
+            v = _get(t2, var, "steady_state_error")
+            if v is not None:
+                why += (f"; {text} the error is {_f(v)} ({_f(ss['clqr'] / max(v, 1e-300))}x "
+                        f"below CLQR, ||K||_F = {_f(_get(t2, var, 'gain_fro'))})")
         if ss["observer"] is not None:
             why += ("; the observer-based design, which compensates rho, leaves "
-                    f"{_f(ss['observer'])}"
-                    f" ({'below' if ss['observer'] < ss['proposed'] else 'above'} the proposed, "
+                    f"{_f(ss['observer'])} "
+                    f"({'below' if ss['observer'] < ss['proposed'] else 'above'} problem (14), "
                     "paper below)")
     add("steady_state", "steady-state error ||r(inf)||, ||rho|| = 0.412: proposed / CLQR / "
         "observer-based", "0.0036 / 0.2094 / 0.0007",
@@ -677,25 +755,34 @@ def claims(results: dict[str, Any]) -> list[dict[str, Any]]:
         "same weights; the paper's text says I3x3, which cannot multiply 4 inputs" + (
             f" (options {opts})" if opts else ""))
 
-    rg = _get(results, "rms_gain", "proposed", default=[]) or []
-    resp = _get(results, "responses", "proposed", default={}) or {}
     r0n = _get(results, "model", "r0_norm")
-    ok, why, ours = None, "the proposed design is missing", "n/a"
-    if rg and resp:
+    parts, oks = [], []
+    for var in ("proposed", "proposed_conditioned", "proposed_rate"):
+        rg = _get(results, "rms_gain", var, default=[]) or []
+        if not rg:
+            continue
+        d_only = [r for r in rg if r["input"] == "d"]
         below = all(r["below_bound"] for r in rg)
-        peaks = {d: _get(resp, d, "z_peak_window") for d in ("sines", "square")}
-        dominated = all(p is not None and r0n is not None and p < 0.1 * r0n
-                        for p in peaks.values())
-        ok = bool(below and dominated)
-        gains = ", ".join(f"{r['disturbance']}/{r['input']}: {_f(r['gain'])}" for r in rg)
-        ours = (f"RMS gains {gains} <= ||G||inf = {_f(rg[0]['hinf_norm'])} <= gamma = "
-                f"{_f(rg[0]['gamma'])}; after the transients max ||r|| = "
-                f"{_f(peaks['sines'])} (sines), {_f(peaks['square'])} (square) "
-                f"vs ||r(0)|| = {_f(r0n)}")
-        why = ("the measured RMS gain stays under the H-inf bound and the error is dominated by "
-               "the initial transient, as in the paper" if ok else
-               "the disturbed error is not small against the initial error or a measured gain "
-               "exceeds the bound")
+        attenuated = all(r["gain"] < 1 for r in d_only)
+        dominated = all(r0n is not None and r["rms_z"] < r0n for r in d_only)
+        oks.append(below and attenuated and dominated)
+        parts.append(f"{var}: RMS gain of d alone "
+                     + ", ".join(f"{r['disturbance']} {_f(r['gain'])}" for r in d_only)
+                     + f" (<= ||G||inf = {_f(rg[0]['hinf_norm'])}: {'yes' if below else 'NO'}); "
+                     "RMS error caused by d "
+                     + ", ".join(f"{_f(r['rms_z'])}" for r in d_only)
+                     + f" vs ||r(0)|| = {_f(r0n)}")
+    if oks:
+        ok = bool(oks[0])
+        why = ("for problem (14) the disturbances come out attenuated (RMS gain < 1, under the "
+               "H-inf norm) and the error they cause is smaller than the initial error"
+               if ok else "for problem (14) a disturbance is not attenuated (RMS gain >= 1) or "
+               "causes an error larger than the initial one")
+        if len(oks) > 1 and not all(oks):
+            why += "; not so for every variant (see the RMS-gain table)"
+        ours = "; ".join(parts)
+    else:
+        ok, why, ours = None, "the proposed design is missing", "n/a"
     add("disturbances", "disturbances d(t) = 0.1 sin t + 0.1 sin 2t and 0.1 sign(sin(sin 0.2t)) "
         "on top of rho are attenuated; the error is dominated by the initial transient",
         "Figs. 5-8: attenuated", ours, ok, why)
@@ -887,7 +974,7 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
     results["kappa_sweep"] = stage("kappa_sweep", lambda: kappa_sweep(su, designs, settings),
                                    {"available": False, "reason": "stage failed"})
     results["alpha_sweeps"] = stage("alpha_sweeps", lambda: alpha_sweeps(su, settings, say), [])
-    results["pareto"] = stage("pareto", lambda: pareto(su, settings),
+    results["pareto"] = stage("pareto", lambda: pareto(su, designs, settings),
                               {"method": "hinf", "rows": [], "error": "stage failed"})
     if "robot" in settings.sections:
         results["robot"] = stage("robot", lambda: robot_section(su, designs, settings),

@@ -1,0 +1,132 @@
+"""``hinfwalk reproduce --quick``: every file and every key of report.json, atomic output,
+claims computed from the run's numbers, and the report's numbers against independent routes."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from hinfwalk.cli import main
+from hinfwalk.experiments import paper
+from hinfwalk.experiments.figures import FIGURES
+from hinfwalk.experiments.report import REPORT_KEYS, render_markdown
+
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory):
+    root = tmp_path_factory.mktemp("reproduce")
+    out = root / "report"
+    out.mkdir()
+    (out / "stale.txt").write_text("from an earlier run")
+    rc = main(["reproduce", "--out", str(out), "--quick", "--seed", "3", "--skip", "robot",
+               "spatial"])
+    data = json.loads((out / "report.json").read_text())
+    return root, out, rc, data
+
+
+def test_writes_every_file_and_key(quick_report):
+    root, out, rc, data = quick_report
+    assert rc == 0, data.get("errors")
+    for key in REPORT_KEYS:
+        assert key in data, key
+    assert data["errors"] == {}
+    names = {p.name for p in out.iterdir()}
+    assert {"report.json", "report.md"} <= names
+    for key, fname in FIGURES.items():
+        assert fname in names, (key, data["figures"]["skipped"].get(key))
+        assert (out / fname).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the old folder was replaced as a whole; no temporary folder is left beside it
+    assert "stale.txt" not in names
+    assert [p.name for p in root.iterdir()] == ["report"]
+    # Table 2 rows, the studies and the claims are there
+    rows = data["table2"]["rows"]
+    for name in ("proposed", "clqr", "observer"):
+        assert rows[name]["ok"], rows[name]
+        for k in ("steady_state_error", "n_variables", "solve_time_s"):
+            assert k in rows[name]
+    assert data["realizations"]["available"]
+    for k in ("gamma", "min", "max", "mean", "count"):
+        assert k in data["realizations"]
+    assert data["kappa_sweep"]["available"]
+    assert [s["beta"] for s in data["alpha_sweeps"]] == [0.001, 0.01]
+    assert data["pareto"]["rows"]
+    assert {c["id"] for c in data["claims"]} >= {
+        "n_variables", "solve_time", "steady_state", "clqr_weights", "disturbances",
+        "realizations", "kappa", "alpha", "recommendation", "cost"}
+    md = (out / "report.md").read_text()
+    assert "## The paper's claims beside ours" in md
+    assert md.count("reproduced**") >= 1
+
+
+def test_numbers_are_computed_not_copied(quick_report):
+    _, _, _, data = quick_report
+    model = data["model"]
+    rho = np.asarray(model["rho"])
+    assert np.linalg.norm(rho) == pytest.approx(0.412)
+    from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+    m = flat_quadruped_model()
+    # CLQR's steady-state error in the report against an independent Riccati solve
+    X = sla.solve_continuous_are(m.A_r, m.B, 2000 * np.eye(6), 0.5 * np.eye(4))
+    K = -np.linalg.solve(0.5 * np.eye(4), m.B.T @ X)
+    r_inf = np.linalg.solve(m.A_r + m.B @ K, m.A_rho @ rho)
+    row = data["table2"]["rows"]["clqr"]
+    assert row["steady_state_error"] == pytest.approx(np.linalg.norm(r_inf), rel=1e-5)
+    # the proposed design's steady state from its own K
+    Kp = np.asarray(data["designs"]["proposed"]["summary"]["K"])
+    rp = np.linalg.solve(m.A_r + m.B @ Kp, m.A_rho @ rho)
+    assert data["table2"]["rows"]["proposed"]["steady_state_error_closed_form"] == pytest.approx(
+        np.linalg.norm(rp), rel=1e-6)
+    # realization bounds: gamma_i >= exact norm of the same realization, and the design's
+    # gamma bounds them when the study used the robust design
+    rz = data["realizations"]
+    assert rz["all_above_exact"]
+    if rz["design"] == "robust":
+        assert rz["all_below_gamma"]
+    # RMS gains below the exact norm
+    for rows in data["rms_gain"].values():
+        for r in rows:
+            assert r["gain"] <= r["hinf_norm"] * (1 + 1e-6)
+    # claims' verdicts follow the numbers: change a number, the verdict changes
+    fake = json.loads(json.dumps(data))
+    fake["table2"]["rows"]["proposed"]["steady_state_error"] = 10.0
+    verdict = {c["id"]: c["reproduced"] for c in paper.claims(fake)}
+    assert verdict["steady_state"] is False
+    fake["table2"]["rows"]["proposed"]["steady_state_error"] = 1e-6
+    verdict = {c["id"]: c["reproduced"] for c in paper.claims(fake)}
+    assert verdict["steady_state"] is True
+
+
+def test_deterministic_for_a_seed(quick_report):
+    _, _, _, data = quick_report
+    # the random part (realizations) again, with the same seed and the report's gain
+    from types import SimpleNamespace
+
+    settings = paper.Settings.make(seed=3, quick=True)
+    su = paper.setup(settings)
+    rz = data["realizations"]
+    summ = data["designs"][rz["design"]]["summary"]
+    ctrl = SimpleNamespace(K=np.asarray(summ["K"]), gamma=summ["gamma"])
+    model = su.model.with_uncertainty(su.model.uncertainty.scaled(rz["uncertainty_scale"]))
+    designs = {rz["design"]: {"ok": True, "controller": ctrl, "model": model,
+                              "uncertainty_scale": rz["uncertainty_scale"]}}
+    if rz["design"] != "robust":
+        designs["robust"] = {"ok": False, "error": "failed"}
+    again = paper.realizations(su, designs, settings)
+    assert again["gammas"] == pytest.approx(data["realizations"]["gammas"], rel=1e-6)
+    other = paper.realizations(su, designs, paper.Settings.make(seed=4, quick=True))
+    assert other["gammas"] != pytest.approx(data["realizations"]["gammas"], rel=1e-6)
+
+
+def test_markdown_renders_a_failed_run():
+    # a report whose every stage failed still renders and says so
+    data = {"settings": {"seed": 0, "quick": True}, "claims": paper.claims({}), "errors":
+            {"designs": "SolverError: boom"}, "meta": {}}
+    md = render_markdown(data)
+    assert "not tested" in md and "SolverError: boom" in md
+    assert all(c["reproduced"] is None for c in data["claims"])
+    assert math.isnan(paper._cost_exponent({}))
