@@ -80,13 +80,21 @@ def test_high_gain_closed_loop(gain):
 
 
 def test_fallback_records_tried():
-    Acl, Arho, C, _ = _high_gain_loop(1e6)
-    # SCS (first order) is not accurate enough on this loop; the next solver answers
-    res = brl_bound(Acl, Arho, C, solver=["SCS", "CLARABEL"])
-    assert res.solver in ("SCS", "CLARABEL")
+    """Poles -1 .. -1e8 (||K|| ~ 6e8): SCS (first order) ends 'optimal_inaccurate' and is
+    rejected; CLARABEL, next in the list, answers."""
+    import scipy.signal as sig
+
+    rng = np.random.default_rng(5)
+    A = rng.standard_normal((6, 6))
+    B = rng.standard_normal((6, 4))
+    Arho = rng.standard_normal((6, 8))
+    K = -sig.place_poles(A, B, -np.geomspace(1.0, 1e8, 6)).gain_matrix
+    res = brl_bound(A + B @ K, Arho, np.eye(6), solver=["SCS", "CLARABEL"])
     assert res.tried[-1] == res.solver
     if res.solver == "CLARABEL":
-        assert res.tried == ["SCS", "CLARABEL"] and res.messages
+        assert res.tried == ["SCS", "CLARABEL"]
+        assert "SCS" in res.messages[0] and "optimal_inaccurate" in res.messages[0]
+    assert res.gamma >= res.exact_norm * (1 - 1e-7) and res.gap < 1e-4
 
 
 def test_rejects_wrong_answer(monkeypatch):
