@@ -130,3 +130,29 @@ def test_markdown_renders_a_failed_run():
     assert "not tested" in md and "SolverError: boom" in md
     assert all(c["reproduced"] is None for c in data["claims"])
     assert math.isnan(paper._cost_exponent({}))
+
+
+def test_alpha_sweep_keeps_failures_and_reads_the_gain():
+    from types import SimpleNamespace
+
+    from hinfwalk.analysis.sweeps import alpha_sweep
+    from hinfwalk.design.api import random_model
+    from hinfwalk.errors import InfeasibleError
+
+    model = random_model(0)
+    K = np.ones((model.n_input, model.n_active))
+
+    def fake(model, method, *, alpha, beta, **kw):
+        if alpha > 5:
+            raise InfeasibleError("too tight")
+        return SimpleNamespace(K=alpha * K, gamma=1 / alpha,
+                               certificate=SimpleNamespace(hinf_norm=0.5 / alpha),
+                               solver=SimpleNamespace(solve_time_s=0.01, status="optimal"))
+
+    sw = alpha_sweep(model, [1.0, 2.0, 10.0], 1e-3, designer=fake)
+    assert sw["ok"] == [True, True, False]
+    assert sw["gain_fro"][:2] == pytest.approx([np.linalg.norm(K), 2 * np.linalg.norm(K)])
+    assert sw["gain_2"][1] == pytest.approx(2 * np.linalg.norm(K, 2))
+    assert sw["gamma"][:2] == pytest.approx([1.0, 0.5])
+    assert math.isnan(sw["gamma"][2]) and sw["status"][2] == "InfeasibleError"
+    assert "too tight" in sw["message"][2]

@@ -446,10 +446,12 @@ def rms_gains(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any
         if ctrl is None:
             continue
         system = closed_loop_of(ctrl, setup_.model)
-        periods = 2 if settings.quick else 6
+        periods = 2 if settings.quick else 4
+        # a 5 ms grid: the FOH error of the sines is O((omega h)^2) ~ 1e-4, the square
+        # wave's switching error O(h / period) ~ 2e-4 of the RMS norms
         out[name] = rms_gain_study(system, setup_.rho, gamma=ctrl.gamma,
                                    direction=settings.direction, periods=periods,
-                                   dt=settings.dt)
+                                   dt=max(settings.dt, 5e-3))
     return out
 
 
@@ -599,8 +601,37 @@ def alpha_sweeps(setup_: Setup, settings: Settings,
     """Figs. 11-12: ``||K||_F`` and ``gamma`` against ``alpha`` for each ``beta``."""
     from hinfwalk.analysis.sweeps import alpha_sweep
 
-    return [alpha_sweep(setup_.model, settings.alphas, b, method="hinf", rho=setup_.rho,
-                        progress=progress, **_solver_kw(settings)) for b in settings.betas]
+    out = []
+    for b in settings.betas:
+        sw = alpha_sweep(setup_.model, settings.alphas, b, method="hinf", rho=setup_.rho,
+                         progress=progress, **_solver_kw(settings))
+        sw["options"] = "library defaults of method 'hinf' (cond(P) <= 1e3)"
+        out.append(sw)
+    return out
+
+
+def _alpha_shift(sweeps: list[dict]) -> float:
+    """Median ratio alpha(beta_2) / alpha(beta_1) giving the same gamma (log interpolation)."""
+    if len(sweeps) < 2:
+        return math.nan
+    s1, s2 = sweeps[0], sweeps[1]
+
+    def pts(s):
+        return [(math.log(a), g) for a, g, o in zip(s["alpha"], s["gamma"], s["ok"], strict=True)
+                if o and g is not None and math.isfinite(g) and g > 0]
+
+    p1, p2 = pts(s1), pts(s2)
+    if len(p1) < 2 or not p2:
+        return math.nan
+    la1 = np.array([p[0] for p in p1])
+    g1 = np.log(np.array([p[1] for p in p1]))
+    order = np.argsort(g1)
+    ratios = []
+    for la2, g in p2:
+        lg = math.log(g)
+        if g1.min() <= lg <= g1.max():
+            ratios.append(math.exp(la2 - float(np.interp(lg, g1[order], la1[order]))))
+    return float(np.median(ratios)) if ratios else math.nan
 
 
 def pareto(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
@@ -625,15 +656,25 @@ def pareto(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
 
 
 # -------------------------------------------------------------- other sections
-def robot_section(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
+def robot_section(setup_: Setup, designs: dict, settings: Settings,
+                  progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Issue 5's nonlinear and MuJoCo table (if that module is installed)."""
     try:
-        from hinfwalk.experiments.robot_runs import robot_runs
+        from hinfwalk.experiments import robot_runs as rr
     except ImportError as exc:
         return {"available": False, "reason": f"hinfwalk.experiments.robot_runs missing ({exc})"}
     ctrls = {n: e["controller"] for n, e in designs.items() if e.get("ok")}
-    data = robot_runs(ctrls, setup_.model, quick=settings.quick)
-    return {"available": True, **(data if isinstance(data, dict) else {"result": data})}
+    try:
+        data = rr.robot_runs(ctrls, setup_.model, quick=settings.quick, progress=progress)
+    except TypeError:  # an older signature without progress
+        data = rr.robot_runs(ctrls, setup_.model, quick=settings.quick)
+    data = data if isinstance(data, dict) else {"result": data}
+    if hasattr(rr, "table_markdown"):
+        try:
+            data["markdown"] = rr.table_markdown(data)
+        except Exception as exc:  # noqa: BLE001 - the JSON keeps the numbers
+            data["markdown"] = f"(table not rendered: {type(exc).__name__}: {exc})"
+    return {"available": True, **data}
 
 
 def spatial_section(settings: Settings) -> dict[str, Any]:
@@ -836,6 +877,11 @@ def claims(results: dict[str, Any]) -> list[dict[str, Any]]:
         ok = bool(all(oks))
         why = ("alpha trades gamma against ||K|| for both beta" if ok else
                "along the alpha grid ||K||_F or gamma is not monotone, or designs failed")
+        shift = _alpha_shift(sw)
+        if math.isfinite(shift) and len(sw) > 1:
+            why += (f"; beta = {sw[1]['beta']:g} reaches the same gamma as beta = "
+                    f"{sw[0]['beta']:g} at {_f(shift)}x the alpha (beta / beta = "
+                    f"{_f(sw[1]['beta'] / sw[0]['beta'])}): beta rescales the slider")
         add("alpha", "alpha is a slider between attenuation and gain; beta its sensitivity",
             "Figs. 11-12 (beta = 0.001, 0.01)", "; ".join(parts), ok, why)
         s0 = sw[0]
@@ -852,6 +898,24 @@ def claims(results: dict[str, Any]) -> list[dict[str, Any]]:
             "Figs. 11-12", "n/a", None, "not run")
         add("recommendation", "fix beta = 0.001 and choose alpha for the wanted gamma",
             "beta = 0.001", "n/a", None, "not run")
+
+    rob = _get(results, "robot", default={}) or {}
+    rc = rob.get("claims") if rob.get("available") else None
+    if isinstance(rc, dict) and rc:
+        for engine, c in rc.items():
+            if not isinstance(c, dict):
+                continue
+            hd = c.get("hinf_designs") or {}
+            cl = c.get("clqr") or {}
+            ours = ("H-inf designs " + ", ".join(f"{k} {_f(v)}" for k, v in hd.items())
+                    + "; CLQR " + ", ".join(f"{k} {_f(v)}" for k, v in cl.items()))
+            add(f"steady_state_{engine}", f"{c.get('claim', 'H-inf beats CLQR')} ({engine} "
+                "robot, offset feet)", "linear model only (Table 2)", ours, c.get("holds"),
+                str(c.get("why", "")))
+    else:
+        add("steady_state_robot", "the H-inf design leaves far less steady-state error than CLQR "
+            "on the nonlinear robot and in MuJoCo", "linear model only (Table 2)", "n/a", None,
+            rob.get("reason", "robot section not available"))
 
     sp = _get(results, "spatial", default={}) or {}
     nvs = None
@@ -977,7 +1041,7 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
     results["pareto"] = stage("pareto", lambda: pareto(su, designs, settings),
                               {"method": "hinf", "rows": [], "error": "stage failed"})
     if "robot" in settings.sections:
-        results["robot"] = stage("robot", lambda: robot_section(su, designs, settings),
+        results["robot"] = stage("robot", lambda: robot_section(su, designs, settings, say),
                                  {"available": False, "reason": "stage failed"})
     else:
         results["robot"] = {"available": False, "reason": "section skipped (--skip robot)"}

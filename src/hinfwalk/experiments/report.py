@@ -261,7 +261,12 @@ def render_markdown(data: dict[str, Any]) -> str:
         sec = data.get(key) or {}
         L += [f"## {title}", ""]
         if sec.get("available"):
-            L += _generic_section({k: v for k, v in sec.items() if k != "available"}) + [""]
+            if isinstance(sec.get("markdown"), str):
+                L += [sec["markdown"], ""]
+            rest = {k: v for k, v in sec.items()
+                    if k not in ("available", "markdown") and not (k == "rows" and
+                                                                  "markdown" in sec)}
+            L += _generic_section(rest) + [""]
         else:
             L += [f"Not available: {sec.get('reason')}", ""]
 
