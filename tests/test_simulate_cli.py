@@ -89,3 +89,42 @@ def test_errors_are_clear(tmp_path, controller_path, capsys):
     bad.write_text("{}")
     assert main(["simulate", "--controller", str(bad), "--out", str(tmp_path / "y")]) == 2
     assert "missing" in capsys.readouterr().err
+
+
+@pytest.mark.filterwarnings("ignore:clqr design is NOT stable")
+def test_robot_runs_table_and_claim(controller_path):
+    """The report's table: every engine x scenario x design, the claim evaluated."""
+    from hinfwalk.design.types import load_controller
+    from hinfwalk.experiments.robot_runs import robot_runs, table_markdown
+
+    model = flat_quadruped_model()
+    slow = load_controller(controller_path)  # LQR Q = 200 I, R = I: stable at 1 kHz
+    fast = design(model, "clqr")  # the paper's CLQR: unstable sampled at 1 kHz
+    res = robot_runs({"lqr200": slow, "clqr": fast}, model, quick=True,
+                     scenarios=["offset"])
+    rows = {(r["engine"], r["design"]): r for r in res["rows"]}
+    assert set(rows) == {(e, d) for e in ("nonlinear", "mujoco") for d in ("lqr200", "clqr")}
+    for e in ("nonlinear", "mujoco"):
+        assert not rows[(e, "lqr200")]["diverged"]
+        assert rows[(e, "clqr")]["diverged"]  # reported, not hidden
+    assert res["designs"]["clqr"]["sampled_spectral_radius"] > 1
+    assert res["designs"]["lqr200"]["stable_at_rate"]
+    # the two engines agree while the contacts hold
+    assert rows[("mujoco", "lqr200")]["mujoco_vs_nonlinear_gap"] < 1e-3
+    assert rows[("nonlinear", "lqr200")]["max_drift"] < 1e-8
+    assert set(res["claims"]) == {"nonlinear", "mujoco"}
+    assert "| engine |" in table_markdown(res)
+
+
+@pytest.mark.filterwarnings("ignore:clqr design is NOT stable")
+def test_sampled_radius_matches_design_certificate():
+    """Two implementations of the sampled loop (ZOH, one sample of delay) agree."""
+    from hinfwalk.simulate.nonlinear import sampled_spectral_radius
+
+    model = flat_quadruped_model()
+    ctrl = design(model, "clqr", rate=1000.0)
+    cert = ctrl.certificate.extra.get("sampled")
+    if not cert or "spectral_radius" not in cert:
+        pytest.skip("the design's certificate has no sampled-data check")
+    assert sampled_spectral_radius(ctrl, model, 1000.0, 1) == pytest.approx(
+        cert["spectral_radius"], rel=1e-8)

@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 import scipy.linalg as sla
+from scipy.linalg.lapack import dgesv
 
 from hinfwalk.errors import InputError, RobotError
 from hinfwalk.model.robot import Contact, ContactRobot
@@ -66,6 +67,7 @@ __all__ = [
     "simulate_nonlinear",
     "contact_check",
     "run_metrics",
+    "sampled_spectral_radius",
 ]
 
 #: Baumgarte gains (kp [1/s^2], kd [1/s]) of the nonlinear simulation.
@@ -211,7 +213,9 @@ class _KKT:
         rhs[:nv] = self.S @ tau - pin.nonLinearEffects(model, data, q, v)
         if external is not None:
             rhs[:nv] += external
-        sol = np.linalg.solve(K, rhs)
+        _, _, sol, info = dgesv(K, rhs)  # LU with partial pivoting (what np.linalg.solve does)
+        if info != 0:
+            raise np.linalg.LinAlgError("singular KKT matrix")
         return sol[:nv], sol[nv:]
 
     def constraints(self, q):
@@ -239,14 +243,16 @@ def project_state(
     tol: float = 1e-13,
     max_iter: int = 6,
     kkt: _KKT | None = None,
+    hJ: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, float, float]:
     """Project ``(q, v)`` onto ``h(q) = 0``, ``J(q) v = 0``.
 
     Gauss-Newton ``q <- q - J^+ h(q)`` until ``||h||_inf < tol``, then
     ``v <- v - J^+ J v``. Returns ``(q, v, |h|_inf, |J v|_inf)`` after the projection.
+    ``hJ`` may pass ``(h(q), J(q))`` already computed.
     """
     kkt = kkt or _KKT(robot)
-    h, J = kkt.constraints(q)
+    h, J = kkt.constraints(q) if hJ is None else hJ
     for _ in range(max_iter):
         if np.max(np.abs(h)) < tol:
             break
@@ -400,6 +406,53 @@ class Feedback:
         du = self.K @ base + self.K_rho @ rho_hat
         self.xi = self._Phi @ self.xi + self._Gam @ np.concatenate([r, du])
         return self.u0 + du
+
+
+def sampled_spectral_radius(controller, model, rate: float, delay_samples: int = 1) -> float:
+    """Spectral radius of the linear model's loop as :class:`Feedback` runs it.
+
+    Plant ``r' = A_r r + B u~`` discretized exactly with zero-order hold at ``rate``;
+    the controller of :class:`Feedback` (state feedback, or the sampled observer) with
+    ``delay_samples`` samples of computation delay. Below 1: the sampled loop is stable.
+    """
+    fb = Feedback(controller, model, rate)
+    A, B = np.asarray(model.A_r, dtype=float), np.asarray(model.B, dtype=float)
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = sla.expm(M / float(rate))
+    Phi, Gam = E[:n, :n], E[:n, n:]
+    if not fb.observer:
+        # state [r_k] (delay 0) or [r_k; u~_{k-1}] (delay 1)
+        if delay_samples == 0:
+            Acl = Phi + Gam @ fb.K
+        else:
+            Acl = np.block([[Phi, Gam], [fb.K, np.zeros((m, m))]])
+    else:
+        nx = fb._n + fb._s
+        Kx = np.hstack([fb.K, fb.K_rho])  # u~ = K r_hat + K_rho rho_hat
+        Gy, Gu = fb._Gam[:, :n], fb._Gam[:, n:]
+        if fb.feedback_mode == "measured":
+            Kr, Kxi = fb.K, np.hstack([np.zeros((m, fb._n)), fb.K_rho])
+        else:
+            Kr, Kxi = np.zeros((m, n)), Kx
+        # observer update uses the computed u~_k = Kr r_k + Kxi xi_k
+        obs_r = Gy + Gu @ Kr
+        obs_xi = fb._Phi + Gu @ Kxi
+        if delay_samples == 0:
+            Acl = np.block([[Phi + Gam @ Kr, Gam @ Kxi], [obs_r, obs_xi]])
+        else:
+            Acl = np.block([
+                [Phi, np.zeros((n, nx)), Gam],
+                [obs_r, obs_xi, np.zeros((nx, m))],
+                [Kr, Kxi, np.zeros((m, m))],
+            ])
+        # rho_hat components outside the row space of A_rho are never excited (eigenvalue 1
+        # of an unobservable, uncontrolled direction): drop them
+        ev = np.abs(np.linalg.eigvals(Acl))
+        return float(np.max(ev[np.abs(ev - 1.0) > 1e-9])) if np.any(
+            np.abs(ev - 1.0) > 1e-9) else 1.0
+    return float(np.max(np.abs(np.linalg.eigvals(Acl))))
 
 
 # ----------------------------------------------------------------------------- results
@@ -703,7 +756,7 @@ def simulate_nonlinear(
                 hres, jv = float(np.max(np.abs(hq))), float(np.max(np.abs(Jq @ v)))
                 max_step_h, max_step_jv = max(max_step_h, hres), max(max_step_jv, jv)
                 if project:
-                    q, v, hres, jv = project_state(robot, q, v, kkt=kkt)
+                    q, v, hres, jv = project_state(robot, q, v, kkt=kkt, hJ=(hq, Jq))
                 max_h, max_jv = max(max_h, hres), max(max_jv, jv)
         except np.linalg.LinAlgError:
             diverged = {"time": tk, "reason": "singular contact dynamics"}

@@ -23,11 +23,14 @@ Scenarios (names usable from ``hinfwalk simulate --scenario``):
     (:data:`OFFSET_SIZE`; ``||rho|| = 0.076``); the scale factor
     ``s = ||rho_robot|| / 0.412`` is kept in ``Scenario.rho_scale`` so that the
     linear prediction of the same experiment is ``s`` times the paper's.
-    The robot starts at rest in the configuration error of the linear experiments
+    The robot starts at rest with a body error of :data:`INITIAL_ERROR_SCALE` = 0.2
+    times the linear experiments' initial error
     (:data:`hinfwalk.simulate.linear.DEFAULT_CONFIGURATION_ERROR`: body 1 cm forward,
-    2 cm high, pitched 0.05 rad), made consistent with the *true* contacts (the
-    legs, not the feet, absorb the error: the body pose is kept and the four joint
-    angles solve the true foot constraints).
+    2 cm high, pitched 0.05 rad; so here 2 mm, 4 mm, 0.01 rad: with the full error the
+    first torque sample of the stiffer designs, ``u0 + K r(0)``, already lifts a foot),
+    made consistent with the *true* contacts (the legs, not the feet, absorb the
+    error: the body pose is kept and the four joint angles solve the true foot
+    constraints).
 ``sine``, ``square``
     Figs. 5-8: the offset above plus the disturbance ``d(t)`` of
     :mod:`hinfwalk.simulate.signals` (``0.1 sin t + 0.1 sin 2t`` and
@@ -67,6 +70,7 @@ __all__ = [
     "SCENARIOS",
     "ALIASES",
     "OFFSET_SIZE",
+    "INITIAL_ERROR_SCALE",
     "PUSH_FORCE",
     "PUSH_DURATION",
     "PUSH_START",
@@ -81,6 +85,8 @@ __all__ = [
 
 #: Largest component of the foot offset of the robot runs [m].
 OFFSET_SIZE = 0.02
+#: The robot runs start from this fraction of the linear experiments' initial error.
+INITIAL_ERROR_SCALE = 0.2
 #: Push: horizontal force on the body centre [N], its duration [s] and start [s].
 PUSH_FORCE = 40.0
 PUSH_DURATION = 0.1
@@ -102,11 +108,11 @@ ALIASES = {"sines": "sine", "feet-offset": "offset", "impulse": "push"}
 # default durations [s]: full run / quick run
 _DURATION = {
     "rest": (1.0, 0.5),
-    "offset": (6.0, 2.0),
-    "sine": (4 * math.pi, 2 * math.pi),
-    "square": (20.0, 2.0),
-    "push": (4.0, 1.5),
-    "mismatch": (6.0, 2.0),
+    "offset": (5.0, 2.0),
+    "sine": (3 * math.pi, 2 * math.pi),
+    "square": (18.0, 2.0),
+    "push": (3.0, 1.5),
+    "mismatch": (5.0, 2.0),
 }
 
 
@@ -188,29 +194,35 @@ class Scenario:
         """A copy with some fields changed."""
         return dataclasses.replace(self, **changes)
 
+    def _d(self):
+        fun = self.__dict__.get("_dfun")
+        if fun is None:
+            from hinfwalk.simulate.signals import get_disturbance
+
+            fun = get_disturbance(self.disturbance).fun
+            object.__setattr__(self, "_dfun", fun)
+        return fun
+
     def external_force(self, t: float, nv: int) -> np.ndarray | None:
         """Generalized force on the robot at time ``t`` (``None`` when zero)."""
         f = None
-        if self.disturbance != "none" and np.any(self.wrench):
-            from hinfwalk.simulate.signals import get_disturbance
-
-            d = float(get_disturbance(self.disturbance)(t))
+        if self.disturbance != "none":
+            d = float(self._d()(t))
             if d != 0.0:
                 f = np.zeros(nv)
-                f[:3] = d * np.asarray(self.wrench, dtype=float)
-        if self.push is not None and self.push.active(t):
+                f[:3] = d * self.wrench
+        p = self.push
+        if p is not None and p.start <= t < p.start + p.duration:
             f = np.zeros(nv) if f is None else f
-            f[0] += self.push.force[0]
-            f[1] += self.push.force[1]
+            f[0] += p.force[0]
+            f[1] += p.force[1]
         return f
 
     def disturbance_value(self, t: float) -> float:
         """``s d(t)``: the scalar disturbance in the scaled static-state units."""
         if self.disturbance == "none":
             return 0.0
-        from hinfwalk.simulate.signals import get_disturbance
-
-        return self.rho_scale * float(get_disturbance(self.disturbance)(t))
+        return self.rho_scale * float(self._d()(t))
 
     def summary(self) -> dict:
         """Plain-dict description (for reports and the npz/CSV header)."""
@@ -268,12 +280,14 @@ def physical_offset(model, size: float = OFFSET_SIZE) -> tuple[np.ndarray, np.nd
 
 
 def _initial_body_error() -> np.ndarray:
+    """:data:`INITIAL_ERROR_SCALE` times the linear experiments' initial body error."""
     try:
         from hinfwalk.simulate.linear import DEFAULT_CONFIGURATION_ERROR
 
-        return np.asarray(DEFAULT_CONFIGURATION_ERROR[:3], dtype=float)
+        base = np.asarray(DEFAULT_CONFIGURATION_ERROR[:3], dtype=float)
     except ImportError:  # pragma: no cover
-        return np.array([0.01, 0.02, 0.05])
+        base = np.array([0.01, 0.02, 0.05])
+    return INITIAL_ERROR_SCALE * base
 
 
 def disturbance_wrench(model, robot, q0: np.ndarray, rho_hat: np.ndarray) -> np.ndarray:
@@ -371,7 +385,8 @@ def make_scenario(
         rho_hat = rho / rho_norm
         kw["disturbance"] = "sines" if key == "sine" else "square"
         kw["wrench"] = scale * disturbance_wrench(model, robot, q0, rho_hat)
-        kw["ss_window"] = 2 * math.pi if key == "sine" else 2.0
+        # sine: the last period; square: the last second (it switches at t = 5 pi)
+        kw["ss_window"] = 2 * math.pi if key == "sine" else 1.0
         if quick:
             kw["ss_window"] = 1.0
     if key == "push":
