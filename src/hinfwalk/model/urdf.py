@@ -45,13 +45,19 @@ A user pose (``q``) skips the search but not the check.
 Default uncertainty (:func:`default_urdf_uncertainty`)
 -----------------------------------------------------
 The flat quadruped's sampling, generalized: every body mass (and its rotational
-inertia) ``+-3 %`` independently, every contact's ground position ``+-5 mm`` in x and y
+inertia) ``+-2 %`` independently, every contact's ground position ``+-4 mm`` in x and y
 (x only for a planar robot) with the base kept where it is and the legs re-solved by
 inverse kinematics; statics and linearization again, the changes expressed in the
-nominal bases and fitted by :func:`~hinfwalk.model.uncertainty.fit_uncertainty`. One
-sample costs one linearization, i.e. ``4 (2 nv + nu)`` KKT solves (central differences
-at the steps h and 2h); the default count is modest (32 samples, about 1 s for an 18-DoF
-robot) and a user can raise it (``--samples``).
+nominal bases and fitted by :func:`~hinfwalk.model.uncertainty.fit_uncertainty`.
+
+Why +-2 % / +-4 mm and not the flat quadruped's +-3 % / +-5 mm: with the larger box
+Theorem 1's LMI (15) is infeasible for go2 (the design's diagnosis: solvable with the
+M blocks scaled by 0.81); the smaller box leaves a margin for go2, solo12, anymal and
+talos (checked). Both are arguments (``mass_rel``, ``contact_dxy``).
+
+One sample costs one linearization, i.e. ``4 (2 nv + nu)`` KKT solves (central
+differences at the steps h and 2h); the default count is modest (32 samples, about
+1 s for an 18-DoF robot) and a user can change it (``--samples``).
 """
 
 from __future__ import annotations
@@ -589,8 +595,8 @@ def default_urdf_uncertainty(
     lu: LoadedURDF | None = None,
     *,
     count: int = 32,
-    mass_rel: float = 0.03,
-    contact_dxy: float = 0.005,
+    mass_rel: float = 0.02,
+    contact_dxy: float = 0.004,
     seed: int = 0,
     ranks: tuple[int | None, int | None, int | None] = (None, None, None),
 ) -> tuple[Uncertainty, dict]:
