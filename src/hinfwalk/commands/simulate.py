@@ -162,6 +162,11 @@ def plot_robot_run(res, path: Path, title: str) -> Path:
     a.set_title(f"contact forces ({feas}, mu = {mu:g})")
     for b in ax.ravel():
         b.grid(alpha=0.3)
+    div = res.metrics.get("divergence")
+    if res.metrics.get("diverged") and div:
+        title += f": the robot FELL at t = {div['time']:.3f} s ({div['reason']})"
+    else:
+        title += f": steady-state error {res.metrics.get('ss_error', math.nan):.3g}"
     fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
