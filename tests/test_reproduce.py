@@ -56,7 +56,8 @@ def test_writes_every_file_and_key(quick_report):
     assert data["pareto"]["rows"]
     assert {c["id"] for c in data["claims"]} >= {
         "n_variables", "solve_time", "steady_state", "clqr_weights", "disturbances",
-        "realizations", "kappa", "alpha", "recommendation", "cost"}
+        "realizations_gap", "realizations_spread", "kappa", "alpha", "recommendation",
+        "spatial_variables", "cost"}
     md = (out / "report.md").read_text()
     assert "## The paper's claims beside ours" in md
     assert md.count("reproduced**") >= 1
@@ -129,7 +130,10 @@ def test_markdown_renders_a_failed_run():
     md = render_markdown(data)
     assert "not tested" in md and "SolverError: boom" in md
     assert all(c["reproduced"] is None for c in data["claims"])
-    assert math.isnan(paper._cost_exponent({}))
+    assert math.isnan(paper._fit_exponent([]))
+    # the cost exponent of exact power laws
+    pts = [("a", 10, 2.0 * 10**4), ("b", 100, 2.0 * 100**4), ("c", 300, 2.0 * 300**4)]
+    assert paper._fit_exponent(pts) == pytest.approx(4.0)
 
 
 def test_alpha_sweep_keeps_failures_and_reads_the_gain():

@@ -538,6 +538,9 @@ def realizations(setup_: Setup, designs: dict, settings: Settings) -> dict[str, 
         "exact_stats": st["hinf_norm_stats"],
         "nominal_hinf_norm": st["nominal_hinf_norm"],
         "n_unstable": st["n_unstable"],
+        "M_max_abs": float(max(np.abs(np.asarray(getattr(model.uncertainty, k))).max()
+                               for k in ("M1", "M2", "M3")
+                               if np.asarray(getattr(model.uncertainty, k)).size)),
         "all_below_gamma": bool(g and max(g) <= gamma * (1 + 1e-6)),
         "all_above_exact": bool(pairs and all(gi >= ei * (1 - 1e-6) for gi, ei in pairs)),
         "gamma_over_mean": gamma / gs["mean"] if g else math.nan,
@@ -590,6 +593,8 @@ def kappa_sweep(setup_: Setup, designs: dict, settings: Settings) -> dict[str, A
         "exact_spread": sw["spread"],
         "n_unstable": sw["n_unstable"],
         "fit": _linear_fit(kap, np.asarray(spread, float)),
+        "fit_le1": (_linear_fit(kap[kap <= 1 + 1e-12], np.asarray(spread, float)[kap <= 1 + 1e-12])
+                    if int(np.sum(kap <= 1 + 1e-12)) >= 3 else None),
         "exact_fit": _linear_fit(kap, np.asarray(sw["spread"], float)),
         "nominal_hinf_norm": sw.get("nominal_hinf_norm"),
     }
@@ -778,8 +783,10 @@ def claims(results: dict[str, Any]) -> list[dict[str, Any]]:
                            f"{_f(_get(results, 'settings', 'max_pole'))} rad/s")):
             v = _get(t2, var, "steady_state_error")
             if v is not None:
-                why += (f"; {text} the error is {_f(v)} ({_f(ss['clqr'] / max(v, 1e-300))}x "
-                        f"below CLQR, ||K||_F = {_f(_get(t2, var, 'gain_fro'))})")
+                r = ss["clqr"] / max(v, 1e-300)
+                rel = f"{_f(r)}x below CLQR" if r >= 1 else f"{_f(1 / r)}x above CLQR"
+                why += (f"; {text} the error is {_f(v)} ({rel}, "
+                        f"||K||_F = {_f(_get(t2, var, 'gain_fro'))})")
         if ss["observer"] is not None:
             why += ("; the observer-based design, which compensates rho, leaves "
                     f"{_f(ss['observer'])} "
@@ -831,19 +838,32 @@ def claims(results: dict[str, Any]) -> list[dict[str, Any]]:
     rz = _get(results, "realizations", default={}) or {}
     if rz.get("available"):
         spread = rz["relative_spread"]
-        ok = bool(rz["all_below_gamma"] and rz["gamma_over_mean"] > 1.2 and spread < 0.02)
         ours = (f"gamma = {_f(rz['gamma'])} ({rz['design']}); {rz['count_brl']} gamma_i in "
-                f"[{_f(rz['min'], 5)}, {_f(rz['max'], 5)}], mean {_f(rz['mean'], 5)}, relative "
-                f"spread {_f(spread)}")
-        why = (f"gamma overestimates every gamma_i by {_f(rz['gamma_over_mean'])}x (paper 4.2x) "
-               "and "
-               f"the gamma_i spread by {_f(100 * spread)} % (paper 0.5 %)")
+                f"[{_f(rz['min'], 5)}, {_f(rz['max'], 5)}], mean {_f(rz['mean'], 5)}")
+        ok = bool(rz["all_below_gamma"] and rz["gamma_over_mean"] > 1.2)
+        why = (f"gamma overestimates the mean gamma_i by {_f(rz['gamma_over_mean'])}x (paper "
+               f"4.2x) and bounds {'every' if rz['all_below_gamma'] else 'NOT every'} gamma_i"
+               + (f"; {rz['n_unstable']} realizations unstable" if rz.get("n_unstable") else ""))
         if rz.get("note"):
             why += "; " + rz["note"]
+        add("realizations_gap", "the robust design's gamma significantly overestimates the "
+            "realizations' bounds gamma_i (kappa = 1)", "gamma = 0.092 vs gamma_i ~ 0.0217",
+            ours, ok, why)
+        ok = bool(spread < 0.02)
+        mmax = rz.get("M_max_abs")
+        why = (f"the gamma_i spread by {_f(100 * spread)} % of their mean (paper 0.5 %)")
+        if not ok and mmax is not None:
+            why += (f": our M blocks, fitted to a few per cent of physical uncertainty, reach "
+                    f"{_f(mmax)} (Appendix A's: 1e-5 to 1e-3), so the realizations differ more")
+        add("realizations_spread", "the gamma_i have a narrow distribution (differ in the third "
+            "significant figure)", "all gamma_i in [0.02167, 0.02178]",
+            f"relative spread (max - min) / mean = {_f(spread)}", ok, why)
     else:
-        ok, ours, why = None, "n/a", rz.get("reason", "not run")
-    add("realizations", "robust design's gamma vs the realizations' gamma_i (kappa = 1)",
-        "gamma = 0.092; all gamma_i in [0.02167, 0.02178]", ours, ok, why)
+        for cid, claim in (("realizations_gap", "the robust design's gamma significantly "
+                            "overestimates the realizations' bounds gamma_i (kappa = 1)"),
+                           ("realizations_spread", "the gamma_i have a narrow distribution")):
+            add(cid, claim, "gamma = 0.092; all gamma_i in [0.02167, 0.02178]", "n/a", None,
+                rz.get("reason", "not run"))
 
     kz = _get(results, "kappa_sweep", default={}) or {}
     if kz.get("available"):
@@ -853,7 +873,12 @@ def claims(results: dict[str, Any]) -> list[dict[str, Any]]:
                 f"{', '.join(_f(s) for s in kz['spread'])}; linear fit slope {_f(fit['slope'])}, "
                 f"R^2 = {_f(fit['r2'], 4)}")
         why = ("the spread grows linearly with kappa (R^2 > 0.95)" if ok else
-               "the spread is not linear in kappa over this range (R^2 <= 0.95 or not growing)")
+               "the spread is not linear in kappa over the whole range (R^2 <= 0.95 or not "
+               "growing)")
+        f1 = kz.get("fit_le1") or {}
+        if f1.get("r2") is not None and math.isfinite(float(f1["r2"])):
+            why += (f"; over kappa <= 1 (inside the design's guarantee) R^2 = {_f(f1['r2'], 4)}"
+                    + (" and it grows faster beyond" if not ok and f1["r2"] > 0.95 else ""))
     else:
         ok, ours, why = None, "n/a", kz.get("reason", "not run")
     add("kappa", "spread of gamma_i grows linearly with kappa (K designed for kappa = 1)",
@@ -919,37 +944,63 @@ def claims(results: dict[str, Any]) -> list[dict[str, Any]]:
 
     sp = _get(results, "spatial", default={}) or {}
     nvs = None
-    for path in (("n_variables", "hinf"), ("designs", "hinf", "n_variables"),
-                 ("designs", "proposed", "n_variables"), ("n_variables",)):
+    for path in (("designs", "hinf", "n_variables"), ("designs", "proposed", "n_variables"),
+                 ("n_variables", "hinf"), ("n_variables",)):
         v = _get(sp, *path)
-        if isinstance(v, int | float):
-            nvs = v
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            nvs = int(v)
             break
-    exps = _cost_exponent(t2)
-    ours = ("fitted exponent of solver time in decision variables (proposed vs observer): "
-            f"{_f(exps)}")
-    if nvs is not None:
-        ours += f"; spatial quadruped proposed design: {int(nvs)} decision variables"
-    ok = None if nvs is None else bool(int(nvs) == PAPER["spatial_n_variables"])
-    why = ("spatial section not available" if nvs is None else
-           "the same counting rule (P 12x12, U m x 12, gamma, eta) gives the paper's 288"
-           if ok else "the spatial robot's sizes differ from the paper's (12 inputs assumed there)")
-    why += ("; two points only give a rough exponent (paper: O(p^4))" if math.isfinite(exps)
-            else "")
-    add("cost", "cost O(p^4) in decision variables p; spatial quadruped: 288 decision variables",
-        "O(p^4); 288", ours, ok, why)
+    dims = _get(sp, "dims", default={}) or {}
+    if nvs is None:
+        add("spatial_variables", "a spatial quadruped (12 active states) gives 288 decision "
+            "variables", "288", "n/a", None, sp.get("reason", "spatial section not available"))
+    else:
+        n, m = dims.get("n_active"), dims.get("n_input")
+        ok = nvs == PAPER["spatial_n_variables"] or nvs - 2 == PAPER["spatial_n_variables"]
+        why = (f"{sp.get('robot', 'spatial robot')}: n = {n}, m = {m}: P (n x n) + U (m x n) "
+               f"+ gamma + eta = {nvs}")
+        if ok and nvs != PAPER["spatial_n_variables"]:
+            why += ("; the paper's 288 is P + U without the two scalars (its flat count 62 "
+                    "includes them)")
+        add("spatial_variables", "a spatial quadruped (12 active states) gives 288 decision "
+            "variables", "288", str(nvs), bool(ok), why)
+
+    pts = _cost_points(t2, sp)
+    exps = _fit_exponent(pts)
+    ok = None if not math.isfinite(exps) else bool(3.0 <= exps <= 5.0)
+    ours = (f"solver time ~ p^{_f(exps)} fitted over {len(pts)} SDP designs ("
+            + ", ".join(f"{name}: p = {p}, {_f(t)} s" for name, p, t in pts) + ")")
+    why = ("not enough SDP designs to fit" if ok is None else
+           f"fitted exponent {_f(exps)} {'within' if ok else 'outside'} [3, 5]; small problems "
+           "are dominated by the solver's fixed costs, so the fit is rough")
+    add("cost", "computational cost grows as O(p^4) in the decision variables p",
+        "O(p^4)", ours, ok, why)
     return out
 
 
-def _cost_exponent(t2: dict) -> float:
-    a, b = _get(t2, "proposed"), _get(t2, "observer")
-    try:
-        pa, pb = float(a["n_variables"]), float(b["n_variables"])
-        ta = float(a["solve_time_s"])
-        tb = float(b["solve_time_s"]) / max(int(b.get("n_solves") or 1), 1)
-        return math.log(tb / ta) / math.log(pb / pa)
-    except (TypeError, KeyError, ValueError, ZeroDivisionError):
+def _cost_points(t2: dict, sp: dict) -> list[tuple[str, int, float]]:
+    """(name, decision variables, solver time per SDP) of every SDP design of the run."""
+    pts = []
+    for name in ("proposed", "robust", "observer"):
+        r = _get(t2, name) or {}
+        if r.get("ok") and r.get("n_variables") and r.get("solve_time_s"):
+            pts.append((name, int(r["n_variables"]),
+                        float(r["solve_time_s"]) / max(int(r.get("n_solves") or 1), 1)))
+    for name, d in (_get(sp, "designs", default={}) or {}).items():
+        if isinstance(d, dict) and d.get("n_variables") and d.get("solve_time_s"):
+            pts.append((f"spatial {name}", int(d["n_variables"]), float(d["solve_time_s"])))
+    return pts
+
+
+def _fit_exponent(pts: list[tuple[str, int, float]]) -> float:
+    """Least-squares slope of log(time) against log(p)."""
+    p = np.array([x[1] for x in pts], float)
+    t = np.array([x[2] for x in pts], float)
+    ok = (p > 0) & (t > 0)
+    p, t = p[ok], t[ok]
+    if p.size < 2 or np.ptp(np.log(p)) < 1e-9:
         return math.nan
+    return float(np.polyfit(np.log(p), np.log(t), 1)[0])
 
 
 # ---------------------------------------------------------------------- run_all
