@@ -223,7 +223,7 @@ def test_go2_robust_design_certificate(go2):
     from hinfwalk.design import design
 
     _, _, m = go2
-    ctrl = design(m, "robust")
+    ctrl = design(m, "robust", rate=None)
     cert = ctrl.certificate
     assert cert.valid
     Acl = m.A_r + m.B @ ctrl.K
