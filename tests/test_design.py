@@ -234,12 +234,22 @@ def test_not_stabilizable():
     check_stabilizable(m.A_r, m.B)  # the random model is
 
 
+def test_robust_with_the_default_uncertainty():
+    from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+    m = flat_quadruped_model()
+    ctrl = design(m, "robust", rate=None)
+    _check(ctrl, m)
+    assert ctrl.certificate.extra["robust_samples"]["max_hinf_norm"] <= ctrl.gamma
+
+
 def test_infeasible_robust_names_the_uncertainty_scale():
     from hinfwalk.model.flat_quadruped import flat_quadruped_model
 
-    m = flat_quadruped_model()  # default uncertainty: too large for (15)
-    with pytest.raises(InfeasibleError, match="scaled by about"):
-        design(m, "robust", rate=None)
+    m = flat_quadruped_model()
+    big = m.with_uncertainty(m.uncertainty.scaled(10.0))  # too large for (15)
+    with pytest.raises(InfeasibleError, match=r"scaled by about 0\.1"):
+        design(big, "robust", rate=None)
 
 
 def test_solver_not_installed():

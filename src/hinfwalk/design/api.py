@@ -158,7 +158,8 @@ def design(
     **options
         ``max_cond`` (bound on cond(P), default :data:`DEFAULT_MAX_COND`; ``None``
         gives the paper's problem exactly), ``max_pole`` (closed-loop poles in
-        ``|lambda| <= max_pole`` rad/s), ``p_max`` (``P <= p_max I``),
+        ``|lambda| <= max_pole`` rad/s), ``eta_min`` (floor on eta, scaled coordinates),
+        ``p_max`` (``P <= p_max I``),
         ``ellipsoid_points`` (states the torque ellipsoid must contain),
         ``objective`` (``"paper"`` or ``"gamma"``), ``margin`` (strict-inequality
         margin, default 1e-8 in scaled coordinates), ``scale`` (default True),
@@ -199,7 +200,8 @@ def design(
         rate = _positive(rate, "rate")
     if method in ("clqr",):
         bad = [k for k, v in (("max_gain", max_gain), ("max_torque", max_torque)) if v is not None]
-        bad += [k for k in ("max_cond", "p_max", "ellipsoid_points", "max_pole") if k in options]
+        bad += [k for k in ("max_cond", "p_max", "ellipsoid_points", "max_pole", "eta_min")
+                if k in options]
         if bad:
             raise InputError(
                 f"{', '.join(bad)} are options of the 'hinf' and 'robust' designs, not of 'clqr'"
@@ -228,8 +230,8 @@ def design(
             raise InputError("Q and R are weights of method 'clqr'")
         a = DEFAULT_ALPHA if alpha is None else _positive(alpha, "alpha")
         b = DEFAULT_BETA if beta is None else _positive(beta, "beta", allow_zero=True)
-        known = {"max_cond", "p_max", "ellipsoid_points", "max_pole", "objective", "margin",
-                 "scale", "rtol", "robust_samples"}
+        known = {"max_cond", "p_max", "ellipsoid_points", "max_pole", "eta_min", "objective",
+                 "margin", "scale", "rtol", "robust_samples"}
         unknown = set(options) - known
         if unknown:
             raise InputError(
@@ -256,8 +258,9 @@ def design(
                     f"shape {pts.shape}"
                 )
             kw["ellipsoid_points"] = pts
-        if "margin" in kw:
-            kw["margin"] = _positive(kw["margin"], "margin", allow_zero=True)
+        for key in ("margin", "eta_min"):
+            if key in kw:
+                kw[key] = _positive(kw[key], key, allow_zero=True)
         if method == "hinf":
             from hinfwalk.design.hinf import design_hinf
 

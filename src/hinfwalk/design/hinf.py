@@ -41,6 +41,10 @@ __all__ = ["BrlSolution", "DEFAULT_MARGIN", "design_hinf", "solve_brl"]
 DEFAULT_MARGIN = 1e-8
 #: cond(P~) above which a warning says K = U P^-1 was computed from a nearly singular P.
 COND_WARN = 1e10
+#: The gain, torque, conditioning and pole bounds enter the SDP tightened by this
+#: relative amount, so that the returned K meets the stated bound despite the
+#: solver's feasibility tolerance (measured violations ~1e-6 without it).
+BOUND_SAFETY = 1e-5
 
 
 @dataclass
@@ -59,6 +63,7 @@ class BrlSolution:
     outcome: SdpOutcome
     scaling: Scaling
     bounds: dict[str, Any] = field(default_factory=dict)
+    n_solves: int = 1
 
 
 def _bounds_text(bounds: dict[str, Any]) -> str:
@@ -83,6 +88,7 @@ def solve_brl(
     p_max: float | None = None,
     ellipsoid_points: np.ndarray | None = None,
     max_pole: float | None = None,
+    eta_min: float = 0.0,
     margin: float = DEFAULT_MARGIN,
     scale: bool = True,
     objective: str = "paper",
@@ -115,6 +121,9 @@ def solve_brl(
     max_pole
         Closed-loop eigenvalues in the disk ``|lambda| <= max_pole`` [rad/s]
         (``[[-w P, A P + B U], [(A P + B U)^T, -w P]] < 0``, same P).
+    eta_min
+        Floor on ``eta`` in scaled coordinates (``P >= eta_min kappa I``); 0 (default)
+        leaves only ``margin``. A floor keeps P from collapsing (K = U P^-1 growing).
     margin
         Margin of the strict inequalities (scaled coordinates).
     scale
@@ -151,7 +160,7 @@ def solve_brl(
     cons = [
         sym(L) << -margin * np.eye(dim),  # (13) / (15) < 0
         Ps - es * Tinv2 >> 0,  # P > eta I   (P = kappa T P~ T, eta = kappa es)
-        es >= margin,  # eta > 0
+        es >= max(margin, eta_min),  # eta > 0 (and the floor eta_min, docs: Numerics)
         gs >= margin,  # gamma > 0
     ]
     if robust:
@@ -162,18 +171,27 @@ def solve_brl(
     if max_gain is not None:
         bounds["max_gain"] = float(max_gain)
         # ||U||_2 <= k eta  and  P >= eta I  =>  ||K||_2 <= k      (docs/design.md, B1)
-        bound_cons["max_gain"] = [sym(gain_bound_lmi(U_orig_over_kappa, es, float(max_gain))) >> 0]
+        # (slack g: the LMI keeps O(1) data and the bound is one linear row, which stays
+        # well conditioned when the bound is huge and inactive)
+        g_sl = cp.Variable(name="gain_slack")
+        bound_cons["max_gain"] = [
+            sym(gain_bound_lmi(U_orig_over_kappa, g_sl, 1.0)) >> 0,  # ||U / kappa|| <= g
+            g_sl <= float(max_gain) * (1 - BOUND_SAFETY) * es,  # g <= k_max eta / kappa
+        ]
     if max_torque is not None:
         ut = np.broadcast_to(np.asarray(max_torque, dtype=float), (m,))
         bounds["max_torque"] = ut.tolist()
         # [[u_i^2, U_i], [U_i^T, P]] >= 0, congruence diag(1, T^-1) and / kappa   (B2)
         bound_cons["max_torque"] = [
-            sym(Lt) >> 0 for Lt in torque_bound_lmis(Sm @ Us, Ps, ut / math.sqrt(kap))
+            sym(Lt) >> 0
+            for Lt in torque_bound_lmis(Sm @ Us, Ps, ut * (1 - BOUND_SAFETY) / math.sqrt(kap))
         ]
     if max_cond is not None:
         bounds["max_cond"] = float(max_cond)
         # eta I <= P <= max_cond eta I  =>  cond(P) <= max_cond      (B3)
-        bound_cons["max_cond"] = [sym(Tm @ Ps @ Tm) << float(max_cond) * es * np.eye(n)]
+        bound_cons["max_cond"] = [
+            sym(Tm @ Ps @ Tm) << float(max_cond) * (1 - BOUND_SAFETY) * es * np.eye(n)
+        ]
     if p_max is not None:
         bounds["p_max"] = float(p_max)
         bound_cons["p_max"] = [sym(Tm @ Ps @ Tm) << (float(p_max) / kap) * np.eye(n)]
@@ -189,7 +207,7 @@ def solve_brl(
     if max_pole is not None:
         bounds["max_pole"] = float(max_pole)
         # disk region |lambda| <= w: [[-w P, A P + B U], [., -w P]] < 0     (B5)
-        w = float(max_pole) * sc.tau
+        w = float(max_pole) * (1 - BOUND_SAFETY) * sc.tau
         X = As @ Ps + Bs @ Us
         bound_cons["max_pole"] = [
             sym(cp.bmat([[-w * Ps, X], [X.T, -w * Ps]])) << -margin * np.eye(2 * n)
@@ -222,12 +240,23 @@ def solve_brl(
                 exc, A_r, B, A_rho, C, unc, robust=robust, alpha=alpha, beta=beta,
                 solver=solver, tol=tol, bounds=bounds, margin=margin, scale=scale,
                 objective=objective, max_torque=max_torque, ellipsoid_points=ellipsoid_points,
+                eta_min=eta_min,
             )
+            if isinstance(err, BrlSolution):
+                # the optimum without the failing bounds meets them: it is the optimum with them
+                err.bounds = dict(bounds)
+                err.outcome.messages = [f"with the bounds: {exc}"] + err.outcome.messages + [
+                    "the optimum without these bounds satisfies their constraints, so it is "
+                    "the optimum with them (solved twice)"
+                ]
+                err.n_solves = 2
+                return err
             if err is not None:
                 raise err from None
         if robust:
             raise _diagnose_uncertainty(
-                exc, A_r, B, A_rho, C, unc, solver=solver, tol=tol, margin=margin, scale=scale
+                exc, A_r, B, A_rho, C, unc, solver=solver, tol=tol, margin=margin, scale=scale,
+                eta_min=eta_min,
             ) from None
         raise
 
@@ -285,6 +314,31 @@ def _diagnose_uncertainty(exc, A_r, B, A_rho, C, unc, **kw) -> Exception:
     )
 
 
+def _meets(sol: BrlSolution, A_r, B, bounds, max_torque, ellipsoid_points) -> bool:
+    """Does ``sol`` satisfy the SDP constraints of every bound (original coordinates)?"""
+    P, U, eta = sol.P, sol.U, sol.eta
+    tol = 1e-7
+    if "max_gain" in bounds and np.linalg.norm(U, 2) > bounds["max_gain"] * eta * (1 + tol):
+        return False
+    if max_torque is not None:
+        wt = np.einsum("ij,jk,ik->i", U, np.linalg.inv(P), U)
+        if np.any(wt > np.asarray(max_torque, dtype=float) ** 2 * (1 - tol)):
+            return False
+    if "p_max" in bounds and np.linalg.eigvalsh(P).max() > bounds["p_max"] * (1 - tol):
+        return False
+    if ellipsoid_points is not None:
+        pts = np.atleast_2d(ellipsoid_points)
+        if np.any(np.einsum("ij,jk,ik->i", pts, np.linalg.inv(P), pts) > 1 - tol):
+            return False
+    if "max_pole" in bounds:
+        w = bounds["max_pole"]
+        X = A_r @ P + B @ U
+        D = np.block([[-w * P, X], [X.T, -w * P]])
+        if np.linalg.eigvalsh((D + D.T) / 2).max() >= 0:
+            return False
+    return True
+
+
 def _diagnose_bounds(exc, A_r, B, A_rho, C, unc, *, bounds, max_torque, ellipsoid_points,
                      **kw) -> Exception | None:
     """Error path only: re-solve without each bound to name the one(s) to loosen.
@@ -298,6 +352,8 @@ def _diagnose_bounds(exc, A_r, B, A_rho, C, unc, *, bounds, max_torque, ellipsoi
     culprits = []
     try:
         free = solve_brl(A_r, B, A_rho, C, unc, _diagnose=False, **base, **kw)
+        if _meets(free, A_r, B, bounds, max_torque, ellipsoid_points):
+            return free
     except Exception:  # noqa: BLE001 - fails with max_cond alone (or even without it)
         if base["max_cond"] is None:
             return None
@@ -331,8 +387,9 @@ def _diagnose_bounds(exc, A_r, B, A_rho, C, unc, *, bounds, max_torque, ellipsoi
             f"(with it the SDP is {_status_of(exc)}; {free_info})"
         )
     return InfeasibleError(
-        f"the bounds {_bounds_text(bounds)} cannot be met together (each alone is feasible): "
-        f"loosen one of {', '.join(bounds)} ({free_info})"
+        f"the bounds {_bounds_text(bounds)} cannot be met together (each alone is feasible; "
+        f"with all of them the SDP is {_status_of(exc)}): loosen one of {', '.join(bounds)}, "
+        f"or try another solver, e.g. solver=['CLARABEL', 'SCS'] ({free_info})"
     )
 
 
@@ -345,7 +402,7 @@ def certify_brl(sol: BrlSolution, A_r, B, A_rho, C, unc=None, *, robust: bool,
                     np.zeros((C.shape[0], A_rho.shape[1])))
     extra: dict[str, Any] = cert_mod.gain_checks(sol.K, sol.P, max_torque)
     failed: list[str] = []
-    btol = 1e-4
+    btol = 1e-6  # the SDP used the bounds tightened by BOUND_SAFETY = 1e-5
     if "max_gain" in sol.bounds:
         kb = sol.bounds["max_gain"]
         extra["max_gain"] = kb
@@ -364,6 +421,9 @@ def certify_brl(sol: BrlSolution, A_r, B, A_rho, C, unc=None, *, robust: bool,
     extra["lmi_margin_scaled"] = float(np.max(np.linalg.eigvalsh(
         (sol.lmi_value_scaled + sol.lmi_value_scaled.T) / 2)))
     extra["cond_P_scaled"] = sol.cond_P_scaled
+    # informative: the LMI holds at the returned variables (scaled coordinates, where the
+    # data have unit norm); validity is decided on the exact norm and stability
+    extra["lmi_satisfied"] = bool(extra["lmi_margin_scaled"] < 0)
     if sol.eps is not None:
         extra["eps"] = list(sol.eps)
     cert0 = cert_mod.certify(cl, sol.gamma, lmi_value=sol.lmi_value, P=sol.P, rtol=rtol,
@@ -383,7 +443,8 @@ def certify_brl(sol: BrlSolution, A_r, B, A_rho, C, unc=None, *, robust: bool,
 
 def brl_controller(model, *, robust: bool, alpha: float, beta: float, solver=None, tol=None,
                    max_gain=None, max_torque=None, max_cond=None, p_max=None,
-                   ellipsoid_points=None, max_pole=None, margin: float = DEFAULT_MARGIN,
+                   ellipsoid_points=None, max_pole=None, eta_min: float = 0.0,
+                   margin: float = DEFAULT_MARGIN,
                    scale: bool = True, objective: str = "paper",
                    rtol: float = cert_mod.DEFAULT_RTOL, robust_samples: int = 16) -> Controller:
     """Solve, certify and package (14) / (21) for a validated model."""
@@ -392,7 +453,8 @@ def brl_controller(model, *, robust: bool, alpha: float, beta: float, solver=Non
     sol = solve_brl(
         model.A_r, model.B, model.A_rho, model.C, unc, robust=robust, alpha=alpha, beta=beta,
         solver=solver, tol=tol, max_gain=max_gain, max_torque=max_torque, max_cond=max_cond,
-        p_max=p_max, ellipsoid_points=ellipsoid_points, max_pole=max_pole, margin=margin,
+        p_max=p_max, ellipsoid_points=ellipsoid_points, max_pole=max_pole, eta_min=eta_min,
+        margin=margin,
         scale=scale,
         objective=objective,
     )
@@ -411,10 +473,11 @@ def brl_controller(model, *, robust: bool, alpha: float, beta: float, solver=Non
     info = SolverInfo(
         name=o.name, status=o.status, solve_time_s=o.solve_time_s,
         wall_time_s=time.perf_counter() - t0, iterations=o.iterations,
-        n_variables=o.n_variables, tried=o.tried, messages=o.messages,
+        n_variables=o.n_variables, tried=o.tried, messages=o.messages, n_solves=sol.n_solves,
     )
     options = {
         "objective": objective, "margin": margin, "scale": scale, "tol": tol,
+        "eta_min": eta_min,
         **{k: v for k, v in sol.bounds.items()},
     }
     extra = {

@@ -177,7 +177,7 @@ def torque_bound_lmis(U, P, u_max) -> list[Any]:
 class Scaling:
     r"""An exact change of coordinates that makes the SDP data O(1).
 
-    With ``r = T r~`` (``T`` diagonal, from :func:`scipy.linalg.matrix_balance`),
+    With ``r = T r~`` (``T`` diagonal; identity unless balancing is asked for),
     ``u = S u~`` (``S`` diagonal), ``rho = a rho~``, ``z = c z~`` (scalars) and time
     ``t = tau t~``, the model becomes
 
@@ -210,10 +210,16 @@ class Scaling:
         return cls(np.ones(n), np.ones(m), 1.0, 1.0, 1.0, (1.0, 1.0, 1.0))
 
     @classmethod
-    def for_model(cls, A_r, B, A_rho, C, unc=None) -> Scaling:
-        """Choose the scaling from the data (balancing, unit norms)."""
+    def for_model(cls, A_r, B, A_rho, C, unc=None, balance: bool = False) -> Scaling:
+        """Choose the scaling from the data (unit norms; optional balancing).
+
+        ``balance=True`` also balances ``A_r`` (diagonal ``T`` from
+        :func:`scipy.linalg.matrix_balance`). It is off by default: on the flat quadruped
+        it made the bounded SDPs fail more often (the bound on cond(P) is on the original
+        P, and a non-uniform T moves the conditioning into P~).
+        """
         n, m = B.shape
-        if n > 1 and np.any(A_r):
+        if n > 1 and np.any(A_r) and balance:
             _, (T, _perm) = scipy.linalg.matrix_balance(A_r, permute=False, separate=True)
             T = np.asarray(T, dtype=float)
         else:

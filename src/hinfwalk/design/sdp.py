@@ -122,7 +122,7 @@ def solver_options(name: str, tol: float | None) -> dict[str, Any]:
     """Keyword arguments for ``problem.solve`` that set the solver's tolerances.
 
     ``tol`` sets the solver's gap and feasibility tolerances (absolute and relative
-    alike); ``None`` keeps hinfwalk's defaults (1e-9 for Clarabel and MOSEK, 1e-7 for
+    alike); ``None`` keeps hinfwalk's defaults (1e-8 for Clarabel, 1e-9 for MOSEK, 1e-7 for
     CVXOPT, whose KKT solver fails when asked for more, and for SCS, which is first
     order). Clarabel also gets a static regularisation of 1e-7 (measured: fewer
     numerical failures on the bounded designs) and at most 150 iterations (the designs
@@ -131,7 +131,7 @@ def solver_options(name: str, tol: float | None) -> dict[str, Any]:
     if tol is not None and not (np.isfinite(tol) and tol > 0):
         raise InputError(f"tol must be a positive finite number, got {tol!r}")
     if name == "CLARABEL":
-        t = 1e-9 if tol is None else tol
+        t = 1e-8 if tol is None else tol
         # static regularisation 1e-7 (Clarabel's default 1e-8): inactive bounds (a huge
         # max_torque) otherwise end in NumericalError at the first iterations
         return {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t, "max_iter": 150,

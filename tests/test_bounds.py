@@ -1,0 +1,146 @@
+"""Issue 7: gain, torque, conditioning and pole bounds on the returned K; Pareto sweep."""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+
+from hinfwalk.design.api import design, pareto_sweep, random_model
+from hinfwalk.errors import InfeasibleError, InputError
+
+
+@pytest.fixture(scope="module")
+def fq():
+    from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+    m = flat_quadruped_model()
+    return m.with_uncertainty(m.uncertainty.scaled(0.1))
+
+
+@pytest.fixture(scope="module")
+def rnd():
+    return random_model(0)
+
+
+@pytest.fixture(scope="module")
+def free(fq, rnd):
+    """Unbounded designs (default max_cond) for reference."""
+    return {
+        ("fq", "hinf"): design(fq, "hinf", rate=None),
+        ("fq", "robust"): design(fq, "robust", rate=None),
+        ("rnd", "hinf"): design(rnd, "hinf", rate=None),
+    }
+
+
+def _model(name, fq, rnd):
+    return fq if name == "fq" else rnd
+
+
+@pytest.mark.parametrize("key", [("fq", "hinf"), ("fq", "robust"), ("rnd", "hinf")])
+def test_max_gain_holds_on_returned_K(fq, rnd, free, key):
+    model = _model(key[0], fq, rnd)
+    k0 = np.linalg.norm(free[key].K, 2)
+    kmax = (0.6 if key[0] == "fq" else 0.8) * k0  # active (0.6 on rnd is infeasible: CVXOPT)
+    ctrl = design(model, key[1], max_gain=kmax, rate=None)
+    assert ctrl.certificate.valid
+    gain = np.linalg.norm(ctrl.K, 2)
+    assert gain <= kmax
+    np.testing.assert_allclose(ctrl.certificate.extra["gain_norm_2"], gain, rtol=1e-12)
+    assert ctrl.gamma >= free[key].gamma * (1 - 1e-6)  # a bound never improves the optimum
+
+
+@pytest.mark.parametrize("key", [("fq", "hinf"), ("fq", "robust"), ("rnd", "hinf")])
+def test_max_torque_holds_over_the_ellipsoid(fq, rnd, free, key):
+    model = _model(key[0], fq, rnd)
+    w0 = np.array(free[key].certificate.extra["worst_torque"])
+    umax = 0.6 * w0.max() * np.array([1.0, 0.8, 1.0, 0.9])  # per joint, active
+    ctrl = design(model, key[1], max_torque=umax, rate=None)
+    K, P = ctrl.K, ctrl.extra["P"]
+    worst = np.array(ctrl.certificate.extra["worst_torque"])
+    assert np.all(worst <= umax)
+    # independent route: the maximiser of |K_i r| on r^T P^-1 r <= 1 is
+    # r* = P K_i^T / sqrt(K_i P K_i^T); random boundary points never exceed it
+    Pinv = np.linalg.inv(P)
+    L = np.linalg.cholesky(P)
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(6, 2000))
+    pts = L @ (v / np.linalg.norm(v, axis=0))  # r^T P^-1 r = 1
+    np.testing.assert_allclose(np.einsum("ij,ik,kj->j", pts, Pinv, pts), 1.0, rtol=1e-8)
+    for i in range(4):
+        rs = P @ K[i] / np.sqrt(K[i] @ P @ K[i])
+        np.testing.assert_allclose(rs @ Pinv @ rs, 1.0, rtol=1e-8)
+        np.testing.assert_allclose(abs(K[i] @ rs), worst[i], rtol=1e-8)
+        assert np.abs(K[i] @ pts).max() <= worst[i] * (1 + 1e-9)
+
+
+def test_scalar_torque_bound(rnd, free):
+    w0 = max(free[("rnd", "hinf")].certificate.extra["worst_torque"])
+    ctrl = design(rnd, "hinf", max_torque=0.7 * w0, rate=None)
+    assert max(ctrl.certificate.extra["worst_torque"]) <= 0.7 * w0
+    assert ctrl.options["max_torque"] == [0.7 * w0] * 4
+
+
+@pytest.mark.parametrize("c", [10.0, 100.0])
+def test_max_cond_holds(fq, c):
+    ctrl = design(fq, "hinf", max_cond=c, rate=None)
+    assert np.linalg.cond(ctrl.extra["P"]) <= c
+
+
+def test_max_pole_holds(fq):
+    ctrl = design(fq, "hinf", max_pole=150.0, rate=None)
+    assert np.abs(np.linalg.eigvals(ctrl.closed_loop.A)).max() <= 150.0
+
+
+@pytest.mark.parametrize("key", [("fq", "hinf"), ("rnd", "hinf"), ("fq", "robust")])
+def test_inactive_bounds_give_the_unbounded_design(fq, rnd, free, key):
+    model = _model(key[0], fq, rnd)
+    ref = free[key]
+    ctrl = design(model, key[1], max_gain=1e8, max_torque=1e8, rate=None)
+    np.testing.assert_allclose(ctrl.gamma, ref.gamma, rtol=1e-5)
+    np.testing.assert_allclose(ctrl.extra["objective_value"], ref.extra["objective_value"],
+                               rtol=1e-6)
+    # K sits on a flat optimum: agreement to the solver's accuracy, not to 1e-12
+    np.testing.assert_allclose(ctrl.K, ref.K, rtol=1e-2, atol=1e-3 * np.abs(ref.K).max())
+
+
+def test_no_max_cond_is_the_paper_problem(rnd):
+    a = design(rnd, "hinf", max_cond=None, rate=None)
+    assert "max_cond" not in a.options or a.options.get("max_cond") is None
+    assert a.certificate.valid
+
+
+@pytest.mark.parametrize(
+    "kw, name",
+    [(dict(max_gain=20.0), "max_gain"), (dict(max_torque=1.0), "max_torque")],
+)
+def test_too_tight_bound_names_it(fq, kw, name):
+    with pytest.raises(InfeasibleError, match=f"bound {name}=.*too tight.*loosen {name}"):
+        design(fq, "hinf", rate=None, **kw)
+
+
+def test_bad_bound_values(rnd):
+    for kw in (dict(max_gain=-1.0), dict(max_torque=[1.0, -2.0, 1.0, 1.0]),
+               dict(max_cond=0.5), dict(max_pole=float("nan"))):
+        with pytest.raises(InputError):
+            design(rnd, "hinf", rate=None, **kw)
+
+
+def test_pareto_sweep(fq):
+    rho = 0.412 * np.ones(8) / np.sqrt(8)
+    rows = pareto_sweep(fq, "hinf", max_gains=[20.0, 200.0, 400.0, 1e6], rho=rho)
+    assert [r["feasible"] for r in rows] == [False, True, True, True]
+    assert "max_gain" in rows[0]["message"]
+    ok = rows[1:]
+    for r in ok:
+        assert r["gain_norm_2"] <= r["value"]
+        assert r["hinf_norm"] <= r["gamma"] * (1 + 1e-5)
+        # steady state error against python-control's dc gain (independent route)
+        cl = control.ss(fq.A_r + fq.B @ r["K"], fq.A_rho, np.eye(6), 0)
+        ref = np.linalg.norm(control.dcgain(cl) @ rho)
+        np.testing.assert_allclose(r["steady_state_error"], ref, rtol=1e-8)
+    # looser bound, no worse gamma (feasible set grows)
+    gam = [r["gamma"] for r in ok]
+    assert gam[0] >= gam[1] * (1 - 1e-5) >= gam[2] * (1 - 1e-5)
+    rows_t = pareto_sweep(fq, "hinf", max_torques=[50.0])
+    assert rows_t[0]["feasible"] and rows_t[0]["worst_torque"] <= 50.0
