@@ -124,3 +124,18 @@ def test_big_push_lifts_a_foot(model, K):
     assert not m["contact_feasible"]
     assert any(e["kind"] == "lift" for e in m["contact"]["events"])
     assert 0.1 <= m["lift_or_slip_time"] <= 0.2
+
+
+def test_u0_alone_holds_the_pose_until_the_open_loop_instability_grows(model):
+    """With u = u0 the MuJoCo robot starts in equilibrium: the contact forces are the
+    statics' and it stays put, until the open loop's unstable modes (+-5.4 /s) grow
+    the soft contact's micrometre settling (no controller: it must eventually fall)."""
+    res = simulate_mujoco(np.zeros((4, 6)), model, make_scenario("rest", model, duration=0.6))
+    q0 = model.x0[7:]
+    lam = np.asarray(model.parameters["statics"]["lambda"])
+    err = np.max(np.abs(res.forces - lam[None, :]), axis=1)
+    assert err[res.t <= 0.1].max() < 1.5  # the soft contact settles in a few ms (~1 N)
+    assert err[(res.t >= 0.02) & (res.t <= 0.1)].max() < 0.3
+    dev = np.max(np.abs(res.q - q0[None, :]), axis=1)
+    assert dev[res.t <= 0.3].max() < 1e-3
+    assert dev[-1] > 10 * dev[res.t <= 0.1].max()  # the instability is there
