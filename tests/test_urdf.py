@@ -243,3 +243,18 @@ def test_cli_model_go2(tmp_path):
     assert m.dims["n_active"] == 12 and m.uncertainty is not None
     data = json.loads((tmp_path / "model.json").read_text())
     assert set(data["pose"]["contacts"]) == {"FL_foot", "FR_foot", "RL_foot", "RR_foot"}
+
+
+@needs_erd
+def test_spatial_section_quick():
+    from hinfwalk.experiments.spatial import spatial_section
+
+    r = spatial_section("go2", quick=True)
+    assert r["dims"]["n_active"] == 12 and r["rho_norm"] > 0
+    for meth in ("hinf", "robust", "clqr"):
+        d = r["designs"][meth]
+        assert d["valid"], d
+        assert d["certificate"]["max_real_eig"] < 0
+        # two routes to the steady state: -(A_r + B K)^-1 A_rho rho and the closed loop's DC gain
+        assert d["steady_state"]["norm"] == pytest.approx(d["steady_state_output_norm"], rel=1e-6)
+        assert 0 < d["steady_state"]["norm"] < 1e-2

@@ -15,7 +15,12 @@ state ``rho = N_perp^T [0; J^+ d]``
 loop ``r' = (A_r + B K) r + A_rho rho`` settles at
 ``r_ss = -(A_r + B K)^-1 A_rho rho``; the section reports ``||r_ss||`` (mixed units:
 m/s, rad/s in the velocity half, m, rad in the position half) and the largest
-position-part entry.
+position-part entry. For every design (the observer's included) it also reports
+``||z_ss||`` from the design's own closed loop ``(A, B, C, D)`` from rho to z:
+``z_ss = (D - C A^-1 B) rho``.
+
+The observer baseline costs about 100 s on go2 (830 decision variables, a grid of
+SDPs), so it runs only with ``observer=True``.
 """
 
 from __future__ import annotations
@@ -56,6 +61,7 @@ def spatial_section(
     quick: bool = False,
     *,
     methods: tuple[str, ...] | None = None,
+    observer: bool = False,
     offset_mm: float = 5.0,
     solver: str | None = None,
 ) -> dict[str, Any]:
@@ -66,9 +72,11 @@ def spatial_section(
     robot : str
         A built-in robot name (go2, solo12, anymal, anymal-c; talos and g1 work too).
     quick : bool
-        Fewer uncertainty samples (8 instead of 32) and no observer baseline.
+        Fewer uncertainty samples (8 instead of 32).
     methods : tuple of str, optional
-        Default ``("hinf", "robust", "clqr")``, plus ``"observer"`` unless ``quick``.
+        Default ``("hinf", "robust", "clqr")``, plus ``"observer"`` with ``observer=True``.
+    observer : bool
+        Add the observer-based baseline (about 100 s on go2).
     offset_mm : float
         Contact offset of the steady-state error (see the module docstring).
     solver : str, optional
@@ -86,7 +94,7 @@ def spatial_section(
     from hinfwalk.model.robots import builtin_model
 
     if methods is None:
-        methods = ("hinf", "robust", "clqr") if quick else ("hinf", "robust", "clqr", "observer")
+        methods = ("hinf", "robust", "clqr") + (("observer",) if observer else ())
     t0 = time.perf_counter()
     model = builtin_model(robot, samples=8 if quick else 32)
     t_model = time.perf_counter() - t0
@@ -133,6 +141,14 @@ def spatial_section(
         }
         if K.shape == (model.n_input, model.n_active):
             entry["steady_state"] = steady_state_error(model, K, rho)
+        cl = ctrl.closed_loop
+        try:
+            z_ss = np.asarray(cl.D) @ rho - np.asarray(cl.C) @ np.linalg.solve(
+                np.asarray(cl.A), np.asarray(cl.B) @ rho
+            )
+            entry["steady_state_output_norm"] = float(np.linalg.norm(z_ss))
+        except (ValueError, np.linalg.LinAlgError):
+            entry["steady_state_output_norm"] = None
         out["designs"][meth] = entry
     out["total_time_s"] = time.perf_counter() - t0
     return out
