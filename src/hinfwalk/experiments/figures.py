@@ -364,7 +364,7 @@ def plot_alpha_sweep(sweep: dict, path: str | Path, *, title: str | None = None)
     ax.loglog(a[ok], kf[ok], "o-", color="#1f77b4", label=r"$\|K\|_F$ (left, log)")
     ax.set_xlabel(r"$\alpha$ (weight of $\gamma$; log scale)")
     ax.set_ylabel(r"$\|K\|_F$ (log scale)", color="#1f77b4")
-    ax.tick_params(axis="y", colors="#1f77b4")
+    ax.tick_params(axis="y", which="both", colors="#1f77b4")
     ax.grid(alpha=0.3, which="both")
     ax2 = ax.twinx()
     ax2.semilogx(a[ok], g[ok], "s-", color="#d62728", label=r"$\gamma$ (right)")
@@ -533,7 +533,8 @@ def make_figures(results: dict, out: str | Path,
         sw = next((s for s in sweeps if abs(s["beta"] - beta) < 1e-12), None)
         if sw is not None and any(sw["ok"]):
             draw(key, plot_alpha_sweep, sw,
-                 title=f"Fig. {key[3:]}: effect of alpha on problem (14), beta = {beta:g}")
+                 title=f"Fig. {key[3:]}: effect of alpha on problem (14) with cond(P) <= 1e3, "
+                       f"beta = {beta:g}")
         else:
             skipped[key] = f"no successful design in the alpha sweep at beta = {beta:g}"
     par = results.get("pareto") or {}

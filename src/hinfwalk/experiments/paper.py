@@ -538,15 +538,25 @@ def realizations(setup_: Setup, designs: dict, settings: Settings) -> dict[str, 
         "exact_stats": st["hinf_norm_stats"],
         "nominal_hinf_norm": st["nominal_hinf_norm"],
         "n_unstable": st["n_unstable"],
-        "M_max_abs": float(max(np.abs(np.asarray(getattr(model.uncertainty, k))).max()
-                               for k in ("M1", "M2", "M3")
-                               if np.asarray(getattr(model.uncertainty, k)).size)),
+        "uncertainty_relative": _relative_uncertainty(model),
         "all_below_gamma": bool(g and max(g) <= gamma * (1 + 1e-6)),
         "all_above_exact": bool(pairs and all(gi >= ei * (1 - 1e-6) for gi, ei in pairs)),
         "gamma_over_mean": gamma / gs["mean"] if g else math.nan,
         "brl_failures": st["brl_failures"][:10],
         "n_brl_failures": len(st["brl_failures"]),
     }
+
+
+def _relative_uncertainty(model: ConstrainedLinearModel) -> dict[str, float]:
+    """Largest relative change each block allows: ``||M_i|| ||N_i|| / ||nominal||`` (2-norms)."""
+    unc = model.uncertainty
+    out: dict[str, float] = {}
+    for name, M, N, X in (("A_r", unc.M1, unc.N1, model.A_r), ("B", unc.M2, unc.N2, model.B),
+                          ("A_rho", unc.M3, unc.N3, model.A_rho)):
+        M, N, X = (np.asarray(v, float) for v in (M, N, X))
+        if M.size and N.size and np.linalg.norm(X, 2) > 0:
+            out[name] = float(np.linalg.norm(M, 2) * np.linalg.norm(N, 2) / np.linalg.norm(X, 2))
+    return out
 
 
 def _linear_fit(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
@@ -850,11 +860,14 @@ def claims(results: dict[str, Any]) -> list[dict[str, Any]]:
             "realizations' bounds gamma_i (kappa = 1)", "gamma = 0.092 vs gamma_i ~ 0.0217",
             ours, ok, why)
         ok = bool(spread < 0.02)
-        mmax = rz.get("M_max_abs")
+        rel = rz.get("uncertainty_relative") or {}
         why = (f"the gamma_i spread by {_f(100 * spread)} % of their mean (paper 0.5 %)")
-        if not ok and mmax is not None:
-            why += (f": our M blocks, fitted to a few per cent of physical uncertainty, reach "
-                    f"{_f(mmax)} (Appendix A's: 1e-5 to 1e-3), so the realizations differ more")
+        if not ok and rel:
+            why += ("; our uncertainty blocks (fitted to a few per cent of physical uncertainty) "
+                    "allow relative changes ||M_i|| ||N_i|| / ||nominal|| of "
+                    + ", ".join(f"{k} {_f(100 * v)} %" for k, v in rel.items())
+                    + "; they move this closed loop's norm by that much (the paper's blocks, "
+                    "Appendix A, cannot be used: their signs were lost)")
         add("realizations_spread", "the gamma_i have a narrow distribution (differ in the third "
             "significant figure)", "all gamma_i in [0.02167, 0.02178]",
             f"relative spread (max - min) / mean = {_f(spread)}", ok, why)
