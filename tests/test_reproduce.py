@@ -160,3 +160,37 @@ def test_alpha_sweep_keeps_failures_and_reads_the_gain():
     assert sw["gamma"][:2] == pytest.approx([1.0, 0.5])
     assert math.isnan(sw["gamma"][2]) and sw["status"][2] == "InfeasibleError"
     assert "too tight" in sw["message"][2]
+
+
+def test_robot_and_spatial_sections_are_wired(monkeypatch):
+    """The glue to issue 5's and 6's sections (their own cost is tested by their owners)."""
+    from types import SimpleNamespace
+
+    import hinfwalk.experiments.robot_runs as rr
+
+    seen = {}
+
+    def fake_runs(ctrls, model, *, quick, progress=None):
+        seen["names"] = sorted(ctrls)
+        return {"rows": [{"engine": "nonlinear", "scenario": "offset", "design": "proposed"}],
+                "claims": {"nonlinear": {"claim": "H-inf beats CLQR", "holds": True,
+                                         "why": "ratio 5", "hinf_designs": {"proposed": 0.01},
+                                         "clqr": {"clqr": 0.05}}}}
+
+    monkeypatch.setattr(rr, "robot_runs", fake_runs)
+    monkeypatch.setattr(rr, "table_markdown", lambda data: "| engine |\n|---|\n| nonlinear |\n")
+    designs = {"proposed": {"ok": True, "controller": SimpleNamespace(K=np.zeros((4, 6)))},
+               "robust": {"ok": False, "controller": None}}
+    su = SimpleNamespace(model=None)
+    sec = paper.robot_section(su, designs, paper.Settings.make(quick=True))
+    assert seen["names"] == ["proposed"]
+    assert sec["available"] and sec["markdown"].startswith("| engine |")
+    rows = {c["id"]: c for c in paper.claims({"robot": sec})}
+    assert rows["steady_state_nonlinear"]["reproduced"] is True
+    md = render_markdown({"robot": sec, "claims": list(rows.values())})
+    assert "| nonlinear |" in md
+    spatial = {"available": True, "robot": "go2", "dims": {"n_active": 12, "n_input": 12},
+               "designs": {"hinf": {"n_variables": 290, "solve_time_s": 0.3}}}
+    rows = {c["id"]: c for c in paper.claims({"spatial": spatial})}
+    assert rows["spatial_variables"]["reproduced"] is True
+    assert rows["spatial_variables"]["ours"] == "290"
