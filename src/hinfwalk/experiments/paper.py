@@ -427,6 +427,7 @@ def table2(designs: dict, resp: dict) -> dict[str, Any]:
                 hinf_norm=s["certificate"]["hinf_norm"],
                 gain_fro=s["gain_fro"],
                 stable_at_rate=(s["certificate"]["sampled"] or {}).get("stable"),
+                uncertainty_scale=entry.get("uncertainty_scale", 1.0),
             )
         else:
             row["error"] = entry["error"]
