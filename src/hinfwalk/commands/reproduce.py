@@ -16,7 +16,9 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -30,6 +32,27 @@ def _progress(t0: float):
         print(f"[{time.perf_counter() - t0:7.1f} s] {msg}", file=sys.stderr, flush=True)
 
     return say
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _terminate_as_exit():
+    """Turn SIGTERM into SystemExit so that the temporary folder is cleaned up."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):  # noqa: ARG001
+        raise SystemExit(128 + signum)
+
+    return signal.signal(signal.SIGTERM, handler)
 
 
 def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: str | None = None,
@@ -54,7 +77,13 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
     tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
     if tmp.exists():
         shutil.rmtree(tmp)
+    # leftovers of killed runs (their process is gone) are removed too
+    for stale in out.parent.glob(f".{out.name}.tmp-*"):
+        pid = stale.name.rsplit("-", 1)[-1]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(stale, ignore_errors=True)
     tmp.mkdir()
+    previous = _terminate_as_exit()
     try:
         results = paper.run_all(settings, say)
         say("[figures] ...")
@@ -77,6 +106,9 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     say(f"report written to {out} ({len(written)} figures)")
     return data
 
