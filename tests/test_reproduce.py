@@ -194,3 +194,22 @@ def test_robot_and_spatial_sections_are_wired(monkeypatch):
     rows = {c["id"]: c for c in paper.claims({"spatial": spatial})}
     assert rows["spatial_variables"]["reproduced"] is True
     assert rows["spatial_variables"]["ours"] == "290"
+
+
+def test_interrupted_run_leaves_the_old_report(monkeypatch, tmp_path):
+    from hinfwalk.commands.reproduce import reproduce
+
+    out = tmp_path / "rep"
+    out.mkdir()
+    (out / "report.json").write_text("{}")
+    stale = tmp_path / ".rep.tmp-999999999"  # a killed run's leftover (no such process)
+    stale.mkdir()
+
+    def boom(settings, progress=None, model=None):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(paper, "run_all", boom)
+    with pytest.raises(KeyboardInterrupt):
+        reproduce(out, quick=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+    assert (out / "report.json").read_text() == "{}"
