@@ -512,7 +512,8 @@ def make_figures(results: dict, out: str | Path,
             draw(kin, plot_disturbance_input, r,
                  title=f"Fig. {kin[3:]}: disturbance added on top of the static states")
             panels = {n: {**resp[n][dname], "label": labels.get(n, n)}
-                      for n in ("proposed", "clqr") if n in resp}
+                      for n in ("proposed", "proposed_conditioned", "clqr")
+                      if dname in resp.get(n, {})}
             draw(kresp, plot_disturbance_response, panels,
                  title=f"Fig. {kresp[3:]}: active-state errors under "
                        f"{resp['proposed'][dname].get('formula', dname)}")
