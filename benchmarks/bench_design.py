@@ -7,6 +7,11 @@ max) of the wall time of the whole design and of the solver's own solve time, th
 iterations and CVXPY's decision-variable count.
 
     python benchmarks/bench_design.py [--runs 20] [--methods hinf robust clqr observer]
+                                      [--solvers CLARABEL SCS CVXOPT] [--budget 120]
+
+``--budget`` caps the seconds spent per (method, solver) cell: a cell that hits it
+reports the runs it made and ``"truncated": true`` (SCS on the observer's 13-point
+grid takes minutes per run).
 """
 
 from __future__ import annotations
@@ -38,6 +43,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", type=int, default=20)
     p.add_argument("--methods", nargs="+", default=["hinf", "robust", "clqr", "observer"])
+    p.add_argument("--solvers", nargs="+", default=None, help="default: every installed one")
+    p.add_argument("--budget", type=float, default=120.0, help="seconds per cell")
     args = p.parse_args(argv)
 
     import cvxpy
@@ -56,15 +63,20 @@ def main(argv: list[str] | None = None) -> int:
 
     results = []
     for method in args.methods:
-        solvers = [None] if method == "clqr" else available_solvers()
+        solvers = [None] if method == "clqr" else (args.solvers or available_solvers())
         for solver in solvers:
             entry = {"method": method, "solver": solver or "scipy.solve_continuous_are"}
             walls, solves, iters = [], [], []
+            truncated = False
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
+                    t_cell = time.perf_counter()
                     design(model, method, solver=solver, rate=None)  # warm-up
                     for _ in range(args.runs):
+                        if time.perf_counter() - t_cell > args.budget:
+                            truncated = True
+                            break
                         t0 = time.perf_counter()
                         ctrl = design(model, method, solver=solver, rate=None)
                         walls.append(time.perf_counter() - t0)
@@ -74,8 +86,13 @@ def main(argv: list[str] | None = None) -> int:
                 entry["error"] = f"{type(exc).__name__}: {str(exc)[:300]}"
                 results.append(entry)
                 continue
+            if not walls:
+                entry.update(runs=0, truncated=True, error="warm-up run exceeded the budget")
+                results.append(entry)
+                continue
             entry.update(
-                runs=args.runs,
+                runs=len(walls),
+                truncated=truncated,
                 n_variables=ctrl.solver.n_variables,
                 gamma=ctrl.gamma,
                 hinf_norm=ctrl.certificate.hinf_norm,

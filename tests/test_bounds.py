@@ -144,3 +144,27 @@ def test_pareto_sweep(fq):
     assert gam[0] >= gam[1] * (1 - 1e-5) >= gam[2] * (1 - 1e-5)
     rows_t = pareto_sweep(fq, "hinf", max_torques=[50.0])
     assert rows_t[0]["feasible"] and rows_t[0]["worst_torque"] <= 50.0
+
+
+def test_ellipsoid_points_p_max_eta_min(rnd):
+    pts = np.eye(6)[:2] * 0.3
+    c = design(rnd, "hinf", ellipsoid_points=pts, rate=None)
+    P = c.extra["P"]
+    q = np.einsum("ij,jk,ik->i", pts, np.linalg.inv(P), pts)
+    assert np.all(q <= 1 + 1e-7)
+    free = design(rnd, "hinf", rate=None)
+    pmax = 0.5 * np.linalg.eigvalsh(free.extra["P"]).max()
+    c2 = design(rnd, "hinf", p_max=pmax, rate=None)
+    assert np.linalg.eigvalsh(c2.extra["P"]).max() <= pmax * (1 + 1e-7)
+    c3 = design(rnd, "hinf", eta_min=0.5, rate=None, max_cond=None)
+    kappa = 1.0 / (c3.extra["scaling"]["tau"] * c3.extra["scaling"]["a"]
+                   * c3.extra["scaling"]["c"])
+    assert np.linalg.eigvalsh(c3.extra["P"]).min() >= 0.5 * kappa * (1 - 1e-7)
+
+
+def test_gamma_objective_beats_paper_objective_under_a_bound(fq):
+    paper = design(fq, "hinf", max_gain=300.0, rate=None)
+    gam = design(fq, "hinf", max_gain=300.0, objective="gamma", rate=None)
+    assert gam.certificate.valid
+    assert gam.gamma <= paper.gamma * (1 + 1e-6)
+    assert np.linalg.norm(gam.K, 2) <= 300.0

@@ -198,13 +198,15 @@ def design(
         raise InputError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
     if rate is not None:
         rate = _positive(rate, "rate")
-    if method in ("clqr",):
+    if method in ("clqr", "observer"):
         bad = [k for k, v in (("max_gain", max_gain), ("max_torque", max_torque)) if v is not None]
-        bad += [k for k in ("max_cond", "p_max", "ellipsoid_points", "max_pole", "eta_min")
-                if k in options]
+        if method == "clqr":
+            bad += [k for k in ("max_cond", "p_max", "ellipsoid_points", "max_pole", "eta_min")
+                    if k in options]
         if bad:
             raise InputError(
-                f"{', '.join(bad)} are options of the 'hinf' and 'robust' designs, not of 'clqr'"
+                f"{', '.join(bad)} are options of the 'hinf' and 'robust' designs, not of "
+                f"'{method}'"
             )
     check_stabilizable(model.A_r, model.B)
 
@@ -224,6 +226,10 @@ def design(
             ) from None
         a = DEFAULT_ALPHA if alpha is None else _positive(alpha, "alpha")
         b = DEFAULT_BETA if beta is None else _positive(beta, "beta", allow_zero=True)
+        if tol is not None:
+            options["tol"] = tol
+        if Q is not None or R is not None:
+            raise InputError("Q and R are weights of method 'clqr'")
         ctrl = design_observer(model, alpha=a, beta=b, solver=solver, **options)
     else:
         if Q is not None or R is not None:
