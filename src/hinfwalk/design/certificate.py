@@ -229,4 +229,8 @@ def sampled_check(A_r, B, A_rho, C, K, rate: float | None) -> dict[str, Any] | N
         from hinfwalk.analysis.sampled import sampled_certificate
     except ImportError:
         return None
-    return dict(sampled_certificate(A_r, B, A_rho, C, K, rate))
+    try:
+        return dict(sampled_certificate(A_r, B, A_rho, C, K, rate))
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        # the continuous certificate stands; say why the sampled one is missing
+        return {"rate_hz": float(rate), "error": f"{type(exc).__name__}: {exc}"}
