@@ -416,10 +416,16 @@ def _gauss_newton(robot: ContactRobot, q: np.ndarray, q_ref: np.ndarray, tasks, 
         q = robot.integrate(q, step)
     if err < 1e-9:
         return q
+    hint = ""
+    if J.shape[0] > np.linalg.matrix_rank(J):
+        hint = (
+            f" ({J.shape[0]} conditions, only {np.linalg.matrix_rank(J)} independent: e.g. flat "
+            "feet need legs that can level them -- use point contacts)"
+        )
     raise RobotError(
         f"{what}: inverse kinematics did not converge (largest residual {err:.3g} after 200 "
-        "iterations); the pose is out of reach: change the height, the reference configuration "
-        "or give the pose with --q"
+        f"iterations){hint}; the pose is out of reach: change the height, the reference "
+        "configuration or the contacts, or give the pose with --q"
     )
 
 
@@ -805,10 +811,10 @@ def model_from_args(args) -> ConstrainedLinearModel:
         )
     if args.path:
         raise InputError(f"built-in robot {args.robot!r} takes no PATH (that is for 'urdf')")
-    if args.contacts or args.contact_type != "point":
-        spec = robots.ROBOTS[args.robot]
-        kw["contacts"] = args.contacts or list(spec.contacts)
-        kw["contact_type"] = args.contact_type if args.contacts else spec.contact_type
+    if args.contacts:
+        kw["contacts"], kw["contact_type"] = list(args.contacts), args.contact_type
+    elif args.contact_type != "point":  # the robot's own feet, another contact model
+        kw["contact_type"] = args.contact_type
     if getattr(args, "q", None):
         q = read_configuration(args.q, robots.load_builtin(args.robot).model)
     return robots.builtin_model(args.robot, q=q, uncertainty=unc, **kw)
