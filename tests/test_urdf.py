@@ -258,3 +258,21 @@ def test_spatial_section_quick():
         # two routes to the steady state: -(A_r + B K)^-1 A_rho rho and the closed loop's DC gain
         assert d["steady_state"]["norm"] == pytest.approx(d["steady_state_output_norm"], rel=1e-6)
         assert 0 < d["steady_state"]["norm"] < 1e-2
+
+
+def test_cli_urdf_with_user_pose(flat_urdf, tmp_path):
+    from hinfwalk.cli import main
+
+    q = solve_pose(Pose())
+    (tmp_path / "q.json").write_text(json.dumps(q.tolist()))
+    argv = ["model", "urdf", str(flat_urdf), "--contacts", "front_foot", "rear_foot"]
+    out = tmp_path / "m"
+    argv += ["--q", str(tmp_path / "q.json"), "--no-uncertainty", "--out", str(out)]
+    assert main(argv) == 0
+    m = load_model(out / "model.json")
+    np.testing.assert_allclose(m.A_r, flat_quadruped_model(uncertainty=None).A_r, atol=1e-9)
+    (tmp_path / "bad.json").write_text("[0.1, 0.2]")
+    with pytest.raises(InputError, match="needs 7 finite numbers"):
+        from hinfwalk.model.urdf import read_configuration
+
+        read_configuration(str(tmp_path / "bad.json"), load_urdf(flat_urdf).model)
