@@ -13,7 +13,9 @@ own time, CVXPY's number of decision variables ``p``, and the peak memory (Pytho
 allocations by ``tracemalloc`` during the design; the process's peak resident size by
 ``resource`` at the end, which includes the solvers' native memory). Then, per
 method, the least-squares exponents of ``time ~ n_active^a`` and ``time ~ p^b`` over
-the systems with a successful design (the paper observed ``O(p^4)`` in ``p``).
+the systems with a successful design, for the whole design's wall time and for the
+solver's own time (the paper observed ``O(p^4)`` in ``p``). A warm-up design on a
+tiny random system runs first (imports and CVXPY's first compilation are not timed).
 
 Printed as JSON on stdout (``--out FILE`` writes it too). ``--quick`` runs one repeat
 on the smaller systems only. Example::
@@ -115,6 +117,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         args.repeats = 1
     from hinfwalk.design import design
+    from hinfwalk.design.api import random_model
+
+    # warm-up (imports, CVXPY's first compilation): not timed
+    for method in args.methods:
+        _run_one(design, random_model(0, n_dof=2, m=2, s=4), method, args.solver)
 
     rows = []
     for name, make in _systems(args):
@@ -167,6 +174,9 @@ def main(argv: list[str] | None = None) -> int:
             ),
             "exponent_time_vs_n_variables": _fit(
                 [r["n_variables"] for r in ok], [r["median_wall_s"] for r in ok]
+            ),
+            "exponent_solve_time_vs_n_active": _fit(
+                [r["n_active"] for r in ok], [max(r["median_solve_s"], 1e-6) for r in ok]
             ),
             "exponent_solve_time_vs_n_variables": _fit(
                 [r["n_variables"] for r in ok], [max(r["median_solve_s"], 1e-6) for r in ok]
