@@ -779,7 +779,9 @@ def model_from_args(args) -> ConstrainedLinearModel:
     kw = {"height": args.height, "pitch": args.pitch or 0.0, "seed": seed}
     if samples is not None:
         kw["samples"] = samples
-    unc = None if getattr(args, "no_uncertainty", False) else "default"
+    # a user's blocks (--uncertainty) replace the default afterwards: do not sample then
+    skip = getattr(args, "no_uncertainty", False) or getattr(args, "uncertainty", None)
+    unc = None if skip else "default"
     if args.robot == "urdf":
         if not args.path:
             raise InputError("hinfwalk model urdf PATH --contacts FRAME ...: give the URDF file")
