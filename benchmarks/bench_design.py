@@ -90,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
                 entry.update(runs=0, truncated=True, error="warm-up run exceeded the budget")
                 results.append(entry)
                 continue
+            print(f"{method:9s} {entry['solver']:28s} {len(walls)} runs, median wall "
+                  f"{np.median(walls):.4f} s", file=sys.stderr, flush=True)
             entry.update(
                 runs=len(walls),
                 truncated=truncated,
