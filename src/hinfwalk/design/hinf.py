@@ -11,6 +11,7 @@ each bound are in ``docs/design.md``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -93,6 +94,7 @@ def solve_brl(
     scale: bool = True,
     objective: str = "paper",
     _diagnose: bool = True,
+    _rescale: float = 1.0,
 ) -> BrlSolution:
     """Solve problem (14) (or (21) with ``robust=True``) with optional bounds.
 
@@ -140,6 +142,8 @@ def solve_brl(
     """
     n, m = B.shape
     sc = Scaling.for_model(A_r, B, A_rho, C, unc) if scale else Scaling.identity(n, m)
+    if _rescale != 1.0:  # retry: P~ -> rescale^2 P~ (a, c both times rescale; gamma~ kept)
+        sc = dataclasses.replace(sc, a=sc.a * _rescale, c=sc.c * _rescale)
     As, Bs, Rs, Cs, us = sc.scale_data(A_r, B, A_rho, C, unc)
     kap = sc.kappa
     T, S = sc.T, sc.S
@@ -233,7 +237,33 @@ def solve_brl(
     try:
         outcome = solve_sdp(problem, solver, tol=tol, what=name)
     except (InfeasibleError, SolverError, DesignError) as exc:
-        if not _diagnose or type(exc) is DesignError:
+        if type(exc) is DesignError:
+            raise
+        if isinstance(exc, SolverError) and _rescale == 1.0 and scale:
+            # numerical failure: retry once with P~ brought to unit size (an exact change
+            # of coordinates, see Scaling); the size comes from the failed iterate if any
+            f = 8.0
+            if Ps.value is not None and np.all(np.isfinite(Ps.value)):
+                pmag = float(np.max(np.abs(np.linalg.eigvalsh((Ps.value + Ps.value.T) / 2))))
+                if pmag > 0:
+                    f = float(np.clip(2.0 ** np.round(np.log2(pmag ** -0.5)), 2.0**-10, 2.0**10))
+            if f != 1.0:
+                try:
+                    sol = solve_brl(
+                        A_r, B, A_rho, C, unc, robust=robust, alpha=alpha, beta=beta,
+                        solver=solver, tol=tol, max_gain=max_gain, max_torque=max_torque,
+                        max_cond=max_cond, p_max=p_max, ellipsoid_points=ellipsoid_points,
+                        max_pole=max_pole, eta_min=eta_min, margin=margin, scale=scale,
+                        objective=objective, _diagnose=False, _rescale=f,
+                    )
+                except DesignError:
+                    pass
+                else:
+                    sol.outcome.messages = [f"first solve: {exc}",
+                                            f"re-solved with P~ rescaled by {f * f:g}"]
+                    sol.n_solves = 2
+                    return sol
+        if not _diagnose:
             raise
         if bounds:
             err = _diagnose_bounds(
