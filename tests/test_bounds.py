@@ -172,3 +172,13 @@ def test_gamma_objective_beats_paper_objective_under_a_bound(fq):
     assert gam.certificate.valid
     assert gam.gamma <= paper.gamma * (1 + 1e-6)
     assert np.linalg.norm(gam.K, 2) <= 300.0
+
+
+def test_issue7_done_when_robust_max_gain_stable_at_1khz():
+    """`design --method robust --max-gain 500 --rate 1000` on the flat quadruped."""
+    pytest.importorskip("hinfwalk.analysis.sampled")
+    from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+    ctrl = design(flat_quadruped_model(), "robust", max_gain=500.0, rate=1000.0)
+    assert ctrl.certificate.valid and np.linalg.norm(ctrl.K, 2) <= 500.0
+    assert ctrl.certificate.extra["sampled"]["stable"]
