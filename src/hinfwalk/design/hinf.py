@@ -46,6 +46,9 @@ COND_WARN = 1e10
 #: relative amount, so that the returned K meets the stated bound despite the
 #: solver's feasibility tolerance (measured violations ~1e-6 without it).
 BOUND_SAFETY = 1e-5
+#: Solver tolerances of (14) / (21) when ``tol`` is not given: asked for 1e-9, CLARABEL
+#: stalls near 3e-9 on bounded designs and answers "almost solved" (inaccurate).
+BRL_TOL = {"CLARABEL": 1e-8}
 
 
 @dataclass
@@ -235,7 +238,7 @@ def solve_brl(
         else "problem (14) (H-infinity, LMI (13))"
     )
     try:
-        outcome = solve_sdp(problem, solver, tol=tol, what=name)
+        outcome = solve_sdp(problem, solver, tol=tol, what=name, default_tol=BRL_TOL)
     except (InfeasibleError, SolverError, DesignError) as exc:
         if type(exc) is DesignError:
             raise
@@ -412,9 +415,13 @@ def _diagnose_bounds(exc, A_r, B, A_rho, C, unc, *, bounds, max_torque, ellipsoi
                  f"{max(cert_mod.gain_checks(free.K, free.P)['worst_torque']):.4g}")
     if culprits:
         names = ", ".join(f"{k}={bounds[k]}" for k in culprits)
+        st = _status_of(exc)
+        what = ("is too tight to be met" if st == "infeasible" else
+                f"is too tight for the solver (with it the SDP is {st}, without it solved; "
+                "it may be just feasible: try solver=['CLARABEL', 'SCS'] or")
         return InfeasibleError(
-            f"the bound {names} is too tight to be met: loosen {' / '.join(culprits)} "
-            f"(with it the SDP is {_status_of(exc)}; {free_info})"
+            f"the bound {names} {what} loosen {' / '.join(culprits)}"
+            f"{'' if st == 'infeasible' else ')'} ({free_info})"
         )
     return InfeasibleError(
         f"the bounds {_bounds_text(bounds)} cannot be met together (each alone is feasible; "

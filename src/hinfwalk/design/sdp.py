@@ -118,24 +118,26 @@ def solver_list(solver: str | Sequence[str] | None) -> list[str]:
     return out
 
 
-def solver_options(name: str, tol: float | None) -> dict[str, Any]:
+def solver_options(name: str, tol: float | None, default_tol: dict[str, float] | None = None
+                   ) -> dict[str, Any]:
     """Keyword arguments for ``problem.solve`` that set the solver's tolerances.
 
     ``tol`` sets the solver's gap and feasibility tolerances (absolute and relative
-    alike); ``None`` keeps hinfwalk's defaults (1e-8 for Clarabel, 1e-9 for MOSEK, 1e-7 for
+    alike); ``None`` keeps ``default_tol[name]`` if given (the hinf / robust designs ask
+    1e-8 of Clarabel), else hinfwalk's defaults (1e-9 for Clarabel and MOSEK, 1e-7 for
     CVXOPT, whose KKT solver fails when asked for more, and for SCS, which is first
-    order). Clarabel also gets a static regularisation of 1e-7 (measured: fewer
-    numerical failures on the bounded designs) and at most 150 iterations (the designs
-    converge in 15-40; a failing solve then fails fast).
+    order). Clarabel gets at most 150 iterations (the designs converge in 15-80; a
+    failing solve then fails fast). (A static regularisation of 1e-7 instead of
+    Clarabel's 1e-8 avoided some failures with huge inactive bounds but returned
+    slightly infeasible LMIs, so it is not used.)
     """
     if tol is not None and not (np.isfinite(tol) and tol > 0):
         raise InputError(f"tol must be a positive finite number, got {tol!r}")
+    if tol is None and default_tol and name in default_tol:
+        tol = default_tol[name]
     if name == "CLARABEL":
-        t = 1e-8 if tol is None else tol
-        # static regularisation 1e-7 (Clarabel's default 1e-8): inactive bounds (a huge
-        # max_torque) otherwise end in NumericalError at the first iterations
-        return {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t, "max_iter": 150,
-                "static_regularization_constant": 1e-7}
+        t = 1e-9 if tol is None else tol
+        return {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t, "max_iter": 150}
     if name == "SCS":
         t = 1e-7 if tol is None else tol
         return {"eps_abs": t, "eps_rel": t, "max_iters": 200_000}
@@ -216,6 +218,7 @@ def solve_sdp(
     hint_infeasible: str = "",
     verbose: bool = False,
     extra_options: dict[str, Any] | None = None,
+    default_tol: dict[str, float] | None = None,
 ) -> SdpOutcome:
     """Solve ``problem`` with the first solver of ``solver`` that returns ``optimal``.
 
@@ -235,6 +238,8 @@ def solve_sdp(
         Passed to CVXPY.
     extra_options
         Further solver keyword arguments (override :func:`solver_options`).
+    default_tol
+        Per-solver tolerance used when ``tol`` is None (e.g. ``{"CLARABEL": 1e-8}``).
 
     Returns
     -------
@@ -264,7 +269,7 @@ def solve_sdp(
             messages.append(f"{name}: not installed (or not licensed)")
             statuses.append("not_installed")
             continue
-        opts = solver_options(name, tol)
+        opts = solver_options(name, tol, default_tol)
         if extra_options:
             opts.update(extra_options)
         t0 = time.perf_counter()
