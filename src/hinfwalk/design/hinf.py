@@ -24,7 +24,7 @@ import numpy as np
 
 from hinfwalk.design import certificate as cert_mod
 from hinfwalk.design.lmi import Scaling, gain_bound_lmi, lmi13, lmi15, torque_bound_lmis
-from hinfwalk.design.sdp import SdpOutcome, solve_sdp, sym
+from hinfwalk.design.sdp import DESIGN_TOL, SdpOutcome, solve_sdp, sym
 from hinfwalk.design.types import Controller, SolverInfo, StateSpace
 from hinfwalk.errors import (
     DesignError,
@@ -48,7 +48,7 @@ COND_WARN = 1e10
 BOUND_SAFETY = 1e-5
 #: Solver tolerances of (14) / (21) when ``tol`` is not given: asked for 1e-9, CLARABEL
 #: stalls near 3e-9 on bounded designs and answers "almost solved" (inaccurate).
-BRL_TOL = {"CLARABEL": 1e-8}
+BRL_TOL = DESIGN_TOL
 
 
 @dataclass

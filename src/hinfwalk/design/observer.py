@@ -579,6 +579,10 @@ def design_observer(
         raise InputError(f"feedback must be 'estimate' or 'measured', got {feedback!r}")
     if feedback == "measured":
         grid = [math.nan]  # (O5) is exact: no Young scalar, one SDP
+        if solver is None:
+            # on the flat quadruped Clarabel ends (O5) "inaccurate" at every tolerance
+            # tried (1e-8, 1e-9); CVXOPT solves it: fall back to it
+            solver = ["CLARABEL", "CVXOPT"]
 
     A_r = np.asarray(model.A_r, dtype=float)
     B = np.asarray(model.B, dtype=float)

@@ -55,6 +55,9 @@ __all__ = [
 
 #: Solver used when none is given.
 DEFAULT_SOLVER = "CLARABEL"
+#: Tolerances the designs ask of a solver when the user gives none (Clarabel at 1e-9
+#: fails on problem (21) and the observer SDP (O5) on the flat quadruped; 1e-8 solves).
+DESIGN_TOL: dict[str, float] = {"CLARABEL": 1e-8}
 #: SDP-capable solvers hinfwalk knows how to tune.
 KNOWN_SOLVERS = ("CLARABEL", "SCS", "CVXOPT", "MOSEK")
 
