@@ -81,6 +81,8 @@ DESIGNS: tuple[tuple[str, str, dict, str], ...] = (
     ("proposed_rate", "hinf", {"max_pole": None},
      "proposed H-inf, poles |lambda| <= max_pole rad/s (for a 1 kHz controller)"),
     ("robust", "robust", {}, "robust H-inf, problem (21)"),
+    ("robust_bounded", "robust", {"max_gain": None},
+     "robust H-inf, ||K||_2 <= max_gain (gains for the motors and a 1 kHz controller)"),
     ("clqr", "clqr", {}, "CLQR (Q = 2000 I, R = 0.5 I)"),
     ("observer", "observer", {}, "observer-based H-inf [26] (rebuilt)"),
 )
@@ -127,6 +129,9 @@ class Settings:
     max_pole : float
         Pole-radius bound [rad/s] of the ``proposed_rate`` design (a closed loop a
         1 kHz sampled controller with one sample of delay can run).
+    max_gain : float
+        Gain bound ``||K||_2`` of the ``robust_bounded`` design (issue 7: gains the
+        motors can produce, stable at 1 kHz).
     realizations, kappas, count_per_kappa, alphas, betas, pareto_gain_factors, pareto_torques
         Sizes of the studies.
     """
@@ -140,6 +145,7 @@ class Settings:
     direction: str = "rho"
     dt: float = 1e-3
     max_pole: float = 200.0
+    max_gain: float = 500.0
     pareto_gain_factors: tuple[float, ...] = (0.3, 0.45, 0.6, 0.75, 0.9, 1.0, 1.5)
     realizations: int = 200
     kappas: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
@@ -306,9 +312,10 @@ def run_designs(setup_: Setup, settings: Settings,
     out: dict[str, dict[str, Any]] = {}
     for name, method, extra, label in DESIGNS:
         kw: dict[str, Any] = dict(extra)
-        if "max_pole" in kw:
-            kw["max_pole"] = settings.max_pole
-            label = label.replace("max_pole", f"{settings.max_pole:g}")
+        for bound in ("max_pole", "max_gain"):
+            if bound in kw:
+                kw[bound] = getattr(settings, bound)
+                label = label.replace(bound, f"{kw[bound]:g}")
         if method != "clqr":
             kw.update(_solver_kw(settings))
         t0 = time.perf_counter()
@@ -674,33 +681,20 @@ def pareto(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
 # -------------------------------------------------------------- other sections
 def robot_section(setup_: Setup, designs: dict, settings: Settings,
                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Issue 5's nonlinear and MuJoCo table (if that module is installed)."""
-    try:
-        from hinfwalk.experiments import robot_runs as rr
-    except ImportError as exc:
-        return {"available": False, "reason": f"hinfwalk.experiments.robot_runs missing ({exc})"}
+    """Issue 5's nonlinear and MuJoCo table (:mod:`hinfwalk.experiments.robot_runs`)."""
+    from hinfwalk.experiments import robot_runs as rr
+
     ctrls = {n: e["controller"] for n, e in designs.items() if e.get("ok")}
-    try:
-        data = rr.robot_runs(ctrls, setup_.model, quick=settings.quick, progress=progress)
-    except TypeError:  # an older signature without progress
-        data = rr.robot_runs(ctrls, setup_.model, quick=settings.quick)
-    data = data if isinstance(data, dict) else {"result": data}
-    if hasattr(rr, "table_markdown"):
-        try:
-            data["markdown"] = rr.table_markdown(data)
-        except Exception as exc:  # noqa: BLE001 - the JSON keeps the numbers
-            data["markdown"] = f"(table not rendered: {type(exc).__name__}: {exc})"
+    data = rr.robot_runs(ctrls, setup_.model, quick=settings.quick, progress=progress)
+    data["markdown"] = rr.table_markdown(data)
     return {"available": True, **data}
 
 
 def spatial_section(settings: Settings) -> dict[str, Any]:
-    """Issue 6's spatial quadruped section (if that module is installed)."""
-    try:
-        from hinfwalk.experiments.spatial import spatial_section as _spatial
-    except ImportError as exc:
-        return {"available": False, "reason": f"hinfwalk.experiments.spatial missing ({exc})"}
-    data = _spatial(robot="go2", quick=settings.quick)
-    return {"available": True, **(data if isinstance(data, dict) else {"result": data})}
+    """Issue 6's spatial quadruped section (:mod:`hinfwalk.experiments.spatial`)."""
+    from hinfwalk.experiments.spatial import spatial_section as _spatial
+
+    return {"available": True, **_spatial(robot="go2", quick=settings.quick)}
 
 
 # ---------------------------------------------------------------------- claims
