@@ -50,6 +50,7 @@ import cvxpy as cp
 import numpy as np
 
 from hinfwalk.design import certificate as cert_mod
+from hinfwalk.design.api import _positive, check_stabilizable
 from hinfwalk.design.lmi import Scaling
 from hinfwalk.design.sdp import count_variables, solve_sdp, solver_list, sym
 from hinfwalk.design.types import Controller, SolverInfo, StateSpace
@@ -456,17 +457,6 @@ def _stat_time(prob: cp.Problem) -> float:
 
 
 # --------------------------------------------------------------------------- the design
-def _positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        need = "non-negative" if allow_zero else "positive"
-        raise InputError(f"{name} must be a {need} finite number, got {value!r}")
-    return v
-
-
 def _eps_grid(eps_grid: Any) -> list[float]:
     if eps_grid is None:
         return list(DEFAULT_EPS_GRID)
@@ -545,7 +535,6 @@ def design_observer(
         No solved grid point passes the certificate on its returned gains.
     """
     t0 = time.perf_counter()
-    from hinfwalk.design.api import check_stabilizable
 
     if not isinstance(model, ConstrainedLinearModel):
         raise InputError(

@@ -270,16 +270,10 @@ def simulate_mujoco(
     """
     import mujoco as mj
 
-    from hinfwalk.simulate.scenarios import Scenario, make_scenario
+    from hinfwalk.simulate.scenarios import resolve_run
 
     t_wall = time.perf_counter()
-    if isinstance(scenario, str):
-        scenario = make_scenario(scenario, model)
-    if not isinstance(scenario, Scenario):
-        raise InputError(f"scenario must be a Scenario or a name, got {type(scenario).__name__}")
-    rate = float(rate)
-    if delay_samples not in (0, 1):
-        raise InputError(f"delay_samples must be 0 or 1, got {delay_samples!r}")
+    scenario, rate = resolve_run(scenario, model, rate, delay_samples)
     u_prev = None
     n_sub = int(round(1.0 / (rate * timestep)))
     if n_sub < 1 or abs(n_sub * rate * timestep - 1.0) > 1e-9:

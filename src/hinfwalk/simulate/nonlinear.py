@@ -664,19 +664,11 @@ def simulate_nonlinear(
         ``lift_or_slip_time``, ``contact`` (events), ``max_drift_position``,
         ``max_drift_velocity``, ``max_step_drift_position``, ``diverged``, ``wall_time_s``.
     """
-    from hinfwalk.simulate.scenarios import Scenario, make_scenario
+    from hinfwalk.simulate.scenarios import resolve_run
 
     t_wall = time.perf_counter()
-    if isinstance(scenario, str):
-        scenario = make_scenario(scenario, model)
-    if not isinstance(scenario, Scenario):
-        raise InputError(f"scenario must be a Scenario or a name, got {type(scenario).__name__}")
-    rate = float(rate)
-    if delay_samples not in (0, 1):
-        raise InputError(f"delay_samples must be 0 or 1, got {delay_samples!r}")
+    scenario, rate = resolve_run(scenario, model, rate, delay_samples)
     u_prev = None
-    if not (rate > 0 and math.isfinite(rate)):
-        raise InputError(f"rate must be positive, got {rate}")
     substeps = int(substeps)
     if substeps < 1:
         raise InputError("substeps must be >= 1")

@@ -411,3 +411,23 @@ def make_scenario(
     if not (sc.friction > 0 and math.isfinite(sc.friction)):
         raise InputError(f"friction must be positive, got {sc.friction}")
     return sc.replace(ss_window=min(float(sc.ss_window), float(sc.duration)))
+
+
+def resolve_run(scenario, model, rate: float, delay_samples: int) -> tuple[Scenario, float]:
+    """Check the arguments both robot engines share; return ``(scenario, rate)``.
+
+    Raises
+    ------
+    InputError
+        Unknown scenario type, a non-positive rate, or ``delay_samples`` not 0 or 1.
+    """
+    if isinstance(scenario, str):
+        scenario = make_scenario(scenario, model)
+    if not isinstance(scenario, Scenario):
+        raise InputError(f"scenario must be a Scenario or a name, got {type(scenario).__name__}")
+    rate = float(rate)
+    if delay_samples not in (0, 1):
+        raise InputError(f"delay_samples must be 0 or 1, got {delay_samples!r}")
+    if not (rate > 0 and math.isfinite(rate)):
+        raise InputError(f"rate must be positive, got {rate}")
+    return scenario, rate
