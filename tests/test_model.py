@@ -412,3 +412,57 @@ def test_cli_model_writes_the_file(tmp_path):
         check=False,
     )
     assert res.returncode == 2 and "error:" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_cli_model_with_user_uncertainty(tmp_path):
+    rng = np.random.default_rng(4)
+    blocks = {
+        "M1": rng.normal(size=(6, 2)) * 1e-3,
+        "N1": rng.normal(size=(2, 6)),
+        "M2": rng.normal(size=(6, 1)) * 1e-3,
+        "N2": rng.normal(size=(1, 4)),
+        "M3": rng.normal(size=(6, 2)) * 1e-3,
+        "N3": rng.normal(size=(2, 8)),
+    }
+    f = tmp_path / "blocks.json"
+    f.write_text(json.dumps({k: v.tolist() for k, v in blocks.items()}))
+    out = tmp_path / "m"
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "hinfwalk",
+            "model",
+            "flat-quadruped",
+            "--uncertainty",
+            str(f),
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert res.returncode == 0, res.stderr
+    m = load_model(out / "model.json")
+    for k, v in blocks.items():
+        np.testing.assert_array_equal(getattr(m.uncertainty, k), v)
+    blocks["N3"] = blocks["N3"][:, :5]  # wrong number of static states
+    f.write_text(json.dumps({k: v.tolist() for k, v in blocks.items()}))
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "hinfwalk",
+            "model",
+            "flat-quadruped",
+            "--uncertainty",
+            str(f),
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert res.returncode == 2 and "uncertainty.N3" in res.stderr and "Traceback" not in res.stderr

@@ -254,13 +254,10 @@ def flat_quadruped_model(
 
     pose = pose or Pose()
     params = params or FlatQuadrupedParams()
-    key = (
-        pose,
-        params,
-        uncertainty if isinstance(uncertainty, str | type(None)) else id(uncertainty),
-        seed,
-    )
-    if key in _CACHE.store:
+    # only models built from hashable inputs are cached (the default uncertainty's
+    # sampling is the costly part); a user's Uncertainty object is not a safe key
+    key = (pose, params, uncertainty, seed) if isinstance(uncertainty, str | None) else None
+    if key is not None and key in _CACHE.store:
         return _CACHE.store[key]
     robot, q0 = flat_quadruped_robot(pose, params)
     unc = None
@@ -279,5 +276,6 @@ def flat_quadruped_model(
         pose=pose_description(robot, q0),
         extra_parameters={"uncertainty": unc_info},
     )
-    _CACHE.store[key] = model
+    if key is not None:
+        _CACHE.store[key] = model
     return model
