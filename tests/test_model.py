@@ -282,6 +282,13 @@ def test_static_state_of_a_foot_offset(model):
     assert np.linalg.norm(rho) > 0
 
 
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    """Run ``python -m hinfwalk ARGS`` and capture its output."""
+    return subprocess.run(
+        [sys.executable, "-m", "hinfwalk", *args], capture_output=True, text=True, check=False
+    )
+
+
 # --- model.json --------------------------------------------------------------------
 def test_model_json_round_trip(model, tmp_path):
     path = save_model(model, tmp_path / "model.json")
@@ -370,12 +377,7 @@ def test_model_dict_keeps_extra_fields(model):
 
 def test_cli_model_writes_the_file(tmp_path):
     out = tmp_path / "m"
-    res = subprocess.run(
-        [sys.executable, "-m", "hinfwalk", "model", "flat-quadruped", "--out", str(out)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    res = _cli("model", "flat-quadruped", "--out", str(out))
     assert res.returncode == 0, res.stderr
     data = json.loads((out / "model.json").read_text())
     for key in (
@@ -395,22 +397,7 @@ def test_cli_model_writes_the_file(tmp_path):
     ):
         assert key in data
     assert np.array(data["A_r"]).shape == (6, 6) and np.array(data["A_rho"]).shape == (6, 8)
-    res = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "hinfwalk",
-            "model",
-            "flat-quadruped",
-            "--height",
-            "0.9",
-            "--out",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    res = _cli("model", "flat-quadruped", "--height", "0.9", "--out", str(out))
     assert res.returncode == 2 and "error:" in res.stderr and "Traceback" not in res.stderr
 
 
@@ -427,42 +414,12 @@ def test_cli_model_with_user_uncertainty(tmp_path):
     f = tmp_path / "blocks.json"
     f.write_text(json.dumps({k: v.tolist() for k, v in blocks.items()}))
     out = tmp_path / "m"
-    res = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "hinfwalk",
-            "model",
-            "flat-quadruped",
-            "--uncertainty",
-            str(f),
-            "--out",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    res = _cli("model", "flat-quadruped", "--uncertainty", str(f), "--out", str(out))
     assert res.returncode == 0, res.stderr
     m = load_model(out / "model.json")
     for k, v in blocks.items():
         np.testing.assert_array_equal(getattr(m.uncertainty, k), v)
     blocks["N3"] = blocks["N3"][:, :5]  # wrong number of static states
     f.write_text(json.dumps({k: v.tolist() for k, v in blocks.items()}))
-    res = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "hinfwalk",
-            "model",
-            "flat-quadruped",
-            "--uncertainty",
-            str(f),
-            "--out",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    res = _cli("model", "flat-quadruped", "--uncertainty", str(f), "--out", str(out))
     assert res.returncode == 2 and "uncertainty.N3" in res.stderr and "Traceback" not in res.stderr

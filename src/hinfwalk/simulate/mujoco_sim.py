@@ -59,6 +59,7 @@ import numpy as np
 
 from hinfwalk.errors import InputError
 from hinfwalk.simulate.nonlinear import (
+    DIVERGENCE_LIMIT,
     FOOT_NAMES,
     Feedback,
     SimResult,
@@ -349,8 +350,9 @@ def simulate_mujoco(
             if disp > SLIP_DISTANCE and slip_first[j] is None:
                 slip_first[j] = tk
         dq_norm = float(np.max(np.abs(qk - q0)))
-        if not np.all(np.isfinite(qk)) or dq_norm > 1.0:
-            diverged = {"time": tk, "reason": f"max |q - q0| = {dq_norm:.3g} > 1"}
+        if not np.all(np.isfinite(qk)) or dq_norm > DIVERGENCE_LIMIT:
+            reason = f"max |q - q0| = {dq_norm:.3g} > {DIVERGENCE_LIMIT}"
+            diverged = {"time": tk, "reason": reason}
             k_end = k
             if stop_on_divergence:
                 break
