@@ -132,6 +132,17 @@ class Controller:
     options: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
 
+    def to_control(self, model=None):
+        """The closed loop ``rho -> z`` as a python-control ``StateSpace``.
+
+        Continuous for a continuous design; discrete with ``dt = 1 / rate_hz`` for a
+        sampled-data controller (pass its ``model`` unless the ``sampling`` entry stores
+        the loop). See :func:`hinfwalk.interop.controller_to_control`.
+        """
+        from hinfwalk.interop import controller_to_control
+
+        return controller_to_control(self, model)
+
     def to_dict(self) -> dict[str, Any]:
         cert = asdict(self.certificate)
         cert.update(cert.pop("extra"))

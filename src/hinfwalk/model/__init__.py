@@ -1,5 +1,6 @@
 """Mechanics to linear model: robots, contacts, linearization, uncertainty."""
 
+from hinfwalk.interop import from_control
 from hinfwalk.model.linear import (
     ConstrainedLinearModel,
     Uncertainty,
@@ -12,6 +13,7 @@ from hinfwalk.model.linear import (
 __all__ = [
     "ConstrainedLinearModel",
     "Uncertainty",
+    "from_control",
     "load_model",
     "model_from_dict",
     "model_to_dict",

@@ -257,6 +257,16 @@ class ConstrainedLinearModel:
             "n_output": self.n_output,
         }
 
+    def to_control(self):
+        """The open loop as a python-control ``StateSpace``: inputs ``[u; rho]``, output ``z``.
+
+        See :func:`hinfwalk.interop.model_to_control`; the reverse is
+        :func:`hinfwalk.model.from_control`.
+        """
+        from hinfwalk.interop import model_to_control
+
+        return model_to_control(self)
+
     def with_uncertainty(self, uncertainty: Uncertainty | None) -> ConstrainedLinearModel:
         """Return a copy with other uncertainty blocks."""
         return replace(self, uncertainty=uncertainty)
