@@ -1,4 +1,4 @@
-"""Timing baseline of the syntheses (issue 3): not a test.
+"""Timing baseline of the syntheses: not a test.
 
 For each method and each installed SDP solver, on the flat quadruped (a random stand-in
 of the same shapes if the model cannot be built), runs ``design`` ``--runs`` times

@@ -1,4 +1,4 @@
-"""Scaling benchmark: the cost of each design method against the model size (issue 6).
+"""Scaling benchmark: the cost of each design method against the model size.
 
 Systems: the flat quadruped (6 active states), the spatial quadrupeds from URDF
 (go2, solo12, anymal: 12), the humanoid TALOS on two flat feet (legs only: 12; all 32

@@ -15,15 +15,38 @@ from hinfwalk.experiments import paper
 from hinfwalk.experiments.figures import FIGURES
 from hinfwalk.experiments.report import REPORT_KEYS, render_markdown
 
+#: Every title, label and legend text of the figures the quick run draws.
+FIGURE_TEXT: list[str] = []
+
+
+def _figure_text(fig) -> list[str]:
+    texts = [t.get_text() for t in fig.texts]
+    for ax in fig.axes:
+        texts += [ax.get_title(loc) for loc in ("left", "center", "right")]
+        texts += [ax.get_xlabel(), ax.get_ylabel()]
+        if ax.get_legend() is not None:
+            texts += [t.get_text() for t in ax.get_legend().get_texts()]
+    return [t for t in texts if t]
+
 
 @pytest.fixture(scope="module")
 def quick_report(tmp_path_factory):
+    from matplotlib.figure import Figure
+
     root = tmp_path_factory.mktemp("reproduce")
     out = root / "report"
     out.mkdir()
     (out / "stale.txt").write_text("from an earlier run")
-    rc = main(["reproduce", "--out", str(out), "--quick", "--seed", "3", "--skip", "robot",
-               "spatial"])
+    savefig = Figure.savefig
+
+    def recording_savefig(fig, *args, **kwargs):
+        FIGURE_TEXT.extend(_figure_text(fig))
+        return savefig(fig, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Figure, "savefig", recording_savefig)
+        rc = main(["reproduce", "--out", str(out), "--quick", "--seed", "3", "--skip", "robot",
+                   "spatial"])
     data = json.loads((out / "report.json").read_text())
     return root, out, rc, data
 
@@ -61,6 +84,23 @@ def test_writes_every_file_and_key(quick_report):
     md = (out / "report.md").read_text()
     assert "## The paper's claims beside ours" in md
     assert md.count("reproduced**") >= 1
+
+
+def test_no_internal_work_item_names(quick_report):
+    """A user reads the report and the figures: no project work item is named there."""
+    import re
+
+    _, out, _, _ = quick_report
+    work_item = re.compile(r"issues? ?#?[0-9]+", re.IGNORECASE)
+    # negative control: the pattern finds the names this test guards against
+    assert work_item.search("Pareto front of the gain-bounded design (issue 7)")
+    assert work_item.search("Nonlinear robot and MuJoCo (Issue 5)")
+    assert len(FIGURE_TEXT) > 20 and any("Pareto front" in t for t in FIGURE_TEXT)
+    for name, text in (("report.md", (out / "report.md").read_text()),
+                       ("report.json", (out / "report.json").read_text()),
+                       ("figure titles", "\n".join(FIGURE_TEXT))):
+        hits = work_item.findall(text)
+        assert not hits, (name, hits)
 
 
 def test_numbers_are_computed_not_copied(quick_report):
@@ -163,7 +203,7 @@ def test_alpha_sweep_keeps_failures_and_reads_the_gain():
 
 
 def test_robot_and_spatial_sections_are_wired(monkeypatch):
-    """The glue to issue 5's and 6's sections (their own cost is tested by their owners)."""
+    """The glue to the robot and spatial sections (their own cost is tested by their owners)."""
     from types import SimpleNamespace
 
     import hinfwalk.experiments.robot_runs as rr

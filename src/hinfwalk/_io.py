@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -21,4 +22,40 @@ def write_atomic(path: str | Path, text: str) -> Path:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(text)
     tmp.replace(path)
+    return path
+
+
+def check_out_dir(path: str | Path, option: str = "--out") -> Path:
+    """Check, before any work, that ``path`` can be the output folder; create nothing.
+
+    The folder may exist (its files are replaced) or not (it is created with its
+    parents when the results are written). Raises :class:`~hinfwalk.errors.InputError`
+    with a one-line message if ``path`` is an existing file, lies below a file, or its
+    nearest existing parent cannot be written (probed with a temporary file, which is
+    removed: permission bits say nothing for root).
+    """
+    from hinfwalk.errors import InputError
+
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(
+            f"{option} {path} is an existing file, not a folder: give a folder to write into "
+            "(it is created if needed)"
+        )
+    base = path
+    while not base.exists():
+        if base.parent == base:
+            break
+        base = base.parent
+    if base.exists() and not base.is_dir():
+        raise InputError(f"{option} {path}: {base} is a file, so no folder can be made below it")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".hinfwalk-probe-", dir=base)
+    except OSError as exc:
+        raise InputError(
+            f"{option} {path}: cannot write in {base} ({exc.strerror or exc}); "
+            "choose a folder you can write to"
+        ) from None
+    os.close(fd)
+    os.unlink(probe)
     return path

@@ -8,16 +8,21 @@ status 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import io
 import sys
 
 from hinfwalk.errors import HinfwalkError
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from hinfwalk import __version__
+
     p = argparse.ArgumentParser(
         prog="hinfwalk", description="Robust H-infinity control design for walking robots."
     )
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="verb", required=True)
 
     m = sub.add_parser("model", help="build a constrained linear model (model.json)")
@@ -101,20 +106,40 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         help="leave out the nonlinear/MuJoCo (robot) or spatial-quadruped section",
     )
+    for verb_parser in [p, *sub.choices.values()]:  # every verb, also ones added later
+        verb_parser.add_argument(
+            "-q", "--quiet", action="store_true",
+            default=False if verb_parser is p else argparse.SUPPRESS,
+            help="no progress bars or progress lines, no summary on stdout (errors and "
+            "warnings still go to stderr)",
+        )
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from hinfwalk import _progress
+    from hinfwalk._io import check_out_dir
+
+    _progress.set_quiet(args.quiet)
     try:
+        if getattr(args, "out", None):
+            check_out_dir(args.out)  # before any work: a clear error, nothing written
         module = importlib.import_module(f"hinfwalk.commands.{args.verb}")
-        return int(module.run(args) or 0)
+        with contextlib.redirect_stdout(io.StringIO()) if args.quiet else contextlib.nullcontext():
+            return int(module.run(args) or 0)
     except HinfwalkError as exc:
         print(f"hinfwalk {args.verb}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file system refusal while writing: one line, no traceback
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"hinfwalk {args.verb}: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"hinfwalk {args.verb}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        _progress.set_quiet(False)
 
 
 if __name__ == "__main__":

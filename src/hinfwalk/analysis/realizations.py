@@ -236,7 +236,9 @@ def realization_study(
     eigs: list[float] = []
     fnorms: list[list[float]] = []
     failures: list[str] = []
-    for i, (F1, F2, F3) in enumerate(reals):
+    from hinfwalk._progress import track
+
+    for i, (F1, F2, F3) in enumerate(track(reals, desc=f"realizations, kappa {kappa:g}")):
         Ar, Bp, Arho = perturbed_matrices(model, F1, F2, F3)
         cl = closed_loop(Ar, Bp, Arho, model.C, K)
         eigs.append(max_real_eig(cl.A))
@@ -308,7 +310,9 @@ def kappa_sweep(
     if with_brl:
         for key in ("brl_min", "brl_max", "brl_mean", "brl_spread"):
             out[key] = []
-    for kappa in kappas:
+    from hinfwalk._progress import track
+
+    for kappa in track(kappas, desc="kappa sweep", unit="kappa", leave=True):
         st = realization_study(
             model, K, kappa, count_per_kappa, seed, solver,
             with_brl=with_brl, on_boundary=on_boundary,

@@ -1,5 +1,5 @@
 """The controller at its sampling rate: ZOH discretization, one sample of delay,
-discrete H-infinity norm, and the delay margin of the continuous design (issue 7).
+discrete H-infinity norm, and the delay margin of the continuous design.
 
 Sampled loop (rate ``f``, period ``h = 1/f``): the plant
 ``r' = A_r r + B u + A_rho rho`` sees inputs held constant over each period

@@ -89,7 +89,9 @@ def alpha_sweep(
             "solve_time_s", "status", "message")
     out: dict[str, Any] = {"beta": float(beta), "method": method, "alpha": alphas}
     out.update({k: [] for k in keys})
-    for a in alphas:
+    from hinfwalk._progress import track
+
+    for a in track(alphas, desc=f"alpha sweep, beta {beta:g}", unit="design"):
         t0 = time.perf_counter()
         try:
             with warnings.catch_warnings():

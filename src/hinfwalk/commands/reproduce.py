@@ -17,7 +17,6 @@ import argparse
 import os
 import shutil
 import signal
-import sys
 import threading
 import time
 from pathlib import Path
@@ -28,8 +27,10 @@ __all__ = ["run", "reproduce"]
 
 
 def _progress(t0: float):
+    from hinfwalk._progress import say as _say
+
     def say(msg: str) -> None:
-        print(f"[{time.perf_counter() - t0:7.1f} s] {msg}", file=sys.stderr, flush=True)
+        _say(f"[{time.perf_counter() - t0:7.1f} s] {msg}")
 
     return say
 

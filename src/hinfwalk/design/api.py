@@ -1,6 +1,6 @@
 """``hinfwalk.design(model, method=...)``: the one entry point of the synthesis.
 
-Also :func:`pareto_sweep` (issue 7: gamma against a gain / torque bound),
+Also :func:`pareto_sweep` (gamma against a gain / torque bound),
 :func:`check_stabilizable` (PBH test) and :func:`random_model` (a random
 stabilizable stand-in with the flat quadruped's shapes, for tests and benchmarks).
 """
@@ -323,7 +323,7 @@ def pareto_sweep(
     rho: np.ndarray | None = None,
     **design_kw: Any,
 ) -> list[dict[str, Any]]:
-    """The trade-off between attenuation and effort (issue 7, part 2).
+    """The trade-off between attenuation and effort (a Pareto front).
 
     For each bound (``max_gains`` and/or ``max_torques``, each value a separate
     design) returns a dict with ``bound`` (``"max_gain"`` / ``"max_torque"``),
@@ -342,7 +342,9 @@ def pareto_sweep(
     if not runs:
         raise InputError("give max_gains and/or max_torques to sweep")
     out = []
-    for key, val in runs:
+    from hinfwalk._progress import track
+
+    for key, val in track(runs, desc="Pareto sweep", unit="design"):
         row: dict[str, Any] = {"bound": key, "value": val}
         try:
             ctrl = design(model, method, **{key: val}, **design_kw)

@@ -1,9 +1,9 @@
 """The nominal H-infinity design (problem (14), LMI (13)) and the shared SDP core.
 
 :func:`solve_brl` builds and solves problem (14) (``robust=False``) or problem (21)
-(``robust=True``, LMI (15)) with the optional bounds of issue 7, in the scaled
-coordinates of :class:`~hinfwalk.design.lmi.Scaling`, and returns the variables
-mapped back to the original coordinates. :func:`design_hinf` and
+(``robust=True``, LMI (15)) with the optional gain, torque, conditioning and pole
+bounds, in the scaled coordinates of :class:`~hinfwalk.design.lmi.Scaling`, and returns
+the variables mapped back to the original coordinates. :func:`design_hinf` and
 :func:`hinfwalk.design.robust.design_robust` wrap it into a certified
 :class:`~hinfwalk.design.types.Controller`. The formulation and the derivation of
 each bound are in ``docs/design.md``.

@@ -8,7 +8,7 @@ returns a CVXPY block matrix, used by the synthesis).
 * :func:`lmi15`: Theorem 1's LMI (15) of the robust design.
 * :func:`young_relaxed15`: the condition the proof of Theorem 1 reaches after
   Young's relation, whose Schur complement form is (15) (tested).
-* :func:`gain_bound_lmi`, :func:`torque_bound_lmis`: the bounds of issue 7.
+* :func:`gain_bound_lmi`, :func:`torque_bound_lmis`: the gain and torque bounds (docs/design.md).
 * :class:`Scaling`: the exact change of coordinates used to make the SDP data O(1).
 """
 

@@ -30,7 +30,8 @@ __all__ = [
     "plot_pareto",
 ]
 
-#: File names of the figures, keyed by the paper's figure (``"pareto"`` is issue 7's).
+#: File names of the figures, keyed by the paper's figure (``"pareto"``: the Pareto front
+#: of the gain-bounded design).
 FIGURES = {
     "fig2": "fig02_robot.png",
     "fig3": "fig03_proposed_response.png",
@@ -388,7 +389,7 @@ def plot_alpha_sweep(sweep: dict, path: str | Path, *, title: str | None = None)
 # -------------------------------------------------------------------------- Pareto
 def plot_pareto(pareto: dict, path: str | Path, *, alpha_sweep: dict | None = None,
                 title: str | None = None) -> Path:
-    """Issue 7: gamma, exact norm and steady-state error against the gain / torque bound.
+    """Gamma, exact norm and steady-state error against the gain / torque bound.
 
     ``pareto``: ``rows`` (from :func:`hinfwalk.design.api.pareto_sweep`), with
     ``bound`` (``"max_gain"`` / ``"max_torque"``), ``value``, ``feasible``, ``gamma``,
@@ -452,7 +453,7 @@ def plot_pareto(pareto: dict, path: str | Path, *, alpha_sweep: dict | None = No
         ax.legend(fontsize=8)
         ax.set_title(rf"$\alpha$ slider ($\beta$ = {alpha_sweep.get('beta', 0):g}) "
                      "against the gain bound", fontsize=10)
-    fig.suptitle(title or "Pareto front of the gain-bounded design (issue 7)", fontsize=11)
+    fig.suptitle(title or "Pareto front of the gain-bounded design", fontsize=11)
     return _save(fig, path)
 
 

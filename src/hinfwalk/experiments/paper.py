@@ -20,7 +20,7 @@ The set-up (documented in ``docs/experiments.md``):
 * **designs**: ``proposed`` is problem (14) at the default weights (the paper's
   Section 5.1, ``max_cond=None``), ``proposed_conditioned`` the library default
   (``cond(P) <= 1e3``), ``proposed_rate`` with the closed-loop poles in
-  ``|lambda| <= 200`` rad/s (issue 7: runnable at 1 kHz), ``robust`` problem (21)
+  ``|lambda| <= 200`` rad/s (runnable at 1 kHz), ``robust`` problem (21)
   (on a scaled-down uncertainty if the full one is infeasible), ``clqr`` the
   constrained LQR (``Q = 2000 I``, ``R = 0.5 I``), ``observer`` the rebuilt
   observer-based baseline [26]; all SDPs with one solver.
@@ -130,7 +130,7 @@ class Settings:
         Pole-radius bound [rad/s] of the ``proposed_rate`` design (a closed loop a
         1 kHz sampled controller with one sample of delay can run).
     max_gain : float
-        Gain bound ``||K||_2`` of the ``robust_bounded`` design (issue 7: gains the
+        Gain bound ``||K||_2`` of the ``robust_bounded`` design (gains the
         motors can produce, stable at 1 kHz).
     realizations, kappas, count_per_kappa, alphas, betas, pareto_gain_factors, pareto_torques
         Sizes of the studies.
@@ -658,7 +658,7 @@ def _alpha_shift(sweeps: list[dict]) -> float:
 
 
 def pareto(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
-    """Issue 7: gamma, exact norm and steady-state error against ``max_gain`` / ``max_torque``.
+    """Gamma, exact norm and steady-state error against ``max_gain`` / ``max_torque``.
 
     The gain bounds are ``settings.pareto_gain_factors`` times ``||K||_2`` of the
     library-default design (``proposed_conditioned``; factors above 1 leave the bound
@@ -681,7 +681,7 @@ def pareto(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
 # -------------------------------------------------------------- other sections
 def robot_section(setup_: Setup, designs: dict, settings: Settings,
                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Issue 5's nonlinear and MuJoCo table (:mod:`hinfwalk.experiments.robot_runs`)."""
+    """The nonlinear-robot and MuJoCo table (:mod:`hinfwalk.experiments.robot_runs`)."""
     from hinfwalk.experiments import robot_runs as rr
 
     ctrls = {n: e["controller"] for n, e in designs.items() if e.get("ok")}
@@ -691,7 +691,7 @@ def robot_section(setup_: Setup, designs: dict, settings: Settings,
 
 
 def spatial_section(settings: Settings) -> dict[str, Any]:
-    """Issue 6's spatial quadruped section (:mod:`hinfwalk.experiments.spatial`)."""
+    """The spatial-quadruped section (:mod:`hinfwalk.experiments.spatial`)."""
     from hinfwalk.experiments.spatial import spatial_section as _spatial
 
     return {"available": True, **_spatial(robot="go2", quick=settings.quick)}
@@ -1054,7 +1054,13 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
     timings: dict[str, float] = {}
     arrays: dict[str, Any] = {}
 
+    from hinfwalk._progress import track
+
+    n_stages = 9 + sum(s in settings.sections for s in ("robot", "spatial"))
+    bar = iter(track(range(n_stages), desc="reproduce", unit="stage", leave=True))
+
     def stage(name: str, fn: Callable[[], Any], default: Any = None) -> Any:
+        next(bar, None)
         say(f"[{name}] ...")
         t0 = time.perf_counter()
         try:
@@ -1109,6 +1115,8 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
                                    {"available": False, "reason": "stage failed"})
     else:
         results["spatial"] = {"available": False, "reason": "section skipped (--skip spatial)"}
+    for _ in bar:  # close the bar
+        pass
     results["claims"] = claims(results)
     results["meta"] = {
         "versions": _versions(),

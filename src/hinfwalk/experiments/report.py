@@ -245,7 +245,7 @@ def render_markdown(data: dict[str, Any]) -> str:
                           sw["hinf_norm"], sw["steady_state_error"], sw["solve_time_s"],
                           sw["status"], sw["message"], strict=True)]), ""]
 
-    L += ["## Pareto front: attenuation against a gain / torque bound (issue 7)", ""]
+    L += ["## Pareto front: attenuation against a gain / torque bound", ""]
     par = data.get("pareto") or {}
     if par.get("rows"):
         L += [_table(["bound", "value", "feasible", "gamma", "exact ||G||inf", "||K||_2",
@@ -256,8 +256,8 @@ def render_markdown(data: dict[str, Any]) -> str:
     else:
         L += [f"Not available: {par.get('error', 'no rows')}", ""]
 
-    for key, title in (("robot", "Nonlinear robot and MuJoCo (issue 5)"),
-                       ("spatial", "Spatial quadruped (issue 6)")):
+    for key, title in (("robot", "Nonlinear robot and MuJoCo"),
+                       ("spatial", "Spatial quadruped")):
         sec = data.get(key) or {}
         L += [f"## {title}", ""]
         if sec.get("available"):

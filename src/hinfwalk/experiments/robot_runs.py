@@ -1,4 +1,4 @@
-"""Issue 5's table: every design on the nonlinear robot and in MuJoCo.
+"""The robot table of the report: every design on the nonlinear robot and in MuJoCo.
 
 :func:`robot_runs` runs each controller through each scenario of
 :mod:`hinfwalk.simulate.scenarios` on each engine and returns plain data for
@@ -223,13 +223,16 @@ def robot_runs(
             if name not in errors for engine in engines]
     args = [(engine, controllers[name], model, scen[sname], rate, delay_samples)
             for engine, sname, name in jobs]
+    from hinfwalk._progress import track
+
     if workers and workers > 1 and len(jobs) > 1:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(max_workers=int(workers)) as ex:
-            outs = list(ex.map(_run_job, args))
+            outs = list(track(ex.map(_run_job, args), desc="robot runs", total=len(args),
+                              unit="run"))
     else:
-        outs = [_run_job(a) for a in args]
+        outs = [_run_job(a) for a in track(args, desc="robot runs", unit="run")]
     lin_cache: dict[tuple[str, str], float | None] = {}
     for (engine, sname, name), out in zip(jobs, outs, strict=True):
         if isinstance(out, str):

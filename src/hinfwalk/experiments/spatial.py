@@ -1,4 +1,4 @@
-"""Report section: the designs for one spatial quadruped from URDF (issue 6).
+"""Report section: the designs for one spatial quadruped from URDF.
 
 :func:`spatial_section` builds the robot's model through the same code as the flat
 quadruped (:func:`hinfwalk.model.robots.builtin_model`), runs the nominal H-infinity,

@@ -8,7 +8,7 @@ integrated with a fixed-step classical Runge-Kutta scheme at the control rate
 (default 1 kHz, optionally several substeps per control period); the controller is a
 zero-order hold: it samples the state at ``t_k``, computes ``u_k`` and holds it for one
 period, applied one sample later by default (``delay_samples=1``: the computation
-delay assumed by the design's sampled-data certificate, issue 7) or at once
+delay assumed by the design's sampled-data certificate) or at once
 (``delay_samples=0``).
 
 **What the controller sees.** Like a controller on the robot, it measures ``q`` and
