@@ -45,7 +45,9 @@ def test_readme_ci_and_getting_started_share_the_commands():
     assert "[test,robots,docs]" in test_cmd  # CI builds the site with the docs extra
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
     assert test_cmd in ci  # CI runs README's test command exactly
-    assert any("mkdocs build --strict" in line for line in ci)
+    build = [line for line in ci if "mkdocs build --strict" in line]
+    # --quiet would hide the warnings that --strict turns into a failure
+    assert build and not any(re.search(r"\s(-q|--quiet)\b", line) for line in build)
     started = (DOCS / "getting-started.md").read_text()
     for c in cmds:
         assert c in started

@@ -8,6 +8,7 @@ clean. :func:`say` prints a progress line without breaking a bar that is drawn.
 
 from __future__ import annotations
 
+import shutil
 import sys
 from collections.abc import Iterable, Iterator
 from typing import Any, TextIO, TypeVar
@@ -90,8 +91,11 @@ def track(
         total = len(iterable)  # type: ignore[arg-type]
     _ACTIVE += 1
     try:
+        # the terminal's size, or 80 x 24 where it reports none (a pty without a size,
+        # where tqdm would draw a zero-width bar and hide every bar below row 0)
+        size = shutil.get_terminal_size((80, 24))
         with tqdm(iterable, desc=desc, total=total, unit=unit, leave=leave, file=stream,
-                  dynamic_ncols=True) as bar:
+                  ncols=size.columns or 80, nrows=size.lines or 24) as bar:
             yield from bar
     finally:
         _ACTIVE -= 1
