@@ -23,7 +23,7 @@ print(f"model -> control -> model exact: {exact}")
 
 ctrl = hinfwalk.design(back, method="hinf", max_pole=200.0)  # runnable at 1 kHz
 loop = ctrl.to_control()  # rho -> z
-print(f"H-inf norm: python-control {control.norm(loop, 'inf'):.8f}, "
+print(f"H-inf norm: python-control {control.norm(loop, 'inf', tol=1e-12):.8f}, "
       f"certificate {ctrl.certificate.hinf_norm:.8f}")
 print(f"closed-loop poles: slowest {max(control.poles(loop).real):.3f} rad/s")
 print(f"DC gain rho -> z (largest singular value): "
@@ -33,4 +33,4 @@ print(f"DC gain rho -> z (largest singular value): "
 sampled = sampled_loop(back, ctrl.K, {"rate_hz": 1000.0, "delay_samples": 1})
 dloop = control.ss(*sampled, dt=1e-3)
 print(f"sampled at 1 kHz: spectral radius {max(abs(control.poles(dloop))):.5f}, "
-      f"norm {control.norm(dloop, 'inf'):.6f}")
+      f"norm {control.norm(dloop, 'inf', tol=1e-12):.6f}")

@@ -131,7 +131,8 @@ def _design_help(build) -> str:
 
 
 @pytest.mark.parametrize("page", ["getting-started.md", "tutorials/flat-quadruped.md",
-                                  "tutorials/bounds.md", "tutorials/python-control.md"])
+                                  "tutorials/bounds.md", "tutorials/python-control.md",
+                                  "../README.md"])
 def test_the_python_on_a_page_runs(page, monkeypatch):
     """Each page's Python blocks run in order, as a reader would paste them."""
     import warnings

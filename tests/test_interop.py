@@ -21,9 +21,11 @@ from hinfwalk.interop import sampled_loop
 from hinfwalk.model import from_control
 from hinfwalk.model.flat_quadruped import flat_quadruped_model
 
-# Both norms are computed to a relative tolerance of about 1e-8 (hinfwalk's bisection
-# rtol, Slycot's default tol 1e-10); 1e-6 leaves room for the two stopping rules.
-NORM_RTOL = 1e-6
+# hinfwalk's bisection brackets the norm in [norm, norm (1 + 2e-8)] (rtol 1e-8); Slycot's
+# AB13DD is asked for tol = 1e-12 (python-control's default tolerance left a 7.5e-7 relative
+# gap on the robust ||K||_2 <= 500 design, measured). 1e-7 covers both stopping rules.
+NORM_RTOL = 1e-7
+TOL = 1e-12
 
 
 @pytest.fixture(scope="module")
@@ -88,18 +90,24 @@ def test_from_control_errors():
 
 
 @pytest.mark.filterwarnings("ignore:clqr design is NOT stable when sampled")
-@pytest.mark.parametrize("method", ["hinf", "clqr"])
+@pytest.mark.parametrize("method", ["hinf", "clqr", "robust"])
 def test_closed_loop_norm_equals_certificate(model, hinf_ctrl, method):
-    ctrl = hinf_ctrl if method == "hinf" else hinfwalk.design(model, method="clqr")
+    if method == "hinf":
+        ctrl = hinf_ctrl
+    elif method == "robust":
+        ctrl = hinfwalk.design(model, method="robust", max_gain=500)
+    else:
+        ctrl = hinfwalk.design(model, method="clqr")
     sys = ctrl.to_control()
     assert sys.dt == 0 and sys.ninputs == 8 and sys.noutputs == 6
     assert sys.input_labels[0] == "rho[0]"
-    got = control.norm(sys, "inf")
+    got = control.norm(sys, "inf", tol=TOL)
     assert got == pytest.approx(ctrl.certificate.hinf_norm, rel=NORM_RTOL)
     # negative control: a gain 1 % off gives another norm, well outside the tolerance
     Kp = 1.01 * ctrl.K
     off = control.ss(model.A_r + model.B @ Kp, model.A_rho, model.C, 0)
-    assert abs(control.norm(off, "inf") - ctrl.certificate.hinf_norm) > 100 * NORM_RTOL * got
+    gap = abs(control.norm(off, "inf", tol=TOL) - ctrl.certificate.hinf_norm)
+    assert gap > 100 * NORM_RTOL * got
 
 
 def test_designed_on_an_imported_model_gives_the_same_norm(model, hinf_ctrl):
@@ -107,7 +115,7 @@ def test_designed_on_an_imported_model_gives_the_same_norm(model, hinf_ctrl):
     imported = from_control(model.to_control())
     ctrl = hinfwalk.design(imported, method="hinf", max_pole=200.0)
     np.testing.assert_allclose(ctrl.K, hinf_ctrl.K, rtol=1e-9, atol=1e-9 * np.abs(ctrl.K).max())
-    assert control.norm(ctrl.to_control(), "inf") == pytest.approx(
+    assert control.norm(ctrl.to_control(), "inf", tol=TOL) == pytest.approx(
         ctrl.certificate.hinf_norm, rel=NORM_RTOL)
 
 
@@ -160,11 +168,12 @@ def test_sampled_norm_equals_the_sampled_certificate(model, hinf_ctrl):
     sys = ctrl.to_control(model)
     cert = sampled_certificate(model.A_r, model.B, model.A_rho, model.C, hinf_ctrl.K, 1000.0, 1)
     assert cert["stable"]
-    assert control.norm(sys, "inf") == pytest.approx(cert["hinf_norm_discrete"], rel=NORM_RTOL)
+    assert control.norm(sys, "inf", tol=TOL) == pytest.approx(cert["hinf_norm_discrete"],
+                                                              rel=NORM_RTOL)
     # negative control: a loop with K_u != 0 (u = (I - K_u)^-1 K r at DC) has another norm
     K_u = 0.05 * np.random.default_rng(3).standard_normal((4, 4))
     other = _sampled(hinf_ctrl, {"rate_hz": 1000.0, "K_u": K_u.tolist()}).to_control(model)
-    assert abs(control.norm(other, "inf") - cert["hinf_norm_discrete"]) > 1e-3
+    assert abs(control.norm(other, "inf", tol=TOL) - cert["hinf_norm_discrete"]) > 1e-3
 
 
 def test_sampled_integral_action_and_stored_loop(model, hinf_ctrl):
