@@ -21,20 +21,35 @@ def _hooks():
     return mod
 
 
-def _nav() -> list[str]:
-    text = (ROOT / "mkdocs.yml").read_text()
-    nav = text[text.index("\nnav:"):]
-    return re.findall(r":\s*([\w/.-]+\.md)\s*$", nav, flags=re.MULTILINE)
+def _nav() -> list:
+    yaml = pytest.importorskip("yaml")  # PyYAML comes with the docs extra (MkDocs)
+    return yaml.safe_load((ROOT / "mkdocs.yml").read_text())["nav"]
 
 
 def test_nav_lists_every_page_and_only_pages_that_exist():
-    nav = _nav()
-    assert "index.md" in nav and "reference/interop.md" in nav
-    missing = [p for p in nav if not (DOCS / p).is_file()]
+    hooks = _hooks()
+    listed = hooks._nav_paths(_nav())
+    assert "index.md" in listed and "reference/interop.md" in listed
+    missing = [p for p in listed if not (DOCS / p).is_file()]
     assert not missing, f"mkdocs.yml names pages that do not exist: {missing}"
+    # a top-level page missing from the nav is added under Derivations at build time;
+    # pages in sub-folders (tutorials, reference) must be listed
+    full = hooks._nav_paths(hooks.complete_nav(_nav(), DOCS))
     pages = sorted(str(p.relative_to(DOCS)) for p in DOCS.rglob("*.md"))
-    orphans = [p for p in pages if p not in nav]
+    orphans = [p for p in pages if p not in full]
     assert not orphans, f"pages not in mkdocs.yml's nav: {orphans}"
+
+
+def test_a_new_derivation_page_joins_the_nav(tmp_path):
+    hooks = _hooks()
+    (tmp_path / "model.md").write_text("# Model\n")
+    (tmp_path / "solver.md").write_text("Intro\n\n# The native SDP solver\n")
+    nav = [{"Home": "index.md"}, {"Derivations": [{"The model": "model.md"}]}]
+    out = hooks.complete_nav(nav, tmp_path)
+    assert out[1] == {"Derivations": [{"The model": "model.md"},
+                                      {"The native SDP solver": "solver.md"}]}
+    assert hooks.complete_nav(out, tmp_path) == out  # nothing more to add
+    assert nav[1] == {"Derivations": [{"The model": "model.md"}]}  # the input is not changed
 
 
 def test_readme_ci_and_getting_started_share_the_commands():

@@ -9,6 +9,10 @@ Two kinds of text are made when the site is built, never copied by hand:
 * ``<!-- hinfwalk:feature NAME -->`` is replaced by a note saying whether the
   feature is in the installed version, read from its command-line interface
   (an option or a verb), so that a page never calls a missing feature available.
+
+And a derivation page added to ``docs/`` without a line in mkdocs.yml's nav is put
+under "Derivations" with its first heading as title (:func:`complete_nav`), so that
+the nav names only pages that exist and misses none.
 """
 
 from __future__ import annotations
@@ -132,6 +136,45 @@ def render(markdown: str, base: Path) -> str:
             table = claims_markdown(data, source)
         markdown = markdown.replace(CLAIMS_MARK, table)
     return FEATURE_MARK.sub(lambda m: feature_markdown(m.group(1)), markdown)
+
+
+def _nav_paths(nav: Any) -> set[str]:
+    if isinstance(nav, str):
+        return {nav}
+    if isinstance(nav, list):
+        return set().union(*(_nav_paths(x) for x in nav)) if nav else set()
+    if isinstance(nav, dict):
+        return set().union(*(_nav_paths(v) for v in nav.values())) if nav else set()
+    return set()
+
+
+def _title(page: Path) -> str:
+    for line in page.read_text().splitlines():
+        if line.startswith("# "):
+            return line[2:].strip()
+    return page.stem.replace("-", " ").capitalize()
+
+
+def complete_nav(nav: list, docs_dir: Path, section: str = "Derivations") -> list:
+    """``nav`` with every top-level page of ``docs_dir`` it lacks appended to ``section``."""
+    listed = _nav_paths(nav)
+    extra = [p for p in sorted(docs_dir.glob("*.md")) if p.name not in listed]
+    if not extra:
+        return nav
+    out = []
+    for entry in nav:
+        if isinstance(entry, dict) and section in entry:
+            entry = {section: [*entry[section], *({_title(p): p.name} for p in extra)]}
+        out.append(entry)
+    if not any(isinstance(e, dict) and section in e for e in nav):
+        out.append({section: [{_title(p): p.name} for p in extra]})
+    return out
+
+
+def on_config(config, **kwargs):  # noqa: ARG001
+    if config.get("nav"):
+        config["nav"] = complete_nav(config["nav"], Path(config["docs_dir"]))
+    return config
 
 
 def on_page_markdown(markdown: str, page, config, files, **kwargs) -> str:  # noqa: ARG001
