@@ -16,6 +16,7 @@ import scipy.signal
 
 import hinfwalk
 from hinfwalk.analysis.sampled import sampled_certificate
+from hinfwalk.design.types import StateSpace
 from hinfwalk.errors import InputError
 from hinfwalk.interop import sampled_loop
 from hinfwalk.model import from_control
@@ -190,13 +191,17 @@ def test_sampled_integral_action_and_stored_loop(model, hinf_ctrl):
     _, y = control.forced_response(sys, T=np.arange(steps) / rate, U=np.tile(rho, (steps, 1)).T)
     want = _step_by_step(model, hinf_ctrl.K, K_u, rate, rho, steps, K_i=K_i, rows=rows)
     np.testing.assert_allclose(y.T, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
-    # a loop stored in the sampling entry is exported as it is, with its dt
+    # a controller whose closed_loop is the augmented loop (as a design for the sampled
+    # loop stores it) is exported as it is, with its dt and no model
     Ad, Bd, Cd, Dd = sampled_loop(model, hinf_ctrl.K, samp)
+    aug = dataclasses.replace(_sampled(hinf_ctrl, samp), closed_loop=StateSpace(Ad, Bd, Cd, Dd))
+    s2 = aug.to_control()
+    assert s2.dt == pytest.approx(1e-3) and s2.state_labels[10] == "q[0]"
+    np.testing.assert_array_equal(s2.A, Ad)
+    # and so is a loop stored in the sampling entry
     stored = {**samp, "closed_loop": {"A": Ad.tolist(), "B": Bd.tolist(), "C": Cd.tolist(),
                                       "D": Dd.tolist()}}
-    s2 = _sampled(hinf_ctrl, stored).to_control()  # no model needed
-    assert s2.dt == pytest.approx(1e-3)
-    np.testing.assert_array_equal(s2.A, Ad)
+    np.testing.assert_array_equal(_sampled(hinf_ctrl, stored).to_control().A, Ad)
 
 
 def test_sampled_errors(model, hinf_ctrl):
@@ -212,3 +217,22 @@ def test_sampled_errors(model, hinf_ctrl):
                              "K_u": np.eye(4).tolist()}).to_control(model)
     with pytest.raises(InputError, match="rate_hz"):
         _sampled(hinf_ctrl, {"delay_samples": 1}).to_control(model)
+
+
+def test_a_design_for_the_sampled_loop_exports_its_certified_loop(model):
+    """With the sampled-loop synthesis (``design(..., discrete=True)``): python-control's
+    norm of the exported loop is the certificate's discrete norm, and the loop built from
+    the model and the ``sampling`` entry is the one the design certified."""
+    pytest.importorskip("hinfwalk.design.discrete")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ctrl = hinfwalk.design(model, method="hinf", discrete=True, rate=1000.0)
+    sys = ctrl.to_control()
+    assert sys.dt == pytest.approx(1e-3)
+    disc = ctrl.certificate.extra["discrete"]
+    assert control.norm(sys, "inf", tol=TOL) == pytest.approx(disc["hinf_norm"], rel=1e-6)
+    Ad, Bd, Cd, Dd = sampled_loop(model, ctrl.K, ctrl.sampling)
+    np.testing.assert_allclose(Ad, sys.A, rtol=1e-9, atol=1e-12 * np.abs(Ad).max())
+    np.testing.assert_allclose(Bd, sys.B, rtol=1e-9, atol=1e-12 * np.abs(Bd).max())

@@ -314,11 +314,12 @@ def controller_to_control(controller: Any, model: ConstrainedLinearModel | None 
         A continuous design gives its ``closed_loop`` (state ``r``, or ``[r; r_hat; w_hat]``
         for the observer-based design), ``dt = 0``. A sampled-data controller (a
         ``sampling`` entry, see :func:`sampling_of`) gives its discrete loop with
-        ``dt = 1 / rate_hz``: the ``closed_loop`` stored in ``sampling`` if there is one,
-        else :func:`sampled_loop` built from ``model``.
+        ``dt = 1 / rate_hz`` on ``xi = [r; u; zeta]``: its ``closed_loop`` when that is the
+        augmented loop (as a design for the sampled loop stores it), else
+        :func:`sampled_loop` built from ``model``.
     model : ConstrainedLinearModel, optional
-        Needed only for a sampled-data controller whose ``sampling`` entry stores no
-        closed loop.
+        Needed only for a sampled-data controller whose ``closed_loop`` is not the
+        augmented loop.
 
     Returns
     -------
@@ -345,10 +346,20 @@ def controller_to_control(controller: Any, model: ConstrainedLinearModel | None 
     rate = samp.get("rate_hz")
     if rate is None or not (math.isfinite(float(rate)) and float(rate) > 0):
         raise InputError(f"sampling.rate_hz must be a positive number; got {rate!r}")
+    K = np.asarray(controller.K)
+    m, n = K.shape
+    d = int(samp.get("delay_samples", 1))
+    integral = samp.get("integral") or {}
+    ni = len(integral.get("rows", ())) if isinstance(integral, Mapping) else 0
+    nx = n + d * m + ni  # the size of xi = [r; u; zeta]
+    cl = getattr(controller, "closed_loop", None)
     stored = samp.get("closed_loop")
+    if stored is None and cl is not None and np.asarray(cl.A).shape == (nx, nx):
+        stored = {k: getattr(cl, k) for k in ("A", "B", "C", "D")}  # a discrete design's loop
     if stored is not None:
         A, B, C, D = (np.asarray(stored[k], dtype=float) for k in ("A", "B", "C", "D"))
-        states = _labels("x", A.shape[0])
+        states = (_labels("r", n) + _labels("u", d * m) + _labels("q", ni)
+                  if A.shape[0] == nx else _labels("x", A.shape[0]))
     else:
         if model is None:
             raise InputError(
@@ -356,9 +367,6 @@ def controller_to_control(controller: Any, model: ConstrainedLinearModel | None 
                 "(controller.to_control(model)) to build its discrete closed loop"
             )
         A, B, C, D = sampled_loop(model, controller.K, samp)
-        n, m = model.n_active, model.n_input
-        d = int(samp.get("delay_samples", 1))
-        ni = A.shape[0] - n - d * m
         states = _labels("r", n) + _labels("u", d * m) + _labels("q", ni)
     return control.ss(A, B, C, D, dt=1.0 / float(rate), inputs=_labels("rho", B.shape[1]),
                       outputs=_labels("z", C.shape[0]), states=states, name=name)
