@@ -3,9 +3,10 @@
 Runs every experiment of Section 5 (:func:`hinfwalk.experiments.paper.run_all`) and
 writes into ``DIR``: ``report.json``, ``report.md`` and the PNG figures. The files
 are written into a temporary folder beside ``DIR`` that is moved into place only
-when everything is written, so an interrupted run never leaves a half-written
-report (an existing ``DIR`` is replaced as a whole). Progress (stage names and
-timings) goes to stderr.
+when everything is written, in one atomic step (:func:`swap_into_place`), so at
+every instant ``DIR`` holds either the complete old report or the complete new one
+(an existing ``DIR`` is replaced as a whole). Progress (stage names and timings)
+goes to stderr.
 
 Exit status: 0 when every stage ran; 1 when a stage failed unexpectedly (the
 report is still written and lists the failure under ``errors``).
@@ -14,6 +15,10 @@ report is still written and lists the failure under ``errors``).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import ctypes
+import ctypes.util
+import errno
 import os
 import shutil
 import signal
@@ -24,7 +29,7 @@ from pathlib import Path
 
 from hinfwalk.errors import InputError
 
-__all__ = ["run", "reproduce"]
+__all__ = ["run", "reproduce", "swap_into_place"]
 
 
 def _progress(t0: float):
@@ -55,6 +60,67 @@ def _terminate_as_exit():
     return signal.signal(signal.SIGTERM, handler)
 
 
+_RENAME_EXCHANGE = 2  # linux/fs.h
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Exchange the two existing paths ``a`` and ``b`` in one atomic step.
+
+    Linux's ``renameat2(..., RENAME_EXCHANGE)``. Returns ``False`` (nothing done)
+    where the platform or the file system does not offer it; raises ``OSError`` on
+    any other failure.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                          ctypes.c_uint]
+    renameat2.restype = ctypes.c_int
+    at_fdcwd = -100
+    if renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(a), None, str(b))
+
+
+def swap_into_place(new: Path, out: Path) -> Path | None:
+    """Put the complete folder ``new`` at ``out`` in one atomic step.
+
+    * ``out`` absent: one ``rename(new, out)``.
+    * ``out`` present: the two folders are exchanged atomically (:func:`_exchange`);
+      ``new``'s path then holds the old report, returned for the caller to delete.
+      At no instant is ``out`` missing or partly written.
+    * Where no atomic exchange exists (not Linux, or a file system without it), the
+      old folder is renamed aside (to ``.DIR.old-PID``) and ``new`` renamed to
+      ``out``: between the two renames ``out`` is absent, the old report intact
+      beside it; if the second rename fails the first is undone.
+
+    Returns
+    -------
+    Path or None
+        Where the old report now is (to be removed), ``None`` if there was none.
+    """
+    if not out.exists() and not out.is_symlink():
+        os.rename(new, out)
+        return None
+    if _exchange(new, out):
+        return new
+    old = out.parent / f".{out.name}.old-{os.getpid()}"
+    os.rename(out, old)
+    try:
+        os.rename(new, out)
+    except BaseException:
+        os.rename(old, out)
+        raise
+    return old
+
+
 def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: str | None = None,
               skip: tuple[str, ...] = (), progress=None) -> dict:
     """Run the experiments and write the report into ``out`` (atomically).
@@ -77,10 +143,18 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
     tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
     if tmp.exists():
         shutil.rmtree(tmp)
-    # leftovers of killed runs (their process is gone) are removed too
-    for stale in out.parent.glob(f".{out.name}.tmp-*"):
-        pid = stale.name.rsplit("-", 1)[-1]
-        if pid.isdigit() and not _alive(int(pid)):
+    # leftovers of killed runs (their process is gone) are removed too; an old report
+    # set aside by a run killed between the two renames of the non-atomic fallback of
+    # swap_into_place is put back first
+    for kind in ("old", "tmp"):
+        for stale in sorted(out.parent.glob(f".{out.name}.{kind}-*")):
+            pid = stale.name.rsplit("-", 1)[-1]
+            if not pid.isdigit() or _alive(int(pid)):
+                continue
+            if kind == "old" and not out.exists():
+                with contextlib.suppress(OSError):
+                    os.rename(stale, out)
+                continue  # restored, or kept where it is if it could not be
             shutil.rmtree(stale, ignore_errors=True)
     tmp.mkdir()
     previous = _terminate_as_exit()
@@ -95,20 +169,18 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
         data = report.to_json(results, written, skipped)
         report.write_json(data, tmp / "report.json")
         report.write_markdown(data, tmp / "report.md")
-        # move into place: the old report (if any) is replaced as a whole
-        old = None
-        if out.exists():
-            old = out.parent / f".{out.name}.old-{os.getpid()}"
-            out.rename(old)
-        tmp.rename(out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        # move into place in one atomic step: the old report (if any) is replaced as a
+        # whole, and after the swap `tmp` holds the old report or nothing
+        old = swap_into_place(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+    if old is not None:
+        # the new report is complete in place; a leftover here is removed by the next run
+        shutil.rmtree(old, ignore_errors=True)
     say(f"report written to {out} ({len(written)} figures)")
     return data
 
