@@ -42,8 +42,9 @@ def _slycot_norm(cl: StateSpace) -> float:
 
 
 def _check(ctrl, model):
+    # (design() raises on an invalid certificate, so c.valid is not asserted: it cannot
+    # fail; each of its parts is recomputed here by an independent route instead)
     c = ctrl.certificate
-    assert c.valid, c.extra.get("checks_failed")
     eig = np.linalg.eigvals(model.A_r + model.B @ ctrl.K)
     assert eig.real.max() < 0
     np.testing.assert_allclose(c.max_real_eig, eig.real.max(), rtol=1e-8, atol=1e-10)
@@ -74,15 +75,16 @@ def test_certificate_on_flat_quadruped(fq, method):
     ctrl = design(fq, method, rate=None)
     _check(ctrl, fq)
     assert ctrl.model_name == "flat-quadruped"
-    if method == "robust":
-        rs = ctrl.certificate.extra["robust_samples"]
-        assert rs["all_stable"] and rs["max_hinf_norm"] <= ctrl.gamma
+    # (the robust guarantee is tested where gamma is tight: tests/test_robust_guarantee.py;
+    # here gamma is ~40x the realizations' norms and a non-robust gain would pass too)
 
 
 def test_callable_package_entry_point():
     model = random_model(0)
     ctrl = hinfwalk.design(model, "hinf", rate=None)
-    assert ctrl.method == "hinf" and ctrl.certificate.valid
+    assert ctrl.method == "hinf"
+    # the same optimum as the module's function (one solver, deterministic)
+    np.testing.assert_allclose(ctrl.K, design(model, "hinf", rate=None).K, rtol=1e-9)
 
 
 def test_clqr_equals_scipy_and_python_control():
@@ -240,7 +242,12 @@ def test_robust_with_the_default_uncertainty():
     m = flat_quadruped_model()
     ctrl = design(m, "robust", rate=None)
     _check(ctrl, m)
-    assert ctrl.certificate.extra["robust_samples"]["max_hinf_norm"] <= ctrl.gamma
+    # docs/design.md: robust gamma 8.08, exact norm 0.206, ||K||_2 2257 at alpha = 1;
+    # measured 8.0804 / 0.20611 / 2257; rel 1e-2 leaves room for the solver's flat
+    # optimum (gamma moves ~1e-5, ||K|| ~1e-3 between solvers)
+    assert ctrl.gamma == pytest.approx(8.08, rel=1e-2)
+    assert ctrl.certificate.hinf_norm == pytest.approx(0.206, rel=1e-2)
+    assert np.linalg.norm(ctrl.K, 2) == pytest.approx(2257, rel=1e-2)
 
 
 def test_infeasible_robust_names_the_uncertainty_scale():
@@ -291,3 +298,45 @@ def test_certificate_rejects_wrong_gamma_and_unstable_loop():
     assert not bad.valid and bad.hinf_norm == float("inf")
     with pytest.raises(CertificateError, match="unstable"):
         require_valid(bad, "hinf")
+
+
+def test_docs_design_numbers():
+    """The numbers docs/design.md quotes for the flat quadruped (default pose and
+    uncertainty, alpha = 1): each recomputed, the norm by Slycot, the sampled loop by its
+    spectral radius, the poles by eigvals. rel 1e-2: the tables round to 3 digits and the
+    optimum is flat in ||K|| (measured within 3e-3 of every quoted value)."""
+    from hinfwalk.analysis.sampled import sampled_closed_loop
+    from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+    m = flat_quadruped_model()
+    quoted = {  # method, options -> (gamma, exact norm, ||K||_2)
+        ("hinf", ()): (5.72, 0.928, 566),
+        ("clqr", ()): (None, 0.948, 286),
+        ("robust", (("max_pole", 200.0),)): (8.13, 0.636, 2183),
+        ("robust", (("max_gain", 500.0),)): (12.4, 1.98, 500),
+    }
+    for (method, opts), (gamma, norm, gain) in quoted.items():
+        ctrl = design(m, method, rate=None, **dict(opts))
+        if gamma is not None:
+            assert ctrl.gamma == pytest.approx(gamma, rel=1e-2), (method, opts)
+        assert _slycot_norm(ctrl.closed_loop) == pytest.approx(norm, rel=1e-2), (method, opts)
+        assert np.linalg.norm(ctrl.K, 2) == pytest.approx(gain, rel=1e-2), (method, opts)
+        poles = np.linalg.eigvals(m.A_r + m.B @ ctrl.K)
+        Ad = sampled_closed_loop(m.A_r, m.B, m.A_rho, m.C, ctrl.K, rate=1000.0)[0]
+        stable_1khz = np.abs(np.linalg.eigvals(Ad)).max() < 1
+        if opts:
+            # "max_pole=200 makes both stable at 1 kHz ... robust with max_gain=500
+            # (fastest pole 78 rad/s)"; the unbounded designs are not
+            assert stable_1khz, (method, opts)
+            if dict(opts).get("max_gain"):
+                assert np.abs(poles).max() == pytest.approx(78, rel=1e-2)
+        elif method == "clqr":
+            # docs/simulation.md: "a closed-loop pole at -2070 rad/s: sampled at 1 kHz its
+            # loop has spectral radius 1.07 without delay and 1.44 with one sample of delay"
+            assert np.abs(poles).max() == pytest.approx(2070, rel=1e-2)
+            for d, rad in ((0, 1.07), (1, 1.44)):
+                Ad = sampled_closed_loop(m.A_r, m.B, m.A_rho, m.C, ctrl.K, rate=1000.0,
+                                         delay_samples=d)[0]
+                assert np.abs(np.linalg.eigvals(Ad)).max() == pytest.approx(rad, abs=5e-3)
+        else:
+            assert not stable_1khz and np.abs(poles).max() > 4e3, method
