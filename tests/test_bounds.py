@@ -1,10 +1,11 @@
-"""Issue 7: gain, torque, conditioning and pole bounds on the returned K; Pareto sweep."""
+"""Gain, torque, conditioning and pole bounds on the returned K; Pareto sweep."""
 
 from __future__ import annotations
 
 import control
 import numpy as np
 import pytest
+import scipy.signal
 
 from hinfwalk.design.api import design, pareto_sweep, random_model
 from hinfwalk.errors import InfeasibleError, InputError
@@ -16,6 +17,25 @@ def fq():
 
     m = flat_quadruped_model()
     return m.with_uncertainty(m.uncertainty.scaled(0.1))
+
+
+def _holds(ctrl, model):
+    """What a valid certificate claims, recomputed outside the project (design() raises on
+    an invalid certificate, so asserting ``certificate.valid`` could not fail): the loop
+    is stable (eigvals) and its Slycot H-inf norm is below gamma (the certificate's rtol)."""
+    A = model.A_r + model.B @ ctrl.K
+    assert np.linalg.eigvals(A).real.max() < 0
+    norm = control.linfnorm(control.ss(A, model.A_rho, model.C, 0), tol=1e-10)[0]
+    assert norm <= ctrl.gamma * (1 + 1e-5)
+
+
+def _radius_1khz_delay1(model, K, rate=1000.0):
+    """Spectral radius of the 1 kHz loop with one sample of delay, rebuilt here from K:
+    scipy's ZOH of (A_r, B), state [r; u_held], u_held[k+1] = K r[k]."""
+    n, m = model.B.shape
+    Phi, Gam, *_ = scipy.signal.cont2discrete((model.A_r, model.B, np.eye(n), 0), 1 / rate)
+    M = np.block([[Phi, Gam], [K, np.zeros((m, m))]])
+    return float(np.abs(np.linalg.eigvals(M)).max())
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +63,7 @@ def test_max_gain_holds_on_returned_K(fq, rnd, free, key):
     k0 = np.linalg.norm(free[key].K, 2)
     kmax = (0.6 if key[0] == "fq" else 0.8) * k0  # active (0.6 on rnd is infeasible: CVXOPT)
     ctrl = design(model, key[1], max_gain=kmax, rate=None)
-    assert ctrl.certificate.valid
+    _holds(ctrl, model)
     gain = np.linalg.norm(ctrl.K, 2)
     assert gain <= kmax
     np.testing.assert_allclose(ctrl.certificate.extra["gain_norm_2"], gain, rtol=1e-12)
@@ -108,10 +128,17 @@ def test_inactive_bounds_give_the_unbounded_design(fq, rnd, free, key):
     np.testing.assert_allclose(ctrl.K, ref.K, rtol=1e-2, atol=1e-3 * np.abs(ref.K).max())
 
 
-def test_no_max_cond_is_the_paper_problem(rnd):
+def test_no_max_cond_is_the_paper_problem(rnd, fq):
     a = design(rnd, "hinf", max_cond=None, rate=None)
     assert "max_cond" not in a.options or a.options.get("max_cond") is None
-    assert a.certificate.valid
+    _holds(a, rnd)
+    # on the flat quadruped the floor is active (docs/design.md, Numerics): without it
+    # cond(P) is 3e6 ... 1.5e8 and ||K||_2 >= 5e6; with the default it is <= 1e3
+    b = design(fq, "hinf", max_cond=None, rate=None)
+    _holds(b, fq)
+    assert np.linalg.cond(b.extra["P"]) > 1e6 and np.linalg.norm(b.K, 2) > 5e6
+    c = design(fq, "hinf", rate=None)
+    assert np.linalg.cond(c.extra["P"]) <= 1e3 * (1 + 1e-4)
 
 
 @pytest.mark.parametrize(
@@ -169,16 +196,22 @@ def test_ellipsoid_points_p_max_eta_min(rnd):
 def test_gamma_objective_beats_paper_objective_under_a_bound(fq):
     paper = design(fq, "hinf", max_gain=300.0, rate=None)
     gam = design(fq, "hinf", max_gain=300.0, objective="gamma", rate=None)
-    assert gam.certificate.valid
+    _holds(gam, fq)
     assert gam.gamma <= paper.gamma * (1 + 1e-6)
     assert np.linalg.norm(gam.K, 2) <= 300.0
 
 
-def test_issue7_done_when_robust_max_gain_stable_at_1khz():
+def test_robust_max_gain_500_is_stable_at_1khz():
     """`design --method robust --max-gain 500 --rate 1000` on the flat quadruped."""
     pytest.importorskip("hinfwalk.analysis.sampled")
     from hinfwalk.model.flat_quadruped import flat_quadruped_model
 
-    ctrl = design(flat_quadruped_model(), "robust", max_gain=500.0, rate=1000.0)
-    assert ctrl.certificate.valid and np.linalg.norm(ctrl.K, 2) <= 500.0
+    m = flat_quadruped_model()
+    ctrl = design(m, "robust", max_gain=500.0, rate=1000.0)
+    _holds(ctrl, m)
+    assert np.linalg.norm(ctrl.K, 2) <= 500.0
     assert ctrl.certificate.extra["sampled"]["stable"]
+    # the same verdict from the loop rebuilt here; measured radius 0.9998 (a slow mode),
+    # and the unbounded robust design is unstable at 1 kHz (radius > 1)
+    assert _radius_1khz_delay1(m, ctrl.K) < 1
+    assert _radius_1khz_delay1(m, design(m, "robust", rate=None).K) > 1

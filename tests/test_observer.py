@@ -45,13 +45,55 @@ def _linf(cl) -> float:
     return float(control.linfnorm(control.ss(cl.A, cl.B, cl.C, cl.D), tol=1e-10)[0])
 
 
+def _rebuild_loop(model, K, K_rho, L, feedback="estimate"):
+    """The closed loop written here from the plant and observer equations of
+    docs/observer.md, not by hinfwalk: plant r' = A_r r + B u + A_rho rho, observer
+    r_hat' = A_r r_hat + A_rho rho_hat + B u + L_r (r - r_hat), rho_hat' = L_rho (r - r_hat),
+    u = K r_hat + K_rho rho_hat (``"measured"``: K r). rho_hat stays in the row space of
+    A_rho (L_rho's range), so it is carried as w_hat = V^T rho_hat with V from numpy's SVD
+    (any orthonormal basis: a similarity). State [r; r_hat; w_hat], input rho, output C r."""
+    A_r, B, A_rho, C = (np.asarray(x, dtype=float) for x in (model.A_r, model.B, model.A_rho,
+                                                             model.C))
+    n, s = A_rho.shape
+    _, sv, Vt = np.linalg.svd(A_rho)
+    V = Vt[: int(np.sum(sv > 1e-9 * sv[0]))].T
+    q = V.shape[1]
+    L_r, L_rho = L[:n], L[n:]
+    np.testing.assert_allclose(V @ V.T @ L_rho, L_rho, atol=1e-9 * max(1, np.abs(L_rho).max()))
+    L_w, K_w, A_w = V.T @ L_rho, K_rho @ V, A_rho @ V
+    Kr, Kh = (np.zeros_like(K), K) if feedback == "estimate" else (K, np.zeros_like(K))
+    A = np.block([
+        [A_r + B @ Kr, B @ Kh, B @ K_w],
+        [L_r + B @ Kr, A_r + B @ Kh - L_r, A_w + B @ K_w],
+        [L_w, -L_w, np.zeros((q, q))],
+    ])
+    Bw = np.vstack([A_rho, np.zeros((n + q, s))])
+    Cz = np.hstack([C, np.zeros((C.shape[0], n + q))])
+    return A, Bw, Cz
+
+
+def _same_loop(ctrl, model, feedback="estimate"):
+    """The controller's closed loop has the transfer function and the poles of the loop
+    rebuilt from its own gains (K, K_rho, L)."""
+    A, Bw, Cz = _rebuild_loop(model, ctrl.K, ctrl.extra["K_rho"], ctrl.extra["L"], feedback)
+    cl = ctrl.closed_loop
+    for w in (0.0, 0.3, 2.0, 17.0, 300.0):
+        G1 = cl.C @ np.linalg.solve(1j * w * np.eye(cl.A.shape[0]) - cl.A, cl.B)
+        G2 = Cz @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, Bw)
+        np.testing.assert_allclose(G1, G2, atol=1e-8 * max(1.0, np.abs(G2).max()))
+    e1 = np.sort_complex(np.linalg.eigvals(cl.A))
+    e2 = np.sort_complex(np.linalg.eigvals(A))
+    np.testing.assert_allclose(e1, e2, rtol=1e-6, atol=1e-8 * np.abs(e2).max())
+    return A, Bw, Cz
+
+
 def _check_certificate(ctrl, model):
     cl = ctrl.closed_loop
     n, s = model.n_active, model.n_static
     q = ctrl.extra["n_static_estimated"]
     assert cl.A.shape == (2 * n + q, 2 * n + q) and cl.B.shape == (2 * n + q, s)
-    assert ctrl.certificate.valid
-    eig = np.linalg.eigvals(cl.A)
+    # (not ctrl.certificate.valid: the design raises on an invalid one)
+    eig = np.linalg.eigvals(_same_loop(ctrl, model)[0])
     assert np.max(eig.real) < 0
     assert ctrl.certificate.max_real_eig == pytest.approx(np.max(eig.real), rel=1e-8)
     # the guaranteed decay rate holds
@@ -61,9 +103,6 @@ def _check_certificate(ctrl, model):
     assert hn <= ctrl.gamma * (1 + 1e-5)
     assert ctrl.certificate.lmi_margin < 0
     assert ctrl.certificate.extra["lmi_margin_exact_brl"] < 0
-    # the closed loop is the one rebuilt from the returned gains
-    cl2 = ob.observer_closed_loop(model, ctrl.K, ctrl.extra["K_rho"], ctrl.extra["L"])
-    np.testing.assert_allclose(cl2.A, cl.A, atol=1e-9 * max(1.0, np.abs(cl.A).max()))
 
 
 def _step_final(cl, rho, t_end):
@@ -244,7 +283,8 @@ def test_design_through_api_dispatch():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ctrl = design(model, method="observer", eps_grid=[3.0])
-    assert ctrl.method == "observer" and ctrl.certificate.valid
+    assert ctrl.method == "observer"
+    _check_certificate(ctrl, model)
 
 
 # ---------------------------------------------------------------------------- errors
@@ -292,18 +332,18 @@ def test_measured_feedback_variant_is_one_exact_sdp():
         warnings.simplefilter("ignore")
         est = ob.design_observer(model, eps_grid=GRID)
         mea = ob.design_observer(model, eps_grid=GRID, feedback="measured")
-    cert = mea.certificate
-    assert cert.valid and cert.lmi_margin < 0
+    assert mea.certificate.lmi_margin < 0
     assert mea.solver.n_solves == 1 and mea.extra["eps_grid"] == []
     assert mea.extra["grid"][0]["eps"] is None and mea.extra["eps_best"] is None
-    cl = mea.closed_loop
-    cl2 = ob.observer_closed_loop(model, mea.K, mea.extra["K_rho"], mea.extra["L"],
-                                  feedback="measured")
-    np.testing.assert_allclose(cl2.A, cl.A)
-    assert np.max(np.linalg.eigvals(cl.A).real) < 0
-    assert _linf(cl) <= mea.gamma * (1 + 1e-5)
+    # the loop u = K y + K_rho rho_hat rebuilt here from the gains (a loop that fed back
+    # the estimate instead would differ: checked below)
+    A, Bw, Cz = _same_loop(mea, model, feedback="measured")
+    with pytest.raises(AssertionError):
+        _same_loop(mea, model, feedback="estimate")
+    eig = np.linalg.eigvals(A)
+    # the decay rate LMI (O4) guarantees, on the rebuilt loop's poles
+    assert eig.real.max() <= -mea.options["decay_rate"] * (1 - 1e-6)
+    norm = float(control.linfnorm(control.ss(A, Bw, Cz, 0), tol=1e-10)[0])  # Slycot
+    assert norm <= mea.gamma * (1 + 1e-5)
     # without Young's relation the bound is tighter than the grid's best
     assert mea.gamma < est.gamma
-    # the LMI (O5) at the solution, evaluated independently: the Lyapunov part
-    # diag(P~^-1, X~) certifies the decay rate of the scaled closed loop
-    assert mea.certificate.extra["decay_rate_achieved"] >= mea.options["decay_rate"] * (1 - 1e-6)
