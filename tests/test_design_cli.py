@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import control
 import numpy as np
 import pytest
 
@@ -38,7 +39,10 @@ def test_writes_controller_json_with_all_keys(model_file, tmp_path, capsys, meth
     A = np.array(d["closed_loop"]["A"])
     m = random_model(0)
     np.testing.assert_allclose(A, m.A_r + m.B @ K, rtol=1e-10, atol=1e-10)
-    assert d["gamma"] >= d["certificate"]["hinf_norm"] * (1 - 1e-6)
+    # the file's numbers against an independent route (Slycot on the file's K), not the
+    # certificate's own gamma >= hinf_norm (which design() enforces before writing)
+    ref = control.linfnorm(control.ss(m.A_r + m.B @ K, m.A_rho, m.C, 0), tol=1e-10)[0]
+    assert d["certificate"]["hinf_norm"] == pytest.approx(float(ref), rel=1e-6)
     if method != "clqr":
         assert d["solver"]["n_variables"] == (62 if method == "hinf" else 65)
     ctrl = load_controller(out)  # round trip through the library's reader
