@@ -108,6 +108,43 @@ def test_small_errors_match_linear_model_with_quadratic_gap(model, K):
     assert 1.8 < slope < 2.2, (slope, gaps, sizes)
 
 
+def _linear_zoh_delayed(model, K, r0, n, h):
+    """The sampled law with one sample of delay on the linear model, step by step: the
+    torque computed from r_k acts over [t_{k+1}, t_{k+2}); over the first period the
+    engine holds the first computed torque K r_0 (its start-up convention)."""
+    A, B = model.A_r, model.B
+    nx, nu = B.shape
+    M = np.zeros((nx + nu, nx + nu))
+    M[:nx, :nx], M[:nx, nx:] = A, B
+    E = sla.expm(M * h)
+    Phi, Gam = E[:nx, :nx], E[:nx, nx:]
+    out, held = [r0], K @ r0
+    for _ in range(n):
+        r = out[-1]
+        out.append(Phi @ r + Gam @ held)
+        held = K @ r
+    return np.array(out)
+
+
+def test_delayed_engine_matches_the_delayed_linear_loop(model, K):
+    """The engine's default (one sample of delay) against the delayed linear sampled loop.
+    Measured relative gaps: 0.0056 (eps 0.1), 0.0112 (eps 0.2): linear in eps, i.e. the
+    absolute gap is second order. The same run against the loop without delay is off by
+    0.21: dropping the delay in the engine (or counting it twice) fails this test."""
+    base = np.array([0.01, 0.02, 0.05])
+    rel = []
+    for e in (0.1, 0.2):
+        sc = make_scenario("rest", model, duration=0.2, body_error=e * base)
+        res = simulate_nonlinear(K, model, sc, delay_samples=1)
+        n, size = len(res.t) - 1, np.linalg.norm(res.r[0])
+        lin1 = _linear_zoh_delayed(model, K, res.r[0], n, 1e-3)
+        lin0 = _linear_zoh(model, K, res.r[0], n, 1e-3)
+        rel.append(np.max(np.linalg.norm(res.r - lin1, axis=1)) / size)
+        assert rel[-1] < 0.02, rel  # 2x the measured gap at eps = 0.2
+        assert np.max(np.linalg.norm(res.r - lin0, axis=1)) / size > 0.1
+    assert 1.7 < rel[1] / rel[0] < 2.3  # second-order nonlinearity: relative gap ~ eps
+
+
 def test_drift_below_1e8_under_a_push(model, K):
     sc = make_scenario("push", model, duration=2.0)
     res = simulate_nonlinear(K, model, sc)
