@@ -112,16 +112,86 @@ def test_discrete_norm_eigenvalue_near_minus_one():
     assert discrete_hinf_norm(np.diag([1.2, 0.1]), Bd, Cd) == math.inf
 
 
+def _resonant_loop(R=1.0):
+    """A lightly damped oscillator (10 rad/s, zeta 0.02) with a weak LQR gain: the
+    closed loop keeps a resonance, so its H-inf peak is at ~10 rad/s, not at omega = 0
+    (where ZOH and delay change nothing)."""
+    w, z = 10.0, 0.02
+    A = np.array([[0.0, 1.0], [-w * w, -2 * z * w]])
+    B = np.array([[0.0], [1.0]])
+    X = sla.solve_continuous_are(A, B, np.eye(2), R * np.eye(1))
+    return A, B, np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]), -B.T @ X / R
+
+
+def _grid_norm_of_delayed_loop(A, B, Arho, C, K, rate, d):
+    """The sampled loop rebuilt here (scipy's ZOH of [B, A_rho]; a shift register of d held
+    torques, the oldest applied) and its discrete norm on a 20001-point unit-circle grid,
+    refined by a bounded scalar search around the best point."""
+    from scipy.optimize import minimize_scalar
+
+    n, m = B.shape
+    Phi, G, *_ = ss.cont2discrete((A, np.hstack([B, Arho]), C, 0), 1.0 / rate)
+    Gu, Gw = G[:, :m], G[:, m:]
+    N = n + d * m
+    M = np.zeros((N, N))
+    E = np.zeros((N, Arho.shape[1]))
+    Cd = np.zeros((C.shape[0], N))
+    M[:n, :n], E[:n], Cd[:, :n] = Phi, Gw, C
+    if d == 0:
+        M[:n, :n] += Gu @ K
+    else:
+        M[:n, n + (d - 1) * m:] = Gu
+        M[n:n + m, :n] = K
+        for i in range(1, d):
+            M[n + i * m:n + (i + 1) * m, n + (i - 1) * m:n + i * m] = np.eye(m)
+
+    def sigma(th):
+        return np.linalg.norm(Cd @ np.linalg.solve(np.exp(1j * th) * np.eye(N) - M, E), 2)
+
+    th = np.linspace(0.0, np.pi, 20001)
+    v = np.array([sigma(t) for t in th])
+    i = int(np.argmax(v))
+    res = minimize_scalar(lambda t: -sigma(t), bounds=(th[max(i - 1, 0)], th[min(i + 1, 20000)]),
+                          method="bounded", options={"xatol": 1e-14})
+    return max(-res.fun, v[i]), max(res.x, 0.0) * rate
+
+
+def test_delayed_sampled_norm_against_a_grid_away_from_dc():
+    """At 100 Hz the peak (~10 rad/s) moves with the delay: norms 0.092486 / 0.092761 /
+    0.093648 for 0 / 1 / 2 samples (measured). The certificate's value for each delay
+    agrees with the grid route to 2e-10 (measured); rel 1e-8 leaves room for the grid
+    search. Each differs from its neighbours by >= 0.3 %: a wrong delay count fails."""
+    A, B, Arho, C, K = _resonant_loop()
+    grid = {d: _grid_norm_of_delayed_loop(A, B, Arho, C, K, 100.0, d) for d in (0, 1, 2)}
+    for d in (0, 1, 2):
+        cert = sampled_certificate(A, B, Arho, C, K, rate=100.0, delay_samples=d)
+        norm, w_peak = grid[d]
+        assert cert["hinf_norm_discrete"] == pytest.approx(norm, rel=1e-8), d
+        assert 2 * math.pi * cert["peak_frequency_hz"] == pytest.approx(w_peak, rel=1e-4)
+        assert 9 < w_peak < 11  # away from omega = 0
+        for other in {0, 1, 2} - {d}:
+            assert abs(grid[other][0] / norm - 1) > 2e-3
+
+
 def test_fast_sampling_approaches_continuous():
-    A, B, Arho, C, K = _lqr_system(2)
+    """The sampled norm tends to the continuous one at first order in the period h, with a
+    coefficient proportional to the effective delay (d + 1/2) h. Measured relative gaps at
+    1e5 Hz: -1.675e-6, -5.021e-6, -8.361e-6 for d = 0, 1, 2, i.e. gap / (d + 1/2) equal
+    to 0.5 %; a delay counted wrong changes that ratio by 1.7x or more."""
+    A, B, Arho, C, K = _resonant_loop()
     cont = hinf_norm(A + B @ K, Arho, C)
-    cert = sampled_certificate(A, B, Arho, C, K, rate=1e5)
-    assert cert["stable"] and cert["spectral_radius"] < 1
-    assert cert["hinf_norm_discrete"] == pytest.approx(cont, rel=2e-2)
-    assert cert["hinf_norm_continuous"] == pytest.approx(cont, rel=1e-9)
-    assert cert["delay_margin_ok"]
-    for key in ("rate_hz", "stable", "spectral_radius", "hinf_norm_discrete", "delay_margin_s"):
-        assert key in cert
+    gaps = []
+    for d in (0, 1, 2):
+        cert = sampled_certificate(A, B, Arho, C, K, rate=1e5, delay_samples=d)
+        assert cert["stable"] and cert["spectral_radius"] < 1 and cert["delay_margin_ok"]
+        assert cert["hinf_norm_continuous"] == pytest.approx(cont, rel=1e-9)
+        gaps.append(cert["hinf_norm_discrete"] / cont - 1)
+    for d, g in enumerate(gaps):
+        assert -1e-5 < g < -1e-6, gaps  # sensitive: not ~1e-12 as a peak at DC would give
+        assert g / (d + 0.5) == pytest.approx(gaps[0] / 0.5, rel=2e-2), gaps
+    # first order in h: ten times the rate, a tenth of the gap (measured ratio 9.90)
+    slow = sampled_certificate(A, B, Arho, C, K, rate=1e4)["hinf_norm_discrete"] / cont - 1
+    assert slow / gaps[1] == pytest.approx(10.0, rel=3e-2)
 
 
 @pytest.mark.parametrize("k", [0.5, 2.0, 40.0])
@@ -220,6 +290,8 @@ def test_flat_quadruped_lqr_rate():
     assert 0 < tau < math.inf
     fast = sampled_certificate(m.A_r, m.B, m.A_rho, m.C, K, rate=20 * 1.5 / tau)
     assert fast["stable"] and fast["delay_margin_ok"]
-    assert fast["hinf_norm_discrete"] == pytest.approx(fast["hinf_norm_continuous"], rel=0.1)
+    # measured gap 1.147e-4 at this rate (first order in h: 5.74e-5 at twice the rate)
+    assert fast["hinf_norm_discrete"] == pytest.approx(fast["hinf_norm_continuous"], rel=2.5e-4)
+    assert fast["hinf_norm_discrete"] != pytest.approx(fast["hinf_norm_continuous"], rel=5e-5)
     slow = sampled_certificate(m.A_r, m.B, m.A_rho, m.C, K, rate=0.5 * 1.5 / tau)
     assert not slow["stable"] and not slow["delay_margin_ok"]

@@ -117,14 +117,45 @@ def test_robot_runs_table_and_claim(controller_path):
 
 
 @pytest.mark.filterwarnings("ignore:clqr design is NOT stable")
-def test_sampled_radius_matches_design_certificate():
-    """Two implementations of the sampled loop (ZOH, one sample of delay) agree."""
+def _simulated_one_step_map(A, B, K, h, delay):
+    """The sampled law's one-step map, column by column, from a step-by-step simulation:
+    the plant r' = A r + B u integrated over one period by scipy's DOP853 (not a matrix
+    exponential) with the held torque; the controller computes K r at each sample and
+    (delay 1) applies it one period later. State [r] (delay 0) or [r; u_held] (delay 1)."""
+    from scipy.integrate import solve_ivp
+
+    n, m = B.shape
+    dim = n + (m if delay else 0)
+    M = np.zeros((dim, dim))
+    for j in range(dim):
+        x = np.eye(dim)[j]
+        r, held = x[:n], (x[n:] if delay else K @ x[:n])
+        sol = solve_ivp(lambda t, y: A @ y + B @ held, (0.0, h), r, method="DOP853",
+                        rtol=1e-12, atol=1e-14)
+        M[:n, j] = sol.y[:, -1]
+        if delay:
+            M[n:, j] = K @ r
+    return M
+
+
+def test_sampled_radius_matches_a_simulation_of_the_sampled_law():
+    """The sampled loop's spectral radius (design certificate and the engines' own
+    ``sampled_spectral_radius``) against the loop identified from a step-by-step
+    simulation. The paper's CLQR at 1 kHz: measured 1.0713 without delay, 1.4395 with one
+    sample (docs/simulation.md: 1.07 / 1.44); rel 1e-8 is the ODE solver's accuracy
+    (tolerance 1e-12) with room. The two delays differ by 34 %: a wrong count fails."""
     from hinfwalk.simulate.nonlinear import sampled_spectral_radius
 
     model = flat_quadruped_model()
     ctrl = design(model, "clqr", rate=1000.0)
-    cert = ctrl.certificate.extra.get("sampled")
-    if not cert or "spectral_radius" not in cert:
-        pytest.skip("the design's certificate has no sampled-data check")
-    assert sampled_spectral_radius(ctrl, model, 1000.0, 1) == pytest.approx(
-        cert["spectral_radius"], rel=1e-8)
+    cert = ctrl.certificate.extra["sampled"]
+    radius = {}
+    for d in (0, 1):
+        M = _simulated_one_step_map(model.A_r, model.B, ctrl.K, 1e-3, d)
+        radius[d] = float(np.abs(np.linalg.eigvals(M)).max())
+        assert sampled_spectral_radius(ctrl, model, 1000.0, d) == pytest.approx(radius[d],
+                                                                                 rel=1e-8)
+    assert cert["delay_samples"] == 1
+    assert cert["spectral_radius"] == pytest.approx(radius[1], rel=1e-8)
+    assert radius[0] == pytest.approx(1.07, abs=5e-3) and radius[1] == pytest.approx(
+        1.44, abs=5e-3)
