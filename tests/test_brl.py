@@ -32,7 +32,9 @@ def test_bound_is_tight_and_valid(seed):
     ref = control.linfnorm(control.ss(A, B, C, D))[0]
     assert res.status == "optimal" and res.solver == "CLARABEL"
     assert res.gamma >= ref * (1 - 1e-7)
-    assert res.gamma <= ref * (1 + 1e-3)
+    # the bound is exact up to the strictness margin (1e-7 in the scaled problem, where the
+    # norm is 1): docs/analysis.md measures gaps of 1-3e-7; 1e-6 allows that, no more
+    assert res.gamma <= ref * (1 + 1e-6)
     assert res.exact_norm == pytest.approx(ref, rel=1e-6)
     # the returned X is a certificate: P > 0 and the LMI negative definite
     assert np.linalg.eigvalsh(res.P).min() > 0

@@ -139,3 +139,27 @@ def test_u0_alone_holds_the_pose_until_the_open_loop_instability_grows(model):
     dev = np.max(np.abs(res.q - q0[None, :]), axis=1)
     assert dev[res.t <= 0.3].max() < 1e-3
     assert dev[-1] > 10 * dev[res.t <= 0.1].max()  # the instability is there
+
+
+@pytest.mark.slow
+def test_mujoco_agrees_with_nonlinear_over_the_cited_horizon(model, K):
+    """docs/simulation.md's agreement over 3 s of the offset scenario. Measured: largest
+    joint-angle difference 1.87e-4 rad (bound 3e-4, the stated tolerance), contact forces
+    within 0.20 N after the first 5 ms (bound 0.5 N), steady errors (mean ||r|| over the
+    last 0.5 s, computed here from the trajectories) 0.043152 vs 0.043121, 0.071 % apart
+    (bound 0.1 %, the cited figure)."""
+    sc = make_scenario("offset", model, duration=3.0)
+    mj_res = simulate_mujoco(K, model, sc)
+    nl_res = simulate_nonlinear(K, model, sc)
+    assert mj_res.metrics["contact_feasible"] and nl_res.metrics["contact_feasible"]
+    assert mj_res.t[-1] == pytest.approx(3.0) and nl_res.t[-1] == pytest.approx(3.0)
+    joint_gap = np.max(np.abs(mj_res.q[:, 3:] - nl_res.q[:, 3:]))
+    assert joint_gap < GAP_TOL_0P2S
+    assert np.max(np.abs(nl_res.q[:, 3:] - nl_res.q[0, 3:])) > 20 * joint_gap
+    assert np.max(np.abs(mj_res.forces[5:] - nl_res.forces[5:])) < 0.5
+    window = nl_res.t > nl_res.t[-1] - 0.5
+    ss = [np.linalg.norm(res.r[window], axis=1).mean() for res in (mj_res, nl_res)]
+    assert ss[0] == pytest.approx(ss[1], rel=1e-3)
+    # the engines' own steady-error metric is that mean
+    assert mj_res.metrics["ss_error"] == pytest.approx(ss[0], rel=1e-3)
+    assert nl_res.metrics["ss_error"] == pytest.approx(ss[1], rel=1e-3)
