@@ -82,12 +82,12 @@ def test_numbers_are_computed_not_copied(quick_report):
     rp = np.linalg.solve(m.A_r + m.B @ Kp, m.A_rho @ rho)
     assert data["table2"]["rows"]["proposed"]["steady_state_error_closed_form"] == pytest.approx(
         np.linalg.norm(rp), rel=1e-6)
-    # realization bounds: gamma_i >= exact norm of the same realization, and the design's
-    # gamma bounds them when the study used the robust design
+    # realization bounds: gamma_i >= exact norm of the same realization. (That the robust
+    # gamma bounds them is not re-read here: on this model gamma is ~40x the realizations'
+    # norms and a non-robust gain passes too; the guarantee is tested where gamma is tight,
+    # tests/test_robust_guarantee.py.)
     rz = data["realizations"]
     assert rz["all_above_exact"]
-    if rz["design"] == "robust":
-        assert rz["all_below_gamma"]
     # RMS gains below the exact norm
     for rows in data["rms_gain"].values():
         for r in rows:

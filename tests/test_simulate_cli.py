@@ -130,7 +130,7 @@ def _simulated_one_step_map(A, B, K, h, delay):
     for j in range(dim):
         x = np.eye(dim)[j]
         r, held = x[:n], (x[n:] if delay else K @ x[:n])
-        sol = solve_ivp(lambda t, y: A @ y + B @ held, (0.0, h), r, method="DOP853",
+        sol = solve_ivp(lambda t, y, u=held: A @ y + B @ u, (0.0, h), r, method="DOP853",
                         rtol=1e-12, atol=1e-14)
         M[:n, j] = sol.y[:, -1]
         if delay:
