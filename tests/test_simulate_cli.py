@@ -116,7 +116,6 @@ def test_robot_runs_table_and_claim(controller_path):
     assert "| engine |" in table_markdown(res)
 
 
-@pytest.mark.filterwarnings("ignore:clqr design is NOT stable")
 def _simulated_one_step_map(A, B, K, h, delay):
     """The sampled law's one-step map, column by column, from a step-by-step simulation:
     the plant r' = A r + B u integrated over one period by scipy's DOP853 (not a matrix
@@ -138,6 +137,7 @@ def _simulated_one_step_map(A, B, K, h, delay):
     return M
 
 
+@pytest.mark.filterwarnings("ignore:clqr design is NOT stable")
 def test_sampled_radius_matches_a_simulation_of_the_sampled_law():
     """The sampled loop's spectral radius (design certificate and the engines' own
     ``sampled_spectral_radius``) against the loop identified from a step-by-step
