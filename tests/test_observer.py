@@ -233,7 +233,9 @@ def test_design_flat_quadruped_compensates_rho():
     _check_certificate(ctrl, model)
     assert ctrl.method == "observer"
     assert ctrl.K.shape == (4, 6) and ctrl.extra["K_rho"].shape == (4, 8)
-    assert ctrl.extra["L"].shape == (14, 6)
+    # docs/observer.md's grid table, the eps = 10 column (this grid's best: 3 fails)
+    assert ctrl.extra["eps_best"] == 10.0
+    assert ctrl.gamma == pytest.approx(161.7, rel=1e-3)
     rho = np.linspace(1.0, -1.0, 8)
     rho *= 0.412 / np.linalg.norm(rho)
     cl = ctrl.closed_loop
@@ -248,6 +250,29 @@ def test_design_flat_quadruped_compensates_rho():
     assert ctrl.extra["n_static_estimated"] == np.linalg.matrix_rank(A_rho)
     q = ctrl.extra["n_static_estimated"]
     assert ctrl.solver.n_variables == 36 + 24 + (6 + q) ** 2 + (6 + q) * 6 + 2
+
+
+def test_grid_winner_of_the_docs():
+    """docs/observer.md: the default grid's winner eps = 10^0.75 = 5.62 (solved alone here,
+    the same SDP): gamma 120.2, exact norm 5.67 (Slycot on the loop rebuilt from the
+    gains), max Re -1.18, ||K||_F 328, ||L||_F 88.1; and docs/simulation.md: ||K||_2 328,
+    stable at 1 kHz with one sample of delay (spectral radius 0.9988, the loop rebuilt by
+    the engines' sampled_spectral_radius). rel 1e-2: the docs round to 3 digits."""
+    from hinfwalk.simulate.nonlinear import sampled_spectral_radius
+
+    model = _quadruped()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ctrl = ob.design_observer(model, eps_grid=[10**0.75])
+    assert ctrl.gamma == pytest.approx(120.2, rel=1e-3)
+    A, Bw, Cz = _same_loop(ctrl, model)
+    assert float(control.linfnorm(control.ss(A, Bw, Cz, 0), tol=1e-10)[0]) == pytest.approx(
+        5.67, rel=1e-2)
+    assert np.linalg.eigvals(A).real.max() == pytest.approx(-1.18, rel=1e-2)
+    assert np.linalg.norm(ctrl.K) == pytest.approx(328, rel=1e-2)
+    assert np.linalg.norm(ctrl.K, 2) == pytest.approx(328, rel=1e-2)
+    assert np.linalg.norm(ctrl.extra["L"]) == pytest.approx(88.1, rel=1e-2)
+    assert sampled_spectral_radius(ctrl, model, 1000.0, 1) == pytest.approx(0.9988, abs=2e-4)
 
 
 def test_grid_reporting_is_complete(tmp_path):
@@ -345,5 +370,8 @@ def test_measured_feedback_variant_is_one_exact_sdp():
     assert eig.real.max() <= -mea.options["decay_rate"] * (1 - 1e-6)
     norm = float(control.linfnorm(control.ss(A, Bw, Cz, 0), tol=1e-10)[0])  # Slycot
     assert norm <= mea.gamma * (1 + 1e-5)
-    # without Young's relation the bound is tighter than the grid's best
+    # without Young's relation the bound is tighter than the grid's best; docs/observer.md:
+    # gamma 3.24, exact norm 1.57
     assert mea.gamma < est.gamma
+    assert mea.gamma == pytest.approx(0.117, rel=1e-2) and norm == pytest.approx(0.0106,
+                                                                                 rel=1e-2)
