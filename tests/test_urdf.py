@@ -269,6 +269,10 @@ def test_spatial_section_quick(monkeypatch):
     monkeypatch.setattr(sp, "contact_offset_rho", spy_rho)
     r = sp.spatial_section("go2", quick=True)
     assert r["dims"]["n_active"] == 12 and r["rho_norm"] > 0
+    # docs/urdf.md: 290 (hinf) / 293 (robust) CVXPY decision variables; the count by hand:
+    # P 12 x 12 (counted n^2, as CVXPY does) + U 12 x 12 + gamma + eta (+ eps1..3)
+    assert r["designs"]["hinf"]["n_variables"] == 144 + 144 + 2 == 290
+    assert r["designs"]["robust"]["n_variables"] == 290 + 3
     m, rho = seen["model"], seen["rho"]
     for meth in ("hinf", "robust", "clqr"):
         d = r["designs"][meth]
