@@ -211,6 +211,9 @@ def test_robust_max_gain_500_is_stable_at_1khz():
     _holds(ctrl, m)
     assert np.linalg.norm(ctrl.K, 2) <= 500.0
     assert ctrl.certificate.extra["sampled"]["stable"]
+    # docs/design.md: "delay margin 19 ms" (measured 18.75 ms; delay_margin itself is
+    # checked against closed forms and a direct discretization in test_sampled.py)
+    assert ctrl.certificate.extra["sampled"]["delay_margin_s"] == pytest.approx(0.019, abs=5e-4)
     # the same verdict from the loop rebuilt here; measured radius 0.9998 (a slow mode),
     # and the unbounded robust design is unstable at 1 kHz (radius > 1)
     assert _radius_1khz_delay1(m, ctrl.K) < 1

@@ -161,6 +161,26 @@ def test_conditioning_floor_barely_moves_gamma(fq):
     assert np.linalg.norm(b.K, 2) > 5e6
 
 
+def _radius_1khz(model, K):
+    """Spectral radius at 1 kHz with one sample of delay, the loop rebuilt here: scipy's
+    ZOH of (A_r, B), state [r; u_held], u_held[k+1] = K r[k]."""
+    import scipy.signal
+
+    n, m = model.B.shape
+    Phi, Gam, *_ = scipy.signal.cont2discrete((model.A_r, model.B, np.eye(n), 0), 1e-3)
+    return float(np.abs(np.linalg.eigvals(np.block([[Phi, Gam], [K, np.zeros((m, m))]]))).max())
+
+
+def test_hinf_max_gain_150_is_stable_at_1khz(fq):
+    """docs/design.md: hinf with max_gain=150 is stable at 1 kHz (gamma 12.8, norm 10.3,
+    ||r_inf|| 1.79 in the gain table; the page notes 10.35 / 1.80 in a later run)."""
+    ctrl = design(fq, "hinf", max_gain=150.0, rate=None)
+    assert _radius_1khz(fq, ctrl.K) < 1
+    assert _shown(ctrl.gamma, "12.8")
+    assert _slycot(fq, ctrl.K) == pytest.approx(10.3, rel=1e-2)
+    assert _r_inf(fq, ctrl.K) == pytest.approx(1.79, rel=1e-2)
+
+
 def _r_inf(model, K):
     rho = 0.412 * np.ones(model.n_static) / np.sqrt(model.n_static)  # the sweep's default
     return float(np.linalg.norm(np.linalg.solve(model.A_r + model.B @ K, model.A_rho @ rho)))
@@ -185,6 +205,9 @@ def test_bound_table_rows(fq, key):
     assert _shown(_r_inf(fq, ctrl.K), r_inf)
     if option == "max_gain":
         assert np.linalg.norm(ctrl.K, 2) <= value
+        # docs/design.md: "robust with max_gain=500 ... (with 1000 it is not [stable at
+        # 1 kHz]), hinf with max_gain=150 (with 300 it is not)": the loop rebuilt from K
+        assert _radius_1khz(fq, ctrl.K) > 1
     else:  # the worst torque over E = {r^T P^-1 r <= 1}: sqrt(K_i P K_i^T)
         P = ctrl.extra["P"]
         worst = np.sqrt(np.einsum("ij,jk,ik->i", ctrl.K, P, ctrl.K))
