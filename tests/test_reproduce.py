@@ -163,7 +163,8 @@ def test_alpha_sweep_keeps_failures_and_reads_the_gain():
 
 
 def test_robot_and_spatial_sections_are_wired(monkeypatch):
-    """The glue to issue 5's and 6's sections (their own cost is tested by their owners)."""
+    """The glue to the robot and spatial sections (the robot claim on real runs is tested in
+    test_robot_claims.py; here only the wiring)."""
     from types import SimpleNamespace
 
     import hinfwalk.experiments.robot_runs as rr
