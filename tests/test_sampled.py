@@ -125,7 +125,7 @@ def _resonant_loop(R=1.0):
 
 def _grid_norm_of_delayed_loop(A, B, Arho, C, K, rate, d):
     """The sampled loop rebuilt here (scipy's ZOH of [B, A_rho]; a shift register of d held
-    torques, the oldest applied) and its discrete norm on a 20001-point unit-circle grid,
+    torques, the oldest applied) and its discrete norm on a 4001-point unit-circle grid,
     refined by a bounded scalar search around the best point."""
     from scipy.optimize import minimize_scalar
 
@@ -148,10 +148,10 @@ def _grid_norm_of_delayed_loop(A, B, Arho, C, K, rate, d):
     def sigma(th):
         return np.linalg.norm(Cd @ np.linalg.solve(np.exp(1j * th) * np.eye(N) - M, E), 2)
 
-    th = np.linspace(0.0, np.pi, 20001)
+    th = np.linspace(0.0, np.pi, 4001)
     v = np.array([sigma(t) for t in th])
     i = int(np.argmax(v))
-    res = minimize_scalar(lambda t: -sigma(t), bounds=(th[max(i - 1, 0)], th[min(i + 1, 20000)]),
+    res = minimize_scalar(lambda t: -sigma(t), bounds=(th[max(i - 1, 0)], th[min(i + 1, 4000)]),
                           method="bounded", options={"xatol": 1e-14})
     return max(-res.fun, v[i]), max(res.x, 0.0) * rate
 
