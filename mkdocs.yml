@@ -71,6 +71,7 @@ nav:
       - Simulation: simulation.md
       - URDF robots: urdf.md
       - Experiments and report: experiments.md
+      - Tests and their independent routes: testing.md
   - API reference:
       - Overview: reference/index.md
       - hinfwalk.model: reference/model.md
