@@ -50,6 +50,8 @@ class RobotSpec:
     overrides: dict = field(default_factory=dict)
     extra_frames: dict = field(default_factory=dict)
     description: str = ""
+    #: flat feet: sole centre and half sizes in the contact frame [m] (None: the default)
+    sole: tuple | None = None
 
 
 _TALOS_LEGS = tuple(f"leg_{s}_{i}_joint" for s in ("left", "right") for i in range(1, 7))
@@ -105,6 +107,7 @@ ROBOTS: dict[str, RobotSpec] = {
         "half_sitting",
         keep_joints=_TALOS_LEGS,
         description="PAL TALOS humanoid (90 kg), legs only (upper body locked), flat feet",
+        sole=((0.0, 0.0), (0.1, 0.065)),
     ),
     "talos-full": RobotSpec(
         "talos-full",
@@ -114,6 +117,7 @@ ROBOTS: dict[str, RobotSpec] = {
         "flat",
         "half_sitting",
         description="PAL TALOS humanoid (90 kg), all 32 joints of talos_reduced, flat feet",
+        sole=((0.0, 0.0), (0.1, 0.065)),
     ),
     "g1": RobotSpec(
         "g1",
@@ -133,6 +137,9 @@ ROBOTS: dict[str, RobotSpec] = {
             f"{s}_sole": (f"{s}_ankle_roll_link", (0.0, 0.0, -0.035)) for s in ("left", "right")
         },
         description="Unitree G1 humanoid (33 kg), legs only (waist and arms locked), flat feet",
+        # the four contact spheres of the URDF's ankle-roll link: x in [-0.05, 0.12],
+        # y in [-0.03, 0.03] (the sole frame is 35 mm below that link, x and y unchanged)
+        sole=((0.035, 0.0), (0.085, 0.03)),
     ),
 }
 
@@ -194,6 +201,7 @@ def _load_kw(name: str) -> tuple[Path, dict]:
         full = _read_model(str(urdf), free_flyer=True)
         locked = tuple(nm for nm in list(full.names)[2:] if nm not in spec.keep_joints)
     kw = {
+        "sole": spec.sole,
         "base": "free-flyer",
         "srdf": srdf,
         "reference": spec.reference,
@@ -209,6 +217,7 @@ def load_builtin(name: str):
     from hinfwalk.model.urdf import load_urdf
 
     urdf, kw = _load_kw(name)
+    kw.pop("sole")
     return load_urdf(urdf, **kw)
 
 

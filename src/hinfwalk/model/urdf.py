@@ -86,9 +86,13 @@ __all__ = [
     "model_from_args",
     "write_flat_quadruped_urdf",
     "read_configuration",
+    "robot_of_model",
 ]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: A flat foot's sole when the robot does not give one: centre and half sizes in the
+#: contact frame [m] (a 20 cm x 10 cm sole centred on the frame).
+DEFAULT_SOLE = ((0.0, 0.0), (0.1, 0.05))
 _REFERENCE_NAMES = ("standing", "half_sitting", "stand", "home", "default")
 
 
@@ -540,6 +544,7 @@ def urdf_robot(
     height: float | None = None,
     pitch: float = 0.0,
     name: str | None = None,
+    sole: tuple[tuple[float, float], tuple[float, float]] | None = None,
     **load_kw,
 ) -> tuple[ContactRobot, np.ndarray, LoadedURDF]:
     """A URDF robot standing on its contacts: ``(robot, q0, loaded)``.
@@ -555,8 +560,16 @@ def urdf_robot(
         The standing configuration; default: found by :func:`stand`.
     height, pitch : float
         Base height (default: free, from the reference legs) and pitch of the found pose.
+    sole : ((cx, cy), (hx, hy)), optional
+        A flat foot's sole in its contact frame: centre and half sizes [m] (the MuJoCo
+        contact box and the centre-of-pressure check); default :data:`DEFAULT_SOLE`.
     """
     lu = load_urdf(path, **load_kw)
+    if sole is None:
+        sole = DEFAULT_SOLE
+    (cx, cy), (hx, hy) = sole
+    if not (hx > 0 and hy > 0):
+        raise InputError(f"the sole's half sizes must be positive; got {(hx, hy)}")
     robot = ContactRobot(
         lu.model,
         contacts_for(list(contacts), contact_type, lu.planar),
@@ -568,6 +581,9 @@ def urdf_robot(
             "reference": lu.reference,
             "contact_type": contact_type,
             "mass": float(sum(i.mass for i in lu.model.inertias)),
+            # what rebuilds this robot from model.json (the robot engines need it)
+            "load": _load_record(load_kw),
+            "soles": {"center": [float(cx), float(cy)], "half_size": [float(hx), float(hy)]},
         },
     )
     if q is None:
@@ -585,6 +601,106 @@ def urdf_robot(
     )
     robot.parameters["pose_source"] = found
     return robot, q0, lu
+
+
+def _load_record(load_kw: dict) -> dict:
+    """The :func:`load_urdf` arguments as plain JSON data (``model.json``'s ``load``)."""
+    srdf = load_kw.get("srdf")
+    return {
+        "base": load_kw.get("base", "auto"),
+        "base_joints": list(load_kw.get("base_joints") or []) or None,
+        "srdf": None if srdf is None else str(srdf),
+        "reference": load_kw.get("reference"),
+        "locked_joints": list(load_kw.get("locked_joints") or ()),
+        "overrides": {k: float(v) for k, v in (load_kw.get("overrides") or {}).items()},
+        "extra_frames": {
+            k: [str(par), [float(x) for x in xyz]]
+            for k, (par, xyz) in (load_kw.get("extra_frames") or {}).items()
+        },
+    }
+
+
+def robot_of_model(model: ConstrainedLinearModel) -> tuple[ContactRobot, np.ndarray]:
+    """The :class:`ContactRobot` a URDF model was linearized from, and its ``q0``.
+
+    Read from ``model.parameters``: ``urdf`` (the file), ``load`` (the :func:`load_urdf`
+    arguments: base, SRDF, locked joints, reference overrides, added frames) and
+    ``contacts`` (frames, constrained rows, targets); ``q0`` is ``model.x0``'s
+    configuration block. A model written before ``load`` was recorded is rebuilt from
+    its built-in robot name, or from the URDF with a free-flyer base.
+
+    Raises
+    ------
+    InputError
+        If the model has no URDF behind it (a bare matrices model), the URDF is gone, or
+        the rebuilt robot does not match the model (sizes, contact targets).
+    """
+    p = dict(model.parameters or {})
+    missing = [k for k in ("urdf", "contacts") if k not in p]
+    if missing or model.x0 is None or model.N is None or model.u0 is None:
+        what = ", ".join(
+            [f"parameters.{k}" for k in missing]
+            + [k for k in ("x0", "N", "u0") if getattr(model, k) is None]
+        )
+        raise InputError(
+            f"model {model.name!r} has no robot behind it (missing {what}): the nonlinear and "
+            "MuJoCo engines rebuild the robot from the URDF a model was made from; write the "
+            "model with 'hinfwalk model <robot>' or 'hinfwalk model urdf PATH --contacts ...', "
+            "or use --engine linear"
+        )
+    load_kw = p.get("load")
+    if load_kw is None:
+        from hinfwalk.model import robots
+
+        if model.name in robots.ROBOTS:
+            _, load_kw = robots._load_kw(model.name)
+            load_kw.pop("sole")
+        else:
+            load_kw = {"base": p.get("base", "auto")}
+    else:
+        load_kw = dict(load_kw)
+        load_kw["extra_frames"] = {
+            k: (par, tuple(xyz)) for k, (par, xyz) in (load_kw.get("extra_frames") or {}).items()
+        }
+        load_kw = {k: v for k, v in load_kw.items() if v is not None}
+    urdf = p["urdf"]
+    if not Path(urdf).is_file():
+        raise InputError(
+            f"model {model.name!r} was made from {urdf}, which is not there any more: "
+            "rebuild the model on this machine ('hinfwalk model ...')"
+        )
+    lu = load_urdf(urdf, **load_kw)
+    nv = lu.model.nv
+    x0 = np.asarray(model.x0, dtype=float)
+    if x0.size != nv + lu.model.nq:
+        raise InputError(
+            f"model {model.name!r}: x0 has {x0.size} entries but the robot rebuilt from {urdf} "
+            f"has nv + nq = {nv} + {lu.model.nq}"
+        )
+    q0 = x0[nv:].copy()
+    contacts = []
+    robot = ContactRobot(
+        lu.model,
+        [Contact(c["frame"], tuple(c["rows"]), np.asarray(c["target"], float))
+         for c in p["contacts"]],
+        lu.actuated,
+        model.name,
+        {k: v for k, v in p.items() if k in ("urdf", "base", "reference", "contact_type",
+                                             "mass", "load", "soles", "builtin")},
+    )
+    for c, M in zip(robot.contacts, robot.frame_placements(q0), strict=True):
+        if np.max(np.abs(M.translation - c.target)) > 1e-6:
+            raise InputError(
+                f"model {model.name!r}: contact '{c.frame}' is at {M.translation.round(6)} in the "
+                f"rebuilt robot's pose but the model has its target at {c.target.round(6)}: the "
+                "URDF changed since the model was made"
+            )
+        contacts.append(Contact(c.frame, c.rows, M.translation.copy(), M.rotation.copy()))
+    if robot.nu != model.n_input:
+        raise InputError(
+            f"model {model.name!r} has {model.n_input} inputs, the rebuilt robot {robot.nu} motors"
+        )
+    return robot.with_contacts(contacts), q0
 
 
 def _scale_inertias(model: pin.Model, factors: np.ndarray) -> pin.Model:

@@ -68,6 +68,11 @@ __all__ = [
     "contact_check",
     "run_metrics",
     "sampled_spectral_radius",
+    "is_flat_quadruped",
+    "default_torque_limit",
+    "contact_wrenches",
+    "contact_check_wrench",
+    "robot_soles",
 ]
 
 #: Baumgarte gains (kp [1/s^2], kd [1/s]) of the nonlinear simulation.
@@ -111,16 +116,64 @@ def _pose(model):
     )
 
 
-def robot_from_model(model, params: dict | None = None) -> tuple[ContactRobot, np.ndarray]:
-    """The modelled robot (contacts at the modelled targets) of a flat-quadruped model.
+def is_flat_quadruped(model) -> bool:
+    """Whether ``model`` is the built-in flat quadruped's (its parameters and pose)."""
+    p = model.parameters or {}
+    return model.name == "flat-quadruped" and all(k in p for k in ("l1", "m1", "l2", "m2",
+                                                                    "pose"))
 
-    Returns ``(robot, q0)`` with ``q0`` the model's equilibrium configuration.
+
+#: Scenario parameter of a URDF robot's mismatch: true / modelled base mass (and inertia).
+BASE_MASS_FACTOR = "base_mass_factor"
+
+
+def _scaled_base(robot: ContactRobot, factor: float) -> ContactRobot:
+    """The robot with its base body's mass and rotational inertia times ``factor``."""
+    if not (factor > 0 and math.isfinite(factor)):
+        raise InputError(f"{BASE_MASS_FACTOR} must be positive; got {factor}")
+    m2 = robot.model.copy()
+    # the base body: the first joint with unactuated velocities (free flyer or URDF base)
+    jb = next(j for j in range(1, m2.njoints)
+              if m2.joints[j].nv and not robot.actuated[m2.joints[j].idx_v])
+    while any(m2.parents[k] == jb and not robot.actuated[m2.joints[k].idx_v]
+              for k in range(1, m2.njoints) if m2.joints[k].nv):
+        jb = next(k for k in range(1, m2.njoints)
+                  if m2.parents[k] == jb and m2.joints[k].nv and
+                  not robot.actuated[m2.joints[k].idx_v])
+    In = m2.inertias[jb]
+    m2.inertias[jb] = pin.Inertia(In.mass * factor, In.lever.copy(), In.inertia * factor)
+    return ContactRobot(m2, robot.contacts, robot.actuated, robot.name, robot.parameters)
+
+
+def robot_from_model(model, params: dict | None = None) -> tuple[ContactRobot, np.ndarray]:
+    """The modelled robot (contacts at the modelled targets) of a model.
+
+    The built-in flat quadruped is rebuilt from its parameters and pose, a URDF robot
+    from the URDF and the contacts recorded in ``model.parameters``
+    (:func:`hinfwalk.model.urdf.robot_of_model`). Returns ``(robot, q0)`` with ``q0``
+    the model's equilibrium configuration. ``params``: the true physical parameters
+    (flat quadruped: ``l1, m1, l2, m2, gravity``; URDF robot: ``base_mass_factor``).
 
     Raises
     ------
     InputError
-        If the model is not the flat quadruped (no parameters / pose).
+        If the model has no robot behind it (a bare matrices model), naming what is missing.
     """
+    if not is_flat_quadruped(model):
+        from hinfwalk.model.urdf import robot_of_model
+
+        if model.name == "flat-quadruped":
+            _flat_params(model)  # its own message: which flat-quadruped fields are missing
+        robot, q0 = robot_of_model(model)
+        if params:
+            bad = set(params) - {BASE_MASS_FACTOR}
+            if bad:
+                raise InputError(
+                    f"a URDF robot's true parameters are {BASE_MASS_FACTOR!r}; got "
+                    f"{', '.join(sorted(bad))}"
+                )
+            robot = _scaled_base(robot, float(params[BASE_MASS_FACTOR]))
+        return robot, q0
     from hinfwalk.model.flat_quadruped import flat_quadruped_robot
 
     p = _flat_params(model, None)
@@ -145,7 +198,8 @@ def true_robot(model, offset: np.ndarray, params: dict | None = None) -> tuple[C
                                                                                 np.ndarray]:
     """The true robot: true parameters, contact targets = modelled + ``offset``.
 
-    ``offset`` stacks the constrained rows of each contact (``[dx, dz]`` per foot).
+    ``offset`` stacks the constrained rows of each contact (``[dx, dz]`` per foot of the
+    flat quadruped; a flat foot's angular rows are a world rotation vector).
     Returns ``(robot, q0)`` with ``q0`` the *modelled* equilibrium (the controller's
     reference; it need not satisfy the true constraints).
     """
@@ -158,27 +212,38 @@ def true_robot(model, offset: np.ndarray, params: dict | None = None) -> tuple[C
     contacts, i = [], 0
     for c in robot.contacts:
         tgt = np.array(c.target, dtype=float)
+        rot = np.zeros(3)
         for row in c.rows:
-            tgt[row] += offset[i]
+            if row < 3:
+                tgt[row] += offset[i]
+            else:  # a flat foot's orientation rows: a world rotation vector
+                rot[row - 3] += offset[i]
             i += 1
-        contacts.append(Contact(c.frame, c.rows, tgt, c.target_rotation))
+        R = pin.exp3(rot) @ np.asarray(c.target_rotation, dtype=float)
+        contacts.append(Contact(c.frame, c.rows, tgt, R))
     return robot.with_contacts(contacts), q0
 
 
 class _KKT:
-    """The KKT dynamics of :meth:`ContactRobot.constrained_dynamics`, point contacts only,
-    with preallocated buffers and one kinematics pass (the same equations, about 2-3x
-    faster; ``tests/test_nonlinear.py`` checks it against the robot's own method)."""
+    """The KKT dynamics of :meth:`ContactRobot.constrained_dynamics` with preallocated
+    buffers and one kinematics pass (the same equations, about 2-3x faster;
+    ``tests/test_nonlinear.py`` checks it against the robot's own method).
+
+    Point contacts constrain rows of the frame's linear velocity, flat feet also of its
+    angular velocity (LOCAL_WORLD_ALIGNED); the Baumgarte and projection residual of a
+    flat foot's orientation is the world-frame rotation vector
+    ``log3(R R_target^T)``, whose derivative is the angular velocity the Jacobian's
+    angular rows give (to first order)."""
 
     def __init__(self, robot: ContactRobot) -> None:
-        if any(c.kind != "point" for c in robot.contacts):
-            raise InputError("the nonlinear simulation supports point contacts only")
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()
         self.fids = list(robot.frame_ids)
         self.rows = [list(c.rows) for c in robot.contacts]
         self.targets = [np.asarray(c.target, dtype=float) for c in robot.contacts]
+        self.rot_targets = [np.asarray(c.target_rotation, dtype=float).T
+                            if any(r >= 3 for r in c.rows) else None for c in robot.contacts]
         nv, k = robot.nv, robot.n_constraints
         self.nv, self.k = nv, k
         self.kkt = np.zeros((nv + k, nv + k))
@@ -195,16 +260,19 @@ class _KKT:
         pin.computeJointJacobians(model, data)
         K, rhs = self.kkt, self.rhs
         i = nv
-        for fid, rows, tgt in zip(self.fids, self.rows, self.targets, strict=True):
+        for fid, rows, tgt, Rt in zip(self.fids, self.rows, self.targets, self.rot_targets,
+                                      strict=True):
             Jf = pin.getFrameJacobian(model, data, fid, _LWA)[rows]
-            acc = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).linear[rows]
+            a6 = pin.getFrameClassicalAcceleration(model, data, fid, _LWA)
+            acc = (a6.linear[rows] if Rt is None
+                   else np.concatenate([a6.linear, a6.angular])[rows])
             nr = len(rows)
             K[i : i + nr, :nv] = Jf
             K[:nv, i : i + nr] = -Jf.T
             g = -acc
             if baumgarte is not None:
                 kp, kd = baumgarte
-                g = g - kd * (Jf @ v) - kp * (data.oMf[fid].translation[rows] - tgt[rows])
+                g = g - kd * (Jf @ v) - kp * self._residual(data.oMf[fid], rows, tgt, Rt)
             rhs[i : i + nr] = g
             i += nr
         M = pin.crba(model, data, q)
@@ -218,14 +286,21 @@ class _KKT:
             raise np.linalg.LinAlgError("singular KKT matrix")
         return sol[:nv], sol[nv:]
 
+    @staticmethod
+    def _residual(M, rows, tgt, Rt):
+        if Rt is None:
+            return M.translation[rows] - tgt[rows]
+        return np.concatenate([M.translation - tgt, pin.log3(M.rotation @ Rt)])[rows]
+
     def constraints(self, q):
         """``(h(q), J(q))``."""
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         hs, Js = [], []
-        for fid, rows, tgt in zip(self.fids, self.rows, self.targets, strict=True):
-            hs.append(data.oMf[fid].translation[rows] - tgt[rows])
+        for fid, rows, tgt, Rt in zip(self.fids, self.rows, self.targets, self.rot_targets,
+                                      strict=True):
+            hs.append(self._residual(data.oMf[fid], rows, tgt, Rt))
             Js.append(pin.getFrameJacobian(model, data, fid, _LWA)[rows])
         return np.concatenate(hs), np.vstack(Js)
 
@@ -283,11 +358,11 @@ def consistent_state(
     """
     q = np.array(q_guess, dtype=float)
     act = robot.actuated
+    kkt = _KKT(robot)
     for _ in range(50):
-        h = robot.constraint_residual(q)
+        h, J = kkt.constraints(q)
         if np.max(np.abs(h)) < tol:
             break
-        J = robot.constraint_jacobian(q)
         if keep_base:
             Ja = J[:, act]
             try:
@@ -302,7 +377,7 @@ def consistent_state(
     else:
         raise RobotError(
             "cannot place the robot on its true contacts from the requested initial pose "
-            f"(residual {np.max(np.abs(robot.constraint_residual(q))):.3g} m): reduce the "
+            f"(residual {np.max(np.abs(kkt.constraints(q)[0])):.3g} m): reduce the "
             "offset or the initial error"
         )
     v = np.zeros(robot.nv) if v_guess is None else np.asarray(v_guess, dtype=float)
@@ -327,6 +402,9 @@ class Feedback:
         Control rate [Hz].
     difference : callable
         ``difference(q0, q)`` of the robot (tangent-space error).
+    torque_limit : float or ndarray, optional
+        Motor saturation: the torques are clipped to ``+-torque_limit`` (scalar or one
+        per input); default none.
 
     Raises
     ------
@@ -334,7 +412,10 @@ class Feedback:
         If ``K`` does not fit the model or the model lacks ``N``/``x0``/``u0``.
     """
 
-    def __init__(self, controller, model, rate: float, difference=None) -> None:
+    def __init__(self, controller, model, rate: float, difference=None,
+                 torque_limit=None) -> None:
+        self.torque_limit = None if torque_limit is None else np.broadcast_to(
+            np.asarray(torque_limit, dtype=float), (np.size(model.u0),))
         if model.N is None or model.x0 is None or model.u0 is None:
             raise InputError("the model needs N, x0 and u0 to run a controller on the robot")
         K = np.asarray(getattr(controller, "K", controller), dtype=float)
@@ -395,7 +476,10 @@ class Feedback:
     def __call__(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One control sample: returns ``(u, r)`` (and advances the observer one period)."""
         r = self.active_state(q, v)
-        return self.step(r), r
+        u = self.step(r)
+        if self.torque_limit is not None:
+            u = np.clip(u, -self.torque_limit, self.torque_limit)
+        return u, r
 
     def step(self, r: np.ndarray) -> np.ndarray:
         """The torque for a measured active state ``r`` (advances the observer one period)."""
@@ -606,10 +690,119 @@ def run_metrics(
 def _setup(model, scenario, robot=None):
     """True robot and consistent initial state of a scenario."""
     robot_t, q0 = true_robot(model, scenario.offset, scenario.params)
-    q_guess = np.array(q0, dtype=float)
-    q_guess[:3] += np.asarray(scenario.body_error, dtype=float)
+    err = np.asarray(scenario.body_error, dtype=float).ravel()
+    base = ~robot_t.actuated
+    if err.size != int(base.sum()):
+        raise InputError(
+            f"body_error must have one entry per base velocity coordinate ({int(base.sum())} "
+            f"for {robot_t.name}); got {err.size}"
+        )
+    dq = np.zeros(robot_t.nv)
+    dq[base] = err  # flat quadruped: [x, z, pitch]; free flyer: [v_lin; w] (base axes)
+    q_guess = robot_t.integrate(np.array(q0, dtype=float), dq)
     q_init, v_init = consistent_state(robot_t, q_guess, scenario.initial_velocity)
     return robot_t, q0, q_init, v_init
+
+
+def default_torque_limit(robot: ContactRobot, model) -> np.ndarray | None:
+    """The motors' effort limits of a URDF robot (``None``: the flat quadruped, unlimited).
+
+    Joints whose URDF gives no (or a non-finite) effort limit are unlimited (``inf``).
+    """
+    if is_flat_quadruped(model):
+        return None
+    eff = np.asarray(robot.model.effortLimit, dtype=float)[robot.actuated]
+    eff = np.where(np.isfinite(eff) & (eff > 0) & (eff < 1e300), eff, np.inf)
+    return None if np.all(np.isinf(eff)) else eff
+
+
+def contact_wrenches(robot: ContactRobot, lam: np.ndarray) -> np.ndarray:
+    """``[fx, fy, fz, mx, my, mz]`` per contact (ground on robot, world axes, at the
+    contact frame), stacked: shape ``(6 n_contacts,)``."""
+    return np.concatenate(robot.contact_forces(lam)) if robot.contacts else np.zeros(0)
+
+
+def contact_check_wrench(
+    t: np.ndarray,
+    wrenches: np.ndarray,
+    mu: float,
+    names: list[str],
+    soles: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] | None = None,
+    *,
+    normal_tol: float = 0.0,
+) -> dict[str, Any]:
+    """Feasibility of 3-D contact wrenches: lift, slip and (flat feet) tilt.
+
+    Parameters
+    ----------
+    t : (T,)
+    wrenches : (T, 6 n_contacts)
+        :func:`contact_wrenches` per sample.
+    mu : float
+        Friction coefficient: a contact *slips* when ``hypot(fx, fy) > mu fz``.
+    names : list of str
+        Contact names (frames).
+    soles : list of (R, center, half) or None
+        Per flat foot its sole (orientation ``R`` of the contact frame, centre and half
+        sizes in that frame): it *tilts* when the centre of pressure
+        ``(-m_y / f_z, m_x / f_z)`` (for a level sole) leaves the sole. ``None``: point.
+
+    Returns
+    -------
+    dict
+        As :func:`contact_check`, events of kind ``lift`` (``f_z <= normal_tol``),
+        ``slip`` and ``tilt``.
+    """
+    t = np.asarray(t, dtype=float)
+    W = np.asarray(wrenches, dtype=float)
+    nc = len(names)
+    W = W.reshape(W.shape[0], nc, 6)
+    events: list[dict] = []
+    fz_min, ratio_max = math.inf, 0.0
+    soles = soles or [None] * nc
+    for i, name in enumerate(names):
+        f, m = W[:, i, :3], W[:, i, 3:]
+        fz = f[:, 2]
+        ft = np.hypot(f[:, 0], f[:, 1])
+        if fz.size:
+            fz_min = min(fz_min, float(np.min(fz)))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = np.where(fz > 0, ft / np.where(fz > 0, fz, 1.0), math.inf)
+            ratio_max = max(ratio_max, float(np.max(ratio)))
+        up = fz > normal_tol
+        kinds = [("lift", np.flatnonzero(~up)), ("slip", np.flatnonzero(up & (ft > mu * fz)))]
+        if soles[i] is not None:
+            R, c, h = soles[i]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                cop_w = np.column_stack([-m[:, 1] / np.where(up, fz, 1.0),
+                                         m[:, 0] / np.where(up, fz, 1.0), np.zeros(fz.size)])
+            cop = cop_w @ np.asarray(R)  # world offsets in the sole's axes (R^T p per row)
+            out = (np.abs(cop[:, 0] - c[0]) > h[0]) | (np.abs(cop[:, 1] - c[1]) > h[1])
+            kinds.append(("tilt", np.flatnonzero(up & out)))
+        for kind, idx in kinds:
+            if idx.size:
+                events.append({"foot": name, "kind": kind, "time": float(t[idx[0]]),
+                               "samples": int(idx.size)})
+    events.sort(key=lambda e: e["time"])
+    return {
+        "feasible": not events,
+        "first_violation_time": events[0]["time"] if events else None,
+        "events": events,
+        "min_normal_force": fz_min,
+        "max_friction_ratio": ratio_max,
+        "friction": mu,
+    }
+
+
+def robot_soles(robot: ContactRobot) -> list:
+    """Per contact ``(R, center, half)`` of a flat foot's sole (``None`` for a point)."""
+    so = robot.parameters.get("soles") or {}
+    from hinfwalk.model.urdf import DEFAULT_SOLE
+
+    c = np.asarray(so.get("center", DEFAULT_SOLE[0]), dtype=float)
+    h = np.asarray(so.get("half_size", DEFAULT_SOLE[1]), dtype=float)
+    return [(np.asarray(k.target_rotation), c, h) if k.kind == "flat" else None
+            for k in robot.contacts]
 
 
 def simulate_nonlinear(
@@ -645,8 +838,9 @@ def simulate_nonlinear(
     project : bool
         Project onto the constraint manifold after every step.
     torque_limit : float or array, optional
-        Clip the torques to ``+-torque_limit`` (motor saturation); default none
-        (the peak is reported instead).
+        Clip the torques to ``+-torque_limit`` (motor saturation); default: a URDF
+        robot's effort limits (:func:`default_torque_limit`), none for the flat
+        quadruped (the peak is reported instead); ``numpy.inf``: none.
     initial_state : (q, v), optional
         Start here instead of the scenario's state (it is projected onto the true
         constraints).
@@ -676,11 +870,11 @@ def simulate_nonlinear(
     if initial_state is not None:
         q, v = (np.asarray(a, dtype=float) for a in initial_state)
         q, v, _, _ = project_state(robot, q, v)
-    fb = Feedback(controller, model, rate, robot.difference)
+    flat = is_flat_quadruped(model)
+    lim = default_torque_limit(robot, model) if torque_limit is None else torque_limit
+    fb = Feedback(controller, model, rate, robot.difference, torque_limit=lim)
     if fb.u0.shape != (robot.nu,):
         raise InputError(f"model u0 has {fb.u0.size} entries, the robot {robot.nu} motors")
-    lim = None if torque_limit is None else np.broadcast_to(
-        np.asarray(torque_limit, dtype=float), (robot.nu,))
 
     n_steps = int(round(scenario.duration * rate))
     h = 1.0 / (rate * substeps)
@@ -689,7 +883,7 @@ def simulate_nonlinear(
     rec_t = np.zeros(T)
     rec_q, rec_v = np.zeros((T, nq)), np.zeros((T, nv))
     rec_r, rec_u = np.zeros((T, model.n_active)), np.zeros((T, robot.nu))
-    rec_f = np.zeros((T, robot.n_constraints))
+    rec_f = np.zeros((T, robot.n_constraints if flat else 6 * len(robot.contacts)))
     rec_d = np.zeros(T)
     bg = baumgarte
 
@@ -707,8 +901,6 @@ def simulate_nonlinear(
         u_cmd, r = fb(q, v)
         u = u_cmd if delay_samples == 0 else (u_prev if k else u_cmd)
         u_prev = u_cmd
-        if lim is not None:
-            u = np.clip(u, -lim, lim)
         try:
             a1, lam = f(q, v, u, tk)
         except np.linalg.LinAlgError:
@@ -716,7 +908,8 @@ def simulate_nonlinear(
             k_end = k - 1
             break
         rec_t[k], rec_q[k], rec_v[k], rec_r[k], rec_u[k] = tk, q, v, r, u
-        rec_f[k] = lam  # rows (x, z) per foot: J^T lam is the force on the robot
+        # flat quadruped: rows (x, z) per foot; else the 6-D wrench per contact
+        rec_f[k] = lam if flat else contact_wrenches(robot, lam)
         rec_d[k] = scenario.disturbance_value(tk)
         dq_norm = float(np.max(np.abs(robot.difference(q0, q))))
         if not np.all(np.isfinite(q)) or dq_norm > DIVERGENCE_LIMIT:
@@ -768,7 +961,11 @@ def simulate_nonlinear(
         d=rec_d[sl],
     )
     metrics = run_metrics(res.t, res.r, res.u, fb.u0, scenario.ss_window)
-    cc = contact_check(res.t, res.forces, scenario.friction)
+    if flat:
+        cc = contact_check(res.t, res.forces, scenario.friction)
+    else:
+        cc = contact_check_wrench(res.t, res.forces, scenario.friction,
+                                  [c.frame for c in robot.contacts], robot_soles(robot))
     metrics.update(
         contact_feasible=cc["feasible"],
         lift_or_slip_time=cc["first_violation_time"],
@@ -785,6 +982,8 @@ def simulate_nonlinear(
         delay_samples=delay_samples,
         substeps=substeps,
         integrator="RK4 fixed step, ZOH control",
+        torque_limit=None if lim is None else np.broadcast_to(
+            np.asarray(lim, dtype=float), (robot.nu,)).tolist(),
         baumgarte=None if baumgarte is None else list(baumgarte),
         projection=project,
         wall_time_s=time.perf_counter() - t_wall,
@@ -793,5 +992,6 @@ def simulate_nonlinear(
         metrics["ss_error"] = math.inf
     res.metrics = metrics
     res.extra = {"q0_model": q0, "u0_model": fb.u0, "targets": [c.target.tolist() for c in
-                                                                 robot.contacts]}
+                                                                 robot.contacts],
+                 "contacts": [c.frame for c in robot.contacts]}
     return res

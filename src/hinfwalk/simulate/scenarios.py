@@ -210,12 +210,12 @@ class Scenario:
             d = float(self._d()(t))
             if d != 0.0:
                 f = np.zeros(nv)
-                f[:3] = d * self.wrench
+                f[: self.wrench.size] = d * self.wrench
         p = self.push
         if p is not None and p.start <= t < p.start + p.duration:
             f = np.zeros(nv) if f is None else f
-            f[0] += p.force[0]
-            f[1] += p.force[1]
+            F = np.asarray(p.force, dtype=float)
+            f[: F.size] += F
         return f
 
     def disturbance_value(self, t: float) -> float:
@@ -291,7 +291,10 @@ def _initial_body_error() -> np.ndarray:
 
 
 def disturbance_wrench(model, robot, q0: np.ndarray, rho_hat: np.ndarray) -> np.ndarray:
-    """Body wrench ``F = [Fx, Fz, My]`` whose first-order effect on ``r`` is ``A_rho rho_hat``.
+    """Base wrench ``F`` whose first-order effect on ``r`` is ``A_rho rho_hat``.
+
+    ``F`` is a generalized force on the base coordinates: ``[Fx, Fz, My]`` for the flat
+    quadruped, ``[f; m]`` in the base frame for a free-flyer base.
 
     Solves ``Z^T P S_b F = (A_rho rho_hat)_v`` (see the module docstring). ``Z`` is read
     from ``model.N`` (its velocity block).
@@ -305,15 +308,19 @@ def disturbance_wrench(model, robot, q0: np.ndarray, rho_hat: np.ndarray) -> np.
     Hi = np.linalg.inv(H)
     P = Hi - Hi @ J.T @ np.linalg.solve(J @ Hi @ J.T, J @ Hi)
     target = (np.asarray(model.A_rho) @ rho_hat)[: n // 2]
-    M = Zv.T @ P[:, :3]
+    M = Zv.T @ P[:, ~robot.actuated]  # the base rows (3 planar, 6 free flyer)
     F, *_ = np.linalg.lstsq(M, target, rcond=None)
     return F
 
 
 def make_scenario(
-    name: str, model, *, quick: bool = False, robot=None, q0=None, **overrides
+    name: str, model, *, quick: bool = False, robot=None, q0=None,
+    contact_offset=None, **overrides
 ) -> Scenario:
-    """Build a named scenario for a flat-quadruped model.
+    """Build a named scenario for a model (the flat quadruped's or a URDF robot's).
+
+    For a URDF robot see :func:`_urdf_scenario` (``contact_offset``: the displacement of
+    every contact, default :data:`URDF_CONTACT_OFFSET`).
 
     Parameters
     ----------
@@ -348,9 +355,10 @@ def make_scenario(
             f"unknown scenario field(s) {', '.join(sorted(bad))}; "
             f"known: {', '.join(sorted(fields))}"
         )
-    from hinfwalk.simulate.nonlinear import _flat_params
+    from hinfwalk.simulate.nonlinear import is_flat_quadruped
 
-    _flat_params(model)  # InputError for a model that is not the flat quadruped
+    if not is_flat_quadruped(model):
+        return _urdf_scenario(key, model, quick, robot, q0, contact_offset, overrides)
     n_c = 4
     zero_offset = np.zeros(n_c)
     duration = _DURATION[key][1 if quick else 0]
@@ -406,6 +414,106 @@ def make_scenario(
         raise InputError("body_error must have 3 entries [dx, dz, dpitch]")
     if sc.wrench.shape != (3,):
         raise InputError("wrench must have 3 entries [Fx, Fz, My]")
+    if not (sc.duration > 0 and math.isfinite(sc.duration)):
+        raise InputError(f"duration must be positive and finite, got {sc.duration}")
+    if not (sc.friction > 0 and math.isfinite(sc.friction)):
+        raise InputError(f"friction must be positive, got {sc.friction}")
+    return sc.replace(ss_window=min(float(sc.ss_window), float(sc.duration)))
+
+
+#: URDF robots, ``offset``: every contact displaced by this vector (world) [m].
+URDF_CONTACT_OFFSET = (OFFSET_SIZE, 0.0, 0.0)
+#: URDF robots, ``mismatch``: true / modelled mass (and inertia) of the base body.
+URDF_BASE_MASS_FACTOR = 1.10
+#: Mass of the flat quadruped [kg]: a URDF robot's push is :data:`PUSH_FORCE` times its
+#: mass over this one (the same velocity change, 0.18 m/s).
+FLAT_QUADRUPED_MASS = 22.0
+
+
+def _check_vec(sc: Scenario, name: str, n: int, what: str) -> None:
+    if getattr(sc, name).shape != (n,):
+        raise InputError(f"{name} must have {n} entries ({what}); got "
+                         f"{getattr(sc, name).size}")
+
+
+def _urdf_scenario(key, model, quick, robot, q0, contact_offset, overrides) -> Scenario:
+    """A named scenario of a URDF robot.
+
+    * ``offset``: every contact displaced by ``contact_offset`` (default 2 cm along x;
+      a flat foot keeps its orientation): ``Scenario.offset`` holds the constrained rows;
+    * ``body_error``: the base's tangent coordinates (free flyer ``[v_lin, w]`` in the
+      base frame): :data:`INITIAL_ERROR_SCALE` x (1 cm forward, 2 cm up, 0.05 rad pitch);
+    * ``sine`` / ``square``: the base wrench of :func:`disturbance_wrench` (6 entries,
+      base frame), scaled like the flat quadruped's;
+    * ``push``: a force along the base's x axis, :data:`PUSH_FORCE` x mass / 22 kg, for
+      :data:`PUSH_DURATION` s from :data:`PUSH_START`;
+    * ``mismatch``: the base body's mass and inertia x :data:`URDF_BASE_MASS_FACTOR`,
+      contacts where the model puts them.
+    """
+    from hinfwalk.model.linearize import static_state_from_contact_offset
+    from hinfwalk.simulate.nonlinear import BASE_MASS_FACTOR, robot_from_model
+
+    if robot is None or q0 is None:
+        robot, q0 = robot_from_model(model)
+    try:
+        from hinfwalk.simulate.linear import RHO_NORM
+    except ImportError:  # pragma: no cover
+        RHO_NORM = 0.412
+    d = np.asarray(URDF_CONTACT_OFFSET if contact_offset is None else contact_offset,
+                   dtype=float).ravel()
+    if d.shape != (3,) or not np.all(np.isfinite(d)):
+        raise InputError(f"contact_offset must be 3 finite numbers [dx, dy, dz] (m); got {d}")
+    rows = []
+    for c in robot.contacts:
+        rows.append(np.concatenate([d, np.zeros(3)])[list(c.rows)])
+    offset_full = np.concatenate(rows)
+    rho_full = static_state_from_contact_offset(model, offset_full)
+    n_base = int((~robot.actuated).sum())
+    fields = {f.name for f in dataclasses.fields(Scenario)}
+    bad = set(overrides) - fields
+    if bad:
+        raise InputError(
+            f"unknown scenario field(s) {', '.join(sorted(bad))}; known: {', '.join(sorted(fields))}"
+        )
+    still = key in ("rest", "mismatch")
+    offset = np.zeros_like(offset_full) if still else offset_full
+    rho = np.zeros(model.n_static) if still else rho_full
+    scale = float(np.linalg.norm(rho_full)) / RHO_NORM
+    err3 = _initial_body_error()  # [dx, dz, dpitch]
+    err = np.zeros(n_base)
+    if n_base == 6:
+        err[[0, 2, 4]] = err3
+    elif n_base == 3:
+        err[:] = err3
+    mass = float(sum(i.mass for i in robot.model.inertias))
+    kw: dict = {
+        "name": key,
+        "description": SCENARIOS[key],
+        "duration": _DURATION[key][1 if quick else 0],
+        "offset": offset,
+        "body_error": np.zeros(n_base) if key == "rest" else err,
+        "rho": rho,
+        "rho_scale": scale,
+        "wrench": np.zeros(n_base),
+    }
+    if key in ("sine", "square"):
+        kw["disturbance"] = "sines" if key == "sine" else "square"
+        rho_hat = rho_full / np.linalg.norm(rho_full)
+        kw["wrench"] = scale * disturbance_wrench(model, robot, q0, rho_hat)
+        kw["ss_window"] = 1.0 if quick else (2 * math.pi if key == "sine" else 1.0)
+    if key == "push":
+        force = np.zeros(min(n_base, 3))
+        force[0] = PUSH_FORCE * mass / FLAT_QUADRUPED_MASS
+        kw["push"] = Push(PUSH_START, PUSH_DURATION, force)
+    if key == "mismatch":
+        kw["params"] = {BASE_MASS_FACTOR: URDF_BASE_MASS_FACTOR}
+    kw.update(overrides)
+    for k in ("offset", "body_error", "wrench"):
+        kw[k] = np.asarray(kw[k], dtype=float).ravel()
+    sc = Scenario(**kw)
+    _check_vec(sc, "offset", robot.n_constraints, "the constrained rows of every contact")
+    _check_vec(sc, "body_error", n_base, "the base's velocity coordinates")
+    _check_vec(sc, "wrench", n_base, "a generalized force on the base coordinates")
     if not (sc.duration > 0 and math.isfinite(sc.duration)):
         raise InputError(f"duration must be positive and finite, got {sc.duration}")
     if not (sc.friction > 0 and math.isfinite(sc.friction)):
