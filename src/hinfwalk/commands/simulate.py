@@ -126,10 +126,18 @@ def plot_robot_run(res, path: Path, title: str) -> Path:
     names = ["x [m]", "z [m]", "pitch [rad]", "hip front [rad]", "knee front [rad]",
              "hip rear [rad]", "knee rear [rad]"]
     q0 = np.asarray(res.extra.get("q0_model", res.q[0]))
-    for i in range(res.q.shape[1]):
+    if res.q.shape[1] != len(names):  # a URDF robot: its joints (tangent error, no legend)
+        names = []
+        dq = res.q - q0[None, :] if res.q.shape[1] == q0.size else res.q
+        if res.q.shape[1] == res.v.shape[1] + 1:  # free flyer: skip the quaternion
+            dq = np.delete(dq, [3, 4, 5, 6], axis=1)
+        for i in range(dq.shape[1]):
+            a.plot(t, dq[:, i], lw=0.8)
+    for i in range(res.q.shape[1] if names else 0):
         a.plot(t, res.q[:, i] - q0[i], lw=1, label=names[i] if i < len(names) else f"q{i}")
     a.set_ylabel("q - q0 (m, rad)")
-    a.legend(ncol=2, fontsize=8, loc="upper right")
+    if names:
+        a.legend(ncol=2, fontsize=8, loc="upper right")
     a.set_title("configuration error")
     a = ax[1, 0]
     jn = ["hip front", "knee front", "hip rear", "knee rear"]
@@ -137,11 +145,19 @@ def plot_robot_run(res, path: Path, title: str) -> Path:
         a.plot(t, res.u[:, i], lw=1, label=jn[i] if i < len(jn) else f"u{i}")
     a.set_ylabel("joint torque u [N m]")
     a.set_xlabel("time t [s]")
-    a.legend(ncol=2, fontsize=8, loc="upper right")
+    a.legend(ncol=2 if res.u.shape[1] <= 4 else 4, fontsize=7, loc="upper right")
     a.set_title(f"torques (peak {res.metrics.get('peak_torque', math.nan):.3g} N m)")
     a = ax[1, 1]
     mu = res.scenario.get("friction", 0.7)
-    for j, foot in enumerate(("front", "rear")):
+    contacts = res.extra.get("contacts") or []
+    wrench = bool(contacts) and res.forces.shape[1] == 6 * len(contacts)
+    for j, foot in enumerate(contacts if wrench else ()):  # 3-D robots: normal / tangential
+        W = res.forces[:, 6 * j : 6 * j + 6]
+        (ln,) = a.plot(t, W[:, 2], lw=1.2, label=f"{foot} $f_z$")
+        a.plot(t, np.hypot(W[:, 0], W[:, 1]), "--", lw=1, color=ln.get_color(),
+               label=f"{foot} $|f_t|$")
+        a.plot(t, mu * W[:, 2], ":", lw=0.8, color=ln.get_color())
+    for j, foot in enumerate(() if wrench else ("front", "rear")):
         if res.forces.shape[1] >= 2 * j + 2:
             (ln,) = a.plot(t, res.forces[:, 2 * j + 1], lw=1.2, label=f"{foot} normal $f_z$")
             a.plot(t, res.forces[:, 2 * j], "--", lw=1, color=ln.get_color(),
@@ -208,6 +224,8 @@ def plot_linear_run(arrays: dict, metrics: dict, path: Path, title: str) -> Path
 def write_robot_run(res, out: Path, title: str) -> dict[str, Path]:
     """Write npz, CSV, PNG and summary.json of a robot run into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
+    contacts = res.extra.get("contacts") or []
+    wrench = bool(contacts) and res.forces.shape[1] == 6 * len(contacts)
     meta = _clean({
         "engine": res.engine, "scenario": res.scenario, "method": res.method,
         "metrics": res.metrics,
@@ -216,6 +234,17 @@ def write_robot_run(res, out: Path, title: str) -> dict[str, Path]:
                   "forces": "N, ground on robot, [fx_front, fz_front, fx_rear, fz_rear]",
                   "d": "scaled disturbance s d(t) (static-state units)"},
     })
+    if wrench:
+        meta["contacts"] = list(contacts)
+        meta["units"]["q"] = "Pinocchio configuration (free flyer: x y z [m], qx qy qz qw)"
+        meta["units"]["v"] = "Pinocchio velocity (free flyer: base frame), m/s, rad/s"
+        meta["units"]["forces"] = ("N, N m: ground on robot, [fx fy fz mx my mz] per contact "
+                                   "(world axes, about the contact frame)")
+    out_files = {}
+    if res.extra.get("mjcf"):  # the MJCF that ran, to open in MuJoCo's viewer
+        out_files["mjcf"] = out / "robot.xml"
+        out.mkdir(parents=True, exist_ok=True)
+        write_atomic(out_files["mjcf"], res.extra["mjcf"])
     npz = out / "trajectory.npz"
     np.savez(npz, t=res.t, q=res.q, v=res.v, r=res.r, u=res.u, forces=res.forces, d=res.d,
              meta=json.dumps(meta))
@@ -230,7 +259,7 @@ def write_robot_run(res, out: Path, title: str) -> dict[str, Path]:
     png = plot_robot_run(res, out / "trajectory.png", title)
     summary = out / "summary.json"
     write_atomic(summary, dumps(meta))
-    return {"npz": npz, "csv": csv, "png": png, "summary": summary}
+    return {"npz": npz, "csv": csv, "png": png, "summary": summary, **out_files}
 
 
 def run(args) -> int:
@@ -271,6 +300,9 @@ def run(args) -> int:
     delay = getattr(args, "delay", None)
     if delay is not None:
         sim_kw["delay_samples"] = delay
+    limit = getattr(args, "torque_limit", None)
+    if limit is not None:  # default: the URDF's effort limits (a URDF robot)
+        sim_kw["torque_limit"] = np.asarray(limit, dtype=float)
     if engine == "nonlinear":
         from hinfwalk.simulate.nonlinear import simulate_nonlinear
 
@@ -285,6 +317,9 @@ def run(args) -> int:
         f"FOOT LIFT/SLIP at t = {m['lift_or_slip_time']:.3f} s")
     state = "DIVERGED (fell) at t = {:.3f} s".format(m["divergence"]["time"]) if m["diverged"] \
         else f"ss error {m['ss_error']:.4g}"
+    if not m["contact_feasible"]:
+        ev = m["contact"]["events"][0]
+        flag = f"{ev['kind'].upper()} of {ev['foot']} at t = {ev['time']:.3f} s"
     print(f"{engine} {scenario.name}: {state}, peak torque {m['peak_torque']:.4g} N m, {flag}; "
-          f"wrote {out}")
+          f"wrote {out}" + (f" (MJCF: {out / 'robot.xml'})" if res.extra.get("mjcf") else ""))
     return 0

@@ -271,8 +271,17 @@ def simulate_mujoco(
     """
     import mujoco as mj
 
+    from hinfwalk.simulate.nonlinear import is_flat_quadruped
     from hinfwalk.simulate.scenarios import resolve_run
 
+    if not is_flat_quadruped(model):  # any other robot: the MJCF generated from its URDF
+        from hinfwalk.simulate.mujoco_robot import simulate_mujoco_robot
+
+        return simulate_mujoco_robot(
+            controller, model, scenario, rate=rate, timestep=timestep,
+            torque_limit=torque_limit, initial_state=initial_state,
+            stop_on_divergence=stop_on_divergence, delay_samples=delay_samples, xml=xml,
+        )
     t_wall = time.perf_counter()
     scenario, rate = resolve_run(scenario, model, rate, delay_samples)
     u_prev = None
