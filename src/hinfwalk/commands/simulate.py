@@ -58,6 +58,12 @@ def resolve_model(controller, model_arg: str | None):
         from hinfwalk.model.flat_quadruped import flat_quadruped_model
 
         model = flat_quadruped_model()
+    name = controller.model_name or ""
+    if name and model.name and name != model.name:
+        raise InputError(
+            f"the controller was designed on model {name!r}, the model given is "
+            f"{model.name!r}: give the model.json it was designed on (--model)"
+        )
     K = np.asarray(controller.K)
     if K.shape != (model.n_input, model.n_active):
         raise InputError(
