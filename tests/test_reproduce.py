@@ -23,7 +23,7 @@ def quick_report(tmp_path_factory):
     out.mkdir()
     (out / "stale.txt").write_text("from an earlier run")
     rc = main(["reproduce", "--out", str(out), "--quick", "--seed", "3", "--skip", "robot",
-               "spatial"])
+               "spatial", "robot-urdf"])
     data = json.loads((out / "report.json").read_text())
     return root, out, rc, data
 

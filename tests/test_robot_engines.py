@@ -8,6 +8,7 @@ engines against each other; the shipped flat-quadruped MJCF against the generate
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pinocchio as pin
@@ -290,3 +291,18 @@ def test_bad_input_names_what_is_missing(models, tmp_path):
     ok = simulate_nonlinear(np.zeros((12, 12)), load_model(tmp_path / "go2.json"),
                             make_scenario("rest", go2, duration=0.01))
     assert ok.metrics["completed"]
+
+
+def test_robot_urdf_report_section_quick(tmp_path):
+    from hinfwalk.experiments.robot_urdf import plot_robot_urdf, robot_urdf_section
+
+    sec = robot_urdf_section(quick=True, robots=("go2",))
+    assert sec["available"]
+    d = sec["designs"][0]
+    # the design kept stands at 1 kHz with one sample of delay (certified by its radius)
+    assert d["stands"] and d["spectral_radius"] < 1.0
+    engines = {(r["scenario"], r["engine"]) for r in sec["rows"]}
+    assert engines == {(s, e) for s in ("offset", "push") for e in ("nonlinear", "mujoco")}
+    assert all(math.isfinite(r["ss_error"]) for r in sec["rows"])
+    assert "| go2 |" in sec["markdown"]
+    assert plot_robot_urdf(sec, tmp_path / "f.png").stat().st_size > 1000

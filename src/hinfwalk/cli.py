@@ -97,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--skip",
         nargs="+",
-        choices=["robot", "spatial"],
+        choices=["robot", "spatial", "robot-urdf"],
         default=[],
         help="leave out the nonlinear/MuJoCo (robot) or spatial-quadruped section",
     )

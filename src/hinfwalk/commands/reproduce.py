@@ -55,6 +55,34 @@ def _terminate_as_exit():
     return signal.signal(signal.SIGTERM, handler)
 
 
+def _robot_urdf(results: dict, quick: bool, skip: tuple[str, ...], say):
+    """The URDF robots' section (go2, g1 on both robot engines) into ``results``."""
+    if "robot-urdf" in skip:
+        results["robot_urdf"] = {"available": False, "reason": "section skipped"}
+        return None
+    from hinfwalk.experiments import robot_urdf
+
+    t0 = time.perf_counter()
+    try:
+        sec = robot_urdf.robot_urdf_section(quick=quick, progress=say)
+    except Exception as exc:  # noqa: BLE001 - one section's failure is reported, not fatal
+        results["robot_urdf"] = {"available": False, "reason": f"stage failed: {exc}"}
+        results.setdefault("errors", {})["robot_urdf"] = str(exc)
+        return None
+    results["robot_urdf"] = {k: v for k, v in sec.items() if not k.startswith("_")}
+    (results.get("meta") or {}).setdefault("stage_times_s", {})["robot_urdf"] = (
+        time.perf_counter() - t0)
+
+    def draw(folder: Path):
+        try:
+            robot_urdf.plot_robot_urdf(sec, folder / robot_urdf.FIGURE)
+            return None
+        except Exception as exc:  # noqa: BLE001
+            return str(exc)[:200]
+
+    return draw
+
+
 def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: str | None = None,
               skip: tuple[str, ...] = (), progress=None) -> dict:
     """Run the experiments and write the report into ``out`` (atomically).
@@ -86,9 +114,16 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
     previous = _terminate_as_exit()
     try:
         results = paper.run_all(settings, say)
+        urdf_fig = _robot_urdf(results, quick, skip, say)
         say("[figures] ...")
         t0 = time.perf_counter()
         written, skipped = figs.make_figures(results, tmp, say)
+        if urdf_fig is not None:
+            why = urdf_fig(tmp)
+            if why is None:
+                written["robot_urdf"] = "fig_robot_urdf.png"
+            else:
+                skipped["robot_urdf"] = why
         for k, why in skipped.items():
             say(f"figure {k} not drawn: {why[:200]}")
         say(f"[figures] done in {time.perf_counter() - t0:.1f} s")

@@ -257,7 +257,8 @@ def render_markdown(data: dict[str, Any]) -> str:
         L += [f"Not available: {par.get('error', 'no rows')}", ""]
 
     for key, title in (("robot", "Nonlinear robot and MuJoCo (issue 5)"),
-                       ("spatial", "Spatial quadruped (issue 6)")):
+                       ("spatial", "Spatial quadruped (issue 6)"),
+                       ("robot_urdf", "URDF robots on the robot: go2 and the g1 humanoid")):
         sec = data.get(key) or {}
         L += [f"## {title}", ""]
         if sec.get("available"):

@@ -1,0 +1,213 @@
+"""URDF robots on the robot: go2 and the g1 humanoid (legs) in both robot engines.
+
+:func:`robot_urdf_section` builds each robot's model (``hinfwalk model <robot>``, the
+default fitted uncertainty), designs every method of :data:`METHODS` with the gain bounds
+of :data:`GAIN_BOUNDS` tried in order -- the first design whose loop sampled at
+:data:`RATE` with one sample of computation delay is stable (spectral radius < 1) is
+kept, the others are listed as not standing -- and runs each kept design through every
+scenario of :mod:`hinfwalk.simulate.scenarios` on the nonlinear engine and in MuJoCo
+(the MJCF generated from the robot's Pinocchio model). It returns plain data for
+``report.json`` / ``report.md`` and the arrays of :func:`plot_robot_urdf`'s figure.
+
+``quick=True``: the robust design only, the ``offset`` and ``push`` scenarios, the quick
+durations.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["ROBOTS", "METHODS", "GAIN_BOUNDS", "RATE", "robot_urdf_section", "plot_robot_urdf",
+           "FIGURE"]
+
+ROBOTS = ("go2", "g1")
+METHODS = ("robust", "hinf", "clqr")
+#: Gain bounds ``||K||_2 <=`` tried in order for the LMI designs (CLQR has none).
+GAIN_BOUNDS = (500.0, 200.0, 100.0)
+RATE = 1000.0
+FULL_SCENARIOS = ("rest", "offset", "sine", "square", "push", "mismatch")
+QUICK_SCENARIOS = ("offset", "push")
+FIGURE = "fig_robot_urdf.png"
+
+
+def _design(model, method: str, say) -> tuple[Any, dict]:
+    from hinfwalk.design.api import design
+    from hinfwalk.simulate.nonlinear import sampled_spectral_radius
+
+    tried = []
+    bounds = (None,) if method == "clqr" else GAIN_BOUNDS
+    for b in bounds:
+        t0 = time.perf_counter()
+        try:
+            c = design(model, method, max_gain=b, rate=RATE)
+        except Exception as exc:  # noqa: BLE001 - a failed design is reported
+            tried.append({"max_gain": b, "error": str(exc)[:200]})
+            continue
+        rho = sampled_spectral_radius(c, model, RATE, 1)
+        row = {"max_gain": b, "spectral_radius": rho, "gain_norm_2": float(np.linalg.norm(c.K, 2)),
+               "gamma": c.gamma, "time_s": time.perf_counter() - t0}
+        tried.append(row)
+        say(f"[robot-urdf] {model.name} {method} max_gain={b}: sampled radius {rho:.5f}")
+        if rho < 1.0:
+            return c, {"method": method, "stands": True, **row, "tried": tried}
+    return None, {"method": method, "stands": False, "tried": tried}
+
+
+def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | None = None,
+                       robots: tuple[str, ...] = ROBOTS) -> dict[str, Any]:
+    """Every standing design of every robot, every scenario, both engines.
+
+    Returns
+    -------
+    dict
+        ``available``, ``rows`` (robot, design, engine, scenario, ss_error, peak torque,
+        contact events, divergence, engine gap), ``designs``, ``agreement`` (per robot
+        the largest joint-angle gap between the engines while the contacts hold),
+        ``settings``, ``markdown`` and ``_arrays`` (responses for the figure).
+    """
+    from hinfwalk.model.robots import builtin_model
+    from hinfwalk.simulate.mujoco_robot import simulate_mujoco_robot
+    from hinfwalk.simulate.nonlinear import simulate_nonlinear
+    from hinfwalk.simulate.scenarios import make_scenario
+
+    say = progress or (lambda m: None)
+    t_start = time.perf_counter()
+    methods = ("robust",) if quick else METHODS
+    scenarios = QUICK_SCENARIOS if quick else FULL_SCENARIOS
+    rows, designs, agreement, arrays = [], [], {}, {}
+    for name in robots:
+        model = builtin_model(name)
+        for method in methods:
+            ctrl, info = _design(model, method, say)
+            designs.append({"robot": name, **info})
+            if ctrl is None:
+                continue
+            label = method if method == "clqr" else f"{method} (||K|| <= {info['max_gain']:g})"
+            for sc_name in scenarios:
+                sc = make_scenario(sc_name, model, quick=quick)
+                runs = {}
+                for engine, fun, kw in (("nonlinear", simulate_nonlinear, {}),
+                                        ("mujoco", simulate_mujoco_robot, {"visuals": False})):
+                    res = fun(ctrl, model, sc, rate=RATE, delay_samples=1, **kw)
+                    runs[engine] = res
+                    m = res.metrics
+                    ev = m["contact"]["events"]
+                    rows.append({
+                        "robot": name, "design": label, "engine": engine, "scenario": sc_name,
+                        "ss_error": m["ss_error"], "peak_torque": m["peak_torque"],
+                        "contact_feasible": m["contact_feasible"],
+                        "first_event": (f"{ev[0]['kind']} {ev[0]['foot']} at {ev[0]['time']:.3f} s"
+                                        if ev else None),
+                        "diverged_time": (m["divergence"] or {}).get("time"),
+                        "wall_time_s": m["wall_time_s"],
+                    })
+                a, b = runs["nonlinear"], runs["mujoco"]
+                gap = _gap(a, b)
+                rows[-1]["engine_gap_rad"] = rows[-2]["engine_gap_rad"] = gap
+                if gap is not None:
+                    agreement[name] = max(agreement.get(name, 0.0), gap)
+                if sc_name == "offset":
+                    arrays[(name, label)] = {e: (r.t, np.linalg.norm(r.r, axis=1))
+                                             for e, r in runs.items()}
+                say(f"[robot-urdf] {name} {label} {sc_name}: ss {a.metrics['ss_error']:.3g} / "
+                    f"{b.metrics['ss_error']:.3g} (nonlinear / MuJoCo)")
+    out = {
+        "available": True,
+        "rows": rows,
+        "designs": designs,
+        "agreement_max_joint_gap_rad": agreement,
+        "settings": {"rate_hz": RATE, "delay_samples": 1, "gain_bounds": list(GAIN_BOUNDS),
+                     "scenarios": list(scenarios), "quick": quick, "robots": list(robots),
+                     "engines": ["nonlinear (Pinocchio KKT, RK4)",
+                                 "mujoco (MJCF generated from the Pinocchio model)"]},
+        "time_s": time.perf_counter() - t_start,
+        "_arrays": arrays,
+    }
+    out["markdown"] = _markdown(out)
+    return out
+
+
+def _gap(a, b) -> float | None:
+    """Largest joint-angle difference [rad] while both runs hold their contacts."""
+    n = min(a.t.size, b.t.size)
+    t_end = float(a.t[n - 1]) if n else 0.0
+    for r in (a, b):
+        tv = r.metrics.get("lift_or_slip_time")
+        if tv is not None:
+            t_end = min(t_end, float(tv))
+    keep = a.t[:n] <= t_end + 1e-12
+    if keep.sum() < 2:
+        return None
+    nj = a.u.shape[1]
+    return float(np.max(np.abs(a.q[:n][keep, -nj:] - b.q[:n][keep, -nj:])))
+
+
+def _fmt(x) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return "inf" if math.isinf(x) else f"{x:.3g}"
+    return str(x)
+
+
+def _markdown(sec: dict) -> str:
+    L = ["Every design that stands at 1 kHz with one sample of delay (the first gain bound "
+         "whose sampled loop has spectral radius < 1), on the nonlinear engine and in MuJoCo "
+         "on the MJCF generated from the same Pinocchio model. ss error: mean ||r|| over the "
+         "final window; first event: lift / slip / tilt (nonlinear: from the contact "
+         "wrench; MuJoCo: measured); engine gap: largest joint-angle difference while "
+         "both hold their contacts.", ""]
+    L += ["| robot | method | stands | ||K||_2 bound | sampled radius | ||K||_2 |",
+          "|---|---|---|---|---|---|"]
+    for d in sec["designs"]:
+        L.append(f"| {d['robot']} | {d['method']} | {'yes' if d['stands'] else 'no'} | "
+                 f"{_fmt(d.get('max_gain'))} | {_fmt(d.get('spectral_radius'))} | "
+                 f"{_fmt(d.get('gain_norm_2'))} |")
+    L += ["", "| robot | design | scenario | engine | ss error | peak torque [N m] | "
+          "first event | fell at [s] | engine gap [rad] |",
+          "|---|---|---|---|---|---|---|---|---|"]
+    for r in sec["rows"]:
+        L.append(f"| {r['robot']} | {r['design']} | {r['scenario']} | {r['engine']} | "
+                 f"{_fmt(r['ss_error'])} | {_fmt(r['peak_torque'])} | "
+                 f"{r['first_event'] or 'none'} | {_fmt(r['diverged_time'])} | "
+                 f"{_fmt(r.get('engine_gap_rad'))} |")
+    L.append("")
+    L.append(f"Section time {sec['time_s']:.1f} s.")
+    return "\n".join(L)
+
+
+def plot_robot_urdf(sec: dict, path: str | Path) -> Path:
+    """Offset-scenario responses ``||r(t)||`` per robot and design, both engines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    arrays = sec.get("_arrays") or {}
+    robots = sorted({k[0] for k in arrays})
+    if not robots:
+        raise ValueError("no offset-scenario runs to plot")
+    fig, axes = plt.subplots(1, len(robots), figsize=(6.5 * len(robots), 4.2), squeeze=False)
+    for ax, name in zip(axes[0], robots, strict=True):
+        for i, (key, runs) in enumerate(sorted((k, v) for k, v in arrays.items()
+                                               if k[0] == name)):
+            for engine, ls in (("nonlinear", "-"), ("mujoco", "--")):
+                t, rn = runs[engine]
+                ax.plot(t, rn, ls, color=f"C{i}", lw=1.2, label=f"{key[1]}, {engine}")
+        ax.set_yscale("log")
+        ax.set_xlabel("time t [s]")
+        ax.set_ylabel(r"active-state error $\|r\|$")
+        ax.set_title(f"{name}: feet 2 cm off the model (offset scenario), 1 kHz, delay 1")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
