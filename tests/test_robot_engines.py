@@ -259,8 +259,9 @@ def test_a_push_that_lifts_a_foot_is_reported_in_both_engines(models):
 
 
 def test_bad_input_names_what_is_missing(models, tmp_path):
-    from hinfwalk.commands.simulate import resolve_model
     from types import SimpleNamespace
+
+    from hinfwalk.commands.simulate import resolve_model
     from hinfwalk.model.linear import load_model, save_model
 
     go2, g1 = models["go2"], models["g1"]

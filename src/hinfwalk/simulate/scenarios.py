@@ -473,7 +473,8 @@ def _urdf_scenario(key, model, quick, robot, q0, contact_offset, overrides) -> S
     bad = set(overrides) - fields
     if bad:
         raise InputError(
-            f"unknown scenario field(s) {', '.join(sorted(bad))}; known: {', '.join(sorted(fields))}"
+            f"unknown scenario field(s) {', '.join(sorted(bad))}; "
+            f"known: {', '.join(sorted(fields))}"
         )
     still = key in ("rest", "mismatch")
     offset = np.zeros_like(offset_full) if still else offset_full
