@@ -230,7 +230,7 @@ def test_nonlinear_and_mujoco_agree_over_one_second(models, name):
     assert a.metrics["contact_feasible"] and b.metrics["contact_feasible"]
     gap = np.abs(a.q[:, 7:] - b.q[:, 7:]).max()  # joint angles [rad]
     swing = np.abs(a.q[:, 7:] - a.q[0, 7:]).max()
-    # measured: go2 1.4e-4 rad, g1 1.6e-4 rad of a ~1e-2 rad response (contact compliance)
+    # measured: go2 3.9e-4 rad of 3.1e-2, g1 3.0e-5 rad of 4.0e-2 (MuJoCo contact compliance)
     assert gap < 0.05 * swing
     # negative control: 10 % more base mass in one engine only is visible
     c = simulate_nonlinear(K, model, sc.replace(params={"base_mass_factor": 1.1}))
