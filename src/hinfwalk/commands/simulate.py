@@ -58,18 +58,20 @@ def resolve_model(controller, model_arg: str | None):
         from hinfwalk.model.flat_quadruped import flat_quadruped_model
 
         model = flat_quadruped_model()
-    name = controller.model_name or ""
-    if name and model.name and name != model.name:
-        raise InputError(
-            f"the controller was designed on model {name!r}, the model given is "
-            f"{model.name!r}: give the model.json it was designed on (--model)"
-        )
     K = np.asarray(controller.K)
     if K.shape != (model.n_input, model.n_active):
         raise InputError(
             f"the controller's K is {K.shape[0]} x {K.shape[1]}, the model "
             f"{model.name!r} needs {model.n_input} x {model.n_active} (inputs x active "
             "states): give the model the controller was designed on (--model)"
+        )
+    # a robot's model (go2 and g1 both have 12 x 12 gains): the names must match too
+    name = controller.model_name or ""
+    robot_backed = "urdf" in (model.parameters or {}) or model.name == "flat-quadruped"
+    if robot_backed and name and model.name and name != model.name:
+        raise InputError(
+            f"the controller was designed on model {name!r}, the model given is "
+            f"{model.name!r}: give the model.json it was designed on (--model)"
         )
     return model
 

@@ -9,8 +9,10 @@ scenario of :mod:`hinfwalk.simulate.scenarios` on the nonlinear engine and in Mu
 (the MJCF generated from the robot's Pinocchio model). It returns plain data for
 ``report.json`` / ``report.md`` and the arrays of :func:`plot_robot_urdf`'s figure.
 
-``quick=True``: the robust design only, the ``offset`` and ``push`` scenarios, the quick
-durations.
+``quick=True``: the robust design only (the first gain bound that stands), the
+``offset`` and ``push`` scenarios, the quick durations. The observer-based design is
+left out: its SDP takes about 190 s on go2 (830 variables; run by hand it stands at
+1 kHz, sampled radius 0.9988, and both engines give ss error 0.180 on ``offset``).
 """
 
 from __future__ import annotations
@@ -36,27 +38,40 @@ QUICK_SCENARIOS = ("offset", "push")
 FIGURE = "fig_robot_urdf.png"
 
 
-def _design(model, method: str, say) -> tuple[Any, dict]:
+def _designs(model, method: str, say, quick: bool) -> list[tuple[Any, dict]]:
+    """Each design of ``method`` (one per gain bound) with whether it stands.
+
+    The bounds of :data:`GAIN_BOUNDS` but the last are all tried; the last (the smallest)
+    only when none of the others stands. ``quick``: stop at the first that stands.
+    """
+    import warnings
+
     from hinfwalk.design.api import design
     from hinfwalk.simulate.nonlinear import sampled_spectral_radius
 
-    tried = []
+    out: list[tuple[Any, dict]] = []
     bounds = (None,) if method == "clqr" else GAIN_BOUNDS
-    for b in bounds:
+    for i, b in enumerate(bounds):
+        if i == len(bounds) - 1 and i > 0 and any(d["stands"] for _, d in out):
+            break
         t0 = time.perf_counter()
         try:
-            c = design(model, method, max_gain=b, rate=RATE)
+            with warnings.catch_warnings():  # "not stable when sampled": recorded below
+                warnings.simplefilter("ignore", UserWarning)
+                c = design(model, method, max_gain=b, rate=RATE)
         except Exception as exc:  # noqa: BLE001 - a failed design is reported
-            tried.append({"max_gain": b, "error": str(exc)[:200]})
+            out.append((None, {"method": method, "max_gain": b, "stands": False,
+                               "error": str(exc)[:200]}))
             continue
         rho = sampled_spectral_radius(c, model, RATE, 1)
-        row = {"max_gain": b, "spectral_radius": rho, "gain_norm_2": float(np.linalg.norm(c.K, 2)),
-               "gamma": c.gamma, "time_s": time.perf_counter() - t0}
-        tried.append(row)
+        info = {"method": method, "max_gain": b, "stands": bool(rho < 1.0),
+                "spectral_radius": rho, "gain_norm_2": float(np.linalg.norm(c.K, 2)),
+                "gamma": c.gamma, "time_s": time.perf_counter() - t0}
+        out.append((c if rho < 1.0 else None, info))
         say(f"[robot-urdf] {model.name} {method} max_gain={b}: sampled radius {rho:.5f}")
-        if rho < 1.0:
-            return c, {"method": method, "stands": True, **row, "tried": tried}
-    return None, {"method": method, "stands": False, "tried": tried}
+        if quick and rho < 1.0:
+            break
+    return out
 
 
 def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | None = None,
@@ -83,12 +98,15 @@ def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | No
     rows, designs, agreement, arrays = [], [], {}, {}
     for name in robots:
         model = builtin_model(name)
+        kept = []
         for method in methods:
-            ctrl, info = _design(model, method, say)
-            designs.append({"robot": name, **info})
-            if ctrl is None:
-                continue
-            label = method if method == "clqr" else f"{method} (||K|| <= {info['max_gain']:g})"
+            for ctrl, info in _designs(model, method, say, quick):
+                designs.append({"robot": name, **info})
+                if ctrl is not None:
+                    kept.append((ctrl, info))
+        for ctrl, info in kept:
+            method = info["method"]
+            label = method if method == "clqr" else f"{method}, norm(K) <= {info['max_gain']:g}"
             for sc_name in scenarios:
                 sc = make_scenario(sc_name, model, quick=quick)
                 runs = {}
@@ -157,18 +175,20 @@ def _fmt(x) -> str:
 
 
 def _markdown(sec: dict) -> str:
-    L = ["Every design that stands at 1 kHz with one sample of delay (the first gain bound "
-         "whose sampled loop has spectral radius < 1), on the nonlinear engine and in MuJoCo "
+    L = ["Every design that stands at 1 kHz with one sample of delay (its loop sampled "
+         "with zero-order hold and one sample of delay has spectral radius < 1; norm(K) is "
+         "the spectral norm), on the nonlinear engine and in MuJoCo "
          "on the MJCF generated from the same Pinocchio model. ss error: mean ||r|| over the "
          "final window; first event: lift / slip / tilt (nonlinear: from the contact "
          "wrench; MuJoCo: measured); engine gap: largest joint-angle difference while "
          "both hold their contacts.", ""]
-    L += ["| robot | method | stands | ||K||_2 bound | sampled radius | ||K||_2 |",
-          "|---|---|---|---|---|---|"]
+    L += ["| robot | method | stands | bound on norm(K) | sampled radius | norm(K) | "
+          "design time [s] |",
+          "|---|---|---|---|---|---|---|"]
     for d in sec["designs"]:
         L.append(f"| {d['robot']} | {d['method']} | {'yes' if d['stands'] else 'no'} | "
                  f"{_fmt(d.get('max_gain'))} | {_fmt(d.get('spectral_radius'))} | "
-                 f"{_fmt(d.get('gain_norm_2'))} |")
+                 f"{_fmt(d.get('gain_norm_2'))} | {_fmt(d.get('time_s'))} |")
     L += ["", "| robot | design | scenario | engine | ss error | peak torque [N m] | "
           "first event | fell at [s] | engine gap [rad] |",
           "|---|---|---|---|---|---|---|---|---|"]
@@ -190,7 +210,8 @@ def plot_robot_urdf(sec: dict, path: str | Path) -> Path:
     import matplotlib.pyplot as plt
 
     arrays = sec.get("_arrays") or {}
-    robots = sorted({k[0] for k in arrays})
+    robots = [r for r in ROBOTS if any(k[0] == r for k in arrays)]
+    robots += sorted({k[0] for k in arrays} - set(robots))
     if not robots:
         raise ValueError("no offset-scenario runs to plot")
     fig, axes = plt.subplots(1, len(robots), figsize=(6.5 * len(robots), 4.2), squeeze=False)
@@ -200,10 +221,12 @@ def plot_robot_urdf(sec: dict, path: str | Path) -> Path:
             for engine, ls in (("nonlinear", "-"), ("mujoco", "--")):
                 t, rn = runs[engine]
                 ax.plot(t, rn, ls, color=f"C{i}", lw=1.2, label=f"{key[1]}, {engine}")
+                if t.size and t[-1] < max(runs["nonlinear"][0][-1], runs["mujoco"][0][-1]):
+                    ax.plot(t[-1], rn[-1], "x", color=f"C{i}", ms=8)  # the run fell here
         ax.set_yscale("log")
         ax.set_xlabel("time t [s]")
         ax.set_ylabel(r"active-state error $\|r\|$")
-        ax.set_title(f"{name}: feet 2 cm off the model (offset scenario), 1 kHz, delay 1")
+        ax.set_title(f"{name}: feet 2 cm off the model (offset), 1 kHz, delay 1; x: fell")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()

@@ -644,9 +644,9 @@ def robot_of_model(model: ConstrainedLinearModel) -> tuple[ContactRobot, np.ndar
         )
         raise InputError(
             f"model {model.name!r} has no robot behind it (missing {what}): the nonlinear and "
-            "MuJoCo engines rebuild the robot from the URDF a model was made from; write the "
-            "model with 'hinfwalk model <robot>' or 'hinfwalk model urdf PATH --contacts ...', "
-            "or use --engine linear"
+            "MuJoCo engines rebuild the robot (the built-in flat quadruped, or the URDF a model "
+            "was made from); write the model with 'hinfwalk model <robot>' or 'hinfwalk model "
+            "urdf PATH --contacts ...', or use --engine linear"
         )
     load_kw = p.get("load")
     if load_kw is None:
