@@ -307,3 +307,21 @@ def test_robot_urdf_report_section_quick(tmp_path):
     assert all(math.isfinite(r["ss_error"]) for r in sec["rows"])
     assert "| go2 |" in sec["markdown"]
     assert plot_robot_urdf(sec, tmp_path / "f.png").stat().st_size > 1000
+
+
+def test_torques_are_clipped_at_the_urdf_effort_limits(models):
+    model = models["go2"]
+    robot, _ = robot_from_model(model)
+    effort = np.asarray(robot.model.effortLimit)[robot.actuated]  # 23.7 / 45.43 N m
+    K = 1e5 * np.ones((model.n_input, model.n_active))  # absurd: saturates at once
+    sc = make_scenario("offset", model, duration=0.003)
+    for res in (simulate_nonlinear(K, model, sc, stop_on_divergence=False),
+                simulate_mujoco_robot(K, model, sc, visuals=False, stop_on_divergence=False)):
+        assert np.all(np.abs(res.u) <= effort + 1e-12)
+        assert np.any(np.isclose(np.abs(res.u), effort))  # the limit is reached
+        assert res.metrics["torque_limit"] == pytest.approx(effort.tolist())
+    # an explicit limit overrides them; inf removes them (negative control)
+    assert np.abs(simulate_nonlinear(K, model, sc, torque_limit=5.0).u).max() == 5.0
+    assert np.abs(simulate_nonlinear(K, model, sc, torque_limit=np.inf).u).max() > 100
+    m = mj.MjModel.from_xml_string(robot_mjcf(robot, visuals=False))
+    assert np.allclose(m.actuator_ctrlrange[:, 1], effort)
