@@ -325,3 +325,28 @@ def test_torques_are_clipped_at_the_urdf_effort_limits(models):
     assert np.abs(simulate_nonlinear(K, model, sc, torque_limit=np.inf).u).max() > 100
     m = mj.MjModel.from_xml_string(robot_mjcf(robot, visuals=False))
     assert np.allclose(m.actuator_ctrlrange[:, 1], effort)
+
+
+def test_flat_quadruped_from_its_urdf_runs_like_the_builtin():
+    """A URDF base (planar x, z, pitch joints with effort 0) through the generic path --
+    robot rebuilt from model.json, URDF scenarios, generated MJCF -- against the built-in
+    flat quadruped's own path: the same runs (measured 0 and 4e-15)."""
+    from importlib import resources
+
+    from hinfwalk.model.flat_quadruped import flat_quadruped_model
+    from hinfwalk.model.urdf import urdf_model
+
+    flat = flat_quadruped_model()
+    path = str(resources.files("hinfwalk") / "data" / "flat_quadruped.urdf")
+    mu = urdf_model(path, ["front_foot", "rear_foot"], "point", uncertainty=None,
+                    q=np.asarray(flat.x0)[7:])
+    assert mu.parameters["base"] == "urdf"
+    K = _lqr(flat)
+    sf = make_scenario("push", flat, duration=0.6)
+    su = make_scenario("push", mu, duration=0.6, offset=sf.offset)
+    for fun in (simulate_nonlinear, simulate_mujoco):
+        a, b = fun(K, flat, sf), fun(K, mu, su)
+        assert np.abs(a.q - b.q).max() < 1e-9
+    # negative control: the URDF robot's own default offset (2 cm along x only) differs
+    c = simulate_nonlinear(K, mu, make_scenario("push", mu, duration=0.6))
+    assert np.abs(c.q - b.q).max() > 1e-4

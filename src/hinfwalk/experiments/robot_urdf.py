@@ -38,11 +38,11 @@ QUICK_SCENARIOS = ("offset", "push")
 FIGURE = "fig_robot_urdf.png"
 
 
-def _designs(model, method: str, say, quick: bool) -> list[tuple[Any, dict]]:
-    """Each design of ``method`` (one per gain bound) with whether it stands.
+def _designs(model, method: str, say, all_bounds: bool) -> list[tuple[Any, dict]]:
+    """The designs of ``method`` tried (one per gain bound), with whether each stands.
 
-    The bounds of :data:`GAIN_BOUNDS` but the last are all tried; the last (the smallest)
-    only when none of the others stands. ``quick``: stop at the first that stands.
+    The bounds of :data:`GAIN_BOUNDS` in order until one stands; with ``all_bounds``
+    every bound but the last (the last only when none of the others stands).
     """
     import warnings
 
@@ -69,14 +69,18 @@ def _designs(model, method: str, say, quick: bool) -> list[tuple[Any, dict]]:
                 "gamma": c.gamma, "time_s": time.perf_counter() - t0}
         out.append((c if rho < 1.0 else None, info))
         say(f"[robot-urdf] {model.name} {method} max_gain={b}: sampled radius {rho:.5f}")
-        if quick and rho < 1.0:
+        if not all_bounds and rho < 1.0:
             break
     return out
 
 
 def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | None = None,
-                       robots: tuple[str, ...] = ROBOTS) -> dict[str, Any]:
+                       robots: tuple[str, ...] = ROBOTS, all_bounds: bool = False
+                       ) -> dict[str, Any]:
     """Every standing design of every robot, every scenario, both engines.
+
+    Per method the first gain bound of :data:`GAIN_BOUNDS` whose design stands is run
+    (``all_bounds``: every bound that stands).
 
     Returns
     -------
@@ -100,7 +104,7 @@ def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | No
         model = builtin_model(name)
         kept = []
         for method in methods:
-            for ctrl, info in _designs(model, method, say, quick):
+            for ctrl, info in _designs(model, method, say, all_bounds and not quick):
                 designs.append({"robot": name, **info})
                 if ctrl is not None:
                     kept.append((ctrl, info))

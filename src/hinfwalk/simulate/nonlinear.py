@@ -162,7 +162,7 @@ def robot_from_model(model, params: dict | None = None) -> tuple[ContactRobot, n
     if not is_flat_quadruped(model):
         from hinfwalk.model.urdf import robot_of_model
 
-        if model.name == "flat-quadruped":
+        if model.name == "flat-quadruped" and "urdf" not in (model.parameters or {}):
             _flat_params(model)  # its own message: which flat-quadruped fields are missing
         robot, q0 = robot_of_model(model)
         if params:
