@@ -350,3 +350,30 @@ def test_flat_quadruped_from_its_urdf_runs_like_the_builtin():
     # negative control: the URDF robot's own default offset (2 cm along x only) differs
     c = simulate_nonlinear(K, mu, make_scenario("push", mu, duration=0.6))
     assert np.abs(c.q - b.q).max() > 1e-4
+
+
+@pytest.mark.filterwarnings("ignore:clqr design is NOT stable")
+def test_simulate_command_on_urdf_robots(models, tmp_path, capsys):
+    """``hinfwalk simulate --model <go2 model.json> --engine mujoco --scenario offset``
+    runs, reports and writes the MJCF that ran (it opens in MuJoCo). (The nonlinear engine
+    and g1 take the same command path: the other tests run them through the library.)"""
+    from hinfwalk.cli import main
+    from hinfwalk.design.api import design
+    from hinfwalk.design.types import save_controller
+    from hinfwalk.model.linear import save_model
+
+    for name, engine in (("go2", "mujoco"),):
+        model = models[name]
+        save_model(model, tmp_path / name / "model.json")
+        save_controller(design(model, "clqr"), tmp_path / name / "c.json")
+        out = tmp_path / name / "s"
+        rc = main(["simulate", "--model", str(tmp_path / name / "model.json"), "--controller",
+                   str(tmp_path / name / "c.json"), "--engine", engine, "--scenario", "offset",
+                   "--duration", "0.02", "--out", str(out)])
+        assert rc == 0, capsys.readouterr().err
+        assert f"{engine} offset:" in capsys.readouterr().out
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["contacts"] == [c.frame for c in robot_from_model(model)[0].contacts]
+        assert len(summary["metrics"]["torque_limit"]) == 12
+        m = mj.MjModel.from_xml_path(str(out / "robot.xml"))
+        assert (m.nq, m.nu) == (19, 12)
