@@ -2,9 +2,10 @@
 
 :func:`robot_urdf_section` builds each robot's model (``hinfwalk model <robot>``, the
 default fitted uncertainty), designs every method of :data:`METHODS` with the gain bounds
-of :data:`GAIN_BOUNDS` tried in order -- the first design whose loop sampled at
-:data:`RATE` with one sample of computation delay is stable (spectral radius < 1) is
-kept, the others are listed as not standing -- and runs each kept design through every
+of :data:`GAIN_BOUNDS` (500 and 200; 100 only if neither stands) -- a design whose loop
+sampled at :data:`RATE` with one sample of computation delay is stable (spectral radius
+< 1) stands, the others are listed as not standing -- and runs each standing design
+through every
 scenario of :mod:`hinfwalk.simulate.scenarios` on the nonlinear engine and in MuJoCo
 (the MJCF generated from the robot's Pinocchio model). It returns plain data for
 ``report.json`` / ``report.md`` and the arrays of :func:`plot_robot_urdf`'s figure.
@@ -75,12 +76,13 @@ def _designs(model, method: str, say, all_bounds: bool) -> list[tuple[Any, dict]
 
 
 def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | None = None,
-                       robots: tuple[str, ...] = ROBOTS, all_bounds: bool = False
+                       robots: tuple[str, ...] = ROBOTS, all_bounds: bool = True
                        ) -> dict[str, Any]:
     """Every standing design of every robot, every scenario, both engines.
 
-    Per method the first gain bound of :data:`GAIN_BOUNDS` whose design stands is run
-    (``all_bounds``: every bound that stands).
+    Per method every gain bound of :data:`GAIN_BOUNDS` but the smallest is designed (the
+    smallest only when none of the others stands) and each design that stands is run;
+    ``all_bounds=False`` (and ``quick``): only the first bound that stands.
 
     Returns
     -------
