@@ -294,14 +294,18 @@ def test_bad_input_names_what_is_missing(models, tmp_path):
     assert ok.metrics["completed"]
 
 
-def test_robot_urdf_report_section_quick(tmp_path):
+def test_robot_urdf_report_section_quick(models, tmp_path):
     from hinfwalk.experiments.robot_urdf import plot_robot_urdf, robot_urdf_section
 
-    sec = robot_urdf_section(quick=True, robots=("go2",))
+    # hinf (the fast SDP): norm(K) <= 500 does not stand on go2 at 1 kHz (radius 1.01),
+    # norm(K) <= 200 does (0.997)
+    sec = robot_urdf_section(quick=True, robots=("go2",), methods=("hinf",),
+                             gain_bounds=(500.0, 200.0), models=models, duration=0.6)
     assert sec["available"]
-    d = sec["designs"][0]
-    # the design kept stands at 1 kHz with one sample of delay (certified by its radius)
-    assert d["stands"] and d["spectral_radius"] < 1.0
+    falls, stands = sec["designs"]
+    assert not falls["stands"] and falls["spectral_radius"] > 1.0
+    assert stands["stands"] and stands["spectral_radius"] < 1.0
+    assert {r["design"] for r in sec["rows"]} == {"hinf, norm(K) <= 200"}
     engines = {(r["scenario"], r["engine"]) for r in sec["rows"]}
     assert engines == {(s, e) for s in ("offset", "push") for e in ("nonlinear", "mujoco")}
     assert all(math.isfinite(r["ss_error"]) for r in sec["rows"])

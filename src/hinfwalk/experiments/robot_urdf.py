@@ -39,7 +39,8 @@ QUICK_SCENARIOS = ("offset", "push")
 FIGURE = "fig_robot_urdf.png"
 
 
-def _designs(model, method: str, say, all_bounds: bool) -> list[tuple[Any, dict]]:
+def _designs(model, method: str, say, all_bounds: bool,
+             gain_bounds: tuple[float, ...] = GAIN_BOUNDS) -> list[tuple[Any, dict]]:
     """The designs of ``method`` tried (one per gain bound), with whether each stands.
 
     The bounds of :data:`GAIN_BOUNDS` in order until one stands; with ``all_bounds``
@@ -51,7 +52,7 @@ def _designs(model, method: str, say, all_bounds: bool) -> list[tuple[Any, dict]
     from hinfwalk.simulate.nonlinear import sampled_spectral_radius
 
     out: list[tuple[Any, dict]] = []
-    bounds = (None,) if method == "clqr" else GAIN_BOUNDS
+    bounds = (None,) if method == "clqr" else tuple(gain_bounds)
     for i, b in enumerate(bounds):
         if i == len(bounds) - 1 and i > 0 and any(d["stands"] for _, d in out):
             break
@@ -76,13 +77,19 @@ def _designs(model, method: str, say, all_bounds: bool) -> list[tuple[Any, dict]
 
 
 def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | None = None,
-                       robots: tuple[str, ...] = ROBOTS, all_bounds: bool = True
+                       robots: tuple[str, ...] = ROBOTS, all_bounds: bool = True,
+                       methods: tuple[str, ...] | None = None,
+                       gain_bounds: tuple[float, ...] = GAIN_BOUNDS,
+                       models: dict | None = None, duration: float | None = None
                        ) -> dict[str, Any]:
     """Every standing design of every robot, every scenario, both engines.
 
     Per method every gain bound of :data:`GAIN_BOUNDS` but the smallest is designed (the
     smallest only when none of the others stands) and each design that stands is run;
-    ``all_bounds=False`` (and ``quick``): only the first bound that stands.
+    ``all_bounds=False`` (and ``quick``): only the first bound that stands. ``methods``
+    (default :data:`METHODS`, ``quick``: robust) and ``gain_bounds`` choose others;
+    ``models`` (name -> model) replaces ``builtin_model(name)``, ``duration`` every
+    scenario's default duration.
 
     Returns
     -------
@@ -99,14 +106,16 @@ def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | No
 
     say = progress or (lambda m: None)
     t_start = time.perf_counter()
-    methods = ("robust",) if quick else METHODS
+    if methods is None:
+        methods = ("robust",) if quick else METHODS
     scenarios = QUICK_SCENARIOS if quick else FULL_SCENARIOS
     rows, designs, agreement, arrays = [], [], {}, {}
     for name in robots:
-        model = builtin_model(name)
+        model = (models or {}).get(name) or builtin_model(name)
         kept = []
         for method in methods:
-            for ctrl, info in _designs(model, method, say, all_bounds and not quick):
+            for ctrl, info in _designs(model, method, say, all_bounds and not quick,
+                                       gain_bounds):
                 designs.append({"robot": name, **info})
                 if ctrl is not None:
                     kept.append((ctrl, info))
@@ -114,7 +123,8 @@ def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | No
             method = info["method"]
             label = method if method == "clqr" else f"{method}, norm(K) <= {info['max_gain']:g}"
             for sc_name in scenarios:
-                sc = make_scenario(sc_name, model, quick=quick)
+                kw = {} if duration is None else {"duration": duration}
+                sc = make_scenario(sc_name, model, quick=quick, **kw)
                 runs = {}
                 for engine, fun, kw in (("nonlinear", simulate_nonlinear, {}),
                                         ("mujoco", simulate_mujoco_robot, {"visuals": False})):
@@ -146,7 +156,7 @@ def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | No
         "rows": rows,
         "designs": designs,
         "agreement_max_joint_gap_rad": agreement,
-        "settings": {"rate_hz": RATE, "delay_samples": 1, "gain_bounds": list(GAIN_BOUNDS),
+        "settings": {"rate_hz": RATE, "delay_samples": 1, "gain_bounds": list(gain_bounds),
                      "scenarios": list(scenarios), "quick": quick, "robots": list(robots),
                      "engines": ["nonlinear (Pinocchio KKT, RK4)",
                                  "mujoco (MJCF generated from the Pinocchio model)"]},
