@@ -80,7 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="simulate a closed loop")
     s.add_argument("--controller", required=True, help="controller.json")
     s.add_argument("--model", help="model.json (default: the one named in controller.json)")
-    s.add_argument("--engine", default="linear", choices=["linear", "nonlinear", "mujoco"])
+    s.add_argument("--engine", default="linear", choices=["linear", "nonlinear", "mujoco"],
+                   help="linear model, nonlinear robot (Pinocchio) or MuJoCo; the robot engines "
+                        "run every robot of 'hinfwalk model' (MuJoCo writes OUT/robot.xml)")
     s.add_argument("--scenario", default="offset")
     s.add_argument("--duration", type=float, help="simulated time [s] (default per scenario)")
     s.add_argument("--rate", type=float, default=1000.0,
@@ -99,7 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         choices=["robot", "spatial", "robot-urdf"],
         default=[],
-        help="leave out the nonlinear/MuJoCo (robot) or spatial-quadruped section",
+        help="leave out the nonlinear/MuJoCo (robot), spatial-quadruped or URDF robots "
+             "(robot-urdf: go2 and g1 on both robot engines) section",
     )
     return p
 
