@@ -125,7 +125,7 @@ def plot_robot_run(res, path: Path, title: str) -> Path:
     fig, ax = plt.subplots(2, 2, figsize=(12, 7.5), sharex=True)
     a = ax[0, 0]
     for i in range(res.r.shape[1]):
-        a.plot(t, res.r[:, i], lw=1, label=f"$r_{i + 1}$")
+        a.plot(t, res.r[:, i], lw=1, label=f"$r_{{{i + 1}}}$")
     a.plot(t, np.linalg.norm(res.r, axis=1), "k", lw=1.8, label=r"$\|r\|$")
     a.set_ylabel("active-state error r\n(m, rad; m/s, rad/s)")
     a.legend(ncol=4, fontsize=8, loc="upper right")
@@ -148,7 +148,7 @@ def plot_robot_run(res, path: Path, title: str) -> Path:
         a.legend(ncol=2, fontsize=8, loc="upper right")
     a.set_title("configuration error")
     a = ax[1, 0]
-    jn = ["hip front", "knee front", "hip rear", "knee rear"]
+    jn = ["hip front", "knee front", "hip rear", "knee rear"] if res.u.shape[1] == 4 else []
     for i in range(res.u.shape[1]):
         a.plot(t, res.u[:, i], lw=1, label=jn[i] if i < len(jn) else f"u{i}")
     a.set_ylabel("joint torque u [N m]")
