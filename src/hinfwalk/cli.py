@@ -85,7 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="simulate a closed loop")
     s.add_argument("--controller", required=True, help="controller.json")
     s.add_argument("--model", help="model.json (default: the one named in controller.json)")
-    s.add_argument("--engine", default="linear", choices=["linear", "nonlinear", "mujoco"])
+    s.add_argument("--engine", default="linear", choices=["linear", "nonlinear", "mujoco"],
+                   help="linear model, nonlinear robot (Pinocchio) or MuJoCo; the robot engines "
+                        "run every robot of 'hinfwalk model' (MuJoCo writes OUT/robot.xml)")
     s.add_argument("--scenario", default="offset")
     s.add_argument("--duration", type=float, help="simulated time [s] (default per scenario)")
     s.add_argument("--rate", type=float, default=1000.0,
@@ -102,9 +104,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--skip",
         nargs="+",
-        choices=["robot", "spatial"],
+        choices=["robot", "spatial", "robot-urdf"],
         default=[],
-        help="leave out the nonlinear/MuJoCo (robot) or spatial-quadruped section",
+        help="leave out the nonlinear/MuJoCo (robot), spatial-quadruped or URDF robots "
+             "(robot-urdf: go2 and g1 on both robot engines) section",
     )
     for verb_parser in [p, *sub.choices.values()]:  # every verb, also ones added later
         verb_parser.add_argument(
