@@ -24,7 +24,13 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from hinfwalk.analysis.norms import _as_real_matrix, hinf_norm, hinf_norm_peak, validate_system
+from hinfwalk.analysis.norms import (
+    _NEAR,
+    _as_real_matrix,
+    hinf_norm,
+    hinf_norm_peak,
+    validate_system,
+)
 from hinfwalk.errors import InputError
 
 __all__ = [
@@ -33,6 +39,7 @@ __all__ = [
     "spectral_radius",
     "discrete_hinf_norm",
     "discrete_hinf_norm_peak",
+    "discrete_hinf_norm_bisection",
     "delay_margin",
     "delay_crossings",
     "sampled_certificate",
@@ -160,7 +167,15 @@ def discrete_hinf_norm_peak(Ad, Bd, Cd, Dd=None, *, rtol: float = 1e-8) -> tuple
 
         Ac = W (Ad - I),   Bc = sqrt(2) W Bd,   Cc = sqrt(2) Cd W,   Dc = Dd - Cd W Bd
 
-    has the same norm; it is computed by :func:`hinf_norm_peak`. When ``Ad`` has an
+    has the same norm; it is computed by :func:`hinf_norm_peak` (the quadratically
+    convergent level-set iteration). This route was chosen over the level-set iteration
+    on the symplectic pencil because it reuses the one tested continuous iteration and its
+    scaling: at high sampling rates the poles crowd near ``z = 1`` and the crossings sit
+    at small angles ``theta ~ w h``; the map sends them to ``A_c ~ A h / 2``, whose time
+    scaling restores unit-size frequencies, so the axis test stays relative, while a
+    unit-circle test ``||z| - 1| <= tol`` on the pencil measures them against 1. The
+    symplectic pencil is kept as the independent bisection oracle
+    (:func:`discrete_hinf_norm_bisection`). When ``Ad`` has an
     eigenvalue near ``-1`` the realization ``(-Ad, -Bd, Cd, Dd)`` of ``G(-z)`` (same norm)
     is used instead.
 
@@ -196,6 +211,87 @@ def discrete_hinf_norm(Ad, Bd, Cd, Dd=None, *, rtol: float = 1e-8) -> float:
     """H-infinity norm of the discrete system ``(Ad, Bd, Cd, Dd)`` (see
     :func:`discrete_hinf_norm_peak`); ``inf`` if it is not Schur stable."""
     return discrete_hinf_norm_peak(Ad, Bd, Cd, Dd, rtol=rtol)[0]
+
+
+def _discrete_sigma(Ad, Bd, Cd, Dd, theta: float) -> float:
+    n = Ad.shape[0]
+    G = Cd @ np.linalg.solve(np.exp(1j * theta) * np.eye(n) - Ad, Bd) + Dd
+    return float(np.linalg.norm(G, 2))
+
+
+def _unit_circle_crossings(Ad, Bd, Cd, Dd, gamma: float, tol: float = 1e-4) -> bool:
+    """Whether ``gamma`` is a singular value of ``G(e^{j theta})`` for some ``theta``.
+
+    The symplectic pencil ``M - z E`` of level ``gamma`` (``Bs = Bd/sqrt(gamma)``,
+    ``Cs = Cd/sqrt(gamma)``, ``Ds = Dd/gamma``; state ``x``, costate ``p``, input ``u``,
+    output ``v``: ``z x = A x + Bs u``, ``p = z (A^T p + Cs^T v)``, ``v = Cs x + Ds u``,
+    ``u = Bs^T p + Ds^T v``)::
+
+        M = [[A, 0, Bs, 0], [0, I, 0, 0], [Cs, 0, Ds, -I], [0, Bs^T, -I, Ds^T]]
+        E = [[I, 0, 0, 0], [0, A^T, 0, Cs^T], [0, 0, 0, 0], [0, 0, 0, 0]]
+
+    has an eigenvalue on the unit circle (within ``tol``) iff so; one counts only if
+    ``sigma_max`` at its angle reaches ``gamma (1 - 1e-9)``. QZ, no inverse.
+    """
+    n, m, p = Ad.shape[0], Bd.shape[1], Cd.shape[0]
+    r = math.sqrt(gamma)
+    Bs, Cs, Ds = Bd / r, Cd / r, Dd / gamma
+    N = 2 * n + m + p
+    M = np.zeros((N, N))
+    E = np.zeros((N, N))
+    x, q, u, v = slice(0, n), slice(n, 2 * n), slice(2 * n, 2 * n + m), slice(2 * n + m, N)
+    M[x, x], M[x, u] = Ad, Bs
+    M[q, q] = np.eye(n)
+    M[v, x], M[v, u], M[v, v] = Cs, Ds, -np.eye(p)
+    M[u, q], M[u, u], M[u, v] = Bs.T, -np.eye(m), Ds.T
+    E[x, x] = np.eye(n)
+    E[q, q], E[q, v] = Ad.T, Cs.T
+    z = sla.eigvals(M, E)
+    z = z[np.isfinite(z)]
+    on = z[np.abs(np.abs(z) - 1.0) <= tol]
+    if on.size == 0:
+        return False
+    # genuine only if sigma_max there reaches the level (near-tangent pairs just above a
+    # sharp peak sit within the tolerance of the circle)
+    # (evaluated a little around each angle: on the flank of a sharp peak sigma_max moves
+    # by ~1e-8 relative for the error of the eigenvalue; it never exceeds the peak)
+    best = max(_discrete_sigma(Ad, Bd, Cd, Dd, float(np.angle(x)) * (1.0 + e))
+               for x in on for e in _NEAR)
+    return bool(best >= gamma * (1.0 - 1e-9))
+
+
+def discrete_hinf_norm_bisection(Ad, Bd, Cd, Dd=None, *, rtol: float = 1e-8,
+                                 max_iter: int = 200) -> float:
+    """Reference discrete H-infinity norm by bisection on the level (slow; a test oracle).
+
+    Independent of :func:`discrete_hinf_norm_peak` (no bilinear map): the level
+    ``gamma`` is below the norm iff the symplectic pencil of
+    :func:`_unit_circle_crossings` has a unimodular eigenvalue. Starting from the largest
+    ``sigma_max`` at ``theta = 0``, ``pi`` and the poles' angles and an upper level found
+    by doubling, the interval is halved until ``hi <= lo (1 + 2 rtol)``; ``lo`` is
+    returned (``inf`` if ``Ad`` is not Schur stable).
+    """
+    Ad, Bd, Cd, Dd = validate_system(Ad, Bd, Cd, Dd)
+    if spectral_radius(Ad) >= 1.0 - 1e-13:
+        return math.inf
+    thetas = [0.0, math.pi] + [abs(float(np.angle(z))) for z in np.linalg.eigvals(Ad)]
+    lo = max(_discrete_sigma(Ad, Bd, Cd, Dd, t) for t in thetas)
+    if lo <= 0.0:
+        return 0.0
+    hi = 2.0 * lo
+    for _ in range(max_iter):
+        if not _unit_circle_crossings(Ad, Bd, Cd, Dd, hi):
+            break
+        lo, hi = hi, 2.0 * hi
+    for _ in range(max_iter):
+        if hi <= lo * (1.0 + 2.0 * rtol):
+            break
+        mid = 0.5 * (lo + hi)
+        if _unit_circle_crossings(Ad, Bd, Cd, Dd, mid):
+            lo = mid
+        else:
+            hi = mid
+    return float(lo)
 
 
 def delay_crossings(A0, A1, *, tol: float = 1e-6) -> list[tuple[float, float]]:

@@ -4,8 +4,8 @@ A design never returns a gain it has not checked: :func:`certify` evaluates, on 
 closed loop built from the returned K,
 
 * ``max_real_eig``: the largest real part of its eigenvalues (must be < 0);
-* ``hinf_norm``: its exact H-infinity norm rho -> z (Hamiltonian bisection of
-  :mod:`hinfwalk.analysis.norms`);
+* ``hinf_norm``: its exact H-infinity norm rho -> z (the quadratically convergent
+  level-set iteration of :mod:`hinfwalk.analysis.norms`);
 * ``lmi_margin``: the largest eigenvalue of the synthesis LMI at the returned
   variables (informative: < 0 up to the solver's tolerance);
 * ``cond_P``: the condition number of the Lyapunov matrix;
@@ -57,8 +57,9 @@ def max_real_eig(A: np.ndarray) -> float:
 def hinf_norm(A, B, C, D=None, *, rtol: float = 1e-8) -> float:
     """Exact H-infinity norm of ``(A, B, C, D)``; ``inf`` when ``A`` is not Hurwitz.
 
-    Uses :func:`hinfwalk.analysis.norms.hinf_norm` (own Hamiltonian bisection); falls
-    back on python-control's ``linfnorm`` (Slycot) when that module is absent.
+    Uses :func:`hinfwalk.analysis.norms.hinf_norm` (level-set iteration of Boyd &
+    Balakrishnan / Bruinsma & Steinbuch); falls back on python-control's ``linfnorm``
+    (Slycot) when that module is absent.
     """
     try:
         from hinfwalk.analysis.norms import hinf_norm as _hn
@@ -179,42 +180,58 @@ def gain_checks(K: np.ndarray, P: np.ndarray | None = None, u_max=None) -> dict[
     return out
 
 
+def _draw_F(rng: np.random.Generator, n: int, k: int, l: int, kappa: float) -> np.ndarray:
+    """``n`` matrices ``F`` (k x l) with ``||F||_2 = kappa``: even indices rank one
+    ``u v^T`` (extreme points of the ball), odd indices Gaussian, each scaled."""
+    if k == 0 or l == 0:
+        return np.zeros((n, k, l))
+    u = rng.normal(size=(n, k, 1))
+    v = rng.normal(size=(n, 1, l))
+    G = rng.normal(size=(n, k, l))
+    F = np.where((np.arange(n) % 2 == 0)[:, None, None], u * v, G)
+    nF = np.linalg.norm(F, 2, axis=(1, 2))
+    nF[nF == 0.0] = 1.0
+    return kappa * F / nF[:, None, None]
+
+
 def robust_samples(
     A_r, B, A_rho, C, unc, K, gamma: float, *, n: int = 16, seed: int = 0, kappa: float = 1.0
 ) -> dict[str, Any]:
     """Exact norms of ``n`` uncertain closed loops with ``||F_i||_2 = kappa`` (random).
 
-    Half the samples use rank-one ``F_i = kappa u v^T`` (extreme points of the unit
-    ball), half scaled random orthogonal-ish matrices.
+    Half the samples use rank-one ``F_i = kappa u v^T / ||u v^T||`` (extreme points of the
+    ball), half scaled Gaussian matrices. Vectorized: the draws, the closed loops
+    ``A_r + M1 F1 N1 + (B + M2 F2 N2) K`` and ``A_rho + M3 F3 N3`` are stacks, and their
+    norms come from one :func:`hinfwalk.analysis.norms.hinf_norm_batch` call.
+
+    Returns
+    -------
+    dict
+        ``n``, ``kappa``, ``all_stable``, ``max_hinf_norm``, ``min_hinf_norm``
+        (``inf`` when a sample is unstable; NaN for ``n = 0``).
     """
+    from hinfwalk.analysis.norms import hinf_norm_batch
+
+    A_r, B, A_rho, C, K = (np.asarray(x, dtype=float) for x in (A_r, B, A_rho, C, K))
+    if n <= 0:
+        return {"n": 0, "kappa": kappa, "all_stable": True, "max_hinf_norm": math.nan,
+                "min_hinf_norm": math.nan}
     rng = np.random.default_rng(seed)
-    norms, stab = [], []
-
-    def draw(k, l, i):
-        if i % 2 == 0:
-            u = rng.normal(size=(k, 1))
-            v = rng.normal(size=(l, 1))
-            F = u @ v.T
-        else:
-            F = rng.normal(size=(k, l))
-        nF = np.linalg.norm(F, 2)
-        return kappa * F / nF if nF > 0 else F
-
-    for i in range(n):
-        F1 = draw(unc.M1.shape[1], unc.N1.shape[0], i)
-        F2 = draw(unc.M2.shape[1], unc.N2.shape[0], i)
-        F3 = draw(unc.M3.shape[1], unc.N3.shape[0], i)
-        Ai = A_r + unc.M1 @ F1 @ unc.N1 + (B + unc.M2 @ F2 @ unc.N2) @ K
-        Ri = A_rho + unc.M3 @ F3 @ unc.N3
-        mre = max_real_eig(Ai)
-        stab.append(mre < 0)
-        norms.append(hinf_norm(Ai, Ri, C) if mre < 0 else math.inf)
+    F1 = _draw_F(rng, n, unc.M1.shape[1], unc.N1.shape[0], kappa)
+    F2 = _draw_F(rng, n, unc.M2.shape[1], unc.N2.shape[0], kappa)
+    F3 = _draw_F(rng, n, unc.M3.shape[1], unc.N3.shape[0], kappa)
+    Ai = A_r + unc.M1 @ F1 @ unc.N1 + (B + unc.M2 @ F2 @ unc.N2) @ K  # (n, nr, nr)
+    Ri = A_rho + unc.M3 @ F3 @ unc.N3
+    Ci = np.broadcast_to(C, (n,) + C.shape)
+    mre = np.linalg.eigvals(Ai).real.max(axis=1)
+    norms, _ = hinf_norm_batch(Ai, Ri, Ci)
+    norms = np.where(mre < 0, norms, math.inf)
     return {
-        "n": n,
+        "n": int(n),
         "kappa": kappa,
-        "all_stable": bool(all(stab)),
-        "max_hinf_norm": float(max(norms)) if norms else math.nan,
-        "min_hinf_norm": float(min(norms)) if norms else math.nan,
+        "all_stable": bool(np.all(mre < 0) and np.all(np.isfinite(norms))),
+        "max_hinf_norm": float(norms.max()),
+        "min_hinf_norm": float(norms.min()),
     }
 
 
