@@ -43,7 +43,7 @@ import scipy.optimize as sopt
 
 from hinfwalk.analysis.norms import _as_real_matrix, hinf_norm_batch, hinf_norm_peak
 from hinfwalk.analysis.realizations import sample_F
-from hinfwalk.analysis.sampled import discrete_hinf_norm_peak, spectral_radius
+from hinfwalk.analysis.sampled import discrete_hinf_norm_peak
 from hinfwalk.errors import InputError
 
 __all__ = [
@@ -56,6 +56,7 @@ __all__ = [
     "sample_norms",
     "fixed_k_lmi_bound",
     "mu_upper_bound",
+    "mu_bound_at",
     "worst_F_search",
     "stability_margin",
     "worst_case",
@@ -412,7 +413,7 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
     # own defaults and keep the best answer that passes the a-posteriori check
     best = None
     for name in (solver if isinstance(solver, (list, tuple)) else
-                 [solver] if solver else ["CVXOPT", "CLARABEL", "SCS"]):
+                 [solver] if solver else ["CVXOPT", "CLARABEL"]):
         try:
             prob.solve(solver=name)
         except Exception as exc:  # noqa: BLE001 - any solver failure is only a message
@@ -446,7 +447,7 @@ def _mu_gamma(L: UncertainLoop, M: np.ndarray, kappa: float, logx: np.ndarray) -
     ``gamma^2 = lambda_max(Mz^H Mz, Y)`` with ``Y = diag(Xw, I) - kappa^2 Mq^H Xq Mq``,
     which must be positive definite (else ``inf``: no robust stability with these ``x``).
     """
-    x = np.exp(logx)
+    x = np.exp(np.clip(logx, -60.0, 60.0))
     nq = sum(L.q_sizes)
     xq = np.concatenate([np.full(b, xi) for b, xi in zip(L.q_sizes, x, strict=True)])
     xw = np.concatenate([np.full(a, xi) for a, xi in zip(L.w_sizes, x, strict=True)])
@@ -459,18 +460,22 @@ def _mu_gamma(L: UncertainLoop, M: np.ndarray, kappa: float, logx: np.ndarray) -
     except np.linalg.LinAlgError:
         return math.inf
     Z = np.linalg.solve(Lc, Mz.conj().T)  # L^-1 Mz^H : sigma_max(Mz L^-H)
+    if not np.all(np.isfinite(Z)):
+        return math.inf
     return float(np.linalg.norm(Z, 2))
 
 
 def _mu_rs(L: UncertainLoop, M: np.ndarray, kappa: float, logx: np.ndarray) -> float:
     """``sigma_max^2`` of the scaled uncertainty rows: ``< 1`` iff ``Y`` of
     :func:`_mu_gamma` is positive definite (always finite: the phase-1 objective)."""
-    x = np.exp(logx)
+    x = np.exp(np.clip(logx, -60.0, 60.0))
     nq = sum(L.q_sizes)
     xq = np.concatenate([np.full(b, xi) for b, xi in zip(L.q_sizes, x, strict=True)])
     xw = np.concatenate([np.full(a, xi) for a, xi in zip(L.w_sizes, x, strict=True)])
     din = np.concatenate([xw, np.ones(M.shape[1] - xw.size)])
     Z = (kappa * np.sqrt(xq))[:, None] * M[:nq] / np.sqrt(din)[None, :]
+    if not np.all(np.isfinite(Z)):
+        return math.inf
     return float(np.linalg.norm(Z, 2)) ** 2
 
 
@@ -484,17 +489,24 @@ def _mu_at(L: UncertainLoop, w: float, kappa: float, x0: np.ndarray) -> tuple[fl
 
     start = x0
     if not math.isfinite(f(start)):
-        r = sopt.minimize(lambda lx: _mu_rs(L, M, kappa, lx), x0, method="Nelder-Mead",
-                          options={"xatol": 1e-3, "fatol": 1e-6, "maxiter": 600})
+        # flat (zero) once strictly feasible, so the simplex stops there
+        r = sopt.minimize(lambda lx: max(_mu_rs(L, M, kappa, lx) - 0.9, 0.0), x0,
+                          method="Nelder-Mead",
+                          options={"xatol": 1e-6, "fatol": 1e-12, "maxiter": 400})
         start = r.x
         if not math.isfinite(f(start)):
             return math.inf, x0
     fs = f(start)
     r = sopt.minimize(f, start, method="Nelder-Mead",
-                      options={"xatol": 1e-4, "fatol": 1e-9 * fs, "maxiter": 600})
+                      options={"xatol": 1e-3, "fatol": 1e-7 * fs, "maxiter": 300})
     if r.fun < fs:
         return float(r.fun), r.x
     return fs, start
+
+
+def mu_bound_at(L: UncertainLoop, w: float, kappa: float = 1.0) -> float:
+    """The scaled small-gain bound on ``sup_F sigma_max(G_F)`` at the one frequency ``w``."""
+    return _mu_at(L, float(w), kappa, np.zeros(len(L.w_sizes)))[0]
 
 
 def mu_upper_bound(L: UncertainLoop, kappa: float = 1.0, *, points: int = 40,
@@ -991,8 +1003,8 @@ def _check_controller(model, controller) -> np.ndarray:
                                                     atol=1e-10 * max(1.0, np.abs(ref).max())):
             raise InputError(
                 "the controller's closed loop A_r + B K does not match this model's: the "
-                f"controller was designed for another model ({getattr(controller, 'model_name', '')!r}"
-                f" vs {getattr(model, 'name', '')!r})")
+                "controller was designed for another model "
+                f"({getattr(controller, 'model_name', '')!r} vs {getattr(model, 'name', '')!r})")
     return K
 
 
