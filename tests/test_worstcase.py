@@ -250,3 +250,24 @@ def test_bad_input(quadruped):
     shifted = dataclasses.replace(m, A_r=m.A_r + 0.1)
     with pytest.raises(InputError, match="another model"):
         worst_case(shifted, c)
+
+
+def test_cli_analyze(tmp_path, quadruped):
+    import json
+
+    from hinfwalk.cli import main
+    from hinfwalk.design.types import save_controller
+
+    m, c = quadruped
+    save_controller(c, tmp_path / "c" / "controller.json")
+    assert main(["analyze", "--model", "flat-quadruped", "--controller", str(tmp_path / "c"),
+                 "--kappa", "0", "--out", str(tmp_path / "bad")]) == 2
+    assert not (tmp_path / "bad" / "analysis.json").exists()
+    assert main(["analyze", "--model", "flat-quadruped", "--controller",
+                 str(tmp_path / "c" / "controller.json"), "--samples", "20", "--seed", "3",
+                 "--out", str(tmp_path / "a")]) == 0
+    d = json.loads((tmp_path / "a" / "analysis.json").read_text())
+    assert d["samples"]["count"] == 20 and d["kappa"] == 1.0
+    assert d["worst_case"]["lower"] <= d["worst_case"]["upper"]
+    assert set(d["worst_case"]["lower_F"]) == {"F1", "F2", "F3"}
+    assert (tmp_path / "a" / "analysis.png").stat().st_size > 10_000

@@ -1,4 +1,4 @@
-"""Command-line interface: ``hinfwalk model|design|simulate|reproduce``.
+"""Command-line interface: ``hinfwalk model|design|simulate|analyze|reproduce``.
 
 Thin: parses arguments, calls the library (``hinfwalk.commands.<verb>.run``),
 turns a :class:`~hinfwalk.errors.HinfwalkError` into a one-line message and exit
@@ -88,6 +88,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--delay", type=int, choices=[0, 1], default=1,
                    help="computation delay in samples of the robot engines (default 1)")
     s.add_argument("--out", required=True)
+
+    a = sub.add_parser("analyze", help="worst-case gain and stability margin (analysis.json)")
+    a.add_argument("--model", required=True, help="model.json (or built-in robot name)")
+    a.add_argument("--controller", required=True, help="controller.json (or its folder)")
+    a.add_argument("--kappa", type=float, default=1.0, help="bound on ||F_i||_2 (default 1)")
+    a.add_argument("--samples", type=int, default=200, help="random realizations (default 200)")
+    a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--out", required=True, help="output folder")
 
     r = sub.add_parser("reproduce", help="run every experiment of the paper and write a report")
     r.add_argument("--out", required=True)

@@ -6,6 +6,7 @@ from hinfwalk.analysis.brl import BrlResult, brl_bound, brl_lmi, brl_margin
 from hinfwalk.analysis.norms import (
     balance_system,
     hinf_norm,
+    hinf_norm_batch,
     hinf_norm_peak,
     is_hurwitz,
     max_real_eig,
@@ -30,6 +31,7 @@ from hinfwalk.analysis.sampled import (
     sampled_closed_loop,
     spectral_radius,
 )
+from hinfwalk.analysis.worstcase import UncertainLoop, WorstCase, worst_case, worst_case_loop
 
 __all__ = [
     "BrlResult",
@@ -38,6 +40,11 @@ __all__ = [
     "brl_margin",
     "balance_system",
     "hinf_norm",
+    "hinf_norm_batch",
+    "UncertainLoop",
+    "WorstCase",
+    "worst_case",
+    "worst_case_loop",
     "hinf_norm_peak",
     "is_hurwitz",
     "max_real_eig",

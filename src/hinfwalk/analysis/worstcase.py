@@ -34,6 +34,7 @@ a sampled-data closed loop can be passed as its discrete matrices
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -415,7 +416,9 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
     for name in (solver if isinstance(solver, (list, tuple)) else
                  [solver] if solver else ["CVXOPT", "CLARABEL"]):
         try:
-            prob.solve(solver=name)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # the answer is verified below instead
+                prob.solve(solver=name)
         except Exception as exc:  # noqa: BLE001 - any solver failure is only a message
             messages.append(f"{name}: {type(exc).__name__}")
             continue
