@@ -353,14 +353,16 @@ def _scaled_loop(L: UncertainLoop) -> tuple[UncertainLoop, float]:
 
 
 def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
-                      margin: float = 1e-9) -> dict[str, Any]:
+                      margin: float = 1e-9, bisection_rtol: float = 1e-4) -> dict[str, Any]:
     """Upper bound of Theorem 1 with ``K`` fixed: ``min gamma`` s.t. the LMI of
     :func:`_young_lmi` ``< 0``, ``P > 0``, ``eps_i > 0`` (CVXPY, through
     :func:`hinfwalk.design.sdp.solve_sdp`).
 
     The state is balanced and time-scaled first (a similarity and ``s -> a s``, which
     leave every ``||G_F||_inf`` unchanged). The answer is checked a posteriori: the
-    returned LMI value must be negative definite (its largest eigenvalue is reported).
+    returned LMI value must be negative definite (its largest eigenvalue is reported). When
+    no solver's minimum passes that check, ``gamma`` is found by bisection (to
+    ``bisection_rtol``) on feasibility problems of largest margin, each verified.
 
     Returns
     -------
@@ -413,6 +415,7 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
     # the bound needs no solver status, only a verified point: retry with each solver's
     # own defaults and keep the best answer that passes the a-posteriori check
     best = None
+    estimates: list[float] = []
     for name in (solver if isinstance(solver, (list, tuple)) else
                  [solver] if solver else ["CVXOPT", "CLARABEL"]):
         try:
@@ -431,8 +434,53 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
                     "solver": name, "lmi_margin": lm, "eps": ev, "message": "; ".join(messages)}
         elif not ok:
             messages.append(f"{name}: {prob.status}, LMI not verified ({lm:.3e})")
+            estimates.append(gv)
     if best is not None:
         return best
+    # near the optimum the feasible set is thin and the solvers' estimates are unreliable
+    # (Clarabel reported 0.048 where the attained lower bound is 0.297): bisection on gamma
+    # with the feasibility problem of largest margin t, each answer verified. The nominal
+    # norm (F = 0 is admissible) is a level no feasible gamma is below.
+    t = cp.Variable()
+    gpar = cp.Parameter(nonneg=True)
+    Mg = _young_lmi(S, kappa, P, gpar, eps)
+    feas = cp.Problem(cp.Maximize(t), [(Mg + Mg.T) / 2 << -t * np.eye(k), P >> t * np.eye(n),
+                                       cp.trace(P) <= n, t <= 1.0] + [e >= 0 for e in eps])
+
+    def feasible(level: float):
+        gpar.value = level
+        for name in ("CLARABEL", "CVXOPT"):
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    feas.solve(solver=name)
+            except Exception:  # noqa: BLE001 - try the next solver
+                continue
+            if P.value is None or t.value is None or not t.value > 0:
+                continue
+            g.value = level
+            ok, gv, lm, ev = check()
+            if ok:
+                return {"gamma": gv, "solver": name, "lmi_margin": lm, "eps": ev}
+        return None
+
+    lo = float(hinf_norm_peak(S.A, S.Bp, S.Cz, S.Dzp)[0])
+    hi, found = 2.0 * lo, None
+    for _ in range(30):
+        found = feasible(hi)
+        if found is not None:
+            break
+        lo, hi = hi, 2.0 * hi
+    if found is not None:
+        while hi > lo * (1.0 + bisection_rtol):
+            mid = 0.5 * (lo + hi)
+            r = feasible(mid)
+            if r is None:
+                lo = mid
+            else:
+                hi, found = mid, r
+        return {**found, "status": f"bisection on gamma to {bisection_rtol:g} (verified "
+                "a posteriori)", "message": "; ".join(messages)}
     return {"gamma": math.inf, "status": "failed", "solver": None, "lmi_margin": math.nan,
             "eps": [], "message": "; ".join(messages)}
 
@@ -495,13 +543,13 @@ def _mu_at(L: UncertainLoop, w: float, kappa: float, x0: np.ndarray) -> tuple[fl
         # flat (zero) once strictly feasible, so the simplex stops there
         r = sopt.minimize(lambda lx: max(_mu_rs(L, M, kappa, lx) - 0.9, 0.0), x0,
                           method="Nelder-Mead",
-                          options={"xatol": 1e-6, "fatol": 1e-12, "maxiter": 400})
+                          options={"xatol": 1e-2, "fatol": 1e-12, "maxiter": 100})
         start = r.x
         if not math.isfinite(f(start)):
             return math.inf, x0
     fs = f(start)
     r = sopt.minimize(f, start, method="Nelder-Mead",
-                      options={"xatol": 1e-3, "fatol": 1e-7 * fs, "maxiter": 300})
+                      options={"xatol": 1e-3, "fatol": 1e-7 * fs, "maxiter": 200})
     if r.fun < fs:
         return float(r.fun), r.x
     return fs, start

@@ -284,6 +284,13 @@ def plot_realizations(study: dict, path: str | Path, *, title: str | None = None
                  color="#2ca02c", alpha=0.6, label=r"exact $\|G_i\|_\infty$")
         if ex.size:
             top = max(top, float(ex.max()))
+    wc = study.get("worst_case") or {}
+    for key, style, lab in (("lower", "-", "worst case, lower bound"),
+                            ("upper", "--", "worst case, upper bound")):
+        v = wc.get(key)
+        if v is not None and math.isfinite(float(v)):
+            ax2.axvline(float(v), color="k", ls=style, lw=1.2, label=f"{lab} = {_fmt(v, 4)}")
+            top = max(top, float(v))
     ax2.set_xlim(0, 1.1 * top)
     ax2.set_yticks([])
     ax2.set_ylim(-1, 2)
@@ -324,6 +331,19 @@ def plot_kappa(sweep: dict, path: str | Path, *, title: str | None = None) -> Pa
             ax.legend(fontsize=8)
         else:
             ttl += f" (design $\\gamma$ = {_fmt(gam)}, far above)"
+    wcs = sweep.get("worst_case") or []
+    if wcs:
+        kw = np.array([w["kappa"] for w in wcs], float)
+        lo = np.array([w["lower"] for w in wcs], float)
+        up = np.array([w["upper"] for w in wcs], float)
+        ok = np.isfinite(lo) & np.isfinite(up)
+        ax.fill_between(kw[ok], lo[ok], up[ok], color="0.6", alpha=0.4,
+                        label="worst case: [lower, upper] bound")
+        ax.plot(kw[ok], lo[ok], "k-", lw=1)
+        ax.plot(kw[ok], up[ok], "k--", lw=1)
+        if (~ok).any():
+            ttl += rf"; unbounded (destabilizing F) at $\kappa$ = {_fmt(float(kw[~ok].min()))}"
+        ax.legend(fontsize=8)
     ax.set_xlabel(r"uncertainty scale $\kappa$ ($\|F_i\|_2 \leq \kappa$)")
     ax.set_ylabel(r"BRL bound $\gamma_i$")
     ax.ticklabel_format(axis="y", useOffset=False)

@@ -512,9 +512,25 @@ def _study_controller(designs: dict, setup_: Setup) -> tuple[str | None, Any, st
     return None, None, "no design available", setup_.model, 1.0
 
 
+def _worst_case_bracket(model: ConstrainedLinearModel, K, kappa: float,
+                        settings: Settings) -> dict[str, Any]:
+    """Upper and lower bounds on the worst case over ``||F_i||_2 <= kappa`` (no sampling;
+    :mod:`hinfwalk.analysis.worstcase`)."""
+    from hinfwalk.analysis.worstcase import uncertain_loop, worst_case_loop
+
+    r = worst_case_loop(uncertain_loop(model, K), kappa, samples=0, seed=settings.seed,
+                        restarts=2 if settings.quick else 6, solver=settings.solver,
+                        margin=False)
+    return {"kappa": float(kappa), "lower": r.lower, "upper": r.upper,
+            "upper_method": r.upper_method, "upper_fixed_K_lmi": r.upper_fixed_K_lmi,
+            "upper_mu": r.upper_mu, "peak_frequency_rad_s": r.peak_frequency_rad_s,
+            "lower_F": [np.asarray(F).tolist() for F in r.lower_F]}
+
+
 def realizations(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
     """Section 5.3, Fig. 9: the design's gamma against the BRL bounds gamma_i of
-    ``settings.realizations`` realizations with ``||F_i||_2 <= 1``."""
+    ``settings.realizations`` realizations with ``||F_i||_2 <= 1``, and the worst case over
+    all of them bracketed without sampling (with the robust stability margin)."""
     from hinfwalk.analysis.realizations import realization_study
 
     name, ctrl, note, model, scale = _study_controller(designs, setup_)
@@ -552,7 +568,16 @@ def realizations(setup_: Setup, designs: dict, settings: Settings) -> dict[str, 
         "gamma_over_mean": gamma / gs["mean"] if g else math.nan,
         "brl_failures": st["brl_failures"][:10],
         "n_brl_failures": len(st["brl_failures"]),
+        "worst_case": _worst_case_bracket(model, ctrl.K, 1.0, settings),
+        "stability_margin": _stability_margin(model, ctrl.K, settings),
     }
+
+
+def _stability_margin(model: ConstrainedLinearModel, K, settings: Settings) -> dict[str, Any]:
+    from hinfwalk.analysis.worstcase import stability_margin, uncertain_loop
+
+    sm = stability_margin(uncertain_loop(model, K), seed=settings.seed, solver=settings.solver)
+    return {"lower": sm["lower"], "upper": sm["upper"]}
 
 
 def _relative_uncertainty(model: ConstrainedLinearModel) -> dict[str, float]:
@@ -615,6 +640,8 @@ def kappa_sweep(setup_: Setup, designs: dict, settings: Settings) -> dict[str, A
                     if int(np.sum(kap <= 1 + 1e-12)) >= 3 else None),
         "exact_fit": _linear_fit(kap, np.asarray(sw["spread"], float)),
         "nominal_hinf_norm": sw.get("nominal_hinf_norm"),
+        "worst_case": [{k: v for k, v in _worst_case_bracket(model, ctrl.K, k, settings).items()
+                        if k != "lower_F"} for k in sw["kappas"]],
     }
 
 
@@ -872,6 +899,30 @@ def claims(results: dict[str, Any]) -> list[dict[str, Any]]:
                            ("realizations_spread", "the gamma_i have a narrow distribution")):
             add(cid, claim, "gamma = 0.092; all gamma_i in [0.02167, 0.02178]", "n/a", None,
                 rz.get("reason", "not run"))
+
+    wc = rz.get("worst_case") if rz.get("available") else None
+    if wc:
+        g, lo, up = rz["gamma"], wc["lower"], wc["upper"]
+        fin = math.isfinite(lo) and math.isfinite(up)
+        ours = (f"gamma = {_f(g)}; worst case over ||F_i||_2 <= 1 in [{_f(lo, 4)}, {_f(up, 4)}] "
+                f"(lower: exact norm of a worst F found; upper: {wc['upper_method']}, fixed-K "
+                f"LMI (15) {_f(wc['upper_fixed_K_lmi'], 4)}, scaled small gain "
+                f"{_f(wc['upper_mu'], 4)})")
+        ok = bool(fin and lo <= up * (1 + 1e-6) and up <= g * (1 + 1e-6))
+        if fin:
+            why = (f"gamma is {_f(g / up)}x to {_f(g / lo)}x the true worst case; the "
+                   f"{rz['count']} samples reach at most {_f(rz['exact_stats']['max'], 4)} "
+                   f"({_f(100 * (1 - rz['exact_stats']['max'] / lo))} % below the worst case)")
+        else:
+            why = "the worst case is unbounded (a destabilizing F exists)"
+        sm = rz.get("stability_margin") or {}
+        if sm:
+            why += (f"; robust stability margin kappa in [{_f(sm.get('lower'), 4)}, "
+                    f"{_f(sm.get('upper'), 4)}]")
+        add("worst_case", "how conservative is the design's gamma (worst case over all "
+            "admissible F, not samples)", "gamma bounds every realization (Theorem 1; the "
+            "paper checks it on sampled gamma_i only)", ours, ok,
+            why)
 
     kz = _get(results, "kappa_sweep", default={}) or {}
     if kz.get("available"):

@@ -217,6 +217,13 @@ def render_markdown(data: dict[str, Any]) -> str:
                        rz["all_below_gamma"], rz["all_above_exact"], rz["n_unstable"]]]), ""]
         if rz.get("note"):
             L += [f"Note: {rz['note']}", ""]
+        wc, sm = rz.get("worst_case"), rz.get("stability_margin") or {}
+        if wc:
+            L += [f"Worst case over all ||F_i||_2 <= 1 (no sampling): [{_f(wc['lower'])}, "
+                  f"{_f(wc['upper'])}] (upper: {wc['upper_method']}; fixed-K LMI (15) "
+                  f"{_f(wc['upper_fixed_K_lmi'])}, scaled small gain {_f(wc['upper_mu'])}); "
+                  f"robust stability margin kappa in [{_f(sm.get('lower'))}, "
+                  f"{_f(sm.get('upper'))}].", ""]
     else:
         L += [f"Not available: {rz.get('reason')}", ""]
 
@@ -228,6 +235,12 @@ def render_markdown(data: dict[str, Any]) -> str:
                      [[k, a, b, c, d, e, u] for k, a, b, c, d, e, u in
                       zip(kz["kappas"], kz["min"], kz["max"], kz["mean"], kz["spread"],
                           kz["exact_spread"], kz["n_unstable"], strict=True)]), ""]
+        if kz.get("worst_case"):
+            L += [_table(["kappa", "worst case lower", "worst case upper", "upper from",
+                          "fixed-K LMI (15)", "scaled small gain"],
+                         [[w["kappa"], w["lower"], w["upper"], w["upper_method"],
+                           w["upper_fixed_K_lmi"], w["upper_mu"]] for w in kz["worst_case"]]),
+                  ""]
         f = kz["fit"]
         L += [f"Linear fit of the spread: slope {_f(f['slope'])}, intercept {_f(f['intercept'])}, "
               f"R^2 = {_f(f['r2'])}. Design gamma = {_f(kz['gamma'])} (for kappa = 1).", ""]
