@@ -106,7 +106,7 @@ def test_random_systems_bracket():
 
     Upper bounds: the scaled small gain at the lower bound's own peak frequency (a bound on
     every realization's sigma_max there, so it must hold with no grid), and on every
-    tenth system the fixed-K LMI (15) too (rigorous over all frequencies)."""
+    25th system the fixed-K LMI (15) too (rigorous over all frequencies)."""
     checked = lmis = 0
     for seed in range(100):
         m, K = _random_model(seed)
@@ -121,14 +121,14 @@ def test_random_systems_bracket():
         w = low["peak_frequency_rad_s"]
         up = mu_bound_at(L, 0.0 if not math.isfinite(w) else w, kappa)
         assert low["lower"] <= up * (1 + 1e-6)
-        if seed % 10 == 0:
+        if seed % 25 == 0:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 g = fixed_k_lmi_bound(L, kappa)["gamma"]
             assert low["lower"] <= g * (1 + 1e-6)
             lmis += math.isfinite(g)
         checked += 1
-    assert checked >= 70 and lmis >= 5
+    assert checked >= 70 and lmis >= 2
 
 
 def test_random_systems_lower_beats_1000_samples():

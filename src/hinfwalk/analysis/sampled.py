@@ -255,8 +255,11 @@ def _unit_circle_crossings(Ad, Bd, Cd, Dd, gamma: float, tol: float = 1e-4) -> b
     # sharp peak sit within the tolerance of the circle)
     # (evaluated a little around each angle: on the flank of a sharp peak sigma_max moves
     # by ~1e-8 relative for the error of the eigenvalue; it never exceeds the peak)
-    best = max(_discrete_sigma(Ad, Bd, Cd, Dd, float(np.angle(x)) * (1.0 + e))
-               for x in on for e in _NEAR)
+    th = (np.angle(on)[:, None] * (1.0 + _NEAR[None, :])).ravel()
+    n = Ad.shape[0]
+    Z = np.exp(1j * th)[:, None, None] * np.eye(n) - Ad
+    G = Cd @ np.linalg.solve(Z, np.broadcast_to(Bd.astype(complex), (th.size,) + Bd.shape)) + Dd
+    best = float(np.max(np.linalg.svd(G, compute_uv=False)[:, 0]))
     return bool(best >= gamma * (1.0 - 1e-9))
 
 
