@@ -531,28 +531,32 @@ def _mu_rs(L: UncertainLoop, M: np.ndarray, kappa: float, logx: np.ndarray) -> f
 
 
 def _mu_at(L: UncertainLoop, w: float, kappa: float, x0: np.ndarray) -> tuple[float, np.ndarray]:
-    """The scaled small-gain bound at one frequency, minimized over the scalings: a
-    feasible start first (minimize :func:`_mu_rs` below 1), then ``gamma``."""
+    """The scaled small-gain bound at one frequency, minimized over the scalings.
+
+    Nelder-Mead on ``log x`` from the warm start ``x0`` (when it proves robust stability)
+    and from the minimizer of :func:`_mu_rs` (the scaling with the most robust-stability
+    room; from a barely feasible start the simplex crawls); the better result is kept. Any
+    ``x`` gives a valid bound: the optimizer only decides how tight it is.
+    """
     M = _response(L, w)
 
     def f(lx):
         return _mu_gamma(L, M, kappa, lx)
 
-    start = x0
-    if not math.isfinite(f(start)):
-        # flat (zero) once strictly feasible, so the simplex stops there
-        r = sopt.minimize(lambda lx: max(_mu_rs(L, M, kappa, lx) - 0.9, 0.0), x0,
-                          method="Nelder-Mead",
-                          options={"xatol": 1e-2, "fatol": 1e-12, "maxiter": 100})
-        start = r.x
-        if not math.isfinite(f(start)):
-            return math.inf, x0
-    fs = f(start)
-    r = sopt.minimize(f, start, method="Nelder-Mead",
-                      options={"xatol": 1e-3, "fatol": 1e-7 * fs, "maxiter": 200})
-    if r.fun < fs:
-        return float(r.fun), r.x
-    return fs, start
+    starts = [x0] if math.isfinite(f(x0)) else []
+    r = sopt.minimize(lambda lx: _mu_rs(L, M, kappa, lx), x0, method="Nelder-Mead",
+                      options={"xatol": 1e-3, "fatol": 1e-6, "maxiter": 150})
+    if math.isfinite(f(r.x)):
+        starts.append(r.x)
+    best, best_x = math.inf, x0
+    for st in starts:
+        fs = f(st)
+        r = sopt.minimize(f, st, method="Nelder-Mead",
+                          options={"xatol": 1e-3, "fatol": 1e-7 * fs, "maxiter": 200})
+        v, xv = (float(r.fun), r.x) if r.fun < fs else (fs, st)
+        if v < best:
+            best, best_x = v, xv
+    return best, best_x
 
 
 def mu_bound_at(L: UncertainLoop, w: float, kappa: float = 1.0) -> float:

@@ -271,6 +271,13 @@ def plot_realizations(study: dict, path: str | Path, *, title: str | None = None
     ax.grid(alpha=0.3)
     if g.max() >= gamma * 0.98:
         ax.axvline(gamma, color="#d62728", lw=2, label=f"design $\\gamma$ = {_fmt(gamma)}")
+    wc0 = study.get("worst_case") or {}
+    for key, style in (("lower", "-"), ("upper", "--")):
+        v = wc0.get(key)
+        if v is not None and math.isfinite(float(v)):
+            ax.axvline(float(v), color="k", ls=style, lw=1.2,
+                       label=f"worst case, {key} bound {_fmt(v, 4)}")
+    if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)
     ax2 = fig.add_subplot(1, 2, 2)
     ax2.plot(g, np.random.default_rng(0).uniform(-0.3, 0.3, g.size), "o", ms=3,
