@@ -140,13 +140,14 @@ def test_random_systems_lower_beats_1000_samples():
         assert low["lower"] >= s[np.isfinite(s)].max()
 
 
-def test_first_order_pole_uncertainty_hand_worked():
+@pytest.mark.parametrize("kappa", [0.6, 1.0])
+def test_first_order_pole_uncertainty_hand_worked(kappa):
     # x' = (-a + m F n) x + b rho, z = c x, |F| <= kappa: the norm of realization F is
     # |b c| / (a - m n F) (peak at w = 0); the worst case is the end F = sign(m n) kappa:
     # |b c| / (a - |m n| kappa), finite while |m n| kappa < a (stability margin a / |m n|)
     from hinfwalk.model.linear import ConstrainedLinearModel  # noqa: F401  (documentation)
 
-    a, mm, nn, b, c, kappa = 2.0, 0.5, 1.5, 1.0, 3.0, 1.0
+    a, mm, nn, b, c = 2.0, 0.5, 1.5, 1.0, 3.0
     from hinfwalk.analysis.worstcase import UncertainLoop
 
     L = UncertainLoop(

@@ -3,7 +3,9 @@
 Brackets the worst-case gain of the controller over the admissible uncertainty
 ``||F_i||_2 <= kappa`` (:func:`hinfwalk.analysis.worst_case`) and writes
 ``A/analysis.json`` and ``A/analysis.png`` (the sampled gains' histogram with the lower and
-upper bounds and the design's gamma). Progress goes to stderr, a summary to stdout.
+upper bounds and the design's gamma). Non-finite numbers are written as the strings
+``"inf"`` / ``"nan"`` (strict JSON, as in controller.json). Progress goes to stderr, a summary
+to stdout.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from hinfwalk._io import write_atomic
+from hinfwalk.design.types import _clean
 from hinfwalk.errors import InputError
 
 
@@ -78,7 +81,9 @@ def run(args) -> int:
                      progress=lambda m: print(f"hinfwalk analyze: {m}", file=sys.stderr))
     out = Path(args.out)
     doc = res.to_dict()
-    jpath = write_atomic(out / "analysis.json", json.dumps(doc, indent=2) + "\n")
+    # strict JSON: non-finite numbers as the strings "inf" / "nan" (as controller.json)
+    jpath = write_atomic(out / "analysis.json",
+                         json.dumps(_clean(doc), indent=2, allow_nan=False) + "\n")
     fpath = histogram_figure(res, out / "analysis.png")
     wc, sm = doc["worst_case"], doc["stability_margin"]
     print("\n".join([
