@@ -92,9 +92,11 @@ def run(args) -> int:
         f"fixed-K LMI {_fmt(wc['upper_fixed_K_lmi'])}, scaled small gain {_fmt(wc['upper_mu'])}; "
         f"ratio {_fmt(wc['ratio_upper_lower'])}), peak at {_fmt(wc['peak_frequency_rad_s'])} "
         "rad/s",
-        f"  design gamma {_fmt(res.design_gamma)} = {_fmt(res.design_gamma / wc['upper'])}x the "
-        f"upper bound; {doc['samples']['count']} samples reach at most "
-        f"{_fmt(doc['samples']['max'])}",
+        (f"  design gamma {_fmt(res.design_gamma)} = {_fmt(res.design_gamma / res.upper)}x the "
+         "upper bound" if math.isfinite(res.upper) else
+         "  the worst case is unbounded: an admissible F destabilizes the loop (kappa beyond "
+         "the stability margin)")
+        + f"; {doc['samples']['count']} samples reach at most {_fmt(doc['samples']['max'])}",
         "  worst F: " + ", ".join(
             f"||F{i + 1}|| = {_fmt(float(np.linalg.norm(F, 2)))}"
             for i, F in enumerate(res.lower_F)),
