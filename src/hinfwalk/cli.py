@@ -1,4 +1,4 @@
-"""Command-line interface: ``hinfwalk model|design|simulate|reproduce``.
+"""Command-line interface: ``hinfwalk model|design|simulate|schedule|reproduce``.
 
 Thin: parses arguments, calls the library (``hinfwalk.commands.<verb>.run``),
 turns a :class:`~hinfwalk.errors.HinfwalkError` into a one-line message and exit
@@ -78,7 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", required=True, help="output folder")
 
     s = sub.add_parser("simulate", help="simulate a closed loop")
-    s.add_argument("--controller", required=True, help="controller.json")
+    s.add_argument("--controller", help="controller.json (or --schedule)")
+    s.add_argument("--schedule", help="a schedule folder written by 'hinfwalk schedule': runs "
+                   "its interpolated law at the measured pose (robot engines)")
     s.add_argument("--model", help="model.json (default: the one named in controller.json)")
     s.add_argument("--engine", default="linear", choices=["linear", "nonlinear", "mujoco"])
     s.add_argument("--scenario", default="offset")
@@ -88,6 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--delay", type=int, choices=[0, 1], default=1,
                    help="computation delay in samples of the robot engines (default 1)")
     s.add_argument("--out", required=True)
+
+    _schedule_parser(sub, d)
 
     r = sub.add_parser("reproduce", help="run every experiment of the paper and write a report")
     r.add_argument("--out", required=True)
@@ -102,6 +106,31 @@ def build_parser() -> argparse.ArgumentParser:
         help="leave out the nonlinear/MuJoCo (robot) or spatial-quadruped section",
     )
     return p
+
+
+def _schedule_parser(sub, design_parser: argparse.ArgumentParser) -> None:
+    """``hinfwalk schedule``: its own options and every option of ``hinfwalk design``."""
+    g = sub.add_parser("schedule", help="a gain schedule over poses (schedule.json)")
+    g.add_argument("--model", required=True, help="built-in robot (flat-quadruped, go2, ...)")
+    g.add_argument("--grid", required=True, nargs="+", metavar="AXIS=START:STOP:COUNT",
+                   help="pose axes, e.g. height=0.38:0.48:6 pitch=-0.15:0.15:7")
+    shared = []
+    for action in design_parser._actions:  # every design option, also those added later
+        if action.dest not in ("help", "model", "out"):
+            g._add_action(action)
+            shared.append(action.dest)
+    g.set_defaults(design_options=shared)
+    g.add_argument("--design-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="another keyword of hinfwalk.design (VALUE read as JSON)")
+    g.add_argument("--no-uncertainty", action="store_true",
+                   help="models without uncertainty blocks (enough for --method hinf)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the uncertainty sampling")
+    g.add_argument("--samples", type=int, help="uncertainty samples of a URDF robot")
+    w = g.add_mutually_exclusive_group()
+    w.add_argument("--workers", type=int, help="run on a local Dask cluster of N processes")
+    w.add_argument("--scheduler", help="run on a running Dask scheduler (tcp://HOST:PORT)")
+    g.add_argument("--resume", action="store_true", help="keep the points already written")
+    g.add_argument("--out", required=True, help="output folder")
 
 
 def main(argv: list[str] | None = None) -> int:
