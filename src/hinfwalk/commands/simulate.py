@@ -243,6 +243,12 @@ def run(args) -> int:
     duration = args.duration
     if duration is not None and not (duration > 0 and math.isfinite(duration)):
         raise InputError(f"--duration must be a positive number of seconds, got {duration}")
+    if getattr(args, "schedule", None):
+        from hinfwalk.schedule.sim import run_schedule
+
+        return run_schedule(args)
+    if not args.controller:
+        raise InputError("give --controller controller.json (or --schedule SCHEDULE_DIR)")
     controller = load_controller(args.controller)
     model = resolve_model(controller, args.model)
     out = Path(args.out)

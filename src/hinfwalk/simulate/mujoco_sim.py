@@ -304,7 +304,10 @@ def simulate_mujoco(
     d.qpos[:] = q
     d.qvel[:] = v
     mj.mj_forward(m, d)
-    fb = Feedback(controller, model, rate, robot.difference)
+    # a law object of its own (a gain schedule) builds its feedback; else the Feedback
+    make = getattr(controller, "make_feedback", None)
+    fb = make(model, rate, robot.difference) if make else Feedback(
+        controller, model, rate, robot.difference)
     lim = None if torque_limit is None else np.broadcast_to(
         np.asarray(torque_limit, dtype=float), (robot.nu,))
     foot_geoms = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, f"{n}_foot") for n in FOOT_NAMES]

@@ -676,7 +676,10 @@ def simulate_nonlinear(
     if initial_state is not None:
         q, v = (np.asarray(a, dtype=float) for a in initial_state)
         q, v, _, _ = project_state(robot, q, v)
-    fb = Feedback(controller, model, rate, robot.difference)
+    # a law object of its own (a gain schedule) builds its feedback; else the Feedback
+    make = getattr(controller, "make_feedback", None)
+    fb = make(model, rate, robot.difference) if make else Feedback(
+        controller, model, rate, robot.difference)
     if fb.u0.shape != (robot.nu,):
         raise InputError(f"model u0 has {fb.u0.size} entries, the robot {robot.nu} motors")
     lim = None if torque_limit is None else np.broadcast_to(
