@@ -336,3 +336,43 @@ def test_resume_after_kill_gives_the_same_schedule(bad_serial, tmp_path):
     # other settings are refused on resume
     other = [a if a != "hinf" else "robust" for a in BAD_ARGS]
     assert main(["schedule", *other, "--resume", "--out", str(out)]) == 2
+
+
+# ---------------------------------------------------------------- simulate --schedule
+@pytest.mark.parametrize("engine", ["nonlinear", "mujoco"])
+def test_simulate_schedule_sweeps_the_height_and_stands(serial, tmp_path, engine, capsys):
+    out = tmp_path / engine
+    rc = main(["simulate", "--schedule", str(serial), "--engine", engine, "--scenario",
+               "sweep-height", "--duration", "2", "--out", str(out)])
+    assert rc == 0 and "stood" in capsys.readouterr().out
+    z = np.load(out / "trajectory.npz")
+    meta = json.loads(str(z["meta"]))
+    m = meta["metrics"]
+    assert not m["diverged"] and m["completed"] and m["contact_feasible"]
+    assert meta["scenario"]["name"] == "sweep-height"
+    # the reference written out by hand: 0.40 -> 0.46 -> 0.40 m, (1 - cos) profile over 2 s
+    t, h = z["t"], z["q"][:, 1]
+    h_ref = 0.40 + 0.06 * 0.5 * (1 - np.cos(2 * np.pi * t / 2.0))
+    np.testing.assert_allclose(z["pose_reference"][:, 0], h_ref, atol=1e-12)
+    # measured: 0.6 mm on both engines (2 s sweep); a schedule without its u0 leaves 2.7 mm
+    assert np.abs(h - h_ref).max() < 1.2e-3
+    assert h.min() < 0.401 and h.max() > 0.459  # the whole grid's range was visited
+
+
+def test_simulate_schedule_without_its_feedforward_tracks_worse(serial):
+    """Negative control of the test above: every point keeps one u0 (no scheduled gravity
+    compensation); the same sweep then misses the reference by more than the bound."""
+    import dataclasses
+
+    from hinfwalk.schedule.feedback import ScheduledController, start_pose, sweep_reference
+    from hinfwalk.simulate.mujoco_sim import simulate_mujoco
+    from hinfwalk.simulate.scenarios import make_scenario
+
+    s = GainSchedule.load(serial)
+    u0 = s.laws[0, 1].u0
+    bad = GainSchedule(s.axes, {k: dataclasses.replace(v, u0=u0) for k, v in s.laws.items()})
+    model = point_model("flat-quadruped", start_pose(s), {"uncertainty": None})
+    ctrl = ScheduledController(bad, sweep_reference(bad, 2.0))
+    res = simulate_mujoco(ctrl, model, make_scenario("rest", model, duration=2.0))
+    h_ref = np.asarray(ctrl.feedbacks[-1].log["reference"])[: res.t.size, 0]
+    assert np.abs(res.q[:, 1] - h_ref).max() > 1.2e-3
