@@ -105,6 +105,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         help="leave out the nonlinear/MuJoCo (robot) or spatial-quadruped section",
     )
+    rw = r.add_mutually_exclusive_group()
+    rw.add_argument("--workers", type=int, help="alpha / kappa sweeps on a local Dask cluster")
+    rw.add_argument("--scheduler", help="alpha / kappa sweeps on a running Dask scheduler")
     return p
 
 

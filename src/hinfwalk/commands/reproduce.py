@@ -56,7 +56,8 @@ def _terminate_as_exit():
 
 
 def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: str | None = None,
-              skip: tuple[str, ...] = (), progress=None) -> dict:
+              skip: tuple[str, ...] = (), progress=None, workers: int | None = None,
+              scheduler: str | None = None) -> dict:
     """Run the experiments and write the report into ``out`` (atomically).
 
     Returns
@@ -73,7 +74,8 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
     out.parent.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda m: None)
     sections = tuple(s for s in ("robot", "spatial") if s not in skip)
-    settings = paper.Settings.make(seed=seed, quick=quick, solver=solver, sections=sections)
+    settings = paper.Settings.make(seed=seed, quick=quick, solver=solver, sections=sections,
+                                   workers=workers, scheduler=scheduler)
     tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -118,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
     say = _progress(t0)
     skip = tuple(getattr(args, "skip", None) or ())
     data = reproduce(args.out, seed=args.seed, quick=args.quick, solver=args.solver, skip=skip,
-                     progress=say)
+                     progress=say, workers=getattr(args, "workers", None),
+                     scheduler=getattr(args, "scheduler", None))
     claims = data.get("claims") or []
     ok = sum(1 for c in claims if c.get("reproduced") is True)
     no = sum(1 for c in claims if c.get("reproduced") is False)

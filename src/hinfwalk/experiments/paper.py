@@ -154,6 +154,9 @@ class Settings:
     betas: tuple[float, ...] = (1e-3, 1e-2)
     pareto_torques: tuple[float, ...] = (10.0, 30.0, 100.0, 300.0, 1000.0)
     sections: tuple[str, ...] = ("robot", "spatial")
+    #: where the alpha / kappa sweeps run (hinfwalk.distributed.Executor); same numbers
+    workers: int | None = None
+    scheduler: str | None = None
 
     @classmethod
     def make(cls, *, seed: int = 0, quick: bool = False, solver: str | None = None,
@@ -588,8 +591,14 @@ def kappa_sweep(setup_: Setup, designs: dict, settings: Settings) -> dict[str, A
     if ctrl is None or model.uncertainty is None:
         return {"available": False, "reason": note or "the model has no uncertainty blocks"}
     solver = settings.solver or ("CLARABEL", "CVXOPT")
+    if settings.workers or settings.scheduler:
+        from hinfwalk.analysis.chunked import kappa_sweep_distributed as _sweep  # same numbers
+
+        dist = {"workers": settings.workers, "scheduler": settings.scheduler}
+    else:
+        dist = {}
     sw = _sweep(model, ctrl.K, settings.kappas, settings.count_per_kappa, settings.seed,
-                with_brl=True, solver=solver)
+                with_brl=True, solver=solver, **dist)
     gammas = [[x for x in st["gamma_brl"] if x is not None and math.isfinite(x)]
               for st in sw["studies"]]
     spread = [float(np.ptp(g)) if g else math.nan for g in gammas]
@@ -624,10 +633,17 @@ def alpha_sweeps(setup_: Setup, settings: Settings,
     """Figs. 11-12: ``||K||_F`` and ``gamma`` against ``alpha`` for each ``beta``."""
     from hinfwalk.analysis.sweeps import alpha_sweep
 
+    dist: dict[str, Any] = {}
+    if settings.workers or settings.scheduler:
+        from hinfwalk.analysis.chunked import alpha_sweep_distributed as alpha_sweep  # same
+
+        dist = {"workers": settings.workers, "scheduler": settings.scheduler}
+    else:
+        dist = {"progress": progress}
     out = []
     for b in settings.betas:
         sw = alpha_sweep(setup_.model, settings.alphas, b, method="hinf", rho=setup_.rho,
-                         progress=progress, **_solver_kw(settings))
+                         **dist, **_solver_kw(settings))
         sw["options"] = "library defaults of method 'hinf' (cond(P) <= 1e3)"
         out.append(sw)
     return out
