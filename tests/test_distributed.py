@@ -1,0 +1,78 @@
+"""hinfwalk.distributed: serial and Dask execution, failures as data, a lost worker."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import cloudpickle
+import pytest
+
+from hinfwalk.distributed import Executor, check_address, run_tasks
+from hinfwalk.errors import InputError
+
+cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers need not import us
+
+
+def _square_or_fail(x: int) -> int:
+    if x == 3:
+        raise ValueError("three is not allowed")
+    return x * x
+
+
+def _die_once(marker: str, x: int) -> int:
+    """The first worker that runs x = 0 dies mid-task (its process exits)."""
+    p = Path(marker)
+    if x == 0 and not p.exists():
+        p.write_text(str(os.getpid()))
+        os._exit(1)
+    return x * x
+
+
+def test_serial_failures_are_results_and_progress_is_shown(capsys):
+    res = run_tasks(_square_or_fail, [(i, (i,)) for i in range(5)], progress="points")
+    assert [r.key for r in res] == list(range(5))
+    assert [r.value for r in res if r.ok] == [0, 1, 4, 16]
+    bad = res[3]
+    assert not bad.ok and bad.error == "ValueError: three is not allowed"
+    assert bad.kind == "task" and bad.worker == "local"
+    err = capsys.readouterr().err
+    assert "points" in err and "failed=1" in err and "5/5" in err and "task/s" in err
+
+
+def test_lost_worker_is_rescheduled(tmp_path):
+    marker = tmp_path / "died"
+    with Executor(workers=2) as ex:
+        res = sorted(ex.map(_die_once, [(i, (str(marker), i)) for i in range(4)],
+                            progress=None))
+        workers = set(ex.describe()["workers"])
+    assert marker.exists() and int(marker.read_text()) != os.getpid()  # a worker did die
+    assert all(r.ok for r in res) and [r.value for r in res] == [0, 1, 4, 9]
+    assert res[0].worker.startswith("tcp://127.0.0.1:") and res[0].worker in workers
+
+
+def test_bad_arguments():
+    with pytest.raises(InputError, match="either --workers"):
+        Executor(workers=2, scheduler="tcp://127.0.0.1:8786")
+    with pytest.raises(InputError, match="positive integer"):
+        Executor(workers=0)
+    assert check_address("127.0.0.1:8786") == "tcp://127.0.0.1:8786"
+    with pytest.raises(InputError, match="expected an address"):
+        check_address("http://x/y")
+
+
+def test_worker_lost_too_often_is_a_failed_result(tmp_path):
+    """With no failure allowed, the lost task comes back failed (kind 'execution'): the
+    negative control of the test above. (Tasks queued on the dying worker fail with it.)"""
+    import dask
+
+    marker = tmp_path / "died"
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
+            Executor(workers=2) as ex:
+        res = sorted(ex.map(_die_once, [(i, (str(marker), i)) for i in range(3)],
+                            progress=None))
+    assert marker.exists()
+    assert not res[0].ok and res[0].kind == "execution" and "KilledWorker" in res[0].error
+    for r in res[1:]:
+        assert (r.ok and r.value == r.key**2) or (r.kind == "execution" and not r.ok)
