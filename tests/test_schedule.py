@@ -376,3 +376,43 @@ def test_simulate_schedule_without_its_feedforward_tracks_worse(serial):
     res = simulate_mujoco(ctrl, model, make_scenario("rest", model, duration=2.0))
     h_ref = np.asarray(ctrl.feedbacks[-1].log["reference"])[: res.t.size, 0]
     assert np.abs(res.q[:, 1] - h_ref).max() > 1.2e-3
+
+
+# ---------------------------------------------------------------- options
+def test_design_options_are_forwarded_generically():
+    """An option the design verb gains later (here a made-up --discrete) reaches design()."""
+    import argparse
+
+    from hinfwalk.cli import _schedule_parser, build_parser
+    from hinfwalk.commands.schedule import design_options
+
+    p = argparse.ArgumentParser()
+    sub = p.add_subparsers(dest="verb")
+    d = sub.add_parser("design")
+    for opt in ("--model", "--out"):
+        d.add_argument(opt)
+    d.add_argument("--discrete", action="store_true")
+    d.add_argument("--rate", type=float, default=1000.0)
+    d.add_argument("--seed", type=int)  # clashes with the schedule's own --seed: not copied
+    _schedule_parser(sub, d)
+    args = p.parse_args(["schedule", "--model", "go2", "--grid", "height=0.3", "--discrete",
+                         "--seed", "4", "--design-option", "robust_samples=4", "--out", "x"])
+    assert design_options(args) == {"discrete": True, "rate": 1000.0, "robust_samples": 4}
+    assert args.seed == 4
+    args = build_parser().parse_args(["schedule", "--model", "flat-quadruped", "--grid",
+                                      "height=0.4", "--max-torque", "30", "--no-max-cond",
+                                      "--method", "hinf", "--out", "x"])
+    assert design_options(args) == {"rate": 1000.0, "max_torque": 30.0, "max_cond": None}
+    assert args.method == "hinf"
+
+
+def test_bad_grids_are_refused(tmp_path, capsys):
+    for grid, msg in (("height", "expected NAME="), ("height=0.5:0.4:3", "strictly increasing"),
+                      ("height=0.4:0.5:x", "COUNT a positive integer"),
+                      ("knee=0:1:2", "not a pose option of flat-quadruped")):
+        assert main(["schedule", "--model", "flat-quadruped", "--grid", grid,
+                     "--out", str(tmp_path / "x")]) == 2
+        assert msg in capsys.readouterr().err
+    assert main(["schedule", "--model", "flat-quadruped", "--grid", "height=0.4,0.45",
+                 "--method", "observer", "--out", str(tmp_path / "x")]) == 2
+    assert "state feedbacks" in capsys.readouterr().err and not (tmp_path / "x").exists()

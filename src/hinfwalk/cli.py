@@ -117,12 +117,6 @@ def _schedule_parser(sub, design_parser: argparse.ArgumentParser) -> None:
     g.add_argument("--model", required=True, help="built-in robot (flat-quadruped, go2, ...)")
     g.add_argument("--grid", required=True, nargs="+", metavar="AXIS=START:STOP:COUNT",
                    help="pose axes, e.g. height=0.38:0.48:6 pitch=-0.15:0.15:7")
-    shared = []
-    for action in design_parser._actions:  # every design option, also those added later
-        if action.dest not in ("help", "model", "out"):
-            g._add_action(action)
-            shared.append(action.dest)
-    g.set_defaults(design_options=shared)
     g.add_argument("--design-option", action="append", default=[], metavar="KEY=VALUE",
                    help="another keyword of hinfwalk.design (VALUE read as JSON)")
     g.add_argument("--no-uncertainty", action="store_true",
@@ -134,6 +128,13 @@ def _schedule_parser(sub, design_parser: argparse.ArgumentParser) -> None:
     w.add_argument("--scheduler", help="run on a running Dask scheduler (tcp://HOST:PORT)")
     g.add_argument("--resume", action="store_true", help="keep the points already written")
     g.add_argument("--out", required=True, help="output folder")
+    shared = []
+    for action in design_parser._actions:  # every design option, also those added later
+        own = any(o in g._option_string_actions for o in action.option_strings)
+        if action.dest not in ("help", "model", "out") and not own:
+            g._add_action(action)
+            shared.append(action.dest)
+    g.set_defaults(design_options=shared)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -230,6 +230,10 @@ def build_schedule(
     options = dict(options or {})
     model_options = dict(model_options or {})
     check_axes(robot, axes)
+    if method == "observer":
+        raise InputError("a schedule interpolates state feedbacks u = u0 + K r; the "
+                         "observer-based design has dynamics of its own: use hinf, robust or "
+                         "clqr")
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")
