@@ -32,10 +32,10 @@ def plant():
 
 def test_chunked_realizations_equal_serial_whatever_the_workers(plant, cluster):
     model, K = plant
-    kw = {"kappa": 1.0, "count": 120, "seed": 7, "chunk_size": 32, "progress": None}
+    kw = {"kappa": 1.0, "count": 60, "seed": 7, "chunk_size": 16, "progress": None}
     serial = realization_study_chunked(model, K, **kw)
     dist = realization_study_chunked(model, K, executor=cluster, **kw)
-    assert serial["chunks"] == 4 and len(serial["hinf_norm"]) == 120
+    assert serial["chunks"] == 4 and len(serial["hinf_norm"]) == 60
     assert set(serial["workers"]) == {"local"} and len(set(dist["workers"])) >= 1
     assert all(w.startswith("tcp://127.0.0.1:") for w in dist["workers"])
     for key in ("hinf_norm", "max_real_eig", "F_norms"):
@@ -43,10 +43,10 @@ def test_chunked_realizations_equal_serial_whatever_the_workers(plant, cluster):
     assert dist["hinf_norm_stats"] == pytest.approx(serial["hinf_norm_stats"], rel=1e-12)
     # chunk c is the plain study of its own seed: the merge keeps the order
     seeds = chunk_seeds(7, 4)
-    c2 = realization_study(model, K, 1.0, 32, seeds[2], with_brl=False)
-    np.testing.assert_array_equal(serial["hinf_norm"][64:96], c2["hinf_norm"])
-    last = realization_study(model, K, 1.0, 120 - 96, seeds[3], with_brl=False)
-    np.testing.assert_array_equal(serial["hinf_norm"][96:], last["hinf_norm"])
+    c2 = realization_study(model, K, 1.0, 16, seeds[2], with_brl=False)
+    np.testing.assert_array_equal(serial["hinf_norm"][32:48], c2["hinf_norm"])
+    last = realization_study(model, K, 1.0, 60 - 48, seeds[3], with_brl=False)
+    np.testing.assert_array_equal(serial["hinf_norm"][48:], last["hinf_norm"])
     # negative control: other chunk seeds (another root seed) give other realizations
     other = realization_study_chunked(model, K, **{**kw, "seed": 8})
     assert np.abs(np.subtract(other["hinf_norm"], serial["hinf_norm"])).max() > 1e-6

@@ -120,7 +120,8 @@ def _start(cmd: list[str], pattern: str, log: Path, timeout: float = 60.0):
     raise AssertionError(f"{cmd[2:4]} did not start: {log.read_text()[-2000:]}")
 
 
-def test_running_scheduler_equals_serial_and_names_its_worker(serial, tmp_path):
+def test_running_scheduler_equals_serial_and_names_its_worker(serial, tmp_path, monkeypatch,
+                                                              capsys):
     py = [sys.executable, "-m", "dask"]
     sched, addr = _start([*py, "scheduler", "--host", "127.0.0.1", "--port", "0",
                           "--no-dashboard"], r"Scheduler at:\s+(tcp://127\.0\.0\.1:\d+)",
@@ -133,6 +134,12 @@ def test_running_scheduler_equals_serial_and_names_its_worker(serial, tmp_path):
                                tmp_path / "worker.log")
         out = tmp_path / "remote"
         assert main(["schedule", *ARGS, "--scheduler", addr, "--out", str(out)]) == 0
+        # a client of another version is refused before anything is written
+        monkeypatch.setattr(hinfwalk, "__version__", "9.9.9")
+        assert main(["schedule", *ARGS, "--scheduler", addr, "--out", str(tmp_path / "v")]) == 2
+        err = capsys.readouterr().err
+        assert "another hinfwalk version than this one (9.9.9)" in err and waddr in err
+        assert not (tmp_path / "v").exists()
     finally:
         for proc in (worker, sched):
             if proc is not None:

@@ -244,7 +244,9 @@ class Executor:
                 f"the Dask scheduler at {self.scheduler} has no worker (waited "
                 f"{self.connect_timeout:g} s): start one with 'dask worker {self.scheduler}'"
             ) from None
-        mine = _version()
+        import hinfwalk
+
+        mine = hinfwalk.__version__  # this process's; the workers answer with theirs
         try:
             versions = self.client.run(_version)
         except Exception as exc:  # noqa: BLE001 - a worker that cannot import us
