@@ -69,3 +69,24 @@ def test_kappa_and_alpha_sweeps_on_the_cluster_equal_serial(plant, cluster):
         np.testing.assert_allclose(got[key], ref[key], rtol=1e-12, atol=0)
     # negative control: the designs differ from alpha to alpha
     assert len({round(g, 6) for g in got["gamma"]}) == 3
+
+
+def test_reproduce_sweeps_on_a_scheduler_equal_serial(cluster):
+    """The report's alpha and kappa stages with ``Settings.scheduler`` (reproduce --scheduler)."""
+    from hinfwalk.experiments import paper
+
+    kw = {"quick": True, "alphas": (0.1, 10.0), "betas": (1e-3,), "kappas": (0.5, 1.0),
+          "count_per_kappa": 3, "sections": ()}
+    serial = paper.Settings.make(**kw)
+    remote = paper.Settings.make(**kw, scheduler=cluster.client.scheduler.address)
+    su = paper.setup(serial)
+    a = paper.alpha_sweeps(su, serial)[0]
+    b = paper.alpha_sweeps(su, remote)[0]
+    assert b["ok"] == a["ok"] == [True, True]
+    np.testing.assert_allclose(b["gamma"], a["gamma"], rtol=1e-12, atol=0)
+    ctrl = design(su.model, "hinf", max_pole=200, rate=None)
+    designs = {"robust": {"ok": True, "controller": ctrl, "model": su.model,
+                                  "uncertainty_scale": 1.0}}
+    ka = paper.kappa_sweep(su, designs, serial)
+    kb = paper.kappa_sweep(su, designs, remote)
+    assert ka["available"] and kb["gammas"] == ka["gammas"] and kb["spread"] == ka["spread"]

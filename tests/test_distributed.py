@@ -41,15 +41,26 @@ def test_serial_failures_are_results_and_progress_is_shown(capsys):
     assert "points" in err and "failed=1" in err and "5/5" in err and "task/s" in err
 
 
-def test_lost_worker_is_rescheduled(tmp_path):
+def test_lost_worker_is_rescheduled_and_fails_when_no_failure_is_allowed(tmp_path):
     marker = tmp_path / "died"
     with Executor(workers=2) as ex:
         res = sorted(ex.map(_die_once, [(i, (str(marker), i)) for i in range(4)],
                             progress=None))
         workers = set(ex.describe()["workers"])
-    assert marker.exists() and int(marker.read_text()) != os.getpid()  # a worker did die
-    assert all(r.ok for r in res) and [r.value for r in res] == [0, 1, 4, 9]
-    assert res[0].worker.startswith("tcp://127.0.0.1:") and res[0].worker in workers
+        assert marker.exists() and int(marker.read_text()) != os.getpid()  # a worker died
+        assert all(r.ok for r in res) and [r.value for r in res] == [0, 1, 4, 9]
+        assert res[0].worker.startswith("tcp://127.0.0.1:") and res[0].worker in workers
+        # negative control: with no failure allowed the lost task comes back failed (kind
+        # "execution"); tasks queued on the dying worker may fail with it
+        ex.client.cluster.scheduler.allowed_failures = 0
+        ex.client.wait_for_workers(2, timeout=30)  # the nanny restarted the dead one
+        marker.unlink()
+        res = sorted(ex.map(_die_once, [(i, (str(marker), i)) for i in range(3)],
+                            progress=None))
+    assert marker.exists()
+    assert not res[0].ok and res[0].kind == "execution" and "KilledWorker" in res[0].error
+    for r in res[1:]:
+        assert (r.ok and r.value == r.key**2) or (r.kind == "execution" and not r.ok)
 
 
 def test_bad_arguments():
@@ -61,18 +72,3 @@ def test_bad_arguments():
     with pytest.raises(InputError, match="expected an address"):
         check_address("http://x/y")
 
-
-def test_worker_lost_too_often_is_a_failed_result(tmp_path):
-    """With no failure allowed, the lost task comes back failed (kind 'execution'): the
-    negative control of the test above. (Tasks queued on the dying worker fail with it.)"""
-    import dask
-
-    marker = tmp_path / "died"
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
-            Executor(workers=2) as ex:
-        res = sorted(ex.map(_die_once, [(i, (str(marker), i)) for i in range(3)],
-                            progress=None))
-    assert marker.exists()
-    assert not res[0].ok and res[0].kind == "execution" and "KilledWorker" in res[0].error
-    for r in res[1:]:
-        assert (r.ok and r.value == r.key**2) or (r.kind == "execution" and not r.ok)
