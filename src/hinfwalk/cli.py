@@ -1,4 +1,4 @@
-"""Command-line interface: ``hinfwalk model|design|simulate|analyze|reproduce``.
+"""Command-line interface: ``hinfwalk model|design|simulate|analyze|schedule|reproduce``.
 
 Thin: parses arguments, calls the library (``hinfwalk.commands.<verb>.run``),
 turns a :class:`~hinfwalk.errors.HinfwalkError` into a one-line message and exit
@@ -83,7 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", required=True, help="output folder")
 
     s = sub.add_parser("simulate", help="simulate a closed loop")
-    s.add_argument("--controller", required=True, help="controller.json")
+    s.add_argument("--controller", help="controller.json (or --schedule)")
+    s.add_argument("--schedule", help="a schedule folder written by 'hinfwalk schedule': runs "
+                   "its interpolated law at the measured pose (robot engines)")
     s.add_argument("--model", help="model.json (default: the one named in controller.json)")
     s.add_argument("--engine", default="linear", choices=["linear", "nonlinear", "mujoco"],
                    help="linear model, nonlinear robot (Pinocchio) or MuJoCo; the robot engines "
@@ -104,6 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--seed", type=int, default=0)
     a.add_argument("--out", required=True, help="output folder")
 
+    _schedule_parser(sub, d)
+
     r = sub.add_parser("reproduce", help="run every experiment of the paper and write a report")
     r.add_argument("--out", required=True)
     r.add_argument("--seed", type=int, default=0)
@@ -117,6 +121,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="leave out the nonlinear/MuJoCo (robot), spatial-quadruped or URDF robots "
              "(robot-urdf: go2 and g1 on both robot engines) section",
     )
+    rw = r.add_mutually_exclusive_group()
+    rw.add_argument("--workers", type=int, help="alpha / kappa sweeps on a local Dask cluster")
+    rw.add_argument("--scheduler", help="alpha / kappa sweeps on a running Dask scheduler")
     for verb_parser in [p, *sub.choices.values()]:  # every verb, also ones added later
         verb_parser.add_argument(
             "-q", "--quiet", action="store_true",
@@ -125,6 +132,32 @@ def build_parser() -> argparse.ArgumentParser:
             "warnings still go to stderr)",
         )
     return p
+
+
+def _schedule_parser(sub, design_parser: argparse.ArgumentParser) -> None:
+    """``hinfwalk schedule``: its own options and every option of ``hinfwalk design``."""
+    g = sub.add_parser("schedule", help="a gain schedule over poses (schedule.json)")
+    g.add_argument("--model", required=True, help="built-in robot (flat-quadruped, go2, ...)")
+    g.add_argument("--grid", required=True, nargs="+", metavar="AXIS=START:STOP:COUNT",
+                   help="pose axes, e.g. height=0.38:0.48:6 pitch=-0.15:0.15:7")
+    g.add_argument("--design-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="another keyword of hinfwalk.design (VALUE read as JSON)")
+    g.add_argument("--no-uncertainty", action="store_true",
+                   help="models without uncertainty blocks (enough for --method hinf)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the uncertainty sampling")
+    g.add_argument("--samples", type=int, help="uncertainty samples of a URDF robot")
+    w = g.add_mutually_exclusive_group()
+    w.add_argument("--workers", type=int, help="run on a local Dask cluster of N processes")
+    w.add_argument("--scheduler", help="run on a running Dask scheduler (tcp://HOST:PORT)")
+    g.add_argument("--resume", action="store_true", help="keep the points already written")
+    g.add_argument("--out", required=True, help="output folder")
+    shared = []
+    for action in design_parser._actions:  # every design option, also those added later
+        own = any(o in g._option_string_actions for o in action.option_strings)
+        if action.dest not in ("help", "model", "out") and not own:
+            g._add_action(action)
+            shared.append(action.dest)
+    g.set_defaults(design_options=shared)
 
 
 def main(argv: list[str] | None = None) -> int:

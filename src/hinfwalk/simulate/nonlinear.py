@@ -872,7 +872,10 @@ def simulate_nonlinear(
         q, v, _, _ = project_state(robot, q, v)
     flat = is_flat_quadruped(model)
     lim = default_torque_limit(robot, model) if torque_limit is None else torque_limit
-    fb = Feedback(controller, model, rate, robot.difference, torque_limit=lim)
+    # a law object of its own (a gain schedule) builds its feedback; else the Feedback
+    make = getattr(controller, "make_feedback", None)
+    fb = make(model, rate, robot.difference) if make else Feedback(
+        controller, model, rate, robot.difference, torque_limit=lim)
     if fb.u0.shape != (robot.nu,):
         raise InputError(f"model u0 has {fb.u0.size} entries, the robot {robot.nu} motors")
 
