@@ -90,3 +90,22 @@ def test_reproduce_sweeps_on_a_scheduler_equal_serial(cluster):
     ka = paper.kappa_sweep(su, designs, serial)
     kb = paper.kappa_sweep(su, designs, remote)
     assert ka["available"] and kb["gammas"] == ka["gammas"] and kb["spread"] == ka["spread"]
+
+
+def test_analyze_samples_on_a_scheduler_equal_serial(plant, cluster):
+    """``worst_case``'s sampling on Dask (``hinfwalk analyze --scheduler``) equals serial.
+
+    Independent route: the serial :func:`sample_norms` over the whole range; negative
+    control: another seed gives other values (so the equality is not vacuous).
+    """
+    from hinfwalk.analysis.worstcase import sample_norms, sample_norms_on, uncertain_loop
+
+    model, K = plant
+    L = uncertain_loop(model, K)
+    serial = sample_norms(L, 1.0, 5, 0, 23)
+    address = cluster.client.scheduler.address
+    on_dask = sample_norms_on(L, 1.0, 5, 23, scheduler=address, chunk=6)  # 4 chunks, last short
+    assert on_dask.shape == (23,)
+    assert np.array_equal(on_dask, serial)
+    other = sample_norms_on(L, 1.0, 6, 23, scheduler=address, chunk=6)
+    assert not np.allclose(other, serial)

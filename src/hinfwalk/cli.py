@@ -104,6 +104,11 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--kappa", type=float, default=1.0, help="bound on ||F_i||_2 (default 1)")
     a.add_argument("--samples", type=int, default=200, help="random realizations (default 200)")
     a.add_argument("--seed", type=int, default=0)
+    aw = a.add_mutually_exclusive_group()
+    aw.add_argument("--workers", type=int,
+                    help="evaluate the samples on a local Dask cluster of N processes")
+    aw.add_argument("--scheduler", help="evaluate the samples on a running Dask scheduler "
+                    "(tcp://HOST:PORT)")
     a.add_argument("--out", required=True, help="output folder")
 
     _schedule_parser(sub, d)

@@ -55,6 +55,7 @@ __all__ = [
     "realization",
     "realization_norm",
     "sample_norms",
+    "sample_norms_on",
     "fixed_k_lmi_bound",
     "mu_upper_bound",
     "mu_bound_at",
@@ -258,6 +259,43 @@ def sample_norms(L: UncertainLoop, kappa: float, seed: int, start: int, count: i
         return np.array([discrete_hinf_norm_peak(A, B, C, D)[0]
                          for A, B, C, D in zip(As, Bs, Cs, Ds, strict=True)])
     return hinf_norm_batch(np.array(As), np.array(Bs), np.array(Cs), np.array(Ds))[0]
+
+
+#: Samples per task when the sampling runs on a Dask cluster.
+SAMPLE_CHUNK = 1000
+
+
+def sample_norms_on(L: UncertainLoop, kappa: float, seed: int, count: int, *,
+                    workers: int | None = None, scheduler: str | None = None,
+                    chunk: int = SAMPLE_CHUNK) -> np.ndarray:
+    """:func:`sample_norms` of samples ``0 .. count - 1``, in chunks on a Dask cluster.
+
+    Without ``workers`` / ``scheduler`` one in-process call. Otherwise the index range is
+    cut into chunks of ``chunk`` samples, each one task of
+    :class:`hinfwalk.distributed.Executor` (a local cluster of ``workers`` processes, or
+    the running scheduler at ``scheduler``), and the chunks are put back in index order.
+    Sample ``i`` depends only on ``(seed, i)``, so the result equals the serial one
+    whatever the number of workers or the chunk size.
+
+    Raises
+    ------
+    HinfwalkError
+        A chunk that failed on its worker (the first one is named).
+    """
+    count = int(count)
+    if workers is None and scheduler is None:
+        return sample_norms(L, kappa, seed, 0, count)
+    from hinfwalk.distributed import Executor, raise_first_failure
+
+    chunk = max(1, int(chunk))
+    tasks = [(start, (L, kappa, seed, start, min(chunk, count - start)))
+             for start in range(0, count, chunk)]
+    with Executor(workers, scheduler) as ex:
+        results = list(ex.map(sample_norms, tasks, progress="realizations"))
+    raise_first_failure(results, "sampling chunks")
+    parts = sorted(results, key=lambda r: r.key)
+    return np.concatenate([np.asarray(r.value, dtype=float) for r in parts]) if parts \
+        else np.zeros(0)
 
 
 # ----------------------------------------------------------------------------------------
@@ -987,7 +1025,8 @@ def _positive_kappa(kappa) -> float:
 
 def worst_case_loop(L: UncertainLoop, kappa: float = 1.0, *, design_gamma: float = math.nan,
                     samples: int = 200, seed: int = 0, restarts: int = 6, solver=None,
-                    margin: bool = True, progress=None) -> WorstCase:
+                    margin: bool = True, progress=None, workers: int | None = None,
+                    scheduler: str | None = None) -> WorstCase:
     """:func:`worst_case` on an :class:`UncertainLoop` (continuous or discrete)."""
     kappa = _positive_kappa(kappa)
     if int(samples) != samples or samples < 0:
@@ -999,7 +1038,8 @@ def worst_case_loop(L: UncertainLoop, kappa: float = 1.0, *, design_gamma: float
             progress(msg)
 
     say(f"sampling {samples} realizations")
-    sampled = sample_norms(L, kappa, seed, 0, int(samples))
+    sampled = sample_norms_on(L, kappa, seed, int(samples), workers=workers,
+                              scheduler=scheduler)
     finite = sampled[np.isfinite(sampled)]
     say("fixed-K LMI (15)")
     lmi = fixed_k_lmi_bound(L, kappa, solver=solver)
@@ -1065,7 +1105,8 @@ def _check_controller(model, controller) -> np.ndarray:
 
 def worst_case(model, controller, kappa: float = 1.0, *, samples: int = 200, seed: int = 0,
                restarts: int = 6, solver=None, margin: bool = True,
-               progress=None) -> WorstCase:
+               progress=None, workers: int | None = None,
+               scheduler: str | None = None) -> WorstCase:
     """Upper and lower bounds on the worst-case gain over ``||F_i||_2 <= kappa``.
 
     Parameters
@@ -1090,6 +1131,10 @@ def worst_case(model, controller, kappa: float = 1.0, *, samples: int = 200, see
         Also bracket the robust stability margin.
     progress : callable, optional
         Called with a short message before each stage.
+    workers, scheduler
+        Evaluate the samples on a local Dask cluster of ``workers`` processes or on the
+        running scheduler at ``scheduler`` (:func:`sample_norms_on`); the values equal the
+        serial ones.
 
     Returns
     -------
@@ -1112,4 +1157,5 @@ def worst_case(model, controller, kappa: float = 1.0, *, samples: int = 200, see
     L = uncertain_loop(model, K)
     gamma = float(getattr(controller, "gamma", math.nan))
     return worst_case_loop(L, kappa, design_gamma=gamma, samples=samples, seed=seed,
-                           restarts=restarts, solver=solver, margin=margin, progress=progress)
+                           restarts=restarts, solver=solver, margin=margin, progress=progress,
+                           workers=workers, scheduler=scheduler)

@@ -78,6 +78,8 @@ def run(args) -> int:
                          "written by 'hinfwalk design')")
     ctrl = load_controller(cpath)
     res = worst_case(model, ctrl, args.kappa, samples=args.samples, seed=args.seed,
+                     workers=getattr(args, "workers", None),
+                     scheduler=getattr(args, "scheduler", None),
                      progress=lambda m: print(f"hinfwalk analyze: {m}", file=sys.stderr))
     out = Path(args.out)
     doc = res.to_dict()
