@@ -4,7 +4,10 @@
 contract other tools read: ``method``, ``K``, ``gamma``, ``alpha``, ``beta``,
 ``closed_loop`` (``A``, ``B``, ``C``, ``D``), ``certificate`` (``max_real_eig``,
 ``hinf_norm``, ``lmi_margin``, ``cond_P``, ...) and ``solver`` (``name``,
-``status``, ``solve_time_s``, ``wall_time_s``, ``iterations``, ``n_variables``).
+``status``, ``solve_time_s``, ``wall_time_s``, ``iterations``, ``n_variables``) and
+``sampling`` (``null`` for a continuous design; for a design of the sampled loop
+``rate_hz``, ``delay_samples``, ``K_u``, ``integral``; its certificate then has
+``discrete`` with ``spectral_radius``, ``hinf_norm``, ``lmi_margin``).
 Extend compatibly: add keys, never rename or remove.
 """
 
@@ -131,6 +134,11 @@ class Controller:
     model_name: str = ""
     options: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
+    #: The sampled law of a design for the sampled loop (``None`` for a continuous one):
+    #: ``rate_hz``, ``delay_samples``, ``K_u`` and ``integral`` (``{"K_i", "rows"}`` or
+    #: ``None``); see :mod:`hinfwalk.design.discrete`. ``closed_loop`` is then the
+    #: discrete loop on ``xi = [r; u; zeta]``.
+    sampling: dict | None = None
 
     def to_dict(self) -> dict[str, Any]:
         cert = asdict(self.certificate)
@@ -150,6 +158,7 @@ class Controller:
                 "certificate": cert,
                 "solver": asdict(self.solver),
                 "extra": self.extra,
+                "sampling": self.sampling,
             }
         )
 
@@ -185,11 +194,35 @@ class Controller:
                 model_name=d.get("model_name", ""),
                 options=d.get("options", {}),
                 extra=d.get("extra", {}),
+                sampling=_sampling(d.get("sampling"), source),
             )
         except KeyError as exc:
             raise ModelFormatError(f"{source}: required field {exc} is missing") from None
         except (TypeError, ValueError) as exc:
             raise ModelFormatError(f"{source}: malformed controller file: {exc}") from None
+
+
+def _sampling(value: Any, source: str) -> dict | None:
+    """Validate the ``"sampling"`` entry of controller.json (``None`` when absent)."""
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise ModelFormatError(f"{source}: 'sampling' must be an object or null")
+    for key in ("rate_hz", "delay_samples", "K_u"):
+        if key not in value:
+            raise ModelFormatError(f"{source}: sampling.{key} is missing")
+    out = dict(value)
+    out["rate_hz"] = _num(value["rate_hz"])
+    if not (math.isfinite(out["rate_hz"]) and out["rate_hz"] > 0):
+        raise ModelFormatError(f"{source}: sampling.rate_hz must be positive")
+    if value["delay_samples"] != 1:
+        raise ModelFormatError(f"{source}: sampling.delay_samples must be 1 (the sampled law "
+                               f"computes u[k+1] from r[k]); got {value['delay_samples']}")
+    integ = value.get("integral")
+    if integ is not None and (not isinstance(integ, dict) or "K_i" not in integ
+                              or "rows" not in integ):
+        raise ModelFormatError(f"{source}: sampling.integral must be null or {{K_i, rows}}")
+    return out
 
 
 def save_controller(ctrl: Controller, path: str | Path) -> Path:

@@ -1,0 +1,798 @@
+"""Synthesis for the loop the robot runs: sampled at rate ``f``, one sample late.
+
+The plant (9) is sampled with a zero-order hold at ``T = 1/f`` (``rho`` held as well)::
+
+    r[k+1] = Ad r[k] + Bd u[k] + Ed rho[k]                                     (D1)
+
+``u[k]`` is the torque held on ``[t_k, t_{k+1})``. The controller measures ``r[k]`` at
+``t_k`` and, knowing its own last command, computes the torque of the next period::
+
+    u[k+1] = K r[k] + K_u u[k] (+ K_i zeta[k])                                 (D2)
+    zeta[k+1] = zeta[k] + T S r[k]            (integral action, optional)      (D3)
+
+``S`` selects the position rows of ``r``. With ``xi = [r; u; zeta]`` and the
+controller's output ``v[k] = u[k+1]`` this is state feedback on the augmented loop::
+
+    xi[k+1] = A xi[k] + B v[k] + E rho[k],   z[k] = C_xi xi[k],   v = Kxi xi    (D4)
+
+    A = [[Ad, Bd, 0], [0, 0, 0], [T S, 0, I]],  B = [0; I; 0],  E = [Ed; 0; 0],
+    C_xi = [C, 0, 0],  Kxi = [K, K_u, K_i].
+
+The LMIs are stated in the delta operator ``delta = (q - 1)/T`` (Middleton & Goodwin):
+``A_d = (A - I)/T``, ``B_d = B/T``, ``E_d = E/T`` (D5), whose plant part
+``[A_delta, B_delta, E_delta] = Phi_1(A_r T) [A_r, B, A_rho]`` with
+``Phi_1(X) = sum_k X^k/(k+1)!`` tends to the continuous data as ``T -> 0``. The
+Bounded-Real LMI (D6, :func:`lmi_delta`) is an exact congruence of the shift form
+``[[P_s, A P_s + B Y_s, E, 0], [., P_s, 0, P_s C^T], [., ., gamma I, 0], [., ., ., gamma I]] > 0``
+with ``P_s = T P``, ``Y_s = T Y`` (``docs/sampled.md`` gives the congruence); it tends to
+(13) as ``T -> 0`` and its margins stay O(1) at high rates, where the shift form's
+shrink like ``T``. The robust LMI (D7, :func:`lmi_delta_robust`) adds the uncertainty
+carried through the discretization (:func:`delta_uncertainty`) with Young's relation,
+as (15) does. Every builder accepts numbers or CVXPY expressions
+(:func:`hinfwalk.design.lmi.bmat`), like :mod:`hinfwalk.design.lmi`.
+
+The certificate is computed on the returned gain and the exactly discretized loop:
+Schur stability, the exact discrete H-infinity norm rho -> z
+(:func:`hinfwalk.analysis.sampled.discrete_hinf_norm`) and the LMI's margin; for the
+robust design also realizations of the uncertainty discretized exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+import scipy.linalg as sla
+
+from hinfwalk.design.lmi import Scaling, bmat, he, torque_bound_lmis
+from hinfwalk.design.sdp import SdpOutcome, solve_sdp, sym
+from hinfwalk.design.types import Certificate, Controller, SolverInfo, StateSpace
+from hinfwalk.errors import CertificateError, DesignError, InputError
+
+__all__ = [
+    "DEFAULT_RATE",
+    "DISCRETE_SOLVERS",
+    "AugmentedPlant",
+    "DeltaChannel",
+    "augmented_plant",
+    "delta_uncertainty",
+    "design_discrete",
+    "discrete_certificate",
+    "exact_realization",
+    "integral_rows",
+    "law_closed_loop",
+    "lmi_delta",
+    "lmi_delta_robust",
+    "phi1",
+    "solve_discrete",
+]
+
+#: Default control rate of the sampled designs [Hz].
+DEFAULT_RATE = 1000.0
+#: Solver order of the sampled-loop SDPs when none is given (docs/sampled.md, "Solvers":
+#: on the scaled delta form Clarabel solves the flat quadruped's problems; CVXOPT is the
+#: fallback that also handled the shift form).
+DISCRETE_SOLVERS = ("CLARABEL", "CVXOPT")
+#: Strict-inequality margin in scaled coordinates (as :data:`hinfwalk.design.hinf.DEFAULT_MARGIN`).
+DEFAULT_MARGIN = 1e-8
+#: Decay rate [1/s] asked of the loop with integral action when none is given (D8).
+DEFAULT_INTEGRAL_DECAY = 2.0
+#: Relative tightening of the gain / torque / conditioning bounds (as in the continuous design).
+BOUND_SAFETY = 1e-5
+
+
+# ----------------------------------------------------------------------------- plant
+def phi1(A: np.ndarray, T: float) -> np.ndarray:
+    """``Phi_1(A T) = sum_k (A T)^k / (k+1)!``, so that ``e^{A T} = I + T Phi_1(A T) A``.
+
+    From one exponential: ``expm([[A, I], [0, 0]] T) = [[e^{AT}, T Phi_1(AT)], [0, I]]``.
+    """
+    n = A.shape[0]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = A * T
+    M[:n, n:] = np.eye(n) * T
+    return sla.expm(M)[:n, n:] / T
+
+
+@dataclass(frozen=True)
+class AugmentedPlant:
+    """The sampled plant (D1) and its augmented, delta-form loop (D4)-(D5).
+
+    Attributes
+    ----------
+    T : float
+        Sampling period [s].
+    Ad, Bd, Ed : ndarray
+        ZOH discretization (D1).
+    A_delta, B_delta, E_delta : ndarray
+        Its delta form ``Phi_1(A_r T) [A_r, B, A_rho]`` (exact, computed without
+        subtracting ``I`` from ``Ad``).
+    A, B, E, C : ndarray
+        Augmented shift-form loop (D4) on ``xi = [r; u; zeta]``.
+    Ad_aug, Bd_aug, Ed_aug : ndarray
+        Its delta form (D5).
+    rows : tuple of int
+        Rows of ``r`` integrated (empty without integral action).
+    n, m, s : int
+        Sizes of ``r``, ``u`` and ``rho``.
+    """
+
+    T: float
+    Ad: np.ndarray
+    Bd: np.ndarray
+    Ed: np.ndarray
+    A_delta: np.ndarray
+    B_delta: np.ndarray
+    E_delta: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    E: np.ndarray
+    C: np.ndarray
+    Ad_aug: np.ndarray
+    Bd_aug: np.ndarray
+    Ed_aug: np.ndarray
+    rows: tuple[int, ...]
+    n: int
+    m: int
+    s: int
+
+    @property
+    def nx(self) -> int:
+        """Size of ``xi = [r; u; zeta]``."""
+        return self.n + self.m + len(self.rows)
+
+
+def augmented_plant(A_r, B, A_rho, C, rate: float, rows: Sequence[int] = ()) -> AugmentedPlant:
+    """Sample ``(A_r, B, A_rho)`` with ZOH at ``rate`` Hz and build (D4)-(D5).
+
+    Parameters
+    ----------
+    A_r, B, A_rho, C : array_like
+        The model (9) and its output ``z = C r``.
+    rate : float
+        Control rate [Hz].
+    rows : sequence of int
+        Rows of ``r`` whose integral is appended to the state (D3); empty for none.
+    """
+    A_r = np.asarray(A_r, dtype=float)
+    B = np.asarray(B, dtype=float)
+    A_rho = np.asarray(A_rho, dtype=float)
+    C = np.asarray(C, dtype=float)
+    n, m = B.shape
+    s = A_rho.shape[1]
+    if A_r.shape != (n, n) or A_rho.shape[0] != n or C.shape[1] != n:
+        raise InputError(
+            f"model shapes do not fit: A_r {A_r.shape}, B {B.shape}, A_rho {A_rho.shape}, "
+            f"C {C.shape} (need n x n, n x m, n x s, p x n)"
+        )
+    try:
+        rate = float(rate)
+    except (TypeError, ValueError):
+        raise InputError(f"rate must be a positive number of Hz, got {rate!r}") from None
+    if not (math.isfinite(rate) and rate > 0):
+        raise InputError(f"rate must be a positive finite number of Hz, got {rate!r}")
+    rows = tuple(int(i) for i in rows)
+    if any(i < 0 or i >= n for i in rows) or len(set(rows)) != len(rows):
+        raise InputError(f"integral rows must be distinct indices in 0..{n - 1}; got {list(rows)}")
+    T = 1.0 / rate
+    Ph = phi1(A_r, T)
+    A_delta, B_delta, E_delta = Ph @ A_r, Ph @ B, Ph @ A_rho  # (D5), plant part
+    Ad = np.eye(n) + T * A_delta
+    Bd, Ed = T * B_delta, T * E_delta
+    ni = len(rows)
+    nx = n + m + ni
+    S = np.zeros((ni, n))
+    for j, i in enumerate(rows):
+        S[j, i] = 1.0
+    A = np.zeros((nx, nx))  # (D4)
+    A[:n, :n], A[:n, n:n + m] = Ad, Bd
+    A[n + m:, :n] = T * S
+    A[n + m:, n + m:] = np.eye(ni)
+    Baug = np.zeros((nx, m))
+    Baug[n:n + m] = np.eye(m)
+    E = np.zeros((nx, s))
+    E[:n] = Ed
+    Caug = np.zeros((C.shape[0], nx))
+    Caug[:, :n] = C
+    Ad_aug = np.zeros((nx, nx))  # (D5): (A - I)/T, blockwise without cancellation
+    Ad_aug[:n, :n], Ad_aug[:n, n:n + m] = A_delta, B_delta
+    Ad_aug[n:n + m, n:n + m] = -np.eye(m) / T
+    Ad_aug[n + m:, :n] = S
+    Bd_aug = Baug / T
+    Ed_aug = np.zeros((nx, s))
+    Ed_aug[:n] = E_delta
+    return AugmentedPlant(T, Ad, Bd, Ed, A_delta, B_delta, E_delta, A, Baug, E, Caug,
+                          Ad_aug, Bd_aug, Ed_aug, rows, n, m, s)
+
+
+def integral_rows(model) -> tuple[int, ...]:
+    """The position rows of ``r``: columns of ``N`` that live in the ``q`` half of ``x``.
+
+    ``x - x0 = N r + N_perp rho`` with ``x = [v; q]``; at a standing equilibrium ``N`` is
+    block diagonal, so each active state is a velocity or a position.
+
+    Raises
+    ------
+    InputError
+        If the model has no ``N`` or its columns mix velocities and positions.
+    """
+    if model.N is None:
+        raise InputError("integral action needs the model's basis N (to find the position "
+                         "rows of r); this model has none")
+    N = np.asarray(model.N, dtype=float)
+    nv = N.shape[0] // 2
+    vel = np.linalg.norm(N[:nv], axis=0)
+    pos = np.linalg.norm(N[nv:], axis=0)
+    tol = 1e-9 * max(1.0, float(np.max(vel + pos)))
+    if np.any((vel > tol) & (pos > tol)):
+        raise InputError("the model's basis N mixes velocities and positions in one active "
+                         "state; integral action needs a block-diagonal N")
+    return tuple(int(i) for i in np.flatnonzero(pos > tol))
+
+
+def law_closed_loop(plant: AugmentedPlant, Kxi: np.ndarray) -> StateSpace:
+    """The sampled loop (D4) under ``v = Kxi xi``: ``(A + B Kxi, E, C_xi, 0)`` (discrete)."""
+    Kxi = np.asarray(Kxi, dtype=float)
+    if Kxi.shape != (plant.m, plant.nx):
+        raise InputError(f"the gain [K, K_u, K_i] must be {plant.m} x {plant.nx}; got "
+                         f"{Kxi.shape}")
+    return StateSpace(plant.A + plant.B @ Kxi, plant.E.copy(), plant.C.copy(),
+                      np.zeros((plant.C.shape[0], plant.s)))
+
+
+# ----------------------------------------------------------------------------- uncertainty
+@dataclass(frozen=True)
+class DeltaChannel:
+    """One uncertainty channel of the delta-form loop: ``dA_delta = Em F Hx``,
+    ``dE_delta = Em F Hw`` with ``||F|| <= 1`` (``Em`` on the state rows of ``xi``)."""
+
+    Em: np.ndarray
+    Hx: np.ndarray
+    Hw: np.ndarray
+
+
+def delta_uncertainty(plant: AugmentedPlant, A_r, B, A_rho, unc) -> list[DeltaChannel]:
+    """The uncertainty (10) carried through the discretization (docs/sampled.md).
+
+    With ``G = [A_r, B, A_rho]`` and ``dG = [M1 F1 N1, M2 F2 N2, M3 F3 N3]`` the exact
+    delta-form data are ``Phi_1((A_r + dA) T) (G + dG)``. To first order in ``T`` and in
+    ``F`` (``Phi_1((A + dA) T) = Phi_1(A T) + (T/2) dA + O(T^2 ||A|| ||dA||)``)::
+
+        d[A_delta, B_delta, E_delta] = Phi M1 F1 [N1, 0, 0] + M1 F1 (T/2) N1 G
+                                       + Phi M2 F2 [0, N2, 0] + Phi M3 F3 [0, 0, N3]
+
+    with ``Phi = Phi_1(A_r T)``: three channels, the first with ``diag(F1, F1)``
+    (norm <= 1) and ``Em = [Phi M1, M1]``. The remainder is of relative size
+    ``O((T ||A_r||)^2)`` and ``O(||dA||)``; the robust certificate checks realizations
+    discretized exactly (:func:`exact_realization`).
+
+    Returns
+    -------
+    list of DeltaChannel
+        On ``xi = [r; u; zeta]`` (``Hx``) and ``rho`` (``Hw``).
+    """
+    n, m, s, nx, T = plant.n, plant.m, plant.s, plant.nx, plant.T
+    A_r, B, A_rho = (np.asarray(x, dtype=float) for x in (A_r, B, A_rho))
+    Ph = phi1(A_r, T)
+
+    def pad_rows(X):  # n rows -> nx rows (only r is uncertain)
+        out = np.zeros((nx, X.shape[1]))
+        out[:n] = X
+        return out
+
+    def on_xi(Xr, Xu):  # blocks on r and u -> columns of xi
+        out = np.zeros((Xr.shape[0], nx))
+        out[:, :n], out[:, n:n + m] = Xr, Xu
+        return out
+
+    M1, N1, M2, N2, M3, N3 = unc.M1, unc.N1, unc.M2, unc.N2, unc.M3, unc.N3
+    k1, k2, k3 = N1.shape[0], N2.shape[0], N3.shape[0]
+    ch1 = DeltaChannel(
+        Em=pad_rows(np.hstack([Ph @ M1, M1])),
+        Hx=np.vstack([on_xi(N1, np.zeros((k1, m))), on_xi(0.5 * T * N1 @ A_r, 0.5 * T * N1 @ B)]),
+        Hw=np.vstack([np.zeros((k1, s)), 0.5 * T * N1 @ A_rho]),
+    )
+    ch2 = DeltaChannel(Em=pad_rows(Ph @ M2), Hx=on_xi(np.zeros((k2, n)), N2),
+                       Hw=np.zeros((k2, s)))
+    ch3 = DeltaChannel(Em=pad_rows(Ph @ M3), Hx=np.zeros((k3, nx)), Hw=np.asarray(N3, float))
+    return [ch1, ch2, ch3]
+
+
+def exact_realization(A_r, B, A_rho, unc, F1, F2, F3):
+    """The uncertain model (10) of one realization ``(F1, F2, F3)`` (to discretize exactly)."""
+    return (np.asarray(A_r, float) + unc.M1 @ F1 @ unc.N1,
+            np.asarray(B, float) + unc.M2 @ F2 @ unc.N2,
+            np.asarray(A_rho, float) + unc.M3 @ F3 @ unc.N3)
+
+
+# ----------------------------------------------------------------------------- LMIs
+def lmi_delta(Ad, Bd, Ed, C, T: float, P, Y, gamma) -> Any:
+    """Left-hand side of the delta-form Bounded-Real LMI (D6) (must be ``< 0``).
+
+    With ``X = Ad P + Bd Y`` (``Ad, Bd, Ed`` the delta-form data (D5), ``K = Y P^-1``)::
+
+        [[He(X),      sqrt(T) X,    Ed,        P C^T       ],
+         [sqrt(T) X^T, -P,          0,         sqrt(T) P C^T],
+         [Ed^T,       0,           -gamma I,  0           ],
+         [C P,        sqrt(T) C P, 0,         -gamma I    ]]  < 0            (D6)
+
+    is congruent to the shift-form BRL of ``||C (zI - A - B K)^-1 E||_inf < gamma``
+    (docs/sampled.md) and reduces to (13) (plus ``-P``) at ``T = 0``.
+    """
+    nx, s, p = Ed.shape[0], Ed.shape[1], C.shape[0]
+    rt = math.sqrt(T)
+    X = Ad @ P + Bd @ Y
+    CP = C @ P
+    return bmat(  # (D6)
+        [
+            [he(X), rt * X, Ed, CP.T],
+            [rt * X.T, -P, np.zeros((nx, s)), rt * CP.T],
+            [Ed.T, np.zeros((s, nx)), -gamma * np.eye(s), np.zeros((s, p))],
+            [CP, rt * CP, np.zeros((p, s)), -gamma * np.eye(p)],
+        ]
+    )
+
+
+def lmi_decay(Ad, Bd, T: float, P, Y, sigma: float) -> Any:
+    """Left-hand side of the decay-rate LMI (D8) (must be ``<= 0``).
+
+    Every eigenvalue of the shift loop has ``|z| <= 1 - sigma T`` (continuous
+    equivalent: real part ``<= -sigma``, approximately) if ``(I + T M P^-1) P (.)^T <=
+    (1 - sigma T)^2 P`` with ``M = Ad P + Bd Y``; divided by ``T`` and by a Schur
+    complement::
+
+        [[He(M) + (2 sigma - sigma^2 T) P,  sqrt(T) M],
+         [sqrt(T) M^T,                      -P       ]]  <= 0                    (D8)
+    """
+    rt = math.sqrt(T)
+    X = Ad @ P + Bd @ Y
+    w = 2.0 * sigma - sigma**2 * T
+    return bmat([[he(X) + w * P, rt * X], [rt * X.T, -P]])  # (D8)
+
+
+def lmi_delta_robust(Ad, Bd, Ed, C, T: float, channels: Sequence[DeltaChannel], P, Y, gamma,
+                     eps: Sequence[Any]) -> Any:
+    """Left-hand side of the robust delta-form LMI (D7) (must be ``< 0``).
+
+    The uncertain (D6) is ``L0 + sum_i He(e_i F_i g_i)`` with ``e_i = [Em_i; 0; 0; 0]``,
+    ``g_i = [Hx_i P, sqrt(T) Hx_i P, Hw_i, 0]``. Young's relation
+    ``He(e F g) <= eps e e^T + g^T g / eps`` and a Schur complement give, as (15) does::
+
+        [[L0 + sum_i eps_i e_i e_i^T, g_1^T, ..., g_k^T],
+         [g_1, -eps_1 I, ...], ..., [g_k, ..., -eps_k I]]  < 0                  (D7)
+    """
+    nx, s, p = Ed.shape[0], Ed.shape[1], C.shape[0]
+    rt = math.sqrt(T)
+    L0 = lmi_delta(Ad, Bd, Ed, C, T, P, Y, gamma)
+    dim0 = 2 * nx + s + p
+    Pi = None
+    for ch, e in zip(channels, eps, strict=True):
+        term = e * (ch.Em @ ch.Em.T)
+        Pi = term if Pi is None else Pi + term
+    Z = np.zeros
+    top = bmat([[Pi, Z((nx, dim0 - nx))], [Z((dim0 - nx, nx)), Z((dim0 - nx, dim0 - nx))]])
+    ks = [ch.Hx.shape[0] for ch in channels]
+    rows = [[L0 + top] + [None] * len(channels)]
+    gs = []
+    for ch in channels:
+        HP = ch.Hx @ P
+        k = ch.Hx.shape[0]
+        gs.append(bmat([[HP, rt * HP, ch.Hw, Z((k, p))]]))  # g_i of (D7)
+    rows = [[L0 + top] + [g.T for g in gs]]
+    for i, (g, e) in enumerate(zip(gs, eps, strict=True)):
+        row = [g]
+        for j, kj in enumerate(ks):
+            row.append(-e * np.eye(kj) if i == j else Z((ks[i], kj)))
+        rows.append(row)
+    return bmat(rows)  # (D7)
+
+
+# ----------------------------------------------------------------------------- solving
+@dataclass
+class DiscreteSolution:
+    """Solution of the sampled-loop SDP in original coordinates (``Kxi = Y P^-1``)."""
+
+    Kxi: np.ndarray
+    P: np.ndarray
+    Y: np.ndarray
+    gamma: float
+    eta: float
+    eps: list[float] | None
+    lmi_margin_scaled: float
+    cond_P_scaled: float
+    outcome: SdpOutcome
+    bounds: dict[str, Any] = field(default_factory=dict)
+    scaling: dict[str, Any] = field(default_factory=dict)
+
+
+def _scaled(plant: AugmentedPlant, A_r, B, A_rho, C, unc, robust: bool, u_scale: float = 1.0,
+            tau_factor: float = 1.0):
+    """Scaled delta data (exact change of coordinates, see docs/sampled.md).
+
+    ``xi = D xi~`` with ``D = [T, u_scale S, tau T_rows]`` (``T, S, tau`` of
+    :class:`~hinfwalk.design.lmi.Scaling`), ``v = S v~``, ``rho = a rho~``, ``z = c z~``, time
+    ``t = tau t~``. ``u_scale`` balances the held torque's block of ``P`` against r's;
+    ``tau_factor`` (a power of two) multiplies the time scale of :class:`Scaling`.
+    """
+    sc = Scaling.for_model(A_r, B, A_rho, C, unc if robust else None)
+    sc = dataclasses.replace(sc, tau=sc.tau * float(tau_factor))
+    D = np.concatenate([sc.T, u_scale * sc.S, sc.tau * sc.T[list(plant.rows)]])
+    Di = 1.0 / D
+    tau, a, c = sc.tau, sc.a, sc.c
+    Ads = tau * Di[:, None] * plant.Ad_aug * D[None, :]
+    Sv = u_scale * sc.S  # v = u[k+1]: scaled like the held torque
+    Bds = tau * Di[:, None] * plant.Bd_aug * Sv[None, :]
+    Eds = tau * a * Di[:, None] * plant.Ed_aug
+    Cs = plant.C * D[None, :] / c
+    Ts = plant.T / tau
+    chans = []
+    if robust:
+        for ch in delta_uncertainty(plant, A_r, B, A_rho, unc):
+            Em = tau * Di[:, None] * ch.Em
+            Hx = ch.Hx * D[None, :]
+            Hw = a * ch.Hw
+            nE, nH = np.linalg.norm(Em, 2), np.linalg.norm(np.hstack([Hx, Hw]), 2)
+            mi = math.sqrt(nH / nE) if nE > 0 and nH > 0 else 1.0
+            mi = float(2.0 ** np.round(np.log2(mi)))
+            chans.append(DeltaChannel(Em * mi, Hx / mi, Hw / mi))
+    return sc, D, Sv, Ads, Bds, Eds, Cs, Ts, chans
+
+
+def _solve_once(
+    plant: AugmentedPlant,
+    A_r, B, A_rho, C,
+    unc=None,
+    *,
+    robust: bool = False,
+    alpha: float = 1.0,
+    beta: float = 1e-3,
+    solver: str | Sequence[str] | None = None,
+    tol: float | None = None,
+    max_torque: np.ndarray | None = None,
+    max_cond: float | None = None,
+    margin: float = DEFAULT_MARGIN,
+    objective: str = "paper",
+    u_scale: float = 1.0,
+    tau_factor: float = 1.0,
+    min_decay: float | None = None,
+) -> DiscreteSolution:
+    """One solve of the sampled-loop SDP in one set of scaled coordinates."""
+    sc, D, Sv, Ads, Bds, Eds, Cs, Ts, chans = _scaled(plant, A_r, B, A_rho, C, unc, robust,
+                                                      u_scale, tau_factor)
+    nx, m, n = plant.nx, plant.m, plant.n
+    kap = sc.kappa
+    Sm = np.diag(Sv)
+    Dm = np.diag(D)
+    Ps = cp.Variable((nx, nx), symmetric=True, name="P")
+    Ys = cp.Variable((m, nx), name="Y")
+    gs = cp.Variable(name="gamma")
+    es = cp.Variable(name="eta")
+    eps = cp.Variable(len(chans), name="eps") if robust else None
+    if robust:
+        L = lmi_delta_robust(Ads, Bds, Eds, Cs, Ts, chans, Ps, Ys, gs,
+                             [eps[i] for i in range(len(chans))])
+    else:
+        L = lmi_delta(Ads, Bds, Eds, Cs, Ts, Ps, Ys, gs)
+    dim = L.shape[0]
+    cons = [
+        sym(L) << -margin * np.eye(dim),  # (D6) / (D7) < 0
+        # P_r > eta I on the block of r (P = kappa D P~ D, eta = kappa es): the paper's eta,
+        # in the units of r (the held torque's block has other units)
+        Ps[:n, :n] - es * np.diag(1.0 / D[:n] ** 2) >> 0,
+        es >= margin,
+        gs >= margin,
+    ]
+    if robust:
+        cons.append(eps >= margin)
+    bounds: dict[str, Any] = {}
+    Y_over_kappa = Sm @ Ys @ Dm  # Y / kappa in original coordinates
+    if max_torque is not None:
+        ut = np.broadcast_to(np.asarray(max_torque, dtype=float), (m,))
+        bounds["max_torque"] = ut.tolist()
+        cons += [sym(Lt) >> 0 for Lt in
+                 torque_bound_lmis(Sm @ Ys, Ps, ut * (1 - BOUND_SAFETY) / math.sqrt(kap))]
+    if max_cond is not None:
+        bounds["max_cond"] = float(max_cond)
+        Tr = np.diag(sc.T)
+        cons.append(sym(Tr @ Ps[:n, :n] @ Tr)
+                    << float(max_cond) * (1 - BOUND_SAFETY) * es * np.eye(n))
+    if min_decay is not None:
+        bounds["min_decay"] = float(min_decay)
+        Ld = lmi_decay(Ads, Bds, Ts, Ps, Ys, float(min_decay) * sc.tau)  # sigma~ = tau sigma
+        cons.append(sym(Ld) << 0)  # (D8)
+    if objective == "paper":
+        # the paper's alpha gamma + beta tr(U^T U) - eta with U = Y_r (the columns of r)
+        obj = (alpha * (sc.c / sc.a) * gs + beta * kap**2 * cp.sum_squares(Y_over_kappa[:, :n])
+               - kap * es)
+    elif objective == "gamma":
+        obj = gs
+    else:
+        raise InputError(f"objective must be 'paper' or 'gamma', got {objective!r}")
+    problem = cp.Problem(cp.Minimize(obj), cons)
+    what = ("the robust sampled-loop design (LMI (D7))" if robust
+            else "the sampled-loop H-infinity design (LMI (D6))")
+    outcome = solve_sdp(problem, list(DISCRETE_SOLVERS) if solver is None else solver,
+                        tol=tol, what=what, default_tol={"CLARABEL": 1e-8})
+    Pv = np.asarray(Ps.value, dtype=float)
+    Pv = (Pv + Pv.T) / 2
+    Yv = np.asarray(Ys.value, dtype=float)
+    Ks = np.linalg.solve(Pv, Yv.T).T
+    Kxi = Sv[:, None] * Ks / D[None, :]  # Kxi = S_v K~ D^-1
+    P = kap * (Dm @ Pv @ Dm)
+    Y = kap * (Sm @ Yv @ Dm)
+    gamma = float(sc.c / sc.a * float(gs.value))
+    if robust:
+        ev = [float(x) for x in np.asarray(eps.value, dtype=float)]
+        Ls = lmi_delta_robust(Ads, Bds, Eds, Cs, Ts, chans, Pv, Yv, float(gs.value), ev)
+    else:
+        ev = None
+        Ls = lmi_delta(Ads, Bds, Eds, Cs, Ts, Pv, Yv, float(gs.value))
+    Ls = np.asarray(Ls, dtype=float)
+    lm = float(np.max(np.linalg.eigvalsh((Ls + Ls.T) / 2)))
+    return DiscreteSolution(
+        Kxi=Kxi, P=(P + P.T) / 2, Y=Y, gamma=gamma, eta=float(kap * float(es.value)), eps=ev,
+        lmi_margin_scaled=lm, cond_P_scaled=float(np.linalg.cond(Pv)), outcome=outcome,
+        bounds=bounds, scaling={**sc.to_dict(), "D": D.tolist(), "T_scaled": Ts,
+                                "u_scale": u_scale, "tau_factor": tau_factor},
+    )
+
+
+#: Time-scale factors tried in turn (each an exact change of coordinates); the first is
+#: the one that solved the most of the flat quadruped's problems (docs/sampled.md).
+TAU_FACTORS = (8.0, 4.0, 16.0, 1.0)
+
+
+def solve_discrete(
+    plant: AugmentedPlant,
+    A_r, B, A_rho, C,
+    unc=None,
+    *,
+    robust: bool = False,
+    alpha: float = 1.0,
+    beta: float = 1e-3,
+    solver: str | Sequence[str] | None = None,
+    tol: float | None = None,
+    max_torque: np.ndarray | None = None,
+    max_cond: float | None = None,
+    margin: float = DEFAULT_MARGIN,
+    objective: str = "paper",
+    min_decay: float | None = None,
+) -> DiscreteSolution:
+    """Solve the sampled-loop design: minimise ``alpha gamma + beta tr(Y_r^T Y_r) - eta``
+    subject to (D6) (or (D7) with ``robust``), ``P_r > eta I`` and the bounds.
+
+    The SDP is solved in scaled coordinates (:func:`_scaled`): the held torque's block is
+    balanced against r's from a first solve of the nominal problem without bounds, and
+    the time scale is tried from :data:`TAU_FACTORS` until a solver answers ``optimal``
+    (each is an exact change of coordinates; the certificate is computed on the returned
+    gain in the original ones).
+
+    Parameters
+    ----------
+    plant
+        :func:`augmented_plant` of the model.
+    A_r, B, A_rho, C, unc
+        The continuous model and its uncertainty (the robust design needs ``unc``).
+    alpha, beta
+        The paper's weights; ``Y_r`` (the columns of ``r`` of ``Y = Kxi P``) plays ``U``
+        and ``eta`` bounds the block of ``r`` of ``P`` from below.
+    max_torque
+        Per joint ``|u_i[k+1]| <= max_torque_i`` over ``xi^T P^-1 xi <= 1``.
+    max_cond
+        ``cond(P_r) <= max_cond`` on the block of ``r`` of ``P``.
+    objective
+        ``"paper"`` or ``"gamma"`` (minimise gamma alone).
+    min_decay
+        Decay rate ``sigma`` [1/s]: every pole of the sampled loop in ``|z| <= 1 - sigma T``
+        (D8, same ``P``); the integral action needs it (nothing else makes the integrator
+        converge: z = C r does not see it).
+
+    Raises
+    ------
+    SolverError, InaccurateSolutionError, InfeasibleError
+        When every time scale fails (the last failure).
+    """
+    if robust and unc is None:
+        raise InputError("the robust sampled design needs the model's uncertainty blocks")
+    msgs: list[str] = []
+    kw = dict(alpha=alpha, beta=beta, solver=solver, tol=tol, margin=margin)
+    u_scale = 1.0
+    for tf in TAU_FACTORS:  # balance the torque block from the unbounded nominal problem
+        try:
+            pre = _solve_once(plant, A_r, B, A_rho, C, None, objective="paper", tau_factor=tf,
+                              **kw)
+        except DesignError:
+            continue
+        Dp = np.asarray(pre.scaling["D"])
+        Pt = pre.P / np.outer(Dp, Dp)
+        n, m = plant.n, plant.m
+        ratio = np.linalg.eigvalsh(Pt[n:n + m, n:n + m]).max() / max(
+            np.linalg.eigvalsh(Pt[:n, :n]).max(), 1e-300)
+        u_scale = float(2.0 ** np.round(np.log2(math.sqrt(ratio))))
+        break
+    last: Exception | None = None
+    for tf in TAU_FACTORS:
+        try:
+            sol = _solve_once(plant, A_r, B, A_rho, C, unc, robust=robust, max_torque=max_torque,
+                              max_cond=max_cond, objective=objective, u_scale=u_scale,
+                              tau_factor=tf, min_decay=min_decay, **kw)
+        except DesignError as exc:
+            if type(exc) is DesignError:  # unbounded: no rescaling helps
+                raise
+            msgs.append(f"time scale x{tf:g}: {exc}")
+            last = exc
+            continue
+        sol.outcome.messages = msgs + sol.outcome.messages
+        return sol
+    assert last is not None
+    raise type(last)(f"{last} (tried the time scales x{', x'.join(f'{t:g}' for t in TAU_FACTORS)}"
+                     " of the scaled coordinates)") from None
+
+
+# ----------------------------------------------------------------------------- certificate
+def _spectral_radius(A: np.ndarray) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
+
+
+def _dnorm(cl: StateSpace) -> float:
+    from hinfwalk.analysis.sampled import discrete_hinf_norm
+
+    return float(discrete_hinf_norm(cl.A, cl.B, cl.C, cl.D))
+
+
+def _draw_F(rng, k: int, l: int, i: int, kappa: float = 1.0) -> np.ndarray:
+    F = rng.normal(size=(k, 1)) @ rng.normal(size=(1, l)) if i % 2 == 0 else rng.normal(size=(k, l))
+    nF = np.linalg.norm(F, 2)
+    return kappa * F / nF if nF > 0 else F
+
+
+def robust_discrete_samples(model, Kxi, gamma: float, rate: float, rows=(), *, n: int = 16,
+                            seed: int = 0, kappa: float = 1.0) -> dict[str, Any]:
+    """Realizations ``||F_i|| = kappa`` of (10), each discretized exactly at ``rate``:
+    Schur stability and exact discrete norms of the sampled loop under ``Kxi``."""
+    rng = np.random.default_rng(seed)
+    unc = model.uncertainty
+    norms, radii = [], []
+    for i in range(n):
+        F1 = _draw_F(rng, unc.M1.shape[1], unc.N1.shape[0], i, kappa)
+        F2 = _draw_F(rng, unc.M2.shape[1], unc.N2.shape[0], i, kappa)
+        F3 = _draw_F(rng, unc.M3.shape[1], unc.N3.shape[0], i, kappa)
+        Ai, Bi, Ri = exact_realization(model.A_r, model.B, model.A_rho, unc, F1, F2, F3)
+        cl = law_closed_loop(augmented_plant(Ai, Bi, Ri, model.C, rate, rows), Kxi)
+        rad = _spectral_radius(cl.A)
+        radii.append(rad)
+        norms.append(_dnorm(cl) if rad < 1 else math.inf)
+    return {"n": n, "kappa": kappa, "all_stable": bool(max(radii) < 1),
+            "max_spectral_radius": float(max(radii)), "max_hinf_norm": float(max(norms)),
+            "min_hinf_norm": float(min(norms)), "discretized": "exactly (ZOH of each realization)"}
+
+
+def discrete_certificate(plant: AugmentedPlant, Kxi, gamma: float, *, lmi_margin: float = math.nan,
+                         P=None, rtol: float = 1e-5, extra: dict | None = None
+                         ) -> tuple[StateSpace, Certificate]:
+    """Certificate of a sampled law on the exactly discretized loop.
+
+    ``max_real_eig`` is ``ln(spectral radius) / T`` (the real part of the equivalent
+    continuous eigenvalue: ``< 0`` iff the loop is Schur stable), ``hinf_norm`` the exact
+    discrete H-infinity norm rho -> z, ``lmi_margin`` the largest eigenvalue of (D6)/(D7)
+    at the returned variables in scaled coordinates. ``extra["discrete"]`` holds
+    ``spectral_radius``, ``hinf_norm`` and ``lmi_margin``.
+    """
+    cl = law_closed_loop(plant, Kxi)
+    rad = _spectral_radius(cl.A)
+    stable = rad < 1.0
+    norm = _dnorm(cl) if stable else math.inf
+    ex = dict(extra or {})
+    failed = list(ex.get("checks_failed", []))
+    if not stable:
+        failed.append(f"sampled loop not Schur stable (spectral radius {rad:.6g} >= 1)")
+    elif not norm <= gamma * (1 + rtol):
+        failed.append(f"exact discrete H-infinity norm {norm:.6g} exceeds gamma = {gamma:.6g}")
+    ex["checks_failed"] = failed
+    ex["rtol"] = rtol
+    ex["discrete"] = {"spectral_radius": rad, "hinf_norm": norm, "lmi_margin": lmi_margin,
+                      "rate_hz": 1.0 / plant.T, "delay_samples": 1}
+    mre = math.log(rad) / plant.T if rad > 0 else -math.inf
+    condP = float(np.linalg.cond(P)) if P is not None else math.nan
+    return cl, Certificate(max_real_eig=mre, hinf_norm=norm, lmi_margin=lmi_margin, cond_P=condP,
+                           gamma=float(gamma), valid=not failed, extra=ex)
+
+
+def sampling_dict(plant: AugmentedPlant, Kxi: np.ndarray) -> dict[str, Any]:
+    """The ``"sampling"`` entry of controller.json for the law (D2)-(D3)."""
+    n, m = plant.n, plant.m
+    Kxi = np.asarray(Kxi, dtype=float)
+    integ = None
+    if plant.rows:
+        integ = {"K_i": Kxi[:, n + m:].tolist(), "rows": list(plant.rows)}
+    return {"rate_hz": 1.0 / plant.T, "delay_samples": 1, "K_u": Kxi[:, n:n + m].tolist(),
+            "integral": integ,
+            "law": "u[k+1] = K r[k] + K_u u[k] + K_i zeta[k], zeta[k+1] = zeta[k] + T r[k][rows]"}
+
+
+# ----------------------------------------------------------------------------- design
+def design_discrete(model, method: str, *, rate: float = DEFAULT_RATE, integral: bool = False,
+                    alpha: float = 1.0, beta: float = 1e-3, solver=None, tol=None,
+                    max_torque=None, max_cond=None, margin: float = DEFAULT_MARGIN,
+                    objective: str = "paper", rtol: float = 1e-5, robust_samples: int = 16,
+                    min_decay: float | None = None, **unknown: Any) -> Controller:
+    """Sampled-loop ``hinf`` / ``robust`` design (D6) / (D7), certified on the returned law.
+
+    See :func:`hinfwalk.design.design` (``discrete=True``) for the parameters.
+    """
+    if unknown:
+        raise InputError(f"option(s) {', '.join(sorted(unknown))} are not options of the sampled "
+                         "(discrete) design; known: max_torque, max_cond, margin, "
+                         "objective, rtol, robust_samples, integral")
+    if method not in ("hinf", "robust"):
+        raise InputError(f"design_discrete handles 'hinf' and 'robust', not {method!r}")
+    t0 = time.perf_counter()
+    robust = method == "robust"
+    if robust and model.uncertainty is None:
+        raise InputError("method 'robust' needs the model's uncertainty blocks (M1..N3)")
+    rows = integral_rows(model) if integral else ()
+    plant = augmented_plant(model.A_r, model.B, model.A_rho, model.C, rate, rows)
+    unc = model.uncertainty if robust else None
+    sol = solve_discrete(plant, model.A_r, model.B, model.A_rho, model.C, unc, robust=robust,
+                         alpha=alpha, beta=beta, solver=solver, tol=tol, max_torque=max_torque,
+                         max_cond=max_cond, margin=margin, objective=objective,
+                         min_decay=(DEFAULT_INTEGRAL_DECAY if integral and min_decay is None
+                                    else min_decay))
+    from hinfwalk.design import certificate as cert_mod
+
+    n, m = plant.n, plant.m
+    extra: dict[str, Any] = cert_mod.gain_checks(sol.Kxi, sol.P, max_torque)
+    extra["gain_norm_2"] = float(np.linalg.norm(sol.Kxi[:, :n], 2))  # ||K|| of the r part
+    extra["gain_norm_fro"] = float(np.linalg.norm(sol.Kxi[:, :n], "fro"))
+    extra["law_gain_norm_2"] = float(np.linalg.norm(sol.Kxi, 2))
+    failed: list[str] = []
+    btol = 1e-6
+    if max_torque is not None:
+        for i, (w, u) in enumerate(zip(extra["worst_torque"], extra["torque_bound"], strict=True)):
+            if w > u * (1 + btol):
+                failed.append(f"worst torque of joint {i} over the ellipsoid {w:.6g} > {u:.6g}")
+    extra["lmi_margin_scaled"] = sol.lmi_margin_scaled
+    extra["cond_P_scaled"] = sol.cond_P_scaled
+    extra["eta"] = sol.eta
+    if sol.eps is not None:
+        extra["eps"] = sol.eps
+    if robust and robust_samples > 0:
+        rs = robust_discrete_samples(model, sol.Kxi, sol.gamma, rate, rows, n=robust_samples)
+        extra["robust_samples"] = rs
+        if not rs["all_stable"]:
+            failed.append("an uncertain realization (||F_i|| = 1, discretized exactly) is not "
+                          "Schur stable")
+        elif rs["max_hinf_norm"] > sol.gamma * (1 + rtol):
+            failed.append(f"an uncertain realization has norm {rs['max_hinf_norm']:.6g} > gamma")
+    extra["checks_failed"] = failed
+    cl, cert = discrete_certificate(plant, sol.Kxi, sol.gamma, lmi_margin=sol.lmi_margin_scaled,
+                                    P=sol.P, rtol=rtol, extra=extra)
+    if not cert.valid:
+        raise CertificateError(
+            f"sampled {method} design at {rate:g} Hz: the returned law fails its certificate ("
+            + "; ".join(cert.extra["checks_failed"])
+            + f"; lmi_margin {sol.lmi_margin_scaled:.3e}). Try another solver (CVXOPT), a "
+            "conditioning bound (max_cond) or a lower rate"
+        )
+    o = sol.outcome
+    info = SolverInfo(name=o.name, status=o.status, solve_time_s=o.solve_time_s,
+                      wall_time_s=time.perf_counter() - t0, iterations=o.iterations,
+                      n_variables=o.n_variables, tried=o.tried, messages=o.messages)
+    options = {"discrete": True, "rate": float(rate), "integral": bool(integral),
+               "objective": objective, "margin": margin, "tol": tol, **sol.bounds}
+    ex = {"P": sol.P, "Y": sol.Y, "eta": sol.eta, "scaling": sol.scaling,
+          "objective_value": o.value,
+          "lmi": "delta-form BRL (D6)" + (" with Young's relation (D7)" if robust else "")}
+    if cert.cond_P > 1e12:
+        warnings.warn(f"sampled {method} design: cond(P) = {cert.cond_P:.2e}", stacklevel=3)
+    return Controller(method=method, K=sol.Kxi[:, :n].copy(), gamma=sol.gamma, alpha=float(alpha),
+                      beta=float(beta), closed_loop=cl, certificate=cert, solver=info,
+                      model_name=model.name, options=options, extra=ex,
+                      sampling=sampling_dict(plant, sol.Kxi))
