@@ -65,6 +65,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     d.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz] (default 1000)")
     d.add_argument(
+        "--discrete", action="store_true",
+        help="design for the sampled loop at --rate (zero-order hold, one sample of delay; "
+             "law u[k+1] = K r[k] + K_u u[k]; clqr: DLQR on that loop)",
+    )
+    d.add_argument(
+        "--integral", action="store_true",
+        help="with --discrete: integral action on the position rows of r",
+    )
+    d.add_argument(
         "--max-cond", type=float, help="bound on cond(P) (default 1e3; see docs/design.md)"
     )
     d.add_argument(
@@ -83,10 +92,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--engine", default="linear", choices=["linear", "nonlinear", "mujoco"])
     s.add_argument("--scenario", default="offset")
     s.add_argument("--duration", type=float, help="simulated time [s] (default per scenario)")
-    s.add_argument("--rate", type=float, default=1000.0,
-                   help="control rate [Hz] of the robot engines (default 1000)")
-    s.add_argument("--delay", type=int, choices=[0, 1], default=1,
-                   help="computation delay in samples of the robot engines (default 1)")
+    s.add_argument("--rate", type=float, default=None,
+                   help="control rate [Hz] of the robot engines (default: the controller's "
+                        "own rate for a sampled design, else 1000)")
+    s.add_argument("--delay", type=int, choices=[0, 1], default=None,
+                   help="computation delay in samples of the robot engines (default 1; a "
+                        "sampled design runs its own law, one sample late)")
+    s.add_argument("--torque-limit", type=float, nargs="+", default=None,
+                   help="motor saturation [N m] of the robot engines: one value or one per "
+                        "joint (the law clips its command)")
     s.add_argument("--out", required=True)
 
     r = sub.add_parser("reproduce", help="run every experiment of the paper and write a report")

@@ -70,6 +70,8 @@ def run(args) -> int:
             max_gain=args.max_gain,
             max_torque=torque,
             rate=args.rate,
+            discrete=bool(getattr(args, "discrete", False)),
+            integral=bool(getattr(args, "integral", False)),
             **kw,
         )
     for w in caught:
@@ -85,6 +87,15 @@ def run(args) -> int:
         f"{s.n_variables} variables, {s.iterations} iterations, solve {s.solve_time_s:.3f} s, "
         f"wall {s.wall_time_s:.3f} s",
     ]
+    disc = c.extra.get("discrete")
+    if ctrl.sampling and disc:
+        integ = ctrl.sampling.get("integral")
+        lines.append(
+            f"  sampled law at {_fmt(ctrl.sampling['rate_hz'])} Hz, one sample late"
+            f"{' with integral action on rows ' + str(integ['rows']) if integ else ''}: "
+            f"spectral radius {disc['spectral_radius']:.6f}, exact discrete H-inf norm "
+            f"{_fmt(disc['hinf_norm'])}, LMI margin {_fmt(disc['lmi_margin'])}"
+        )
     sampled = c.extra.get("sampled")
     if sampled:
         lines.append(

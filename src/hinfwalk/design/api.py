@@ -114,7 +114,7 @@ def _torque(max_torque: Any, m: int) -> np.ndarray | None:
 
 def design(
     model: ConstrainedLinearModel,
-    method: str = "robust",
+    method: str | None = None,
     *,
     alpha: float | None = None,
     beta: float | None = None,
@@ -125,9 +125,15 @@ def design(
     rate: float | None = 1000.0,
     Q: np.ndarray | None = None,
     R: np.ndarray | None = None,
+    discrete: bool | None = None,
+    integral: bool = False,
     **options: Any,
 ) -> Controller:
     """Synthesize a state-feedback gain ``u = K r`` with a certificate.
+
+    With no ``method`` the result is the robust design *for the sampled loop* at ``rate``
+    (``discrete=True``): a law that stands at its own rate. Naming a method gives the
+    paper's continuous design of that method unless ``discrete=True``.
 
     Parameters
     ----------
@@ -136,7 +142,16 @@ def design(
     method
         ``"hinf"`` (problem (14), LMI (13)), ``"robust"`` (problem (21), LMI (15)),
         ``"clqr"`` (LQR on ``(A_r, B)``) or ``"observer"`` (the observer-based
-        baseline, :mod:`hinfwalk.design.observer`).
+        baseline, :mod:`hinfwalk.design.observer`). ``None`` (default): ``"robust"``
+        with ``discrete=True`` (unless ``discrete=False`` is given).
+    discrete
+        Design for the loop the robot runs (:mod:`hinfwalk.design.discrete`): sampled at
+        ``rate`` with zero-order hold and one sample of delay, law
+        ``u[k+1] = K r[k] + K_u u[k]`` (``hinf``, ``robust``: LMIs (D6)/(D7); ``clqr``:
+        DLQR on that loop). The controller's ``sampling`` holds ``K_u``.
+    integral
+        Append the integral of the position rows of ``r`` to the sampled law (needs
+        ``discrete``); a constant ``rho`` then leaves no steady-state error.
     alpha, beta
         Weights of ``alpha gamma + beta tr(U^T U) - eta`` (defaults
         :data:`DEFAULT_ALPHA`, :data:`DEFAULT_BETA`).
@@ -151,8 +166,9 @@ def design(
         ``|(K r)_i| <= max_torque_i`` over the ellipsoid ``r^T P^-1 r <= 1``; one value or
         one per joint (hinf / robust).
     rate
-        Control rate [Hz] of the sampled-data check (zero-order hold, one sample of
-        delay); ``None`` skips it. A design unstable at its rate gives a warning.
+        Control rate [Hz]: of the sampled design (``discrete``), else of the sampled-data
+        check of the continuous gain (zero-order hold, one sample of delay; ``None``
+        skips it; a continuous design unstable at its rate gives a warning).
     Q, R
         CLQR weights (default ``2000 I``, ``0.5 I``).
     **options
@@ -191,9 +207,20 @@ def design(
     >>> ctrl = design(random_model(0), "hinf", rate=None)
     >>> ctrl.certificate.valid
     True
+    >>> law = design(random_model(0), "hinf", discrete=True, rate=1000.0)
+    >>> law.sampling["rate_hz"], law.certificate.extra["discrete"]["spectral_radius"] < 1
+    (1000.0, True)
     """
     t0 = time.perf_counter()
     model = _as_model(model)
+    if method is None:
+        method = "robust"
+        if discrete is None:
+            discrete = True
+    discrete = bool(discrete)
+    if integral and not discrete:
+        raise InputError("integral action is a feature of the sampled law: give discrete=True "
+                         "(CLI: --discrete --integral)")
     if not isinstance(method, str) or method not in METHODS:
         raise InputError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
     if rate is not None:
@@ -209,6 +236,13 @@ def design(
                 f"'{method}'"
             )
     check_stabilizable(model.A_r, model.B)
+
+    if discrete:
+        ctrl = _design_discrete(model, method, rate=rate, alpha=alpha, beta=beta, solver=solver,
+                                tol=tol, max_gain=max_gain, max_torque=max_torque, Q=Q, R=R,
+                                integral=integral, options=options)
+        solver_info = dataclasses.replace(ctrl.solver, wall_time_s=time.perf_counter() - t0)
+        return dataclasses.replace(ctrl, solver=solver_info)
 
     if method == "clqr":
         unknown = set(options) - {"rtol"}
@@ -298,6 +332,56 @@ def design(
     if rate is not None:
         opts["rate"] = rate
     return dataclasses.replace(ctrl, solver=solver_info, options=opts)
+
+
+def _design_discrete(model, method: str, *, rate, alpha, beta, solver, tol, max_gain, max_torque,
+                     Q, R, integral: bool, options: dict[str, Any]) -> Controller:
+    """The ``discrete=True`` branch of :func:`design`."""
+    if rate is None:
+        raise InputError("discrete=True needs the control rate (rate=..., in Hz)")
+    if method == "observer":
+        raise InputError(
+            "the observer-based design has no sampled-loop synthesis here: design it "
+            "continuous (discrete=False) and run it at the rate in 'hinfwalk simulate', whose "
+            "engines discretize its observer exactly for the held input, with the same delay"
+        )
+    if max_gain is not None:
+        raise InputError(
+            "max_gain is not available for the sampled design (the bound ||U|| <= k eta of the "
+            "continuous design is useless when P holds the held torque's block, in other "
+            "units); bound the torques (max_torque) instead: the delay already caps the gain"
+        )
+    if method == "clqr":
+        unknown = set(options) - {"rtol", "q_integral"}
+        if unknown:
+            raise InputError(f"unknown option(s) for clqr: {', '.join(sorted(unknown))}")
+        from hinfwalk.design.clqr import design_dlqr
+
+        return design_dlqr(model, rate=rate, Q=Q, R=R, integral=integral, **options)
+    if Q is not None or R is not None:
+        raise InputError("Q and R are weights of method 'clqr'")
+    known = {"max_cond", "margin", "objective", "rtol", "robust_samples", "min_decay"}
+    unknown = set(options) - known
+    if unknown:
+        raise InputError(
+            f"unknown option(s) {', '.join(sorted(unknown))} for the sampled design; known: "
+            f"{', '.join(sorted(known))}"
+        )
+    a = DEFAULT_ALPHA if alpha is None else _positive(alpha, "alpha")
+    b = DEFAULT_BETA if beta is None else _positive(beta, "beta", allow_zero=True)
+    kw = dict(options)
+    kw["max_cond"] = kw.get("max_cond", DEFAULT_MAX_COND)
+    if kw["max_cond"] is not None:
+        kw["max_cond"] = _positive(kw["max_cond"], "max_cond")
+        if kw["max_cond"] < 1:
+            raise InputError(f"max_cond must be >= 1, got {kw['max_cond']}")
+    if kw.get("min_decay") is not None:
+        kw["min_decay"] = _positive(kw["min_decay"], "min_decay")
+    from hinfwalk.design.discrete import design_discrete
+
+    return design_discrete(model, method, rate=rate, integral=integral, alpha=a, beta=b,
+                           solver=solver, tol=tol, max_torque=_torque(max_torque, model.n_input),
+                           **kw)
 
 
 def _steady_state(A_cl: np.ndarray, A_rho: np.ndarray, rho: np.ndarray) -> float:

@@ -1,4 +1,5 @@
-"""The constrained LQR baseline: LQR on the active-state model ``(A_r, B)``.
+"""The constrained LQR baseline: LQR on the active-state model ``(A_r, B)``, and DLQR on
+the sampled loop (:func:`design_dlqr`).
 
 ``X`` solves the continuous algebraic Riccati equation
 ``A_r^T X + X A_r - X B R^-1 B^T X + Q = 0`` (:func:`scipy.linalg.solve_continuous_are`)
@@ -23,7 +24,7 @@ from hinfwalk.design import certificate as cert_mod
 from hinfwalk.design.types import Controller, SolverInfo, StateSpace
 from hinfwalk.errors import InputError, SolverError
 
-__all__ = ["clqr_gain", "design_clqr", "DEFAULT_Q_WEIGHT", "DEFAULT_R_WEIGHT"]
+__all__ = ["clqr_gain", "design_clqr", "design_dlqr", "dlqr_gain", "DEFAULT_Q_WEIGHT", "DEFAULT_R_WEIGHT"]
 
 DEFAULT_Q_WEIGHT = 2000.0
 DEFAULT_R_WEIGHT = 0.5
@@ -98,4 +99,81 @@ def design_clqr(model, *, Q=None, R=None, rtol: float = cert_mod.DEFAULT_RTOL) -
         method="clqr", K=K, gamma=norm, alpha=None, beta=None, closed_loop=cl,
         certificate=cert, solver=info, model_name=model.name,
         options={"Q": Qm, "R": Rm}, extra={"X": X, "riccati_unknowns": n * (n + 1) // 2},
+    )
+
+
+def dlqr_gain(A, B, Q, R) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(K, X, solve_time)`` of the discrete LQR ``x[k+1] = A x + B v``, ``v = K x``.
+
+    ``X`` solves ``A^T X A - X - A^T X B (R + B^T X B)^-1 B^T X A + Q = 0``
+    (:func:`scipy.linalg.solve_discrete_are`) and ``K = -(R + B^T X B)^-1 B^T X A``.
+    """
+    t0 = time.perf_counter()
+    try:
+        X = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise SolverError(
+            f"dlqr: the discrete Riccati equation has no stabilizing solution ({exc}); check "
+            "that the sampled loop is stabilizable and (A, Q) detectable"
+        ) from None
+    dt = time.perf_counter() - t0
+    X = (X + X.T) / 2
+    K = -np.linalg.solve(R + B.T @ X @ B, B.T @ X @ A)
+    return K, X, dt
+
+
+def design_dlqr(model, *, rate: float, Q=None, R=None, integral: bool = False,
+                q_integral: float | None = None, rtol: float = cert_mod.DEFAULT_RTOL) -> Controller:
+    """DLQR on the sampled loop (``--method clqr --discrete``).
+
+    The plant is sampled at ``rate`` with ZOH and one sample of delay (state
+    ``xi = [r; u (; zeta)]``, :func:`hinfwalk.design.discrete.augmented_plant`); the
+    discrete Riccati equation is solved on that augmented loop with the same weights as
+    CLQR: ``Q`` on ``r`` (default ``2000 I``), nothing on the held torque ``u``, ``R`` on
+    the next torque ``u[k+1]`` (default ``0.5 I``); with ``integral`` the integral state
+    gets ``q_integral I`` (default: ``Q``'s largest entry). The law is
+    ``u[k+1] = K r[k] + K_u u[k] (+ K_i zeta[k])``; the certificate is that of the
+    sampled designs (spectral radius, exact discrete norm; no LMI: ``lmi_margin`` NaN).
+    """
+    from hinfwalk.design.discrete import (
+        augmented_plant,
+        discrete_certificate,
+        integral_rows,
+        sampling_dict,
+    )
+
+    t0 = time.perf_counter()
+    n, m = model.B.shape
+    Qm = _weight(Q, n, DEFAULT_Q_WEIGHT, "Q")
+    Rm = _weight(R, m, DEFAULT_R_WEIGHT, "R")
+    rows = integral_rows(model) if integral else ()
+    plant = augmented_plant(model.A_r, model.B, model.A_rho, model.C, rate, rows)
+    Qa = np.zeros((plant.nx, plant.nx))
+    Qa[:n, :n] = Qm
+    if rows:
+        qi = float(np.max(np.diag(Qm))) if q_integral is None else float(q_integral)
+        Qa[n + m:, n + m:] = qi * np.eye(len(rows))
+    Kxi, X, dt = dlqr_gain(plant.A, plant.B, Qa, Rm)
+    A, Bv = plant.A, plant.B
+    res = A.T @ X @ A - X - A.T @ X @ Bv @ np.linalg.solve(Rm + Bv.T @ X @ Bv, Bv.T @ X @ A) + Qa
+    extra = cert_mod.gain_checks(Kxi[:, :n])
+    extra["riccati_residual"] = float(np.linalg.norm(res) / max(np.linalg.norm(Qa), 1e-300))
+    extra["gamma_is_exact_norm"] = True
+    cl, cert0 = discrete_certificate(plant, Kxi, np.inf, P=X, rtol=rtol, extra=dict(extra))
+    norm = cert0.hinf_norm
+    cl, cert = discrete_certificate(plant, Kxi, norm, P=X, rtol=rtol, extra=extra)
+    cert_mod.require_valid(cert, "dlqr", hint="The discrete Riccati solution did not stabilize "
+                           "the sampled loop.")
+    info = SolverInfo(
+        name="scipy.solve_discrete_are", status="optimal", solve_time_s=dt,
+        wall_time_s=time.perf_counter() - t0, iterations=None, n_variables=0,
+        tried=["scipy.solve_discrete_are"],
+    )
+    return Controller(
+        method="clqr", K=Kxi[:, :n].copy(), gamma=norm, alpha=None, beta=None, closed_loop=cl,
+        certificate=cert, solver=info, model_name=model.name,
+        options={"Q": Qm, "R": Rm, "discrete": True, "rate": float(rate),
+                 "integral": bool(integral)},
+        extra={"X": X, "riccati_unknowns": plant.nx * (plant.nx + 1) // 2},
+        sampling=sampling_dict(plant, Kxi),
     )
