@@ -59,7 +59,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--alpha", type=float)
     d.add_argument("--beta", type=float)
     d.add_argument("--solver", default=None, help="CLARABEL (default), SCS, CVXOPT, MOSEK")
-    d.add_argument("--max-gain", type=float, help="bound on ||K||_2")
+    d.add_argument("--max-gain", type=float,
+                   help="bound on ||K||_2 (default: none; 500 for --discrete)")
+    d.add_argument("--no-max-gain", action="store_true",
+                   help="no bound on ||K||_2 (also for --discrete)")
     d.add_argument(
         "--max-torque", type=float, nargs="+", help="torque bound, one value or one per joint"
     )

@@ -59,6 +59,10 @@ def run(args) -> int:
     torque = args.max_torque
     if torque is not None and len(torque) == 1:
         torque = torque[0]
+    if args.max_gain is not None:
+        kw["max_gain"] = args.max_gain
+    elif getattr(args, "no_max_gain", False):
+        kw["max_gain"] = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         ctrl = design(
@@ -67,7 +71,6 @@ def run(args) -> int:
             alpha=args.alpha,
             beta=args.beta,
             solver=args.solver,
-            max_gain=args.max_gain,
             max_torque=torque,
             rate=args.rate,
             discrete=bool(getattr(args, "discrete", False)),

@@ -79,17 +79,26 @@ def simulate_linear_engine(controller, model, scenario: str, duration: float | N
             f"scenario {scenario!r} is not a linear-model experiment (the linear engine runs "
             f"{', '.join(LINEAR_SCENARIOS)}); use --engine nonlinear or mujoco for it"
         )
-    system = lin.closed_loop_of(controller, model)
     rho = np.zeros(model.n_static) if key == "rest" else lin.static_state(model)
     r0 = np.zeros(model.n_active) if key == "rest" else lin.initial_active_state(model)
     kw = {"t_final": duration} if duration else {}
     if duration:
         kw["max_t_final"] = duration
-    resp = lin.simulate(
-        system, rho, disturbance=LINEAR_SCENARIOS[key], x0=r0,
-        direction="rho" if key != "rest" else "ones", **kw,
-    )
+    if getattr(controller, "sampling", None):  # the sampled law, at its own rate
+        resp = lin.simulate_law(
+            controller, model, rho, disturbance=LINEAR_SCENARIOS[key], r0=r0,
+            direction="rho" if key != "rest" else "ones", **kw,
+        )
+    else:
+        system = lin.closed_loop_of(controller, model)
+        resp = lin.simulate(
+            system, rho, disturbance=LINEAR_SCENARIOS[key], x0=r0,
+            direction="rho" if key != "rest" else "ones", **kw,
+        )
     arrays = {"t": resp.t, "x": resp.x, "z": resp.z, "w": resp.w, "d": resp.d, "rho": resp.rho}
+    if getattr(controller, "sampling", None):
+        n, m = model.n_active, model.n_input
+        arrays["u"] = resp.x[:, n:n + m]  # held torque deviation u - u0
     metrics = {
         **resp.summary(),
         "ss_error": resp.z_final if key != "sine" and key != "square" else resp.z_rms_window,
@@ -248,6 +257,9 @@ def run(args) -> int:
     out = Path(args.out)
     title = f"{controller.method} design, {engine} engine, scenario '{args.scenario}'"
     if engine == "linear":
+        if getattr(args, "torque_limit", None) is not None:
+            raise InputError("--torque-limit is a setting of the robot engines (nonlinear, "
+                             "mujoco); the linear engine has no saturation")
         arrays, metrics = simulate_linear_engine(controller, model, args.scenario, duration)
         out.mkdir(parents=True, exist_ok=True)
         meta = _clean({"engine": "linear", "scenario": args.scenario,
@@ -267,10 +279,26 @@ def run(args) -> int:
         return 0
     kw = {} if duration is None else {"duration": duration}
     scenario = make_scenario(args.scenario, model, **kw)
-    sim_kw = {"rate": getattr(args, "rate", None) or 1000.0}
+    samp = getattr(controller, "sampling", None)
+    rate = getattr(args, "rate", None)
     delay = getattr(args, "delay", None)
+    if samp:  # a sampled law runs at its own rate, one sample late
+        if rate is not None and abs(rate - float(samp["rate_hz"])) > 1e-9 * rate:
+            raise InputError(f"--rate {rate:g}: the controller's law is designed for "
+                             f"{float(samp['rate_hz']):g} Hz (omit --rate to use it)")
+        if delay == 0:
+            raise InputError("--delay 0: the controller's sampled law runs one sample late")
+        rate = float(samp["rate_hz"])
+    sim_kw = {"rate": rate or 1000.0}
     if delay is not None:
         sim_kw["delay_samples"] = delay
+    lim = getattr(args, "torque_limit", None)
+    if lim is not None:
+        lim_arr = np.asarray(lim, dtype=float)
+        if lim_arr.size not in (1, model.n_input) or not np.all(lim_arr > 0):
+            raise InputError(f"--torque-limit takes one positive value or one per joint "
+                             f"({model.n_input}); got {lim}")
+        sim_kw["torque_limit"] = float(lim_arr[0]) if lim_arr.size == 1 else lim_arr
     if engine == "nonlinear":
         from hinfwalk.simulate.nonlinear import simulate_nonlinear
 

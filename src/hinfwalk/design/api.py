@@ -25,6 +25,7 @@ from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
 __all__ = [
     "DEFAULT_ALPHA",
     "DEFAULT_BETA",
+    "DEFAULT_DISCRETE_MAX_GAIN",
     "DEFAULT_MAX_COND",
     "METHODS",
     "check_stabilizable",
@@ -38,6 +39,11 @@ METHODS = ("hinf", "robust", "clqr", "observer")
 DEFAULT_BETA = 1e-3
 #: Default alpha; see docs/design.md ("Choosing alpha").
 DEFAULT_ALPHA = 1.0
+#: Default bound on ||K||_2 of the sampled hinf / robust designs (``max_gain=None`` removes
+#: it): without it the sampled designs of the flat quadruped have ||K||_2 ~ 4000 and stand
+#: on the rigid-contact robot but fall in MuJoCo, whose contacts are compliant (solref
+#: 4 ms); see docs/sampled.md.
+DEFAULT_DISCRETE_MAX_GAIN = 500.0
 #: Default bound on cond(P) of the hinf / robust designs (``max_cond=None`` removes it);
 #: see docs/design.md ("Numerics").
 DEFAULT_MAX_COND = 1e3
@@ -120,7 +126,7 @@ def design(
     beta: float | None = None,
     solver: str | Sequence[str] | None = None,
     tol: float | None = None,
-    max_gain: float | None = None,
+    max_gain: float | str | None = "auto",
     max_torque: float | Sequence[float] | None = None,
     rate: float | None = 1000.0,
     Q: np.ndarray | None = None,
@@ -161,7 +167,9 @@ def design(
     tol
         Solver tolerance (gap and feasibility).
     max_gain
-        ``||K||_2 <= max_gain`` (hinf / robust).
+        ``||K||_2 <= max_gain`` (hinf / robust). ``"auto"`` (default): none for the
+        continuous designs, :data:`DEFAULT_DISCRETE_MAX_GAIN` for the sampled ones;
+        ``None``: none.
     max_torque
         ``|(K r)_i| <= max_torque_i`` over the ellipsoid ``r^T P^-1 r <= 1``; one value or
         one per joint (hinf / robust).
@@ -213,6 +221,11 @@ def design(
     """
     t0 = time.perf_counter()
     model = _as_model(model)
+    if isinstance(max_gain, str):
+        if max_gain != "auto":
+            raise InputError(f"max_gain must be a number, None or 'auto'; got {max_gain!r}")
+        max_gain = DEFAULT_DISCRETE_MAX_GAIN if (discrete or (method is None and discrete is None)
+                                                 ) and method != "clqr" else None
     if method is None:
         method = "robust"
         if discrete is None:
@@ -345,12 +358,8 @@ def _design_discrete(model, method: str, *, rate, alpha, beta, solver, tol, max_
             "continuous (discrete=False) and run it at the rate in 'hinfwalk simulate', whose "
             "engines discretize its observer exactly for the held input, with the same delay"
         )
-    if max_gain is not None:
-        raise InputError(
-            "max_gain is not available for the sampled design (the bound ||U|| <= k eta of the "
-            "continuous design is useless when P holds the held torque's block, in other "
-            "units); bound the torques (max_torque) instead: the delay already caps the gain"
-        )
+    if max_gain is not None and method == "clqr":
+        raise InputError("max_gain is an option of the 'hinf' and 'robust' designs, not of 'clqr'")
     if method == "clqr":
         unknown = set(options) - {"rtol", "q_integral"}
         if unknown:
@@ -381,6 +390,7 @@ def _design_discrete(model, method: str, *, rate, alpha, beta, solver, tol, max_
 
     return design_discrete(model, method, rate=rate, integral=integral, alpha=a, beta=b,
                            solver=solver, tol=tol, max_torque=_torque(max_torque, model.n_input),
+                           max_gain=None if max_gain is None else _positive(max_gain, "max_gain"),
                            **kw)
 
 

@@ -66,9 +66,11 @@ __all__ = [
     "design_discrete",
     "discrete_certificate",
     "exact_realization",
+    "gain_bound_lmis_delta",
     "integral_rows",
     "law_closed_loop",
     "lmi_delta",
+    "lmi_decay",
     "lmi_delta_robust",
     "phi1",
     "solve_discrete",
@@ -83,7 +85,7 @@ DISCRETE_SOLVERS = ("CLARABEL", "CVXOPT")
 #: Strict-inequality margin in scaled coordinates (as :data:`hinfwalk.design.hinf.DEFAULT_MARGIN`).
 DEFAULT_MARGIN = 1e-8
 #: Decay rate [1/s] asked of the loop with integral action when none is given (D8).
-DEFAULT_INTEGRAL_DECAY = 2.0
+DEFAULT_INTEGRAL_DECAY = 0.5
 #: Relative tightening of the gain / torque / conditioning bounds (as in the continuous design).
 BOUND_SAFETY = 1e-5
 
@@ -340,6 +342,21 @@ def lmi_delta(Ad, Bd, Ed, C, T: float, P, Y, gamma) -> Any:
     )
 
 
+def gain_bound_lmis_delta(Y, P, e, k_max: float, Er) -> list[Any]:
+    """The gain bound ``||K||_2 <= k_max`` on the columns of ``r`` of ``Kxi = Y P^-1`` (B1').
+
+    ``P >= e Er Er^T`` puts the ball ``{[r; 0; 0]: ||r||^2 <= e}`` inside the ellipsoid
+    ``xi^T P^-1 xi <= 1``; ``[[e I, Y / k_max], [Y^T / k_max, P]] >= 0`` gives
+    ``Y P^-1 Y^T <= k_max^2 e I``, i.e. ``||Kxi xi|| <= k_max sqrt(e)`` on the ellipsoid.
+    Together ``||K r|| <= k_max ||r||``: both are linear in ``(Y, P, e)``::
+
+        P - e Er Er^T >= 0,   [[e I, Y / k_max], [Y^T / k_max, P]] >= 0          (B1')
+    """
+    m = Y.shape[0]
+    V = Y / float(k_max)
+    return [P - e * (Er @ Er.T), bmat([[e * np.eye(m), V], [V.T, P]])]
+
+
 def lmi_decay(Ad, Bd, T: float, P, Y, sigma: float) -> Any:
     """Left-hand side of the decay-rate LMI (D8) (must be ``<= 0``).
 
@@ -455,6 +472,7 @@ def _solve_once(
     beta: float = 1e-3,
     solver: str | Sequence[str] | None = None,
     tol: float | None = None,
+    max_gain: float | None = None,
     max_torque: np.ndarray | None = None,
     max_cond: float | None = None,
     margin: float = DEFAULT_MARGIN,
@@ -493,6 +511,14 @@ def _solve_once(
         cons.append(eps >= margin)
     bounds: dict[str, Any] = {}
     Y_over_kappa = Sm @ Ys @ Dm  # Y / kappa in original coordinates
+    if max_gain is not None:
+        bounds["max_gain"] = float(max_gain)
+        # (B1') in scaled coordinates: P = kappa D P~ D, Y = kappa S_v Y~ D, e = kappa e~
+        e_g = cp.Variable(name="gain_ball")
+        Er = np.zeros((nx, n))
+        Er[:n] = np.diag(1.0 / D[:n])  # D^-1 Er
+        cons += [sym(L_) >> 0 for L_ in gain_bound_lmis_delta(
+            Sm @ Ys, Ps, e_g, float(max_gain) * (1 - BOUND_SAFETY), Er)] + [e_g >= margin]
     if max_torque is not None:
         ut = np.broadcast_to(np.asarray(max_torque, dtype=float), (m,))
         bounds["max_torque"] = ut.tolist()
@@ -559,6 +585,7 @@ def solve_discrete(
     beta: float = 1e-3,
     solver: str | Sequence[str] | None = None,
     tol: float | None = None,
+    max_gain: float | None = None,
     max_torque: np.ndarray | None = None,
     max_cond: float | None = None,
     margin: float = DEFAULT_MARGIN,
@@ -583,6 +610,8 @@ def solve_discrete(
     alpha, beta
         The paper's weights; ``Y_r`` (the columns of ``r`` of ``Y = Kxi P``) plays ``U``
         and ``eta`` bounds the block of ``r`` of ``P`` from below.
+    max_gain
+        ``||K||_2 <= max_gain`` on the gain of ``r`` (B1', :func:`gain_bound_lmis_delta`).
     max_torque
         Per joint ``|u_i[k+1]| <= max_torque_i`` over ``xi^T P^-1 xi <= 1``.
     max_cond
@@ -620,7 +649,8 @@ def solve_discrete(
     last: Exception | None = None
     for tf in TAU_FACTORS:
         try:
-            sol = _solve_once(plant, A_r, B, A_rho, C, unc, robust=robust, max_torque=max_torque,
+            sol = _solve_once(plant, A_r, B, A_rho, C, unc, robust=robust, max_gain=max_gain,
+                              max_torque=max_torque,
                               max_cond=max_cond, objective=objective, u_scale=u_scale,
                               tau_factor=tf, min_decay=min_decay, **kw)
         except DesignError as exc:
@@ -720,7 +750,8 @@ def sampling_dict(plant: AugmentedPlant, Kxi: np.ndarray) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- design
 def design_discrete(model, method: str, *, rate: float = DEFAULT_RATE, integral: bool = False,
                     alpha: float = 1.0, beta: float = 1e-3, solver=None, tol=None,
-                    max_torque=None, max_cond=None, margin: float = DEFAULT_MARGIN,
+                    max_gain=None, max_torque=None, max_cond=None,
+                    margin: float = DEFAULT_MARGIN,
                     objective: str = "paper", rtol: float = 1e-5, robust_samples: int = 16,
                     min_decay: float | None = None, **unknown: Any) -> Controller:
     """Sampled-loop ``hinf`` / ``robust`` design (D6) / (D7), certified on the returned law.
@@ -729,7 +760,7 @@ def design_discrete(model, method: str, *, rate: float = DEFAULT_RATE, integral:
     """
     if unknown:
         raise InputError(f"option(s) {', '.join(sorted(unknown))} are not options of the sampled "
-                         "(discrete) design; known: max_torque, max_cond, margin, "
+                         "(discrete) design; known: max_gain, max_torque, max_cond, margin, "
                          "objective, rtol, robust_samples, integral")
     if method not in ("hinf", "robust"):
         raise InputError(f"design_discrete handles 'hinf' and 'robust', not {method!r}")
@@ -741,7 +772,8 @@ def design_discrete(model, method: str, *, rate: float = DEFAULT_RATE, integral:
     plant = augmented_plant(model.A_r, model.B, model.A_rho, model.C, rate, rows)
     unc = model.uncertainty if robust else None
     sol = solve_discrete(plant, model.A_r, model.B, model.A_rho, model.C, unc, robust=robust,
-                         alpha=alpha, beta=beta, solver=solver, tol=tol, max_torque=max_torque,
+                         alpha=alpha, beta=beta, solver=solver, tol=tol, max_gain=max_gain,
+                         max_torque=max_torque,
                          max_cond=max_cond, margin=margin, objective=objective,
                          min_decay=(DEFAULT_INTEGRAL_DECAY if integral and min_decay is None
                                     else min_decay))
@@ -754,6 +786,10 @@ def design_discrete(model, method: str, *, rate: float = DEFAULT_RATE, integral:
     extra["law_gain_norm_2"] = float(np.linalg.norm(sol.Kxi, 2))
     failed: list[str] = []
     btol = 1e-6
+    if max_gain is not None:
+        extra["max_gain"] = float(max_gain)
+        if extra["gain_norm_2"] > max_gain * (1 + btol):
+            failed.append(f"||K||_2 = {extra['gain_norm_2']:.6g} exceeds max_gain = {max_gain:.6g}")
     if max_torque is not None:
         for i, (w, u) in enumerate(zip(extra["worst_torque"], extra["torque_bound"], strict=True)):
             if w > u * (1 + btol):

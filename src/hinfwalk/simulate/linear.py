@@ -58,6 +58,8 @@ __all__ = [
     "static_state",
     "initial_active_state",
     "rms_gain",
+    "law_loop",
+    "simulate_law",
 ]
 
 #: ``||rho||`` of the paper's experiments (Section 5.1).
@@ -528,3 +530,105 @@ def rms_gain(
         "gain": rz / rw if rw > 0 else math.nan,
         "window": [float(t_start), float(t[-1])],
     }
+
+
+def law_loop(controller, model: ConstrainedLinearModel):
+    """The sampled loop (D4) of a controller designed for it (``controller.sampling``).
+
+    Returns ``(plant, Kxi, system)``: :func:`hinfwalk.design.discrete.augmented_plant`,
+    the law ``[K, K_u, K_i]`` and the discrete closed loop on ``xi = [r; u; zeta]``
+    (input ``rho``, output ``z = C r``).
+    """
+    from hinfwalk.design.discrete import augmented_plant, law_closed_loop
+
+    samp = getattr(controller, "sampling", None)
+    if not samp:
+        raise InputError("the controller has no sampled law (design it with discrete=True)")
+    integ = samp.get("integral")
+    rows = list(integ["rows"]) if integ else []
+    K = np.asarray(controller.K, dtype=float)
+    K_u = np.asarray(samp["K_u"], dtype=float)
+    K_i = np.asarray(integ["K_i"], dtype=float) if integ else np.zeros((K.shape[0], 0))
+    plant = augmented_plant(model.A_r, model.B, model.A_rho, model.C, samp["rate_hz"], rows)
+    Kxi = np.hstack([K, K_u, K_i])
+    return plant, Kxi, law_closed_loop(plant, Kxi)
+
+
+def simulate_law(
+    controller,
+    model: ConstrainedLinearModel,
+    rho: np.ndarray,
+    *,
+    disturbance: str | Disturbance = "none",
+    direction: str | np.ndarray = "rho",
+    r0: np.ndarray | None = None,
+    t_final: float = 20.0,
+    transient_tol: float = 1e-8,
+    max_t_final: float = 600.0,
+    window: float | None = None,
+) -> LinearResponse:
+    """The linear model under a sampled law, exactly at the controller's rate.
+
+    ``xi[k+1] = (A + B Kxi) xi[k] + E w[k]`` (:func:`law_loop`; exact for the ZOH plant
+    when ``w`` is constant over each period: ``rho``, and the disturbance sampled at
+    ``t_k``), from ``xi[0] = [r0; K r0; 0]`` (the law starts holding ``u0 + K r0``, as
+    the robot engines do). The horizon is extended until the slowest mode has decayed by
+    ``transient_tol``. ``x`` holds ``xi`` at the samples; ``z = C r``.
+    """
+    plant, Kxi, sysd = law_loop(controller, model)
+    A, E, C = sysd.A, sysd.B, sysd.C
+    nx, s = E.shape
+    rho = np.asarray(rho, dtype=float).ravel()
+    if rho.shape != (s,):
+        raise InputError(f"rho must have {s} entries; got {rho.size}")
+    rad = float(np.max(np.abs(np.linalg.eigvals(A))))
+    if not rad < 1.0:
+        raise InputError(f"the sampled loop is not Schur stable (spectral radius {rad:.6g})")
+    dist = get_disturbance(disturbance)
+    if isinstance(direction, str):
+        e = (disturbance_direction(rho, direction)
+             if np.linalg.norm(rho) > 0 or direction != "rho" else np.zeros(s))
+    else:
+        e = np.asarray(direction, dtype=float).ravel()
+    n = plant.n
+    xi = np.zeros(nx)
+    if r0 is not None:
+        r0 = np.asarray(r0, dtype=float).ravel()
+        if r0.shape != (n,):
+            raise InputError(f"r0 must have {n} entries; got {r0.size}")
+        xi[:n] = r0
+        xi[n:n + plant.m] = Kxi[:, :n] @ r0
+    x_inf = np.linalg.solve(np.eye(nx) - A, E @ rho)
+    z_inf = C @ x_inf
+    T = plant.T
+    scale = max(float(np.linalg.norm(xi - x_inf)), 1e-300)
+    tol = min(transient_tol, max(1e-3 * float(np.linalg.norm(z_inf)) / scale, 1e-14))
+    ts = (math.log(tol) / math.log(rad) * T) if rad > 0 else T
+    if window is None and dist.period is not None:
+        window = 2 * dist.period
+    horizon = float(t_final)
+    if ts + (window or 0.0) > horizon:
+        horizon = min(max_t_final, ts + (window or 0.0))
+    if window is None:
+        window = 0.1 * horizon
+    steps = max(int(math.ceil(horizon / T)), 2)
+    t = np.arange(steps + 1) * T
+    d = np.asarray(dist(t), dtype=float)
+    w = rho[None, :] + d[:, None] * e[None, :]
+    X = np.zeros((steps + 1, nx))
+    X[0] = xi
+    for k in range(steps):
+        X[k + 1] = A @ X[k] + E @ w[k]
+    z = X @ C.T
+    t0w = max(float(t[-1]) - window, 0.0)
+    keep = t >= t0w - 1e-12
+    zn = np.linalg.norm(z, axis=1)
+    return LinearResponse(
+        t=t, x=X, z=z, w=w, d=d, rho=rho, direction=e, disturbance=dist.name,
+        z_final=float(zn[-1]), z_steady=float(np.linalg.norm(z_inf)), settling_time=ts,
+        window=(t0w, float(t[-1])), z_peak_window=float(zn[keep].max()),
+        z_rms_window=rms_norm(t, z, t0w),
+        extra={"hold": "zoh (sampled law)", "rate_hz": 1.0 / T, "delay_samples": 1,
+               "spectral_radius": rad, "transient_tol": tol,
+               "transients_decayed": bool(ts <= t[-1])},
+    )

@@ -275,7 +275,6 @@ def simulate_mujoco(
 
     t_wall = time.perf_counter()
     scenario, rate = resolve_run(scenario, model, rate, delay_samples)
-    u_prev = None
     n_sub = int(round(1.0 / (rate * timestep)))
     if n_sub < 1 or abs(n_sub * rate * timestep - 1.0) > 1e-9:
         raise InputError(
@@ -304,9 +303,8 @@ def simulate_mujoco(
     d.qpos[:] = q
     d.qvel[:] = v
     mj.mj_forward(m, d)
-    fb = Feedback(controller, model, rate, robot.difference)
-    lim = None if torque_limit is None else np.broadcast_to(
-        np.asarray(torque_limit, dtype=float), (robot.nu,))
+    fb = Feedback(controller, model, rate, robot.difference, delay_samples=delay_samples,
+                  torque_limit=torque_limit)
     foot_geoms = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, f"{n}_foot") for n in FOOT_NAMES]
     foot_sites = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, f"{n}_foot_site") for n in FOOT_NAMES]
     r_foot = float(m.geom_size[foot_geoms[0], 0])
@@ -327,11 +325,7 @@ def simulate_mujoco(
     for k in range(n_steps + 1):
         tk = k * h
         qk, vk = d.qpos.copy(), d.qvel.copy()
-        u_cmd, r = fb(qk, vk)
-        u = u_cmd if delay_samples == 0 else (u_prev if k else u_cmd)
-        u_prev = u_cmd
-        if lim is not None:
-            u = np.clip(u, -lim, lim)
+        u, r = fb(qk, vk)  # the torque held over [t_k, t_k+1): delay, law, clipping
         # contact forces of this sample: the current state under this sample's torques
         d.ctrl[:] = u
         fext = scenario.external_force(tk, m.nv)
@@ -397,6 +391,8 @@ def simulate_mujoco(
         completed=bool(diverged is None and res.t.size == n_steps + 1),
         rate_hz=rate,
         delay_samples=delay_samples,
+        sampled_law=bool(fb.sampling),
+        torque_limit=None if fb.torque_limit is None else fb.torque_limit.tolist(),
         timestep_s=timestep,
         foot_radius_m=r_foot,
         solref=list(SOLREF),

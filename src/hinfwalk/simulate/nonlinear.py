@@ -327,14 +327,27 @@ class Feedback:
         Control rate [Hz].
     difference : callable
         ``difference(q0, q)`` of the robot (tangent-space error).
+    delay_samples : {0, 1}
+        Computation delay of :meth:`__call__` / :meth:`sample`: with 1 (default) the
+        torque computed from the sample at ``t_k`` is applied from ``t_{k+1}`` (the first
+        sample applies its own command); with 0 at once. A controller designed for the
+        sampled loop (``controller.sampling``) runs its own law
+        ``u[k+1] = K r[k] + K_u u[k] + K_i zeta[k]``, ``zeta[k+1] = zeta[k] + T r[k][rows]``
+        (one sample late by construction; it starts holding ``u0 + K r[0]`` and
+        ``zeta[0] = 0``), and needs ``delay_samples = 1`` and its own rate.
+    torque_limit : float or array, optional
+        Motor saturation: every command is clipped to ``+-torque_limit`` (per joint or one
+        value) before it is held; the sampled law's ``K_u`` sees the clipped command.
 
     Raises
     ------
     InputError
-        If ``K`` does not fit the model or the model lacks ``N``/``x0``/``u0``.
+        If ``K`` does not fit the model or the model lacks ``N``/``x0``/``u0``, or a
+        sampled law is run at another rate or delay.
     """
 
-    def __init__(self, controller, model, rate: float, difference=None) -> None:
+    def __init__(self, controller, model, rate: float, difference=None, *,
+                 delay_samples: int = 1, torque_limit=None) -> None:
         if model.N is None or model.x0 is None or model.u0 is None:
             raise InputError("the model needs N, x0 and u0 to run a controller on the robot")
         K = np.asarray(getattr(controller, "K", controller), dtype=float)
@@ -356,6 +369,34 @@ class Feedback:
         self.rate = float(rate)
         self._diff = difference or (lambda a, b: b - a)
         extra = getattr(controller, "extra", {}) or {}
+        if delay_samples not in (0, 1):
+            raise InputError(f"delay_samples must be 0 or 1, got {delay_samples!r}")
+        self.delay_samples = int(delay_samples)
+        self.torque_limit = None
+        if torque_limit is not None:
+            lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (m,)).copy()
+            if not np.all(lim > 0):
+                raise InputError(f"torque_limit must be positive, got {lim.tolist()}")
+            self.torque_limit = lim
+        self.sampling = getattr(controller, "sampling", None)
+        if self.sampling:
+            srate = float(self.sampling["rate_hz"])
+            if abs(srate - self.rate) > 1e-9 * srate:
+                raise InputError(
+                    f"the controller's law is designed for {srate:g} Hz; run it at that rate "
+                    f"(asked {self.rate:g} Hz)"
+                )
+            if self.delay_samples != 1:
+                raise InputError("a sampled law computes u[k+1] from r[k]: it runs one sample "
+                                 "late (delay_samples=1)")
+            self.K_u = np.asarray(self.sampling["K_u"], dtype=float)
+            integ = self.sampling.get("integral")
+            self.rows = list(integ["rows"]) if integ else []
+            self.K_i = (np.asarray(integ["K_i"], dtype=float) if integ
+                        else np.zeros((m, 0)))
+            if self.K_u.shape != (m, m) or self.K_i.shape != (m, len(self.rows)):
+                raise InputError(f"sampling.K_u {self.K_u.shape} / K_i {self.K_i.shape} do not "
+                                 f"fit {m} inputs and {len(self.rows)} integral rows")
         self.observer = self.method == "observer" or ("K_rho" in extra and "L" in extra)
         if self.observer:
             if "K_rho" not in extra or "L" not in extra:
@@ -384,21 +425,56 @@ class Feedback:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the observer state (estimate = the model's equilibrium)."""
+        """Forget the observer state (estimate = the model's equilibrium), the held
+        command and the integral state."""
         if self.observer:
             self.xi = np.zeros(self._n + self._s)
+        self._held: np.ndarray | None = None  # deviation from u0 of the torque now held
+        if self.sampling:
+            self.zeta = np.zeros(len(self.rows))
+
+    def _clip(self, u: np.ndarray) -> np.ndarray:
+        return u if self.torque_limit is None else np.clip(u, -self.torque_limit,
+                                                           self.torque_limit)
+
+    def sample(self, r: np.ndarray) -> np.ndarray:
+        """The torque applied over the period that starts at this sample (measured ``r``).
+
+        Advances the law one period: the delay buffer, the sampled law's held torque and
+        integral state, the observer.
+        """
+        if self.sampling:
+            if self._held is None:  # start from the law at rest: u[0] = u0 + K r[0]
+                self._held = self._clip(self.u0 + self.K @ r) - self.u0
+            applied = self.u0 + self._held
+            nxt = self.K @ r + self.K_u @ self._held  # (D2)
+            if self.rows:
+                nxt = nxt + self.K_i @ self.zeta
+                self.zeta = self.zeta + r[self.rows] / self.rate  # (D3)
+            self._held = self._clip(self.u0 + nxt) - self.u0
+            return applied
+        cmd = self._clip(self.step(r))
+        if self.delay_samples == 0:
+            return cmd
+        applied = cmd if self._held is None else self.u0 + self._held
+        self._held = cmd - self.u0
+        return applied
 
     def active_state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``r = N^T [v; difference(q0, q)]`` from the measured state."""
         return self.N.T @ np.concatenate([v, self._diff(self.q0, q)])
 
     def __call__(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One control sample: returns ``(u, r)`` (and advances the observer one period)."""
+        """One control sample: returns ``(u, r)``, ``u`` the torque applied from now on
+        (:meth:`sample`: delay, sampled law, clipping)."""
         r = self.active_state(q, v)
-        return self.step(r), r
+        return self.sample(r), r
 
     def step(self, r: np.ndarray) -> np.ndarray:
-        """The torque for a measured active state ``r`` (advances the observer one period)."""
+        """The static command ``u0 + K r`` for a measured active state ``r``, without delay
+        or clipping (advances the observer one period). A sampled law: use :meth:`sample`."""
+        if self.sampling:
+            raise InputError("a sampled law has a state (held torque, integral): use sample()")
         if not self.observer:
             return self.u0 + self.K @ r
         r_hat, rho_hat = self.xi[: self._n], self.xi[self._n :]
@@ -415,7 +491,14 @@ def sampled_spectral_radius(controller, model, rate: float, delay_samples: int =
     the controller of :class:`Feedback` (state feedback, or the sampled observer) with
     ``delay_samples`` samples of computation delay. Below 1: the sampled loop is stable.
     """
-    fb = Feedback(controller, model, rate)
+    fb = Feedback(controller, model, rate, delay_samples=1 if getattr(
+        controller, "sampling", None) else delay_samples)
+    if fb.sampling:  # the sampled law on [r; u; zeta] (D4)
+        from hinfwalk.design.discrete import augmented_plant, law_closed_loop
+
+        plant = augmented_plant(model.A_r, model.B, model.A_rho, model.C, rate, fb.rows)
+        Kxi = np.hstack([fb.K, fb.K_u, fb.K_i])
+        return float(np.max(np.abs(np.linalg.eigvals(law_closed_loop(plant, Kxi).A))))
     A, B = np.asarray(model.A_r, dtype=float), np.asarray(model.B, dtype=float)
     n, m = B.shape
     M = np.zeros((n + m, n + m))
@@ -668,7 +751,6 @@ def simulate_nonlinear(
 
     t_wall = time.perf_counter()
     scenario, rate = resolve_run(scenario, model, rate, delay_samples)
-    u_prev = None
     substeps = int(substeps)
     if substeps < 1:
         raise InputError("substeps must be >= 1")
@@ -676,11 +758,10 @@ def simulate_nonlinear(
     if initial_state is not None:
         q, v = (np.asarray(a, dtype=float) for a in initial_state)
         q, v, _, _ = project_state(robot, q, v)
-    fb = Feedback(controller, model, rate, robot.difference)
+    fb = Feedback(controller, model, rate, robot.difference, delay_samples=delay_samples,
+                  torque_limit=torque_limit)
     if fb.u0.shape != (robot.nu,):
         raise InputError(f"model u0 has {fb.u0.size} entries, the robot {robot.nu} motors")
-    lim = None if torque_limit is None else np.broadcast_to(
-        np.asarray(torque_limit, dtype=float), (robot.nu,))
 
     n_steps = int(round(scenario.duration * rate))
     h = 1.0 / (rate * substeps)
@@ -704,11 +785,7 @@ def simulate_nonlinear(
     k_end = n_steps
     for k in range(n_steps + 1):
         tk = k / rate
-        u_cmd, r = fb(q, v)
-        u = u_cmd if delay_samples == 0 else (u_prev if k else u_cmd)
-        u_prev = u_cmd
-        if lim is not None:
-            u = np.clip(u, -lim, lim)
+        u, r = fb(q, v)  # the torque held over [t_k, t_k+1): delay, law, clipping
         try:
             a1, lam = f(q, v, u, tk)
         except np.linalg.LinAlgError:
@@ -783,6 +860,8 @@ def simulate_nonlinear(
         completed=bool(diverged is None and res.t.size == n_steps + 1),
         rate_hz=rate,
         delay_samples=delay_samples,
+        sampled_law=bool(fb.sampling),
+        torque_limit=None if fb.torque_limit is None else fb.torque_limit.tolist(),
         substeps=substeps,
         integrator="RK4 fixed step, ZOH control",
         baumgarte=None if baumgarte is None else list(baumgarte),
