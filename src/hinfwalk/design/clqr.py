@@ -24,7 +24,14 @@ from hinfwalk.design import certificate as cert_mod
 from hinfwalk.design.types import Controller, SolverInfo, StateSpace
 from hinfwalk.errors import InputError, SolverError
 
-__all__ = ["clqr_gain", "design_clqr", "design_dlqr", "dlqr_gain", "DEFAULT_Q_WEIGHT", "DEFAULT_R_WEIGHT"]
+__all__ = [
+    "clqr_gain",
+    "design_clqr",
+    "design_dlqr",
+    "dlqr_gain",
+    "DEFAULT_Q_WEIGHT",
+    "DEFAULT_R_WEIGHT",
+]
 
 DEFAULT_Q_WEIGHT = 2000.0
 DEFAULT_R_WEIGHT = 0.5

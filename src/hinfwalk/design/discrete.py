@@ -779,7 +779,7 @@ def design_discrete(model, method: str, *, rate: float = DEFAULT_RATE, integral:
                                     else min_decay))
     from hinfwalk.design import certificate as cert_mod
 
-    n, m = plant.n, plant.m
+    n = plant.n
     extra: dict[str, Any] = cert_mod.gain_checks(sol.Kxi, sol.P, max_torque)
     extra["gain_norm_2"] = float(np.linalg.norm(sol.Kxi[:, :n], 2))  # ||K|| of the r part
     extra["gain_norm_fro"] = float(np.linalg.norm(sol.Kxi[:, :n], "fro"))
