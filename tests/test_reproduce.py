@@ -170,7 +170,7 @@ def test_robot_and_spatial_sections_are_wired(monkeypatch):
 
     seen = {}
 
-    def fake_runs(ctrls, model, *, quick, progress=None):
+    def fake_runs(ctrls, model, *, quick, progress=None, **kw):
         seen["names"] = sorted(ctrls)
         return {"rows": [{"engine": "nonlinear", "scenario": "offset", "design": "proposed"}],
                 "claims": {"nonlinear": {"claim": "H-inf beats CLQR", "holds": True,
@@ -182,7 +182,7 @@ def test_robot_and_spatial_sections_are_wired(monkeypatch):
     designs = {"proposed": {"ok": True, "controller": SimpleNamespace(K=np.zeros((4, 6)))},
                "robust": {"ok": False, "controller": None}}
     su = SimpleNamespace(model=None)
-    sec = paper.robot_section(su, designs, paper.Settings.make(quick=True))
+    sec = paper.robot_section(su, designs, paper.Settings.make(quick=True, robot_sampled=False))
     assert seen["names"] == ["proposed"]
     assert sec["available"] and sec["markdown"].startswith("| engine |")
     rows = {c["id"]: c for c in paper.claims({"robot": sec})}

@@ -118,6 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         help="leave out the nonlinear/MuJoCo (robot) or spatial-quadruped section",
     )
+    r.add_argument("--torque-limit", type=float, default=None,
+                   help="motor saturation [N m] of every design in the robot section "
+                        "(default 50; 0 for none)")
     return p
 
 

@@ -14,6 +14,7 @@ report is still written and lists the failure under ``errors``).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import signal
@@ -56,7 +57,8 @@ def _terminate_as_exit():
 
 
 def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: str | None = None,
-              skip: tuple[str, ...] = (), progress=None) -> dict:
+              skip: tuple[str, ...] = (), progress=None,
+              torque_limit: float | None = None) -> dict:
     """Run the experiments and write the report into ``out`` (atomically).
 
     Returns
@@ -73,7 +75,13 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
     out.parent.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda m: None)
     sections = tuple(s for s in ("robot", "spatial") if s not in skip)
-    settings = paper.Settings.make(seed=seed, quick=quick, solver=solver, sections=sections)
+    kw = {}
+    if torque_limit is not None:  # one motor limit for every design of the robot section
+        if not (math.isfinite(torque_limit) and torque_limit >= 0):
+            raise InputError(f"--torque-limit must be >= 0 N m (0: none), got {torque_limit}")
+        kw["robot_torque_limit"] = torque_limit or None
+    settings = paper.Settings.make(seed=seed, quick=quick, solver=solver, sections=sections,
+                                   **kw)
     tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -118,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     say = _progress(t0)
     skip = tuple(getattr(args, "skip", None) or ())
     data = reproduce(args.out, seed=args.seed, quick=args.quick, solver=args.solver, skip=skip,
-                     progress=say)
+                     progress=say, torque_limit=getattr(args, "torque_limit", None))
     claims = data.get("claims") or []
     ok = sum(1 for c in claims if c.get("reproduced") is True)
     no = sum(1 for c in claims if c.get("reproduced") is False)

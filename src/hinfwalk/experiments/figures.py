@@ -28,6 +28,8 @@ __all__ = [
     "plot_kappa",
     "plot_alpha_sweep",
     "plot_pareto",
+    "plot_robot_summary",
+    "plot_robot_responses",
 ]
 
 #: File names of the figures, keyed by the paper's figure (``"pareto"`` is issue 7's).
@@ -44,6 +46,8 @@ FIGURES = {
     "fig11": "fig11_alpha_beta0.001.png",
     "fig12": "fig12_alpha_beta0.01.png",
     "pareto": "fig13_pareto.png",
+    "robot_ss": "fig14_robot_error_torque.png",
+    "robot_responses": "fig15_sampled_responses.png",
 }
 
 _STATE_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
@@ -457,6 +461,77 @@ def plot_pareto(pareto: dict, path: str | Path, *, alpha_sweep: dict | None = No
 
 
 # ------------------------------------------------------------------ all figures
+def plot_robot_summary(robot: dict, path: str | Path, *, scenario: str = "offset") -> Path:
+    """Steady-state error and peak torque per design on each robot engine (one scenario),
+    every design at the same rate, delay and torque limit; a design that fell is marked."""
+    rows = [r for r in robot.get("rows", []) if r.get("scenario") == scenario]
+    engines = sorted({r["engine"] for r in rows})
+    names = list(dict.fromkeys(r["design"] for r in rows))
+    if not rows:
+        raise ValueError(f"no robot runs of scenario {scenario!r}")
+    st = robot.get("settings") or {}
+    fig = _figure(11.0, 7.0)
+    axs = fig.subplots(2, 1, sharex=True)
+    w = 0.8 / max(len(engines), 1)
+    x = np.arange(len(names))
+    for j, eng in enumerate(engines):
+        by = {r["design"]: r for r in rows if r["engine"] == eng}
+        ss_v = [by[n]["ss_error"] if n in by and by[n]["ss_error"] is not None else np.nan
+                for n in names]
+        pk = [by[n]["peak_torque"] if n in by else np.nan for n in names]
+        axs[0].bar(x + j * w, ss_v, w, label=eng, color=_STATE_COLORS[j])
+        axs[1].bar(x + j * w, pk, w, label=eng, color=_STATE_COLORS[j])
+        for i, n in enumerate(names):
+            if n in by and by[n]["diverged"]:
+                axs[0].text(x[i] + j * w, 1e-6, "fell", rotation=90, ha="center", va="bottom",
+                            fontsize=8, color="r")
+    axs[0].set_yscale("log")
+    axs[0].set_ylim(bottom=1e-6)
+    axs[0].set_ylabel("steady-state error ||r|| (last 0.5 s)")
+    axs[1].set_ylabel("peak torque [N m]")
+    lim = st.get("torque_limit_Nm")
+    if lim:
+        axs[1].axhline(lim, color="k", ls="--", lw=1, label=f"torque limit {lim:g} N m")
+    axs[1].set_xticks(x + w * (len(engines) - 1) / 2)
+    axs[1].set_xticklabels(names, rotation=30, ha="right", fontsize=8)
+    for a in axs:
+        a.grid(alpha=0.3, axis="y")
+        a.legend(fontsize=8)
+    fig.suptitle(f"Every design on the robot, scenario '{scenario}': "
+                 f"{_fmt(st.get('rate_hz'))} Hz, {st.get('delay_samples', 1)} sample of delay, "
+                 f"torque limit {_fmt(lim) if lim else 'none'}")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_robot_responses(robot: dict, path: str | Path) -> Path:
+    """``||r(t)||`` and the largest torque of every design's ``offset`` run (the sampled
+    loop on the robot), one column per engine."""
+    resp = robot.get("responses") or {}
+    if not resp:
+        raise ValueError("no recorded responses")
+    engines = sorted(resp)
+    fig = _figure(6.0 * len(engines), 7.0)
+    axs = np.atleast_2d(fig.subplots(2, len(engines), sharex=True, squeeze=False))
+    for j, eng in enumerate(engines):
+        for i, (name, d) in enumerate(resp[eng].items()):
+            c = _STATE_COLORS[i % len(_STATE_COLORS)]
+            lab = name + (" (fell)" if d.get("diverged") else "")
+            axs[0, j].semilogy(d["t"], np.maximum(d["r_norm"], 1e-12), color=c, lw=1, label=lab)
+            axs[1, j].plot(d["t"], d["u_max"], color=c, lw=1, label=lab)
+        axs[0, j].set_title(f"{eng}: offset feet")
+        axs[0, j].set_ylabel("||r(t)||")
+        axs[1, j].set_ylabel("max_i |u_i(t)| [N m]")
+        axs[1, j].set_xlabel("time t [s]")
+        axs[0, j].legend(fontsize=7, ncol=2)
+        for a in axs[:, j]:
+            a.grid(alpha=0.3)
+    fig.suptitle("Sampled-loop responses on the robot (every design at the same rate, "
+                 "delay and torque limit)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def make_figures(results: dict, out: str | Path,
                  progress=None) -> tuple[dict[str, str], dict[str, str]]:
     """Write every figure that the results allow into ``out``.
@@ -543,4 +618,11 @@ def make_figures(results: dict, out: str | Path,
         draw("pareto", plot_pareto, par, alpha_sweep=sweeps[0] if sweeps else None)
     else:
         skipped["pareto"] = par.get("error", "Pareto sweep not available")
+    rob = results.get("robot") or {}
+    if rob.get("available") and rob.get("rows"):
+        draw("robot_ss", plot_robot_summary, rob)
+        draw("robot_responses", plot_robot_responses, rob)
+    else:
+        skipped["robot_ss"] = skipped["robot_responses"] = rob.get(
+            "reason", "robot section not available")
     return written, skipped

@@ -87,6 +87,16 @@ DESIGNS: tuple[tuple[str, str, dict, str], ...] = (
     ("observer", "observer", {}, "observer-based H-inf [26] (rebuilt)"),
 )
 
+#: The designs for the sampled loop the robot runs (rate ``Settings.robot_rate``, one
+#: sample of delay), added to the robot section: (name, method, options, label).
+SAMPLED_DESIGNS: tuple[tuple[str, str, dict, str], ...] = (
+    ("hinf_sampled", "hinf", {}, "H-inf for the sampled loop (D6), ||K||_2 <= 500"),
+    ("robust_sampled", "robust", {}, "robust H-inf for the sampled loop (D7), ||K||_2 <= 500"),
+    ("robust_sampled_integral", "robust", {"integral": True},
+     "robust H-inf for the sampled loop with integral action, ||K||_2 <= 500"),
+    ("dlqr", "clqr", {}, "DLQR on the sampled loop (Q = 2000 I, R = 0.5 I)"),
+)
+
 #: The paper's numbers (NOTES.md's table), for the report's comparison. They are the
 #: paper's claims, never our results.
 PAPER: dict[str, Any] = {
@@ -154,6 +164,12 @@ class Settings:
     betas: tuple[float, ...] = (1e-3, 1e-2)
     pareto_torques: tuple[float, ...] = (10.0, 30.0, 100.0, 300.0, 1000.0)
     sections: tuple[str, ...] = ("robot", "spatial")
+    #: The robot section's loop, the same for every design: rate [Hz] (one sample of delay)
+    #: and motor saturation [N m] (every joint, every design; ``None``: none).
+    robot_rate: float = 1000.0
+    robot_torque_limit: float | None = 50.0
+    #: Add the designs for the sampled loop (SAMPLED_DESIGNS) to the robot section.
+    robot_sampled: bool = True
 
     @classmethod
     def make(cls, *, seed: int = 0, quick: bool = False, solver: str | None = None,
@@ -682,12 +698,34 @@ def pareto(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
 def robot_section(setup_: Setup, designs: dict, settings: Settings,
                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Issue 5's nonlinear and MuJoCo table (:mod:`hinfwalk.experiments.robot_runs`)."""
+    from hinfwalk.design import design
     from hinfwalk.experiments import robot_runs as rr
 
     ctrls = {n: e["controller"] for n, e in designs.items() if e.get("ok")}
-    data = rr.robot_runs(ctrls, setup_.model, quick=settings.quick, progress=progress)
+    sampled: dict[str, dict[str, Any]] = {}
+    if settings.robot_sampled:
+        for name, method, extra, label in SAMPLED_DESIGNS:
+            t0 = time.perf_counter()
+            kw = dict(extra)
+            if method != "clqr":
+                kw.update(_solver_kw(settings))
+            try:
+                ctrl = design(setup_.model, method, discrete=True, rate=settings.robot_rate,
+                              **kw)
+            except HinfwalkError as exc:
+                sampled[name] = {"label": label, "ok": False,
+                                 "error": f"{type(exc).__name__}: {exc}"[:400]}
+                continue
+            ctrls[name] = ctrl
+            sampled[name] = {"label": label, "ok": True, "summary": controller_summary(ctrl),
+                             "discrete": ctrl.certificate.extra.get("discrete"),
+                             "wall_time_s": time.perf_counter() - t0}
+            if progress:
+                progress(f"design {name}: {time.perf_counter() - t0:.1f} s")
+    data = rr.robot_runs(ctrls, setup_.model, quick=settings.quick, progress=progress,
+                         rate=settings.robot_rate, torque_limit=settings.robot_torque_limit)
     data["markdown"] = rr.table_markdown(data)
-    return {"available": True, **data}
+    return {"available": True, "sampled_designs": sampled, **data}
 
 
 def spatial_section(settings: Settings) -> dict[str, Any]:

@@ -256,7 +256,7 @@ def render_markdown(data: dict[str, Any]) -> str:
     else:
         L += [f"Not available: {par.get('error', 'no rows')}", ""]
 
-    for key, title in (("robot", "Nonlinear robot and MuJoCo (issue 5)"),
+    for key, title in (("robot", "Nonlinear robot and MuJoCo, every design on one sampled loop"),
                        ("spatial", "Spatial quadruped (issue 6)")):
         sec = data.get(key) or {}
         L += [f"## {title}", ""]

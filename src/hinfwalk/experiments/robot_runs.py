@@ -1,4 +1,4 @@
-"""Issue 5's table: every design on the nonlinear robot and in MuJoCo.
+"""Every design on the nonlinear robot and in MuJoCo, at one rate, delay and torque limit.
 
 :func:`robot_runs` runs each controller through each scenario of
 :mod:`hinfwalk.simulate.scenarios` on each engine and returns plain data for
@@ -21,7 +21,11 @@
   :data:`FALLBACK_RATE` (when its sampled loop is stable there), so that its
   steady-state error can still be compared;
 * ``claims``: the paper's claim "the H-infinity design leaves far less steady-state
-  error than CLQR" evaluated on each engine (offset scenario), whichever way it falls;
+  error than CLQR" evaluated on each engine (offset scenario) among the runs at the
+  control rate (CLQR and the DLQR of the sampled loop against the H-infinity designs),
+  like for like and with the integral designs, whichever way it falls;
+* ``responses``: per engine and design, ``||r(t)||`` and the largest torque of the
+  ``offset`` run (thinned to about 400 points) for the sampled-loop figure;
 * ``settings``: every choice (rate, delay, offset, scale, durations, friction, contact
   parameters).
 
@@ -53,7 +57,17 @@ FALLBACK_RATE = 5000.0
 
 
 def _linear_prediction(ctrl, model, rho: np.ndarray) -> float | None:
-    """``||r(inf)||`` of the linear closed loop for the constant ``rho``."""
+    """``||r(inf)||`` of the linear closed loop for the constant ``rho`` (a sampled law: of
+    its sampled loop, ``C (I - A)^-1 E rho``)."""
+    if getattr(ctrl, "sampling", None):
+        try:
+            from hinfwalk.simulate.linear import law_loop
+
+            _, _, sysd = law_loop(ctrl, model)
+            xi = np.linalg.solve(np.eye(sysd.A.shape[0]) - sysd.A, sysd.B @ rho)
+            return float(np.linalg.norm(sysd.C @ xi))
+        except Exception:  # noqa: BLE001 - a prediction is optional
+            return None
     try:
         from hinfwalk.simulate.linear import closed_loop_of, steady_state
 
@@ -95,13 +109,13 @@ def _events_text(metrics: dict) -> str:
 
 def _run_job(job) -> Any:
     """One simulation (top level, so that a process pool can run it)."""
-    engine, ctrl, model, sc, rate, delay = job
+    engine, ctrl, model, sc, rate, delay, lim = job
     from hinfwalk.simulate.mujoco_sim import simulate_mujoco
     from hinfwalk.simulate.nonlinear import simulate_nonlinear
 
     sim = simulate_nonlinear if engine == "nonlinear" else simulate_mujoco
     try:
-        return sim(ctrl, model, sc, rate=rate, delay_samples=delay)
+        return sim(ctrl, model, sc, rate=rate, delay_samples=delay, torque_limit=lim)
     except HinfwalkError as exc:
         return f"{type(exc).__name__}: {exc}"
 
@@ -128,6 +142,9 @@ def _row(engine: str, scen, name: str, ctrl, res, lin_pred) -> dict[str, Any]:
         "diverged_time": (m.get("divergence") or {}).get("time"),
         "duration_s": scen.duration,
         "rate_hz": m.get("rate_hz"),
+        "sampled_law": bool(getattr(ctrl, "sampling", None)),
+        "integral": bool((getattr(ctrl, "sampling", None) or {}).get("integral")),
+        "torque_limit": (m.get("torque_limit") or [None])[0],
         "wall_time_s": m.get("wall_time_s"),
     }
 
@@ -144,6 +161,7 @@ def robot_runs(
     fallback_rate: float | None = FALLBACK_RATE,
     progress: Callable[[str], None] | None = None,
     workers: int = 1,
+    torque_limit: float | None = None,
 ) -> dict[str, Any]:
     """Run every design on the robot engines.
 
@@ -167,6 +185,9 @@ def robot_runs(
     workers : int
         Processes for the runs (``2`` halves the time on two free cores; the results
         do not depend on it).
+    torque_limit : float, optional
+        Motor saturation [N m], the same for every design and joint (the law clips its
+        command, :class:`~hinfwalk.simulate.nonlinear.Feedback`).
 
     Returns
     -------
@@ -221,7 +242,7 @@ def robot_runs(
     results: dict[tuple[str, str, str], Any] = {}
     jobs = [(engine, sname, name) for sname in scen for name in controllers
             if name not in errors for engine in engines]
-    args = [(engine, controllers[name], model, scen[sname], rate, delay_samples)
+    args = [(engine, controllers[name], model, scen[sname], rate, delay_samples, torque_limit)
             for engine, sname, name in jobs]
     if workers and workers > 1 and len(jobs) > 1:
         from concurrent.futures import ProcessPoolExecutor
@@ -231,6 +252,7 @@ def robot_runs(
     else:
         outs = [_run_job(a) for a in args]
     lin_cache: dict[tuple[str, str], float | None] = {}
+    responses: dict[str, dict[str, dict]] = {}
     for (engine, sname, name), out in zip(jobs, outs, strict=True):
         if isinstance(out, str):
             errors[f"{engine}/{sname}/{name}"] = out
@@ -240,6 +262,14 @@ def robot_runs(
             lin_cache[(sname, name)] = (_linear_prediction(ctrl, model, sc.rho)
                                         if sc.rho is not None and np.any(sc.rho) else None)
         results[(engine, sname, name)] = out
+        if sname == "offset":  # the sampled-loop responses, thinned, for the figure
+            step = max(1, out.t.size // 400)
+            responses.setdefault(engine, {})[name] = {
+                "t": out.t[::step].tolist(),
+                "r_norm": np.linalg.norm(out.r, axis=1)[::step].tolist(),
+                "u_max": np.max(np.abs(out.u), axis=1)[::step].tolist(),
+                "diverged": bool(out.metrics["diverged"]),
+            }
         row = _row(engine, sc, name, ctrl, out, lin_cache[(sname, name)])
         rows.append(row)
         say(f"robot {engine:9s} {sname:8s} {name:22s} "
@@ -271,7 +301,8 @@ def robot_runs(
         # only the designs whose sampled loop is unstable at the rate (a design that fell
         # because a foot lifted would fall at any rate)
         fell = sorted({r["design"] for r in rows if r["diverged"] and r["scenario"] == "offset"
-                       and not designs.get(r["design"], {}).get("stable_at_rate", True)})
+                       and not designs.get(r["design"], {}).get("stable_at_rate", True)
+                       and not r.get("sampled_law")})
         for name in fell:
             ctrl = controllers[name]
             try:
@@ -288,7 +319,7 @@ def robot_runs(
             for engine in engines:
                 try:
                     res = sims[engine](ctrl, model, sc, rate=fallback_rate,
-                                       delay_samples=delay_samples,
+                                       delay_samples=delay_samples, torque_limit=torque_limit,
                                        **({"timestep": 1.0 / fallback_rate}
                                           if engine == "mujoco" else {}))
                 except HinfwalkError as exc:
@@ -301,9 +332,10 @@ def robot_runs(
                 say(f"robot {engine:9s} offset   {r['design']:22s} "
                     + ("FELL" if r["diverged"] else f"ss {r['ss_error']:.3g}"))
 
-    claims = _claims(rows, fallback, designs)
+    claims = _claims(rows, designs)
     out = {
         "rows": rows,
+        "responses": responses,
         "designs": designs,
         "fallback": fallback,
         "claims": claims,
@@ -314,6 +346,7 @@ def robot_runs(
             "quick": quick,
             "rate_hz": rate,
             "delay_samples": delay_samples,
+            "torque_limit_Nm": torque_limit,
             "offset_m": np.asarray(next(iter(scen.values())).offset).tolist() if scen else None,
             "offset_size_m": OFFSET_SIZE,
             "rho_norm": next((float(np.linalg.norm(sc.rho)) for sc in scen.values()
@@ -335,41 +368,49 @@ def robot_runs(
     return out
 
 
-def _claims(rows: list[dict], fallback: list[dict], designs: dict) -> dict[str, Any]:
-    """The H-infinity vs CLQR steady-state claim on each engine (offset scenario)."""
+def _claims(rows: list[dict], designs: dict) -> dict[str, Any]:
+    """H-infinity against (D)LQR on each engine, offset scenario, at the same rate.
+
+    Every row compared ran at the control rate with the same delay and torque limit (the
+    fallback runs at another rate are left out). Per engine two comparisons: like for
+    like (no integral action on either side) and with the integral designs included.
+    """
     out: dict[str, Any] = {}
     engines = sorted({r["engine"] for r in rows})
     for engine in engines:
         offs = [r for r in rows if r["engine"] == engine and r["scenario"] == "offset"]
-        offs += [r for r in fallback if r.get("engine") == engine]
-        hinf = [r for r in offs if r["method"] in ("hinf", "robust") and not r["diverged"]]
-        clqr = [r for r in offs if r["method"] == "clqr"]
-        clqr_ok = [r for r in clqr if not r["diverged"]]
-        entry: dict[str, Any] = {
-            "claim": "the H-infinity design leaves far less steady-state error than CLQR",
-            "hinf_designs": {r["design"]: r["ss_error"] for r in hinf},
-            "clqr": {r["design"]: (None if r["diverged"] else r["ss_error"]) for r in clqr},
-        }
-        if not hinf or not clqr:
-            entry.update(holds=None, why="no H-infinity design or no CLQR design stood")
-        elif not clqr_ok:
-            entry.update(
-                holds=None,
-                why="CLQR fell at the control rate (its sampled loop is unstable) and no "
-                    "fallback run stood: the steady-state errors cannot be compared",
-            )
-        else:
-            best_h = min(hinf, key=lambda r: r["ss_error"])
-            ref = min(clqr_ok, key=lambda r: r["ss_error"])
-            ratio = ref["ss_error"] / max(best_h["ss_error"], 1e-300)
-            entry.update(
-                best_hinf=best_h["design"], clqr_design=ref["design"],
-                ratio_clqr_over_hinf=ratio, holds=bool(ratio > 2.0),
-                why=(f"{engine}: CLQR ({ref['design']}) ss error {ref['ss_error']:.3g} vs "
-                     f"{best_h['design']} {best_h['ss_error']:.3g}: ratio {ratio:.3g} "
-                     "(counted as 'far less' above 2)"),
-            )
-        out[engine] = entry
+        for key, keep in (("", lambda r: not r.get("integral")), ("_integral", lambda r: True)):
+            sel = [r for r in offs if keep(r)]
+            hinf = [r for r in sel if r["method"] in ("hinf", "robust") and not r["diverged"]]
+            lqr = [r for r in sel if r["method"] == "clqr"]
+            lqr_ok = [r for r in lqr if not r["diverged"]]
+            rate = next((r.get("rate_hz") for r in offs), None)
+            entry: dict[str, Any] = {
+                "claim": ("the H-infinity design leaves far less steady-state error than "
+                          "(D)LQR on the same loop" + (" (integral designs included)" if key
+                                                       else "")),
+                "rate_hz": rate,
+                "hinf_designs": {r["design"]: r["ss_error"] for r in hinf},
+                "clqr": {r["design"]: (None if r["diverged"] else r["ss_error"]) for r in lqr},
+            }
+            if not hinf or not lqr_ok:
+                entry.update(holds=None, why=f"{engine} at {rate} Hz: "
+                             + ("no H-infinity design stood" if not hinf
+                                else "no LQR design stood") + ": nothing to compare")
+            else:
+                best_h = min(hinf, key=lambda r: r["ss_error"])
+                ref = min(lqr_ok, key=lambda r: r["ss_error"])
+                ratio = ref["ss_error"] / max(best_h["ss_error"], 1e-300)
+                entry.update(
+                    best_hinf=best_h["design"], clqr_design=ref["design"],
+                    ratio_clqr_over_hinf=ratio, holds=bool(ratio > 2.0),
+                    hinf_beats_lqr=bool(ratio > 1.0),
+                    why=(f"{engine} at {rate:g} Hz, one sample late: best LQR "
+                         f"({ref['design']}) ss error {ref['ss_error']:.3g} vs best H-inf "
+                         f"({best_h['design']}) {best_h['ss_error']:.3g}: ratio {ratio:.3g} "
+                         "(counted as 'far less' above 2)"),
+                )
+            out[engine + key] = entry
     return out
 
 
@@ -388,6 +429,7 @@ def _fmt(x: Any) -> str:
 def table_markdown(result: dict[str, Any]) -> str:
     """A Markdown table of :func:`robot_runs`' rows (and fallback runs)."""
     cols = [("engine", "engine"), ("scenario", "scenario"), ("design", "design"),
+            ("rate_hz", "rate [Hz]"), ("sampled_law", "sampled law"),
             ("ss_error", "ss error ||r||"), ("ss_error_linear", "linear prediction"),
             ("peak_torque", "peak torque [N m]"), ("contact_feasible", "contacts feasible"),
             ("lift_or_slip", "first lift/slip"), ("diverged_time", "fell at [s]"),
