@@ -374,3 +374,26 @@ def test_errors(model):
         design(model, "observer", discrete=True)
     with pytest.raises(InputError, match="unknown option"):
         design(model, "hinf", discrete=True, max_pole=10.0)
+
+
+def test_robot_claims_compare_at_the_same_rate():
+    from hinfwalk.experiments.robot_runs import _claims
+
+    def row(design, method, ss, integral=False, diverged=False):
+        return {"engine": "nonlinear", "scenario": "offset", "design": design, "method": method,
+                "ss_error": None if diverged else ss, "diverged": diverged,
+                "integral": integral, "rate_hz": 1000.0}
+
+    rows = [row("hinf_sampled", "hinf", 0.022), row("robust_sampled_integral", "robust", 1e-3,
+                                                    integral=True),
+            row("clqr", "clqr", None, diverged=True), row("dlqr", "clqr", 0.020)]
+    c = _claims(rows, {})
+    like = c["nonlinear"]
+    assert like["clqr_design"] == "dlqr" and like["best_hinf"] == "hinf_sampled"
+    assert like["ratio_clqr_over_hinf"] == pytest.approx(0.020 / 0.022)
+    assert like["holds"] is False and like["hinf_beats_lqr"] is False
+    withi = c["nonlinear_integral"]
+    assert withi["best_hinf"] == "robust_sampled_integral" and withi["holds"] is True
+    # no LQR design stood: nothing to compare (not a win for H-infinity)
+    c2 = _claims([r for r in rows if r["design"] != "dlqr"], {})
+    assert c2["nonlinear"]["holds"] is None

@@ -37,6 +37,9 @@ def test_writes_every_file_and_key(quick_report):
     names = {p.name for p in out.iterdir()}
     assert {"report.json", "report.md"} <= names
     for key, fname in FIGURES.items():
+        if key.startswith("robot"):  # the robot section is skipped in this run
+            assert "skipped" in data["figures"]["skipped"][key]
+            continue
         assert fname in names, (key, data["figures"]["skipped"].get(key))
         assert (out / fname).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # the old folder was replaced as a whole; no temporary folder is left beside it

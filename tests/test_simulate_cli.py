@@ -112,7 +112,8 @@ def test_robot_runs_table_and_claim(controller_path):
     # the two engines agree while the contacts hold
     assert rows[("mujoco", "lqr200")]["mujoco_vs_nonlinear_gap"] < 1e-3
     assert rows[("nonlinear", "lqr200")]["max_drift"] < 1e-8
-    assert set(res["claims"]) == {"nonlinear", "mujoco"}
+    # per engine: like for like, and with the integral designs
+    assert set(res["claims"]) == {"nonlinear", "mujoco", "nonlinear_integral", "mujoco_integral"}
     assert "| engine |" in table_markdown(res)
 
 
