@@ -397,3 +397,33 @@ def test_robot_claims_compare_at_the_same_rate():
     # no LQR design stood: nothing to compare (not a win for H-infinity)
     c2 = _claims([r for r in rows if r["design"] != "dlqr"], {})
     assert c2["nonlinear"]["holds"] is None
+
+
+def test_cli_design_discrete_and_simulate(tmp_path, capsys):
+    """The contract: --discrete writes 'sampling' and certificate.discrete; every engine
+    of simulate runs the law at its rate; --torque-limit clips."""
+    import json
+
+    from hinfwalk.cli import main
+
+    out = tmp_path / "c"
+    assert main(["design", "--model", "flat-quadruped", "--method", "clqr", "--discrete",
+                 "--integral", "--rate", "1000", "--out", str(out)]) == 0
+    d = json.loads((out / "controller.json").read_text())
+    assert d["sampling"]["rate_hz"] == 1000.0 and d["sampling"]["delay_samples"] == 1
+    assert d["sampling"]["integral"]["rows"] == [3, 4, 5]
+    assert set(d["certificate"]["discrete"]) >= {"spectral_radius", "hinf_norm", "lmi_margin"}
+    assert "sampled law at 1000 Hz" in capsys.readouterr().out
+    s = tmp_path / "s"
+    assert main(["simulate", "--controller", str(out), "--engine", "linear", "--out",
+                 str(s)]) == 0
+    meta = json.loads((s / "summary.json").read_text())
+    assert meta["metrics"]["rate_hz"] == 1000.0 and meta["metrics"]["z_final"] < 1e-9
+    assert main(["simulate", "--controller", str(out), "--engine", "nonlinear", "--duration",
+                 "0.05", "--torque-limit", "15", "--out", str(tmp_path / "n")]) == 0
+    meta = json.loads((tmp_path / "n" / "summary.json").read_text())
+    assert meta["metrics"]["sampled_law"] and meta["metrics"]["torque_limit"] == [15.0] * 4
+    assert meta["metrics"]["peak_torque"] <= 15.0
+    assert main(["simulate", "--controller", str(out), "--engine", "nonlinear", "--rate", "500",
+                 "--out", str(tmp_path / "x")]) != 0
+    assert "designed for 1000 Hz" in capsys.readouterr().err
