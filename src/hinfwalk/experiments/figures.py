@@ -510,12 +510,15 @@ def plot_robot_responses(robot: dict, path: str | Path) -> Path:
     resp = robot.get("responses") or {}
     if not resp:
         raise ValueError("no recorded responses")
+    import matplotlib
+
+    plt_cm = matplotlib.colormaps["tab20"]
     engines = sorted(resp)
     fig = _figure(6.0 * len(engines), 7.0)
     axs = np.atleast_2d(fig.subplots(2, len(engines), sharex=True, squeeze=False))
     for j, eng in enumerate(engines):
         for i, (name, d) in enumerate(resp[eng].items()):
-            c = _STATE_COLORS[i % len(_STATE_COLORS)]
+            c = plt_cm(i)
             lab = name + (" (fell)" if d.get("diverged") else "")
             axs[0, j].semilogy(d["t"], np.maximum(d["r_norm"], 1e-12), color=c, lw=1, label=lab)
             axs[1, j].plot(d["t"], d["u_max"], color=c, lw=1, label=lab)
