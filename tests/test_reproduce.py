@@ -60,6 +60,9 @@ def test_writes_every_file_and_key(quick_report):
     names = {p.name for p in out.iterdir()}
     assert {"report.json", "report.md"} <= names
     for key, fname in FIGURES.items():
+        if key.startswith("robot"):  # the robot section is skipped in this run
+            assert "skipped" in data["figures"]["skipped"][key]
+            continue
         assert fname in names, (key, data["figures"]["skipped"].get(key))
         assert (out / fname).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # the old folder was replaced as a whole; no temporary folder is left beside it
@@ -211,7 +214,7 @@ def test_robot_and_spatial_sections_are_wired(monkeypatch):
 
     seen = {}
 
-    def fake_runs(ctrls, model, *, quick, progress=None):
+    def fake_runs(ctrls, model, *, quick, progress=None, **kw):
         seen["names"] = sorted(ctrls)
         return {"rows": [{"engine": "nonlinear", "scenario": "offset", "design": "proposed"}],
                 "claims": {"nonlinear": {"claim": "H-inf beats CLQR", "holds": True,
@@ -223,7 +226,7 @@ def test_robot_and_spatial_sections_are_wired(monkeypatch):
     designs = {"proposed": {"ok": True, "controller": SimpleNamespace(K=np.zeros((4, 6)))},
                "robust": {"ok": False, "controller": None}}
     su = SimpleNamespace(model=None)
-    sec = paper.robot_section(su, designs, paper.Settings.make(quick=True))
+    sec = paper.robot_section(su, designs, paper.Settings.make(quick=True, robot_sampled=False))
     assert seen["names"] == ["proposed"]
     assert sec["available"] and sec["markdown"].startswith("| engine |")
     rows = {c["id"]: c for c in paper.claims({"robot": sec})}

@@ -64,11 +64,23 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--alpha", type=float)
     d.add_argument("--beta", type=float)
     d.add_argument("--solver", default=None, help="CLARABEL (default), SCS, CVXOPT, MOSEK")
-    d.add_argument("--max-gain", type=float, help="bound on ||K||_2")
+    d.add_argument("--max-gain", type=float,
+                   help="bound on ||K||_2 (default: none; 500 for --discrete)")
+    d.add_argument("--no-max-gain", action="store_true",
+                   help="no bound on ||K||_2 (also for --discrete)")
     d.add_argument(
         "--max-torque", type=float, nargs="+", help="torque bound, one value or one per joint"
     )
     d.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz] (default 1000)")
+    d.add_argument(
+        "--discrete", action="store_true",
+        help="design for the sampled loop at --rate (zero-order hold, one sample of delay; "
+             "law u[k+1] = K r[k] + K_u u[k]; clqr: DLQR on that loop)",
+    )
+    d.add_argument(
+        "--integral", action="store_true",
+        help="with --discrete: integral action on the position rows of r",
+    )
     d.add_argument(
         "--max-cond", type=float, help="bound on cond(P) (default 1e3; see docs/design.md)"
     )
@@ -92,10 +104,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "run every robot of 'hinfwalk model' (MuJoCo writes OUT/robot.xml)")
     s.add_argument("--scenario", default="offset")
     s.add_argument("--duration", type=float, help="simulated time [s] (default per scenario)")
-    s.add_argument("--rate", type=float, default=1000.0,
-                   help="control rate [Hz] of the robot engines (default 1000)")
-    s.add_argument("--delay", type=int, choices=[0, 1], default=1,
-                   help="computation delay in samples of the robot engines (default 1)")
+    s.add_argument("--rate", type=float, default=None,
+                   help="control rate [Hz] of the robot engines (default: the controller's "
+                        "own rate for a sampled design, else 1000)")
+    s.add_argument("--delay", type=int, choices=[0, 1], default=None,
+                   help="computation delay in samples of the robot engines (default 1; a "
+                        "sampled design runs its own law, one sample late)")
+    s.add_argument("--torque-limit", type=float, nargs="+", default=None,
+                   help="motor saturation [N m] of the robot engines: one value or one per "
+                        "joint (the law clips its command)")
     s.add_argument("--out", required=True)
 
     a = sub.add_parser("analyze", help="worst-case gain and stability margin (analysis.json)")
@@ -129,6 +146,9 @@ def build_parser() -> argparse.ArgumentParser:
     rw = r.add_mutually_exclusive_group()
     rw.add_argument("--workers", type=int, help="alpha / kappa sweeps on a local Dask cluster")
     rw.add_argument("--scheduler", help="alpha / kappa sweeps on a running Dask scheduler")
+    r.add_argument("--torque-limit", type=float, default=None,
+                   help="motor saturation [N m] of every design in the robot section "
+                        "(default 50; 0 for none)")
     for verb_parser in [p, *sub.choices.values()]:  # every verb, also ones added later
         verb_parser.add_argument(
             "-q", "--quiet", action="store_true",

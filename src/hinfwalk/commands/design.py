@@ -59,6 +59,10 @@ def run(args) -> int:
     torque = args.max_torque
     if torque is not None and len(torque) == 1:
         torque = torque[0]
+    if args.max_gain is not None:
+        kw["max_gain"] = args.max_gain
+    elif getattr(args, "no_max_gain", False):
+        kw["max_gain"] = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         ctrl = design(
@@ -67,9 +71,10 @@ def run(args) -> int:
             alpha=args.alpha,
             beta=args.beta,
             solver=args.solver,
-            max_gain=args.max_gain,
             max_torque=torque,
             rate=args.rate,
+            discrete=bool(getattr(args, "discrete", False)),
+            integral=bool(getattr(args, "integral", False)),
             **kw,
         )
     for w in caught:
@@ -85,6 +90,15 @@ def run(args) -> int:
         f"{s.n_variables} variables, {s.iterations} iterations, solve {s.solve_time_s:.3f} s, "
         f"wall {s.wall_time_s:.3f} s",
     ]
+    disc = c.extra.get("discrete")
+    if ctrl.sampling and disc:
+        integ = ctrl.sampling.get("integral")
+        lines.append(
+            f"  sampled law at {_fmt(ctrl.sampling['rate_hz'])} Hz, one sample late"
+            f"{' with integral action on rows ' + str(integ['rows']) if integ else ''}: "
+            f"spectral radius {disc['spectral_radius']:.6f}, exact discrete H-inf norm "
+            f"{_fmt(disc['hinf_norm'])}, LMI margin {_fmt(disc['lmi_margin'])}"
+        )
     sampled = c.extra.get("sampled")
     if sampled:
         lines.append(

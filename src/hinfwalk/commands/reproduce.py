@@ -19,6 +19,7 @@ import contextlib
 import ctypes
 import ctypes.util
 import errno
+import math
 import os
 import shutil
 import signal
@@ -153,7 +154,7 @@ def _robot_urdf(results: dict, quick: bool, skip: tuple[str, ...], say):
 
 def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: str | None = None,
               skip: tuple[str, ...] = (), progress=None, workers: int | None = None,
-              scheduler: str | None = None) -> dict:
+              scheduler: str | None = None, torque_limit: float | None = None) -> dict:
     """Run the experiments and write the report into ``out`` (atomically).
 
     Returns
@@ -170,8 +171,13 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
     out.parent.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda m: None)
     sections = tuple(s for s in ("robot", "spatial") if s not in skip)
+    kw = {}
+    if torque_limit is not None:  # one motor limit for every design of the robot section
+        if not (math.isfinite(torque_limit) and torque_limit >= 0):
+            raise InputError(f"--torque-limit must be >= 0 N m (0: none), got {torque_limit}")
+        kw["robot_torque_limit"] = torque_limit or None
     settings = paper.Settings.make(seed=seed, quick=quick, solver=solver, sections=sections,
-                                   workers=workers, scheduler=scheduler)
+                                   workers=workers, scheduler=scheduler, **kw)
     tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -230,7 +236,8 @@ def run(args: argparse.Namespace) -> int:
     skip = tuple(getattr(args, "skip", None) or ())
     data = reproduce(args.out, seed=args.seed, quick=args.quick, solver=args.solver, skip=skip,
                      progress=say, workers=getattr(args, "workers", None),
-                     scheduler=getattr(args, "scheduler", None))
+                     scheduler=getattr(args, "scheduler", None),
+                     torque_limit=getattr(args, "torque_limit", None))
     claims = data.get("claims") or []
     ok = sum(1 for c in claims if c.get("reproduced") is True)
     no = sum(1 for c in claims if c.get("reproduced") is False)

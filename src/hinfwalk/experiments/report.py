@@ -269,7 +269,7 @@ def render_markdown(data: dict[str, Any]) -> str:
     else:
         L += [f"Not available: {par.get('error', 'no rows')}", ""]
 
-    for key, title in (("robot", "Nonlinear robot and MuJoCo"),
+    for key, title in (("robot", "Nonlinear robot and MuJoCo, every design on one sampled loop"),
                        ("spatial", "Spatial quadruped"),
                        ("robot_urdf", "URDF robots on the robot: go2 and the g1 humanoid")):
         sec = data.get(key) or {}

@@ -104,7 +104,8 @@ def run_schedule(args) -> int:
         raise InputError(f"--duration must be a positive number of seconds, got {duration}")
     res, _ = simulate_schedule(args.schedule, args.engine, args.scenario, duration=duration,
                                rate=getattr(args, "rate", None) or 1000.0,
-                               delay_samples=getattr(args, "delay", 1))
+                               delay_samples=1 if getattr(args, "delay", None) is None
+                               else args.delay)
     out = Path(args.out)
     title = f"gain schedule {args.schedule}, {args.engine} engine, scenario '{args.scenario}'"
     write_robot_run(res, out, title)

@@ -89,11 +89,11 @@ def simulate_mujoco_robot(
     from hinfwalk.simulate.mjcf import _name, mjcf_map, robot_mjcf
     from hinfwalk.simulate.nonlinear import (
         DIVERGENCE_LIMIT,
-        Feedback,
         SimResult,
         _setup,
         contact_check_wrench,
         default_torque_limit,
+        make_feedback,
         project_state,
         robot_soles,
         run_metrics,
@@ -126,7 +126,8 @@ def simulate_mujoco_robot(
     qpos, qvel = mp.to_mujoco(q, v, m.nq, m.nv)
     d.qpos[:], d.qvel[:] = qpos, qvel
     mj.mj_forward(m, d)
-    fb = Feedback(controller, model, rate, robot.difference, torque_limit=lim)
+    fb = make_feedback(controller, model, rate, robot.difference, delay_samples=delay_samples,
+                       torque_limit=lim)
     names = [c.frame for c in robot.contacts]
     geoms = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, f"{_name(n)}_contact") for n in names]
     sites = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, f"{_name(n)}_site") for n in names]
@@ -149,7 +150,6 @@ def simulate_mujoco_robot(
     diverged = None
     k_end = n_steps
     h = 1.0 / rate
-    u_prev = None
 
     def applied(tt, qq):
         fext = scenario.external_force(tt, robot.nv)
@@ -158,9 +158,7 @@ def simulate_mujoco_robot(
     for k in range(n_steps + 1):
         tk = k * h
         qk, vk = mp.to_pinocchio(d.qpos, d.qvel)
-        u_cmd, r = fb(qk, vk)
-        u = u_cmd if delay_samples == 0 else (u_prev if k else u_cmd)
-        u_prev = u_cmd
+        u, r = fb(qk, vk)  # the torque held over [t_k, t_k+1): delay, law, clipping
         d.ctrl[:] = u
         d.qfrc_applied[:] = applied(tk, qk)
         mj.mj_forward(m, d)
