@@ -12,25 +12,23 @@ each bound are in ``docs/design.md``.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-import cvxpy as cp
 import numpy as np
 
 from hinfwalk.design import certificate as cert_mod
-from hinfwalk.design.lmi import Scaling, gain_bound_lmi, lmi13, lmi15, torque_bound_lmis
-from hinfwalk.design.sdp import DESIGN_TOL, SdpOutcome, solve_sdp, sym
+from hinfwalk.design.lmi import Scaling, lmi13, lmi15
+from hinfwalk.design.problem import brl_problem
+from hinfwalk.design.sdp import DESIGN_TOL, SdpOutcome, solve_problem
 from hinfwalk.design.types import Controller, SolverInfo, StateSpace
 from hinfwalk.errors import (
     DesignError,
     InaccurateSolutionError,
     InfeasibleError,
-    InputError,
     SolverError,
 )
 
@@ -42,10 +40,6 @@ __all__ = ["BrlSolution", "DEFAULT_MARGIN", "design_hinf", "solve_brl"]
 DEFAULT_MARGIN = 1e-8
 #: cond(P~) above which a warning says K = U P^-1 was computed from a nearly singular P.
 COND_WARN = 1e10
-#: The gain, torque, conditioning and pole bounds enter the SDP tightened by this
-#: relative amount, so that the returned K meets the stated bound despite the
-#: solver's feasibility tolerance (measured violations ~1e-6 without it).
-BOUND_SAFETY = 1e-5
 #: Solver tolerances of (14) / (21) when ``tol`` is not given: asked for 1e-9, CLARABEL
 #: stalls near 3e-9 on bounded designs and answers "almost solved" (inaccurate).
 BRL_TOL = DESIGN_TOL
@@ -96,6 +90,7 @@ def solve_brl(
     margin: float = DEFAULT_MARGIN,
     scale: bool = True,
     objective: str = "paper",
+    warm: Any = None,
     _diagnose: bool = True,
     _rescale: float = 1.0,
 ) -> BrlSolution:
@@ -137,6 +132,9 @@ def solve_brl(
     objective
         ``"paper"``: ``alpha gamma + beta tr(U^T U) - eta`` in the original coordinates;
         ``"gamma"``: minimise gamma alone (needs a bound to be well posed).
+    warm
+        The ``outcome.native`` of an earlier native solve of the same problem shape
+        (sweeps, schedules): it starts the interior-point iteration.
 
     Raises
     ------
@@ -149,96 +147,30 @@ def solve_brl(
         sc = dataclasses.replace(sc, a=sc.a * _rescale, c=sc.c * _rescale)
     As, Bs, Rs, Cs, us = sc.scale_data(A_r, B, A_rho, C, unc)
     kap = sc.kappa
-    T, S = sc.T, sc.S
-    Tm, Sm = np.diag(T), np.diag(S)
-    Tinv2 = np.diag(1.0 / T**2)
-
-    Ps = cp.Variable((n, n), symmetric=True, name="P")
-    Us = cp.Variable((m, n), name="U")
-    gs = cp.Variable(name="gamma")
-    es = cp.Variable(name="eta")  # eta = kappa * es in original coordinates
-    eps = cp.Variable(3, name="eps") if robust else None
-
-    if robust:
-        L = lmi15(As, Bs, Rs, Cs, us, Ps, Us, gs, eps[0], eps[1], eps[2])
-    else:
-        L = lmi13(As, Bs, Rs, Cs, Ps, Us, gs)
-    dim = L.shape[0]
-    cons = [
-        sym(L) << -margin * np.eye(dim),  # (13) / (15) < 0
-        Ps - es * Tinv2 >> 0,  # P > eta I   (P = kappa T P~ T, eta = kappa es)
-        es >= max(margin, eta_min),  # eta > 0 (and the floor eta_min, docs: Numerics)
-        gs >= margin,  # gamma > 0
-    ]
-    if robust:
-        cons.append(eps >= margin)  # eps_i > 0
+    pb = brl_problem(
+        As, Bs, Rs, Cs, us, sc, robust=robust, alpha=alpha, beta=beta, max_gain=max_gain,
+        max_torque=max_torque, max_cond=max_cond, p_max=p_max,
+        ellipsoid_points=ellipsoid_points, max_pole=max_pole, eta_min=eta_min, margin=margin,
+        objective=objective,
+    )
     bounds: dict[str, Any] = {}
-    bound_cons: dict[str, list] = {}
-    U_orig_over_kappa = Sm @ Us @ Tm  # U / kappa
     if max_gain is not None:
         bounds["max_gain"] = float(max_gain)
-        # ||U||_2 <= k eta  and  P >= eta I  =>  ||K||_2 <= k      (docs/design.md, B1)
-        # (slack g: the LMI keeps O(1) data and the bound is one linear row, which stays
-        # well conditioned when the bound is huge and inactive)
-        g_sl = cp.Variable(name="gain_slack")
-        bound_cons["max_gain"] = [
-            sym(gain_bound_lmi(U_orig_over_kappa, g_sl, 1.0)) >> 0,  # ||U / kappa|| <= g
-            g_sl <= float(max_gain) * (1 - BOUND_SAFETY) * es,  # g <= k_max eta / kappa
-        ]
     if max_torque is not None:
-        ut = np.broadcast_to(np.asarray(max_torque, dtype=float), (m,))
-        bounds["max_torque"] = ut.tolist()
-        # [[u_i^2, U_i], [U_i^T, P]] >= 0, congruence diag(1, T^-1) and / kappa   (B2)
-        bound_cons["max_torque"] = [
-            sym(Lt) >> 0
-            for Lt in torque_bound_lmis(Sm @ Us, Ps, ut * (1 - BOUND_SAFETY) / math.sqrt(kap))
-        ]
+        bounds["max_torque"] = np.broadcast_to(np.asarray(max_torque, dtype=float), (m,)).tolist()
     if max_cond is not None:
         bounds["max_cond"] = float(max_cond)
-        # eta I <= P <= max_cond eta I  =>  cond(P) <= max_cond      (B3)
-        bound_cons["max_cond"] = [
-            sym(Tm @ Ps @ Tm) << float(max_cond) * (1 - BOUND_SAFETY) * es * np.eye(n)
-        ]
     if p_max is not None:
         bounds["p_max"] = float(p_max)
-        bound_cons["p_max"] = [sym(Tm @ Ps @ Tm) << (float(p_max) / kap) * np.eye(n)]
     if ellipsoid_points is not None:
-        pts = np.atleast_2d(np.asarray(ellipsoid_points, dtype=float))
-        bounds["ellipsoid_points"] = pts.shape[0]
-        lst = []
-        for r0 in pts:
-            rt = (r0 / T).reshape(-1, 1)
-            # r0^T P^-1 r0 <= 1                                        (B4)
-            lst.append(sym(cp.bmat([[np.array([[kap]]), rt.T], [rt, Ps]])) >> 0)
-        bound_cons["ellipsoid_points"] = lst
+        bounds["ellipsoid_points"] = np.atleast_2d(ellipsoid_points).shape[0]
     if max_pole is not None:
         bounds["max_pole"] = float(max_pole)
-        # disk region |lambda| <= w: [[-w P, A P + B U], [., -w P]] < 0     (B5)
-        w = float(max_pole) * (1 - BOUND_SAFETY) * sc.tau
-        X = As @ Ps + Bs @ Us
-        bound_cons["max_pole"] = [
-            sym(cp.bmat([[-w * Ps, X], [X.T, -w * Ps]])) << -margin * np.eye(2 * n)
-        ]
-    all_cons = cons + [c for v in bound_cons.values() for c in v]
-
-    if objective == "paper":
-        obj = (
-            alpha * (sc.c / sc.a) * gs
-            + beta * kap**2 * cp.sum_squares(U_orig_over_kappa)
-            - kap * es
-        )
-    elif objective == "gamma":
-        obj = gs
-    else:
-        raise InputError(f"objective must be 'paper' or 'gamma', got {objective!r}")
-    problem = cp.Problem(cp.Minimize(obj), all_cons)
-    name = (
-        "problem (21) (robust H-infinity, LMI (15))"
-        if robust
-        else "problem (14) (H-infinity, LMI (13))"
-    )
+    name = pb.name
+    vals: dict[str, Any] = {}
     try:
-        outcome = solve_sdp(problem, solver, tol=tol, what=name, default_tol=BRL_TOL)
+        outcome, vals = solve_problem(pb, solver, tol=tol, what=name, default_tol=BRL_TOL,
+                                      warm=warm)
     except (InfeasibleError, SolverError, DesignError) as exc:
         if type(exc) is DesignError:
             raise
@@ -246,8 +178,9 @@ def solve_brl(
             # numerical failure: retry once with P~ brought to unit size (an exact change
             # of coordinates, see Scaling); the size comes from the failed iterate if any
             f = 8.0
-            if Ps.value is not None and np.all(np.isfinite(Ps.value)):
-                pmag = float(np.max(np.abs(np.linalg.eigvalsh((Ps.value + Ps.value.T) / 2))))
+            Pfail = getattr(exc, "P_value", None)
+            if Pfail is not None and np.all(np.isfinite(Pfail)):
+                pmag = float(np.max(np.abs(np.linalg.eigvalsh((Pfail + Pfail.T) / 2))))
                 if pmag > 0:
                     f = float(np.clip(2.0 ** np.round(np.log2(pmag ** -0.5)), 2.0**-10, 2.0**10))
             if f != 1.0:
@@ -293,24 +226,27 @@ def solve_brl(
             ) from None
         raise
 
-    Pv = np.asarray(Ps.value, dtype=float)
+    Pv = np.asarray(vals["P"], dtype=float)
     Pv = (Pv + Pv.T) / 2
-    Uv = np.asarray(Us.value, dtype=float)
+    Uv = np.asarray(vals["U"], dtype=float)
     Ks = np.linalg.solve(Pv, Uv.T).T  # K~ = U~ P~^-1 (P~ symmetric)
     K = sc.K_orig(Ks)
     P = sc.P_orig(Pv)
     P = (P + P.T) / 2
     U = sc.U_orig(Uv)
-    gamma = float(sc.gamma_orig(float(gs.value)))
-    eta = float(kap * float(es.value))
+    gs = float(vals["gamma"])
+    gamma = float(sc.gamma_orig(gs))
+    eta = float(kap * float(vals["eta"]))
     eps_o = None
+    # the certificate's LMI margin: the same description evaluated with numbers
     if robust:
-        eps_o = sc.eps_orig(np.asarray(eps.value, dtype=float))
+        eps_s = np.array([float(vals[f"eps{i}"]) for i in (1, 2, 3)])
+        eps_o = sc.eps_orig(eps_s)
         Lo = lmi15(A_r, B, A_rho, C, unc, P, U, gamma, *eps_o)
-        Ls = lmi15(As, Bs, Rs, Cs, us, Pv, Uv, float(gs.value), *np.asarray(eps.value, dtype=float))
+        Ls = lmi15(As, Bs, Rs, Cs, us, Pv, Uv, gs, *eps_s)
     else:
         Lo = lmi13(A_r, B, A_rho, C, P, U, gamma)
-        Ls = lmi13(As, Bs, Rs, Cs, Pv, Uv, float(gs.value))
+        Ls = lmi13(As, Bs, Rs, Cs, Pv, Uv, gs)
     return BrlSolution(
         K=K, P=P, U=U, gamma=gamma, eta=eta, eps=eps_o, lmi_value=np.asarray(Lo),
         lmi_value_scaled=np.asarray(Ls), cond_P_scaled=float(np.linalg.cond(Pv)),

@@ -52,7 +52,7 @@ import numpy as np
 from hinfwalk.design import certificate as cert_mod
 from hinfwalk.design.api import _positive, check_stabilizable
 from hinfwalk.design.lmi import Scaling
-from hinfwalk.design.sdp import count_variables, solve_sdp, solver_list, sym
+from hinfwalk.design.sdp import CVXPY_DEFAULT, count_variables, solve_sdp, solver_list, sym
 from hinfwalk.design.types import Controller, SolverInfo, StateSpace
 from hinfwalk.errors import (
     DesignError,
@@ -578,7 +578,10 @@ def design_observer(
     A_rho = np.asarray(model.A_rho, dtype=float)
     C = np.asarray(model.C, dtype=float)
     n, m = B.shape
-    solver_list(solver)  # validates the name(s) early
+    # validates the name(s) early; the observer's SDPs exist only as CVXPY problems, so
+    # the native solver (the default of the hinf / robust designs) stands for Clarabel
+    names = [x for x in solver_list(solver, CVXPY_DEFAULT) if x != "NATIVE"]
+    solver = names or [CVXPY_DEFAULT]
     check_stabilizable(A_r, B)
     sc = Scaling.for_model(A_r, B, A_rho, C) if scale else Scaling.identity(n, m)
     As, Bs, Rs, Cs, _ = sc.scale_data(A_r, B, A_rho, C)

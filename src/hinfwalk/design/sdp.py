@@ -53,18 +53,25 @@ __all__ = [
     "sym",
 ]
 
-#: Solver used when none is given.
-DEFAULT_SOLVER = "CLARABEL"
+#: Solver used when none is given: the interior-point method of
+#: :mod:`hinfwalk.design.backends.native` for the problems stated as
+#: :class:`~hinfwalk.design.problem.Problem` (the hinf / robust designs); problems
+#: built directly in CVXPY (the observer baseline) use :data:`CVXPY_DEFAULT`.
+DEFAULT_SOLVER = "NATIVE"
+#: Default of the SDPs that exist only as CVXPY problems.
+CVXPY_DEFAULT = "CLARABEL"
 #: Tolerances the designs ask of a solver when the user gives none (Clarabel at 1e-9
 #: fails on problem (21) and the observer SDP (O5) on the flat quadruped; 1e-8 solves).
 DESIGN_TOL: dict[str, float] = {"CLARABEL": 1e-8}
 #: SDP-capable solvers hinfwalk knows how to tune.
-KNOWN_SOLVERS = ("CLARABEL", "SCS", "CVXOPT", "MOSEK")
+KNOWN_SOLVERS = ("NATIVE", "CLARABEL", "SCS", "CVXOPT", "MOSEK")
+#: The solvers reached through CVXPY.
+CVXPY_SOLVERS = ("CLARABEL", "SCS", "CVXOPT", "MOSEK")
 
 
 def available_solvers() -> list[str]:
     """SDP-capable solvers installed (and, for MOSEK, licensed) here, in preference order."""
-    installed = set(cp.installed_solvers())
+    installed = set(cp.installed_solvers()) | {"NATIVE"}
     out = [s for s in KNOWN_SOLVERS if s in installed]
     if "MOSEK" in out and not _mosek_licensed():
         out.remove("MOSEK")
@@ -82,14 +89,15 @@ def _mosek_licensed() -> bool:
         return False
 
 
-def solver_list(solver: str | Sequence[str] | None) -> list[str]:
+def solver_list(solver: str | Sequence[str] | None, default: str = DEFAULT_SOLVER) -> list[str]:
     """Normalise a solver argument to a list of upper-case names.
 
     Parameters
     ----------
     solver
-        ``None`` (the default, :data:`DEFAULT_SOLVER`), a name, a comma-separated
-        string of names (``"CLARABEL,SCS"``) or a sequence of names, tried in order.
+        ``None`` (``default``, :data:`DEFAULT_SOLVER`), a name (``"native"`` or a CVXPY
+        solver), a comma-separated string of names (``"native,CLARABEL"``) or a
+        sequence of names, tried in order.
 
     Raises
     ------
@@ -97,7 +105,7 @@ def solver_list(solver: str | Sequence[str] | None) -> list[str]:
         If a name is not an SDP solver hinfwalk knows.
     """
     if solver is None:
-        return [DEFAULT_SOLVER]
+        return [default]
     if isinstance(solver, str):
         names = [s.strip() for s in solver.split(",") if s.strip()]
     else:
@@ -259,7 +267,9 @@ def solve_sdp(
     SolverError
         No solver is installed or every solver failed.
     """
-    names = solver_list(solver)
+    names = [n for n in solver_list(solver, CVXPY_DEFAULT)]
+    if "NATIVE" in names:
+        names = [n for n in names if n != "NATIVE"] or [CVXPY_DEFAULT]
     installed = set(available_solvers())
     tried: list[str] = []
     messages: list[str] = []
@@ -333,4 +343,103 @@ def solve_sdp(
             "installed: "
             f"{', '.join(sorted(installed)) or 'none'} (pip install clarabel scs cvxopt)"
         )
+    raise SolverError(f"{what}: every solver failed ({detail}); try another solver")
+
+
+def solve_problem(
+    pb: Any,
+    solver: str | Sequence[str] | None = None,
+    *,
+    tol: float | None = None,
+    what: str | None = None,
+    hint_infeasible: str = "",
+    default_tol: dict[str, float] | None = None,
+    warm: Any = None,
+) -> tuple[SdpOutcome, dict[str, Any]]:
+    """Solve a :class:`~hinfwalk.design.problem.Problem` with the first solver that answers.
+
+    ``"NATIVE"`` (the default) is :func:`hinfwalk.design.backends.native.solve`; every
+    other name goes through :func:`~hinfwalk.design.backends.cvxpy_backend.to_cvxpy`
+    and :func:`solve_sdp` (same status policy). A native "infeasible" carries a
+    certificate (a dual ``z`` with ``A^*(z) = 0``, ``<C0, z> < 0``) and is final: no
+    further solver is tried. Returns the outcome and the variables' values.
+
+    Raises
+    ------
+    InfeasibleError, InaccurateSolutionError, DesignError, SolverError
+        As :func:`solve_sdp`.
+    """
+    from hinfwalk.design.backends import native
+    from hinfwalk.design.backends.cvxpy_backend import to_cvxpy
+    from hinfwalk.design.backends.cvxpy_backend import values as cp_values
+
+    what = what or pb.name
+    names = solver_list(solver)
+    tried: list[str] = []
+    messages: list[str] = []
+    wall = 0.0
+    last: Exception | None = None
+    inaccurate = False
+    for name in names:
+        tried.append(name)
+        t0 = time.perf_counter()
+        if name == "NATIVE":
+            if tol is not None and not (np.isfinite(tol) and tol > 0):
+                raise InputError(f"tol must be a positive finite number, got {tol!r}")
+            kw = {} if tol is None else {"tol": tol, "tol_feas": max(tol, native.DEFAULT_TOL_FEAS)}
+            try:
+                res = native.solve(pb, warm=warm, **kw)
+            except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
+                wall += time.perf_counter() - t0
+                messages.append(f"NATIVE: {type(exc).__name__}: {exc}")
+                continue
+            wall += time.perf_counter() - t0
+            if res.status == "optimal":
+                out = SdpOutcome(name="NATIVE", status="optimal", value=res.objective,
+                                 solve_time_s=res.solve_time_s, wall_time_s=wall,
+                                 iterations=res.iterations, n_variables=pb.n_scalar(),
+                                 tried=tried, messages=messages)
+                out.native = res  # type: ignore[attr-defined]
+                return out, res.values
+            if res.status == "infeasible":
+                groups = ", ".join(res.infeasible_groups) or "brl"
+                raise InfeasibleError(
+                    f"{what} is infeasible (NATIVE: certificate of infeasibility on the "
+                    f"constraints {groups}). {hint_infeasible}".strip())
+            if res.status == "unbounded":
+                raise DesignError(
+                    f"{what} is unbounded (NATIVE): the objective decreases without limit; "
+                    "bound P (option p_max) or raise beta")
+            inaccurate = inaccurate or res.status == "optimal_inaccurate"
+            messages.append(f"NATIVE: status {res.status} after {res.iterations} iterations "
+                            f"({res.message}; residuals primal {res.residuals.get('primal', 0):.1e}"
+                            f", dual {res.residuals.get('dual', 0):.1e}, gap "
+                            f"{res.residuals.get('gap_rel', 0):.1e})")
+            continue
+        prob, vs = to_cvxpy(pb)
+        try:
+            out = solve_sdp(prob, [name], tol=tol, what=what, hint_infeasible=hint_infeasible,
+                            default_tol=default_tol)
+        except InfeasibleError:
+            raise
+        except (InaccurateSolutionError, SolverError) as exc:
+            wall += time.perf_counter() - t0
+            messages.extend(exc.args[0:1])
+            inaccurate = inaccurate or isinstance(exc, InaccurateSolutionError)
+            last = exc
+            continue
+        wall += time.perf_counter() - t0
+        out.tried = tried
+        out.messages = messages + out.messages
+        out.wall_time_s = wall
+        out.n_variables = pb.n_scalar()
+        return out, cp_values(vs)
+    detail = "; ".join(messages)
+    if inaccurate:
+        raise InaccurateSolutionError(
+            f"{what}: the solver's answer is inaccurate ({detail}); the result is not trusted. "
+            "Try another solver (e.g. solver=['native', 'CLARABEL']), loosen tol, or add a "
+            "gain bound (max_gain) / conditioning bound (max_cond)")
+    if last is not None and len(names) == 1:
+        raise last
     raise SolverError(f"{what}: every solver failed ({detail}); try another solver")

@@ -1,0 +1,639 @@
+"""A primal-dual interior-point solver for the block LMIs of :mod:`hinfwalk.design.problem`.
+
+The problem ``min 1/2 x^T H x + c^T x  s.t.  s_j = C0_j + A_j(x) >= 0`` (one positive
+semidefinite cone per LMI; ``x`` stacks every variable's coordinates, a symmetric
+matrix by its upper triangle) is solved with
+
+* the **homogeneous embedding** with a quadratic objective (as in Clarabel, Goulart &
+  Chen 2024): unknowns ``(x, s, z, tau, kappa)``; ``tau -> 0`` with ``kappa > 0`` gives
+  a certificate of infeasibility (``z >= 0``, ``A^*(z) = 0``, ``<C0, z> < 0``), so
+  "infeasible" is an answer, not a failure;
+* **Nesterov-Todd scaling** ``W z W = s`` with the scaled point ``lambda = r^T z r =
+  r^-1 s r^-T`` diagonal (the factorization of CVXOPT's ``coneqp``);
+* **Mehrotra's predictor-corrector** (affine direction, centring ``sigma = (1 -
+  alpha_a)^3``, second-order correction);
+* the **Schur complement** ``M = H + sum_j A_j^* (W_j^-1 (.) W_j^-1) A_j`` formed from
+  the terms' structure: every term is ``He(L X R)`` (``A P``, ``B U``, ``C P``, ``N P``,
+  ``N U`` embedded in their block) or ``x G``, so the block of M between two terms is
+  ``2 (kron(B^T, A) + kron(D^T, C) Pi)`` with ``A = L1^T V L2``, ``B = R2 V R1^T``,
+  ``C = L1^T V R2^T``, ``D = L2^T V R1^T``, ``V = W^-1`` (Pi: the transposition of the
+  second variable; absent for a symmetric one), reduced to the upper-triangle
+  coordinates by index sums. No svec^2 scaling matrix is ever formed. Terms of the same
+  variable with the same right factor are merged first (``A P`` and ``C P`` of (13) are
+  one term ``[A; 0; C] P [I 0 0]``).
+* the quadratic ``beta ||L U R||_F^2`` directly as the Hessian ``H`` in the Newton
+  system (it only adds a Kronecker block to M; no epigraph cone, no extra variable).
+
+Warm start: :func:`solve` accepts an earlier :class:`NativeResult` (``warm=``).
+"""
+
+# ruff: noqa: B023 - the closures of the iteration loop are called within their iteration
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from hinfwalk.design.problem import Problem
+
+__all__ = ["NativeResult", "compile_problem", "solve"]
+
+#: Default tolerance of the relative primal / dual residuals and the relative gap.
+DEFAULT_TOL = 1e-8
+#: Default tolerance of the relative primal and dual residuals (the QR path reaches it
+#: on every design measured; the Cholesky path of large problems loses ~2 digits).
+DEFAULT_TOL_FEAS = 1e-8
+#: An iterate that stalls within this is reported ``"optimal_inaccurate"``.
+REDUCED_TOL = 1e-5
+#: Largest ``N * sum d_j^2`` (scaled-operator entries) solved through QR.
+QR_SIZE = 4_000_000
+#: Iterations without a better iterate after which the solve stops.
+STALL = 4
+#: Fraction of the step to the boundary of the cone taken.
+STEP = 0.99
+#: Steps of iterative refinement of each Newton solve (on the whole system).
+REFINE = 1
+
+
+@dataclass
+class _VarInfo:
+    name: str
+    kind: str
+    shape: tuple[int, int]
+    off: int
+    size: int
+    ia: np.ndarray | None = None  # vec index of (i, j), i <= j (symmetric)
+    ib: np.ndarray | None = None  # vec index of (j, i)
+    dmask: np.ndarray | None = None  # 1 off the diagonal, 0 on it
+    perm: np.ndarray | None = None  # vec(X^T) = vec(X)[perm] (full)
+
+    def reduce_rows(self, K: np.ndarray) -> np.ndarray:
+        """``D^T K`` (duplication matrix) for a symmetric variable; ``K`` otherwise."""
+        if self.kind != "symmetric":
+            return K
+        return K[self.ia] + self.dmask.reshape((-1,) + (1,) * (K.ndim - 1)) * K[self.ib]
+
+    def reduce_cols(self, K: np.ndarray) -> np.ndarray:
+        if self.kind != "symmetric":
+            return K
+        return K[:, self.ia] + self.dmask[None, :] * K[:, self.ib]
+
+    def to_mat(self, x: np.ndarray) -> np.ndarray:
+        r, c = self.shape
+        v = x[self.off:self.off + self.size]
+        if self.kind == "symmetric":
+            X = np.empty(r * r)
+            X[self.ia] = v
+            X[self.ib] = v
+            return X.reshape((r, r), order="F")
+        return v.reshape((r, c), order="F")
+
+    def from_mat(self, X: np.ndarray) -> np.ndarray:
+        """Coordinates of a matrix (a symmetric one: its upper triangle)."""
+        v = np.asarray(X, float).reshape(-1, order="F")
+        return v[self.ia] if self.kind == "symmetric" else v
+
+
+@dataclass
+class _Cone:
+    name: str
+    group: str
+    d: int
+    C0: np.ndarray
+    mats: list[tuple[int, np.ndarray, np.ndarray]]  # (var index, Lf d x r, Rf c x d)
+    scals: list[tuple[int, np.ndarray]]  # (var index, G symmetric d x d)
+
+
+@dataclass
+class Compiled:
+    """A :class:`Problem` as the solver's data (see :func:`compile_problem`)."""
+
+    problem: Problem
+    vars: list[_VarInfo]
+    cones: list[_Cone]
+    c: np.ndarray
+    H: np.ndarray | None
+    N: int
+
+    def forward(self, x: np.ndarray) -> list[np.ndarray]:
+        """``A_j(x)`` for every cone."""
+        Xs = [v.to_mat(x) if v.kind != "scalar" else x[v.off] for v in self.vars]
+        out = []
+        for cn in self.cones:
+            F = np.zeros((cn.d, cn.d))
+            for vi, Lf, Rf in cn.mats:
+                T = Lf @ Xs[vi] @ Rf
+                F += T + T.T
+            for vi, G in cn.scals:
+                F += Xs[vi] * G
+            out.append(F)
+        return out
+
+    def adjoint(self, Zs: list[np.ndarray]) -> np.ndarray:
+        """``sum_j A_j^*(Z_j)``."""
+        g = np.zeros(self.N)
+        for cn, Z in zip(self.cones, Zs, strict=True):
+            for vi, Lf, Rf in cn.mats:
+                v = self.vars[vi]
+                G = 2.0 * (Lf.T @ Z @ Rf.T)
+                g[v.off:v.off + v.size] += _grad(v, G)
+            for vi, G in cn.scals:
+                g[self.vars[vi].off] += float(np.sum(G * Z))
+        return g
+
+    def values(self, x: np.ndarray) -> dict[str, Any]:
+        """``{name: value}`` of the variables at ``x``."""
+        return {v.name: (float(x[v.off]) if v.kind == "scalar" else v.to_mat(x))
+                for v in self.vars}
+
+    def scaled_operator(self, rtis: list[np.ndarray]) -> np.ndarray:
+        """``G`` with ``G^T G = sum_j A_j^* (V_j (.) V_j) A_j`` (``V_j = rti_j rti_j^T``).
+
+        Row block j is ``vec(rti_j^T A_j(x) rti_j)``; built term by term from the
+        Kronecker structure ``vec(L X R + R^T X^T L^T) = (R^T kron L) vec X +
+        (L kron R^T) vec X^T``. Its QR factor is a Cholesky factor of the Schur
+        complement computed without squaring the condition number.
+        """
+        rows = []
+        for cn, rti in zip(self.cones, rtis, strict=True):
+            G = np.zeros((cn.d * cn.d, self.N))
+            for vi, Lf, Rf in cn.mats:
+                v = self.vars[vi]
+                Lt = rti.T @ Lf
+                Rt = Rf @ rti
+                K = np.kron(Rt.T, Lt)
+                K2 = np.kron(Lt, Rt.T)
+                if v.kind == "symmetric":
+                    K += K2
+                else:
+                    K[:, v.perm] += K2
+                G[:, v.off:v.off + v.size] += v.reduce_cols(K)
+            for vi, Gs in cn.scals:
+                G[:, self.vars[vi].off] += (rti.T @ Gs @ rti).reshape(-1, order="F")
+            rows.append(G)
+        return np.vstack(rows)
+
+    def schur(self, Vs: list[np.ndarray]) -> np.ndarray:
+        """``H + sum_j A_j^* (V_j (.) V_j) A_j`` from the Kronecker structure."""
+        N = self.N
+        M = np.zeros((N, N)) if self.H is None else self.H.copy()
+        vs = self.vars
+        for cn, V in zip(self.cones, Vs, strict=True):
+            VL = [V @ Lf for _, Lf, _ in cn.mats]
+            RV = [Rf @ V for _, _, Rf in cn.mats]
+            VGV = [V @ G @ V for _, G in cn.scals]
+            for k, (vk, Lk, Rk) in enumerate(cn.mats):
+                a = vs[vk]
+                for l in range(k, len(cn.mats)):
+                    vl, Ll, Rl = cn.mats[l]
+                    b = vs[vl]
+                    A = Lk.T @ VL[l]
+                    B = RV[l] @ Rk.T
+                    C = Lk.T @ RV[l].T
+                    D = Ll.T @ RV[k].T
+                    K = np.kron(B.T, A)
+                    K2 = np.kron(D.T, C)
+                    if b.kind == "symmetric":
+                        K += K2
+                    else:
+                        K[:, b.perm] += K2
+                    K = b.reduce_cols(a.reduce_rows(2.0 * K))
+                    M[a.off:a.off + a.size, b.off:b.off + b.size] += K
+                    if l != k:
+                        M[b.off:b.off + b.size, a.off:a.off + a.size] += K.T
+                for q, (vq, _) in enumerate(cn.scals):
+                    col = _grad(a, 2.0 * (Lk.T @ VGV[q] @ Rk.T))
+                    j = vs[vq].off
+                    M[a.off:a.off + a.size, j] += col
+                    M[j, a.off:a.off + a.size] += col
+            for q, (vq, _) in enumerate(cn.scals):
+                for t in range(q, len(cn.scals)):
+                    vt, Gt = cn.scals[t]
+                    val = float(np.sum(VGV[q] * Gt))
+                    i, j = vs[vq].off, vs[vt].off
+                    M[i, j] += val
+                    if t != q:
+                        M[j, i] += val
+        return M
+
+
+def _grad(v: _VarInfo, G: np.ndarray) -> np.ndarray:
+    """Gradient in v's coordinates of ``<G, X>`` (``G`` the full matrix gradient)."""
+    g = G.reshape(-1, order="F")
+    if v.kind == "symmetric":
+        return g[v.ia] + v.dmask * g[v.ib]
+    if v.kind == "scalar":
+        return np.array([float(np.sum(G))])
+    return g
+
+
+def compile_problem(pb: Problem) -> Compiled:
+    """Turn a :class:`Problem` into the solver's data (full-size factors, merged terms)."""
+    vars_: list[_VarInfo] = []
+    index: dict[str, int] = {}
+    off = 0
+    for v in pb.variables:
+        r, c = v.shape
+        vi = _VarInfo(v.name, v.kind, (r, c), off, v.size)
+        if v.kind == "symmetric":
+            ii, jj = np.triu_indices(r)  # coordinates (i, j), i <= j
+            vi.ia = ii + r * jj
+            vi.ib = jj + r * ii
+            vi.dmask = (ii != jj).astype(float)
+        elif v.kind == "full":
+            i, j = np.meshgrid(np.arange(r), np.arange(c), indexing="ij")
+            # vec(X^T)[j + c i] = vec(X)[i + r j]
+            perm = np.empty(r * c, dtype=int)
+            perm[(j + c * i).ravel()] = (i + r * j).ravel()
+            vi.perm = perm
+        index[v.name] = len(vars_)
+        vars_.append(vi)
+        off += v.size
+    N = off
+    cones = []
+    for lm in pb.lmis:
+        d = lm.dim
+        o = lm.offsets()
+        sg = -1.0 if lm.sense == "<<" else 1.0
+        C0 = -lm.margin * np.eye(d)
+        mats: list[tuple[int, np.ndarray, np.ndarray]] = []
+        scal: dict[int, np.ndarray] = {}
+        for t in lm.terms:
+            i0, i1 = o[t.row], o[t.row + 1]
+            j0, j1 = o[t.col], o[t.col + 1]
+            if t.var is None or pb.variable(t.var).kind == "scalar":
+                G = np.zeros((d, d))
+                G[i0:i1, j0:j1] = sg * t.G
+                G = G + G.T if t.row != t.col else (G + G.T) / 2
+                if t.var is None:
+                    C0 = C0 + G
+                else:
+                    k = index[t.var]
+                    scal[k] = scal.get(k, 0) + G
+                continue
+            k = index[t.var]
+            r, c = t.L.shape[1], t.R.shape[0]
+            Lf = np.zeros((d, r))
+            Lf[i0:i1] = sg * t.L * (1.0 if (t.row != t.col or t.he) else 0.5)
+            Rf = np.zeros((c, d))
+            Rf[:, j0:j1] = t.R
+            for q, (kq, Lq, Rq) in enumerate(mats):  # merge terms sharing X and R
+                if kq == k and Rq.shape == Rf.shape and np.array_equal(Rq, Rf):
+                    mats[q] = (kq, Lq + Lf, Rq)
+                    break
+            else:
+                mats.append((k, Lf, Rf))
+        cones.append(_Cone(lm.name, lm.group, d, C0, mats, list(scal.items())))
+    c = np.zeros(N)
+    for name, Cm in pb.linear.items():
+        v = vars_[index[name]]
+        if v.kind == "scalar":
+            c[v.off] += float(Cm)
+        else:
+            c[v.off:v.off + v.size] += _grad(v, np.asarray(Cm, float))
+    H = None
+    if pb.quadratic:
+        H = np.zeros((N, N))
+        for name, beta, L, R in pb.quadratic:
+            v = vars_[index[name]]
+            K = 2.0 * beta * np.kron(R @ R.T, L.T @ L)
+            if v.kind == "symmetric":
+                K = v.reduce_cols(v.reduce_rows(K))
+            H[v.off:v.off + v.size, v.off:v.off + v.size] += K
+    return Compiled(pb, vars_, cones, c, H, N)
+
+
+@dataclass
+class NativeResult:
+    """What :func:`solve` found.
+
+    Attributes
+    ----------
+    status : str
+        ``"optimal"``, ``"infeasible"`` (a certificate ``z`` was found),
+        ``"unbounded"``, ``"optimal_inaccurate"`` or ``"failed"``.
+    x, s, z
+        Primal coordinates, cone slacks ``s_j = C0_j + A_j(x)`` and dual matrices.
+    values : dict
+        Variable values (``x`` unpacked).
+    objective : float
+        Primal objective ``1/2 x^T H x + c^T x`` (plus the problem's constant).
+    iterations : int
+    residuals : dict
+        ``primal``, ``dual`` (relative), ``gap`` (absolute ``<s, z>``), ``gap_rel``.
+    infeasible_groups : list of str
+        For ``"infeasible"``: the groups of the LMIs on which the certificate ``z``
+        puts weight (the bounds that cannot be met together).
+    """
+
+    status: str
+    x: np.ndarray
+    s: list[np.ndarray]
+    z: list[np.ndarray]
+    values: dict[str, Any]
+    objective: float
+    iterations: int
+    solve_time_s: float
+    residuals: dict[str, float] = field(default_factory=dict)
+    infeasible_groups: list[str] = field(default_factory=list)
+    message: str = ""
+
+
+def _nt(s: np.ndarray, z: np.ndarray):
+    """NT scaling ``r`` (``W = r r^T``, ``W z W = s``), ``rti = r^-T``, and ``lambda``."""
+    Ls = np.linalg.cholesky(s)
+    Lz = np.linalg.cholesky(z)
+    Uu, lam, Vt = np.linalg.svd(Lz.T @ Ls)
+    isq = 1.0 / np.sqrt(lam)
+    r = (Ls @ Vt.T) * isq[None, :]
+    rti = (Lz @ Uu) * isq[None, :]
+    return r, rti, lam
+
+
+def _max_step(lam: np.ndarray, dtil: np.ndarray) -> float:
+    """Largest ``a`` with ``diag(lam) + a dtil >= 0``."""
+    isq = 1.0 / np.sqrt(lam)
+    e = np.linalg.eigvalsh(isq[:, None] * dtil * isq[None, :])[0]
+    return math.inf if e >= 0 else -1.0 / e
+
+
+def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
+          tol_feas: float = DEFAULT_TOL_FEAS, max_iter: int = 100,
+          warm: NativeResult | None = None, verbose: bool = False,
+          qr_size: int | None = None) -> NativeResult:
+    """Solve a :class:`~hinfwalk.design.problem.Problem` (or its compiled form).
+
+    Parameters
+    ----------
+    tol
+        Relative (or absolute) gap at which to stop.
+    tol_feas
+        Relative primal and dual residuals at which to stop.
+    max_iter
+        Iteration limit (then, as on a stall, the best iterate is returned with status
+        ``"optimal_inaccurate"`` if its residuals are within :data:`REDUCED_TOL`, else
+        ``"failed"``).
+    qr_size
+        The Newton systems are solved through a QR factorization of the scaled
+        operator (accurate to the end, as it does not square the condition number)
+        when ``N * sum d_j^2`` is at most this (default :data:`QR_SIZE`), else
+        through the Cholesky factor of the Schur complement (``O(N^2)`` memory).
+    warm
+        A result of an earlier solve of a problem with the same variables and LMIs
+        (e.g. other weights or data): its ``x, s, z`` pushed into the interior start
+        the iteration.
+    """
+    t0 = time.perf_counter()
+    cp_ = pb if isinstance(pb, Compiled) else compile_problem(pb)
+    cones = cp_.cones
+    nu = sum(cn.d for cn in cones)
+    c, H, N = cp_.c, cp_.H, cp_.N
+    C0 = [cn.C0 for cn in cones]
+    nC0 = math.sqrt(sum(float(np.sum(X * X)) for X in C0))
+    nc = float(np.linalg.norm(c))
+    Hx = (lambda v: H @ v) if H is not None else (lambda v: np.zeros_like(v))
+    qr_size = QR_SIZE if qr_size is None else qr_size
+    Hhalf = None
+    if H is not None:
+        lamH, QH = np.linalg.eigh(H)
+        keep = lamH > 1e-14 * max(1.0, float(lamH.max()))
+        Hhalf = np.sqrt(lamH[keep])[:, None] * QH[:, keep].T
+
+    if warm is not None and warm.status == "optimal" and len(warm.s) == len(cones) and \
+            all(S.shape[0] == cn.d for S, cn in zip(warm.s, cones, strict=True)):
+        x = warm.x.copy()
+        sx = [cn.C0 + F for cn, F in zip(cones, cp_.forward(x), strict=True)]
+        # push into the interior by a multiple of the identity sized on the earlier gap
+        th = 1e-3
+        s = [S + max(th, 2 * max(0.0, -np.linalg.eigvalsh(S)[0])) * np.eye(S.shape[0])
+             for S in sx]
+        z = [Z + th * np.eye(Z.shape[0]) for Z in warm.z]
+        tau, kap = 1.0, th
+    else:
+        x = np.zeros(N)
+        s = [np.eye(cn.d) for cn in cones]
+        z = [np.eye(cn.d) for cn in cones]
+        tau, kap = 1.0, 1.0
+
+    status, msg = "failed", "iteration limit"
+    it = 0
+    res: dict[str, float] = {}
+    best = None
+    for it in range(max_iter + 1):
+        Ax = cp_.forward(x)
+        Atz = cp_.adjoint(z)
+        hx = Hx(x)
+        xHx = float(x @ hx)
+        rx = hx - Atz + c * tau
+        rz = [S - F - Cc * tau for S, F, Cc in zip(s, Ax, C0, strict=True)]
+        C0z = sum(float(np.sum(Cc * Z)) for Cc, Z in zip(C0, z, strict=True))
+        cx = float(c @ x)
+        rt = kap + cx + C0z + xHx / tau
+        sz = sum(float(np.sum(S * Z)) for S, Z in zip(s, z, strict=True))
+        mu = (sz + tau * kap) / (nu + 1)
+        # -- termination on the normalized iterate
+        pres = math.sqrt(sum(float(np.sum(R * R)) for R in rz)) / tau / (1.0 + nC0)
+        # dual residual relative to the size of its terms (the multipliers of the LMIs
+        # are O(100) on the designs, so 1 + ||c|| alone would ask more than double
+        # precision gives through the normal equations)
+        dres = float(np.linalg.norm(rx)) / tau / (
+            1.0 + max(nc, float(np.linalg.norm(Atz)) / tau, float(np.linalg.norm(hx)) / tau))
+        pobj = 0.5 * xHx / tau**2 + cx / tau
+        dobj = -0.5 * xHx / tau**2 - C0z / tau
+        gap = sz / tau**2
+        gap_rel = abs(pobj - dobj) / max(1.0, min(abs(pobj), abs(dobj)))
+        res = {"primal": pres, "dual": dres, "gap": gap, "gap_rel": gap_rel,
+               "pobj": pobj, "dobj": dobj}
+        if verbose:
+            print(f"{it:3d} pobj {pobj:+.8e} dobj {dobj:+.8e} pres {pres:.1e} dres {dres:.1e} "
+                  f"gap {gap:.1e} tau {tau:.1e} kap {kap:.1e}")
+        score = max(pres, dres, min(gap, gap_rel))
+        if best is None or score < best[0]:
+            best = (score, x / tau, [S / tau for S in s], [Z / tau for Z in z], dict(res), it)
+        if pres <= tol_feas and dres <= tol_feas and (gap <= tol or gap_rel <= tol):
+            status, msg = "optimal", ""
+            break
+        if best[0] <= 1e-4 and best[0] < score and it - best[5] >= STALL:
+            msg = f"no progress in {STALL} iterations"
+            break
+        # infeasibility certificates (unnormalized iterate)
+        if C0z < 0:
+            if float(np.linalg.norm(Atz)) <= tol * -C0z * (1.0 + 0 * nc) and \
+                    math.sqrt(max(xHx, 0.0)) <= 1e6 * -C0z:
+                status, msg = "infeasible", "primal infeasible (dual certificate)"
+                break
+        if cx < 0:
+            As_ = math.sqrt(sum(float(np.sum((S - F) ** 2)) for S, F in zip(s, Ax, strict=True)))
+            if As_ <= tol * -cx and float(np.linalg.norm(hx)) <= tol * -cx:
+                status, msg = "unbounded", "dual infeasible (primal ray)"
+                break
+        if it == max_iter:
+            break
+        # -- scaling and Schur complement
+        try:
+            nts = [_nt(S, Z) for S, Z in zip(s, z, strict=True)]
+        except np.linalg.LinAlgError:
+            msg = "lost positive definiteness"
+            break
+        Vs = [rti @ rti.T for _, rti, _ in nts]  # W^-1
+        use_qr = qr_size is not None and cp_.N * sum(cn.d**2 for cn in cones) <= qr_size
+        if use_qr:
+            # R of a QR factorization of [H^1/2; G]: R^T R = M without forming M
+            Gm = cp_.scaled_operator([rti for _, rti, _ in nts])
+            if Hhalf is not None:
+                Gm = np.vstack([Hhalf, Gm])
+            Rq = scipy.linalg.qr(Gm, mode="r", check_finite=False)[0][: cp_.N]
+            dg = np.ones(cp_.N)
+            fac = None
+        else:
+            M = cp_.schur(Vs)
+            dg = np.sqrt(np.maximum(np.diag(M), 1e-300))
+            Ms = M / dg[:, None] / dg[None, :]  # Jacobi equilibration before Cholesky
+            try:
+                fac = scipy.linalg.cho_factor(Ms, lower=True, check_finite=False)
+            except np.linalg.LinAlgError:
+                Ms[np.diag_indices_from(Ms)] += 1e-13
+                try:
+                    fac = scipy.linalg.cho_factor(Ms, lower=True, check_finite=False)
+                except np.linalg.LinAlgError:
+                    msg = "Schur complement not positive definite"
+                    break
+
+        def sol(v):
+            if fac is None:
+                w = scipy.linalg.solve_triangular(Rq, v, trans="T", check_finite=False)
+                return scipy.linalg.solve_triangular(Rq, w, check_finite=False)
+            return scipy.linalg.cho_solve(fac, v / dg, check_finite=False) / dg
+
+        Wi = lambda k, X: Vs[k] @ X @ Vs[k]  # noqa: E731 - W^-1 X W^-1
+        ncn = len(cones)
+        rtis = [rti for _, rti, _ in nts]
+        if use_qr:
+            # the whole solve in the scaled space (x~ = rti^T x rti), where the data are
+            # O(lambda): no product with W^-1 (entries up to 1/mu) is ever formed
+            Gc = Gm[Gm.shape[0] - sum(cn.d**2 for cn in cones):]
+            cuts = np.cumsum([0] + [cn.d**2 for cn in cones])
+
+            def Gap(v):
+                y = Gc @ v
+                return [y[cuts[k]:cuts[k + 1]].reshape((cones[k].d,) * 2, order="F")
+                        for k in range(ncn)]
+
+            def GTap(Xs):
+                return Gc.T @ np.concatenate([X.reshape(-1, order="F") for X in Xs])
+
+            C0t = [rtis[k].T @ C0[k] @ rtis[k] for k in range(ncn)]
+            dx2 = -sol(c + GTap(C0t))
+            Gdx2 = Gap(dx2)
+            dzt2 = [-C0t[k] - Gdx2[k] for k in range(ncn)]
+            dz2 = [rtis[k] @ dzt2[k] @ rtis[k].T for k in range(ncn)]
+            Adx2 = cp_.forward(dx2)
+        else:
+            dx2 = -sol(c + cp_.adjoint([Wi(k, C0[k]) for k in range(ncn)]))
+            Adx2 = cp_.forward(dx2)
+            dz2 = [Wi(k, -Adx2[k] - C0[k]) for k in range(ncn)]
+        cHx = c + 2.0 * hx / tau
+        den0 = -kap / tau + float(cHx @ dx2) + sum(
+            float(np.sum(C0[k] * dz2[k])) for k in range(ncn)) - xHx / tau**2
+
+        def solve_full(r1, r2, r3, Ys, r5):
+            # the Newton system   H dx - A^* dz + c dtau = r1,  ds - A dx - C0 dtau = r2,
+            # dkap + (c + 2 H x / tau)^T dx + <C0, dz> - (x^T H x / tau^2) dtau = r3,
+            # ds + W dz W = r Y r^T,  kap dtau + tau dkap = r5,  through the Schur
+            # complement (Ys: the scaled right-hand sides Y of the complementarity rows)
+            if use_qr:
+                bt = [Ys[k] - rtis[k].T @ r2[k] @ rtis[k] for k in range(ncn)]
+                dx1 = sol(r1 + GTap(bt))
+                Gdx1 = Gap(dx1)
+                dz1 = [rtis[k] @ (bt[k] - Gdx1[k]) @ rtis[k].T for k in range(ncn)]
+                Adx1 = cp_.forward(dx1)
+            else:
+                g = [nts[k][0] @ Ys[k] @ nts[k][0].T - r2[k] for k in range(ncn)]
+                dx1 = sol(r1 + cp_.adjoint([Wi(k, g[k]) for k in range(ncn)]))
+                Adx1 = cp_.forward(dx1)
+                dz1 = [Wi(k, g[k] - Adx1[k]) for k in range(ncn)]
+            num = r3 - r5 / tau - float(cHx @ dx1) - sum(
+                float(np.sum(C0[k] * dz1[k])) for k in range(ncn))
+            dtau = num / den0
+            dx = dx1 + dtau * dx2
+            dz = [dz1[k] + dtau * dz2[k] for k in range(ncn)]
+            ds = [r2[k] + Adx1[k] + dtau * (Adx2[k] + C0[k]) for k in range(ncn)]
+            dkap = (r5 - kap * dtau) / tau
+            return dx, ds, dz, dtau, dkap
+
+        def direction(eta, rcs, rkap):
+            # Y_k = rc_k <> lambda_k (inverse of the Jordan product with diag(lambda))
+            Ys = []
+            for k in range(ncn):
+                lam = nts[k][2]
+                Ys.append(2.0 * rcs[k] / (lam[:, None] + lam[None, :]))
+            r1, r2, r3 = -eta * rx, [-eta * R for R in rz], -eta * rt
+            d = solve_full(r1, r2, r3, Ys, rkap)
+            for _ in range(REFINE):  # iterative refinement on the whole Newton system
+                dx, ds, dz, dtau, dkap = d
+                Adx = cp_.forward(dx)
+                e1 = r1 - (Hx(dx) - cp_.adjoint(dz) + c * dtau)
+                e2 = [r2[k] - (ds[k] - Adx[k] - C0[k] * dtau) for k in range(ncn)]
+                e3 = r3 - (dkap + float(cHx @ dx) + sum(
+                    float(np.sum(C0[k] * dz[k])) for k in range(ncn)) - xHx / tau**2 * dtau)
+                e4 = [Ys[k] - (rtis[k].T @ ds[k] @ rtis[k] + nts[k][0].T @ dz[k] @ nts[k][0])
+                      for k in range(ncn)]
+                e5 = rkap - (kap * dtau + tau * dkap)
+                c_ = solve_full(e1, e2, e3, e4, e5)
+                d = (dx + c_[0], [ds[k] + c_[1][k] for k in range(ncn)],
+                     [dz[k] + c_[2][k] for k in range(ncn)], dtau + c_[3], dkap + c_[4])
+            return d
+
+        def step_len(ds, dz, dtau, dkap):
+            a = math.inf
+            for k in range(ncn):
+                r, rti, lam = nts[k]
+                a = min(a, _max_step(lam, rti.T @ ds[k] @ rti), _max_step(lam, r.T @ dz[k] @ r))
+            if dtau < 0:
+                a = min(a, -tau / dtau)
+            if dkap < 0:
+                a = min(a, -kap / dkap)
+            return a
+
+        # predictor (affine scaling)
+        rc_a = [-np.diag(lam**2) for _, _, lam in nts]
+        dxa, dsa, dza, dta, dka = direction(1.0, rc_a, -tau * kap)
+        aa = min(1.0, step_len(dsa, dza, dta, dka))
+        sigma = (1.0 - aa) ** 3
+        # corrector: sigma mu I - lambda o lambda - (ds~ o dz~)
+        rcs = []
+        for k in range(ncn):
+            r, rti, lam = nts[k]
+            dst = rti.T @ dsa[k] @ rti
+            dzt = r.T @ dza[k] @ r
+            J = (dst @ dzt + dzt @ dst) / 2
+            rcs.append(sigma * mu * np.eye(len(lam)) - np.diag(lam**2) - J)
+        dx, ds, dz, dtau, dkap = direction(1.0 - sigma, rcs, sigma * mu - tau * kap - dta * dka)
+        a = min(1.0, STEP * step_len(ds, dz, dtau, dkap))
+        x = x + a * dx
+        s = [(S + a * D + (S + a * D).T) / 2 for S, D in zip(s, ds, strict=True)]
+        z = [(Z + a * D + (Z + a * D).T) / 2 for Z, D in zip(z, dz, strict=True)]
+        tau = tau + a * dtau
+        kap = kap + a * dkap
+        if a < 1e-10:
+            msg = "step too short"
+            break
+    solve_time = time.perf_counter() - t0
+    groups: list[str] = []
+    if status == "optimal":
+        xs, ss, zs = x / tau, [S / tau for S in s], [Z / tau for Z in z]
+    elif status == "infeasible":
+        xs, ss, zs = x, s, z
+        w = [float(np.trace(Z)) for Z in z]
+        tot = sum(w)
+        groups = sorted({cn.group for cn, wi in zip(cones, w, strict=True) if wi > 1e-6 * tot})
+    else:
+        _, xs, ss, zs, res, _ = best
+        if max(res["primal"], res["dual"], min(res["gap"], res["gap_rel"])) <= REDUCED_TOL:
+            status = "optimal_inaccurate"
+    obj = float(0.5 * xs @ Hx(xs) + c @ xs) + cp_.problem.constant
+    return NativeResult(status, xs, ss, zs, cp_.values(xs), obj, it, solve_time, res, groups, msg)

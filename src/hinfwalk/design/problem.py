@@ -1,0 +1,424 @@
+"""The synthesis problems as data: variables, affine block LMIs, objective.
+
+A :class:`Problem` states one semidefinite program of the family the designs need:
+
+* **variables** (:class:`Variable`): symmetric matrices (``P``), full matrices (``U``)
+  and scalars (``gamma``, ``eta``, ``eps_i``, slacks);
+* **block LMIs** (:class:`Lmi`): ``F(x) = F0 + sum of terms``, partitioned in blocks,
+  each term ``L X R`` (a matrix variable between constant factors: ``A P``, ``B U``,
+  ``C P``, ``N P``, ``N U``, ``P``), ``x G`` (a scalar times a constant block:
+  ``-gamma I``, ``eps M M^T``) or a constant ``G``, placed at a block ``(i, j)``;
+  off-diagonal terms are mirrored, diagonal ones either symmetrized
+  (``he=True``: ``He(A P) = A P + P A^T``) or symmetric as written; the constraint is
+  ``F(x) <= -margin I`` (``sense="<<"``) or ``F(x) >= margin I`` (``sense=">>"``);
+  scalar inequalities are 1 x 1 LMIs;
+* the **objective** ``sum <C_v, X_v> + sum_q beta_q ||L_q X R_q||_F^2`` (linear plus
+  the paper's ``beta tr(U^T U)``).
+
+Every backend reads the same description: :mod:`hinfwalk.design.backends.cvxpy_backend`
+turns it into CVXPY constraints (any solver CVXPY has), :mod:`hinfwalk.design.backends.native`
+solves it with its own interior-point method, and :meth:`Lmi.value` evaluates it with
+numbers (the certificate's LMI margin, the tests). :func:`brl_problem` states problems
+(14) and (21) with the optional bounds; ``docs/solver.md`` says how to add a problem.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hinfwalk.design.scaling import Scaling
+
+__all__ = [
+    "BOUND_SAFETY",
+    "Lmi",
+    "Problem",
+    "Term",
+    "Variable",
+    "brl_problem",
+    "lmi13_spec",
+    "lmi15_spec",
+]
+
+#: The gain, torque, conditioning and pole bounds enter the SDP tightened by this
+#: relative amount, so that the returned K meets the stated bound despite the
+#: solver's feasibility tolerance (measured violations ~1e-6 without it).
+BOUND_SAFETY = 1e-5
+
+
+@dataclass(frozen=True)
+class Variable:
+    """A decision variable: ``kind`` is ``"symmetric"``, ``"full"`` or ``"scalar"``."""
+
+    name: str
+    shape: tuple[int, int]
+    kind: str = "full"
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("symmetric", "full", "scalar"):
+            raise ValueError(f"variable kind must be symmetric, full or scalar, got {self.kind}")
+        if self.kind == "symmetric" and self.shape[0] != self.shape[1]:
+            raise ValueError(f"symmetric variable {self.name} must be square, got {self.shape}")
+        if self.kind == "scalar" and self.shape != (1, 1):
+            raise ValueError(f"scalar variable {self.name} must have shape (1, 1)")
+
+    @property
+    def size(self) -> int:
+        """Number of scalar coordinates (``n (n + 1) / 2`` for a symmetric one)."""
+        r, c = self.shape
+        return r * (r + 1) // 2 if self.kind == "symmetric" else r * c
+
+
+@dataclass(frozen=True)
+class Term:
+    """One term of a block LMI, placed at block ``(row, col)``.
+
+    ``var`` names a matrix variable (the term is ``L X R``), a scalar variable (the term
+    is ``x G``) or is ``None`` (the constant ``G``). For ``row != col`` the transpose is
+    placed at ``(col, row)``; for ``row == col`` the term is symmetrized (``he=True``:
+    ``T + T^T``) or must be symmetric itself (``he=False``).
+    """
+
+    row: int
+    col: int
+    var: str | None
+    L: np.ndarray | None = None
+    R: np.ndarray | None = None
+    G: np.ndarray | None = None
+    he: bool = False
+
+
+@dataclass
+class Lmi:
+    """``F(x) = sum of terms`` in blocks of sizes ``sizes``; ``F <= -margin I`` or ``>= margin I``.
+
+    Parameters
+    ----------
+    name
+        What the LMI states (an equation number), used in messages.
+    sizes
+        Block sizes (rows = columns).
+    sense
+        ``"<<"``: ``F(x) <= -margin I``; ``">>"``: ``F(x) >= margin I``.
+    margin
+        Margin of a strict inequality (0: non-strict).
+    group
+        Which part of the problem it belongs to (``"brl"``, ``"max_gain"``, ...): the
+        name an infeasibility message gives.
+    """
+
+    name: str
+    sizes: Sequence[int]
+    sense: str = "<<"
+    margin: float = 0.0
+    group: str = "brl"
+    terms: list[Term] = field(default_factory=list)
+
+    @property
+    def dim(self) -> int:
+        return int(sum(self.sizes))
+
+    def offsets(self) -> np.ndarray:
+        return np.concatenate([[0], np.cumsum(self.sizes)]).astype(int)
+
+    # -- building -------------------------------------------------------------
+    def mat(self, row: int, col: int, var: str, L=None, R=None, *, he: bool = False,
+            shape: tuple[int, int] | None = None) -> Lmi:
+        """Add ``L X R`` (``L``, ``R`` default to identities of ``shape``)."""
+        if L is None or R is None:
+            if shape is None:
+                raise ValueError("give L and R, or the variable's shape")
+            L = np.eye(shape[0]) if L is None else L
+            R = np.eye(shape[1]) if R is None else R
+        self.terms.append(Term(row, col, var, L=np.asarray(L, float), R=np.asarray(R, float),
+                               he=he))
+        return self
+
+    def scalar(self, row: int, col: int, var: str, G) -> Lmi:
+        """Add ``x G``."""
+        self.terms.append(Term(row, col, var, G=np.atleast_2d(np.asarray(G, float))))
+        return self
+
+    def const(self, row: int, col: int, G) -> Lmi:
+        """Add the constant ``G``."""
+        self.terms.append(Term(row, col, None, G=np.atleast_2d(np.asarray(G, float))))
+        return self
+
+    # -- evaluating -----------------------------------------------------------
+    def blocks(self, values: Mapping[str, Any]) -> list[list[Any]]:
+        """The blocks of ``F`` at ``values`` (numbers or CVXPY expressions)."""
+        k = len(self.sizes)
+        acc: list[list[Any]] = [[None] * k for _ in range(k)]
+
+        def add(i, j, v):
+            acc[i][j] = v if acc[i][j] is None else acc[i][j] + v
+
+        for t in self.terms:
+            if t.var is None:
+                v = t.G
+            elif t.G is not None:
+                v = values[t.var] * t.G
+            else:
+                v = t.L @ values[t.var] @ t.R
+            if t.row == t.col:
+                add(t.row, t.row, v + v.T if t.he else v)
+            else:
+                add(t.row, t.col, v)
+                add(t.col, t.row, v.T)
+        for i in range(k):
+            for j in range(k):
+                if acc[i][j] is None:
+                    acc[i][j] = np.zeros((self.sizes[i], self.sizes[j]))
+        return acc
+
+    def value(self, values: Mapping[str, Any]) -> Any:
+        """``F`` at ``values``: an array for numbers, a CVXPY expression otherwise."""
+        from hinfwalk.design.lmi import bmat
+
+        b = self.blocks(values)
+        if len(b) == 1:
+            v = b[0][0]
+            return np.asarray(v, float) if not _is_expr(v) else v
+        return bmat(b)
+
+    def slack(self, values: Mapping[str, Any]) -> np.ndarray:
+        """The cone element ``s = sign F - margin I`` (numbers; PSD when the LMI holds)."""
+        F = np.asarray(self.value(values), float)
+        sg = -1.0 if self.sense == "<<" else 1.0
+        return sg * (F + F.T) / 2 - self.margin * np.eye(self.dim)
+
+
+def _is_expr(x: Any) -> bool:
+    import cvxpy as cp
+
+    return isinstance(x, cp.Expression)
+
+
+@dataclass
+class Problem:
+    """An SDP of the design family: minimize the objective subject to every LMI.
+
+    Attributes
+    ----------
+    name
+        What it is (``"problem (14)"``), used in messages.
+    variables
+        Decision variables, in order.
+    lmis
+        The constraints.
+    linear
+        ``{var: C}``: the linear objective ``sum <C, X>`` (a float for a scalar).
+    quadratic
+        ``[(var, beta, L, R)]``: ``sum beta ||L X R||_F^2``.
+    constant
+        A constant added to the objective (reported values only).
+    """
+
+    name: str
+    variables: list[Variable] = field(default_factory=list)
+    lmis: list[Lmi] = field(default_factory=list)
+    linear: dict[str, Any] = field(default_factory=dict)
+    quadratic: list[tuple[str, float, np.ndarray, np.ndarray]] = field(default_factory=list)
+    constant: float = 0.0
+
+    def var(self, name: str, shape: tuple[int, int] = (1, 1), kind: str = "scalar") -> str:
+        if any(v.name == name for v in self.variables):
+            raise ValueError(f"variable {name} declared twice")
+        self.variables.append(Variable(name, tuple(shape), kind))
+        return name
+
+    def variable(self, name: str) -> Variable:
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise KeyError(name)
+
+    def add(self, lmi: Lmi) -> Lmi:
+        self.lmis.append(lmi)
+        return lmi
+
+    def scalar_ge(self, coefs: Mapping[str, float], rhs: float, *, name: str,
+                  group: str = "brl") -> Lmi:
+        """``sum coefs[v] v >= rhs`` as a 1 x 1 LMI."""
+        lm = Lmi(name, [1], ">>", 0.0, group)
+        for v, c in coefs.items():
+            lm.scalar(0, 0, v, [[float(c)]])
+        if rhs:
+            lm.const(0, 0, [[-float(rhs)]])
+        return self.add(lm)
+
+    def objective(self, values: Mapping[str, Any]) -> Any:
+        """The objective at ``values`` (numbers or CVXPY expressions)."""
+        import cvxpy as cp
+
+        out: Any = self.constant
+        for v, Cm in self.linear.items():
+            X = values[v]
+            if self.variable(v).kind == "scalar":
+                out = out + float(Cm) * X
+            elif _is_expr(X):
+                out = out + cp.sum(cp.multiply(Cm, X))
+            else:
+                out = out + float(np.sum(Cm * X))
+        for v, b, L, R in self.quadratic:
+            X = values[v]
+            Y = L @ X @ R
+            out = out + b * (cp.sum_squares(Y) if _is_expr(Y) else float(np.sum(Y * Y)))
+        return out
+
+    def n_scalar(self) -> int:
+        """Scalar decision variables counted as CVXPY does (``n * n`` for a symmetric one)."""
+        return int(sum(v.shape[0] * v.shape[1] for v in self.variables))
+
+
+# --------------------------------------------------------------------------------------
+# The paper's LMIs
+# --------------------------------------------------------------------------------------
+
+
+def lmi13_spec(A_r, B, A_rho, C, *, margin: float = 0.0) -> Lmi:
+    """The Bounded-Real-Lemma LMI (13) in ``P``, ``U``, ``gamma`` (``< 0``).
+
+    ``[[He(A_r P + B U), A_rho, (C P)^T], [A_rho^T, -gamma I, 0], [C P, 0, -gamma I]]``.
+    """
+    n, s, p = A_r.shape[0], A_rho.shape[1], C.shape[0]
+    lm = Lmi("LMI (13)", [n, s, p], "<<", margin, "brl")
+    lm.mat(0, 0, "P", A_r, np.eye(n), he=True)  # He(A_r P)       (13)
+    lm.mat(0, 0, "U", B, np.eye(n), he=True)  # He(B U)
+    lm.const(0, 1, A_rho)  # A_rho
+    lm.mat(2, 0, "P", C, np.eye(n))  # C P
+    lm.scalar(1, 1, "gamma", -np.eye(s))  # -gamma I
+    lm.scalar(2, 2, "gamma", -np.eye(p))  # -gamma I
+    return lm
+
+
+def lmi15_spec(A_r, B, A_rho, C, unc, *, margin: float = 0.0) -> Lmi:
+    """Theorem 1's LMI (15) in ``P``, ``U``, ``gamma``, ``eps1..eps3`` (``< 0``).
+
+    Blocks ``r, rho, z, N1 P, N2 U, N3`` of sizes ``n, s, p, k1, k2, k3``; the (1, 1)
+    block is ``Pi = He(A_r P + B U) + sum eps_i M_i M_i^T``.
+    """
+    n, s, p = A_r.shape[0], A_rho.shape[1], C.shape[0]
+    M1, N1, M2, N2, M3, N3 = unc.M1, unc.N1, unc.M2, unc.N2, unc.M3, unc.N3
+    k1, k2, k3 = N1.shape[0], N2.shape[0], N3.shape[0]
+    lm = Lmi("LMI (15)", [n, s, p, k1, k2, k3], "<<", margin, "brl")
+    lm.mat(0, 0, "P", A_r, np.eye(n), he=True)  # Pi: He(A_r P + B U)   (15)
+    lm.mat(0, 0, "U", B, np.eye(n), he=True)
+    lm.scalar(0, 0, "eps1", M1 @ M1.T)  # + eps_i M_i M_i^T
+    lm.scalar(0, 0, "eps2", M2 @ M2.T)
+    lm.scalar(0, 0, "eps3", M3 @ M3.T)
+    lm.const(0, 1, A_rho)  # A_rho
+    lm.mat(2, 0, "P", C, np.eye(n))  # C P
+    lm.mat(3, 0, "P", N1, np.eye(n))  # N1 P
+    lm.mat(4, 0, "U", N2, np.eye(n))  # N2 U
+    lm.const(5, 1, N3)  # N3
+    lm.scalar(1, 1, "gamma", -np.eye(s))  # -gamma I
+    lm.scalar(2, 2, "gamma", -np.eye(p))
+    lm.scalar(3, 3, "eps1", -np.eye(k1))  # -eps_i I
+    lm.scalar(4, 4, "eps2", -np.eye(k2))
+    lm.scalar(5, 5, "eps3", -np.eye(k3))
+    return lm
+
+
+def brl_problem(
+    As, Bs, Rs, Cs, us, sc: Scaling, *, robust: bool, alpha: float, beta: float,
+    max_gain: float | None = None, max_torque: np.ndarray | None = None,
+    max_cond: float | None = None, p_max: float | None = None,
+    ellipsoid_points: np.ndarray | None = None, max_pole: float | None = None,
+    eta_min: float = 0.0, margin: float = 1e-8, objective: str = "paper",
+) -> Problem:
+    """Problem (14) (or (21) with ``robust``) with the optional bounds, in scaled data.
+
+    The data ``As .. us`` are those of ``sc.scale_data``; the variables are the scaled
+    ``P~, U~, gamma~, eta~ (= eta / kappa), eps~`` of :class:`Scaling`, and each bound
+    is stated on the original ``P = kappa T P~ T``, ``U = kappa S U~ T`` (the derivation
+    of each bound is in ``docs/design.md``, B1-B5).
+    """
+    n = As.shape[0]
+    m = Bs.shape[1]
+    kap = sc.kappa
+    T, S = np.asarray(sc.T, float), np.asarray(sc.S, float)
+    Tm, Sm = np.diag(T), np.diag(S)
+    name = ("problem (21) (robust H-infinity, LMI (15))" if robust
+            else "problem (14) (H-infinity, LMI (13))")
+    pb = Problem(name)
+    pb.var("P", (n, n), "symmetric")
+    pb.var("U", (m, n), "full")
+    pb.var("gamma")
+    pb.var("eta")
+    if robust:
+        for i in (1, 2, 3):
+            pb.var(f"eps{i}")
+        pb.add(lmi15_spec(As, Bs, Rs, Cs, us, margin=margin))  # (15) < 0
+    else:
+        pb.add(lmi13_spec(As, Bs, Rs, Cs, margin=margin))  # (13) < 0
+    # P > eta I  (P = kappa T P~ T, eta = kappa eta~):  P~ - eta~ T^-2 >= 0
+    pb.add(Lmi("P > eta I", [n], ">>", 0.0, "brl")
+           .mat(0, 0, "P", 0.5 * np.eye(n), np.eye(n), he=True)
+           .scalar(0, 0, "eta", -np.diag(1.0 / T**2)))
+    pb.scalar_ge({"eta": 1.0}, max(margin, eta_min), name="eta > 0")
+    pb.scalar_ge({"gamma": 1.0}, margin, name="gamma > 0")
+    if robust:
+        for i in (1, 2, 3):
+            pb.scalar_ge({f"eps{i}": 1.0}, margin, name=f"eps{i} > 0")
+    if max_gain is not None:
+        # ||U||_2 <= k eta and P >= eta I  =>  ||K||_2 <= k           (docs/design.md, B1)
+        # (slack g: the LMI keeps O(1) data and the bound is one linear row, which stays
+        # well conditioned when the bound is huge and inactive)
+        pb.var("gain_slack")
+        pb.add(Lmi("||U|| <= g", [m, n], ">>", 0.0, "max_gain")
+               .scalar(0, 0, "gain_slack", np.eye(m))
+               .scalar(1, 1, "gain_slack", np.eye(n))
+               .mat(0, 1, "U", Sm, Tm))  # [[g I, S U~ T], [., g I]] >= 0
+        pb.scalar_ge({"eta": float(max_gain) * (1 - BOUND_SAFETY), "gain_slack": -1.0}, 0.0,
+                     name="g <= max_gain eta", group="max_gain")
+    if max_torque is not None:
+        ut = np.broadcast_to(np.asarray(max_torque, dtype=float), (m,)) * (1 - BOUND_SAFETY)
+        # [[u_i^2, U_i], [U_i^T, P]] >= 0, congruence diag(1, T^-1) and / kappa      (B2)
+        for i in range(m):
+            row = Sm[i : i + 1, :] * (math.sqrt(kap) / ut[i])
+            pb.add(Lmi(f"torque bound of joint {i}", [1, n], ">>", 0.0, "max_torque")
+                   .const(0, 0, [[1.0]])
+                   .mat(0, 1, "U", row, np.eye(n))  # (S U~)_i sqrt(kappa) / u_i
+                   .mat(1, 1, "P", 0.5 * np.eye(n), np.eye(n), he=True))  # P~
+    if max_cond is not None:
+        # eta I <= P <= max_cond eta I  =>  cond(P) <= max_cond            (B3)
+        pb.add(Lmi("P <= max_cond eta I", [n], ">>", 0.0, "max_cond")
+               .scalar(0, 0, "eta", float(max_cond) * (1 - BOUND_SAFETY) * np.eye(n))
+               .mat(0, 0, "P", -0.5 * Tm, Tm, he=True))
+    if p_max is not None:
+        pb.add(Lmi("P <= p_max I", [n], ">>", 0.0, "p_max")
+               .const(0, 0, (float(p_max) / kap) * np.eye(n))
+               .mat(0, 0, "P", -0.5 * Tm, Tm, he=True))
+    if ellipsoid_points is not None:
+        pts = np.atleast_2d(np.asarray(ellipsoid_points, dtype=float))
+        for k, r0 in enumerate(pts):
+            rt = (r0 / T).reshape(-1, 1)
+            # r0^T P^-1 r0 <= 1: [[kappa, rt^T], [rt, P~]] >= 0                 (B4)
+            pb.add(Lmi(f"ellipsoid point {k}", [1, n], ">>", 0.0, "ellipsoid_points")
+                   .const(0, 0, [[kap]]).const(1, 0, rt)
+                   .mat(1, 1, "P", 0.5 * np.eye(n), np.eye(n), he=True))
+    if max_pole is not None:
+        # disk region |lambda| <= w: [[-w P, A P + B U], [., -w P]] < 0          (B5)
+        w = float(max_pole) * (1 - BOUND_SAFETY) * sc.tau
+        pb.add(Lmi("pole disk", [n, n], "<<", margin, "max_pole")
+               .mat(0, 0, "P", -0.5 * w * np.eye(n), np.eye(n), he=True)
+               .mat(1, 1, "P", -0.5 * w * np.eye(n), np.eye(n), he=True)
+               .mat(0, 1, "P", As, np.eye(n))
+               .mat(0, 1, "U", Bs, np.eye(n)))
+    if objective == "paper":
+        # alpha gamma + beta tr(U^T U) - eta in the original coordinates         (14)
+        pb.linear = {"gamma": alpha * sc.c / sc.a, "eta": -kap}
+        if beta:
+            pb.quadratic = [("U", float(beta) * kap**2, Sm, Tm)]
+    elif objective == "gamma":
+        pb.linear = {"gamma": 1.0}
+    else:
+        from hinfwalk.errors import InputError
+
+        raise InputError(f"objective must be 'paper' or 'gamma', got {objective!r}")
+    return pb
