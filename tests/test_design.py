@@ -64,7 +64,7 @@ def test_certificate_on_random_models(method, seed):
         # the LMI at the returned variables is negative definite (scaled coordinates)
         assert ctrl.certificate.extra["lmi_margin_scaled"] < 0
         assert ctrl.solver.n_variables == (62 if method == "hinf" else 65)
-        assert ctrl.solver.iterations > 0 and ctrl.solver.name == "CLARABEL"
+        assert ctrl.solver.iterations > 0 and ctrl.solver.name == "NATIVE"  # the default
         np.testing.assert_allclose(ctrl.K, ctrl.extra["U"] @ np.linalg.inv(ctrl.extra["P"]),
                                    rtol=1e-6, atol=1e-9 * np.abs(ctrl.K).max())
 

@@ -177,7 +177,8 @@ def test_count_variables_matches_table2_convention():
 
 
 def test_solver_list_and_errors():
-    assert solver_list(None) == ["CLARABEL"]
+    assert solver_list(None) == ["NATIVE"]  # the default of the hinf / robust designs
+    assert solver_list("native,clarabel") == ["NATIVE", "CLARABEL"]
     assert solver_list("clarabel, scs") == ["CLARABEL", "SCS"]
     assert solver_list(["CVXOPT"]) == ["CVXOPT"]
     with pytest.raises(InputError, match="unknown SDP solver"):

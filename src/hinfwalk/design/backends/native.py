@@ -106,6 +106,7 @@ class _Cone:
     C0: np.ndarray
     mats: list[tuple[int, np.ndarray, np.ndarray]]  # (var index, Lf d x r, Rf c x d)
     scals: list[tuple[int, np.ndarray]]  # (var index, G symmetric d x d)
+    parts: list[tuple[int, int, int]] = field(default_factory=list)  # (lmi, start, size)
 
 
 @dataclass
@@ -144,6 +145,24 @@ class Compiled:
             for vi, G in cn.scals:
                 g[self.vars[vi].off] += float(np.sum(G * Z))
         return g
+
+    def split(self, mats: list[np.ndarray]) -> list[np.ndarray]:
+        """Per-cone matrices -> one block per LMI of the problem, in its order."""
+        out: list[Any] = [None] * len(self.problem.lmis)
+        for cn, X in zip(self.cones, mats, strict=True):
+            for li, a, sz in cn.parts:
+                out[li] = X[a:a + sz, a:a + sz].copy()
+        return out
+
+    def join(self, blocks: list[np.ndarray]) -> list[np.ndarray]:
+        """Inverse of :meth:`split` (off-diagonal parts of merged cones set to 0)."""
+        out = []
+        for cn in self.cones:
+            X = np.zeros((cn.d, cn.d))
+            for li, a, sz in cn.parts:
+                X[a:a + sz, a:a + sz] = blocks[li]
+            out.append(X)
+        return out
 
     def values(self, x: np.ndarray) -> dict[str, Any]:
         """``{name: value}`` of the variables at ``x``."""
@@ -231,6 +250,32 @@ def _grad(v: _VarInfo, G: np.ndarray) -> np.ndarray:
     return g
 
 
+def _merge_scalar_cones(cones: list[_Cone]) -> list[_Cone]:
+    """Every 1 x 1 cone (a scalar inequality) into one diagonal cone (fewer, larger
+    dense operations; the iterates stay diagonal on it in exact arithmetic)."""
+    small = [cn for cn in cones if cn.d == 1]
+    if len(small) < 2:
+        return cones
+    q = len(small)
+    C0 = np.zeros((q, q))
+    mats, scal, parts = [], {}, []
+    for i, cn in enumerate(small):
+        C0[i, i] = cn.C0[0, 0]
+        for vi, Lf, Rf in cn.mats:
+            L2 = np.zeros((q, Lf.shape[1]))
+            L2[i] = Lf[0]
+            R2 = np.zeros((Rf.shape[0], q))
+            R2[:, i] = Rf[:, 0]
+            mats.append((vi, L2, R2))
+        for vi, G in cn.scals:
+            G2 = scal.get(vi, np.zeros((q, q)))
+            G2[i, i] += G[0, 0]
+            scal[vi] = G2
+        parts.append((cn.parts[0][0], i, 1))
+    big = [cn for cn in cones if cn.d > 1]
+    return big + [_Cone("scalar inequalities", "brl", q, C0, mats, list(scal.items()), parts)]
+
+
 def compile_problem(pb: Problem) -> Compiled:
     """Turn a :class:`Problem` into the solver's data (full-size factors, merged terms)."""
     vars_: list[_VarInfo] = []
@@ -287,7 +332,9 @@ def compile_problem(pb: Problem) -> Compiled:
                     break
             else:
                 mats.append((k, Lf, Rf))
-        cones.append(_Cone(lm.name, lm.group, d, C0, mats, list(scal.items())))
+        cones.append(_Cone(lm.name, lm.group, d, C0, mats, list(scal.items()),
+                           [(len(cones), 0, d)]))
+    cones = _merge_scalar_cones(cones)
     c = np.zeros(N)
     for name, Cm in pb.linear.items():
         v = vars_[index[name]]
@@ -403,15 +450,16 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
         keep = lamH > 1e-14 * max(1.0, float(lamH.max()))
         Hhalf = np.sqrt(lamH[keep])[:, None] * QH[:, keep].T
 
-    if warm is not None and warm.status == "optimal" and len(warm.s) == len(cones) and \
-            all(S.shape[0] == cn.d for S, cn in zip(warm.s, cones, strict=True)):
+    if warm is not None and warm.status == "optimal" and len(warm.s) == len(cp_.problem.lmis) \
+            and warm.x.shape == (N,) and all(
+                S.shape[0] == lm.dim for S, lm in zip(warm.s, cp_.problem.lmis, strict=True)):
         x = warm.x.copy()
         sx = [cn.C0 + F for cn, F in zip(cones, cp_.forward(x), strict=True)]
         # push into the interior by a multiple of the identity sized on the earlier gap
         th = 1e-3
         s = [S + max(th, 2 * max(0.0, -np.linalg.eigvalsh(S)[0])) * np.eye(S.shape[0])
              for S in sx]
-        z = [Z + th * np.eye(Z.shape[0]) for Z in warm.z]
+        z = [Z + th * np.eye(Z.shape[0]) for Z in cp_.join(warm.z)]
         tau, kap = 1.0, th
     else:
         x = np.zeros(N)
@@ -628,12 +676,15 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
         xs, ss, zs = x / tau, [S / tau for S in s], [Z / tau for Z in z]
     elif status == "infeasible":
         xs, ss, zs = x, s, z
-        w = [float(np.trace(Z)) for Z in z]
+        zl = cp_.split(z)
+        w = [float(np.trace(Z)) for Z in zl]
         tot = sum(w)
-        groups = sorted({cn.group for cn, wi in zip(cones, w, strict=True) if wi > 1e-6 * tot})
+        groups = sorted({lm.group for lm, wi in zip(cp_.problem.lmis, w, strict=True)
+                         if wi > 1e-6 * tot})
     else:
         _, xs, ss, zs, res, _ = best
         if max(res["primal"], res["dual"], min(res["gap"], res["gap_rel"])) <= REDUCED_TOL:
             status = "optimal_inaccurate"
     obj = float(0.5 * xs @ Hx(xs) + c @ xs) + cp_.problem.constant
-    return NativeResult(status, xs, ss, zs, cp_.values(xs), obj, it, solve_time, res, groups, msg)
+    return NativeResult(status, xs, cp_.split(ss), cp_.split(zs), cp_.values(xs), obj, it,
+                        solve_time, res, groups, msg)
