@@ -58,7 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--method", default="robust", choices=["hinf", "robust", "clqr", "observer"])
     d.add_argument("--alpha", type=float)
     d.add_argument("--beta", type=float)
-    d.add_argument("--solver", default=None, help="CLARABEL (default), SCS, CVXOPT, MOSEK")
+    d.add_argument("--solver", default=None,
+                   help="native (default; the observer baseline uses CLARABEL), CLARABEL, SCS, "
+                   "CVXOPT, MOSEK, or a comma-separated fallback list")
     d.add_argument("--max-gain", type=float, help="bound on ||K||_2")
     d.add_argument(
         "--max-torque", type=float, nargs="+", help="torque bound, one value or one per joint"

@@ -141,8 +141,9 @@ def design(
         Weights of ``alpha gamma + beta tr(U^T U) - eta`` (defaults
         :data:`DEFAULT_ALPHA`, :data:`DEFAULT_BETA`).
     solver
-        ``"CLARABEL"`` (default), ``"SCS"``, ``"CVXOPT"``, ``"MOSEK"`` or a list tried in
-        order (fallback).
+        ``"native"`` (default: :mod:`hinfwalk.design.backends.native`; the observer
+        baseline, a CVXPY problem, then uses ``"CLARABEL"``), ``"CLARABEL"``, ``"SCS"``,
+        ``"CVXOPT"``, ``"MOSEK"`` or a list tried in order (fallback).
     tol
         Solver tolerance (gap and feasibility).
     max_gain

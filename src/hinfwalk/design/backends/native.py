@@ -46,9 +46,12 @@ __all__ = ["NativeResult", "compile_problem", "solve"]
 DEFAULT_TOL = 1e-8
 #: Default tolerance of the relative primal and dual residuals (the QR path reaches it
 #: on every design measured; the Cholesky path of large problems loses ~2 digits).
-DEFAULT_TOL_FEAS = 1e-8
+DEFAULT_TOL_FEAS = 1e-7
 #: An iterate that stalls within this is reported ``"optimal_inaccurate"``.
 REDUCED_TOL = 1e-5
+#: Relative size of ``A^*(z)`` against ``-<C0, z>`` at which a dual ray is accepted as a
+#: certificate of infeasibility: it excludes every feasible point of norm below 1e5.
+TOL_INFEAS = 1e-5
 #: Largest ``N * sum d_j^2`` (scaled-operator entries) solved through QR.
 QR_SIZE = 4_000_000
 #: Iterations without a better iterate after which the solve stops.
@@ -498,7 +501,8 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
                "pobj": pobj, "dobj": dobj}
         if verbose:
             print(f"{it:3d} pobj {pobj:+.8e} dobj {dobj:+.8e} pres {pres:.1e} dres {dres:.1e} "
-                  f"gap {gap:.1e} tau {tau:.1e} kap {kap:.1e}")
+                  f"gap {gap:.1e} tau {tau:.1e} kap {kap:.1e} <C0,z> {C0z:.1e} "
+                  f"|A*z| {np.linalg.norm(Atz):.1e} |x| {np.linalg.norm(x):.1e}")
         score = max(pres, dres, min(gap, gap_rel))
         if best is None or score < best[0]:
             best = (score, x / tau, [S / tau for S in s], [Z / tau for Z in z], dict(res), it)
@@ -509,11 +513,12 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
             msg = f"no progress in {STALL} iterations"
             break
         # infeasibility certificates (unnormalized iterate)
-        if C0z < 0:
-            if float(np.linalg.norm(Atz)) <= tol * -C0z * (1.0 + 0 * nc) and \
-                    math.sqrt(max(xHx, 0.0)) <= 1e6 * -C0z:
-                status, msg = "infeasible", "primal infeasible (dual certificate)"
-                break
+        # z >= 0 with ||A^*(z)|| <= t (-<C0, z>) proves <z, C0 + A(x)> < 0, i.e. no
+        # feasible x, for every ||x|| < 1 / t (scaled units, where designs have
+        # ||x|| = O(1..100))
+        if C0z < 0 and float(np.linalg.norm(Atz)) <= TOL_INFEAS * -C0z:
+            status, msg = "infeasible", "primal infeasible (dual certificate)"
+            break
         if cx < 0:
             As_ = math.sqrt(sum(float(np.sum((S - F) ** 2)) for S, F in zip(s, Ax, strict=True)))
             if As_ <= tol * -cx and float(np.linalg.norm(hx)) <= tol * -cx:

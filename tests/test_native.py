@@ -1,0 +1,331 @@
+"""The native interior-point solver against Clarabel, its structure and its certificates.
+
+Independent routes: the Schur complement built from the Kronecker structure against
+one assembled column by column from the operator; the optimum against Clarabel (through
+CVXPY) on the same :class:`~hinfwalk.design.problem.Problem`; KKT conditions evaluated
+from :meth:`Lmi.slack` (numbers, not the solver's compiled operator); infeasibility
+against Clarabel's status and a bound known to be too tight; unit changes against the
+exact maps of the optimal gain.
+
+``HINFWALK_NATIVE_CASES`` (default 12) sets the number of random problems per family;
+200 per family was run once for docs/solver.md (about 3 min on this machine).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import warnings
+
+import numpy as np
+import pytest
+
+from hinfwalk.design.api import design, random_model
+from hinfwalk.design.backends import native
+from hinfwalk.design.backends.cvxpy_backend import to_cvxpy
+from hinfwalk.design.problem import Lmi, Problem, brl_problem
+from hinfwalk.design.scaling import Scaling
+from hinfwalk.errors import InfeasibleError, NotStabilizableError
+
+CASES = int(os.environ.get("HINFWALK_NATIVE_CASES", "12"))
+FAMILIES = ["hinf", "robust", "max_gain", "max_torque", "max_cond", "p_max",
+            "ellipsoid_points", "max_pole"]
+
+
+def _random_problem(family: str, seed: int) -> Problem:
+    """A small random instance (n = 2 or 4) of a family, bounds drawn over decades so
+    that some instances are infeasible."""
+    rng = np.random.default_rng(1000 * FAMILIES.index(family) + seed)
+    n_dof = int(rng.integers(1, 3))
+    m = int(rng.integers(1, 3))
+    model = random_model(seed, n_dof=n_dof, m=m, s=2, unstable=bool(rng.integers(0, 2)))
+    robust = family == "robust" or (family not in ("hinf",) and bool(rng.integers(0, 2)))
+    unc = model.uncertainty if robust else None
+    kw: dict = {"max_cond": 1e3}
+    n = model.n_active
+    if family == "max_gain":
+        kw["max_gain"] = float(10 ** rng.uniform(-1, 2.5))
+    elif family == "max_torque":
+        kw["max_torque"] = 10 ** rng.uniform(-1.5, 1.5, size=m)
+    elif family == "max_cond":
+        kw["max_cond"] = float(10 ** rng.uniform(0.05, 3))
+    elif family == "p_max":
+        kw["p_max"] = float(10 ** rng.uniform(-3, 1))
+    elif family == "ellipsoid_points":
+        kw["ellipsoid_points"] = rng.normal(size=(2, n)) * 10 ** rng.uniform(-2, 1)
+    elif family == "max_pole":
+        kw["max_pole"] = float(10 ** rng.uniform(0, 2.5))
+    sc = Scaling.for_model(model.A_r, model.B, model.A_rho, model.C, unc)
+    As, Bs, Rs, Cs, us = sc.scale_data(model.A_r, model.B, model.A_rho, model.C, unc)
+    return brl_problem(As, Bs, Rs, Cs, us, sc, robust=robust, alpha=1.0,
+                       beta=float(10 ** rng.uniform(-4, -1)), **kw)
+
+
+def _clarabel(pb: Problem):
+    prob, vs = to_cvxpy(pb)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            prob.solve(solver="CLARABEL", tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9,
+                       max_iter=200)
+        except Exception:  # noqa: BLE001 - a Clarabel failure is counted, not compared
+            return "error", None
+    return str(prob.status), prob.value
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_native_matches_clarabel_on_random_problems(family):
+    """Same status (optimal / infeasible) and the same optimum to 1e-6 relative.
+
+    Clarabel is asked for 1e-9, the native solver stops at 1e-8 (gap), 1e-7 (residuals);
+    measured agreement 1e-10..1e-8, so 1e-6 leaves two decades. Instances on which
+    Clarabel gives neither "optimal" nor "infeasible" (inaccurate or failed, on
+    nearly infeasible bounds) are not compared; at most a quarter may be such.
+    """
+    compared, skipped, infeasible = 0, 0, 0
+    for seed in range(CASES):
+        pb = _random_problem(family, seed)
+        res = native.solve(pb)
+        st, val = _clarabel(pb)
+        if st not in ("optimal", "infeasible"):
+            skipped += 1
+            continue
+        compared += 1
+        assert res.status == st, (family, seed, res.status, st, res.message)
+        if st == "optimal":
+            assert abs(res.objective - val) <= 1e-6 * max(1.0, abs(val)), (family, seed)
+        else:
+            infeasible += 1
+            _check_certificate(pb, res)
+    assert skipped <= CASES // 4, f"Clarabel failed on {skipped} of {CASES}"
+    assert compared >= CASES - CASES // 4
+
+
+def test_some_random_bounds_are_infeasible():
+    """The bound families above do contain infeasible instances (so the status check
+    compares both answers), detected by both solvers."""
+    found = 0
+    for seed in range(CASES):
+        pb = _random_problem("max_gain", seed)
+        res = native.solve(pb)
+        if res.status == "infeasible":
+            _check_certificate(pb, res)
+            # Clarabel never calls it optimal
+            assert _clarabel(pb)[0] in ("infeasible", "infeasible_inaccurate", "error")
+            found += 1
+    assert found >= 1
+
+
+def _check_certificate(pb, res):
+    """z >= 0, ||A^*(z)|| <= 1e-5 (-<C0, z>): no feasible x with ||x|| < 1e5."""
+    cp_ = native.compile_problem(pb)
+    zc = cp_.join(res.z)
+    assert min(float(np.linalg.eigvalsh(Z)[0]) for Z in zc) >= -1e-12 * max(
+        float(np.abs(Z).max()) for Z in zc)
+    c0z = sum(float(np.sum(cn.C0 * Z)) for cn, Z in zip(cp_.cones, zc, strict=True))
+    assert c0z < 0
+    assert np.linalg.norm(cp_.adjoint(zc)) <= native.TOL_INFEAS * -c0z
+
+
+def _kkt(pb: Problem, res: native.NativeResult) -> dict[str, float]:
+    """KKT residuals from the description with numbers (Lmi.slack), not the solver."""
+    vals = res.values
+    s = [lm.slack(vals) for lm in pb.lmis]
+    z = res.z
+    pmin = min(float(np.linalg.eigvalsh(S)[0]) for S in s)
+    dmin = min(float(np.linalg.eigvalsh((Z + Z.T) / 2)[0]) for Z in z)
+    gap = sum(float(np.sum(S * Z)) for S, Z in zip(s, z, strict=True))
+    # stationarity: d/dx_k [objective - sum <z_j, s_j(x)>] = 0, by exact differences
+    # (s_j is affine in x; the objective is quadratic, so central differences are exact)
+    cp_ = native.compile_problem(pb)
+    x = res.x
+    grad = np.zeros_like(x)
+    for k in range(x.size):
+        e = np.zeros_like(x)
+        e[k] = 1.0
+        vp, vm = cp_.values(x + e), cp_.values(x - e)
+        dobj = (pb.objective(vp) - pb.objective(vm)) / 2
+        dlag = sum(float(np.sum(Z * (lm.slack(vp) - lm.slack(vm)) / 2))
+                   for lm, Z in zip(pb.lmis, z, strict=True))
+        grad[k] = dobj - dlag
+    scale = 1.0 + max(float(np.linalg.norm(Z)) for Z in z)
+    return {"pmin": pmin, "dmin": dmin, "gap": gap, "stat": float(np.linalg.norm(grad)) / scale,
+            "obj": abs(res.objective)}
+
+
+@pytest.mark.parametrize("family", ["hinf", "robust", "max_torque", "max_pole"])
+def test_kkt_residuals_and_gap(family):
+    """Primal slack and dual PSD, complementarity <s, z> and stationarity small.
+
+    The slack is recomputed from x (not the iterate's s): its smallest eigenvalue may
+    be ~-1e-9 (residual 1e-9 on O(1) data), within the strict-inequality margin 1e-8,
+    so every LMI still holds strictly: bound -1e-8. The gap and stationarity are
+    measured ~1e-7 / 1e-8 relative: bound 1e-6."""
+    for seed in range(3):
+        pb = _random_problem(family, seed)
+        res = native.solve(pb)
+        if res.status != "optimal":
+            continue
+        k = _kkt(pb, res)
+        assert k["pmin"] >= -1e-8 and k["dmin"] >= -1e-9, k
+        assert k["gap"] <= 1e-6 * max(1.0, k["obj"]), k
+        assert k["stat"] <= 1e-6, k
+
+
+def test_schur_complement_from_structure_equals_assembled():
+    """M from Kronecker products == sum_k A^*(V A(e_k) V) column by column; G^T G == M."""
+    rng = np.random.default_rng(3)
+    pb = Problem("structure test")
+    pb.var("P", (3, 3), "symmetric")
+    pb.var("U", (2, 3), "full")
+    pb.var("g")
+    A, B, N = rng.normal(size=(3, 3)), rng.normal(size=(3, 2)), rng.normal(size=(2, 2))
+    lm = Lmi("t", [3, 2, 2], "<<", 1e-8)
+    lm.mat(0, 0, "P", A, np.eye(3), he=True).mat(0, 0, "U", B, np.eye(3), he=True)
+    lm.mat(1, 0, "U", N, np.eye(3)).mat(2, 0, "P", rng.normal(size=(2, 3)), np.eye(3))
+    lm.scalar(1, 1, "g", -np.eye(2)).scalar(2, 2, "g", -np.eye(2)).const(2, 1, N)
+    pb.add(lm)
+    pb.add(Lmi("p", [3], ">>").mat(0, 0, "P", 0.5 * np.eye(3), np.eye(3), he=True))
+    pb.scalar_ge({"g": 1.0}, 0.0, name="g >= 0")
+    pb.scalar_ge({"g": -1.0}, -5.0, name="g <= 5")
+    pb.linear = {"g": 1.0}
+    pb.quadratic = [("U", 0.3, np.diag([1.0, 2.0]), np.eye(3))]
+    cp_ = native.compile_problem(pb)
+    rtis = [rng.normal(size=(cn.d, cn.d)) for cn in cp_.cones]
+    Vs = [R @ R.T for R in rtis]
+    M = cp_.schur(Vs)
+    cols = []
+    for k in range(cp_.N):
+        e = np.zeros(cp_.N)
+        e[k] = 1.0
+        F = cp_.forward(e)
+        cols.append(cp_.adjoint([V @ f @ V for V, f in zip(Vs, F, strict=True)]) + cp_.H @ e)
+    Mb = np.array(cols).T
+    np.testing.assert_allclose(M, Mb, rtol=1e-11, atol=1e-11 * np.abs(Mb).max())
+    G = cp_.scaled_operator(rtis)
+    np.testing.assert_allclose(G.T @ G + cp_.H, Mb, rtol=1e-11, atol=1e-11 * np.abs(Mb).max())
+    # the compiled operator is the description evaluated with numbers
+    x = rng.normal(size=cp_.N)
+    for S, lmi in zip(cp_.split([cn.C0 + F for cn, F in zip(cp_.cones, cp_.forward(x),
+                                                              strict=True)]),
+                      pb.lmis, strict=True):
+        np.testing.assert_allclose(S, lmi.slack(cp_.values(x)), atol=1e-12)
+
+
+def test_warm_start_same_solution_fewer_iterations():
+    pb = _random_problem("robust", 1)
+    cold = native.solve(pb)
+    assert cold.status == "optimal"
+    again = native.solve(pb, warm=cold)
+    assert again.status == "optimal" and again.iterations < cold.iterations
+    assert abs(again.objective - cold.objective) <= 1e-7 * max(1.0, abs(cold.objective))
+    # a neighbouring problem of a sweep (alpha changed by 10 %)
+    pb2 = _random_problem("robust", 1)
+    pb2.linear = {k: v * (1.1 if k == "gamma" else 1.0) for k, v in pb2.linear.items()}
+    c2, w2 = native.solve(pb2), native.solve(pb2, warm=cold)
+    assert w2.status == "optimal" and w2.iterations < c2.iterations
+    assert abs(w2.objective - c2.objective) <= 1e-7 * max(1.0, abs(c2.objective))
+
+
+def test_infeasible_bound_detected_and_named():
+    """A gain bound far below any stabilizing gain: the native certificate says
+    infeasible, and design() names the bound."""
+    model = random_model(0)
+    sc = Scaling.for_model(model.A_r, model.B, model.A_rho, model.C)
+    As, Bs, Rs, Cs, us = sc.scale_data(model.A_r, model.B, model.A_rho, model.C)
+    pb = brl_problem(As, Bs, Rs, Cs, us, sc, robust=False, alpha=1.0, beta=1e-3,
+                     max_gain=1e-3, max_cond=1e3)
+    res = native.solve(pb)
+    assert res.status == "infeasible"
+    assert "max_gain" in res.infeasible_groups
+    _check_certificate(pb, res)
+    with pytest.raises(InfeasibleError, match="max_gain"):
+        design(model, "hinf", max_gain=1e-3, rate=None)
+
+
+def test_unstabilizable_pair_infeasible():
+    """An unstable mode the input cannot reach: design() stops at the PBH test, and the
+    SDP itself (built anyway) is reported infeasible by the native solver."""
+    model = random_model(0, n_dof=1, m=1, s=2)
+    A = np.diag([1.0, -1.0])
+    B = np.array([[0.0], [1.0]])
+    bad = dataclasses.replace(model, A_r=A, B=B)
+    with pytest.raises(NotStabilizableError):
+        design(bad, "hinf", rate=None)
+    sc = Scaling.identity(2, 1)
+    pb = brl_problem(A, B, bad.A_rho, bad.C, None, sc, robust=False, alpha=1.0, beta=1e-3,
+                     max_cond=1e3)
+    res = native.solve(pb)
+    assert res.status == "infeasible"
+    _check_certificate(pb, res)
+    assert _clarabel(pb)[0] in ("infeasible", "error")  # Clarabel fails here (measured)
+
+
+# ------------------------------------------------------------------------------ units
+
+
+def _change(m, kind, s):
+    u = m.uncertainty
+    if kind == "inputs":  # u in s-times smaller units
+        return dataclasses.replace(m, B=m.B / s, uncertainty=dataclasses.replace(u, N2=u.N2 / s))
+    if kind == "outputs":
+        return dataclasses.replace(m, C=m.C * s)
+    if kind == "static":
+        return dataclasses.replace(m, A_rho=m.A_rho / s,
+                                   uncertainty=dataclasses.replace(u, N3=u.N3 / s))
+    if kind == "time":
+        return dataclasses.replace(
+            m, A_r=m.A_r * s, B=m.B * s, A_rho=m.A_rho * s,
+            uncertainty=dataclasses.replace(u, M1=u.M1 * s, M2=u.M2 * s, M3=u.M3 * s))
+    if kind == "A_r":  # a different, 10^3 times faster model
+        return dataclasses.replace(m, A_r=m.A_r * s)
+    raise ValueError(kind)
+
+
+#: weights that make the objective alpha gamma + beta ||U||^2 - eta invariant (up to a
+#: positive factor) under each change, and the map of the optimal K (docs/solver.md)
+_RULES = {
+    "inputs": (lambda a, b, s: (a, b / s**2), lambda K, s: s * K),
+    "outputs": (lambda a, b, s: (a / s**2, b * s), lambda K, s: K),
+    "static": (lambda a, b, s: (a, b * s), lambda K, s: K),
+    "time": (lambda a, b, s: (a * s, b / s), lambda K, s: K),
+}
+
+
+@pytest.fixture(scope="module")
+def fq():
+    from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+    return flat_quadruped_model()
+
+
+@pytest.mark.parametrize("method", ["hinf", "robust"])
+def test_unit_changes_flat_quadruped_certified(fq, method):
+    """Every unit change by 10^+-3 (and A_r alone x 10^3) solves with a valid certificate
+    (Clarabel through CVXPY fails 8 of these 18 cases, docs/solver.md)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for kind in ("inputs", "outputs", "static", "time"):
+            for s in (1e3, 1e-3):
+                ctrl = design(_change(fq, kind, s), method, rate=None)
+                assert ctrl.certificate.valid, (kind, s)
+        assert design(_change(fq, "A_r", 1e3), method, rate=None).certificate.valid
+
+
+@pytest.mark.parametrize("method", ["hinf", "robust"])
+@pytest.mark.parametrize("which", ["fq", "random"])
+def test_unit_changes_map_the_gain(fq, method, which):
+    """With the weights re-expressed in the new units the optimum is the same point, so
+    K maps exactly (K -> s K for inputs, K otherwise). Measured K agreement 1e-9..1e-4
+    (K sits on a flat optimum: the objective agrees to 1e-8): rtol 1e-3."""
+    model = fq if which == "fq" else random_model(3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        K0 = design(model, method, rate=None).K
+        for kind, (w, km) in _RULES.items():
+            for s in (1e3, 1e-3):
+                a, b = w(1.0, 1e-3, s)
+                ctrl = design(_change(model, kind, s), method, rate=None, alpha=a, beta=b)
+                ref = km(K0, s)
+                err = np.linalg.norm(ctrl.K - ref) / np.linalg.norm(ref)
+                assert err < 1e-3, (kind, s, err)
