@@ -54,6 +54,10 @@ REDUCED_TOL = 1e-5
 TOL_INFEAS = 1e-5
 #: Largest ``N * sum d_j^2`` (scaled-operator entries) solved through QR.
 QR_SIZE = 4_000_000
+#: Residual level below which the Newton systems go through QR (see ``qr_size``).
+QR_SWITCH = 1e-4
+#: ... and the iteration from which they do in any case.
+QR_SWITCH_IT = 30
 #: Iterations without a better iterate after which the solve stops.
 STALL = 4
 #: Fraction of the step to the boundary of the cone taken.
@@ -196,7 +200,8 @@ class Compiled:
                 G[:, v.off:v.off + v.size] += v.reduce_cols(K)
             for vi, Gs in cn.scals:
                 G[:, self.vars[vi].off] += (rti.T @ Gs @ rti).reshape(-1, order="F")
-            rows.append(G)
+            ia, w = _svec_index(cn.d)
+            rows.append(G[ia] * w[:, None])  # svec rows: <X, Y> = svec(X) . svec(Y)
         return np.vstack(rows)
 
     def schur(self, Vs: list[np.ndarray]) -> np.ndarray:
@@ -241,6 +246,31 @@ class Compiled:
                     if t != q:
                         M[j, i] += val
         return M
+
+
+_SVEC: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _svec_index(d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Column-major indices of the lower triangle of a d x d matrix and the svec weights
+    (1 on the diagonal, sqrt 2 off it)."""
+    if d not in _SVEC:
+        i, j = np.tril_indices(d)
+        _SVEC[d] = (i + d * j, np.where(i == j, 1.0, math.sqrt(2.0)))
+    return _SVEC[d]
+
+
+def _svec(X: np.ndarray) -> np.ndarray:
+    ia, w = _svec_index(X.shape[0])
+    return X.reshape(-1, order="F")[ia] * w
+
+
+def _smat(y: np.ndarray, d: int) -> np.ndarray:
+    ia, w = _svec_index(d)
+    X = np.zeros(d * d)
+    X[ia] = y / w
+    X = X.reshape((d, d), order="F")
+    return X + np.tril(X, -1).T
 
 
 def _grad(v: _VarInfo, G: np.ndarray) -> np.ndarray:
@@ -533,28 +563,34 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
             msg = "lost positive definiteness"
             break
         Vs = [rti @ rti.T for _, rti, _ in nts]  # W^-1
-        use_qr = qr_size is not None and cp_.N * sum(cn.d**2 for cn in cones) <= qr_size
+        # QR (accurate) near the optimum, Cholesky of the Schur complement (4x cheaper)
+        # while far from it; QR only if the scaled operator fits qr_size
+        fits = qr_size is not None and cp_.N * sum(cn.d**2 for cn in cones) <= qr_size
+        use_qr = fits and (score <= QR_SWITCH or it >= QR_SWITCH_IT)
+        fac = None
+        if not use_qr:
+            M = cp_.schur(Vs)
+            dg = np.sqrt(np.maximum(np.diag(M), 1e-300))
+            Ms = M / dg[:, None] / dg[None, :]  # Jacobi equilibration before Cholesky
+            for shift in (0.0, 1e-13, 1e-10):
+                try:
+                    Ms[np.diag_indices_from(Ms)] += shift
+                    fac = scipy.linalg.cho_factor(Ms, lower=True, check_finite=False)
+                    break
+                except np.linalg.LinAlgError:
+                    continue
+            if fac is None:
+                if not fits:
+                    msg = "Schur complement not positive definite"
+                    break
+                use_qr = True
         if use_qr:
             # R of a QR factorization of [H^1/2; G]: R^T R = M without forming M
             Gm = cp_.scaled_operator([rti for _, rti, _ in nts])
             if Hhalf is not None:
                 Gm = np.vstack([Hhalf, Gm])
             Rq = scipy.linalg.qr(Gm, mode="r", check_finite=False)[0][: cp_.N]
-            dg = np.ones(cp_.N)
             fac = None
-        else:
-            M = cp_.schur(Vs)
-            dg = np.sqrt(np.maximum(np.diag(M), 1e-300))
-            Ms = M / dg[:, None] / dg[None, :]  # Jacobi equilibration before Cholesky
-            try:
-                fac = scipy.linalg.cho_factor(Ms, lower=True, check_finite=False)
-            except np.linalg.LinAlgError:
-                Ms[np.diag_indices_from(Ms)] += 1e-13
-                try:
-                    fac = scipy.linalg.cho_factor(Ms, lower=True, check_finite=False)
-                except np.linalg.LinAlgError:
-                    msg = "Schur complement not positive definite"
-                    break
 
         def sol(v):
             if fac is None:
@@ -568,16 +604,16 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
         if use_qr:
             # the whole solve in the scaled space (x~ = rti^T x rti), where the data are
             # O(lambda): no product with W^-1 (entries up to 1/mu) is ever formed
-            Gc = Gm[Gm.shape[0] - sum(cn.d**2 for cn in cones):]
-            cuts = np.cumsum([0] + [cn.d**2 for cn in cones])
+            sizes = [cn.d * (cn.d + 1) // 2 for cn in cones]
+            Gc = Gm[Gm.shape[0] - sum(sizes):]
+            cuts = np.cumsum([0] + sizes)
 
             def Gap(v):
                 y = Gc @ v
-                return [y[cuts[k]:cuts[k + 1]].reshape((cones[k].d,) * 2, order="F")
-                        for k in range(ncn)]
+                return [_smat(y[cuts[k]:cuts[k + 1]], cones[k].d) for k in range(ncn)]
 
             def GTap(Xs):
-                return Gc.T @ np.concatenate([X.reshape(-1, order="F") for X in Xs])
+                return Gc.T @ np.concatenate([_svec((X + X.T) / 2) for X in Xs])
 
             C0t = [rtis[k].T @ C0[k] @ rtis[k] for k in range(ncn)]
             dx2 = -sol(c + GTap(C0t))
