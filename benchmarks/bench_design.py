@@ -1,17 +1,21 @@
-"""Timing baseline of the syntheses (issue 3): not a test.
+"""Timing of the syntheses, native solver and CVXPY + Clarabel side by side: not a test.
 
-For each method and each installed SDP solver, on the flat quadruped (a random stand-in
-of the same shapes if the model cannot be built), runs ``design`` ``--runs`` times
-(default 20, after one warm-up) and prints JSON with the median and spread (IQR, min,
-max) of the wall time of the whole design and of the solver's own solve time, the
-iterations and CVXPY's decision-variable count.
+Rows (model, method, options): the flat quadruped (hinf, robust, robust with
+``max_gain=500``), go2, talos and talos-full (hinf and robust). For each row and each
+solver (``native`` and ``CLARABEL`` through CVXPY, the same problem description),
+``--runs`` designs after one warm-up, each cell in a fresh subprocess (so that its peak
+resident size is its own): the median and spread of the wall time of
+``hinfwalk.design`` end to end (certificate included, ``rate=None``), of the solver's
+own time, the iterations, the peak RSS, gamma, the objective, the certificate's
+validity; per row the ratio native / Clarabel of the medians. JSON on stdout
+(``--out FILE`` writes it too).
 
-    python benchmarks/bench_design.py [--runs 20] [--methods hinf robust clqr observer]
-                                      [--solvers CLARABEL SCS CVXOPT] [--budget 120]
+    python benchmarks/bench_design.py [--runs 5] [--budget 120] [--rows fq-hinf go2-robust]
+                                      [--solvers native CLARABEL] [--out bench.json]
 
-``--budget`` caps the seconds spent per (method, solver) cell: a cell that hits it
-reports the runs it made and ``"truncated": true`` (SCS on the observer's 13-point
-grid takes minutes per run).
+``--budget`` caps the seconds of one cell (warm-up included); a cell over it is killed
+and reported with ``"timed_out": true``. Other methods (clqr, observer) keep their
+timing in ``bench_scaling.py``.
 """
 
 from __future__ import annotations
@@ -19,99 +23,143 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import subprocess
 import sys
 import time
-import warnings
 
-import numpy as np
+ROWS: dict[str, tuple[str, str, dict]] = {
+    "fq-hinf": ("flat-quadruped", "hinf", {}),
+    "fq-robust": ("flat-quadruped", "robust", {}),
+    "fq-robust-max_gain": ("flat-quadruped", "robust", {"max_gain": 500.0}),
+    "go2-hinf": ("go2", "hinf", {}),
+    "go2-robust": ("go2", "robust", {}),
+    "talos-hinf": ("talos", "hinf", {}),
+    "talos-robust": ("talos", "robust", {}),
+    "talos-full-hinf": ("talos-full", "hinf", {}),
+    "talos-full-robust": ("talos-full", "robust", {}),
+}
 
 
-def _stats(values: list[float]) -> dict[str, float]:
-    a = np.asarray(values, dtype=float)
-    q1, med, q3 = np.percentile(a, [25, 50, 75])
-    return {
-        "median": float(med),
-        "iqr": float(q3 - q1),
-        "q1": float(q1),
-        "q3": float(q3),
-        "min": float(a.min()),
-        "max": float(a.max()),
-    }
+def _model(name: str):
+    if name == "flat-quadruped":
+        from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+        return flat_quadruped_model()
+    from hinfwalk.model.robots import builtin_model
+
+    return builtin_model(name)
+
+
+def _cell(row: str, solver: str, runs: int, budget: float) -> dict:
+    """Run one (row, solver) cell in this process; returns its measurements."""
+    import resource
+    import warnings
+
+    import numpy as np
+
+    from hinfwalk.design.api import design
+
+    model_name, method, opts = ROWS[row]
+    t_start = time.perf_counter()
+    model = _model(model_name)
+    out: dict = {"row": row, "model": model_name, "method": method, "options": opts,
+                 "solver": solver, "n_active": model.n_active, "n_input": model.n_input,
+                 "n_static": model.n_static}
+    walls, solves, iters = [], [], []
+    ctrl = None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            ctrl = design(model, method, solver=solver, rate=None, **opts)  # warm-up
+            for _ in range(runs):
+                if time.perf_counter() - t_start > budget:
+                    out["truncated"] = True
+                    break
+                t0 = time.perf_counter()
+                ctrl = design(model, method, solver=solver, rate=None, **opts)
+                walls.append(time.perf_counter() - t0)
+                solves.append(ctrl.solver.solve_time_s)
+                iters.append(ctrl.solver.iterations)
+        except Exception as exc:  # noqa: BLE001 - record and go on
+            out["error"] = f"{type(exc).__name__}: {str(exc)[:300]}"
+    if not walls and ctrl is not None:  # only the warm-up fitted in the budget
+        walls, solves, iters = ([ctrl.solver.wall_time_s], [ctrl.solver.solve_time_s],
+                                [ctrl.solver.iterations])
+        out["warm_up_only"] = True
+    if ctrl is not None:
+        out.update(
+            runs=len(walls),
+            wall_time_s={"median": float(np.median(walls)), "min": float(min(walls)),
+                         "max": float(max(walls))},
+            solve_time_s={"median": float(np.median(solves)), "min": float(min(solves))},
+            iterations=int(np.median([i or 0 for i in iters])),
+            solver_used=ctrl.solver.name, n_solves=ctrl.solver.n_solves,
+            gamma=ctrl.gamma, objective=ctrl.extra.get("objective_value"),
+            hinf_norm=ctrl.certificate.hinf_norm, valid=bool(ctrl.certificate.valid),
+        )
+    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--runs", type=int, default=20)
-    p.add_argument("--methods", nargs="+", default=["hinf", "robust", "clqr", "observer"])
-    p.add_argument("--solvers", nargs="+", default=None, help="default: every installed one")
+    p.add_argument("--runs", type=int, default=5)
     p.add_argument("--budget", type=float, default=120.0, help="seconds per cell")
+    p.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS))
+    p.add_argument("--solvers", nargs="+", default=["native", "CLARABEL"])
+    p.add_argument("--out", default=None)
+    p.add_argument("--cell", nargs=2, metavar=("ROW", "SOLVER"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
 
-    import cvxpy
-
-    from hinfwalk.design.api import design, random_model
-    from hinfwalk.design.sdp import available_solvers
-
-    try:
-        from hinfwalk.model.flat_quadruped import flat_quadruped_model
-
-        model = flat_quadruped_model()
-        model_name = model.name
-    except Exception as exc:  # noqa: BLE001 - fall back on the stand-in
-        model = random_model(0)
-        model_name = f"{model.name} (flat quadruped unavailable: {exc})"
+    if args.cell:  # child process
+        print(json.dumps(_cell(args.cell[0], args.cell[1], args.runs, args.budget)))
+        return 0
 
     results = []
-    for method in args.methods:
-        solvers = [None] if method == "clqr" else (args.solvers or available_solvers())
-        for solver in solvers:
-            entry = {"method": method, "solver": solver or "scipy.solve_continuous_are"}
-            walls, solves, iters = [], [], []
-            truncated = False
+    for row in args.rows:
+        cells = {}
+        for solver in args.solvers:
+            t0 = time.perf_counter()
+            cmd = [sys.executable, __file__, "--cell", row, solver, "--runs", str(args.runs),
+                   "--budget", str(args.budget)]
             try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    t_cell = time.perf_counter()
-                    design(model, method, solver=solver, rate=None)  # warm-up
-                    for _ in range(args.runs):
-                        if time.perf_counter() - t_cell > args.budget:
-                            truncated = True
-                            break
-                        t0 = time.perf_counter()
-                        ctrl = design(model, method, solver=solver, rate=None)
-                        walls.append(time.perf_counter() - t0)
-                        solves.append(ctrl.solver.solve_time_s)
-                        iters.append(ctrl.solver.iterations)
-            except Exception as exc:  # noqa: BLE001 - record and go on
-                entry["error"] = f"{type(exc).__name__}: {str(exc)[:300]}"
-                results.append(entry)
-                continue
-            if not walls:
-                entry.update(runs=0, truncated=True, error="warm-up run exceeded the budget")
-                results.append(entry)
-                continue
-            print(f"{method:9s} {entry['solver']:28s} {len(walls)} runs, median wall "
-                  f"{np.median(walls):.4f} s", file=sys.stderr, flush=True)
-            entry.update(
-                runs=len(walls),
-                truncated=truncated,
-                n_variables=ctrl.solver.n_variables,
-                gamma=ctrl.gamma,
-                hinf_norm=ctrl.certificate.hinf_norm,
-                iterations=iters[-1],
-                wall_time_s=_stats(walls),
-                solve_time_s=_stats(solves),
-            )
-            results.append(entry)
-    out = {
-        "benchmark": "design",
-        "model": model_name,
-        "python": sys.version.split()[0],
-        "cvxpy": cvxpy.__version__,
-        "machine": platform.platform(),
-        "results": results,
-    }
-    print(json.dumps(out, indent=1))
+                # the child stops starting runs after budget s; a single run that does
+                # not end is killed at 1.5 budget
+                r = subprocess.run(cmd, capture_output=True, text=True,
+                                   timeout=1.5 * args.budget + 30)
+                cell = json.loads(r.stdout.strip().splitlines()[-1]) if r.stdout.strip() else {
+                    "row": row, "solver": solver, "error": r.stderr[-500:]}
+            except subprocess.TimeoutExpired:
+                cell = {"row": row, "solver": solver, "timed_out": True,
+                        "error": f"no answer within {1.5 * args.budget + 30:.0f} s"}
+            cell["cell_wall_s"] = time.perf_counter() - t0
+            cells[solver] = cell
+            med = cell.get("wall_time_s", {}).get("median")
+            print(f"{row:20s} {solver:9s} " + (f"median {med:.4f} s, solve "
+                  f"{cell['solve_time_s']['median']:.4f} s, {cell.get('iterations')} it, "
+                  f"{cell.get('peak_rss_mb', 0):.0f} MB, valid {cell.get('valid')}"
+                  if med is not None else f"-- {cell.get('error', '')[:120]}"),
+                  file=sys.stderr, flush=True)
+        row_out = {"row": row, "cells": cells}
+        a, b = cells.get("native", {}), cells.get("CLARABEL", {})
+        if "wall_time_s" in a and "wall_time_s" in b:
+            row_out["ratio_native_over_clarabel"] = {
+                "wall": a["wall_time_s"]["median"] / b["wall_time_s"]["median"],
+                "solve": a["solve_time_s"]["median"] / b["solve_time_s"]["median"],
+            }
+            if a.get("objective") is not None and b.get("objective") is not None:
+                row_out["objective_rel_diff"] = abs(a["objective"] - b["objective"]) / max(
+                    1.0, abs(b["objective"]))
+                row_out["gamma_rel_diff"] = abs(a["gamma"] - b["gamma"]) / abs(b["gamma"])
+        results.append(row_out)
+    out = {"benchmark": "design", "runs": args.runs, "budget_s": args.budget,
+           "python": sys.version.split()[0], "machine": platform.platform(),
+           "results": results}
+    text = json.dumps(out, indent=1)
+    print(text)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(text + "\n")
     return 0
 
 

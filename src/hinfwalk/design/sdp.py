@@ -374,7 +374,9 @@ def solve_problem(
     from hinfwalk.design.backends.cvxpy_backend import values as cp_values
 
     what = what or pb.name
-    names = solver_list(solver)
+    # default: the native solver, and Clarabel should it end inaccurate or fail (not
+    # when it proves infeasibility)
+    names = solver_list(solver) if solver is not None else [DEFAULT_SOLVER, CVXPY_DEFAULT]
     tried: list[str] = []
     messages: list[str] = []
     wall = 0.0
@@ -435,11 +437,11 @@ def solve_problem(
         out.n_variables = pb.n_scalar()
         return out, cp_values(vs)
     detail = "; ".join(messages)
+    if last is not None and len(names) == 1:
+        raise last
     if inaccurate:
         raise InaccurateSolutionError(
             f"{what}: the solver's answer is inaccurate ({detail}); the result is not trusted. "
             "Try another solver (e.g. solver=['native', 'CLARABEL']), loosen tol, or add a "
             "gain bound (max_gain) / conditioning bound (max_cond)")
-    if last is not None and len(names) == 1:
-        raise last
     raise SolverError(f"{what}: every solver failed ({detail}); try another solver")

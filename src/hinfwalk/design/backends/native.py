@@ -42,11 +42,12 @@ from hinfwalk.design.problem import Problem
 
 __all__ = ["NativeResult", "compile_problem", "solve"]
 
-#: Default tolerance of the relative primal / dual residuals and the relative gap.
-DEFAULT_TOL = 1e-8
+#: Default tolerance of the relative (or absolute) duality gap. (Reached on every
+#: design measured; at 1e-8 about 1 random problem in 40 stalls just above it.)
+DEFAULT_TOL = 1e-7
 #: Default tolerance of the relative primal and dual residuals (the QR path reaches it
-#: on every design measured; the Cholesky path of large problems loses ~2 digits).
-DEFAULT_TOL_FEAS = 1e-7
+#: on the designs measured; the Cholesky path of large problems loses ~2 digits).
+DEFAULT_TOL_FEAS = 1e-6
 #: An iterate that stalls within this is reported ``"optimal_inaccurate"``.
 REDUCED_TOL = 1e-5
 #: Relative size of ``A^*(z)`` against ``-<C0, z>`` at which a dual ray is accepted as a
@@ -703,9 +704,17 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
             rcs.append(sigma * mu * np.eye(len(lam)) - np.diag(lam**2) - J)
         dx, ds, dz, dtau, dkap = direction(1.0 - sigma, rcs, sigma * mu - tau * kap - dta * dka)
         a = min(1.0, STEP * step_len(ds, dz, dtau, dkap))
+        for _ in range(20):  # back off where rounding leaves the cone (Cholesky fails)
+            s_new = [(S + a * D + (S + a * D).T) / 2 for S, D in zip(s, ds, strict=True)]
+            z_new = [(Z + a * D + (Z + a * D).T) / 2 for Z, D in zip(z, dz, strict=True)]
+            try:
+                for X in s_new + z_new:
+                    np.linalg.cholesky(X)
+                break
+            except np.linalg.LinAlgError:
+                a *= 0.7
         x = x + a * dx
-        s = [(S + a * D + (S + a * D).T) / 2 for S, D in zip(s, ds, strict=True)]
-        z = [(Z + a * D + (Z + a * D).T) / 2 for Z, D in zip(z, dz, strict=True)]
+        s, z = s_new, z_new
         tau = tau + a * dtau
         kap = kap + a * dkap
         if a < 1e-10:
