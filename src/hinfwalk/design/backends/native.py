@@ -42,17 +42,23 @@ from hinfwalk.design.problem import Problem
 
 __all__ = ["NativeResult", "compile_problem", "solve"]
 
-#: Default tolerance of the relative (or absolute) duality gap. (Reached on every
-#: design measured; at 1e-8 about 1 random problem in 40 stalls just above it.)
-DEFAULT_TOL = 1e-7
-#: Default tolerance of the relative primal and dual residuals (the QR path reaches it
-#: on the designs measured; the Cholesky path of large problems loses ~2 digits).
-DEFAULT_TOL_FEAS = 1e-6
+#: Target of the relative (or absolute) duality gap.
+DEFAULT_TOL = 1e-8
+#: Target of the relative primal and dual residuals.
+DEFAULT_TOL_FEAS = 1e-7
+#: When the iteration stalls before the targets (about 1 random problem in 20: the
+#: dual residual stops near 1e-7), the best iterate is still "optimal" if its gap is
+#: within ACCEPT_GAP and its residuals within ACCEPT_FEAS (measured agreement with
+#: Clarabel then ~1e-7 relative).
+ACCEPT_GAP = 1e-7
+ACCEPT_FEAS = 1e-6
 #: An iterate that stalls within this is reported ``"optimal_inaccurate"``.
 REDUCED_TOL = 1e-5
 #: Relative size of ``A^*(z)`` against ``-<C0, z>`` at which a dual ray is accepted as a
-#: certificate of infeasibility: it excludes every feasible point of norm below 1e5.
-TOL_INFEAS = 1e-5
+#: certificate of infeasibility: it excludes every feasible point of norm below 1e4
+#: (scaled units; the designs have ||x|| = O(1..100)). Where only the margins of the
+#: strict inequalities make a problem infeasible, the ratio stalls near 1e-4..1e-5.
+TOL_INFEAS = 1e-4
 #: Largest ``N * sum d_j^2`` (scaled-operator entries) solved through QR.
 QR_SIZE = 4_000_000
 #: Residual level below which the Newton systems go through QR (see ``qr_size``).
@@ -540,7 +546,8 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
         if pres <= tol_feas and dres <= tol_feas and (gap <= tol or gap_rel <= tol):
             status, msg = "optimal", ""
             break
-        if best[0] <= 1e-4 and best[0] < score and it - best[5] >= STALL:
+        if best[0] <= 1e-4 and best[0] < score and it - best[5] >= STALL and kap < tau:
+            # (no stall while kappa > tau: the iterate heads for a certificate)
             msg = f"no progress in {STALL} iterations"
             break
         # infeasibility certificates (unnormalized iterate)
@@ -556,6 +563,9 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
                 status, msg = "unbounded", "dual infeasible (primal ray)"
                 break
         if it == max_iter:
+            break
+        if tau < 1e-60 * max(1.0, kap):
+            msg = "tau vanished without a certificate within TOL_INFEAS"
             break
         # -- scaling and Schur complement
         try:
@@ -733,7 +743,11 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
                          if wi > 1e-6 * tot})
     else:
         _, xs, ss, zs, res, _ = best
-        if max(res["primal"], res["dual"], min(res["gap"], res["gap_rel"])) <= REDUCED_TOL:
+        if max(res["primal"], res["dual"]) <= ACCEPT_FEAS and min(
+                res["gap"], res["gap_rel"]) <= ACCEPT_GAP:
+            status = "optimal"
+            msg = f"{msg}; best iterate within the acceptance tolerances"
+        elif max(res["primal"], res["dual"], min(res["gap"], res["gap_rel"])) <= REDUCED_TOL:
             status = "optimal_inaccurate"
     obj = float(0.5 * xs @ Hx(xs) + c @ xs) + cp_.problem.constant
     return NativeResult(status, xs, cp_.split(ss), cp_.split(zs), cp_.values(xs), obj, it,
