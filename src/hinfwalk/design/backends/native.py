@@ -61,10 +61,6 @@ REDUCED_TOL = 1e-5
 TOL_INFEAS = 1e-4
 #: Largest ``N * sum d_j^2`` (scaled-operator entries) solved through QR.
 QR_SIZE = 4_000_000
-#: Residual level below which the Newton systems go through QR (see ``qr_size``).
-QR_SWITCH = 1e-4
-#: ... and the iteration from which they do in any case.
-QR_SWITCH_IT = 30
 #: Iterations without a better iterate after which the solve stops.
 STALL = 4
 #: Fraction of the step to the boundary of the cone taken.
@@ -84,6 +80,22 @@ class _VarInfo:
     ib: np.ndarray | None = None  # vec index of (j, i)
     dmask: np.ndarray | None = None  # 1 off the diagonal, 0 on it
     perm: np.ndarray | None = None  # vec(X^T) = vec(X)[perm] (full)
+    _pos: list | None = None
+
+    def positions(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]:
+        """Matrix positions ``(rows, cols, weight)`` of the coordinates: one set for a
+        full variable, two for a symmetric one ((i, j) and (j, i), the latter weighted
+        0 on the diagonal)."""
+        if self._pos is None:
+            r, c = self.shape
+            if self.kind == "symmetric":
+                ii, jj = self.ia % r, self.ia // r
+                self._pos = [(ii, jj, None), (jj, ii, self.dmask)]
+            else:
+                i, j = np.meshgrid(np.arange(r), np.arange(c), indexing="ij")
+                # column-major coordinates: index i + r j
+                self._pos = [(i.T.ravel(), j.T.ravel(), None)]
+        return self._pos
 
     def reduce_rows(self, K: np.ndarray) -> np.ndarray:
         """``D^T K`` (duplication matrix) for a symmetric variable; ``K`` otherwise."""
@@ -229,13 +241,7 @@ class Compiled:
                     B = RV[l] @ Rk.T
                     C = Lk.T @ RV[l].T
                     D = Ll.T @ RV[k].T
-                    K = np.kron(B.T, A)
-                    K2 = np.kron(D.T, C)
-                    if b.kind == "symmetric":
-                        K += K2
-                    else:
-                        K[:, b.perm] += K2
-                    K = b.reduce_cols(a.reduce_rows(2.0 * K))
+                    K = _pair_block(a, b, A, B.T, C, D.T)
                     M[a.off:a.off + a.size, b.off:b.off + b.size] += K
                     if l != k:
                         M[b.off:b.off + b.size, a.off:a.off + a.size] += K.T
@@ -253,6 +259,26 @@ class Compiled:
                     if t != q:
                         M[j, i] += val
         return M
+
+
+def _pair_block(a: _VarInfo, b: _VarInfo, A, Bt, C, Dt) -> np.ndarray:
+    """Reduced Schur block ``2 D_a^T (kron(B^T, A) + kron(D^T, C) Pi) D_b``.
+
+    Entry ``(X[i, j], Y[k, l])`` of ``<He(L1 X R1), V He(L2 Y R2) V>`` is
+    ``2 (A[i, k] B^T[j, l] + C[i, l] D^T[j, k])``; gathered directly in the variables'
+    coordinates (a symmetric coordinate (i, j) sums its two positions), without the
+    ``n^2 x n^2`` Kronecker products.
+    """
+    out = None
+    for I, J, wa in a.positions():
+        for K_, L, wb in b.positions():
+            T = A[np.ix_(I, K_)] * Bt[np.ix_(J, L)] + C[np.ix_(I, L)] * Dt[np.ix_(J, K_)]
+            if wa is not None:
+                T *= wa[:, None]
+            if wb is not None:
+                T *= wb[None, :]
+            out = T if out is None else out + T
+    return 2.0 * out
 
 
 _SVEC: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -465,10 +491,10 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
         ``"optimal_inaccurate"`` if its residuals are within :data:`REDUCED_TOL`, else
         ``"failed"``).
     qr_size
-        The Newton systems are solved through a QR factorization of the scaled
-        operator (accurate to the end, as it does not square the condition number)
-        when ``N * sum d_j^2`` is at most this (default :data:`QR_SIZE`), else
-        through the Cholesky factor of the Schur complement (``O(N^2)`` memory).
+        Where the Cholesky factorization of the Schur complement fails, the Newton
+        system is solved through a QR factorization of the scaled operator (which does
+        not square the condition number) if ``N * sum d_j^2`` is at most this (default
+        :data:`QR_SIZE`; 0 disables it).
     warm
         A result of an earlier solve of a problem with the same variables and LMIs
         (e.g. other weights or data): its ``x, s, z`` pushed into the interior start
@@ -574,10 +600,10 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
             msg = "lost positive definiteness"
             break
         Vs = [rti @ rti.T for _, rti, _ in nts]  # W^-1
-        # QR (accurate) near the optimum, Cholesky of the Schur complement (4x cheaper)
-        # while far from it; QR only if the scaled operator fits qr_size
+        # Cholesky of the Schur complement; should it fail (not positive definite in
+        # floating point), a QR factorization of the scaled operator, if it fits qr_size
         fits = qr_size is not None and cp_.N * sum(cn.d**2 for cn in cones) <= qr_size
-        use_qr = fits and (score <= QR_SWITCH or it >= QR_SWITCH_IT)
+        use_qr = False  # QR only where the Cholesky factorization fails
         fac = None
         if not use_qr:
             M = cp_.schur(Vs)
@@ -609,12 +635,11 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
                 return scipy.linalg.solve_triangular(Rq, w, check_finite=False)
             return scipy.linalg.cho_solve(fac, v / dg, check_finite=False) / dg
 
-        Wi = lambda k, X: Vs[k] @ X @ Vs[k]  # noqa: E731 - W^-1 X W^-1
         ncn = len(cones)
         rtis = [rti for _, rti, _ in nts]
+        # the whole solve in the scaled space (X~ = rti^T X rti), where the data are
+        # O(lambda): no product with W^-1 (entries up to 1/mu) is ever formed
         if use_qr:
-            # the whole solve in the scaled space (x~ = rti^T x rti), where the data are
-            # O(lambda): no product with W^-1 (entries up to 1/mu) is ever formed
             sizes = [cn.d * (cn.d + 1) // 2 for cn in cones]
             Gc = Gm[Gm.shape[0] - sum(sizes):]
             cuts = np.cumsum([0] + sizes)
@@ -625,17 +650,18 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
 
             def GTap(Xs):
                 return Gc.T @ np.concatenate([_svec((X + X.T) / 2) for X in Xs])
-
-            C0t = [rtis[k].T @ C0[k] @ rtis[k] for k in range(ncn)]
-            dx2 = -sol(c + GTap(C0t))
-            Gdx2 = Gap(dx2)
-            dzt2 = [-C0t[k] - Gdx2[k] for k in range(ncn)]
-            dz2 = [rtis[k] @ dzt2[k] @ rtis[k].T for k in range(ncn)]
-            Adx2 = cp_.forward(dx2)
         else:
-            dx2 = -sol(c + cp_.adjoint([Wi(k, C0[k]) for k in range(ncn)]))
-            Adx2 = cp_.forward(dx2)
-            dz2 = [Wi(k, -Adx2[k] - C0[k]) for k in range(ncn)]
+            def Gap(v):
+                return [rtis[k].T @ F @ rtis[k] for k, F in enumerate(cp_.forward(v))]
+
+            def GTap(Xs):
+                return cp_.adjoint([rtis[k] @ X @ rtis[k].T for k, X in enumerate(Xs)])
+
+        C0t = [rtis[k].T @ C0[k] @ rtis[k] for k in range(ncn)]
+        dx2 = -sol(c + GTap(C0t))
+        Gdx2 = Gap(dx2)
+        dz2 = [rtis[k] @ (-C0t[k] - Gdx2[k]) @ rtis[k].T for k in range(ncn)]
+        Adx2 = cp_.forward(dx2)
         cHx = c + 2.0 * hx / tau
         den0 = -kap / tau + float(cHx @ dx2) + sum(
             float(np.sum(C0[k] * dz2[k])) for k in range(ncn)) - xHx / tau**2
@@ -645,17 +671,11 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
             # dkap + (c + 2 H x / tau)^T dx + <C0, dz> - (x^T H x / tau^2) dtau = r3,
             # ds + W dz W = r Y r^T,  kap dtau + tau dkap = r5,  through the Schur
             # complement (Ys: the scaled right-hand sides Y of the complementarity rows)
-            if use_qr:
-                bt = [Ys[k] - rtis[k].T @ r2[k] @ rtis[k] for k in range(ncn)]
-                dx1 = sol(r1 + GTap(bt))
-                Gdx1 = Gap(dx1)
-                dz1 = [rtis[k] @ (bt[k] - Gdx1[k]) @ rtis[k].T for k in range(ncn)]
-                Adx1 = cp_.forward(dx1)
-            else:
-                g = [nts[k][0] @ Ys[k] @ nts[k][0].T - r2[k] for k in range(ncn)]
-                dx1 = sol(r1 + cp_.adjoint([Wi(k, g[k]) for k in range(ncn)]))
-                Adx1 = cp_.forward(dx1)
-                dz1 = [Wi(k, g[k] - Adx1[k]) for k in range(ncn)]
+            bt = [Ys[k] - rtis[k].T @ r2[k] @ rtis[k] for k in range(ncn)]
+            dx1 = sol(r1 + GTap(bt))
+            Gdx1 = Gap(dx1)
+            dz1 = [rtis[k] @ (bt[k] - Gdx1[k]) @ rtis[k].T for k in range(ncn)]
+            Adx1 = cp_.forward(dx1)
             num = r3 - r5 / tau - float(cHx @ dx1) - sum(
                 float(np.sum(C0[k] * dz1[k])) for k in range(ncn))
             dtau = num / den0
