@@ -22,6 +22,10 @@ on the smaller systems only. Example::
 
     python benchmarks/bench_scaling.py --quick
     python benchmarks/bench_scaling.py --methods hinf robust clqr --repeats 3
+    python benchmarks/bench_scaling.py --methods hinf robust --solvers native CLARABEL
+
+With ``--solvers`` (default ``native CLARABEL``) the hinf and robust designs are timed
+and fitted once per solver, in the same run.
 """
 
 from __future__ import annotations
@@ -103,7 +107,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--sizes", type=int, nargs="+", help="random systems' k (n = 2k)")
     p.add_argument("--samples", type=int, default=16, help="uncertainty samples per robot")
-    p.add_argument("--solver", help="SDP solver (default: the design's default)")
+    p.add_argument("--solvers", nargs="+", default=["native", "CLARABEL"],
+                   help="SDP solvers of the hinf / robust designs, each fitted apart "
+                   "(clqr has none; the observer uses CVXPY's Clarabel)")
     p.add_argument("--quick", action="store_true")
     p.add_argument("--full-humanoid", action="store_true", help="add talos-full (n = 52)")
     p.add_argument(
@@ -120,18 +126,22 @@ def main(argv: list[str] | None = None) -> int:
     from hinfwalk.design.api import random_model
 
     # warm-up (imports, CVXPY's first compilation): not timed
-    for method in args.methods:
-        _run_one(design, random_model(0, n_dof=2, m=2, s=4), method, args.solver)
+    def solvers_of(method: str) -> list[str | None]:
+        return list(args.solvers) if method in ("hinf", "robust") else [None]
+
+    cells = [(m, sv) for m in args.methods for sv in solvers_of(m)]
+    for method, solver in cells:
+        _run_one(design, random_model(0, n_dof=2, m=2, s=4), method, solver)
 
     rows = []
     for name, make in _systems(args):
         t0 = time.perf_counter()
         model = make()
         t_model = time.perf_counter() - t0
-        for method in args.methods:
+        for method, solver in cells:
             runs = []
             for _ in range(max(1, args.repeats)):
-                r = _run_one(design, model, method, args.solver)
+                r = _run_one(design, model, method, solver)
                 runs.append(r)
                 if not r["ok"] or r["wall_s"] > args.max_seconds:
                     break
@@ -139,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
             row = {
                 "system": name,
                 "method": method,
+                "solver": solver or "default",
                 "n_active": model.n_active,
                 "n_input": model.n_input,
                 "n_static": model.n_static,
@@ -159,15 +170,17 @@ def main(argv: list[str] | None = None) -> int:
                 row.update(ok=False, error=runs[-1]["error"], wall_s=runs[-1]["wall_s"])
             rows.append(row)
             print(
-                f"# {name} {method}: {row.get('median_wall_s', row.get('error'))}",
+                f"# {name} {method} {solver or ''}: "
+                f"{row.get('median_wall_s', row.get('error'))}",
                 file=sys.stderr,
                 flush=True,
             )
 
     fits = {}
-    for method in args.methods:
-        ok = [r for r in rows if r["method"] == method and r.get("ok")]
-        fits[method] = {
+    for method, solver in cells:
+        ok = [r for r in rows if r["method"] == method and r.get("ok")
+              and r["solver"] == (solver or "default")]
+        fits[method if solver is None else f"{method}/{solver}"] = {
             "points": len(ok),
             "exponent_time_vs_n_active": _fit(
                 [r["n_active"] for r in ok], [r["median_wall_s"] for r in ok]
