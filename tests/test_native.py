@@ -186,7 +186,9 @@ def test_schur_complement_from_structure_equals_assembled():
     lm.mat(1, 0, "U", N, np.eye(3)).mat(2, 0, "P", rng.normal(size=(2, 3)), np.eye(3))
     lm.scalar(1, 1, "g", -np.eye(2)).scalar(2, 2, "g", -np.eye(2)).const(2, 1, N)
     pb.add(lm)
-    pb.add(Lmi("p", [3], ">>").mat(0, 0, "P", 0.5 * np.eye(3), np.eye(3), he=True))
+    Nq = rng.normal(size=(3, 3))
+    pb.add(Lmi("p", [3], ">>").mat(0, 0, "P", 0.5 * np.eye(3), np.eye(3), he=True)
+           .mat(0, 0, "P", Nq, Nq.T))  # a symmetric term as written (he=False)
     pb.scalar_ge({"g": 1.0}, 0.0, name="g >= 0")
     pb.scalar_ge({"g": -1.0}, -5.0, name="g <= 5")
     pb.linear = {"g": 1.0}
