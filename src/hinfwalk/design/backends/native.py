@@ -67,6 +67,8 @@ STALL = 4
 STEP = 0.99
 #: Steps of iterative refinement of each Newton solve (on the whole system).
 REFINE = 1
+#: ... applied once the residuals are below this.
+REFINE_BELOW = 1e-5
 
 
 @dataclass
@@ -270,15 +272,35 @@ def _pair_block(a: _VarInfo, b: _VarInfo, A, Bt, C, Dt) -> np.ndarray:
     ``n^2 x n^2`` Kronecker products.
     """
     out = None
+    for Ig, Jg, Kg, Lg, w in _pair_index(a, b):
+        T = A[Ig, Kg] * Bt[Jg, Lg] + C[Ig, Lg] * Dt[Jg, Kg]
+        if w is not None:
+            T *= w
+        out = T if out is None else out + T
+    return 2.0 * out
+
+
+_PAIRS: dict[tuple[int, int], list] = {}
+
+
+def _pair_index(a: _VarInfo, b: _VarInfo) -> list:
+    """Broadcast index grids (rows of a, columns of b) of :func:`_pair_block`, cached."""
+    key = (id(a), id(b))
+    hit = _PAIRS.get(key)
+    if hit is not None and hit[0] is a and hit[1] is b:
+        return hit[2]
+    out = []
     for I, J, wa in a.positions():
         for K_, L, wb in b.positions():
-            T = A[np.ix_(I, K_)] * Bt[np.ix_(J, L)] + C[np.ix_(I, L)] * Dt[np.ix_(J, K_)]
-            if wa is not None:
-                T *= wa[:, None]
-            if wb is not None:
-                T *= wb[None, :]
-            out = T if out is None else out + T
-    return 2.0 * out
+            w = None
+            if wa is not None or wb is not None:
+                w = (np.ones(I.size) if wa is None else wa)[:, None] * (
+                    np.ones(K_.size) if wb is None else wb)[None, :]
+            out.append((I[:, None], J[:, None], K_[None, :], L[None, :], w))
+    if len(_PAIRS) > 64:
+        _PAIRS.clear()
+    _PAIRS[key] = (a, b, out)
+    return out
 
 
 _SVEC: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -693,7 +715,8 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
                 Ys.append(2.0 * rcs[k] / (lam[:, None] + lam[None, :]))
             r1, r2, r3 = -eta * rx, [-eta * R for R in rz], -eta * rt
             d = solve_full(r1, r2, r3, Ys, rkap)
-            for _ in range(REFINE):  # iterative refinement on the whole Newton system
+            for _ in range(REFINE if score < REFINE_BELOW else 0):
+                # iterative refinement on the whole Newton system (near the optimum)
                 dx, ds, dz, dtau, dkap = d
                 Adx = cp_.forward(dx)
                 e1 = r1 - (Hx(dx) - cp_.adjoint(dz) + c * dtau)
