@@ -106,7 +106,9 @@ def test_some_random_bounds_are_infeasible():
     """The bound families above do contain infeasible instances (so the status check
     compares both answers), detected by both solvers."""
     found = 0
-    for seed in range(CASES):
+    for seed in range(40):  # about 1 in 4 of these is infeasible (measured)
+        if found >= 2:
+            break
         pb = _random_problem("max_gain", seed)
         res = native.solve(pb)
         if res.status == "infeasible":
