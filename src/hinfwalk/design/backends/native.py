@@ -67,7 +67,8 @@ STALL = 4
 STEP = 0.99
 #: Steps of iterative refinement of each Newton solve (on the whole system).
 REFINE = 1
-#: ... applied once the residuals are below this.
+#: ... applied once the residuals are below this (or while kappa > tau, heading for a
+#: certificate of infeasibility).
 REFINE_BELOW = 1e-5
 
 
@@ -450,7 +451,8 @@ class NativeResult:
     ----------
     status : str
         ``"optimal"``, ``"infeasible"`` (a certificate ``z`` was found),
-        ``"unbounded"``, ``"optimal_inaccurate"`` or ``"failed"``.
+        ``"unbounded"``, ``"optimal_inaccurate"``, ``"infeasible_inaccurate"`` (the
+        iteration headed for a certificate without reaching it) or ``"failed"``.
     x, s, z
         Primal coordinates, cone slacks ``s_j = C0_j + A_j(x)`` and dual matrices.
     values : dict
@@ -715,7 +717,7 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
                 Ys.append(2.0 * rcs[k] / (lam[:, None] + lam[None, :]))
             r1, r2, r3 = -eta * rx, [-eta * R for R in rz], -eta * rt
             d = solve_full(r1, r2, r3, Ys, rkap)
-            for _ in range(REFINE if score < REFINE_BELOW else 0):
+            for _ in range(REFINE if (score < REFINE_BELOW or kap > tau) else 0):
                 # iterative refinement on the whole Newton system (near the optimum)
                 dx, ds, dz, dtau, dkap = d
                 Adx = cp_.forward(dx)
@@ -786,7 +788,12 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
                          if wi > 1e-6 * tot})
     else:
         _, xs, ss, zs, res, _ = best
-        if max(res["primal"], res["dual"]) <= ACCEPT_FEAS and min(
+        if kap > tau:
+            # heading for a certificate that did not reach TOL_INFEAS: most likely
+            # infeasible, but not proved
+            status = "infeasible_inaccurate"
+            msg = f"{msg}; kappa > tau (likely infeasible, no certificate within TOL_INFEAS)"
+        elif max(res["primal"], res["dual"]) <= ACCEPT_FEAS and min(
                 res["gap"], res["gap_rel"]) <= ACCEPT_GAP:
             status = "optimal"
             msg = f"{msg}; best iterate within the acceptance tolerances"
