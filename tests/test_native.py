@@ -96,6 +96,9 @@ def test_native_matches_clarabel_on_random_problems(family):
         assert res.status == st, (family, seed, res.status, st, res.message)
         if st == "optimal":
             assert abs(res.objective - val) <= 1e-6 * max(1.0, abs(val)), (family, seed)
+            k = _kkt(pb, res)  # every returned solution: KKT (see test_kkt_residuals_and_gap)
+            assert k["pmin"] >= -1e-8 and k["dmin"] >= -1e-9, (family, seed, k)
+            assert k["gap"] <= 1e-6 * max(1.0, k["obj"]) and k["stat"] <= 1e-6, (family, seed, k)
         else:
             infeasible += 1
             _check_certificate(pb, res)
