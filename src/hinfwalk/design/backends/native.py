@@ -631,7 +631,8 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
         fac = None
         if not use_qr:
             M = cp_.schur(Vs)
-            dg = np.sqrt(np.maximum(np.diag(M), 1e-300))
+            dM = np.diag(M)
+            dg = np.sqrt(np.maximum(dM, 1e-30 * max(1.0, float(np.max(dM)))))
             Ms = M / dg[:, None] / dg[None, :]  # Jacobi equilibration before Cholesky
             for shift in (0.0, 1e-13, 1e-10):
                 try:
