@@ -10,8 +10,9 @@ fill the curve.
 For every (system, method): the median over ``--repeats`` runs of the design's wall
 time (all of :func:`hinfwalk.design.design`, certificate included) and of the solver's
 own time, CVXPY's number of decision variables ``p``, and the peak memory (Python
-allocations by ``tracemalloc`` during the design; the process's peak resident size by
-``resource`` at the end, which includes the solvers' native memory). Then, per
+allocations by ``tracemalloc`` during the design with ``--trace-memory``, which slows
+the native solver ~5x; the process's peak resident size by ``resource`` at the end,
+which includes the solvers' native memory). Then, per
 method, the least-squares exponents of ``time ~ n_active^a`` and ``time ~ p^b`` over
 the systems with a successful design, for the whole design's wall time and for the
 solver's own time (the paper observed ``O(p^4)`` in ``p``). A warm-up design on a
@@ -65,8 +66,12 @@ def _systems(args) -> list[tuple[str, object]]:
     return out
 
 
+TRACE_MEMORY = False
+
+
 def _run_one(design, model, method: str, solver: str | None) -> dict:
-    tracemalloc.start()
+    if TRACE_MEMORY:
+        tracemalloc.start()
     t0 = time.perf_counter()
     try:
         with warnings.catch_warnings():
@@ -74,7 +79,7 @@ def _run_one(design, model, method: str, solver: str | None) -> dict:
             kw = {"solver": solver} if solver else {}
             ctrl = design(model, method, **kw)
         wall = time.perf_counter() - t0
-        _, peak = tracemalloc.get_traced_memory()
+        _, peak = tracemalloc.get_traced_memory() if TRACE_MEMORY else (0, float("nan"))
         return {
             "ok": True,
             "wall_s": wall,
@@ -119,7 +124,12 @@ def main(argv: list[str] | None = None) -> int:
         help="skip further repeats of a (system, method) slower than this",
     )
     p.add_argument("--out", help="also write the JSON here")
+    p.add_argument("--trace-memory", action="store_true",
+                   help="peak Python allocations by tracemalloc (slows Python-heavy code, "
+                   "the native solver ~5x, so its times are then not comparable)")
     args = p.parse_args(argv)
+    global TRACE_MEMORY
+    TRACE_MEMORY = bool(args.trace_memory)
     if args.quick:
         args.repeats = 1
     from hinfwalk.design import design
