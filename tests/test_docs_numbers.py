@@ -145,7 +145,9 @@ def _shown(x: float, quoted: str) -> bool:
 def test_alpha_table_rows(fq, key):
     method, alpha = key
     gamma, norm, gain = ALPHA_ROWS[key]
-    ctrl = design(fq, method, alpha=alpha, rate=None)
+    # the table was measured with CLARABEL (docs/design.md says so); on the flat optimum the
+    # native solver reaches the same objective at another K (alpha = 100: 0.0503 vs 0.0506)
+    ctrl = design(fq, method, alpha=alpha, rate=None, solver="CLARABEL")
     assert _shown(ctrl.gamma, gamma)
     assert _shown(_slycot(fq, ctrl.K), norm)
     assert _shown(np.linalg.norm(ctrl.K, 2), gain)
