@@ -103,12 +103,7 @@ def simulate_mujoco_robot(
     t_wall = time.perf_counter()
     timestep = ms.TIMESTEP if timestep is None else float(timestep)
     scenario, rate = resolve_run(scenario, model, rate, delay_samples)
-    n_sub = int(round(1.0 / (rate * timestep)))
-    if n_sub < 1 or abs(n_sub * rate * timestep - 1.0) > 1e-9:
-        raise InputError(
-            f"the control period 1/{rate:g} s must be a whole number of MuJoCo timesteps "
-            f"({timestep:g} s)"
-        )
+    n_sub = ms.control_substeps(rate, timestep)
     robot, q0, q, v = _setup(model, scenario)
     if initial_state is not None:
         q, v, _, _ = project_state(robot, *(np.asarray(a, dtype=float) for a in initial_state))

@@ -201,6 +201,17 @@ def mjcf_xml(
 """
 
 
+def control_substeps(rate: float, timestep: float) -> int:
+    """MuJoCo steps per control period; the period must be a whole number of them."""
+    n_sub = int(round(1.0 / (rate * timestep)))
+    if n_sub < 1 or abs(n_sub * rate * timestep - 1.0) > 1e-9:
+        raise InputError(
+            f"the control period 1/{rate:g} s must be a whole number of MuJoCo timesteps "
+            f"({timestep:g} s)"
+        )
+    return n_sub
+
+
 def default_mjcf_path() -> Path:
     """Path of the shipped MJCF (``hinfwalk/data/flat_quadruped.xml``)."""
     return Path(str(resources.files("hinfwalk") / "data" / "flat_quadruped.xml"))
@@ -284,12 +295,7 @@ def simulate_mujoco(
         )
     t_wall = time.perf_counter()
     scenario, rate = resolve_run(scenario, model, rate, delay_samples)
-    n_sub = int(round(1.0 / (rate * timestep)))
-    if n_sub < 1 or abs(n_sub * rate * timestep - 1.0) > 1e-9:
-        raise InputError(
-            f"the control period 1/{rate:g} s must be a whole number of MuJoCo timesteps "
-            f"({timestep:g} s)"
-        )
+    n_sub = control_substeps(rate, timestep)
     robot, q0, q, v = _setup(model, scenario)
     if initial_state is not None:
         from hinfwalk.simulate.nonlinear import project_state
