@@ -145,6 +145,46 @@ def test_numbers_are_computed_not_copied(quick_report):
     assert verdict["steady_state"] is True
 
 
+def test_table2_reports_both_solvers_on_the_same_problem(quick_report):
+    """Each SDP design of Table 2 carries the native and the CVXPY+Clarabel solve of the
+    same problem; the Clarabel numbers are checked against a solve made here."""
+    _, out, _, data = quick_report
+    from hinfwalk.design import design
+    from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+    rows = data["table2"]["rows"]
+    sdp = [n for n, d in data["designs"].items() if d["method"] in ("hinf", "robust")]
+    assert {"proposed", "robust"} <= set(sdp)
+    for name in sdp:
+        sv = rows[name]["solvers"]
+        nat, cla = sv["native"], sv["clarabel"]
+        # two different solvers really ran (a second native run would read NATIVE twice)
+        assert nat["solver"] == "NATIVE" and cla["solver"] == "CLARABEL", (name, sv)
+        for run in (nat, cla):
+            assert run["solve_time_s"] > 0 and run["wall_time_s"] >= run["solve_time_s"]
+            assert run["certificate_valid"] and run["status"] == "optimal"
+        assert sv["both_valid"]
+        # the run's own design is the native one of the pair
+        assert nat["gamma"] == rows[name]["gamma"]
+        rel = abs(nat["gamma"] - cla["gamma"]) / max(nat["gamma"], cla["gamma"])
+        assert sv["gamma_rel_diff"] == pytest.approx(rel, rel=1e-12, abs=1e-300)
+        assert sv["gamma_agree"] == (rel <= paper.GAMMA_AGREE_RTOL)
+        assert rel <= paper.GAMMA_AGREE_RTOL, (name, rel)
+        # the same optimum: the objectives agree to the solvers' gap (~1e-8; the flat
+        # max_gain optimum to 1.2e-4, docs/solver.md)
+        assert sv["objective_rel_diff"] <= 2e-4, (name, sv["objective_rel_diff"])
+        assert sv["time_ratio_native_over_clarabel"] == pytest.approx(
+            nat["solve_time_s"] / cla["solve_time_s"])
+    assert "native" not in rows.get("clqr", {}).get("solvers", {})
+    # independent route: Clarabel on the robust problem here gives the report's gamma
+    # (the same deterministic solver on the same data: to its gap, 1e-8)
+    m = flat_quadruped_model()
+    ref = design(m, "robust", solver="CLARABEL", rate=None)
+    assert rows["robust"]["solvers"]["clarabel"]["gamma"] == pytest.approx(ref.gamma, rel=1e-7)
+    md = (out / "report.md").read_text()
+    assert "Clarabel solver time [s]" in md
+
+
 def test_deterministic_for_a_seed(quick_report):
     _, _, _, data = quick_report
     # the random part (realizations) again, with the same seed and the report's gain

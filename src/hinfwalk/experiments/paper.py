@@ -61,6 +61,7 @@ __all__ = [
     "run_designs",
     "controller_summary",
     "responses",
+    "solver_comparison",
     "table2",
     "rms_gains",
     "brl_vs_exact",
@@ -424,16 +425,103 @@ def responses(setup_: Setup, designs: dict, settings: Settings) -> dict[str, dic
     return out
 
 
-def table2(designs: dict, resp: dict) -> dict[str, Any]:
+#: Relative gamma difference within which the native solver and CVXPY+Clarabel are said
+#: to agree. Both stop at relative gaps of ~1e-8; on a well-posed optimum their gammas then
+#: agree to ~1e-6 (docs/solver.md, "Benchmark": 1.5e-6 hinf, 1.9e-6 robust on the flat
+#: quadruped), but where gamma sits on a flat optimum of the objective (the max_gain
+#: design: objective to 1.2e-4, gamma to 5.8e-5 there) only the objective is pinned down.
+GAMMA_AGREE_RTOL = 1e-4
+
+
+def _solver_run(ctrl) -> dict[str, Any]:
+    s = ctrl.solver
+    return {"solver": s.name, "status": s.status, "solve_time_s": float(s.solve_time_s),
+            "wall_time_s": float(s.wall_time_s), "iterations": s.iterations,
+            "n_solves": int(getattr(s, "n_solves", 1)), "gamma": float(ctrl.gamma),
+            "certificate_valid": bool(ctrl.certificate.valid),
+            "objective_value": ctrl.extra.get("objective_value")}
+
+
+def solver_comparison(designs: dict, progress: Callable[[str], None] | None = None
+                      ) -> dict[str, dict[str, Any]]:
+    """Table 2's solver columns: each SDP design solved by both SDP solvers.
+
+    Every ``hinf`` / ``robust`` design of :func:`run_designs` is designed a second
+    time, on the same model (the uncertainty scale it was certified at) with the same
+    options, by the other solver: CVXPY+Clarabel (``solver="CLARABEL"``) when the run
+    used the native interior-point solver, the native solver otherwise. The
+    observer-based baseline is a CVXPY problem (Clarabel in both cases) and CLQR
+    solves a Riccati equation; they have no second run.
+
+    Returns
+    -------
+    dict
+        name -> ``{"native": run, "clarabel": run, "gamma_rel_diff",
+        "objective_rel_diff", "gamma_agree" (within :data:`GAMMA_AGREE_RTOL`),
+        "both_valid", "time_ratio_native_over_clarabel"}``, each run ``{"solver",
+        "status", "solve_time_s", "wall_time_s" (``hinfwalk.design`` end to end,
+        certificate included), "iterations", "n_solves", "gamma", "certificate_valid",
+        "objective_value"}``; ``{"error": ...}`` for a second run that failed.
+    """
+    from hinfwalk.design import design
+
+    out: dict[str, dict[str, Any]] = {}
+    for name, entry in designs.items():
+        if entry.get("method") not in ("hinf", "robust") or not entry.get("ok"):
+            continue
+        first = entry["controller"]
+        is_native = first.solver.name.upper() == "NATIVE"
+        other = "CLARABEL" if is_native else "native"
+        kw = {k: v for k, v in entry.get("options", {}).items() if k != "solver"}
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # the first run recorded the warnings
+                second = design(entry["model"], entry["method"], solver=other, **kw)
+        except HinfwalkError as exc:
+            out[name] = {"error": f"{other}: {type(exc).__name__}: {exc}"[:400]}
+            continue
+        runs = {"native": first, "clarabel": second} if is_native else {
+            "native": second, "clarabel": first}
+        g_n, g_c = float(runs["native"].gamma), float(runs["clarabel"].gamma)
+        rel = abs(g_n - g_c) / max(abs(g_n), abs(g_c), 1e-300)
+        o_n = runs["native"].extra.get("objective_value")
+        o_c = runs["clarabel"].extra.get("objective_value")
+        obj_rel = (abs(o_n - o_c) / max(abs(o_n), abs(o_c), 1e-300)
+                   if o_n is not None and o_c is not None else None)
+        row: dict[str, Any] = {k: _solver_run(c) for k, c in runs.items()}
+        row.update(
+            gamma_rel_diff=rel,
+            objective_rel_diff=obj_rel,
+            gamma_agree=bool(rel <= GAMMA_AGREE_RTOL),
+            both_valid=bool(runs["native"].certificate.valid
+                            and runs["clarabel"].certificate.valid),
+            time_ratio_native_over_clarabel=(
+                row["native"]["solve_time_s"] / row["clarabel"]["solve_time_s"]
+                if row["clarabel"]["solve_time_s"] > 0 else None),
+        )
+        out[name] = row
+        if progress:
+            progress(f"solvers {name}: native {row['native']['solve_time_s'] * 1e3:.2f} ms, "
+                     f"Clarabel {row['clarabel']['solve_time_s'] * 1e3:.2f} ms, gamma "
+                     f"relative difference {rel:.2e}")
+    return out
+
+
+def table2(designs: dict, resp: dict, comparison: dict | None = None) -> dict[str, Any]:
     """Table 2: steady-state error, decision variables and solver time per design.
 
     The steady-state error is ``||r(t_end)||`` of the simulated response to ``rho``
     (``d = 0``) after the transients have decayed, beside the closed form
-    ``||C (A_r + B K)^{-1} A_rho rho||``.
+    ``||C (A_r + B K)^{-1} A_rho rho||``. ``comparison`` (from
+    :func:`solver_comparison`) adds each SDP design's ``solvers`` entry: the native
+    solver's and CVXPY+Clarabel's times on the same problem.
     """
     rows: dict[str, Any] = {}
+    comparison = comparison or {}
     for name, entry in designs.items():
         row: dict[str, Any] = {"label": entry["label"], "ok": entry["ok"]}
+        if name in comparison:
+            row["solvers"] = comparison[name]
         if entry["ok"]:
             s = entry["summary"]
             r = resp.get(name, {}).get("none", {}).get("summary", {})
@@ -1161,7 +1249,7 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
 
     from hinfwalk._progress import track
 
-    n_stages = 9 + sum(s in settings.sections for s in ("robot", "spatial"))
+    n_stages = 10 + sum(s in settings.sections for s in ("robot", "spatial"))
     bar = iter(track(range(n_stages), desc="reproduce", unit="stage", leave=True))
 
     def stage(name: str, fn: Callable[[], Any], default: Any = None) -> Any:
@@ -1200,7 +1288,8 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
     resp = stage("responses", lambda: responses(su, designs, settings), {}) or {}
     arrays["responses"] = resp
     results["responses"] = {n: {d: r["summary"] for d, r in v.items()} for n, v in resp.items()}
-    results["table2"] = table2(designs, resp)
+    comp = stage("solver_comparison", lambda: solver_comparison(designs, say), {}) or {}
+    results["table2"] = table2(designs, resp, comp)
     results["rms_gain"] = stage("rms_gain", lambda: rms_gains(su, designs, settings), {})
     results["brl_vs_exact"] = stage("brl_vs_exact", lambda: brl_vs_exact(designs, settings), {})
     results["realizations"] = stage("realizations", lambda: realizations(su, designs, settings),

@@ -154,7 +154,7 @@ def render_markdown(data: dict[str, Any]) -> str:
           + ("rho/||rho||" if model.get("disturbance_direction") == "rho"
              else "the all-ones vector") + " on top of rho", ""]
 
-    L += ["## Table 2: proposed vs CLQR vs observer-based (one run, one solver)", ""]
+    L += ["## Table 2: proposed vs CLQR vs observer-based (one run)", ""]
     t2 = (data.get("table2") or {}).get("rows") or {}
     paper = (data.get("table2") or {}).get("paper") or {}
     rows = []
@@ -176,6 +176,31 @@ def render_markdown(data: dict[str, Any]) -> str:
     L += ["`||r(t_end)||` is measured on the simulated response once the transients have "
           "decayed; `closed form` is ||C (A_r + B K)^-1 A_rho rho||. `stable at its rate`: the "
           "design sampled at its control rate (zero-order hold, one sample of delay).", ""]
+    rows = []
+    for name, r in t2.items():
+        sv = r.get("solvers")
+        if not sv:
+            continue
+        if "error" in sv:
+            rows.append([name, "", "", "", "", "", "", sv["error"][:200], "", ""])
+            continue
+        nat, cla = sv["native"], sv["clarabel"]
+        rows.append([name, nat["solve_time_s"], cla["solve_time_s"], nat["wall_time_s"],
+                     cla["wall_time_s"], f"{nat['iterations']} / {cla['iterations']}",
+                     sv["time_ratio_native_over_clarabel"], sv["gamma_rel_diff"],
+                     sv["objective_rel_diff"], sv["both_valid"]])
+    if rows:
+        L += ["Both SDP solvers on each SDP design (the same problem solved twice: the "
+              "native interior-point solver and CVXPY+Clarabel, `solver=\"CLARABEL\"`):", ""]
+        L += [_table(["design", "native solver time [s]", "Clarabel solver time [s]",
+                      "native wall time [s]", "Clarabel wall time [s]",
+                      "iterations native / Clarabel", "solver time native / Clarabel",
+                      "gamma rel. diff", "objective rel. diff", "both certificates valid"],
+                     rows), ""]
+        L += ["Wall time is `hinfwalk.design` end to end, certificate included; one run each "
+              "on a shared machine, so single timings vary (benchmarks/bench_design.py gives "
+              "medians). The observer-based baseline is a CVXPY problem (Clarabel) and CLQR "
+              "a Riccati equation: no second solver.", ""]
     des = data.get("designs") or {}
     warn = [(n, w) for n, d in des.items() for w in d.get("warnings", [])]
     if warn:
