@@ -49,6 +49,7 @@ def alpha_sweep(
     rho: np.ndarray | None = None,
     designer: Callable[..., Any] | None = None,
     progress: Callable[[str], None] | None = None,
+    warm_start: bool = False,
     **design_kw: Any,
 ) -> dict[str, Any]:
     """Design for each ``alpha`` at a fixed ``beta``; return ``||K||_F`` and ``gamma``.
@@ -68,6 +69,12 @@ def alpha_sweep(
         Replaces :func:`hinfwalk.design.design` (tests).
     progress : callable, optional
         Called with a one-line message per point.
+    warm_start : bool
+        Start each design's native solver from the previous point's solution
+        (``design(..., warm_start=previous)``): the same optima (to the solver's
+        tolerance, ~1e-6 relative in gamma) in fewer iterations on a grid of neighbouring
+        alphas. Off by default, so that a point's numbers do not depend on its
+        neighbours (the distributed sweep solves each point alone).
     **design_kw
         Passed to the designer (``solver``, ``max_gain``, ...).
 
@@ -76,8 +83,9 @@ def alpha_sweep(
     dict
         ``beta``, ``method``, and per-alpha lists ``alpha``, ``ok``, ``gain_fro``
         (``||K||_F``), ``gain_2`` (``||K||_2``), ``gamma`` (the design's bound),
-        ``hinf_norm`` (exact), ``steady_state_error``, ``solve_time_s``, ``status``,
-        ``message`` (NaN / ``""`` where a design failed).
+        ``hinf_norm`` (exact), ``steady_state_error``, ``solve_time_s``, ``iterations``
+        (of the SDP solver), ``status``, ``message`` (NaN / ``""`` where a design
+        failed).
     """
     if designer is None:
         from hinfwalk.design import design as designer
@@ -86,21 +94,23 @@ def alpha_sweep(
         raise InputError(f"alphas must be positive finite numbers; got {alphas}")
     design_kw.setdefault("rate", None)
     keys = ("ok", "gain_fro", "gain_2", "gamma", "hinf_norm", "steady_state_error",
-            "solve_time_s", "status", "message")
+            "solve_time_s", "iterations", "status", "message")
     out: dict[str, Any] = {"beta": float(beta), "method": method, "alpha": alphas}
     out.update({k: [] for k in keys})
     from hinfwalk._progress import track
 
+    previous = None
     for a in track(alphas, desc=f"alpha sweep, beta {beta:g}", unit="design"):
         t0 = time.perf_counter()
+        warm_kw = {"warm_start": previous} if warm_start and previous is not None else {}
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                ctrl = designer(model, method, alpha=a, beta=beta, **design_kw)
+                ctrl = designer(model, method, alpha=a, beta=beta, **warm_kw, **design_kw)
         except HinfwalkError as exc:
             row = dict(ok=False, gain_fro=math.nan, gain_2=math.nan, gamma=math.nan,
                        hinf_norm=math.nan, steady_state_error=math.nan,
-                       solve_time_s=math.nan, status=type(exc).__name__,
+                       solve_time_s=math.nan, iterations=None, status=type(exc).__name__,
                        message=str(exc).splitlines()[0][:300])
         else:
             K = np.asarray(ctrl.K, dtype=float)
@@ -113,8 +123,10 @@ def alpha_sweep(
             row = dict(ok=True, gain_fro=float(np.linalg.norm(K)),
                        gain_2=float(np.linalg.norm(K, 2)), gamma=float(ctrl.gamma),
                        hinf_norm=float(ctrl.certificate.hinf_norm), steady_state_error=ss,
-                       solve_time_s=float(ctrl.solver.solve_time_s), status=ctrl.solver.status,
-                       message="")
+                       solve_time_s=float(ctrl.solver.solve_time_s),
+                       iterations=getattr(ctrl.solver, "iterations", None),
+                       status=ctrl.solver.status, message="")
+            previous = ctrl
         for k in keys:
             out[k].append(row[k])
         if progress is not None:

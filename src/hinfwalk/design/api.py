@@ -133,6 +133,7 @@ def design(
     R: np.ndarray | None = None,
     discrete: bool | None = None,
     integral: bool = False,
+    warm_start: Controller | None = None,
     **options: Any,
 ) -> Controller:
     """Synthesize a state-feedback gain ``u = K r`` with a certificate.
@@ -180,6 +181,15 @@ def design(
         skips it; a continuous design unstable at its rate gives a warning).
     Q, R
         CLQR weights (default ``2000 I``, ``0.5 I``).
+    warm_start
+        An earlier continuous ``hinf`` / ``robust`` :class:`Controller` of a problem of
+        the same shape (same method, bounds and dimensions; other weights or data, as
+        in a sweep): the native solver starts from its stored solution
+        (``Controller.native_solution``) instead of its cold start, which reaches the
+        same optimum in fewer iterations when the problems are close. A controller that
+        holds no native solution (read from controller.json, or solved by a CVXPY
+        solver) or a problem of another shape leaves the cold start (the former is noted
+        in ``solver.messages``). The CVXPY solvers ignore it.
     **options
         ``max_cond`` (bound on cond(P), default :data:`DEFAULT_MAX_COND`; ``None``
         gives the paper's problem exactly), ``max_pole`` (closed-loop poles in
@@ -249,6 +259,19 @@ def design(
                 f"{', '.join(bad)} are options of the 'hinf' and 'robust' designs, not of "
                 f"'{method}'"
             )
+    warm = None
+    warm_note: list[str] = []
+    if warm_start is not None:
+        if not isinstance(warm_start, Controller):
+            raise InputError(f"warm_start must be a Controller (an earlier design) or None; "
+                             f"got {type(warm_start).__name__}")
+        if discrete or method not in ("hinf", "robust"):
+            raise InputError("warm_start is an option of the continuous 'hinf' and 'robust' "
+                             "designs (native solver)")
+        warm = warm_start.native_solution
+        if warm is None:
+            warm_note = ["warm start: the given controller holds no native solution "
+                         "(read from a file or solved by a CVXPY solver); cold start"]
     check_stabilizable(model.A_r, model.B)
 
     if discrete:
@@ -318,11 +341,12 @@ def design(
         if method == "hinf":
             from hinfwalk.design.hinf import design_hinf
 
-            ctrl = design_hinf(model, alpha=a, beta=b, solver=solver, tol=tol, **kw)
+            ctrl = design_hinf(model, alpha=a, beta=b, solver=solver, tol=tol, warm=warm, **kw)
         else:
             from hinfwalk.design.robust import design_robust
 
-            ctrl = design_robust(model, alpha=a, beta=b, solver=solver, tol=tol, **kw)
+            ctrl = design_robust(model, alpha=a, beta=b, solver=solver, tol=tol, warm=warm,
+                                 **kw)
 
     if method != "observer" and rate is not None:
         sampled = cert_mod.sampled_check(model.A_r, model.B, model.A_rho, model.C, ctrl.K, rate)
@@ -341,7 +365,8 @@ def design(
                     f"{0.2 * rate:.3g} rad/s) or the gain (max_gain), or raise the rate"
                 )
                 warnings.warn(msg, stacklevel=2)
-    solver_info = dataclasses.replace(ctrl.solver, wall_time_s=time.perf_counter() - t0)
+    solver_info = dataclasses.replace(ctrl.solver, wall_time_s=time.perf_counter() - t0,
+                                      messages=[*ctrl.solver.messages, *warm_note])
     opts = dict(ctrl.options)
     if rate is not None:
         opts["rate"] = rate

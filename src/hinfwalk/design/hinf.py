@@ -420,8 +420,13 @@ def brl_controller(model, *, robust: bool, alpha: float, beta: float, solver=Non
                    ellipsoid_points=None, max_pole=None, eta_min: float = 0.0,
                    margin: float = DEFAULT_MARGIN,
                    scale: bool = True, objective: str = "paper",
-                   rtol: float = cert_mod.DEFAULT_RTOL, robust_samples: int = 16) -> Controller:
-    """Solve, certify and package (14) / (21) for a validated model."""
+                   rtol: float = cert_mod.DEFAULT_RTOL, robust_samples: int = 16,
+                   warm: Any = None) -> Controller:
+    """Solve, certify and package (14) / (21) for a validated model.
+
+    ``warm``: a native solution of an earlier solve (``Controller.native_solution``) to
+    warm-start the native solver with.
+    """
     t0 = time.perf_counter()
     unc = model.uncertainty if robust else None
     sol = solve_brl(
@@ -431,6 +436,7 @@ def brl_controller(model, *, robust: bool, alpha: float, beta: float, solver=Non
         margin=margin,
         scale=scale,
         objective=objective,
+        warm=warm,
     )
     method = "robust" if robust else "hinf"
     cl, cert = certify_brl(sol, model.A_r, model.B, model.A_rho, model.C, unc, robust=robust,
@@ -463,7 +469,7 @@ def brl_controller(model, *, robust: bool, alpha: float, beta: float, solver=Non
     return Controller(
         method=method, K=sol.K, gamma=sol.gamma, alpha=float(alpha), beta=float(beta),
         closed_loop=cl, certificate=cert, solver=info, model_name=model.name,
-        options=options, extra=extra,
+        options=options, extra=extra, native_solution=getattr(o, "native", None),
     )
 
 

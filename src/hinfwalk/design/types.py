@@ -139,6 +139,11 @@ class Controller:
     #: ``None``); see :mod:`hinfwalk.design.discrete`. ``closed_loop`` is then the
     #: discrete loop on ``xi = [r; u; zeta]``.
     sampling: dict | None = None
+    #: The native solver's final iterate (:class:`~hinfwalk.design.backends.native.NativeResult`)
+    #: of a continuous hinf / robust design solved natively, else ``None``; it warm-starts a
+    #: later design (``design(..., warm_start=ctrl)``). Kept in memory only: not part of
+    #: controller.json.
+    native_solution: Any = field(default=None, repr=False, compare=False)
 
     def to_control(self, model=None):
         """The closed loop ``rho -> z`` as a python-control ``StateSpace``.
