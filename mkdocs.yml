@@ -66,10 +66,13 @@ nav:
   - Derivations:
       - The constrained linear model: model.md
       - Design, LMIs and bounds: design.md
+      - The design SDPs and the native solver: solver.md
+      - Sampled-data design: sampled.md
       - The observer-based baseline: observer.md
       - Analysis: analysis.md
       - Simulation: simulation.md
       - URDF robots: urdf.md
+      - Gain schedules and Dask: schedule.md
       - Experiments and report: experiments.md
       - Tests and their independent routes: testing.md
   - API reference:
@@ -79,5 +82,6 @@ nav:
       - hinfwalk.analysis: reference/analysis.md
       - hinfwalk.simulate: reference/simulate.md
       - hinfwalk.experiments: reference/experiments.md
+      - hinfwalk.schedule, hinfwalk.distributed: reference/schedule.md
       - hinfwalk.interop: reference/interop.md
       - Errors: reference/errors.md
