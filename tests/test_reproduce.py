@@ -185,6 +185,24 @@ def test_table2_reports_both_solvers_on_the_same_problem(quick_report):
     assert "Clarabel solver time [s]" in md
 
 
+def test_solver_comparison_under_another_run_solver():
+    """A run made with Clarabel gets its native counterpart (and not a second Clarabel)."""
+    from hinfwalk.design import design
+    from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+    m = flat_quadruped_model()
+    ctrl = design(m, "hinf", solver="CLARABEL", rate=None)
+    entry = {"method": "hinf", "ok": True, "controller": ctrl, "model": m,
+             "options": {"solver": "CLARABEL", "rate": None}}
+    failed = {"method": "hinf", "ok": False, "controller": None, "options": {}}
+    comp = paper.solver_comparison({"p": entry, "f": failed, "c": {**entry, "method": "clqr"}})
+    assert set(comp) == {"p"}
+    row = comp["p"]
+    assert row["clarabel"]["gamma"] == ctrl.gamma  # the run's own design, not re-solved
+    assert row["native"]["solver"] == "NATIVE"
+    assert row["gamma_rel_diff"] <= paper.GAMMA_AGREE_RTOL and row["both_valid"]
+
+
 def test_deterministic_for_a_seed(quick_report):
     _, _, _, data = quick_report
     # the random part (realizations) again, with the same seed and the report's gain

@@ -23,7 +23,8 @@ The set-up (documented in ``docs/experiments.md``):
   ``|lambda| <= 200`` rad/s (runnable at 1 kHz), ``robust`` problem (21)
   (on a scaled-down uncertainty if the full one is infeasible), ``clqr`` the
   constrained LQR (``Q = 2000 I``, ``R = 0.5 I``), ``observer`` the rebuilt
-  observer-based baseline [26]; all SDPs with one solver.
+  observer-based baseline [26]; all SDPs with one solver, each hinf / robust design
+  solved again by the other SDP solver for Table 2's solver columns.
 """
 
 from __future__ import annotations
@@ -125,8 +126,9 @@ class Settings:
     quick : bool
         Reduced grids and counts (CI).
     solver : str or None
-        The SDP solver of every design and analysis (None: each module's default,
-        Clarabel).
+        The SDP solver of every design and analysis (None: each module's default, the
+        native solver; the observer baseline uses Clarabel). Table 2 solves each hinf /
+        robust design a second time with the other solver (:func:`solver_comparison`).
     offset : tuple of 4 floats
         Direction of the foot offset that defines ``rho``.
     rho_norm : float
@@ -470,18 +472,24 @@ def solver_comparison(designs: dict, progress: Callable[[str], None] | None = No
         if entry.get("method") not in ("hinf", "robust") or not entry.get("ok"):
             continue
         first = entry["controller"]
-        is_native = first.solver.name.upper() == "NATIVE"
-        other = "CLARABEL" if is_native else "native"
         kw = {k: v for k, v in entry.get("options", {}).items() if k != "solver"}
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # the first run recorded the warnings
-                second = design(entry["model"], entry["method"], solver=other, **kw)
-        except HinfwalkError as exc:
-            out[name] = {"error": f"{other}: {type(exc).__name__}: {exc}"[:400]}
+        # the run's own design is one of the pair when its solver is one of the two
+        runs = {key: first for key, sname in (("native", "NATIVE"), ("clarabel", "CLARABEL"))
+                if first.solver.name.upper() == sname}
+        failed = None
+        for key, sname in (("native", "native"), ("clarabel", "CLARABEL")):
+            if key in runs:
+                continue
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # the first run recorded the warnings
+                    runs[key] = design(entry["model"], entry["method"], solver=sname, **kw)
+            except HinfwalkError as exc:
+                failed = f"{sname}: {type(exc).__name__}: {exc}"[:400]
+                break
+        if failed is not None:
+            out[name] = {"error": failed}
             continue
-        runs = {"native": first, "clarabel": second} if is_native else {
-            "native": second, "clarabel": first}
         g_n, g_c = float(runs["native"].gamma), float(runs["clarabel"].gamma)
         rel = abs(g_n - g_c) / max(abs(g_n), abs(g_c), 1e-300)
         o_n = runs["native"].extra.get("objective_value")
