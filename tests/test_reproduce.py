@@ -164,8 +164,9 @@ def test_table2_reports_both_solvers_on_the_same_problem(quick_report):
             assert run["solve_time_s"] > 0 and run["wall_time_s"] >= run["solve_time_s"]
             assert run["certificate_valid"] and run["status"] == "optimal"
         assert sv["both_valid"]
-        # the run's own design is the native one of the pair
-        assert nat["gamma"] == rows[name]["gamma"]
+        # the run's own design (native, the default) is solved again: the same gamma
+        assert nat["gamma"] == pytest.approx(rows[name]["gamma"], rel=1e-9)
+        assert nat["repeats"] == cla["repeats"] == 1  # --quick
         rel = abs(nat["gamma"] - cla["gamma"]) / max(nat["gamma"], cla["gamma"])
         assert sv["gamma_rel_diff"] == pytest.approx(rel, rel=1e-12, abs=1e-300)
         assert sv["gamma_agree"] == (rel <= paper.GAMMA_AGREE_RTOL)
@@ -186,7 +187,7 @@ def test_table2_reports_both_solvers_on_the_same_problem(quick_report):
 
 
 def test_solver_comparison_under_another_run_solver():
-    """A run made with Clarabel gets its native counterpart (and not a second Clarabel)."""
+    """A run made with Clarabel gets both solvers' runs; repeats give medians."""
     from hinfwalk.design import design
     from hinfwalk.model.flat_quadruped import flat_quadruped_model
 
@@ -195,11 +196,13 @@ def test_solver_comparison_under_another_run_solver():
     entry = {"method": "hinf", "ok": True, "controller": ctrl, "model": m,
              "options": {"solver": "CLARABEL", "rate": None}}
     failed = {"method": "hinf", "ok": False, "controller": None, "options": {}}
-    comp = paper.solver_comparison({"p": entry, "f": failed, "c": {**entry, "method": "clqr"}})
+    comp = paper.solver_comparison({"p": entry, "f": failed, "c": {**entry, "method": "clqr"}},
+                                   repeats=2)
     assert set(comp) == {"p"}
     row = comp["p"]
-    assert row["clarabel"]["gamma"] == ctrl.gamma  # the run's own design, not re-solved
-    assert row["native"]["solver"] == "NATIVE"
+    assert row["clarabel"]["gamma"] == pytest.approx(ctrl.gamma, rel=1e-9)
+    assert row["native"]["solver"] == "NATIVE" and row["clarabel"]["solver"] == "CLARABEL"
+    assert row["native"]["repeats"] == row["clarabel"]["repeats"] == 2
     assert row["gamma_rel_diff"] <= paper.GAMMA_AGREE_RTOL and row["both_valid"]
 
 

@@ -435,24 +435,30 @@ def responses(setup_: Setup, designs: dict, settings: Settings) -> dict[str, dic
 GAMMA_AGREE_RTOL = 1e-4
 
 
-def _solver_run(ctrl) -> dict[str, Any]:
+def _solver_run(ctrls: list) -> dict[str, Any]:
+    """The first of repeated solves of one problem, with the median times of all."""
+    ctrl = ctrls[0]
     s = ctrl.solver
-    return {"solver": s.name, "status": s.status, "solve_time_s": float(s.solve_time_s),
-            "wall_time_s": float(s.wall_time_s), "iterations": s.iterations,
+    return {"solver": s.name, "status": s.status,
+            "solve_time_s": float(np.median([c.solver.solve_time_s for c in ctrls])),
+            "wall_time_s": float(np.median([c.solver.wall_time_s for c in ctrls])),
+            "repeats": len(ctrls), "iterations": s.iterations,
             "n_solves": int(getattr(s, "n_solves", 1)), "gamma": float(ctrl.gamma),
-            "certificate_valid": bool(ctrl.certificate.valid),
+            "certificate_valid": all(bool(c.certificate.valid) for c in ctrls),
             "objective_value": ctrl.extra.get("objective_value")}
 
 
-def solver_comparison(designs: dict, progress: Callable[[str], None] | None = None
-                      ) -> dict[str, dict[str, Any]]:
+def solver_comparison(designs: dict, progress: Callable[[str], None] | None = None,
+                      repeats: int = 1) -> dict[str, dict[str, Any]]:
     """Table 2's solver columns: each SDP design solved by both SDP solvers.
 
-    Every ``hinf`` / ``robust`` design of :func:`run_designs` is designed a second
-    time, on the same model (the uncertainty scale it was certified at) with the same
-    options, by the other solver: CVXPY+Clarabel (``solver="CLARABEL"``) when the run
-    used the native interior-point solver, the native solver otherwise. The
-    observer-based baseline is a CVXPY problem (Clarabel in both cases) and CLQR
+    Every ``hinf`` / ``robust`` design of :func:`run_designs` is designed again, on
+    the same model (the uncertainty scale it was certified at) with the same options,
+    ``repeats`` times by each solver in turn: the native interior-point solver
+    (``solver="native"``) and CVXPY+Clarabel (``solver="CLARABEL"``). Both are timed here,
+    after the designs stage has paid the one-off costs (imports, first calls), so that
+    neither solver's time includes them; the times are the medians over the repeats.
+    The observer-based baseline is a CVXPY problem (Clarabel in both cases) and CLQR
     solves a Riccati equation; they have no second run.
 
     Returns
@@ -462,8 +468,9 @@ def solver_comparison(designs: dict, progress: Callable[[str], None] | None = No
         "objective_rel_diff", "gamma_agree" (within :data:`GAMMA_AGREE_RTOL`),
         "both_valid", "time_ratio_native_over_clarabel"}``, each run ``{"solver",
         "status", "solve_time_s", "wall_time_s" (``hinfwalk.design`` end to end,
-        certificate included), "iterations", "n_solves", "gamma", "certificate_valid",
-        "objective_value"}``; ``{"error": ...}`` for a second run that failed.
+        certificate included), "repeats", "iterations", "n_solves", "gamma",
+        "certificate_valid", "objective_value"}``; ``{"error": ...}`` where a solver
+        failed on the problem.
     """
     from hinfwalk.design import design
 
@@ -471,29 +478,29 @@ def solver_comparison(designs: dict, progress: Callable[[str], None] | None = No
     for name, entry in designs.items():
         if entry.get("method") not in ("hinf", "robust") or not entry.get("ok"):
             continue
-        first = entry["controller"]
         kw = {k: v for k, v in entry.get("options", {}).items() if k != "solver"}
-        # the run's own design is one of the pair when its solver is one of the two
-        runs = {key: first for key, sname in (("native", "NATIVE"), ("clarabel", "CLARABEL"))
-                if first.solver.name.upper() == sname}
+        runs: dict[str, list] = {"native": [], "clarabel": []}
         failed = None
-        for key, sname in (("native", "native"), ("clarabel", "CLARABEL")):
-            if key in runs:
-                continue
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")  # the first run recorded the warnings
-                    runs[key] = design(entry["model"], entry["method"], solver=sname, **kw)
-            except HinfwalkError as exc:
-                failed = f"{sname}: {type(exc).__name__}: {exc}"[:400]
+        for _ in range(max(1, int(repeats))):
+            for key, sname in (("native", "native"), ("clarabel", "CLARABEL")):
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")  # the first run recorded the warnings
+                        runs[key].append(design(entry["model"], entry["method"], solver=sname,
+                                                **kw))
+                except HinfwalkError as exc:
+                    failed = f"{sname}: {type(exc).__name__}: {exc}"[:400]
+                    break
+            if failed is not None:
                 break
         if failed is not None:
             out[name] = {"error": failed}
             continue
-        g_n, g_c = float(runs["native"].gamma), float(runs["clarabel"].gamma)
+        first = {k: v[0] for k, v in runs.items()}
+        g_n, g_c = float(first["native"].gamma), float(first["clarabel"].gamma)
         rel = abs(g_n - g_c) / max(abs(g_n), abs(g_c), 1e-300)
-        o_n = runs["native"].extra.get("objective_value")
-        o_c = runs["clarabel"].extra.get("objective_value")
+        o_n = first["native"].extra.get("objective_value")
+        o_c = first["clarabel"].extra.get("objective_value")
         obj_rel = (abs(o_n - o_c) / max(abs(o_n), abs(o_c), 1e-300)
                    if o_n is not None and o_c is not None else None)
         row: dict[str, Any] = {k: _solver_run(c) for k, c in runs.items()}
@@ -501,8 +508,8 @@ def solver_comparison(designs: dict, progress: Callable[[str], None] | None = No
             gamma_rel_diff=rel,
             objective_rel_diff=obj_rel,
             gamma_agree=bool(rel <= GAMMA_AGREE_RTOL),
-            both_valid=bool(runs["native"].certificate.valid
-                            and runs["clarabel"].certificate.valid),
+            both_valid=bool(row["native"]["certificate_valid"]
+                            and row["clarabel"]["certificate_valid"]),
             time_ratio_native_over_clarabel=(
                 row["native"]["solve_time_s"] / row["clarabel"]["solve_time_s"]
                 if row["clarabel"]["solve_time_s"] > 0 else None),
@@ -1296,7 +1303,8 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
     resp = stage("responses", lambda: responses(su, designs, settings), {}) or {}
     arrays["responses"] = resp
     results["responses"] = {n: {d: r["summary"] for d, r in v.items()} for n, v in resp.items()}
-    comp = stage("solver_comparison", lambda: solver_comparison(designs, say), {}) or {}
+    comp = stage("solver_comparison", lambda: solver_comparison(
+        designs, say, repeats=1 if settings.quick else 3), {}) or {}
     results["table2"] = table2(designs, resp, comp)
     results["rms_gain"] = stage("rms_gain", lambda: rms_gains(su, designs, settings), {})
     results["brl_vs_exact"] = stage("brl_vs_exact", lambda: brl_vs_exact(designs, settings), {})

@@ -197,10 +197,12 @@ def render_markdown(data: dict[str, Any]) -> str:
                       "iterations native / Clarabel", "solver time native / Clarabel",
                       "gamma rel. diff", "objective rel. diff", "both certificates valid"],
                      rows), ""]
-        L += ["Wall time is `hinfwalk.design` end to end, certificate included; one run each "
-              "on a shared machine, so single timings vary (benchmarks/bench_design.py gives "
-              "medians). The observer-based baseline is a CVXPY problem (Clarabel) and CLQR "
-              "a Riccati equation: no second solver.", ""]
+        L += ["Both solvers timed in the same stage, after the designs above paid the one-off "
+              "costs; medians over the repeats (1 with --quick, 3 otherwise) on a shared "
+              "machine, so timings vary (benchmarks/bench_design.py has the benchmark). Wall "
+              "time is `hinfwalk.design` end to end, certificate included. The observer-based "
+              "baseline is a CVXPY problem (Clarabel) and CLQR a Riccati equation: no second "
+              "solver.", ""]
     des = data.get("designs") or {}
     warn = [(n, w) for n, d in des.items() for w in d.get("warnings", [])]
     if warn:
