@@ -23,7 +23,8 @@ The set-up (documented in ``docs/experiments.md``):
   ``|lambda| <= 200`` rad/s (runnable at 1 kHz), ``robust`` problem (21)
   (on a scaled-down uncertainty if the full one is infeasible), ``clqr`` the
   constrained LQR (``Q = 2000 I``, ``R = 0.5 I``), ``observer`` the rebuilt
-  observer-based baseline [26]; all SDPs with one solver.
+  observer-based baseline [26]; all SDPs with one solver, each hinf / robust design
+  solved again by the other SDP solver for Table 2's solver columns.
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ __all__ = [
     "run_designs",
     "controller_summary",
     "responses",
+    "solver_comparison",
     "table2",
     "rms_gains",
     "brl_vs_exact",
@@ -124,8 +126,9 @@ class Settings:
     quick : bool
         Reduced grids and counts (CI).
     solver : str or None
-        The SDP solver of every design and analysis (None: each module's default,
-        Clarabel).
+        The SDP solver of every design and analysis (None: each module's default, the
+        native solver; the observer baseline uses Clarabel). Table 2 solves each hinf /
+        robust design a second time with the other solver (:func:`solver_comparison`).
     offset : tuple of 4 floats
         Direction of the foot offset that defines ``rho``.
     rho_norm : float
@@ -424,16 +427,116 @@ def responses(setup_: Setup, designs: dict, settings: Settings) -> dict[str, dic
     return out
 
 
-def table2(designs: dict, resp: dict) -> dict[str, Any]:
+#: Relative gamma difference within which the native solver and CVXPY+Clarabel are said
+#: to agree. Both stop at relative gaps of ~1e-8; on a well-posed optimum their gammas then
+#: agree to ~1e-6 (docs/solver.md, "Benchmark": 1.5e-6 hinf, 1.9e-6 robust on the flat
+#: quadruped), but where gamma sits on a flat optimum of the objective (the max_gain
+#: design: objective to 1.2e-4, gamma to 5.8e-5 there) only the objective is pinned down.
+GAMMA_AGREE_RTOL = 1e-4
+
+
+def _solver_run(ctrls: list) -> dict[str, Any]:
+    """The first of repeated solves of one problem, with the median times of all."""
+    ctrl = ctrls[0]
+    s = ctrl.solver
+    return {"solver": s.name, "status": s.status,
+            "solve_time_s": float(np.median([c.solver.solve_time_s for c in ctrls])),
+            "wall_time_s": float(np.median([c.solver.wall_time_s for c in ctrls])),
+            "repeats": len(ctrls), "iterations": s.iterations,
+            "n_solves": int(getattr(s, "n_solves", 1)), "gamma": float(ctrl.gamma),
+            "certificate_valid": all(bool(c.certificate.valid) for c in ctrls),
+            "objective_value": ctrl.extra.get("objective_value")}
+
+
+def solver_comparison(designs: dict, progress: Callable[[str], None] | None = None,
+                      repeats: int = 1) -> dict[str, dict[str, Any]]:
+    """Table 2's solver columns: each SDP design solved by both SDP solvers.
+
+    Every ``hinf`` / ``robust`` design of :func:`run_designs` is designed again, on
+    the same model (the uncertainty scale it was certified at) with the same options,
+    ``repeats`` times by each solver in turn: the native interior-point solver
+    (``solver="native"``) and CVXPY+Clarabel (``solver="CLARABEL"``). Both are timed here,
+    after the designs stage has paid the one-off costs (imports, first calls), so that
+    neither solver's time includes them; the times are the medians over the repeats.
+    The observer-based baseline is a CVXPY problem (Clarabel in both cases) and CLQR
+    solves a Riccati equation; they have no second run.
+
+    Returns
+    -------
+    dict
+        name -> ``{"native": run, "clarabel": run, "gamma_rel_diff",
+        "objective_rel_diff", "gamma_agree" (within :data:`GAMMA_AGREE_RTOL`),
+        "both_valid", "time_ratio_native_over_clarabel"}``, each run ``{"solver",
+        "status", "solve_time_s", "wall_time_s" (``hinfwalk.design`` end to end,
+        certificate included), "repeats", "iterations", "n_solves", "gamma",
+        "certificate_valid", "objective_value"}``; ``{"error": ...}`` where a solver
+        failed on the problem.
+    """
+    from hinfwalk.design import design
+
+    out: dict[str, dict[str, Any]] = {}
+    for name, entry in designs.items():
+        if entry.get("method") not in ("hinf", "robust") or not entry.get("ok"):
+            continue
+        kw = {k: v for k, v in entry.get("options", {}).items() if k != "solver"}
+        runs: dict[str, list] = {"native": [], "clarabel": []}
+        failed = None
+        for _ in range(max(1, int(repeats))):
+            for key, sname in (("native", "native"), ("clarabel", "CLARABEL")):
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")  # the first run recorded the warnings
+                        runs[key].append(design(entry["model"], entry["method"], solver=sname,
+                                                **kw))
+                except HinfwalkError as exc:
+                    failed = f"{sname}: {type(exc).__name__}: {exc}"[:400]
+                    break
+            if failed is not None:
+                break
+        if failed is not None:
+            out[name] = {"error": failed}
+            continue
+        first = {k: v[0] for k, v in runs.items()}
+        g_n, g_c = float(first["native"].gamma), float(first["clarabel"].gamma)
+        rel = abs(g_n - g_c) / max(abs(g_n), abs(g_c), 1e-300)
+        o_n = first["native"].extra.get("objective_value")
+        o_c = first["clarabel"].extra.get("objective_value")
+        obj_rel = (abs(o_n - o_c) / max(abs(o_n), abs(o_c), 1e-300)
+                   if o_n is not None and o_c is not None else None)
+        row: dict[str, Any] = {k: _solver_run(c) for k, c in runs.items()}
+        row.update(
+            gamma_rel_diff=rel,
+            objective_rel_diff=obj_rel,
+            gamma_agree=bool(rel <= GAMMA_AGREE_RTOL),
+            both_valid=bool(row["native"]["certificate_valid"]
+                            and row["clarabel"]["certificate_valid"]),
+            time_ratio_native_over_clarabel=(
+                row["native"]["solve_time_s"] / row["clarabel"]["solve_time_s"]
+                if row["clarabel"]["solve_time_s"] > 0 else None),
+        )
+        out[name] = row
+        if progress:
+            progress(f"solvers {name}: native {row['native']['solve_time_s'] * 1e3:.2f} ms, "
+                     f"Clarabel {row['clarabel']['solve_time_s'] * 1e3:.2f} ms, gamma "
+                     f"relative difference {rel:.2e}")
+    return out
+
+
+def table2(designs: dict, resp: dict, comparison: dict | None = None) -> dict[str, Any]:
     """Table 2: steady-state error, decision variables and solver time per design.
 
     The steady-state error is ``||r(t_end)||`` of the simulated response to ``rho``
     (``d = 0``) after the transients have decayed, beside the closed form
-    ``||C (A_r + B K)^{-1} A_rho rho||``.
+    ``||C (A_r + B K)^{-1} A_rho rho||``. ``comparison`` (from
+    :func:`solver_comparison`) adds each SDP design's ``solvers`` entry: the native
+    solver's and CVXPY+Clarabel's times on the same problem.
     """
     rows: dict[str, Any] = {}
+    comparison = comparison or {}
     for name, entry in designs.items():
         row: dict[str, Any] = {"label": entry["label"], "ok": entry["ok"]}
+        if name in comparison:
+            row["solvers"] = comparison[name]
         if entry["ok"]:
             s = entry["summary"]
             r = resp.get(name, {}).get("none", {}).get("summary", {})
@@ -1161,7 +1264,7 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
 
     from hinfwalk._progress import track
 
-    n_stages = 9 + sum(s in settings.sections for s in ("robot", "spatial"))
+    n_stages = 10 + sum(s in settings.sections for s in ("robot", "spatial"))
     bar = iter(track(range(n_stages), desc="reproduce", unit="stage", leave=True))
 
     def stage(name: str, fn: Callable[[], Any], default: Any = None) -> Any:
@@ -1200,7 +1303,9 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
     resp = stage("responses", lambda: responses(su, designs, settings), {}) or {}
     arrays["responses"] = resp
     results["responses"] = {n: {d: r["summary"] for d, r in v.items()} for n, v in resp.items()}
-    results["table2"] = table2(designs, resp)
+    comp = stage("solver_comparison", lambda: solver_comparison(
+        designs, say, repeats=1 if settings.quick else 3), {}) or {}
+    results["table2"] = table2(designs, resp, comp)
     results["rms_gain"] = stage("rms_gain", lambda: rms_gains(su, designs, settings), {})
     results["brl_vs_exact"] = stage("brl_vs_exact", lambda: brl_vs_exact(designs, settings), {})
     results["realizations"] = stage("realizations", lambda: realizations(su, designs, settings),
