@@ -47,12 +47,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
 
-from hinfwalk.design.lmi import Scaling, bmat, he, torque_bound_lmis
-from hinfwalk.design.sdp import SdpOutcome, solve_sdp, sym
+from hinfwalk.design.problem import Lmi, Problem
+from hinfwalk.design.scaling import Scaling
+from hinfwalk.design.sdp import SdpOutcome, solve_problem
 from hinfwalk.design.types import Certificate, Controller, SolverInfo, StateSpace
 from hinfwalk.errors import CertificateError, DesignError, InputError
 
@@ -66,22 +66,29 @@ __all__ = [
     "design_discrete",
     "discrete_certificate",
     "exact_realization",
+    "gain_bound_delta_specs",
     "gain_bound_lmis_delta",
     "integral_rows",
     "law_closed_loop",
-    "lmi_delta",
     "lmi_decay",
+    "lmi_decay_spec",
+    "lmi_delta",
     "lmi_delta_robust",
+    "lmi_delta_robust_spec",
+    "lmi_delta_spec",
     "phi1",
+    "sampled_problem",
     "solve_discrete",
+    "torque_bound_specs",
 ]
 
 #: Default control rate of the sampled designs [Hz].
 DEFAULT_RATE = 1000.0
-#: Solver order of the sampled-loop SDPs when none is given (docs/sampled.md, "Solvers":
-#: on the scaled delta form Clarabel solves the flat quadruped's problems; CVXOPT is the
-#: fallback that also handled the shift form).
-DISCRETE_SOLVERS = ("CLARABEL", "CVXOPT")
+#: Solver order of the sampled-loop SDPs when none is given (docs/sampled.md, "Solvers"):
+#: every one reads the same :func:`sampled_problem`. Clarabel solves the flat quadruped's
+#: problems (the native solver stalls on the nominal ones at a relative gap ~3e-5); the
+#: native solver is the first fallback, CVXOPT the last.
+DISCRETE_SOLVERS = ("CLARABEL", "NATIVE", "CVXOPT")
 #: Strict-inequality margin in scaled coordinates (as :data:`hinfwalk.design.hinf.DEFAULT_MARGIN`).
 DEFAULT_MARGIN = 1e-8
 #: Decay rate [1/s] asked of the loop with integral action when none is given (D8).
@@ -315,6 +322,106 @@ def exact_realization(A_r, B, A_rho, unc, F1, F2, F3):
 
 
 # ----------------------------------------------------------------------------- LMIs
+# Each LMI is stated once, as data (:class:`hinfwalk.design.problem.Lmi`), by the
+# ``*_spec`` functions; :func:`sampled_problem` assembles them into the SDP that both
+# backends solve, and the numeric builders below evaluate the same description.
+def lmi_delta_spec(Ad, Bd, Ed, C, T: float, *, margin: float = 0.0) -> Lmi:
+    """The delta-form Bounded-Real LMI (D6) in ``P``, ``Y``, ``gamma`` (``< margin``).
+
+    Blocks ``[nx, nx, s, p]``; see :func:`lmi_delta`.
+    """
+    nx, s, p = Ed.shape[0], Ed.shape[1], C.shape[0]
+    rt = math.sqrt(T)
+    I = np.eye(nx)
+    lm = Lmi("LMI (D6)", [nx, nx, s, p], "<<", margin, "brl")
+    lm.mat(0, 0, "P", Ad, I, he=True).mat(0, 0, "Y", Bd, I, he=True)  # He(X), X = Ad P + Bd Y
+    lm.mat(0, 1, "P", rt * Ad, I).mat(0, 1, "Y", rt * Bd, I)  # sqrt(T) X
+    lm.const(0, 2, Ed)  # Ed
+    lm.mat(3, 0, "P", C, I)  # C P  (and P C^T)
+    lm.mat(1, 1, "P", -0.5 * I, I, he=True)  # -P
+    lm.mat(3, 1, "P", rt * C, I)  # sqrt(T) C P
+    lm.scalar(2, 2, "gamma", -np.eye(s))  # -gamma I
+    lm.scalar(3, 3, "gamma", -np.eye(p))
+    return lm
+
+
+def lmi_delta_robust_spec(Ad, Bd, Ed, C, T: float, channels: Sequence[DeltaChannel], *,
+                          margin: float = 0.0) -> Lmi:
+    """Theorem 1's Young relaxation of (D6): LMI (D7) in ``P, Y, gamma, eps1..epsk``.
+
+    Blocks ``[nx, nx, s, p, k_1, ..., k_k]``; see :func:`lmi_delta_robust`.
+    """
+    nx = Ed.shape[0]
+    rt = math.sqrt(T)
+    I = np.eye(nx)
+    base = lmi_delta_spec(Ad, Bd, Ed, C, T, margin=margin)
+    ks = [ch.Hx.shape[0] for ch in channels]
+    lm = Lmi("LMI (D7)", list(base.sizes) + ks, "<<", margin, "brl", list(base.terms))
+    for i, ch in enumerate(channels):
+        e, r = f"eps{i + 1}", 4 + i
+        lm.scalar(0, 0, e, ch.Em @ ch.Em.T)  # + eps_i e_i e_i^T
+        if np.any(ch.Hx):  # g_i = [Hx_i P, sqrt(T) Hx_i P, Hw_i, 0]
+            lm.mat(r, 0, "P", ch.Hx, I).mat(r, 1, "P", rt * ch.Hx, I)
+        if np.any(ch.Hw):
+            lm.const(r, 2, ch.Hw)
+        lm.scalar(r, r, e, -np.eye(ks[i]))  # -eps_i I
+    return lm
+
+
+def lmi_decay_spec(Ad, Bd, T: float, sigma: float) -> Lmi:
+    """The decay-rate LMI (D8) in ``P``, ``Y`` (``<= 0``); see :func:`lmi_decay`."""
+    nx = Ad.shape[0]
+    rt = math.sqrt(T)
+    I = np.eye(nx)
+    w = 2.0 * sigma - sigma**2 * T
+    return (Lmi("LMI (D8)", [nx, nx], "<<", 0.0, "min_decay")
+            .mat(0, 0, "P", Ad, I, he=True).mat(0, 0, "Y", Bd, I, he=True)  # He(M)
+            .mat(0, 0, "P", 0.5 * w * I, I, he=True)  # + (2 sigma - sigma^2 T) P
+            .mat(0, 1, "P", rt * Ad, I).mat(0, 1, "Y", rt * Bd, I)  # sqrt(T) M
+            .mat(1, 1, "P", -0.5 * I, I, he=True))  # -P
+
+
+def gain_bound_delta_specs(Ly, k_max: float, Er) -> list[Lmi]:
+    """The two LMIs of the gain bound (B1') in ``Y``, ``P``, ``e`` (variable ``gain_ball``).
+
+    ``P - e Er Er^T >= 0`` and ``[[e I, Ly Y / k_max], [., P]] >= 0`` (``Ly`` the constant
+    left factor of ``Y``: identity in original coordinates); see :func:`gain_bound_lmis_delta`.
+    """
+    m, nx = Ly.shape[0], Er.shape[0]
+    I = np.eye(nx)
+    return [
+        Lmi("gain bound: P >= e Er Er^T", [nx], ">>", 0.0, "max_gain")
+        .mat(0, 0, "P", 0.5 * I, I, he=True).scalar(0, 0, "gain_ball", -(Er @ Er.T)),
+        Lmi("gain bound: ||Y|| <= k_max sqrt(e)", [m, nx], ">>", 0.0, "max_gain")
+        .scalar(0, 0, "gain_ball", np.eye(m)).mat(0, 1, "Y", Ly / float(k_max), I)
+        .mat(1, 1, "P", 0.5 * I, I, he=True),
+    ]
+
+
+def torque_bound_specs(Ly, u_max, nx: int) -> list[Lmi]:
+    """``[[1, (Ly Y)_i / u_i], [., P]] >= 0`` per joint i (the torque bound, B2, on ``Y``).
+
+    By a Schur complement ``(Ly Y)_i P^-1 (Ly Y)_i^T <= u_i^2``: the torque of joint i
+    stays below ``u_i`` on the ellipsoid ``xi^T P^-1 xi <= 1`` (``Ly``, m x m, maps the
+    scaled ``Y`` to torque units; ``P`` is ``nx x nx``).
+    """
+    Ly = np.asarray(Ly, dtype=float)
+    m = Ly.shape[0]
+    I = np.eye(nx)
+    return [Lmi(f"torque bound of joint {i}", [1, nx], ">>", 0.0, "max_torque")
+            .const(0, 0, [[1.0]]).mat(0, 1, "Y", Ly[i:i + 1, :] / float(ui), I)
+            .mat(1, 1, "P", 0.5 * I, I, he=True)
+            for i, ui in enumerate(np.broadcast_to(np.asarray(u_max, dtype=float), (m,)))]
+
+
+def _vals(P, Y, gamma=None, eps=(), **more) -> dict[str, Any]:
+    out: dict[str, Any] = {"P": P, "Y": Y, **more}
+    if gamma is not None:
+        out["gamma"] = gamma
+    out.update({f"eps{i + 1}": e for i, e in enumerate(eps)})
+    return out
+
+
 def lmi_delta(Ad, Bd, Ed, C, T: float, P, Y, gamma) -> Any:
     """Left-hand side of the delta-form Bounded-Real LMI (D6) (must be ``< 0``).
 
@@ -326,20 +433,10 @@ def lmi_delta(Ad, Bd, Ed, C, T: float, P, Y, gamma) -> Any:
          [C P,        sqrt(T) C P, 0,         -gamma I    ]]  < 0            (D6)
 
     is congruent to the shift-form BRL of ``||C (zI - A - B K)^-1 E||_inf < gamma``
-    (docs/sampled.md) and reduces to (13) (plus ``-P``) at ``T = 0``.
+    (docs/sampled.md) and reduces to (13) (plus ``-P``) at ``T = 0``:
+    :func:`lmi_delta_spec` evaluated at ``(P, Y, gamma)`` (numbers or CVXPY expressions).
     """
-    nx, s, p = Ed.shape[0], Ed.shape[1], C.shape[0]
-    rt = math.sqrt(T)
-    X = Ad @ P + Bd @ Y
-    CP = C @ P
-    return bmat(  # (D6)
-        [
-            [he(X), rt * X, Ed, CP.T],
-            [rt * X.T, -P, np.zeros((nx, s)), rt * CP.T],
-            [Ed.T, np.zeros((s, nx)), -gamma * np.eye(s), np.zeros((s, p))],
-            [CP, rt * CP, np.zeros((p, s)), -gamma * np.eye(p)],
-        ]
-    )
+    return lmi_delta_spec(Ad, Bd, Ed, C, T).value(_vals(P, Y, gamma))
 
 
 def gain_bound_lmis_delta(Y, P, e, k_max: float, Er) -> list[Any]:
@@ -351,10 +448,11 @@ def gain_bound_lmis_delta(Y, P, e, k_max: float, Er) -> list[Any]:
     Together ``||K r|| <= k_max ||r||``: both are linear in ``(Y, P, e)``::
 
         P - e Er Er^T >= 0,   [[e I, Y / k_max], [Y^T / k_max, P]] >= 0          (B1')
+
+    :func:`gain_bound_delta_specs` evaluated at ``(Y, P, e)``.
     """
-    m = Y.shape[0]
-    V = Y / float(k_max)
-    return [P - e * (Er @ Er.T), bmat([[e * np.eye(m), V], [V.T, P]])]
+    specs = gain_bound_delta_specs(np.eye(Y.shape[0]), k_max, Er)
+    return [lm.value(_vals(P, Y, gain_ball=e)) for lm in specs]
 
 
 def lmi_decay(Ad, Bd, T: float, P, Y, sigma: float) -> Any:
@@ -367,11 +465,10 @@ def lmi_decay(Ad, Bd, T: float, P, Y, sigma: float) -> Any:
 
         [[He(M) + (2 sigma - sigma^2 T) P,  sqrt(T) M],
          [sqrt(T) M^T,                      -P       ]]  <= 0                    (D8)
+
+    :func:`lmi_decay_spec` evaluated at ``(P, Y)``.
     """
-    rt = math.sqrt(T)
-    X = Ad @ P + Bd @ Y
-    w = 2.0 * sigma - sigma**2 * T
-    return bmat([[he(X) + w * P, rt * X], [rt * X.T, -P]])  # (D8)
+    return lmi_decay_spec(Ad, Bd, T, sigma).value(_vals(P, Y))
 
 
 def lmi_delta_robust(Ad, Bd, Ed, C, T: float, channels: Sequence[DeltaChannel], P, Y, gamma,
@@ -384,31 +481,10 @@ def lmi_delta_robust(Ad, Bd, Ed, C, T: float, channels: Sequence[DeltaChannel], 
 
         [[L0 + sum_i eps_i e_i e_i^T, g_1^T, ..., g_k^T],
          [g_1, -eps_1 I, ...], ..., [g_k, ..., -eps_k I]]  < 0                  (D7)
+
+    :func:`lmi_delta_robust_spec` evaluated at the variables.
     """
-    nx, s, p = Ed.shape[0], Ed.shape[1], C.shape[0]
-    rt = math.sqrt(T)
-    L0 = lmi_delta(Ad, Bd, Ed, C, T, P, Y, gamma)
-    dim0 = 2 * nx + s + p
-    Pi = None
-    for ch, e in zip(channels, eps, strict=True):
-        term = e * (ch.Em @ ch.Em.T)
-        Pi = term if Pi is None else Pi + term
-    Z = np.zeros
-    top = bmat([[Pi, Z((nx, dim0 - nx))], [Z((dim0 - nx, nx)), Z((dim0 - nx, dim0 - nx))]])
-    ks = [ch.Hx.shape[0] for ch in channels]
-    rows = [[L0 + top] + [None] * len(channels)]
-    gs = []
-    for ch in channels:
-        HP = ch.Hx @ P
-        k = ch.Hx.shape[0]
-        gs.append(bmat([[HP, rt * HP, ch.Hw, Z((k, p))]]))  # g_i of (D7)
-    rows = [[L0 + top] + [g.T for g in gs]]
-    for i, (g, e) in enumerate(zip(gs, eps, strict=True)):
-        row = [g]
-        for j, kj in enumerate(ks):
-            row.append(-e * np.eye(kj) if i == j else Z((ks[i], kj)))
-        rows.append(row)
-    return bmat(rows)  # (D7)
+    return lmi_delta_robust_spec(Ad, Bd, Ed, C, T, channels).value(_vals(P, Y, gamma, eps))
 
 
 # ----------------------------------------------------------------------------- solving
@@ -462,6 +538,85 @@ def _scaled(plant: AugmentedPlant, A_r, B, A_rho, C, unc, robust: bool, u_scale:
     return sc, D, Sv, Ads, Bds, Eds, Cs, Ts, chans
 
 
+def sampled_problem(plant: AugmentedPlant, sc: Scaling, D, Sv, Ads, Bds, Eds, Cs, Ts: float,
+                    chans: Sequence[DeltaChannel], *, robust: bool = False, alpha: float = 1.0,
+                    beta: float = 1e-3, max_gain: float | None = None,
+                    max_torque: np.ndarray | None = None, max_cond: float | None = None,
+                    margin: float = DEFAULT_MARGIN, objective: str = "paper",
+                    min_decay: float | None = None) -> tuple[Problem, dict[str, Any]]:
+    """The sampled-loop SDP as a :class:`~hinfwalk.design.problem.Problem` (any backend).
+
+    The data are those of :func:`_scaled`; the variables are the scaled ``P~`` (``P``),
+    ``Y~`` (``Y``), ``gamma~``, ``eta~``, ``eps~_i`` and the gain ball ``e~``, with
+    ``P = kappa D P~ D``, ``Y = kappa S_v Y~ D``, ``gamma = (c / a) gamma~``,
+    ``eta = kappa eta~``. The first LMI is (D6) or (D7). Returns the problem and the
+    bounds it states (for the controller's options).
+    """
+    nx, m, n = plant.nx, plant.m, plant.n
+    kap = sc.kappa
+    D = np.asarray(D, dtype=float)
+    Sm, Dm = np.diag(Sv), np.diag(D)
+    pb = Problem("the robust sampled-loop design (LMI (D7))" if robust
+                 else "the sampled-loop H-infinity design (LMI (D6))")
+    pb.var("P", (nx, nx), "symmetric")
+    pb.var("Y", (m, nx), "full")
+    pb.var("gamma")
+    pb.var("eta")
+    if robust:
+        for i in range(len(chans)):
+            pb.var(f"eps{i + 1}")
+        pb.add(lmi_delta_robust_spec(Ads, Bds, Eds, Cs, Ts, chans, margin=margin))  # (D7) < 0
+    else:
+        pb.add(lmi_delta_spec(Ads, Bds, Eds, Cs, Ts, margin=margin))  # (D6) < 0
+    # P_r > eta I on the block of r (P = kappa D P~ D, eta = kappa eta~): the paper's eta,
+    # in the units of r (the held torque's block has other units)
+    Er = np.zeros((nx, n))
+    Er[:n] = np.eye(n)
+    pb.add(Lmi("P_r > eta I", [n], ">>", 0.0, "brl")
+           .mat(0, 0, "P", 0.5 * Er.T, Er, he=True)
+           .scalar(0, 0, "eta", -np.diag(1.0 / D[:n] ** 2)))
+    pb.scalar_ge({"eta": 1.0}, margin, name="eta > 0")
+    pb.scalar_ge({"gamma": 1.0}, margin, name="gamma > 0")
+    if robust:
+        for i in range(len(chans)):
+            pb.scalar_ge({f"eps{i + 1}": 1.0}, margin, name=f"eps{i + 1} > 0")
+    bounds: dict[str, Any] = {}
+    if max_gain is not None:
+        bounds["max_gain"] = float(max_gain)
+        # (B1') in scaled coordinates: P = kappa D P~ D, Y = kappa S_v Y~ D, e = kappa e~
+        pb.var("gain_ball")
+        for lm in gain_bound_delta_specs(Sm, float(max_gain) * (1 - BOUND_SAFETY),
+                                         np.diag(1.0 / D) @ Er):  # D^-1 Er
+            pb.add(lm)
+        pb.scalar_ge({"gain_ball": 1.0}, margin, name="gain ball > 0", group="max_gain")
+    if max_torque is not None:
+        ut = np.broadcast_to(np.asarray(max_torque, dtype=float), (m,))
+        bounds["max_torque"] = ut.tolist()
+        for lm in torque_bound_specs(Sm, ut * (1 - BOUND_SAFETY) / math.sqrt(kap), nx):  # (B2)
+            pb.add(lm)
+    if max_cond is not None:
+        bounds["max_cond"] = float(max_cond)
+        # T_r P~_r T_r <= max_cond eta~ I  (cond(P_r) <= max_cond with P_r >= eta I)
+        TE = Er @ np.diag(sc.T)
+        pb.add(Lmi("P_r <= max_cond eta I", [n], ">>", 0.0, "max_cond")
+               .scalar(0, 0, "eta", float(max_cond) * (1 - BOUND_SAFETY) * np.eye(n))
+               .mat(0, 0, "P", -0.5 * TE.T, TE, he=True))
+    if min_decay is not None:
+        bounds["min_decay"] = float(min_decay)
+        pb.add(lmi_decay_spec(Ads, Bds, Ts, float(min_decay) * sc.tau))  # (D8), sigma~ = tau sigma
+    if objective == "paper":
+        # the paper's alpha gamma + beta tr(U^T U) - eta with U = Y_r (the columns of r):
+        # U / kappa = S_v Y~ D Er in original coordinates
+        pb.linear = {"gamma": alpha * sc.c / sc.a, "eta": -kap}
+        if beta:
+            pb.quadratic = [("Y", float(beta) * kap**2, Sm, Dm @ Er)]
+    elif objective == "gamma":
+        pb.linear = {"gamma": 1.0}
+    else:
+        raise InputError(f"objective must be 'paper' or 'gamma', got {objective!r}")
+    return pb, bounds
+
+
 def _solve_once(
     plant: AugmentedPlant,
     A_r, B, A_rho, C,
@@ -484,86 +639,31 @@ def _solve_once(
     """One solve of the sampled-loop SDP in one set of scaled coordinates."""
     sc, D, Sv, Ads, Bds, Eds, Cs, Ts, chans = _scaled(plant, A_r, B, A_rho, C, unc, robust,
                                                       u_scale, tau_factor)
-    nx, m, n = plant.nx, plant.m, plant.n
     kap = sc.kappa
-    Sm = np.diag(Sv)
-    Dm = np.diag(D)
-    Ps = cp.Variable((nx, nx), symmetric=True, name="P")
-    Ys = cp.Variable((m, nx), name="Y")
-    gs = cp.Variable(name="gamma")
-    es = cp.Variable(name="eta")
-    eps = cp.Variable(len(chans), name="eps") if robust else None
-    if robust:
-        L = lmi_delta_robust(Ads, Bds, Eds, Cs, Ts, chans, Ps, Ys, gs,
-                             [eps[i] for i in range(len(chans))])
-    else:
-        L = lmi_delta(Ads, Bds, Eds, Cs, Ts, Ps, Ys, gs)
-    dim = L.shape[0]
-    cons = [
-        sym(L) << -margin * np.eye(dim),  # (D6) / (D7) < 0
-        # P_r > eta I on the block of r (P = kappa D P~ D, eta = kappa es): the paper's eta,
-        # in the units of r (the held torque's block has other units)
-        Ps[:n, :n] - es * np.diag(1.0 / D[:n] ** 2) >> 0,
-        es >= margin,
-        gs >= margin,
-    ]
-    if robust:
-        cons.append(eps >= margin)
-    bounds: dict[str, Any] = {}
-    Y_over_kappa = Sm @ Ys @ Dm  # Y / kappa in original coordinates
-    if max_gain is not None:
-        bounds["max_gain"] = float(max_gain)
-        # (B1') in scaled coordinates: P = kappa D P~ D, Y = kappa S_v Y~ D, e = kappa e~
-        e_g = cp.Variable(name="gain_ball")
-        Er = np.zeros((nx, n))
-        Er[:n] = np.diag(1.0 / D[:n])  # D^-1 Er
-        cons += [sym(L_) >> 0 for L_ in gain_bound_lmis_delta(
-            Sm @ Ys, Ps, e_g, float(max_gain) * (1 - BOUND_SAFETY), Er)] + [e_g >= margin]
-    if max_torque is not None:
-        ut = np.broadcast_to(np.asarray(max_torque, dtype=float), (m,))
-        bounds["max_torque"] = ut.tolist()
-        cons += [sym(Lt) >> 0 for Lt in
-                 torque_bound_lmis(Sm @ Ys, Ps, ut * (1 - BOUND_SAFETY) / math.sqrt(kap))]
-    if max_cond is not None:
-        bounds["max_cond"] = float(max_cond)
-        Tr = np.diag(sc.T)
-        cons.append(sym(Tr @ Ps[:n, :n] @ Tr)
-                    << float(max_cond) * (1 - BOUND_SAFETY) * es * np.eye(n))
-    if min_decay is not None:
-        bounds["min_decay"] = float(min_decay)
-        Ld = lmi_decay(Ads, Bds, Ts, Ps, Ys, float(min_decay) * sc.tau)  # sigma~ = tau sigma
-        cons.append(sym(Ld) << 0)  # (D8)
-    if objective == "paper":
-        # the paper's alpha gamma + beta tr(U^T U) - eta with U = Y_r (the columns of r)
-        obj = (alpha * (sc.c / sc.a) * gs + beta * kap**2 * cp.sum_squares(Y_over_kappa[:, :n])
-               - kap * es)
-    elif objective == "gamma":
-        obj = gs
-    else:
-        raise InputError(f"objective must be 'paper' or 'gamma', got {objective!r}")
-    problem = cp.Problem(cp.Minimize(obj), cons)
+    pb, bounds = sampled_problem(plant, sc, D, Sv, Ads, Bds, Eds, Cs, Ts, chans, robust=robust,
+                                 alpha=alpha, beta=beta, max_gain=max_gain,
+                                 max_torque=max_torque, max_cond=max_cond, margin=margin,
+                                 objective=objective, min_decay=min_decay)
     what = ("the robust sampled-loop design (LMI (D7))" if robust
             else "the sampled-loop H-infinity design (LMI (D6))")
-    outcome = solve_sdp(problem, list(DISCRETE_SOLVERS) if solver is None else solver,
-                        tol=tol, what=what, default_tol={"CLARABEL": 1e-8})
-    Pv = np.asarray(Ps.value, dtype=float)
+    outcome, vals = solve_problem(pb, list(DISCRETE_SOLVERS) if solver is None else solver,
+                                  tol=tol, what=what, default_tol={"CLARABEL": 1e-8})
+    Pv = np.asarray(vals["P"], dtype=float)
     Pv = (Pv + Pv.T) / 2
-    Yv = np.asarray(Ys.value, dtype=float)
+    Yv = np.asarray(vals["Y"], dtype=float)
     Ks = np.linalg.solve(Pv, Yv.T).T
     Kxi = Sv[:, None] * Ks / D[None, :]  # Kxi = S_v K~ D^-1
+    Dm, Sm = np.diag(D), np.diag(Sv)
     P = kap * (Dm @ Pv @ Dm)
     Y = kap * (Sm @ Yv @ Dm)
-    gamma = float(sc.c / sc.a * float(gs.value))
-    if robust:
-        ev = [float(x) for x in np.asarray(eps.value, dtype=float)]
-        Ls = lmi_delta_robust(Ads, Bds, Eds, Cs, Ts, chans, Pv, Yv, float(gs.value), ev)
-    else:
-        ev = None
-        Ls = lmi_delta(Ads, Bds, Eds, Cs, Ts, Pv, Yv, float(gs.value))
-    Ls = np.asarray(Ls, dtype=float)
+    gs = float(vals["gamma"])
+    gamma = float(sc.c / sc.a * gs)
+    ev = [float(vals[f"eps{i + 1}"]) for i in range(len(chans))] if robust else None
+    # the LMI margin: the very description the solver solved, evaluated with numbers
+    Ls = np.asarray(pb.lmis[0].value(vals), dtype=float)
     lm = float(np.max(np.linalg.eigvalsh((Ls + Ls.T) / 2)))
     return DiscreteSolution(
-        Kxi=Kxi, P=(P + P.T) / 2, Y=Y, gamma=gamma, eta=float(kap * float(es.value)), eps=ev,
+        Kxi=Kxi, P=(P + P.T) / 2, Y=Y, gamma=gamma, eta=float(kap * float(vals["eta"])), eps=ev,
         lmi_margin_scaled=lm, cond_P_scaled=float(np.linalg.cond(Pv)), outcome=outcome,
         bounds=bounds, scaling={**sc.to_dict(), "D": D.tolist(), "T_scaled": Ts,
                                 "u_scale": u_scale, "tau_factor": tau_factor},
