@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from hinfwalk.design.problem import Lmi, Problem
+from hinfwalk.design.problem import Lmi, Problem, torque_bound_specs
 from hinfwalk.design.scaling import Scaling
 from hinfwalk.design.sdp import SdpOutcome, solve_problem
 from hinfwalk.design.types import Certificate, Controller, SolverInfo, StateSpace
@@ -79,7 +79,6 @@ __all__ = [
     "phi1",
     "sampled_problem",
     "solve_discrete",
-    "torque_bound_specs",
 ]
 
 #: Default control rate of the sampled designs [Hz].
@@ -398,22 +397,6 @@ def gain_bound_delta_specs(Ly, k_max: float, Er) -> list[Lmi]:
     ]
 
 
-def torque_bound_specs(Ly, u_max, nx: int) -> list[Lmi]:
-    """``[[1, (Ly Y)_i / u_i], [., P]] >= 0`` per joint i (the torque bound, B2, on ``Y``).
-
-    By a Schur complement ``(Ly Y)_i P^-1 (Ly Y)_i^T <= u_i^2``: the torque of joint i
-    stays below ``u_i`` on the ellipsoid ``xi^T P^-1 xi <= 1`` (``Ly``, m x m, maps the
-    scaled ``Y`` to torque units; ``P`` is ``nx x nx``).
-    """
-    Ly = np.asarray(Ly, dtype=float)
-    m = Ly.shape[0]
-    I = np.eye(nx)
-    return [Lmi(f"torque bound of joint {i}", [1, nx], ">>", 0.0, "max_torque")
-            .const(0, 0, [[1.0]]).mat(0, 1, "Y", Ly[i:i + 1, :] / float(ui), I)
-            .mat(1, 1, "P", 0.5 * I, I, he=True)
-            for i, ui in enumerate(np.broadcast_to(np.asarray(u_max, dtype=float), (m,)))]
-
-
 def _vals(P, Y, gamma=None, eps=(), **more) -> dict[str, Any]:
     out: dict[str, Any] = {"P": P, "Y": Y, **more}
     if gamma is not None:
@@ -592,7 +575,8 @@ def sampled_problem(plant: AugmentedPlant, sc: Scaling, D, Sv, Ads, Bds, Eds, Cs
     if max_torque is not None:
         ut = np.broadcast_to(np.asarray(max_torque, dtype=float), (m,))
         bounds["max_torque"] = ut.tolist()
-        for lm in torque_bound_specs(Sm, ut * (1 - BOUND_SAFETY) / math.sqrt(kap), nx):  # (B2)
+        for lm in torque_bound_specs(Sm, ut * (1 - BOUND_SAFETY) / math.sqrt(kap), nx,
+                                     var="Y"):  # (B2) on Y = kappa S_v Y~ D
             pb.add(lm)
     if max_cond is not None:
         bounds["max_cond"] = float(max_cond)

@@ -151,17 +151,10 @@ def torque_bound_lmis(U, P, u_max) -> list[Any]:
     ``max_{r^T P^-1 r <= 1} |K_i r| = sqrt(K_i P K_i^T) <= u_i``. The numeric form of
     the torque bound (B2) of :func:`hinfwalk.design.problem.brl_problem`.
     """
-    from hinfwalk.design.problem import Lmi
+    from hinfwalk.design.problem import torque_bound_specs
 
     m, n = U.shape
-    out = []
-    for i, ui in enumerate(np.atleast_1d(u_max)):
-        e = np.zeros((1, m))
-        e[0, i] = 1.0 / float(ui)
-        lm = (Lmi(f"torque bound of joint {i}", [1, n], ">>").const(0, 0, [[1.0]])
-              .mat(0, 1, "U", e, np.eye(n)).mat(1, 1, "P", 0.5 * np.eye(n), np.eye(n), he=True))
-        out.append(lm.value({"U": U, "P": P}))
-    return out
+    return [lm.value({"U": U, "P": P}) for lm in torque_bound_specs(np.eye(m), u_max, n)]
 
 
 from hinfwalk.design.scaling import Scaling  # noqa: E402  (re-exported; moved there)

@@ -42,6 +42,7 @@ __all__ = [
     "brl_problem",
     "lmi13_spec",
     "lmi15_spec",
+    "torque_bound_specs",
 ]
 
 #: The gain, torque, conditioning and pole bounds enter the SDP tightened by this
@@ -324,6 +325,25 @@ def lmi15_spec(A_r, B, A_rho, C, unc, *, margin: float = 0.0) -> Lmi:
     return lm
 
 
+def torque_bound_specs(Lu, u_max, n: int, *, var: str = "U", pvar: str = "P") -> list[Lmi]:
+    """The torque bound (B2): ``[[1, (Lu X)_i / u_i], [., P]] >= 0`` for each joint i.
+
+    ``X`` is the gain variable (``U`` of (13)/(15), ``Y`` of the sampled designs), ``Lu``
+    the constant left factor mapping it to torques (m x m), ``P`` is ``n x n``. By a
+    Schur complement ``(Lu X)_i P^-1 (Lu X)_i^T = K_i P K_i^T <= u_i^2``: the torque of
+    joint i stays below ``u_i`` on the ellipsoid ``x^T P^-1 x <= 1``.
+    """
+    Lu = np.atleast_2d(np.asarray(Lu, dtype=float))
+    m = Lu.shape[0]
+    u = np.broadcast_to(np.asarray(u_max, dtype=float), (m,))
+    eye = np.eye(n)
+    return [Lmi(f"torque bound of joint {i}", [1, n], ">>", 0.0, "max_torque")
+            .const(0, 0, [[1.0]])
+            .mat(0, 1, var, Lu[i:i + 1, :] / float(u[i]), eye)
+            .mat(1, 1, pvar, 0.5 * eye, eye, he=True)
+            for i in range(m)]
+
+
 def brl_problem(
     As, Bs, Rs, Cs, us, sc: Scaling, *, robust: bool, alpha: float, beta: float,
     max_gain: float | None = None, max_torque: np.ndarray | None = None,
@@ -379,12 +399,8 @@ def brl_problem(
     if max_torque is not None:
         ut = np.broadcast_to(np.asarray(max_torque, dtype=float), (m,)) * (1 - BOUND_SAFETY)
         # [[u_i^2, U_i], [U_i^T, P]] >= 0, congruence diag(1, T^-1) and / kappa      (B2)
-        for i in range(m):
-            row = Sm[i : i + 1, :] * (math.sqrt(kap) / ut[i])
-            pb.add(Lmi(f"torque bound of joint {i}", [1, n], ">>", 0.0, "max_torque")
-                   .const(0, 0, [[1.0]])
-                   .mat(0, 1, "U", row, np.eye(n))  # (S U~)_i sqrt(kappa) / u_i
-                   .mat(1, 1, "P", 0.5 * np.eye(n), np.eye(n), he=True))  # P~
+        for lm in torque_bound_specs(Sm * math.sqrt(kap), ut, n):  # (S U~)_i sqrt(kappa) / u_i
+            pb.add(lm)
     if max_cond is not None:
         # eta I <= P <= max_cond eta I  =>  cond(P) <= max_cond            (B3)
         pb.add(Lmi("P <= max_cond eta I", [n], ">>", 0.0, "max_cond")
