@@ -94,7 +94,7 @@ def test_native_and_clarabel_on_random_sampled_problems(seed, monkeypatch):
         for lm in pb.lmis:
             assert np.linalg.eigvalsh(lm.slack(vals)).min() > -tol, lm.name
     # the native optimum is at least as good as Clarabel's point: Clarabel stops well
-    # above the optimum on these (measured up to 34x higher objectives, docs/sampled.md)
+    # above the optimum on these (measured 1.6x-41x higher objectives, docs/sampled.md)
     assert res.objective <= prob.value + 1e-6 * max(1.0, abs(prob.value))
     assert abs(pb.objective(res.values) - res.objective) <= 1e-9 * max(1.0, abs(res.objective))
     # the native gain, mapped back like the design's, is certified on the exact loop
@@ -131,3 +131,44 @@ def test_native_and_clarabel_agree_on_flat_quadruped_robust():
         Kxi, gamma = _gain(data, vals)
         cl, cert = d.discrete_certificate(pl, Kxi, gamma)
         assert cert.valid, cert.extra["checks_failed"]
+
+
+def _certify_values(pl, pb_scaling, vals):
+    D = np.asarray(pb_scaling["D"])
+    Sv = np.asarray(pb_scaling["S"]) * pb_scaling["u_scale"]
+    P, Y = vals["P"], vals["Y"]
+    Kxi = Sv[:, None] * np.linalg.solve((P + P.T) / 2, Y.T).T / D[None, :]
+    gamma = pb_scaling["c"] / pb_scaling["a"] * float(vals["gamma"])
+    return d.discrete_certificate(pl, Kxi, gamma)[1]
+
+
+def test_flat_quadruped_hinf_native_after_balancing(monkeypatch):
+    # the native solver stalls on the first coordinates (relative gap ~3e-5) and solves
+    # once xi is balanced on the failed iterate's diag(P~); Clarabel on the same balanced
+    # description reaches the same optimum
+    model = flat_quadruped_model()
+    seen = []
+    orig = d.solve_problem
+
+    def spy(pb, *a, **k):
+        seen.append(pb)
+        return orig(pb, *a, **k)
+
+    monkeypatch.setattr(d, "solve_problem", spy)
+    ctrl = d.design_discrete(model, "hinf", rate=RATE, max_gain=500.0, max_cond=1e3,
+                             solver="native")
+    monkeypatch.undo()
+    sc = ctrl.extra["scaling"]
+    assert ctrl.solver.name == "NATIVE" and sc["balance"] is not None
+    assert ctrl.certificate.valid
+    pb = seen[-1]
+    prob, vs = to_cvxpy(pb)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prob.solve(solver="CLARABEL", tol_gap_abs=1e-8, tol_gap_rel=1e-8, tol_feas=1e-8)
+    assert prob.status == "optimal"
+    obj = ctrl.extra["objective_value"]
+    # measured 8.5e-8 relative; 1e-6 is the agreement the native solver's tests ask
+    assert abs(obj - prob.value) <= 1e-6 * abs(prob.value)
+    pl = d.augmented_plant(model.A_r, model.B, model.A_rho, model.C, RATE)
+    assert _certify_values(pl, sc, values(vs)).valid

@@ -489,17 +489,20 @@ class DiscreteSolution:
 
 
 def _scaled(plant: AugmentedPlant, A_r, B, A_rho, C, unc, robust: bool, u_scale: float = 1.0,
-            tau_factor: float = 1.0):
+            tau_factor: float = 1.0, balance: np.ndarray | None = None):
     """Scaled delta data (exact change of coordinates, see docs/sampled.md).
 
     ``xi = D xi~`` with ``D = [T, u_scale S, tau T_rows]`` (``T, S, tau`` of
     :class:`~hinfwalk.design.lmi.Scaling`), ``v = S v~``, ``rho = a rho~``, ``z = c z~``, time
     ``t = tau t~``. ``u_scale`` balances the held torque's block of ``P`` against r's;
-    ``tau_factor`` (a power of two) multiplies the time scale of :class:`Scaling`.
+    ``tau_factor`` (a power of two) multiplies the time scale of :class:`Scaling`;
+    ``balance`` (powers of two, one per coordinate of ``xi``) multiplies ``D``.
     """
     sc = Scaling.for_model(A_r, B, A_rho, C, unc if robust else None)
     sc = dataclasses.replace(sc, tau=sc.tau * float(tau_factor))
     D = np.concatenate([sc.T, u_scale * sc.S, sc.tau * sc.T[list(plant.rows)]])
+    if balance is not None:
+        D = D * np.asarray(balance, dtype=float)
     Di = 1.0 / D
     tau, a, c = sc.tau, sc.a, sc.c
     Ads = tau * Di[:, None] * plant.Ad_aug * D[None, :]
@@ -580,8 +583,8 @@ def sampled_problem(plant: AugmentedPlant, sc: Scaling, D, Sv, Ads, Bds, Eds, Cs
             pb.add(lm)
     if max_cond is not None:
         bounds["max_cond"] = float(max_cond)
-        # T_r P~_r T_r <= max_cond eta~ I  (cond(P_r) <= max_cond with P_r >= eta I)
-        TE = Er @ np.diag(sc.T)
+        # D_r P~_r D_r <= max_cond eta~ I  (cond(P_r) <= max_cond with P_r >= eta I)
+        TE = Er @ np.diag(D[:n])
         pb.add(Lmi("P_r <= max_cond eta I", [n], ">>", 0.0, "max_cond")
                .scalar(0, 0, "eta", float(max_cond) * (1 - BOUND_SAFETY) * np.eye(n))
                .mat(0, 0, "P", -0.5 * TE.T, TE, he=True))
@@ -619,10 +622,11 @@ def _solve_once(
     u_scale: float = 1.0,
     tau_factor: float = 1.0,
     min_decay: float | None = None,
+    balance: np.ndarray | None = None,
 ) -> DiscreteSolution:
     """One solve of the sampled-loop SDP in one set of scaled coordinates."""
     sc, D, Sv, Ads, Bds, Eds, Cs, Ts, chans = _scaled(plant, A_r, B, A_rho, C, unc, robust,
-                                                      u_scale, tau_factor)
+                                                      u_scale, tau_factor, balance)
     kap = sc.kappa
     pb, bounds = sampled_problem(plant, sc, D, Sv, Ads, Bds, Eds, Cs, Ts, chans, robust=robust,
                                  alpha=alpha, beta=beta, max_gain=max_gain,
@@ -650,7 +654,9 @@ def _solve_once(
         Kxi=Kxi, P=(P + P.T) / 2, Y=Y, gamma=gamma, eta=float(kap * float(vals["eta"])), eps=ev,
         lmi_margin_scaled=lm, cond_P_scaled=float(np.linalg.cond(Pv)), outcome=outcome,
         bounds=bounds, scaling={**sc.to_dict(), "D": D.tolist(), "T_scaled": Ts,
-                                "u_scale": u_scale, "tau_factor": tau_factor},
+                                "u_scale": u_scale, "tau_factor": tau_factor,
+                                "balance": (None if balance is None
+                                            else [float(b) for b in balance])},
     )
 
 
@@ -681,9 +687,11 @@ def solve_discrete(
 
     The SDP is solved in scaled coordinates (:func:`_scaled`): the held torque's block is
     balanced against r's from a first solve of the nominal problem without bounds, and
-    the time scale is tried from :data:`TAU_FACTORS` until a solver answers ``optimal``
-    (each is an exact change of coordinates; the certificate is computed on the returned
-    gain in the original ones).
+    the time scale is tried from :data:`TAU_FACTORS` until a solver answers ``optimal``;
+    where every solver fails at a time scale, the problem is solved once more with each
+    coordinate of ``xi`` rescaled so that the failed native iterate's ``diag(P~)`` becomes
+    O(1) (each is an exact change of coordinates; the certificate is computed on the
+    returned gain in the original ones).
 
     Parameters
     ----------
@@ -742,12 +750,41 @@ def solve_discrete(
                 raise
             msgs.append(f"time scale x{tf:g}: {exc}")
             last = exc
-            continue
+            bal = _balance_from(getattr(exc, "native", None))
+            if bal is None:
+                continue
+            # re-solve with each coordinate of xi rescaled so that the failed iterate's
+            # diag(P~) becomes O(1) (an exact change of coordinates, docs/sampled.md)
+            try:
+                sol = _solve_once(plant, A_r, B, A_rho, C, unc, robust=robust, max_gain=max_gain,
+                                  max_torque=max_torque, max_cond=max_cond, objective=objective,
+                                  u_scale=u_scale, tau_factor=tf, min_decay=min_decay,
+                                  balance=bal, **kw)
+            except DesignError as exc2:
+                if type(exc2) is DesignError:
+                    raise
+                msgs.append(f"time scale x{tf:g}, balanced on diag(P~): {exc2}")
+                last = exc2
+                continue
+            msgs.append(f"time scale x{tf:g}: re-solved with xi balanced on diag(P~) of the "
+                        "failed iterate")
         sol.outcome.messages = msgs + sol.outcome.messages
         return sol
     assert last is not None
     raise type(last)(f"{last} (tried the time scales x{', x'.join(f'{t:g}' for t in TAU_FACTORS)}"
                      " of the scaled coordinates)") from None
+
+
+def _balance_from(res) -> np.ndarray | None:
+    """Powers of two ``b`` with ``diag(P~) / b^2 = O(1)`` from a failed native iterate
+    (``None`` when there is none, it is not positive, or it is balanced already)."""
+    if res is None or res.values is None or "P" not in res.values:
+        return None
+    d = np.diag(np.asarray(res.values["P"], dtype=float))
+    if not (np.all(np.isfinite(d)) and np.all(d > 0)):
+        return None
+    b = 2.0 ** np.round(np.log2(np.sqrt(d)))
+    return None if np.all(b == 1.0) else b
 
 
 # ----------------------------------------------------------------------------- certificate

@@ -381,6 +381,7 @@ def solve_problem(
     messages: list[str] = []
     wall = 0.0
     last: Exception | None = None
+    last_native = None  # the native iterate of a failed solve (callers may rescale from it)
     inaccurate = False
     for name in names:
         tried.append(name)
@@ -413,6 +414,7 @@ def solve_problem(
                     f"{what} is unbounded (NATIVE): the objective decreases without limit; "
                     "bound P (option p_max) or raise beta")
             inaccurate = inaccurate or res.status == "optimal_inaccurate"
+            last_native = res
             messages.append(f"NATIVE: status {res.status} after {res.iterations} iterations "
                             f"({res.message}; residuals primal {res.residuals.get('primal', 0):.1e}"
                             f", dual {res.residuals.get('dual', 0):.1e}, gap "
@@ -440,8 +442,11 @@ def solve_problem(
     if last is not None and len(names) == 1:
         raise last
     if inaccurate:
-        raise InaccurateSolutionError(
+        err: Exception = InaccurateSolutionError(
             f"{what}: the solver's answer is inaccurate ({detail}); the result is not trusted. "
             "Try another solver (e.g. solver=['native', 'CLARABEL']), loosen tol, or add a "
             "gain bound (max_gain) / conditioning bound (max_cond)")
-    raise SolverError(f"{what}: every solver failed ({detail}); try another solver")
+    else:
+        err = SolverError(f"{what}: every solver failed ({detail}); try another solver")
+    err.native = last_native  # type: ignore[attr-defined]
+    raise err
