@@ -28,8 +28,11 @@ with ``P_s = T P``, ``Y_s = T Y`` (``docs/sampled.md`` gives the congruence); it
 (13) as ``T -> 0`` and its margins stay O(1) at high rates, where the shift form's
 shrink like ``T``. The robust LMI (D7, :func:`lmi_delta_robust`) adds the uncertainty
 carried through the discretization (:func:`delta_uncertainty`) with Young's relation,
-as (15) does. Every builder accepts numbers or CVXPY expressions
-(:func:`hinfwalk.design.lmi.bmat`), like :mod:`hinfwalk.design.lmi`.
+as (15) does. Each LMI is stated once as data (the ``*_spec`` functions, a
+:class:`~hinfwalk.design.problem.Lmi`); :func:`sampled_problem` assembles the SDP that
+the native solver and CVXPY both solve, and the numeric builders (:func:`lmi_delta`, ...)
+evaluate the same description with numbers or CVXPY expressions, like
+:mod:`hinfwalk.design.lmi`.
 
 The certificate is computed on the returned gain and the exactly discretized loop:
 Schur stability, the exact discrete H-infinity norm rho -> z
