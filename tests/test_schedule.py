@@ -423,3 +423,22 @@ def test_bad_grids_are_refused(tmp_path, capsys):
     assert main(["schedule", "--model", "flat-quadruped", "--grid", "height=0.4,0.45",
                  "--method", "observer", "--out", str(tmp_path / "x")]) == 2
     assert "state feedbacks" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+def test_sampled_data_designs_are_refused_not_interpolated_as_static(tmp_path, capsys):
+    """A sampled-data law feeds back the held torque (K_u): interpolating only its K as
+    u = u0 + K r would run another law. Refused up front (nothing written) and in
+    point_law; a static design of the same model is accepted (control)."""
+    from hinfwalk.errors import InputError
+
+    out = tmp_path / "s"
+    assert main(["schedule", *ARGS, "--discrete", "--rate", "1000", "--out", str(out)]) == 2
+    assert "sampled-data design" in capsys.readouterr().err and not out.exists()
+    model = point_model("flat-quadruped", {"height": 0.43, "pitch": 0.0},
+                        {"uncertainty": None})
+    sampled = design(model, "hinf", discrete=True, rate=1000.0)
+    assert np.abs(sampled.sampling["K_u"]).max() > 0  # a law that point_law would misread
+    with pytest.raises(InputError, match="sampled-data controller"):
+        point_law(model, sampled)
+    static = design(model, "hinf", max_pole=200.0, rate=None)
+    assert np.allclose(point_law(model, static).Kx, static.K @ model.N.T)

@@ -234,6 +234,12 @@ def build_schedule(
         raise InputError("a schedule interpolates state feedbacks u = u0 + K r; the "
                          "observer-based design has dynamics of its own: use hinf, robust or "
                          "clqr")
+    if options.get("discrete") or options.get("integral"):
+        raise InputError("a schedule interpolates static laws u = u0 + K r; a sampled-data "
+                         "design (--discrete) runs u[k+1] = K r[k] + K_u u[k] (+ integral "
+                         "action), which the schedule does not interpolate yet: design the "
+                         "points without --discrete (and bound the gain, e.g. --max-pole 200, "
+                         "so that each stands at the robot's rate)")
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")
@@ -333,7 +339,7 @@ def _schedule_from_folder(out: Path, axes, entries, method) -> GainSchedule:
             continue
         d = out / e["dir"]
         try:
-            laws[idx] = point_law(load_model(d / "model.json"), load_controller(d).K)
+            laws[idx] = point_law(load_model(d / "model.json"), load_controller(d))
         except (ModelFormatError, InputError) as exc:
             errors[idx] = str(exc)
     return GainSchedule(axes, laws, method=method, errors=errors)

@@ -126,14 +126,22 @@ class PhysicalLaw:
         return self.Kx @ np.asarray(model.N, dtype=float)
 
 
-def point_law(model: ConstrainedLinearModel, K: np.ndarray) -> PhysicalLaw:
+def point_law(model: ConstrainedLinearModel, K) -> PhysicalLaw:
     """The physical law of a design ``u = u0 + K r`` on ``model``.
+
+    ``K`` is the gain, or the controller that holds it.
 
     Raises
     ------
     InputError
-        If the model lacks ``N``, ``x0``, ``u0`` or ``K`` does not fit it.
+        If the model lacks ``N``, ``x0``, ``u0``, ``K`` does not fit it, or the controller
+        is a sampled-data design (its law also feeds back the held torque: it is not
+        ``u = u0 + K r`` and is not interpolated here).
     """
+    if getattr(K, "sampling", None):
+        raise InputError("a sampled-data controller runs u[k+1] = K r[k] + K_u u[k]; the "
+                         "schedule interpolates static laws u = u0 + K r only")
+    K = getattr(K, "K", K)
     if model.N is None or model.x0 is None or model.u0 is None:
         raise InputError(f"model {model.name!r} needs N, x0 and u0 for a law on the physical "
                          "state (a full model.json, not a minimal one)")
@@ -232,7 +240,7 @@ class GainSchedule:
             d = root / p["dir"]
             model = load_model(d / "model.json")
             ctrl = load_controller(d / "controller.json")
-            laws[idx] = point_law(model, ctrl.K)
+            laws[idx] = point_law(model, ctrl)
         return cls(data["axes"], laws, method=data.get("method", ""), meta=data, errors=errors)
 
     # ------------------------------------------------------------------ evaluation
