@@ -425,20 +425,145 @@ def test_bad_grids_are_refused(tmp_path, capsys):
     assert "state feedbacks" in capsys.readouterr().err and not (tmp_path / "x").exists()
 
 
-def test_sampled_data_designs_are_refused_not_interpolated_as_static(tmp_path, capsys):
-    """A sampled-data law feeds back the held torque (K_u): interpolating only its K as
-    u = u0 + K r would run another law. Refused up front (nothing written) and in
-    point_law; a static design of the same model is accepted (control)."""
+# a 1 x 2 grid of sampled-data designs (D6) at 1 kHz: ~2.5 s a point
+SAMPLED_ARGS = ["--model", "flat-quadruped", "--grid", "height=0.40,0.46", "--method", "hinf",
+                "--discrete", "--rate", "1000", "--no-uncertainty"]
+
+
+@pytest.fixture(scope="module")
+def sampled_sched(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sched") / "sampled"
+    assert main(["schedule", *SAMPLED_ARGS, "--out", str(out)]) == 0
+    return out
+
+
+def _points(out: Path):
+    data = json.loads((out / "schedule.json").read_text())
+    return [(p, load_model(out / p["dir"] / "model.json"), load_controller(out / p["dir"]))
+            for p in data["points"]]
+
+
+def test_sampled_data_integral_designs_are_refused(tmp_path, capsys):
+    """Sampled-data designs are interpolated as (K N^T, K_u, x0, u0) (the tests below); with
+    integral action the integrator state is not: refused up front (nothing written) and in
+    point_law. point_law of a sampled controller returns its sampled law; a static design
+    gives a static law (control)."""
+    from types import SimpleNamespace
+
     from hinfwalk.errors import InputError
 
     out = tmp_path / "s"
-    assert main(["schedule", *ARGS, "--discrete", "--rate", "1000", "--out", str(out)]) == 2
-    assert "sampled-data design" in capsys.readouterr().err and not out.exists()
+    assert main(["schedule", *SAMPLED_ARGS, "--integral", "--out", str(out)]) == 2
+    assert "integral action" in capsys.readouterr().err and not out.exists()
     model = point_model("flat-quadruped", {"height": 0.43, "pitch": 0.0},
                         {"uncertainty": None})
     sampled = design(model, "hinf", discrete=True, rate=1000.0)
-    assert np.abs(sampled.sampling["K_u"]).max() > 0  # a law that point_law would misread
-    with pytest.raises(InputError, match="sampled-data controller"):
-        point_law(model, sampled)
+    assert np.abs(sampled.sampling["K_u"]).max() > 0
+    law = point_law(model, sampled)
+    assert law.sampled and law.rate_hz == 1000.0
+    assert np.array_equal(law.K_u, np.asarray(sampled.sampling["K_u"]))
+    assert np.allclose(law.Kx, sampled.K @ model.N.T)
+    integ = SimpleNamespace(K=sampled.K, sampling={**sampled.sampling, "integral": {
+        "K_i": np.zeros((model.n_input, 1)).tolist(), "rows": [0]}})
+    with pytest.raises(InputError, match="integral action"):
+        point_law(model, integ)
     static = design(model, "hinf", max_pole=200.0, rate=None)
-    assert np.allclose(point_law(model, static).Kx, static.K @ model.N.T)
+    slaw = point_law(model, static)
+    assert not slaw.sampled and np.allclose(slaw.Kx, static.K @ model.N.T)
+    # one schedule, one rate (and not sampled and static laws mixed)
+    other = point_law(model, SimpleNamespace(K=sampled.K, sampling={**sampled.sampling,
+                                                                     "rate_hz": 500.0}))
+    for bad in (other, slaw):
+        with pytest.raises(InputError, match="one rate"):
+            GainSchedule({"height": [0.43, 0.44]}, {(0,): law, (1,): bad})
+
+
+def test_sampled_schedule_law_and_midpoint_check(sampled_sched):
+    """At a grid point the interpolated law is that point's (K N^T, K_u, x0, u0), and the
+    midpoint check of it on that point's model reproduces the design's own certificate
+    (``certificate.discrete``: spectral radius and exact discrete H-inf norm of (D4)).
+    Between the points the law is the weighted mean. Negative control: the same check with
+    K_u dropped gives another radius (the check is sensitive to K_u)."""
+    sched = GainSchedule.load(sampled_sched)
+    assert sched.sampling == {"rate_hz": 1000.0, "delay_samples": 1}
+    pts = _points(sampled_sched)
+    assert len(pts) == 2 and all(p["status"] == "ok" for p, _, _ in pts)
+    for p, model, ctrl in pts:
+        law = sched.law(**p["pose"])
+        assert np.allclose(law.Kx, ctrl.K @ model.N.T, rtol=1e-12, atol=1e-12)
+        assert np.array_equal(law.K_u, np.asarray(ctrl.sampling["K_u"]))
+        assert np.allclose(law.x0, model.x0) and np.allclose(law.u0, model.u0)
+        res = check_law(model, law, rate=1000.0)
+        cert = ctrl.certificate.extra["discrete"]
+        # same loop, same eigen-solver: rounding only; the norm's bisection tolerance ~1e-8
+        assert res["stable"] and res["static_leak"] < 1e-9
+        assert res["spectral_radius"] == pytest.approx(cert["spectral_radius"], rel=1e-10)
+        assert res["hinf_norm_discrete"] == pytest.approx(cert["hinf_norm"], rel=1e-6)
+        assert res["bias_torque"] < 1e-9 and res["equilibrium_shift"] < 1e-9
+        no_ku = type(law)(law.Kx, law.x0, law.u0, np.zeros_like(law.K_u), law.rate_hz)
+        off = check_law(model, no_ku, rate=1000.0)
+        # the slow mode (radius ~0.9994) moves by ~3e-5 without K_u: 1e5 x the tolerance above
+        assert abs(off["spectral_radius"] - cert["spectral_radius"]) > 1e-6
+    (p0, _, c0), (p1, _, c1) = pts
+    mid = sched.law(height=0.43)
+    assert np.allclose(mid.K_u, 0.5 * (np.asarray(c0.sampling["K_u"]) +
+                                       np.asarray(c1.sampling["K_u"])))
+    data = json.loads((sampled_sched / "schedule.json").read_text())
+    m = data["midpoints"][0]
+    true = point_model("flat-quadruped", m["pose"], {"uncertainty": None})
+    again = check_law(true, mid, rate=1000.0)
+    assert m["stable"] is True and m["hinf_norm"] is None  # no continuous law to check
+    assert m["spectral_radius"] == pytest.approx(again["spectral_radius"], rel=1e-12)
+    assert 0 < m["spectral_radius"] < 1 and m["bias_torque"] > 0  # x0, u0 interpolated
+
+
+def test_sampled_schedule_feedback_runs_the_designs_law(sampled_sched):
+    """The scheduled feedback of a sampled schedule, held at a grid point, gives the same
+    torques sample by sample as the engines' Feedback running that point's controller
+    (one sample of delay, K_u on the clipped held torque) on a random state sequence;
+    clipped too. Negative control: the schedule's law with K_u dropped gives other torques."""
+    from hinfwalk.schedule.feedback import ScheduledController
+    from hinfwalk.simulate.nonlinear import Feedback, make_feedback
+
+    sched = GainSchedule.load(sampled_sched)
+    p, model, ctrl = _points(sampled_sched)[1]
+    nv = model.N.shape[0] // 2
+    q0 = np.asarray(model.x0, float)[nv:]
+    rng = np.random.default_rng(3)
+    states = [(q0 + 0.01 * rng.standard_normal(nv), 0.1 * rng.standard_normal(nv))
+              for _ in range(30)]
+
+    def run(fb):
+        return np.array([fb(q, v)[0] for q, v in states])
+
+    for lim in (None, 25.0):
+        sc = ScheduledController(sched, lambda t: dict(p["pose"]), measure=lambda q, r: r)
+        got = run(make_feedback(sc, model, 1000.0, torque_limit=lim))
+        want = run(Feedback(ctrl, model, 1000.0, torque_limit=lim))
+        # same arithmetic up to the order of the products (K N^T e vs K (N^T e))
+        assert np.allclose(got, want, rtol=1e-10, atol=1e-9)
+    assert np.abs(want).max() == pytest.approx(25.0)  # the limit is active
+    laws = {k: type(v)(v.Kx, v.x0, v.u0, np.zeros_like(v.K_u), v.rate_hz)
+            for k, v in sched.laws.items()}
+    broken = GainSchedule(sched.axes, laws, method=sched.method)
+    sc = ScheduledController(broken, lambda t: dict(p["pose"]), measure=lambda q, r: r)
+    assert not np.allclose(run(make_feedback(sc, model, 1000.0)),
+                           run(Feedback(ctrl, model, 1000.0)), rtol=1e-3, atol=1e-3)
+
+
+def test_simulate_sampled_schedule_stands_on_the_nonlinear_robot(sampled_sched, tmp_path,
+                                                                  capsys):
+    """A short height sweep (0.5 s) of the sampled schedule on the nonlinear robot; at
+    another rate than its laws' it is refused."""
+    from hinfwalk.errors import InputError
+    from hinfwalk.schedule.sim import simulate_schedule
+
+    res, sc = simulate_schedule(sampled_sched, "nonlinear", duration=0.5)
+    m = res.metrics
+    assert sc.feedbacks[-1].sampling
+    assert not m["diverged"] and m["completed"] and m["contact_feasible"]
+    # the sweep reaches both ends of the grid within 5 mm
+    assert m["schedule"]["height_visited"][0] == pytest.approx(0.40, abs=5e-3)
+    assert m["schedule"]["height_visited"][1] == pytest.approx(0.46, abs=5e-3)
+    with pytest.raises(InputError, match="1000 Hz"):
+        simulate_schedule(sampled_sched, "nonlinear", duration=0.1, rate=500.0)

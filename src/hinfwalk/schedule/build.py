@@ -110,6 +110,8 @@ def _point_entry(index, pose, res: TaskResult) -> dict[str, Any]:
         c = res.value["controller"]
         cert = c.get("certificate", {})
         sampled = cert.get("sampled") or {}
+        if cert.get("discrete"):  # a sampled-data design: its own loop's certificate
+            sampled = {"stable": bool(cert["discrete"]["spectral_radius"] < 1.0)}
         entry.update(status="ok", error=None, error_type=None, gamma=_finite(c.get("gamma")),
                      hinf_norm=_finite(cert.get("hinf_norm")),
                      certificate_valid=bool(cert.get("valid", False)),
@@ -234,12 +236,12 @@ def build_schedule(
         raise InputError("a schedule interpolates state feedbacks u = u0 + K r; the "
                          "observer-based design has dynamics of its own: use hinf, robust or "
                          "clqr")
-    if options.get("discrete") or options.get("integral"):
-        raise InputError("a schedule interpolates static laws u = u0 + K r; a sampled-data "
-                         "design (--discrete) runs u[k+1] = K r[k] + K_u u[k] (+ integral "
-                         "action), which the schedule does not interpolate yet: design the "
-                         "points without --discrete (and bound the gain, e.g. --max-pole 200, "
-                         "so that each stands at the robot's rate)")
+    if options.get("integral"):
+        raise InputError("a schedule interpolates the laws u = u0 + K r and (--discrete) "
+                         "u[k+1] = u0 + K r[k] + K_u (u[k] - u0); a sampled-data design with "
+                         "integral action (--integral) also holds an integrator state, which "
+                         "the schedule does not interpolate: design the points without "
+                         "--integral")
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")

@@ -15,6 +15,12 @@ feedback (``make_feedback``), a :class:`ScheduledFeedback`. At every control sam
   equilibrium there, ``(x0, u0)(p_ref)``;
 * applies ``u = u0(p_ref) + Kx(p_measured) [v - v_ref; q - q0(p_ref)]``.
 
+A schedule of sampled-data laws (``--discrete``) runs the sampled law itself,
+``u[k+1] = u0(p_ref) + Kx(p_measured) e[k] + K_u(p_measured) (u[k] - u0(p_ref))`` with its
+own sample of delay (it starts holding ``u[0] = u0 + Kx e[0]``) and its own clipping (so
+that ``K_u`` sees the clipped command, as :class:`~hinfwalk.simulate.nonlinear.Feedback`
+runs a sampled controller); it runs at the schedule's rate only.
+
 The scenario ``sweep-height`` moves the reference height slowly from the lowest grid
 height to the highest and back, ``h_ref(t) = h_lo + (h_hi - h_lo)(1 - cos(2 pi t / T))/2``
 over the run's duration ``T``, the other axes at the middle of their ranges (pitch 0
@@ -82,9 +88,19 @@ class ScheduledFeedback:
     observer = False
 
     def __init__(self, owner: ScheduledController, model: ConstrainedLinearModel, rate: float,
-                 difference=None) -> None:
+                 difference=None, *, torque_limit=None) -> None:
         self.owner = owner
         self.rate = float(rate)
+        self.sampling = owner.schedule.sampling
+        self.torque_limit = None
+        if self.sampling:
+            srate = float(self.sampling["rate_hz"])
+            if abs(srate - self.rate) > 1e-9 * srate:
+                raise InputError(f"the schedule's sampled laws are designed for {srate:g} Hz; "
+                                 f"run them at that rate (asked {self.rate:g} Hz)")
+            if torque_limit is not None:
+                m = np.size(model.u0)
+                self.torque_limit = np.broadcast_to(np.asarray(torque_limit, float), (m,)).copy()
         self.N = np.asarray(model.N, dtype=float)
         self.method = owner.method
         law0 = owner.schedule.law(**owner.reference(0.0))
@@ -97,6 +113,7 @@ class ScheduledFeedback:
 
     def reset(self) -> None:
         self.k = 0
+        self._held: np.ndarray | None = None  # a sampled law's held command
         self.log: dict[str, list] = {"t": [], "reference": [], "measured": []}
 
     def active_state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -126,7 +143,15 @@ class ScheduledFeedback:
         self.log["t"].append(t)
         self.log["reference"].append([p_ref[k] for k in self.owner.schedule.axes])
         self.log["measured"].append([p_meas[k] for k in self.owner.schedule.axes])
-        return ref.u0 + gain.Kx @ e, self.N.T @ e
+        if not self.sampling:
+            return ref.u0 + gain.Kx @ e, self.N.T @ e
+        clip = (lambda u: u) if self.torque_limit is None else (
+            lambda u: np.clip(u, -self.torque_limit, self.torque_limit))
+        if self._held is None:  # start from the law at rest: u[0] = u0 + Kx e[0]
+            self._held = clip(ref.u0 + gain.Kx @ e)
+        applied = self._held
+        self._held = clip(ref.u0 + gain.Kx @ e + gain.K_u @ (applied - ref.u0))
+        return applied, self.N.T @ e
 
 
 class ScheduledController:
@@ -151,8 +176,15 @@ class ScheduledController:
         self.options: dict = {}
         self.feedbacks: list[ScheduledFeedback] = []
 
-    def make_feedback(self, model, rate: float, difference=None) -> ScheduledFeedback:
-        """The engines' hook: a fresh :class:`ScheduledFeedback` for one run."""
-        fb = ScheduledFeedback(self, model, rate, difference)
+    @property
+    def sampling(self) -> dict | None:
+        """The schedule's sampling (its laws run their own delay and clipping), or None."""
+        return self.schedule.sampling
+
+    def make_feedback(self, model, rate: float, difference=None, *,
+                      torque_limit=None) -> ScheduledFeedback:
+        """The engines' hook: a fresh :class:`ScheduledFeedback` for one run
+        (``torque_limit`` is applied by the feedback of a sampled schedule only)."""
+        fb = ScheduledFeedback(self, model, rate, difference, torque_limit=torque_limit)
         self.feedbacks.append(fb)
         return fb

@@ -17,6 +17,14 @@ flat quadruped; Pinocchio's ``difference`` for a free-flyer base) because
 free-flyer base are interpolated on their coordinates and the quaternion
 renormalized).
 
+Sampled-data laws
+-----------------
+A sampled-data design (``controller.sampling``, (D2) of docs/sampled.md, without
+integral action) runs ``u[k+1] = u0 + K r[k] + K_u (u[k] - u0)``; its physical law is
+``(Kx, K_u, x0, u0)`` at its ``rate_hz``. ``K_u`` acts on the torque deviation, which
+means the same at every pose: it is interpolated as it is. A schedule's laws share one
+rate. Integral action is refused (its integrator state is not interpolated).
+
 Midpoint check
 --------------
 Between the points nothing is certified. :func:`check_law` takes the true model at a
@@ -29,7 +37,10 @@ discrete norm of the sampled loop (zero-order hold, one sample of delay, as in t
 design's sampled-data certificate). The interpolated ``x0, u0`` differ from the true
 equilibrium: the difference is a constant torque ``b = u0_law - u0 + Kx d0``
 (``d0`` the law's reference minus the true one in the tangent space), reported with
-the steady shift of ``r`` it causes, ``||(A_r + B K_c)^-1 B b||``.
+the steady shift of ``r`` it causes, ``||(A_r + B K_c)^-1 B b||``. A sampled-data law is
+checked on its own loop (D4) at its rate: ``[Kx N, K_u]`` on the true model's augmented
+plant (``design.discrete``), ``rho`` entering through ``Kx N_perp`` on the ``u`` rows;
+the continuous entries are ``None``.
 """
 
 from __future__ import annotations
@@ -93,11 +104,24 @@ class PhysicalLaw:
         Reference state ``[v0; q0]``.
     u0 : ndarray, shape (m,)
         Feedforward torque.
+    K_u : ndarray, shape (m, m), optional
+        Of a sampled-data law ``u[k+1] = u0 + Kx e[k] + K_u (u[k] - u0)``: the gain on the
+        held torque's deviation; ``None`` for a static law.
+    rate_hz : float, optional
+        The sampled-data law's rate (``None`` for a static law).
     """
 
     Kx: np.ndarray
     x0: np.ndarray
     u0: np.ndarray
+    K_u: np.ndarray | None = None
+    rate_hz: float | None = None
+
+    @property
+    def sampled(self) -> bool:
+        """A sampled-data law ``u[k+1] = u0 + Kx e[k] + K_u (u[k] - u0)`` (see
+        "Sampled-data laws" in the module docstring)."""
+        return self.K_u is not None
 
     @property
     def nv(self) -> int:
@@ -118,8 +142,21 @@ class PhysicalLaw:
                                config_difference(self.q0, q, self.nv)])
 
     def torque(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``u0 + Kx e(q, v)``."""
+        """``u0 + Kx e(q, v)`` (of a sampled law: its first command, ``u[0]``)."""
         return self.u0 + self.Kx @ self.error(q, v)
+
+    def next_torque(self, q: np.ndarray, v: np.ndarray, held: np.ndarray) -> np.ndarray:
+        """A sampled law's next command ``u0 + Kx e(q, v) + K_u (held - u0)``.
+
+        Raises
+        ------
+        InputError
+            If the law is not a sampled-data law.
+        """
+        if self.K_u is None:
+            raise InputError("next_torque is the update of a sampled-data law; this law is "
+                             "static (u = u0 + Kx e: use torque)")
+        return self.torque(q, v) + self.K_u @ (np.asarray(held, float) - self.u0)
 
     def gain_on(self, model: ConstrainedLinearModel) -> np.ndarray:
         """The gain on ``model``'s active states, ``Kx N`` (``m x n``)."""
@@ -127,20 +164,20 @@ class PhysicalLaw:
 
 
 def point_law(model: ConstrainedLinearModel, K) -> PhysicalLaw:
-    """The physical law of a design ``u = u0 + K r`` on ``model``.
+    """The physical law of a design on ``model``.
 
-    ``K`` is the gain, or the controller that holds it.
+    ``K`` is the gain of ``u = u0 + K r``, or the controller that holds it. A sampled-data
+    controller (``controller.sampling``, without integral action) gives the sampled law
+    ``(K N^T, K_u, x0, u0)`` at its ``rate_hz``.
 
     Raises
     ------
     InputError
         If the model lacks ``N``, ``x0``, ``u0``, ``K`` does not fit it, or the controller
-        is a sampled-data design (its law also feeds back the held torque: it is not
-        ``u = u0 + K r`` and is not interpolated here).
+        is a sampled-data design with integral action (its integrator state is not
+        interpolated) or another delay than one sample.
     """
-    if getattr(K, "sampling", None):
-        raise InputError("a sampled-data controller runs u[k+1] = K r[k] + K_u u[k]; the "
-                         "schedule interpolates static laws u = u0 + K r only")
+    sampling = getattr(K, "sampling", None) or None
     K = getattr(K, "K", K)
     if model.N is None or model.x0 is None or model.u0 is None:
         raise InputError(f"model {model.name!r} needs N, x0 and u0 for a law on the physical "
@@ -153,8 +190,23 @@ def point_law(model: ConstrainedLinearModel, K) -> PhysicalLaw:
             "law on [r; u]) is not supported by the schedule"
         )
     N = np.asarray(model.N, dtype=float)
+    K_u, rate = None, None
+    if sampling:
+        if sampling.get("integral"):
+            raise InputError("a sampled-data controller with integral action (sampling.integral"
+                             ") runs u[k+1] = K r[k] + K_u u[k] + K_i zeta[k]; the schedule "
+                             "does not interpolate the integrator state: design the points "
+                             "without --integral")
+        if int(sampling.get("delay_samples", 1)) != 1:
+            raise InputError("sampling.delay_samples must be 1 (the law computes u[k+1] from "
+                             f"r[k]); got {sampling.get('delay_samples')!r}")
+        K_u = np.asarray(sampling["K_u"], dtype=float)
+        m = model.n_input
+        if K_u.shape != (m, m):
+            raise InputError(f"sampling.K_u is {K_u.shape}; the model needs {m} x {m}")
+        rate = float(sampling["rate_hz"])
     return PhysicalLaw(K @ N.T, np.asarray(model.x0, float).copy(),
-                       np.asarray(model.u0, float).copy())
+                       np.asarray(model.u0, float).copy(), K_u, rate)
 
 
 def _interp_q(qs: list[np.ndarray], ws: list[float], nv: int) -> np.ndarray:
@@ -204,6 +256,17 @@ class GainSchedule:
         shapes = {(law.Kx.shape, law.x0.shape, law.u0.shape) for law in self.laws.values()}
         if len(shapes) > 1:
             raise InputError(f"the points' laws have different shapes: {sorted(shapes)}")
+        rates = {law.rate_hz for law in self.laws.values()}
+        if len(rates) > 1:
+            raise InputError("the points' laws are not all sampled at one rate (rate_hz "
+                             f"{sorted(rates, key=lambda r: -1.0 if r is None else r)}; None: "
+                             "a static law): a schedule interpolates laws of one rate only")
+        self.rate_hz: float | None = rates.pop() if rates else None
+
+    @property
+    def sampling(self) -> dict[str, Any] | None:
+        """``{"rate_hz", "delay_samples"}`` of a schedule of sampled-data laws, else None."""
+        return None if self.rate_hz is None else {"rate_hz": self.rate_hz, "delay_samples": 1}
 
     # ------------------------------------------------------------------ reading
     @classmethod
@@ -304,7 +367,11 @@ class GainSchedule:
         nv = laws[0].nv
         v0 = sum(w * law.v0 for w, law in zip(ws, laws, strict=True))
         q0 = _interp_q([law.q0 for law in laws], ws, nv)
-        return PhysicalLaw(np.asarray(Kx), np.concatenate([v0, q0]), np.asarray(u0))
+        K_u = None
+        if laws[0].K_u is not None:  # acts on the torque deviation: same meaning at every pose
+            K_u = np.asarray(sum(w * law.K_u for w, law in zip(ws, laws, strict=True)))
+        return PhysicalLaw(np.asarray(Kx), np.concatenate([v0, q0]), np.asarray(u0), K_u,
+                           laws[0].rate_hz)
 
     def pose_of(self, index: tuple[int, ...]) -> dict[str, float]:
         """The pose of a grid index."""
@@ -334,7 +401,8 @@ def check_law(model: ConstrainedLinearModel, law: PhysicalLaw, *, rate: float | 
     Returns
     -------
     dict
-        ``stable`` (continuous, and sampled at ``rate`` when given),
+        ``stable`` (continuous, and sampled at ``rate`` when given; of a sampled-data law:
+        its own sampled loop at its rate, the continuous entries ``None``),
         ``stable_continuous``, ``max_real_eig``, ``hinf_norm`` (exact, rho -> z; ``inf``
         if unstable), ``rate_hz``, ``spectral_radius`` and ``hinf_norm_discrete`` of the
         sampled loop (``None`` without ``rate``), ``static_leak`` (``||Kx N_perp||_2``),
@@ -354,12 +422,15 @@ def check_law(model: ConstrainedLinearModel, law: PhysicalLaw, *, rate: float | 
     A_r, B, A_rho, C = (np.asarray(a, float) for a in (model.A_r, model.B, model.A_rho, model.C))
     Kc = law.gain_on(model)
     leak = law.Kx @ np.asarray(model.N_perp, float) if model.N_perp is not None else None
+    d0 = np.concatenate([ref.v0 - law.v0, config_difference(law.q0, ref.q0, ref.nv)])
+    if law.sampled:
+        out0 = {"static_leak": None if leak is None else float(np.linalg.norm(leak, 2))}
+        return _check_sampled(model, law, out0, leak, ref, d0, rate, delay_samples)
     E = A_rho + (B @ leak if leak is not None else 0.0)
     Acl = A_r + B @ Kc
     mre = max_real_eig(Acl)
     stable_c = bool(mre < 0)
     norm = hinf_norm(Acl, E, C) if stable_c else math.inf
-    d0 = np.concatenate([ref.v0 - law.v0, config_difference(law.q0, ref.q0, ref.nv)])
     b = law.u0 - ref.u0 + law.Kx @ d0
     shift = float(np.linalg.norm(np.linalg.solve(Acl, B @ b))) if stable_c else math.inf
     out: dict[str, Any] = {
@@ -383,6 +454,42 @@ def check_law(model: ConstrainedLinearModel, law: PhysicalLaw, *, rate: float | 
         stable = stable and bool(sr < 1)
     out["stable"] = bool(stable)
     return out
+
+
+def _check_sampled(model, law: PhysicalLaw, out: dict[str, Any], leak, ref: PhysicalLaw,
+                   d0: np.ndarray, rate: float | None, delay_samples: int) -> dict[str, Any]:
+    """:func:`check_law` of a sampled-data law: its own loop (D4) at its rate."""
+    from hinfwalk.analysis.sampled import discrete_hinf_norm, spectral_radius
+    from hinfwalk.design.discrete import augmented_plant, law_closed_loop
+
+    if rate is not None and abs(float(rate) - law.rate_hz) > 1e-9 * law.rate_hz:
+        raise InputError(f"the law is sampled at {law.rate_hz:g} Hz; check it at that rate "
+                         f"(asked {float(rate):g} Hz)")
+    if delay_samples != 1:
+        raise InputError("a sampled-data law runs one sample late (delay_samples=1)")
+    plant = augmented_plant(model.A_r, model.B, model.A_rho, model.C, law.rate_hz)
+    n, m = plant.n, plant.m
+    cl = law_closed_loop(plant, np.hstack([law.gain_on(model), law.K_u]))
+    # rho enters the law through Kx N_perp rho[k] (on the u rows of xi = [r; u]), not through
+    # the hold: E = [Ed; Kx N_perp]; zero at a grid point (the design's own loop)
+    E = cl.B + (plant.B @ leak if leak is not None else 0.0)
+    sr = spectral_radius(cl.A)
+    stable = sr < 1.0
+    norm = float(discrete_hinf_norm(cl.A, E, cl.C, cl.D)) if stable else math.inf
+    # constant offset of the law on the true deviations (r, du = u - u0):
+    # du[k+1] = K_c r + K_u du + b,  b = (I - K_u)(u0_law - u0) + Kx d0
+    b = (np.eye(m) - law.K_u) @ (law.u0 - ref.u0) + law.Kx @ d0
+    shift = math.inf
+    if stable:
+        xi = np.linalg.solve(np.eye(n + m) - cl.A, plant.B @ b)
+        shift = float(np.linalg.norm(xi[:n]))
+    out.update(stable_continuous=None, max_real_eig=None, hinf_norm=None,
+               bias_torque=float(np.linalg.norm(b)), equilibrium_shift=shift,
+               rate_hz=float(law.rate_hz), spectral_radius=sr, hinf_norm_discrete=norm,
+               stable=bool(stable))
+    return {k: out[k] for k in ("stable_continuous", "max_real_eig", "hinf_norm",
+                                "static_leak", "bias_torque", "equilibrium_shift", "rate_hz",
+                                "spectral_radius", "hinf_norm_discrete", "stable")}
 
 
 def reference_pose(schedule: GainSchedule, pose: Mapping[str, float] | None = None

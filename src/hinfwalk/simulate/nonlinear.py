@@ -603,6 +603,11 @@ def make_feedback(controller, model, rate: float, difference=None, *, delay_samp
     if make is None:
         return Feedback(controller, model, rate, difference, delay_samples=delay_samples,
                         torque_limit=torque_limit)
+    if getattr(controller, "sampling", None):  # a sampled law: its own delay and clipping
+        if delay_samples != 1:
+            raise InputError("a sampled law computes u[k+1] from r[k]: it runs one sample "
+                             "late (delay_samples=1)")
+        return make(model, rate, difference, torque_limit=torque_limit)
     return _HeldLaw(make(model, rate, difference), np.size(model.u0), delay_samples,
                     torque_limit)
 
