@@ -199,22 +199,11 @@ def simulate_mujoco_robot(
     )
     cone = contact_check_wrench(res.t, res.forces, scenario.friction, names,
                                 robot_soles(robot), normal_tol=-math.inf)
-    t_first = events[0]["time"] if events else None
     metrics.update(
-        contact_feasible=not events,
-        lift_or_slip_time=t_first,
-        contact={
-            "feasible": not events,
-            "first_violation_time": t_first,
-            "events": events,
-            "min_normal_force": cone["min_normal_force"],
-            "max_friction_ratio": cone["max_friction_ratio"],
-            "friction": scenario.friction,
-            "slip_distance_m": ms.SLIP_DISTANCE,
-            "tilt_angle_rad": TILT_ANGLE,
-            "measured": "lift: no contact with positive normal force; slip: contact frame "
-                        "moved > 2 mm; tilt: a sole turned > 0.02 rad",
-        },
+        **ms.contact_summary(events, cone, scenario.friction, tilt_angle_rad=TILT_ANGLE,
+                             measured="lift: no contact with positive normal force; slip: "
+                                      "contact frame moved > 2 mm; tilt: a sole turned > "
+                                      "0.02 rad"),
         foot_displacement_max=float(np.max(rec_disp[sl])) if k_end >= 0 else math.nan,
         diverged=diverged is not None,
         divergence=diverged,

@@ -201,6 +201,28 @@ def mjcf_xml(
 """
 
 
+def contact_summary(events: list[dict], cone: dict, friction: float, *, measured: str,
+                    **extra) -> dict:
+    """The contact entries of a MuJoCo run's metrics: feasibility, the first lift / slip
+    (/ tilt) event, the cone check of the recorded forces, and how each was measured."""
+    first = events[0]["time"] if events else None
+    return {
+        "contact_feasible": not events,
+        "lift_or_slip_time": first,
+        "contact": {
+            "feasible": not events,
+            "first_violation_time": first,
+            "events": events,
+            "min_normal_force": cone["min_normal_force"],
+            "max_friction_ratio": cone["max_friction_ratio"],
+            "friction": friction,
+            "slip_distance_m": SLIP_DISTANCE,
+            **extra,
+            "measured": measured,
+        },
+    }
+
+
 def control_substeps(rate: float, timestep: float) -> int:
     """MuJoCo steps per control period; the period must be a whole number of them."""
     n_sub = int(round(1.0 / (rate * timestep)))
@@ -386,20 +408,10 @@ def simulate_mujoco(
             events.append({"foot": name, "kind": "slip", "time": slip_first[j]})
     events.sort(key=lambda e: e["time"])
     cone = contact_check(res.t, res.forces, scenario.friction, normal_tol=-math.inf)
-    first = events[0]["time"] if events else None
     metrics.update(
-        contact_feasible=not events,
-        lift_or_slip_time=first,
-        contact={
-            "feasible": not events,
-            "first_violation_time": first,
-            "events": events,
-            "min_normal_force": cone["min_normal_force"],
-            "max_friction_ratio": cone["max_friction_ratio"],
-            "friction": scenario.friction,
-            "slip_distance_m": SLIP_DISTANCE,
-            "measured": "lift: no contact with positive normal force; slip: foot moved > 2 mm",
-        },
+        **contact_summary(events, cone, scenario.friction,
+                          measured="lift: no contact with positive normal force; slip: foot "
+                                   "moved > 2 mm"),
         foot_displacement_max=float(np.max(rec_foot[sl])) if k_end >= 0 else math.nan,
         diverged=diverged is not None,
         divergence=diverged,
