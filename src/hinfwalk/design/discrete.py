@@ -792,7 +792,9 @@ def _balance_from(res) -> np.ndarray | None:
 
 # ----------------------------------------------------------------------------- certificate
 def _spectral_radius(A: np.ndarray) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
+    from hinfwalk.analysis.sampled import spectral_radius
+
+    return spectral_radius(A)
 
 
 def _dnorm(cl: StateSpace) -> float:

@@ -621,12 +621,11 @@ def sampled_spectral_radius(controller, model, rate: float, delay_samples: int =
     """
     fb = Feedback(controller, model, rate, delay_samples=1 if getattr(
         controller, "sampling", None) else delay_samples)
-    if fb.sampling:  # the sampled law on [r; u; zeta] (D4)
-        from hinfwalk.design.discrete import augmented_plant, law_closed_loop
+    if fb.sampling:  # the sampled law on [r; u; zeta] (D4), at its own rate (fb checked it)
+        from hinfwalk.analysis.sampled import spectral_radius
+        from hinfwalk.simulate.linear import law_loop
 
-        plant = augmented_plant(model.A_r, model.B, model.A_rho, model.C, rate, fb.rows)
-        Kxi = np.hstack([fb.K, fb.K_u, fb.K_i])
-        return float(np.max(np.abs(np.linalg.eigvals(law_closed_loop(plant, Kxi).A))))
+        return spectral_radius(law_loop(controller, model)[2].A)
     A, B = np.asarray(model.A_r, dtype=float), np.asarray(model.B, dtype=float)
     n, m = B.shape
     M = np.zeros((n + m, n + m))
