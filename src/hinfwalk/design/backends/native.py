@@ -23,6 +23,9 @@ matrix by its upper triangle) is solved with
   reused buffer (upper triangle), factored in place (:meth:`Compiled.schur_batched`).
   Terms of the same variable with the same right factor are merged first (``A P`` and
   ``C P`` of (13) are one term ``[A; 0; C] P [I 0 0]``).
+* on large problems, **centrality correctors** (Gondzio) that reuse the factored Schur
+  complement to lengthen the step (:data:`CORRECTORS`), and the BLAS threads spent on
+  the factorization only (:class:`_BlasThreads`);
 * the quadratic ``beta ||L U R||_F^2`` directly as the Hessian ``H`` in the Newton
   system (it only adds a Kronecker block to M; no epigraph cone, no extra variable).
 
@@ -93,6 +96,20 @@ REFINE = 1
 #: ... applied once the residuals are below this (or while kappa > tau, heading for a
 #: certificate of infeasibility).
 REFINE_BELOW = 1e-5
+#: Large problems (``BATCHED_N`` coordinates and more): up to this many centrality
+#: correctors per iteration (Gondzio's multiple centrality correctors; each one a solve
+#: with the factored Schur complement, a few percent of its factorization). A corrector
+#: aims the trial point ``alpha~ = min(1, CORR_TRIAL alpha + CORR_ADD)`` at eigenvalues
+#: in ``[CORR_LO, CORR_HI] sigma mu`` and is kept if it lengthens the step by the factor
+#: CORR_GAIN. Measured on talos-full, robust (from 33 iterations without): the band
+#: [0.1, 10] 26 iterations, [0.3, 3] 23, [0.5, 2] 22-23, [0.7, 1.5] 21-26; hinf (from
+#: 27): 19-20 for each band from [0.5, 2] on; 5 correctors instead of 3: one fewer
+#: iteration on robust. The small problems, whose factorization is not the main cost of
+#: an iteration, do not use them (their compiled iteration has none).
+CORRECTORS = 5
+CORR_LO, CORR_HI = 0.5, 2.0
+CORR_TRIAL, CORR_ADD = 1.3, 0.1
+CORR_GAIN = 1.01
 
 
 @dataclass
@@ -679,6 +696,45 @@ def _scale_upper(M: np.ndarray, d: np.ndarray, rows: int = 256) -> None:
 _potrf, _potrs = scipy.linalg.lapack.get_lapack_funcs(("potrf", "potrs"), dtype=np.float64)
 
 
+class _BlasThreads:
+    """The BLAS threads of a large solve: one for the many small products of an
+    iteration (the threads' start-up costs more than they save there: talos-full ran
+    7 % slower with two threads everywhere), the number configured at entry (the
+    environment's ``OMP_NUM_THREADS`` / ``OPENBLAS_NUM_THREADS``, else the cores) for
+    the factorization and solves with the Schur complement. Without threadpoolctl
+    nothing is changed. Restored on :meth:`restore`."""
+
+    _libs: list | None = None
+
+    def __init__(self) -> None:
+        if _BlasThreads._libs is None:
+            try:
+                from threadpoolctl import ThreadpoolController
+
+                _BlasThreads._libs = [lib for lib in ThreadpoolController().lib_controllers
+                                      if lib.user_api == "blas"]
+            except Exception:  # noqa: BLE001 - no control: the BLAS as configured
+                _BlasThreads._libs = []
+        self.libs = _BlasThreads._libs
+        self.configured = [lib.num_threads for lib in self.libs]
+        self.big = max(self.configured, default=1)
+
+    def _set(self, n: int | None) -> None:
+        for lib, k in zip(self.libs, self.configured, strict=True):
+            if k > 1:
+                lib.set_num_threads(min(k, n) if n is not None else k)
+
+    def few(self) -> None:
+        """One thread."""
+        self._set(1)
+
+    def many(self) -> None:
+        """The configured threads."""
+        self._set(None)
+
+    restore = many
+
+
 def _h_half(cp_: Compiled) -> np.ndarray | None:
     """``H^1/2`` (rows spanning the range of H) for the QR path, or None."""
     if cp_.H is None:
@@ -688,6 +744,33 @@ def _h_half(cp_: Compiled) -> np.ndarray | None:
         keep = lamH > 1e-14 * max(1.0, float(lamH.max()))
         cp_._hhalf = np.sqrt(lamH[keep])[:, None] * QH[:, keep].T
     return cp_._hhalf
+
+
+def _pd_at(lam: np.ndarray, dtil: np.ndarray, a: float) -> bool:
+    """Whether ``diag(lam) + a dtil`` is positive definite (a Cholesky factorization)."""
+    T = a * dtil
+    T[np.diag_indices_from(T)] += lam
+    try:
+        np.linalg.cholesky(T)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def _centrality_rhs(lam: np.ndarray, dst: np.ndarray, dzt: np.ndarray, a: float,
+                    lo: float, hi: float) -> np.ndarray:
+    """Right-hand side of a centrality corrector (Gondzio, 1996; for the cone of
+    positive semidefinite matrices in the NT-scaled space): the Jordan product ``v`` of
+    the trial point ``(diag(lam) + a ds~, diag(lam) + a dz~)`` has its eigenvalues
+    moved into ``[lo, hi]`` (a neighbourhood of ``sigma mu``), the upward moves of the
+    large ones capped at ``hi``; returns that move ``Q (t - e) Q^T``."""
+    Sh = a * dst
+    Zh = a * dzt
+    Sh[np.diag_indices_from(Sh)] += lam
+    Zh[np.diag_indices_from(Zh)] += lam
+    e, Q = np.linalg.eigh((Sh @ Zh + Zh @ Sh) / 2)
+    t = np.maximum(np.clip(e, lo, hi) - e, -hi)
+    return (Q * t) @ Q.T
 
 
 def _max_step(lam: np.ndarray, dtil: np.ndarray) -> float:
@@ -741,6 +824,22 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
             return native_jit.solve(cp_, tol=tol, tol_feas=tol_feas, max_iter=max_iter,
                                     warm=warm, qr_size=QR_SIZE if qr_size is None else qr_size,
                                     t0=t0)
+    blas = _BlasThreads() if cp_.N >= BATCHED_N else None
+    if blas is not None:
+        blas.few()
+    try:
+        return _solve_loop(cp_, tol=tol, tol_feas=tol_feas, max_iter=max_iter, warm=warm,
+                           verbose=verbose, qr_size=qr_size, t0=t0, blas=blas)
+    finally:
+        if blas is not None:
+            blas.restore()
+
+
+def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
+                warm: NativeResult | None, verbose: bool, qr_size: int | None, t0: float,
+                blas: _BlasThreads | None) -> NativeResult:
+    """The iteration of :func:`solve` (numpy); ``blas`` (large problems) switches the
+    BLAS threads around the factorization."""
     cones = cp_.cones
     nu = sum(cn.d for cn in cones)
     c, N = cp_.c, cp_.N
@@ -850,7 +949,9 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
                 shift += step
                 Mbuf.reshape(-1)[:: N + 1] += shift
                 # the upper triangle of the C-ordered M is the lower one of M^T
+                blas.many()
                 Lc, info = _potrf(Mbuf.T, lower=1, overwrite_a=1, clean=0)
+                blas.few()
                 if info == 0:
                     fac = (Lc, True)
                     break
@@ -926,7 +1027,7 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
             dkap = (r5 - kap * dtau) / tau
             return dx, ds, dz, dtau, dkap
 
-        def direction(eta, rcs, rkap):
+        def direction(eta, rcs, rkap, refine=True):
             # Y_k = rc_k <> lambda_k (inverse of the Jordan product with diag(lambda))
             Ys = []
             for k in range(ncn):
@@ -934,7 +1035,7 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
                 Ys.append(2.0 * rcs[k] / (lam[:, None] + lam[None, :]))
             r1, r2, r3 = -eta * rx, [-eta * R for R in rz], -eta * rt
             d = solve_full(r1, r2, r3, Ys, rkap)
-            for _ in range(REFINE if (score < REFINE_BELOW or kap > tau) else 0):
+            for _ in range(REFINE if refine and (score < REFINE_BELOW or kap > tau) else 0):
                 # iterative refinement on the whole Newton system (near the optimum)
                 dx, ds, dz, dtau, dkap = d
                 Adx = cp_.forward(dx)
@@ -950,11 +1051,15 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
                      [dz[k] + c_[2][k] for k in range(ncn)], dtau + c_[3], dkap + c_[4])
             return d
 
-        def step_len(ds, dz, dtau, dkap):
-            a = math.inf
+        def step_len(ds, dz, dtau, dkap, cap=None):
+            # (cap: only min(cap, step) is wanted; a cone with diag(lam) + a d~
+            # positive definite at the current a cannot lower it: no eigenvalues)
+            a = math.inf if cap is None else cap
             for k in range(ncn):
                 r, rti, lam = nts[k]
-                a = min(a, _max_step(lam, rti.T @ ds[k] @ rti), _max_step(lam, r.T @ dz[k] @ r))
+                for dt in (rti.T @ ds[k] @ rti, r.T @ dz[k] @ r):
+                    if cap is None or not _pd_at(lam, dt, a):
+                        a = min(a, _max_step(lam, dt))
             if dtau < 0:
                 a = min(a, -tau / dtau)
             if dkap < 0:
@@ -975,7 +1080,38 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
             J = (dst @ dzt + dzt @ dst) / 2
             rcs.append(sigma * mu * np.eye(len(lam)) - np.diag(lam**2) - J)
         dx, ds, dz, dtau, dkap = direction(1.0 - sigma, rcs, sigma * mu - tau * kap - dta * dka)
-        a = min(1.0, STEP * step_len(ds, dz, dtau, dkap))
+        if not batched:
+            a = min(1.0, STEP * step_len(ds, dz, dtau, dkap))
+        else:
+            # large problems: the factorization of M is most of an iteration, a solve
+            # with it a few percent; centrality correctors (Gondzio) reuse it to lengthen
+            # the step (talos-full: 33 -> 22 iterations, robust; 27 -> 20, hinf)
+            cap = 1.0 / STEP  # (a step beyond this is cut to 1 anyway)
+            al = step_len(ds, dz, dtau, dkap, cap)
+            n_corr = 0
+            while n_corr < CORRECTORS and al < cap:
+                at = min(1.0, CORR_TRIAL * al + CORR_ADD)
+                lo, hi = CORR_LO * sigma * mu, CORR_HI * sigma * mu
+                rcc = []
+                for k in range(ncn):
+                    r, rti, lam = nts[k]
+                    rcc.append(_centrality_rhs(lam, rti.T @ ds[k] @ rti, r.T @ dz[k] @ r,
+                                               at, lo, hi))
+                vk = (tau + at * dtau) * (kap + at * dkap)
+                rk = max(min(max(vk, lo), hi) - vk, -hi)
+                # refined only while kappa > tau (where the main directions are, heading
+                # for a certificate); near the optimum a correction is small against the
+                # refined direction (measured on talos-full: the same iterations)
+                c_ = direction(0.0, rcc, rk, refine=kap > tau)
+                nd = (dx + c_[0], [ds[k] + c_[1][k] for k in range(ncn)],
+                      [dz[k] + c_[2][k] for k in range(ncn)], dtau + c_[3], dkap + c_[4])
+                al_c = step_len(nd[1], nd[2], nd[3], nd[4], cap)
+                if al_c < CORR_GAIN * al:
+                    break
+                dx, ds, dz, dtau, dkap = nd
+                al = al_c
+                n_corr += 1
+            a = min(1.0, STEP * al)
         for _ in range(20):  # back off where rounding leaves the cone (Cholesky fails)
             s_new = [(S + a * D + (S + a * D).T) / 2 for S, D in zip(s, ds, strict=True)]
             z_new = [(Z + a * D + (Z + a * D).T) / 2 for Z, D in zip(z, dz, strict=True)]

@@ -1,0 +1,133 @@
+"""What the native solver does differently on large problems (``BATCHED_N`` coordinates
+and more): centrality correctors and the BLAS threads around the factorization.
+
+The large designs themselves (talos-full: N = 3044) take seconds, so the paths are
+forced onto small random problems (``BATCHED_N = 0``), whose optimum is checked against
+Clarabel in ``test_native.py``; here against the same solve without the correctors.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_native import _random_problem
+
+from hinfwalk.design.backends import native
+
+threadpoolctl = pytest.importorskip("threadpoolctl")
+
+
+def _jordan(S: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    return (S @ Z + Z @ S) / 2
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_centrality_rhs_moves_the_trial_spectrum_into_the_band(seed):
+    """The corrector's right-hand side commutes with the trial point's Jordan product
+    ``v`` and moves each eigenvalue ``e`` of it to ``clip(e, lo, hi)`` (those above
+    ``2 hi`` down by ``hi`` only): checked on the eigenvalues of ``v + C`` computed
+    here from the trial point, not from the function's decomposition."""
+    rng = np.random.default_rng(seed)
+    d = 7
+    lam = np.exp(rng.uniform(-4, 1, size=d))
+    A = rng.normal(size=(d, d))
+    B = rng.normal(size=(d, d))
+    dst, dzt = (A + A.T) / 2, (B + B.T) / 2
+    a, lo, hi = 0.4, 0.05, 0.2
+    C = native._centrality_rhs(lam, dst.copy(), dzt.copy(), a, lo, hi)
+    np.testing.assert_allclose(C, C.T, atol=1e-13)
+    v = _jordan(np.diag(lam) + a * dst, np.diag(lam) + a * dzt)
+    e = np.linalg.eigvalsh(v)
+    want = np.where(e > 2 * hi, e - hi, np.clip(e, lo, hi))
+    np.testing.assert_allclose(np.linalg.eigvalsh(v + C), np.sort(want), atol=1e-12)
+    assert np.abs(v @ C - C @ v).max() <= 1e-12 * max(1.0, np.abs(v).max()) ** 2
+    # the spectrum must have been outside the band somewhere for this to test anything
+    assert np.abs(C).max() > 1e-3
+
+
+def test_centrality_rhs_is_zero_on_a_centred_point():
+    """Negative control: a trial point whose Jordan product is already within the band
+    gets no correction."""
+    lam = np.array([0.3, 0.5, 0.7])
+    zero = np.zeros((3, 3))
+    C = native._centrality_rhs(lam, zero.copy(), zero.copy(), 0.9, 0.05, 1.0)
+    assert np.abs(C).max() == 0.0
+
+
+def _solve_all(pbs, monkeypatch, correctors: int):
+    monkeypatch.setattr(native, "BATCHED_N", 0)
+    monkeypatch.setattr(native, "CORRECTORS", correctors)
+    return [native.solve(pb, engine="python") for pb in pbs]
+
+
+@pytest.mark.parametrize("family", ["hinf", "robust", "max_torque"])
+def test_correctors_same_optimum_fewer_iterations(monkeypatch, family):
+    """The large-problem iteration with and without its centrality correctors: the same
+    statuses and optima (to the solver's 1e-7), and fewer iterations with them
+    (measured over 25 random problems per family: 27-36 % fewer; talos-full 33 -> 22
+    robust, 27 -> 19 hinf). A corrector pointing the wrong way is rejected by its step
+    test, so the negative control of this test is the iteration count."""
+    pbs = [_random_problem(family, seed) for seed in range(5)]
+    n_corr = native.CORRECTORS
+    assert n_corr > 0
+    plain = _solve_all(pbs, monkeypatch, 0)
+    corr = _solve_all(pbs, monkeypatch, n_corr)
+    it0 = it1 = 0
+    for r0, r1 in zip(plain, corr, strict=True):
+        if (r0.status, r1.status) == ("optimal_inaccurate", "optimal"):
+            continue  # (the correctors reach the tolerances where the plain path stalls)
+        assert r1.status == r0.status, (r0.status, r1.status, r1.message)
+        if r0.status == "optimal":
+            assert abs(r1.objective - r0.objective) <= 1e-7 * max(1.0, abs(r0.objective))
+            assert max(r1.residuals["primal"], r1.residuals["dual"]) <= native.ACCEPT_FEAS
+            it0 += r0.iterations
+            it1 += r1.iterations
+    assert it0 > 0
+    assert it1 <= 0.85 * it0, (it0, it1)
+
+
+def _blas_threads() -> int:
+    return max(lib["num_threads"] for lib in threadpoolctl.threadpool_info()
+               if lib["user_api"] == "blas")
+
+
+def test_blas_threads_many_for_the_factorization_one_elsewhere(monkeypatch):
+    """With two BLAS threads configured, a large solve factors the Schur complement with
+    two and does everything else with one, and leaves two configured after it, also
+    when it ends in an exception."""
+    pb = _random_problem("hinf", 0)
+    cp_ = native.compile_problem(pb)
+    seen: dict[str, set] = {"potrf": set(), "forward": set()}
+    potrf, forward = native._potrf, cp_.forward
+
+    def rec_potrf(*a, **k):
+        seen["potrf"].add(_blas_threads())
+        return potrf(*a, **k)
+
+    def rec_forward(x):
+        seen["forward"].add(_blas_threads())
+        return forward(x)
+
+    monkeypatch.setattr(native, "_potrf", rec_potrf)
+    monkeypatch.setattr(cp_, "forward", rec_forward)
+    monkeypatch.setattr(native, "BATCHED_N", 0)
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        if _blas_threads() < 2:
+            pytest.skip("this BLAS does not take two threads")
+        res = native.solve(cp_, engine="python")
+        assert res.status == "optimal"
+        assert seen["potrf"] == {2} and seen["forward"] == {1}, seen
+        assert _blas_threads() == 2
+
+        calls = []
+
+        def boom(x):
+            calls.append(1)
+            if len(calls) > 3:
+                raise RuntimeError("stop")
+            return forward(x)
+
+        monkeypatch.setattr(cp_, "forward", boom)
+        with pytest.raises(RuntimeError):
+            native.solve(cp_, engine="python")
+        assert _blas_threads() == 2
