@@ -21,7 +21,6 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
 
@@ -141,6 +140,8 @@ def _riccati_similarity(A, B, C, D) -> np.ndarray | None:
 def _solve_once(
     A, B, C, D, solver: str, margin: float, opts: dict, precondition: bool = True
 ):
+    import cvxpy as cp
+
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     X = cp.Variable((n, n), symmetric=True)
     g = cp.Variable()
@@ -230,6 +231,8 @@ def brl_bound(
     SolverError
         If a solver is not installed (and it was the only one).
     """
+    import cvxpy as cp  # (imported where a CVXPY solver is asked for: ~1 s)
+
     A, B, C, D = validate_system(A, B, C, D)
     if scaling not in ("riccati", "diagonal", "none"):
         raise InputError(

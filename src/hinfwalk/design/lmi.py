@@ -18,9 +18,9 @@ functions here evaluate that description with numbers or CVXPY expressions.
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
-import cvxpy as cp
 import numpy as np
 
 __all__ = [
@@ -37,12 +37,16 @@ __all__ = [
 
 
 def _is_expr(x: Any) -> bool:
-    return isinstance(x, cp.Expression)
+    # (without CVXPY imported nothing can be one of its expressions: no import here)
+    cp = sys.modules.get("cvxpy")
+    return cp is not None and isinstance(x, cp.Expression)
 
 
 def bmat(blocks: list[list[Any]]) -> Any:
     """``numpy.block`` for numbers, ``cvxpy.bmat`` as soon as one block is an expression."""
     if any(_is_expr(b) for row in blocks for b in row):
+        import cvxpy as cp
+
         return cp.bmat(blocks)
     return np.block([[np.asarray(b, dtype=float) for b in row] for row in blocks])
 

@@ -25,6 +25,7 @@ numbers (the certificate's LMI margin, the tests). :func:`brl_problem` states pr
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -194,9 +195,9 @@ class Lmi:
 
 
 def _is_expr(x: Any) -> bool:
-    import cvxpy as cp
-
-    return isinstance(x, cp.Expression)
+    # (without CVXPY imported nothing can be one of its expressions: no import here)
+    cp = sys.modules.get("cvxpy")
+    return cp is not None and isinstance(x, cp.Expression)
 
 
 @dataclass

@@ -28,10 +28,12 @@ import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import cvxpy as cp
 import numpy as np
+
+if TYPE_CHECKING:
+    import cvxpy as cp
 
 from hinfwalk.errors import (
     DesignError,
@@ -71,6 +73,8 @@ CVXPY_SOLVERS = ("CLARABEL", "SCS", "CVXOPT", "MOSEK")
 
 def available_solvers() -> list[str]:
     """SDP-capable solvers installed (and, for MOSEK, licensed) here, in preference order."""
+    import cvxpy as cp  # (imported where a CVXPY solver is asked for: ~1 s)
+
     installed = set(cp.installed_solvers()) | {"NATIVE"}
     out = [s for s in KNOWN_SOLVERS if s in installed]
     if "MOSEK" in out and not _mosek_licensed():
@@ -267,6 +271,8 @@ def solve_sdp(
     SolverError
         No solver is installed or every solver failed.
     """
+    import cvxpy as cp
+
     names = [n for n in solver_list(solver, CVXPY_DEFAULT)]
     if "NATIVE" in names:
         names = [n for n in names if n != "NATIVE"] or [CVXPY_DEFAULT]
@@ -370,8 +376,6 @@ def solve_problem(
         As :func:`solve_sdp`.
     """
     from hinfwalk.design.backends import native
-    from hinfwalk.design.backends.cvxpy_backend import to_cvxpy
-    from hinfwalk.design.backends.cvxpy_backend import values as cp_values
 
     what = what or pb.name
     # default: the native solver, and Clarabel should it end inaccurate or fail (not
@@ -420,6 +424,10 @@ def solve_problem(
                             f", dual {res.residuals.get('dual', 0):.1e}, gap "
                             f"{res.residuals.get('gap_rel', 0):.1e})")
             continue
+        # (CVXPY is imported only here: ~1 s a process the native designs never spend)
+        from hinfwalk.design.backends.cvxpy_backend import to_cvxpy
+        from hinfwalk.design.backends.cvxpy_backend import values as cp_values
+
         prob, vs = to_cvxpy(pb)
         try:
             out = solve_sdp(prob, [name], tol=tol, what=what, hint_infeasible=hint_infeasible,

@@ -1069,7 +1069,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
         # predictor (affine scaling)
         rc_a = [-np.diag(lam**2) for _, _, lam in nts]
         dxa, dsa, dza, dta, dka = direction(1.0, rc_a, -tau * kap)
-        aa = min(1.0, step_len(dsa, dza, dta, dka))
+        aa = min(1.0, step_len(dsa, dza, dta, dka, 1.0 if batched else None))
         sigma = (1.0 - aa) ** 3
         # corrector: sigma mu I - lambda o lambda - (ds~ o dz~)
         rcs = []
