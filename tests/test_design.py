@@ -340,3 +340,20 @@ def test_docs_design_numbers():
                 assert np.abs(np.linalg.eigvals(Ad)).max() == pytest.approx(rad, abs=5e-3)
         else:
             assert not stable_1khz and np.abs(poles).max() > 4e3, method
+
+
+def test_native_design_does_not_import_cvxpy():
+    """CVXPY (~1 s and ~40 MB of import) is loaded only where a CVXPY solver is asked
+    for: a native design in a fresh interpreter leaves it unimported; asking for
+    Clarabel imports it (the control that the check can see an import)."""
+    import subprocess
+
+    code = ("import sys, warnings; warnings.simplefilter('ignore');"
+            "from hinfwalk.design.api import design;"
+            "from hinfwalk.model.flat_quadruped import flat_quadruped_model;"
+            "m = flat_quadruped_model(); design(m, 'robust', rate=None);"
+            "a = 'cvxpy' in sys.modules; design(m, 'hinf', rate=None, solver='CLARABEL');"
+            "print(a, 'cvxpy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120)
+    assert out.stdout.split()[-2:] == ["False", "True"], out.stdout + out.stderr
