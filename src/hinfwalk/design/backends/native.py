@@ -210,31 +210,44 @@ class Compiled:
         h = self.h_diag()
         return self.H @ v if h is None else h * v
 
-    def forward(self, x: np.ndarray) -> list[np.ndarray]:
-        """``A_j(x)`` for every cone."""
+    def forward(self, x: np.ndarray, terms: list | None = None) -> list[np.ndarray]:
+        """``A_j(x)`` for every cone (``terms``: per cone ``(mats, scals)`` replacing the
+        cone's own, e.g. the scaled factors of :meth:`scaled_terms`)."""
         Xs = [v.to_mat(x) if v.kind != "scalar" else x[v.off] for v in self.vars]
         out = []
-        for cn in self.cones:
+        for j, cn in enumerate(self.cones):
+            mats, scals = (cn.mats, cn.scals) if terms is None else terms[j]
             F = np.zeros((cn.d, cn.d))
-            for vi, Lf, Rf in cn.mats:
+            for vi, Lf, Rf in mats:
                 T = Lf @ Xs[vi] @ Rf
                 F += T + T.T
-            for vi, G in cn.scals:
+            for vi, G in scals:
                 F += Xs[vi] * G
             out.append(F)
         return out
 
-    def adjoint(self, Zs: list[np.ndarray]) -> np.ndarray:
-        """``sum_j A_j^*(Z_j)``."""
+    def adjoint(self, Zs: list[np.ndarray], terms: list | None = None) -> np.ndarray:
+        """``sum_j A_j^*(Z_j)`` (``terms`` as in :meth:`forward`)."""
         g = np.zeros(self.N)
-        for cn, Z in zip(self.cones, Zs, strict=True):
-            for vi, Lf, Rf in cn.mats:
+        for j, (cn, Z) in enumerate(zip(self.cones, Zs, strict=True)):
+            mats, scals = (cn.mats, cn.scals) if terms is None else terms[j]
+            for vi, Lf, Rf in mats:
                 v = self.vars[vi]
                 G = 2.0 * (Lf.T @ Z @ Rf.T)
                 g[v.off:v.off + v.size] += _grad(v, G)
-            for vi, G in cn.scals:
+            for vi, G in scals:
                 g[self.vars[vi].off] += float(np.sum(G * Z))
         return g
+
+    def scaled_terms(self, rtis: list[np.ndarray]) -> list:
+        """Per cone the terms of the scaled operator ``rti^T A_j(x) rti``: ``(rti^T L,
+        R rti)`` and ``rti^T G rti`` (with :meth:`forward` / :meth:`adjoint`, the scaled
+        operator and its adjoint without a ``d x d`` congruence per call)."""
+        out = []
+        for cn, T in zip(self.cones, rtis, strict=True):
+            out.append(([(vi, T.T @ Lf, Rf @ T) for vi, Lf, Rf in cn.mats],
+                        [(vi, T.T @ G @ T) for vi, G in cn.scals]))
+        return out
 
     def split(self, mats: list[np.ndarray]) -> list[np.ndarray]:
         """Per-cone matrices -> one block per LMI of the problem, in its order."""
@@ -992,6 +1005,15 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
 
             def GTap(Xs):
                 return Gc.T @ np.concatenate([_svec((X + X.T) / 2) for X in Xs])
+        elif batched:
+            # large cones: the scaled factors once, no congruence per application
+            st = cp_.scaled_terms(rtis)
+
+            def Gap(v):
+                return cp_.forward(v, st)
+
+            def GTap(Xs):
+                return cp_.adjoint(Xs, st)
         else:
             def Gap(v):
                 return [rtis[k].T @ F @ rtis[k] for k, F in enumerate(cp_.forward(v))]
