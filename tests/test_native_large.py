@@ -104,9 +104,9 @@ def test_blas_threads_many_for_the_factorization_one_elsewhere(monkeypatch):
         seen["potrf"].add(_blas_threads())
         return potrf(*a, **k)
 
-    def rec_forward(x):
+    def rec_forward(x, terms=None):
         seen["forward"].add(_blas_threads())
-        return forward(x)
+        return forward(x, terms)
 
     monkeypatch.setattr(native, "_potrf", rec_potrf)
     monkeypatch.setattr(cp_, "forward", rec_forward)
@@ -121,11 +121,11 @@ def test_blas_threads_many_for_the_factorization_one_elsewhere(monkeypatch):
 
         calls = []
 
-        def boom(x):
+        def boom(x, terms=None):
             calls.append(1)
             if len(calls) > 3:
                 raise RuntimeError("stop")
-            return forward(x)
+            return forward(x, terms)
 
         monkeypatch.setattr(cp_, "forward", boom)
         with pytest.raises(RuntimeError):
