@@ -987,7 +987,8 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 w = scipy.linalg.solve_triangular(Rq, v, trans="T", check_finite=False)
                 return scipy.linalg.solve_triangular(Rq, w, check_finite=False)
             if batched:
-                return _potrs(fac[0], v / dg, lower=1)[0] / dg
+                dgv = dg if v.ndim == 1 else dg[:, None]
+                return _potrs(fac[0], v / dgv, lower=1)[0] / dgv
             return scipy.linalg.cho_solve(fac, v / dg, check_finite=False) / dg
 
         ncn = len(cones)
@@ -1021,8 +1022,25 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
             def GTap(Xs):
                 return cp_.adjoint([rtis[k] @ X @ rtis[k].T for k, X in enumerate(Xs)])
 
+        def ys_of(rcs):
+            # Y_k = rc_k <> lambda_k (inverse of the Jordan product with diag(lambda))
+            return [2.0 * rcs[k] / (nts[k][2][:, None] + nts[k][2][None, :])
+                    for k in range(ncn)]
+
+        def bt_of(Ys, r2):
+            return [Ys[k] - rtis[k].T @ r2[k] @ rtis[k] for k in range(ncn)]
+
         C0t = [rtis[k].T @ C0[k] @ rtis[k] for k in range(ncn)]
-        dx2 = -sol(c + GTap(C0t))
+        rc_a = [-np.diag(lam**2) for _, _, lam in nts]  # the predictor's complementarity
+        if batched:
+            # dx2 and the predictor's first solve in one pass over the factor (a solve
+            # with it reads the 3044^2 factor: memory-bound, two right-hand sides cost
+            # about one)
+            both = sol(np.column_stack(
+                [c + GTap(C0t), -rx + GTap(bt_of(ys_of(rc_a), [-R for R in rz]))]))
+            dx2, dx1_a = -both[:, 0], both[:, 1]
+        else:
+            dx2, dx1_a = -sol(c + GTap(C0t)), None
         Gdx2 = Gap(dx2)
         dz2 = [rtis[k] @ (-C0t[k] - Gdx2[k]) @ rtis[k].T for k in range(ncn)]
         Adx2 = cp_.forward(dx2)
@@ -1030,13 +1048,15 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
         den0 = -kap / tau + float(cHx @ dx2) + sum(
             float(np.sum(C0[k] * dz2[k])) for k in range(ncn)) - xHx / tau**2
 
-        def solve_full(r1, r2, r3, Ys, r5):
+        def solve_full(r1, r2, r3, Ys, r5, dx1=None):
             # the Newton system   H dx - A^* dz + c dtau = r1,  ds - A dx - C0 dtau = r2,
             # dkap + (c + 2 H x / tau)^T dx + <C0, dz> - (x^T H x / tau^2) dtau = r3,
             # ds + W dz W = r Y r^T,  kap dtau + tau dkap = r5,  through the Schur
-            # complement (Ys: the scaled right-hand sides Y of the complementarity rows)
-            bt = [Ys[k] - rtis[k].T @ r2[k] @ rtis[k] for k in range(ncn)]
-            dx1 = sol(r1 + GTap(bt))
+            # complement (Ys: the scaled right-hand sides Y of the complementarity rows;
+            # dx1: M^-1 (r1 + G^T bt) where already solved)
+            bt = bt_of(Ys, r2)
+            if dx1 is None:
+                dx1 = sol(r1 + GTap(bt))
             Gdx1 = Gap(dx1)
             dz1 = [rtis[k] @ (bt[k] - Gdx1[k]) @ rtis[k].T for k in range(ncn)]
             Adx1 = cp_.forward(dx1)
@@ -1049,14 +1069,10 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
             dkap = (r5 - kap * dtau) / tau
             return dx, ds, dz, dtau, dkap
 
-        def direction(eta, rcs, rkap, refine=True):
-            # Y_k = rc_k <> lambda_k (inverse of the Jordan product with diag(lambda))
-            Ys = []
-            for k in range(ncn):
-                lam = nts[k][2]
-                Ys.append(2.0 * rcs[k] / (lam[:, None] + lam[None, :]))
+        def direction(eta, rcs, rkap, refine=True, dx1=None):
+            Ys = ys_of(rcs)
             r1, r2, r3 = -eta * rx, [-eta * R for R in rz], -eta * rt
-            d = solve_full(r1, r2, r3, Ys, rkap)
+            d = solve_full(r1, r2, r3, Ys, rkap, dx1)
             for _ in range(REFINE if refine and (score < REFINE_BELOW or kap > tau) else 0):
                 # iterative refinement on the whole Newton system (near the optimum)
                 dx, ds, dz, dtau, dkap = d
@@ -1089,8 +1105,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
             return a
 
         # predictor (affine scaling)
-        rc_a = [-np.diag(lam**2) for _, _, lam in nts]
-        dxa, dsa, dza, dta, dka = direction(1.0, rc_a, -tau * kap)
+        dxa, dsa, dza, dta, dka = direction(1.0, rc_a, -tau * kap, dx1=dx1_a)
         aa = min(1.0, step_len(dsa, dza, dta, dka, 1.0 if batched else None))
         sigma = (1.0 - aa) ** 3
         # corrector: sigma mu I - lambda o lambda - (ds~ o dz~)
