@@ -962,9 +962,11 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 shift += step
                 Mbuf.reshape(-1)[:: N + 1] += shift
                 # the upper triangle of the C-ordered M is the lower one of M^T
-                blas.many()
+                if blas is not None:
+                    blas.many()
                 Lc, info = _potrf(Mbuf.T, lower=1, overwrite_a=1, clean=0)
-                blas.few()
+                if blas is not None:
+                    blas.few()
                 if info == 0:
                     fac = (Lc, True)
                     break
@@ -1122,7 +1124,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
         else:
             # large problems: the factorization of M is most of an iteration, a solve
             # with it a few percent; centrality correctors (Gondzio) reuse it to lengthen
-            # the step (talos-full: 33 -> 22 iterations, robust; 27 -> 20, hinf)
+            # the step (talos-full: 33 -> 22 iterations, robust; 27 -> 19, hinf)
             cap = 1.0 / STEP  # (a step beyond this is cut to 1 anyway)
             al = step_len(ds, dz, dtau, dkap, cap)
             n_corr = 0
