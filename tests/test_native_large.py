@@ -91,10 +91,13 @@ def _blas_threads() -> int:
                if lib["user_api"] == "blas")
 
 
-def test_blas_threads_many_for_the_factorization_one_elsewhere(monkeypatch):
+@pytest.mark.parametrize(("probe", "want"), [((1.0, 0.5), 2), ((1.0, 0.9), 1)])
+def test_blas_threads_many_for_the_factorization_one_elsewhere(monkeypatch, probe, want):
     """With two BLAS threads configured, a large solve factors the Schur complement with
-    two and does everything else with one, and leaves two configured after it, also
-    when it ends in an exception."""
+    two where the probe factorization says they pay (else one: the control) and does
+    everything else with one, and leaves two configured after it, also when it ends in
+    an exception."""
+    monkeypatch.setattr(native, "_probe_factor_times", lambda blas: probe)
     pb = _random_problem("hinf", 0)
     cp_ = native.compile_problem(pb)
     seen: dict[str, set] = {"potrf": set(), "forward": set()}
@@ -116,7 +119,7 @@ def test_blas_threads_many_for_the_factorization_one_elsewhere(monkeypatch):
             pytest.skip("this BLAS does not take two threads")
         res = native.solve(cp_, engine="python")
         assert res.status == "optimal"
-        assert seen["potrf"] == {2} and seen["forward"] == {1}, seen
+        assert seen["potrf"] == {want} and seen["forward"] == {1}, seen
         assert _blas_threads() == 2
 
         calls = []
@@ -130,4 +133,18 @@ def test_blas_threads_many_for_the_factorization_one_elsewhere(monkeypatch):
         monkeypatch.setattr(cp_, "forward", boom)
         with pytest.raises(RuntimeError):
             native.solve(cp_, engine="python")
+        assert _blas_threads() == 2
+
+
+def test_probe_times_both_thread_counts_and_leaves_one():
+    """The probe itself: two positive timings, one thread set afterwards."""
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        if _blas_threads() < 2:
+            pytest.skip("this BLAS does not take two threads")
+        blas = native._BlasThreads()
+        assert blas.big == 2 and blas.probe is not None
+        assert all(t > 0 for t in blas.probe)
+        assert blas.factor_threads in (1, 2)
+        assert _blas_threads() == 1
+        blas.restore()
         assert _blas_threads() == 2

@@ -709,13 +709,24 @@ def _scale_upper(M: np.ndarray, d: np.ndarray, rows: int = 256) -> None:
 _potrf, _potrs = scipy.linalg.lapack.get_lapack_funcs(("potrf", "potrs"), dtype=np.float64)
 
 
+#: Order of the factorization timed at the start of each large solve, with one thread
+#: and with the configured ones (:class:`_BlasThreads`; ~15 ms in all).
+PROBE_N = 800
+#: The configured threads factor the Schur complement only where they took at most this
+#: fraction of one thread's time on the probe: on a loaded machine OpenBLAS's threads
+#: wait on each other (talos-full hinf measured 64.9 s with two threads instead of
+#: 6.2 s with one while another job held the second core).
+PROBE_GAIN = 0.85
+
+
 class _BlasThreads:
     """The BLAS threads of a large solve: one for the many small products of an
     iteration (the threads' start-up costs more than they save there: talos-full ran
-    7 % slower with two threads everywhere), the number configured at entry (the
-    environment's ``OMP_NUM_THREADS`` / ``OPENBLAS_NUM_THREADS``, else the cores) for
-    the factorization and solves with the Schur complement. Without threadpoolctl
-    nothing is changed. Restored on :meth:`restore`."""
+    7 % slower with two threads everywhere); for the factorization of the Schur
+    complement the number configured at entry (the environment's ``OMP_NUM_THREADS`` /
+    ``OPENBLAS_NUM_THREADS``, else one per core) where a probe factorization
+    (:data:`PROBE_N`) shows they pay now (:data:`PROBE_GAIN`), else one. Without
+    threadpoolctl nothing is changed. :meth:`restore` sets the configured numbers back."""
 
     _libs: list | None = None
 
@@ -731,21 +742,53 @@ class _BlasThreads:
         self.libs = _BlasThreads._libs
         self.configured = [lib.num_threads for lib in self.libs]
         self.big = max(self.configured, default=1)
+        #: (seconds with one thread, with the configured ones) of the probe, or None
+        self.probe: tuple[float, float] | None = None
+        self.factor_threads = 1
+        if self.big > 1:
+            try:
+                self.probe = _probe_factor_times(self)
+            except BaseException:
+                self.restore()
+                raise
+            if self.probe[1] <= PROBE_GAIN * self.probe[0]:
+                self.factor_threads = self.big
 
-    def _set(self, n: int | None) -> None:
+    def set(self, n: int | None) -> None:
+        """``n`` threads (at most the configured ones; None: the configured ones)."""
         for lib, k in zip(self.libs, self.configured, strict=True):
             if k > 1:
                 lib.set_num_threads(min(k, n) if n is not None else k)
 
     def few(self) -> None:
         """One thread."""
-        self._set(1)
+        self.set(1)
 
     def many(self) -> None:
-        """The configured threads."""
-        self._set(None)
+        """The factorization's threads (the configured ones where they pay, else one)."""
+        self.set(self.factor_threads)
 
-    restore = many
+    def restore(self) -> None:
+        """The configured threads."""
+        self.set(None)
+
+
+def _probe_factor_times(blas: _BlasThreads) -> tuple[float, float]:
+    """Best of two timings of a ``PROBE_N`` Cholesky factorization with one BLAS thread
+    and with ``blas.big`` threads (leaves one thread set)."""
+    rng = np.random.default_rng(0)
+    G = rng.standard_normal((PROBE_N, PROBE_N))
+    A = np.asfortranarray(G @ G.T + PROBE_N * np.eye(PROBE_N))
+    best = {1: math.inf, blas.big: math.inf}
+    for _ in range(2):
+        for k in (1, blas.big):
+            blas.set(k)
+            W = A.copy(order="F")
+            t0 = time.perf_counter()
+            _potrf(W, lower=1, overwrite_a=1, clean=0)
+            best[k] = min(best[k], time.perf_counter() - t0)
+    blas.set(1)
+    return best[1], best[blas.big]
 
 
 def _h_half(cp_: Compiled) -> np.ndarray | None:
