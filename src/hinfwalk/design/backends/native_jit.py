@@ -49,6 +49,26 @@ except ImportError:  # pragma: no cover - exercised only without numba
 
 __all__ = ["AVAILABLE", "pack", "prefer", "solve", "warm_up"]
 
+if AVAILABLE:
+    # LAPACK routines numba does not wrap (in-place Cholesky, its triangular solves, one
+    # eigenvalue), called by symbol name: scipy's LAPACK (scipy.linalg.cython_lapack, the
+    # library numba's own np.linalg uses) registered under these names before any kernel
+    # is compiled or loaded from the on-disk cache (a call by name keeps it cacheable)
+    import llvmlite.binding as _llb
+    from numba import types as _nbt
+    from numba.extending import get_cython_function_address as _cython_address
+
+    for _name in ("dpotrf", "dpotrs", "dsyevr"):
+        _llb.add_symbol("hinfwalk_" + _name,
+                        _cython_address("scipy.linalg.cython_lapack", _name))
+
+    def _lapack(name: str, nargs: int):
+        return _nbt.ExternalFunction("hinfwalk_" + name, _nbt.void(*([_nbt.voidptr] * nargs)))
+
+    _dpotrf = _lapack("dpotrf", 5)
+    _dpotrs = _lapack("dpotrs", 8)
+    _dsyevr = _lapack("dsyevr", 21)
+
 #: The compiled path is used by ``engine="auto"`` where ``N`` (coordinates) is at most
 #: this and ``sum d_j^2`` (cone entries) at most :data:`AUTO_MAX_ENTRIES`. Measured per
 #: iteration, compiled vs the numpy loop (2 shared cores): flat quadruped hinf
@@ -322,104 +342,166 @@ def _adjoint(P, Zb, N):
 
 
 @_njit
-def _schur(P, Vb, N):
-    """``H + sum_j A_j^* (V_j (.) V_j) A_j`` from the Kronecker structure (explicit
-    loops over the coordinates' matrix positions, see ``native._pair_block``)."""
-    vinfo, pos, pw, cinfo, tinfo, Lb, Rb, sinfo, Gb, H = (P[0], P[2], P[3], P[4], P[5],
-                                                         P[6], P[7], P[8], P[9], P[12])
-    M = H.copy()
-    for j in range(cinfo.shape[0]):
-        d, mo = cinfo[j, 0], cinfo[j, 1]
-        V = Vb[mo:mo + d * d].reshape((d, d))
+def _schur(Pt, N):
+    """``H + sum_j A_j^* (V_j (.) V_j) A_j`` (``V_j = rti_j rti_j^T``) from the Kronecker
+    structure (see ``native._pair_block``), on its lower triangle and diagonal (the
+    strict upper triangle is left 0: the Cholesky factorization reads the lower one).
+
+    ``Pt`` is :func:`_scaled_data`'s operator: with ``Lt = rti^T L``, ``Rt = R rti`` the
+    small products are ``L_k^T V L_l = Lt_k^T Lt_l``, ``R_k V R_l^T = Rt_k Rt_l^T``, ...
+    and ``L^T V G V R^T = (Lt^T Y) diag(e) (Rt Y)^T`` (``Y = rti^T F``). The block of two
+    matrix variables is summed over every cone and pair of their terms on the matrix
+    positions (``K4``) and gathered into the coordinates once; M is formed as ``H + T +
+    T^T`` from the half ``T`` (each pair of variables once, a term with itself halved).
+    """
+    vinfo, pos, pw, cinfo, tinfo, Lt, Rt, sinfo, Gt, H, Yb, eb = (
+        Pt[0], Pt[2], Pt[3], Pt[4], Pt[5], Pt[6], Pt[7], Pt[8], Pt[9], Pt[12], Pt[13],
+        Pt[14])
+    nv = vinfo.shape[0]
+    nc = cinfo.shape[0]
+    T = np.zeros((N, N))
+    for va in range(nv):
+        if vinfo[va, 2] == 2:
+            continue
+        ra, ca, oa, sa = vinfo[va, 3], vinfo[va, 4], vinfo[va, 0], vinfo[va, 1]
+        for vb in range(va, nv):
+            if vinfo[vb, 2] == 2:
+                continue
+            rb, cb, ob, sb = vinfo[vb, 3], vinfo[vb, 4], vinfo[vb, 0], vinfo[vb, 1]
+            K4 = np.zeros((ra, ca, rb, cb))
+            found = False
+            for j in range(nc):
+                d = cinfo[j, 0]
+                for k in range(cinfo[j, 2], cinfo[j, 3]):
+                    if tinfo[k, 0] != va:
+                        continue
+                    for l in range(cinfo[j, 2], cinfo[j, 3]):
+                        if tinfo[l, 0] != vb or (va == vb and l < k):
+                            continue
+                        found = True
+                        Lk = Lt[tinfo[k, 1]:tinfo[k, 1] + d * ra].reshape((d, ra))
+                        Rk = Rt[tinfo[k, 2]:tinfo[k, 2] + ca * d].reshape((ca, d))
+                        Ll = Lt[tinfo[l, 1]:tinfo[l, 1] + d * rb].reshape((d, rb))
+                        Rl = Rt[tinfo[l, 2]:tinfo[l, 2] + cb * d].reshape((cb, d))
+                        A = Lk.T @ Ll          # ra x rb
+                        Bt = Rk @ Rl.T         # ca x cb
+                        C = Lk.T @ Rl.T        # ra x cb
+                        Dt = Rk @ Ll           # ca x rb
+                        if l == k:  # a term with itself: once in T + T^T
+                            A *= 0.5
+                            C *= 0.5
+                        # K4[i, j, k, l] += A[i, k] B[l, j] + C[i, l] D[k, j]
+                        for i in range(ra):
+                            for jc in range(ca):
+                                for kr in range(rb):
+                                    aik = A[i, kr]
+                                    djk = Dt[jc, kr]
+                                    for lc in range(cb):
+                                        K4[i, jc, kr, lc] += aik * Bt[jc, lc] + C[i, lc] * djk
+            if not found:
+                continue
+            for p in range(sa):
+                ga = oa + p
+                I0, J0, I1, J1, wa = pos[ga, 0], pos[ga, 1], pos[ga, 2], pos[ga, 3], pw[ga]
+                for q in range(sb):
+                    gb = ob + q
+                    K0, L0, K1, L1, wb = pos[gb, 0], pos[gb, 1], pos[gb, 2], pos[gb, 3], pw[gb]
+                    acc = K4[I0, J0, K0, L0]
+                    if wb != 0.0:
+                        acc += wb * K4[I0, J0, K1, L1]
+                    if wa != 0.0:
+                        acc += wa * K4[I1, J1, K0, L0]
+                        if wb != 0.0:
+                            acc += wa * wb * K4[I1, J1, K1, L1]
+                    T[ga, gb] += 2.0 * acc
+    for j in range(nc):
+        d = cinfo[j, 0]
         q0, q1 = cinfo[j, 4], cinfo[j, 5]
-        VGV = np.zeros((max(q1 - q0, 1), d, d))
-        for q in range(q0, q1):
-            go = sinfo[q, 1]
-            VGV[q - q0] = (V @ Gb[go:go + d * d].reshape((d, d))) @ V
         for k in range(cinfo[j, 2], cinfo[j, 3]):
             va = tinfo[k, 0]
-            ra, ca = vinfo[va, 3], vinfo[va, 4]
-            oa, sa = vinfo[va, 0], vinfo[va, 1]
-            Lk = Lb[tinfo[k, 1]:tinfo[k, 1] + d * ra].reshape((d, ra))
-            Rk = Rb[tinfo[k, 2]:tinfo[k, 2] + ca * d].reshape((ca, d))
-            RVk = Rk @ V
-            for l in range(k, cinfo[j, 3]):
-                vb = tinfo[l, 0]
-                rb, cb = vinfo[vb, 3], vinfo[vb, 4]
-                ob, sb = vinfo[vb, 0], vinfo[vb, 1]
-                Ll = Lb[tinfo[l, 1]:tinfo[l, 1] + d * rb].reshape((d, rb))
-                Rl = Rb[tinfo[l, 2]:tinfo[l, 2] + cb * d].reshape((cb, d))
-                RVl = Rl @ V
-                A = Lk.T @ (V @ Ll)       # ra x rb
-                B = RVl @ Rk.T            # cb x ca
-                C = Lk.T @ RVl.T          # ra x cb
-                D = Ll.T @ RVk.T          # rb x ca
-                # the block over matrix positions, K4[i, j, k, l] =
-                # A[i, k] B[l, j] + C[i, l] D[k, j] (contiguous inner loop), then
-                # gathered into the coordinates in native._pair_block's order (the
-                # same sums, the same rounding)
-                Bt = np.ascontiguousarray(B.T)
-                Dt = np.ascontiguousarray(D.T)
-                K4 = np.empty((ra, ca, rb, cb))
-                for i in range(ra):
-                    for jc in range(ca):
-                        for kr in range(rb):
-                            aik = A[i, kr]
-                            djk = Dt[jc, kr]
-                            for lc in range(cb):
-                                K4[i, jc, kr, lc] = aik * Bt[jc, lc] + C[i, lc] * djk
-                for p in range(sa):
-                    ga = oa + p
-                    I0, J0, I1, J1, wa = pos[ga, 0], pos[ga, 1], pos[ga, 2], pos[ga, 3], pw[ga]
-                    for q in range(sb):
-                        gb = ob + q
-                        K0, L0, K1, L1, wb = (pos[gb, 0], pos[gb, 1], pos[gb, 2], pos[gb, 3],
-                                              pw[gb])
-                        acc = K4[I0, J0, K0, L0]
-                        if wb != 0.0:
-                            acc += wb * K4[I0, J0, K1, L1]
-                        if wa != 0.0:
-                            acc += wa * K4[I1, J1, K0, L0]
-                            if wb != 0.0:
-                                acc += wa * wb * K4[I1, J1, K1, L1]
-                        M[ga, gb] += 2.0 * acc
-                        if l != k:
-                            M[gb, ga] += 2.0 * acc
+            ra, ca, oa, sa = vinfo[va, 3], vinfo[va, 4], vinfo[va, 0], vinfo[va, 1]
+            Lk = Lt[tinfo[k, 1]:tinfo[k, 1] + d * ra].reshape((d, ra))
+            Rk = Rt[tinfo[k, 2]:tinfo[k, 2] + ca * d].reshape((ca, d))
             for q in range(q0, q1):
-                G = 2.0 * ((Lk.T @ VGV[q - q0]) @ Rk.T)
+                nk, fo, eo = sinfo[q, 2], sinfo[q, 3], sinfo[q, 4]
+                if nk == 0:
+                    continue
+                Y = Yb[fo:fo + d * nk].reshape((d, nk))
+                LY = (Lk.T @ Y) * eb[eo:eo + nk].reshape((1, nk))
+                G = 2.0 * (LY @ (Rk @ Y).T)
                 jq = vinfo[sinfo[q, 0], 0]
                 for p in range(sa):
                     ga = oa + p
-                    val = G[pos[ga, 0], pos[ga, 1]] + pw[ga] * G[pos[ga, 2], pos[ga, 3]]
-                    M[ga, jq] += val
-                    M[jq, ga] += val
+                    T[ga, jq] += G[pos[ga, 0], pos[ga, 1]] + pw[ga] * G[pos[ga, 2], pos[ga, 3]]
         for q in range(q0, q1):
+            gq = Gt[sinfo[q, 1]:sinfo[q, 1] + d * d]
+            i = vinfo[sinfo[q, 0], 0]
             for t in range(q, q1):
-                go = sinfo[t, 1]
-                val = np.sum(VGV[q - q0] * Gb[go:go + d * d].reshape((d, d)))
-                i, jj = vinfo[sinfo[q, 0], 0], vinfo[sinfo[t, 0], 0]
-                M[i, jj] += val
-                if t != q:
-                    M[jj, i] += val
+                val = np.sum(gq * Gt[sinfo[t, 1]:sinfo[t, 1] + d * d])
+                T[i, vinfo[sinfo[t, 0], 0]] += 0.5 * val if t == q else val
+    M = np.zeros((N, N))
+    for i in range(N):
+        for k in range(i + 1):
+            M[i, k] = H[i, k] + (T[i, k] + T[k, i])
     return M
 
 
 @_njit
+def _potrf_lower(A):
+    """In place: the lower triangle of the C-ordered ``A`` becomes the Cholesky factor
+    ``L`` of the symmetric matrix it holds (``A = L L^T``; the strict upper triangle is
+    neither read nor changed). Returns LAPACK's ``info`` (0: positive definite)."""
+    n = A.shape[0]
+    iv = np.zeros(2, np.int32)
+    iv[0] = n
+    if n == 0:
+        return 0
+    up = np.full(1, 85, np.uint8)  # "U": the C-ordered lower triangle is Fortran's upper
+    _dpotrf(up.ctypes, iv.ctypes, A.ctypes, iv.ctypes, iv[1:].ctypes)
+    return int(iv[1])
+
+
+@_njit
 def _chol_solve(Lc, v):
-    """``(Lc Lc^T)^-1 v``."""
+    """``(L L^T)^-1 v`` with ``L`` the lower triangle of the C-ordered ``Lc`` (as left by
+    :func:`_potrf_lower`; LAPACK ``potrs``)."""
     n = v.size
     w = v.copy()
-    for i in range(n):
-        acc = w[i]
-        for k in range(i):
-            acc -= Lc[i, k] * w[k]
-        w[i] = acc / Lc[i, i]
-    for i in range(n - 1, -1, -1):
-        acc = w[i]
-        for k in range(i + 1, n):
-            acc -= Lc[k, i] * w[k]
-        w[i] = acc / Lc[i, i]
+    if n == 0:
+        return w
+    iv = np.zeros(3, np.int32)
+    iv[0] = n
+    iv[1] = 1
+    up = np.full(1, 85, np.uint8)
+    _dpotrs(up.ctypes, iv.ctypes, iv[1:].ctypes, Lc.ctypes, iv.ctypes, w.ctypes, iv.ctypes,
+            iv[2:].ctypes)
     return w
+
+
+@_njit
+def _min_eig(T):
+    """The smallest eigenvalue of the symmetric ``T`` (overwritten): LAPACK ``syevr``
+    for that one eigenvalue only (``numpy.linalg.eigvalsh`` if it reports a failure)."""
+    n = T.shape[0]
+    # n, il, iu, m, ldz, lwork, liwork, info
+    iv = np.zeros(8, np.int32)
+    iv[0], iv[1], iv[2], iv[4], iv[5], iv[6] = n, 1, 1, 1, 26 * max(1, n), 10 * max(1, n)
+    dv = np.zeros(3)  # vl, vu, abstol (0: LAPACK's default eps |T|)
+    ch = np.empty(3, np.uint8)
+    ch[0], ch[1], ch[2] = 78, 73, 76  # jobz "N", range "I", uplo "L"
+    w = np.zeros(max(1, n))
+    zz = np.zeros(1)
+    isuppz = np.zeros(2, np.int32)
+    work = np.empty(iv[5])
+    iwork = np.empty(iv[6], np.int32)
+    Tc = np.ascontiguousarray(T)
+    _dsyevr(ch.ctypes, ch[1:].ctypes, ch[2:].ctypes, iv.ctypes, Tc.ctypes, iv.ctypes,
+            dv.ctypes, dv[1:].ctypes, iv[1:].ctypes, iv[2:].ctypes, dv[2:].ctypes,
+            iv[3:].ctypes, w.ctypes, zz.ctypes, iv[4:].ctypes, isuppz.ctypes, work.ctypes,
+            iv[5:].ctypes, iwork.ctypes, iv[6:].ctypes, iv[7:].ctypes)
+    if iv[7] != 0 or iv[3] != 1:
+        return np.linalg.eigvalsh(T)[0]
+    return w[0]
 
 
 @_njit
@@ -449,7 +531,7 @@ def _max_step(lam, dt):
     for i in range(d):
         for k in range(d):
             T[i, k] = isq[i] * dt[i, k] * isq[k]
-    e = np.linalg.eigvalsh(T)[0]
+    e = _min_eig(T)
     return math.inf if e >= 0 else -1.0 / e
 
 
@@ -471,12 +553,14 @@ def _congr(Tb, Xb, cinfo, left_t):
 @_njit
 def _scaled_data(P, rtib):
     """``P`` with the factors of the scaled operator ``rti^T A(x) rti``: ``rti^T L``,
-    ``R rti``, ``rti^T G rti`` and ``rti^T C0 rti``."""
+    ``R rti``, ``rti^T G rti``, ``rti^T C0 rti`` and ``rti^T F`` (the factor of ``rti^T G
+    rti = (rti^T F) diag(e) (rti^T F)^T``)."""
     vinfo, cinfo, tinfo, Lb, Rb, sinfo, Gb, C0b, Fb, eb = (P[0], P[4], P[5], P[6], P[7],
                                                            P[8], P[9], P[10], P[13], P[14])
     Lt = np.empty(Lb.size)
     Rt = np.empty(Rb.size)
     Gt = np.empty(Gb.size)
+    Yt = np.zeros(Fb.size)
     for j in range(cinfo.shape[0]):
         d, mo = cinfo[j, 0], cinfo[j, 1]
         T = rtib[mo:mo + d * d].reshape((d, d))
@@ -492,10 +576,11 @@ def _scaled_data(P, rtib):
                 Gt[go:go + d * d] = 0.0
                 continue
             Y = T.T @ Fb[fo:fo + d * k].reshape((d, k))
+            Yt[fo:fo + d * k] = Y.ravel()
             Gt[go:go + d * d] = ((Y * eb[eo:eo + k].reshape((1, k))) @ Y.T).ravel()
     C0t = _congr(rtib, C0b, cinfo, True)
     return (P[0], P[1], P[2], P[3], P[4], P[5], Lt, Rt, P[8], Gt, C0t, P[11], P[12],
-            P[13], P[14])
+            Yt, P[14])
 
 
 @_njit
@@ -545,7 +630,6 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
     have_best = False
     rb = np.zeros(C0b.size)
     rtib = np.zeros(C0b.size)
-    Vb = np.zeros(C0b.size)
     lamb = np.zeros(nu)
     order = np.argsort(cinfo[:, 0])
     loff = np.zeros(nc + 1, np.int64)
@@ -618,7 +702,6 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
             rti = (Lz @ Uu) * isq.reshape((1, d))
             rb[mo:mo + d * d] = r.ravel()
             rtib[mo:mo + d * d] = rti.ravel()
-            Vb[mo:mo + d * d] = (rti @ rti.T).ravel()
             lamb[loff[j]:loff[j + 1]] = lam
         if lost:
             code = 6
@@ -627,21 +710,20 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
         # the operator with the scaled factors rti^T L, R rti, rti^T G rti (native's
         # Gap / GTap, rti^T A(v) rti and A^*(rti X rti^T), without the congruences)
         Pt = _scaled_data(P, rtib)
-        # M from V = W^-1 as native's schur (its rounding decides where Cholesky fails)
-        M = _schur(P, Vb, N)
-        dM = np.diag(M).copy()
+        # (the lower triangle of M; equilibrated in place as native's M / d_i / d_j)
+        Ms = _schur(Pt, N)
+        dM = np.diag(Ms).copy()
         dg = np.sqrt(np.maximum(dM, 1e-30 * max(1.0, np.max(dM))))
-        Ms = M / dg.reshape((N, 1)) / dg.reshape((1, N))
+        for i in range(N):
+            for k in range(i + 1):
+                Ms[i, k] = Ms[i, k] / dg[i] / dg[k]
         ok = False
-        Lc = np.zeros((N, N))
+        Lc = np.empty((N, N))
         for shift in (0.0, 1e-13, 1e-10):
             for i in range(N):
                 Ms[i, i] += shift
-            try:
-                Lc = np.linalg.cholesky(Ms)
-                ok = True
-            except Exception:  # noqa: BLE001
-                ok = False
+            Lc[:, :] = Ms
+            ok = _potrf_lower(Lc) == 0
             if ok:
                 break
         if not ok:
