@@ -584,15 +584,21 @@ def _scaled_data(P, rtib):
 
 
 @_njit
-def _solve_full(P, Pt, N, Lc, dg, rtib, r1, r2, r3, Ys, r5, dx2, dz2, Adx2, cHx, den0, tau,
-                kap):
+def _solve_full(P, Pt, N, Lc, dg, rtib, r1, r2, r2t, r3, Ys, r5, dx2, dz2, Adx2, G2, cHx,
+                den0, tau, kap):
     """The Newton system of ``native.solve`` (its ``solve_full``, same steps): ``ds`` and
     ``dz`` unscaled, from the unscaled equations (that keeps the residuals the iteration
-    measures at rounding level); the scaled operator ``Pt`` applied directly."""
+    measures at rounding level); the scaled operator ``Pt`` applied directly.
+
+    ``r2t = rti^T r2 rti`` (the caller has it), ``G2 = rti^T (A(dx2) + C0) rti``. Also
+    returns the scaled ``ds~ = rti^T ds rti`` and ``dz~ = r^T dz r`` of the step rule from
+    the same scaled-space terms (``r^T rti = I``): ``ds~ = r2t + Gt(dx1) + dtau G2``,
+    ``dz~ = bt - Gt(dx1) - dtau G2`` (no congruence)."""
     cinfo, C0b = P[4], P[10]
-    bt = Ys - _congr(rtib, r2, cinfo, True)
+    bt = Ys - r2t
     dx1 = _chol_solve(Lc, (r1 + _adjoint(Pt, bt, N)) / dg) / dg
-    dz1 = _congr(rtib, bt - _forward(Pt, dx1), cinfo, False)
+    Gdx1 = _forward(Pt, dx1)
+    dz1 = _congr(rtib, bt - Gdx1, cinfo, False)
     Adx1 = _forward(P, dx1)
     num = r3 - r5 / tau - cHx @ dx1 - np.sum(C0b * dz1)
     dtau = num / den0
@@ -600,7 +606,9 @@ def _solve_full(P, Pt, N, Lc, dg, rtib, r1, r2, r3, Ys, r5, dx2, dz2, Adx2, cHx,
     dz = dz1 + dtau * dz2
     ds = r2 + Adx1 + dtau * (Adx2 + C0b)
     dkap = (r5 - kap * dtau) / tau
-    return dx, ds, dz, dtau, dkap
+    dst = r2t + Gdx1 + dtau * G2
+    dzt = (bt - Gdx1) - dtau * G2
+    return dx, ds, dz, dtau, dkap, dst, dzt
 
 
 @_njit
@@ -731,11 +739,13 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
             break
         C0t = Pt[10]
         dx2 = -(_chol_solve(Lc, (c + _adjoint(Pt, C0t, N)) / dg) / dg)
-        dz2 = _congr(rtib, -C0t - _forward(Pt, dx2), cinfo, False)
+        G2 = C0t + _forward(Pt, dx2)
+        dz2 = _congr(rtib, -G2, cinfo, False)
         Adx2 = _forward(P, dx2)
         cHx = c + 2.0 * hx / tau
         den0 = -kap / tau + cHx @ dx2 + np.sum(C0b * dz2) - xHx / tau**2
         nref = refine if (score < refine_below or kap > tau) else 0
+        rzt = _congr(rtib, rz, cinfo, True)
         dsa = np.zeros(C0b.size)
         dza = np.zeros(C0b.size)
         dta = 0.0
@@ -745,6 +755,8 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
         dx = np.zeros(N)
         ds = np.zeros(C0b.size)
         dz = np.zeros(C0b.size)
+        dst = np.zeros(C0b.size)
+        dzt = np.zeros(C0b.size)
         dtau = 0.0
         dkap = 0.0
         for phase in range(2):  # predictor, corrector
@@ -779,8 +791,9 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
             r1 = -eta * rx
             r2 = -eta * rz
             r3 = -eta * rt
-            dx, ds, dz, dtau, dkap = _solve_full(P, Pt, N, Lc, dg, rtib, r1, r2, r3, Ys, rkap,
-                                                 dx2, dz2, Adx2, cHx, den0, tau, kap)
+            dx, ds, dz, dtau, dkap, dst, dzt = _solve_full(
+                P, Pt, N, Lc, dg, rtib, r1, r2, -eta * rzt, r3, Ys, rkap, dx2, dz2, Adx2, G2,
+                cHx, den0, tau, kap)
             for _ in range(nref):
                 Adx = _forward(P, dx)
                 e1 = r1 - (H @ dx - _adjoint(P, dz, N) + c * dtau)
@@ -788,15 +801,16 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
                 e3 = r3 - (dkap + cHx @ dx + np.sum(C0b * dz) - xHx / tau**2 * dtau)
                 e4 = Ys - (_congr(rtib, ds, cinfo, True) + _congr(rb, dz, cinfo, True))
                 e5 = rkap - (kap * dtau + tau * dkap)
-                cx_, cs_, cz_, ct_, ck_ = _solve_full(P, Pt, N, Lc, dg, rtib, e1, e2, e3, e4,
-                                                      e5, dx2, dz2, Adx2, cHx, den0, tau, kap)
+                cx_, cs_, cz_, ct_, ck_, cst, czt = _solve_full(
+                    P, Pt, N, Lc, dg, rtib, e1, e2, _congr(rtib, e2, cinfo, True), e3, e4, e5,
+                    dx2, dz2, Adx2, G2, cHx, den0, tau, kap)
                 dx = dx + cx_
                 ds = ds + cs_
                 dz = dz + cz_
+                dst = dst + cst
+                dzt = dzt + czt
                 dtau = dtau + ct_
                 dkap = dkap + ck_
-            dst = _congr(rtib, ds, cinfo, True)
-            dzt = _congr(rb, dz, cinfo, True)
             # step to the boundary (on ds~ = rti^T ds rti, dz~ = r^T dz r)
             # only min(cap, step) matters (cap: 1 for the predictor, 1 / STEP for the
             # corrector); a cone with diag(lam) + al d~ positive definite (a Cholesky
