@@ -175,3 +175,89 @@ def test_warm_up_loads_the_kernel_every_solve_runs():
     assert r.engine == "compiled" and r.status == "optimal"
     assert len(native_jit._kernel.signatures) == sigs
     assert native_jit.warm_up() == 0.0  # already loaded: nothing to do
+
+
+# --------------------------------------------------------------- the kernel's pieces
+# Each against an independent route: numpy / scipy factorizations and the numpy loop's
+# Schur complement (tests/test_native.py compares that one with the assembled matrix).
+
+
+def test_lapack_pieces_against_numpy():
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 7, 47, 230):
+        X = rng.standard_normal((n, n))
+        A = X @ X.T + n * np.eye(n)
+        b = rng.standard_normal(n)
+        L = A.copy()
+        assert native_jit._potrf_lower(L) == 0
+        # only the lower triangle is the factor; the strict upper one is A's, untouched
+        np.testing.assert_allclose(np.tril(L), np.linalg.cholesky(A), rtol=0,
+                                   atol=1e-13 * np.sqrt(n))
+        np.testing.assert_array_equal(np.triu(L, 1), np.triu(A, 1))
+        # backward stable solves: residual at rounding of ||A|| ||x||
+        x = native_jit._chol_solve(L, b)
+        np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-12, atol=1e-14)
+        S = (X + X.T) / 2  # indefinite
+        e = np.linalg.eigvalsh(S)
+        assert abs(native_jit._min_eig(S.copy()) - e[0]) <= 1e-13 * max(1.0, abs(e).max())
+        if n > 1:
+            B = A.copy()
+            B[n // 2, n // 2] = -1.0  # not positive definite: LAPACK's info, no factor
+            assert native_jit._potrf_lower(B) > 0
+
+
+def _scalings(cp_, rng):
+    """The NT scaling of random positive definite (s, z) per cone, flat as the kernel
+    keeps it: r, rti (r^T rti = I) and lambda."""
+    nts = []
+    for cn in cp_.cones:
+        X, Y = rng.standard_normal((2, cn.d, cn.d))
+        nts.append(native._nt(X @ X.T + 0.1 * np.eye(cn.d), Y @ Y.T + 0.1 * np.eye(cn.d)))
+    return nts, np.concatenate([r.ravel() for r, _, _ in nts]), np.concatenate(
+        [rti.ravel() for _, rti, _ in nts])
+
+
+@pytest.mark.parametrize("family", ["robust", "max_torque", "ellipsoid_points"])
+def test_schur_from_scaled_factors_equals_numpy_loop(family):
+    rng = np.random.default_rng(4)
+    for seed in range(2):
+        cp_ = native.compile_problem(_random_problem(family, seed))
+        nts, _, rtib = _scalings(cp_, rng)
+        Pt = native_jit._scaled_data(native_jit.pack(cp_), rtib)
+        M = native_jit._schur(Pt, cp_.N)
+        Mr = cp_.schur([rti @ rti.T for _, rti, _ in nts])
+        # lower triangle and diagonal only (what the factorization reads); measured
+        # <= 5e-16 of max |M| (the same sums in another order)
+        assert np.all(np.triu(M, 1) == 0)
+        np.testing.assert_allclose(np.tril(M), np.tril(Mr), rtol=0,
+                                   atol=1e-13 * np.abs(Mr).max())
+
+
+def test_newton_solve_scaled_steps_equal_congruences():
+    """_solve_full's ds~, dz~ (from its scaled-space terms) are rti^T ds rti and
+    r^T dz r of the ds, dz it returns (the identity r^T rti = I)."""
+    rng = np.random.default_rng(5)
+    cp_ = native.compile_problem(_random_problem("robust", 0))
+    P = native_jit.pack(cp_)
+    N, cinfo, nb = cp_.N, P[4], P[10].size
+    _, rb, rtib = _scalings(cp_, rng)
+    Pt = native_jit._scaled_data(P, rtib)
+    Ms = native_jit._schur(Pt, N)
+    Ms += np.tril(Ms, -1).T
+    dg = np.sqrt(np.diag(Ms))
+    Lc = Ms / dg[:, None] / dg[None, :]
+    assert native_jit._potrf_lower(Lc) == 0
+    dx2 = rng.standard_normal(N)
+    G2 = Pt[10] + native_jit._forward(Pt, dx2)
+    dz2 = native_jit._congr(rtib, -G2, cinfo, False)
+    Adx2 = native_jit._forward(P, dx2)
+    r2 = rng.standard_normal(nb)
+    r2t = native_jit._congr(rtib, r2, cinfo, True)
+    dx, ds, dz, dtau, dkap, dst, dzt = native_jit._solve_full(
+        P, Pt, N, Lc, dg, rtib, rng.standard_normal(N), r2, r2t, 0.3,
+        rng.standard_normal(nb), 0.2, dx2, dz2, Adx2, G2, rng.standard_normal(N), 1.7, 0.9,
+        0.4)
+    for got, want in ((dst, native_jit._congr(rtib, ds, cinfo, True)),
+                      (dzt, native_jit._congr(rb, dz, cinfo, True))):
+        # measured <= 7e-16 of max |.| (both routes from the same solve)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
