@@ -303,10 +303,16 @@ def _forward(P, x):
             R = Rb[tinfo[t, 2]:tinfo[t, 2] + c * d].reshape((c, d))
             X = Xb[vmo[v]:vmo[v + 1]].reshape((r, c))
             T = (L @ X) @ R
-            F += T + T.T
+            for i in range(d):  # F += T + T^T (no temporaries)
+                for k in range(d):
+                    F[i, k] += T[i, k] + T[k, i]
         for q in range(cinfo[j, 4], cinfo[j, 5]):
             v, go = sinfo[q, 0], sinfo[q, 1]
-            F += x[vinfo[v, 0]] * Gb[go:go + d * d].reshape((d, d))
+            xv = x[vinfo[v, 0]]
+            G = Gb[go:go + d * d]
+            Ff = out[mo:mo + d * d]
+            for i in range(d * d):
+                Ff[i] += xv * G[i]
     return out
 
 
@@ -333,11 +339,13 @@ def _adjoint(P, Zb, N):
             r, c = vinfo[v, 3], vinfo[v, 4]
             L = Lb[tinfo[t, 1]:tinfo[t, 1] + d * r].reshape((d, r))
             R = Rb[tinfo[t, 2]:tinfo[t, 2] + c * d].reshape((c, d))
-            G = 2.0 * ((L.T @ Z) @ R.T)
-            _grad_add(P, v, G, g, 1.0)
+            _grad_add(P, v, (L.T @ Z) @ R.T, g, 2.0)
         for q in range(cinfo[j, 4], cinfo[j, 5]):
-            v, go = sinfo[q, 0], sinfo[q, 1]
-            g[vinfo[v, 0]] += np.sum(Gb[go:go + d * d].reshape((d, d)) * Z)
+            go = sinfo[q, 1]
+            acc = 0.0
+            for i in range(d * d):
+                acc += Gb[go + i] * Zb[mo + i]
+            g[vinfo[sinfo[q, 0], 0]] += acc
     return g
 
 
@@ -595,19 +603,29 @@ def _solve_full(P, Pt, N, Lc, dg, rtib, r1, r2, r2t, r3, Ys, r5, dx2, dz2, Adx2,
     the same scaled-space terms (``r^T rti = I``): ``ds~ = r2t + Gt(dx1) + dtau G2``,
     ``dz~ = bt - Gt(dx1) - dtau G2`` (no congruence)."""
     cinfo, C0b = P[4], P[10]
+    nb = C0b.size
     bt = Ys - r2t
     dx1 = _chol_solve(Lc, (r1 + _adjoint(Pt, bt, N)) / dg) / dg
     Gdx1 = _forward(Pt, dx1)
-    dz1 = _congr(rtib, bt - Gdx1, cinfo, False)
+    w = bt - Gdx1
+    dz1 = _congr(rtib, w, cinfo, False)
     Adx1 = _forward(P, dx1)
-    num = r3 - r5 / tau - cHx @ dx1 - np.sum(C0b * dz1)
+    c0dz1 = 0.0
+    for i in range(nb):
+        c0dz1 += C0b[i] * dz1[i]
+    num = r3 - r5 / tau - cHx @ dx1 - c0dz1
     dtau = num / den0
     dx = dx1 + dtau * dx2
-    dz = dz1 + dtau * dz2
-    ds = r2 + Adx1 + dtau * (Adx2 + C0b)
     dkap = (r5 - kap * dtau) / tau
-    dst = r2t + Gdx1 + dtau * G2
-    dzt = (bt - Gdx1) - dtau * G2
+    dz = np.empty(nb)
+    ds = np.empty(nb)
+    dst = np.empty(nb)
+    dzt = np.empty(nb)
+    for i in range(nb):  # (one pass, the operations of the array expressions)
+        dz[i] = dz1[i] + dtau * dz2[i]
+        ds[i] = (r2[i] + Adx1[i]) + dtau * (Adx2[i] + C0b[i])
+        dst[i] = (r2t[i] + Gdx1[i]) + dtau * G2[i]
+        dzt[i] = w[i] - dtau * G2[i]
     return dx, ds, dz, dtau, dkap, dst, dzt
 
 
