@@ -203,7 +203,16 @@ def test_lapack_pieces_against_numpy():
         if n > 1:
             B = A.copy()
             B[n // 2, n // 2] = -1.0  # not positive definite: LAPACK's info, no factor
+            assert native_jit._is_pd(A) and not native_jit._is_pd(B)
             assert native_jit._potrf_lower(B) > 0
+            # diag(lam) + a S >= 0 exactly up to the step -1 / lambda_min(S~) (S~ =
+            # diag(lam)^-1/2 S diag(lam)^-1/2), tested on either side of it
+            lam = rng.uniform(0.5, 2.0, n)
+            amax = native_jit._max_step(lam, S)
+            e = np.linalg.eigvalsh(S / np.sqrt(lam)[:, None] / np.sqrt(lam)[None, :])[0]
+            assert amax == pytest.approx(-1.0 / e, rel=1e-12)
+            assert native_jit._pd_at(lam, S, 0.99 * amax)
+            assert not native_jit._pd_at(lam, S, 1.01 * amax)
 
 
 def _scalings(cp_, rng):

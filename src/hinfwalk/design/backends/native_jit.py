@@ -514,11 +514,9 @@ def _min_eig(T):
 
 @_njit
 def _is_pd(X):
-    try:
-        np.linalg.cholesky(X)
-    except Exception:  # noqa: BLE001 - numba: any failure means "not positive definite"
-        return False
-    return True
+    """Whether the symmetric ``X`` (its lower triangle) is positive definite (a Cholesky
+    factorization of a copy)."""
+    return _potrf_lower(X.copy()) == 0
 
 
 @_njit
@@ -527,7 +525,7 @@ def _pd_at(lam, dt, a):
     T = a * dt
     for i in range(lam.size):
         T[i, i] += lam[i]
-    return _is_pd(T)
+    return _potrf_lower(T) == 0  # (T is this function's own: factored in place)
 
 
 @_njit
