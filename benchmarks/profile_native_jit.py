@@ -32,7 +32,7 @@ SECTIONS = [
     ("        Ax = _forward(P, x)", "residuals"),
     ("        # -- NT scaling (native._nt)", "NT scaling"),
     ("        Pt = _scaled_data(P, rtib)", "scaled data"),
-    ("        Ms = _schur(Pt, N)", "Schur"),
+    ("        Ms = _schur(Pt, N", "Schur"),
     ("        dM = np.diag(Ms).copy()", "equil+chol"),
     ("        C0t = Pt[10]", "dx2 setup"),
     ("            rc = np.zeros(C0b.size)", "rhs"),

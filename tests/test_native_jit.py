@@ -233,7 +233,7 @@ def test_schur_from_scaled_factors_equals_numpy_loop(family):
         cp_ = native.compile_problem(_random_problem(family, seed))
         nts, _, rtib = _scalings(cp_, rng)
         Pt = native_jit._scaled_data(native_jit.pack(cp_), rtib)
-        M = native_jit._schur(Pt, cp_.N)
+        M = native_jit._schur(Pt, cp_.N, *native_jit._schur_buffers(Pt, cp_.N))
         Mr = cp_.schur([rti @ rti.T for _, rti, _ in nts])
         # lower triangle and diagonal only (what the factorization reads); measured
         # <= 5e-16 of max |M| (the same sums in another order)
@@ -251,7 +251,7 @@ def test_newton_solve_scaled_steps_equal_congruences():
     N, cinfo, nb = cp_.N, P[4], P[10].size
     _, rb, rtib = _scalings(cp_, rng)
     Pt = native_jit._scaled_data(P, rtib)
-    Ms = native_jit._schur(Pt, N)
+    Ms = native_jit._schur(Pt, N, *native_jit._schur_buffers(Pt, N))
     Ms += np.tril(Ms, -1).T
     dg = np.sqrt(np.diag(Ms))
     Lc = Ms / dg[:, None] / dg[None, :]

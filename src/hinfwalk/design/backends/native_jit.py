@@ -350,10 +350,24 @@ def _adjoint(P, Zb, N):
 
 
 @_njit
-def _schur(Pt, N):
+def _schur_buffers(P, N):
+    """The work arrays of :func:`_schur`, allocated once per solve: ``T`` and ``M``
+    (``N x N``) and the block ``K4`` of the largest pair of matrix variables."""
+    vinfo = P[0]
+    mx = 1
+    for v in range(vinfo.shape[0]):
+        if vinfo[v, 2] != 2:
+            mx = max(mx, vinfo[v, 3] * vinfo[v, 4])
+    return np.empty((N, N)), np.zeros((N, N)), np.empty(mx * mx)
+
+
+@_njit
+def _schur(Pt, N, T, M, K4buf):
     """``H + sum_j A_j^* (V_j (.) V_j) A_j`` (``V_j = rti_j rti_j^T``) from the Kronecker
     structure (see ``native._pair_block``), on its lower triangle and diagonal (the
-    strict upper triangle is left 0: the Cholesky factorization reads the lower one).
+    strict upper triangle of ``M`` is not written: the Cholesky factorization reads the
+    lower one). ``T``, ``M``, ``K4buf``: work arrays from :func:`_schur_buffers` (reused
+    across iterations: a fresh ``N x N`` array per iteration costs page faults).
 
     ``Pt`` is :func:`_scaled_data`'s operator: with ``Lt = rti^T L``, ``Rt = R rti`` the
     small products are ``L_k^T V L_l = Lt_k^T Lt_l``, ``R_k V R_l^T = Rt_k Rt_l^T``, ...
@@ -367,7 +381,7 @@ def _schur(Pt, N):
         Pt[14])
     nv = vinfo.shape[0]
     nc = cinfo.shape[0]
-    T = np.zeros((N, N))
+    T[:, :] = 0.0
     for va in range(nv):
         if vinfo[va, 2] == 2:
             continue
@@ -376,7 +390,9 @@ def _schur(Pt, N):
             if vinfo[vb, 2] == 2:
                 continue
             rb, cb, ob, sb = vinfo[vb, 3], vinfo[vb, 4], vinfo[vb, 0], vinfo[vb, 1]
-            K4 = np.zeros((ra, ca, rb, cb))
+            n4 = ra * ca * rb * cb
+            K4buf[:n4] = 0.0
+            K4 = K4buf[:n4].reshape((ra, ca, rb, cb))
             found = False
             for j in range(nc):
                 d = cinfo[j, 0]
@@ -447,7 +463,6 @@ def _schur(Pt, N):
             for t in range(q, q1):
                 val = np.sum(gq * Gt[sinfo[t, 1]:sinfo[t, 1] + d * d])
                 T[i, vinfo[sinfo[t, 0], 0]] += 0.5 * val if t == q else val
-    M = np.zeros((N, N))
     for i in range(N):
         for k in range(i + 1):
             M[i, k] = H[i, k] + (T[i, k] + T[k, i])
@@ -659,6 +674,8 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
     loff = np.zeros(nc + 1, np.int64)
     for j in range(nc):
         loff[j + 1] = loff[j] + cinfo[j, 0]
+    Tw, Mw, K4w = _schur_buffers(P, N)
+    Lw = np.empty((N, N))
     for it in range(max_iter + 1):
         Ax = _forward(P, x)
         Atz = _adjoint(P, z, N)
@@ -735,14 +752,14 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
         # Gap / GTap, rti^T A(v) rti and A^*(rti X rti^T), without the congruences)
         Pt = _scaled_data(P, rtib)
         # (the lower triangle of M; equilibrated in place as native's M / d_i / d_j)
-        Ms = _schur(Pt, N)
+        Ms = _schur(Pt, N, Tw, Mw, K4w)
         dM = np.diag(Ms).copy()
         dg = np.sqrt(np.maximum(dM, 1e-30 * max(1.0, np.max(dM))))
         for i in range(N):
             for k in range(i + 1):
                 Ms[i, k] = Ms[i, k] / dg[i] / dg[k]
         ok = False
-        Lc = np.empty((N, N))
+        Lc = Lw
         for shift in (0.0, 1e-13, 1e-10):
             for i in range(N):
                 Ms[i, i] += shift
