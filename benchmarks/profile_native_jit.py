@@ -36,9 +36,9 @@ SECTIONS = [
     ("        dM = np.diag(Ms).copy()", "equil+chol"),
     ("        C0t = Pt[10]", "dx2 setup"),
     ("            rc = np.zeros(C0b.size)", "rhs"),
-    ("            dx, ds, dz, dtau, dkap, dst, dzt = _solve_full(", "Newton solve"),
+    ("            dx, ds, dz, dtau, dkap = _solve_full(", "Newton solve"),
     ("            for _ in range(nref):", "refinement"),
-    ("            al = 1.0 if phase == 0 else 1.0 / stepf", "step rule"),
+    ("            dst = _congr(rtib, ds, cinfo, True)", "step rule"),
     ("        s_new = s.copy()", "back-off"),
     ("    return (code, it, x, s, z", "end"),
 ]

@@ -241,32 +241,3 @@ def test_schur_from_scaled_factors_equals_numpy_loop(family):
         np.testing.assert_allclose(np.tril(M), np.tril(Mr), rtol=0,
                                    atol=1e-13 * np.abs(Mr).max())
 
-
-def test_newton_solve_scaled_steps_equal_congruences():
-    """_solve_full's ds~, dz~ (from its scaled-space terms) are rti^T ds rti and
-    r^T dz r of the ds, dz it returns (the identity r^T rti = I)."""
-    rng = np.random.default_rng(5)
-    cp_ = native.compile_problem(_random_problem("robust", 0))
-    P = native_jit.pack(cp_)
-    N, cinfo, nb = cp_.N, P[4], P[10].size
-    _, rb, rtib = _scalings(cp_, rng)
-    Pt = native_jit._scaled_data(P, rtib)
-    Ms = native_jit._schur(Pt, N, *native_jit._schur_buffers(Pt, N))
-    Ms += np.tril(Ms, -1).T
-    dg = np.sqrt(np.diag(Ms))
-    Lc = Ms / dg[:, None] / dg[None, :]
-    assert native_jit._potrf_lower(Lc) == 0
-    dx2 = rng.standard_normal(N)
-    G2 = Pt[10] + native_jit._forward(Pt, dx2)
-    dz2 = native_jit._congr(rtib, -G2, cinfo, False)
-    Adx2 = native_jit._forward(P, dx2)
-    r2 = rng.standard_normal(nb)
-    r2t = native_jit._congr(rtib, r2, cinfo, True)
-    dx, ds, dz, dtau, dkap, dst, dzt = native_jit._solve_full(
-        P, Pt, N, Lc, dg, rtib, rng.standard_normal(N), r2, r2t, 0.3,
-        rng.standard_normal(nb), 0.2, dx2, dz2, Adx2, G2, rng.standard_normal(N), 1.7, 0.9,
-        0.4)
-    for got, want in ((dst, native_jit._congr(rtib, ds, cinfo, True)),
-                      (dzt, native_jit._congr(rb, dz, cinfo, True))):
-        # measured <= 7e-16 of max |.| (both routes from the same solve)
-        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())

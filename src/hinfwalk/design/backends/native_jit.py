@@ -606,16 +606,12 @@ def _scaled_data(P, rtib):
 
 
 @_njit
-def _solve_full(P, Pt, N, Lc, dg, rtib, r1, r2, r2t, r3, Ys, r5, dx2, dz2, Adx2, G2, cHx,
-                den0, tau, kap):
+def _solve_full(P, Pt, N, Lc, dg, rtib, r1, r2, r2t, r3, Ys, r5, dx2, dz2, Adx2, cHx, den0,
+                tau, kap):
     """The Newton system of ``native.solve`` (its ``solve_full``, same steps): ``ds`` and
     ``dz`` unscaled, from the unscaled equations (that keeps the residuals the iteration
-    measures at rounding level); the scaled operator ``Pt`` applied directly.
-
-    ``r2t = rti^T r2 rti`` (the caller has it), ``G2 = rti^T (A(dx2) + C0) rti``. Also
-    returns the scaled ``ds~ = rti^T ds rti`` and ``dz~ = r^T dz r`` of the step rule from
-    the same scaled-space terms (``r^T rti = I``): ``ds~ = r2t + Gt(dx1) + dtau G2``,
-    ``dz~ = bt - Gt(dx1) - dtau G2`` (no congruence)."""
+    measures at rounding level); the scaled operator ``Pt`` applied directly;
+    ``r2t = rti^T r2 rti`` (the caller has it)."""
     cinfo, C0b = P[4], P[10]
     nb = C0b.size
     bt = Ys - r2t
@@ -633,14 +629,10 @@ def _solve_full(P, Pt, N, Lc, dg, rtib, r1, r2, r2t, r3, Ys, r5, dx2, dz2, Adx2,
     dkap = (r5 - kap * dtau) / tau
     dz = np.empty(nb)
     ds = np.empty(nb)
-    dst = np.empty(nb)
-    dzt = np.empty(nb)
     for i in range(nb):  # (one pass, the operations of the array expressions)
         dz[i] = dz1[i] + dtau * dz2[i]
         ds[i] = (r2[i] + Adx1[i]) + dtau * (Adx2[i] + C0b[i])
-        dst[i] = (r2t[i] + Gdx1[i]) + dtau * G2[i]
-        dzt[i] = w[i] - dtau * G2[i]
-    return dx, ds, dz, dtau, dkap, dst, dzt
+    return dx, ds, dz, dtau, dkap
 
 
 @_njit
@@ -789,8 +781,6 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
         dx = np.zeros(N)
         ds = np.zeros(C0b.size)
         dz = np.zeros(C0b.size)
-        dst = np.zeros(C0b.size)
-        dzt = np.zeros(C0b.size)
         dtau = 0.0
         dkap = 0.0
         for phase in range(2):  # predictor, corrector
@@ -825,9 +815,9 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
             r1 = -eta * rx
             r2 = -eta * rz
             r3 = -eta * rt
-            dx, ds, dz, dtau, dkap, dst, dzt = _solve_full(
-                P, Pt, N, Lc, dg, rtib, r1, r2, -eta * rzt, r3, Ys, rkap, dx2, dz2, Adx2, G2,
-                cHx, den0, tau, kap)
+            dx, ds, dz, dtau, dkap = _solve_full(
+                P, Pt, N, Lc, dg, rtib, r1, r2, -eta * rzt, r3, Ys, rkap, dx2, dz2, Adx2, cHx,
+                den0, tau, kap)
             for _ in range(nref):
                 Adx = _forward(P, dx)
                 e1 = r1 - (H @ dx - _adjoint(P, dz, N) + c * dtau)
@@ -835,14 +825,12 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
                 e3 = r3 - (dkap + cHx @ dx + np.sum(C0b * dz) - xHx / tau**2 * dtau)
                 e4 = Ys - (_congr(rtib, ds, cinfo, True) + _congr(rb, dz, cinfo, True))
                 e5 = rkap - (kap * dtau + tau * dkap)
-                cx_, cs_, cz_, ct_, ck_, cst, czt = _solve_full(
+                cx_, cs_, cz_, ct_, ck_ = _solve_full(
                     P, Pt, N, Lc, dg, rtib, e1, e2, _congr(rtib, e2, cinfo, True), e3, e4, e5,
-                    dx2, dz2, Adx2, G2, cHx, den0, tau, kap)
+                    dx2, dz2, Adx2, cHx, den0, tau, kap)
                 dx = dx + cx_
                 ds = ds + cs_
                 dz = dz + cz_
-                dst = dst + cst
-                dzt = dzt + czt
                 dtau = dtau + ct_
                 dkap = dkap + ck_
             # step to the boundary (on ds~ = rti^T ds rti, dz~ = r^T dz r)
@@ -850,6 +838,12 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
             # corrector); a cone with diag(lam) + al d~ positive definite (a Cholesky
             # factorization, small cones first) cannot lower al: its eigenvalues are
             # not computed
+            # (by congruence as the numpy loop: the same quantities from the solve's
+            # scaled-space terms, r^T rti = I, saved 4 % per iteration but tracked the
+            # numpy loop less closely: 2 and 3 iterations apart on two of 73 random
+            # problems, against <= 1 on all of them)
+            dst = _congr(rtib, ds, cinfo, True)
+            dzt = _congr(rb, dz, cinfo, True)
             al = 1.0 if phase == 0 else 1.0 / stepf
             if dtau < 0:
                 al = min(al, -tau / dtau)
