@@ -226,7 +226,7 @@ def _scalings(cp_, rng):
         [rti.ravel() for _, rti, _ in nts])
 
 
-@pytest.mark.parametrize("family", ["robust", "max_torque", "ellipsoid_points"])
+@pytest.mark.parametrize("family", FAMILIES)
 def test_schur_from_scaled_factors_equals_numpy_loop(family):
     rng = np.random.default_rng(4)
     for seed in range(2):
