@@ -175,3 +175,69 @@ def test_warm_up_loads_the_kernel_every_solve_runs():
     assert r.engine == "compiled" and r.status == "optimal"
     assert len(native_jit._kernel.signatures) == sigs
     assert native_jit.warm_up() == 0.0  # already loaded: nothing to do
+
+
+# --------------------------------------------------------------- the kernel's pieces
+# Each against an independent route: numpy / scipy factorizations and the numpy loop's
+# Schur complement (tests/test_native.py compares that one with the assembled matrix).
+
+
+def test_lapack_pieces_against_numpy():
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 7, 47, 230):
+        X = rng.standard_normal((n, n))
+        A = X @ X.T + n * np.eye(n)
+        b = rng.standard_normal(n)
+        L = A.copy()
+        assert native_jit._potrf_lower(L) == 0
+        # only the lower triangle is the factor; the strict upper one is A's, untouched
+        np.testing.assert_allclose(np.tril(L), np.linalg.cholesky(A), rtol=0,
+                                   atol=1e-13 * np.sqrt(n))
+        np.testing.assert_array_equal(np.triu(L, 1), np.triu(A, 1))
+        # backward stable solves: residual at rounding of ||A|| ||x||
+        x = native_jit._chol_solve(L, b)
+        np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-12, atol=1e-14)
+        S = (X + X.T) / 2  # indefinite
+        e = np.linalg.eigvalsh(S)
+        assert abs(native_jit._min_eig(S.copy()) - e[0]) <= 1e-13 * max(1.0, abs(e).max())
+        if n > 1:
+            B = A.copy()
+            B[n // 2, n // 2] = -1.0  # not positive definite: LAPACK's info, no factor
+            assert native_jit._is_pd(A) and not native_jit._is_pd(B)
+            assert native_jit._potrf_lower(B) > 0
+            # diag(lam) + a S >= 0 exactly up to the step -1 / lambda_min(S~) (S~ =
+            # diag(lam)^-1/2 S diag(lam)^-1/2), tested on either side of it
+            lam = rng.uniform(0.5, 2.0, n)
+            amax = native_jit._max_step(lam, S)
+            e = np.linalg.eigvalsh(S / np.sqrt(lam)[:, None] / np.sqrt(lam)[None, :])[0]
+            assert amax == pytest.approx(-1.0 / e, rel=1e-12)
+            assert native_jit._pd_at(lam, S, 0.99 * amax)
+            assert not native_jit._pd_at(lam, S, 1.01 * amax)
+
+
+def _scalings(cp_, rng):
+    """The NT scaling of random positive definite (s, z) per cone, flat as the kernel
+    keeps it: r, rti (r^T rti = I) and lambda."""
+    nts = []
+    for cn in cp_.cones:
+        X, Y = rng.standard_normal((2, cn.d, cn.d))
+        nts.append(native._nt(X @ X.T + 0.1 * np.eye(cn.d), Y @ Y.T + 0.1 * np.eye(cn.d)))
+    return nts, np.concatenate([r.ravel() for r, _, _ in nts]), np.concatenate(
+        [rti.ravel() for _, rti, _ in nts])
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_schur_from_scaled_factors_equals_numpy_loop(family):
+    rng = np.random.default_rng(4)
+    for seed in range(2):
+        cp_ = native.compile_problem(_random_problem(family, seed))
+        nts, _, rtib = _scalings(cp_, rng)
+        Pt = native_jit._scaled_data(native_jit.pack(cp_), rtib)
+        M = native_jit._schur(Pt, cp_.N, *native_jit._schur_buffers(Pt, cp_.N))
+        Mr = cp_.schur([rti @ rti.T for _, rti, _ in nts])
+        # lower triangle and diagonal only (what the factorization reads); measured
+        # <= 5e-16 of max |M| (the same sums in another order)
+        assert np.all(np.triu(M, 1) == 0)
+        np.testing.assert_allclose(np.tril(M), np.tril(Mr), rtol=0,
+                                   atol=1e-13 * np.abs(Mr).max())
+
