@@ -710,8 +710,10 @@ _potrf, _potrs = scipy.linalg.lapack.get_lapack_funcs(("potrf", "potrs"), dtype=
 
 
 #: Order of the factorization timed at the start of each large solve, with one thread
-#: and with the configured ones (:class:`_BlasThreads`; ~15 ms in all).
-PROBE_N = 800
+#: and with the configured ones (:class:`_BlasThreads`; ~50 ms in all). Measured on the
+#: idle 2-core machine, two threads against one: 1.58x the time at order 800 (their
+#: start-up dominates), 0.69x at 1200, 0.64x at 1600, 0.74x at 3044 (talos-full).
+PROBE_N = 1200
 #: The configured threads factor the Schur complement only where they took at most this
 #: fraction of one thread's time on the probe: on a loaded machine OpenBLAS's threads
 #: wait on each other (talos-full hinf measured 64.9 s with two threads instead of
@@ -747,12 +749,15 @@ class _BlasThreads:
         self.factor_threads = 1
         if self.big > 1:
             try:
-                self.probe = _probe_factor_times(self)
+                for _ in range(2):  # (a second probe where the first says no: measured
+                    # one false "no" in six on the idle machine)
+                    self.probe = _probe_factor_times(self)
+                    if self.probe[1] <= PROBE_GAIN * self.probe[0]:
+                        self.factor_threads = self.big
+                        break
             except BaseException:
                 self.restore()
                 raise
-            if self.probe[1] <= PROBE_GAIN * self.probe[0]:
-                self.factor_threads = self.big
 
     def set(self, n: int | None) -> None:
         """``n`` threads (at most the configured ones; None: the configured ones)."""
@@ -773,16 +778,20 @@ class _BlasThreads:
         self.set(None)
 
 
+_PROBE: dict[int, np.ndarray] = {}  # the probe's matrix, made once per process
+
+
 def _probe_factor_times(blas: _BlasThreads) -> tuple[float, float]:
-    """Best of two timings of a ``PROBE_N`` Cholesky factorization with one BLAS thread
-    and with ``blas.big`` threads (leaves one thread set)."""
-    rng = np.random.default_rng(0)
-    G = rng.standard_normal((PROBE_N, PROBE_N))
-    A = np.asfortranarray(G @ G.T + PROBE_N * np.eye(PROBE_N))
+    """Best of three timings of a ``PROBE_N`` Cholesky factorization with one BLAS
+    thread and of three with ``blas.big`` threads (leaves one thread set)."""
+    A = _PROBE.get(PROBE_N)
+    if A is None:
+        G = np.random.default_rng(0).standard_normal((PROBE_N, PROBE_N))
+        A = _PROBE[PROBE_N] = np.asfortranarray(G @ G.T + PROBE_N * np.eye(PROBE_N))
     best = {1: math.inf, blas.big: math.inf}
-    for _ in range(2):
-        for k in (1, blas.big):
-            blas.set(k)
+    for k in (1, blas.big):
+        blas.set(k)
+        for _ in range(3):  # (the first call after a change of threads wakes them)
             W = A.copy(order="F")
             t0 = time.perf_counter()
             _potrf(W, lower=1, overwrite_a=1, clean=0)
