@@ -529,6 +529,35 @@ def test_warm_start_same_points_fewer_iterations():
             < sum(r["iterations"] for r in cold.extra["grid"][1:]))
 
 
+def test_grid_in_two_chains_solves_the_same_points():
+    """The grid as two warm-start chains in two threads (``grid_workers=2``, the default
+    on two cores) against one chain: point by point the same eps, status and gamma (to
+    1e-5 relative: the points are solved to the solver's tolerance from other warm
+    starts; measured <= 6.7e-7), hence the same winner and bound; the second chain's
+    points really come from other iterates (their iteration counts differ)."""
+    model = _quadruped()
+    one = ob.design_observer(model, grid_workers=1)
+    two = ob.design_observer(model, grid_workers=2)
+    assert one.options["grid_workers"] == 1 and two.options["grid_workers"] == 2
+    g1, g2 = one.extra["grid"], two.extra["grid"]
+    assert [r["eps"] for r in g1] == [r["eps"] for r in g2]
+    for a, b in zip(g1, g2, strict=True):
+        assert a["status"] == b["status"]
+        if a["gamma"] is not None:
+            assert b["gamma"] == pytest.approx(a["gamma"], rel=1e-5)
+    assert two.extra["eps_best"] == one.extra["eps_best"]
+    assert two.gamma == pytest.approx(one.gamma, rel=1e-6)
+    assert [r["iterations"] for r in g1] != [r["iterations"] for r in g2]
+    _check_certificate(two, model)
+
+
+def test_grid_workers_checked():
+    model = _generic(2)
+    for bad in (0, 3, "two", True):
+        with pytest.raises(InputError, match="grid_workers"):
+            ob.design_observer(model, eps_grid=[3.0, 5.0], grid_workers=bad)
+
+
 def test_balanced_scaling_gives_the_first_documented_design():
     """The drift of the documented gamma (11.55 -> 120.2): the observer's problem is stated
     in scaled coordinates (its weights, max_cond and eps), and the scaling's default

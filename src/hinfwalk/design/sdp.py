@@ -24,6 +24,7 @@ solver exception or not installed
 
 from __future__ import annotations
 
+import threading
 import time
 import warnings
 from collections.abc import Sequence
@@ -69,6 +70,11 @@ DESIGN_TOL: dict[str, float] = {"CLARABEL": 1e-8}
 KNOWN_SOLVERS = ("NATIVE", "CLARABEL", "SCS", "CVXOPT", "MOSEK")
 #: The solvers reached through CVXPY.
 CVXPY_SOLVERS = ("CLARABEL", "SCS", "CVXOPT", "MOSEK")
+
+
+#: One CVXPY problem built and solved at a time (the observer's grid may run its points
+#: in two threads; the native solver needs no lock).
+_CVXPY_LOCK = threading.RLock()
 
 
 def available_solvers() -> list[str]:
@@ -428,10 +434,11 @@ def solve_problem(
         from hinfwalk.design.backends.cvxpy_backend import to_cvxpy
         from hinfwalk.design.backends.cvxpy_backend import values as cp_values
 
-        prob, vs = to_cvxpy(pb)
         try:
-            out = solve_sdp(prob, [name], tol=tol, what=what, hint_infeasible=hint_infeasible,
-                            default_tol=default_tol)
+            with _CVXPY_LOCK:  # (CVXPY's compilation is not documented thread-safe)
+                prob, vs = to_cvxpy(pb)
+                out = solve_sdp(prob, [name], tol=tol, what=what,
+                                hint_infeasible=hint_infeasible, default_tol=default_tol)
         except InfeasibleError:
             raise
         except (InaccurateSolutionError, SolverError) as exc:
