@@ -148,3 +148,38 @@ def test_probe_times_both_thread_counts_and_leaves_one():
         assert _blas_threads() == 1
         blas.restore()
         assert _blas_threads() == 2
+
+
+def test_one_blas_thread_inside_restored_after():
+    """The small problems' compiled solves run with one BLAS thread (``one_blas_thread``):
+    one inside, the configured two after, also after an exception; and the compiled
+    engine enters it (recorded by a stand-in)."""
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        if _blas_threads() < 2:
+            pytest.skip("this BLAS does not take two threads")
+        with native.one_blas_thread():
+            assert _blas_threads() == 1
+        assert _blas_threads() == 2
+        with pytest.raises(RuntimeError), native.one_blas_thread():
+            raise RuntimeError("stop")
+        assert _blas_threads() == 2
+
+
+def test_compiled_engine_solves_with_one_blas_thread(monkeypatch):
+    import contextlib
+
+    from hinfwalk.design.backends import native_jit
+
+    if not native_jit.AVAILABLE:
+        pytest.skip("numba not installed")
+    entered = []
+
+    @contextlib.contextmanager
+    def rec():
+        entered.append(1)
+        yield
+
+    monkeypatch.setattr(native, "one_blas_thread", rec)
+    res = native.solve(_random_problem("hinf", 0), engine="compiled")
+    assert res.engine == "compiled" and res.status == "optimal"
+    assert entered == [1]

@@ -248,7 +248,8 @@ def solve(cp_: _nat.Compiled, *, tol: float, tol_feas: float, max_iter: int,
     prm = np.array([tol, tol_feas, float(max_iter), _nat.TOL_INFEAS, float(_nat.STALL),
                     _nat.STEP, float(_nat.REFINE), _nat.REFINE_BELOW, 1.0 if fits else 0.0])
     _announce_compile()
-    out = _kernel(P, np.array(x, float), _flat(s), _flat(z), float(tau), float(kap), prm)
+    with _nat.one_blas_thread():  # (LAPACK on these sizes: threads cost more than they save)
+        out = _kernel(P, np.array(x, float), _flat(s), _flat(z), float(tau), float(kap), prm)
     (code, it, x, s, z, tau, kap, res, bscore, bx, bs, bz, bres, bit) = out
     if code == _QR:
         return _nat.solve(cp_, tol=tol, tol_feas=tol_feas, max_iter=max_iter, warm=warm,
