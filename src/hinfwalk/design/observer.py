@@ -695,11 +695,13 @@ def design_observer(
     else:
         from concurrent.futures import ThreadPoolExecutor
 
-        from threadpoolctl import threadpool_limits
+        from hinfwalk.design.backends.native import one_blas_thread
 
         half = (len(grid) + 1) // 2
         chains = [grid[:half], grid[half:][::-1]]
-        with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(2) as ex:
+        # (set here, for both threads: inside, each solve's own one_blas_thread finds
+        # one thread configured and leaves it)
+        with one_blas_thread(), ThreadPoolExecutor(2) as ex:
             up, down = ex.map(lambda ch: _run_chain(ch, solve_one, warm_start), chains)
         results = up + down[::-1]
     points: list[ObserverPoint] = [pt for pt, _ in results]
