@@ -745,14 +745,18 @@ def one_blas_thread():
     libs = _blas_libs()
     configured = [lib.num_threads for lib in libs]
     try:
-        for lib, k in zip(libs, configured, strict=True):
-            if k > 1:
-                lib.set_num_threads(1)
+        _set_blas_threads(libs, configured, 1)
         yield
     finally:
-        for lib, k in zip(libs, configured, strict=True):
-            if k > 1:
-                lib.set_num_threads(k)
+        _set_blas_threads(libs, configured, None)
+
+
+def _set_blas_threads(libs: list, configured: list[int], n: int | None) -> None:
+    """``n`` threads in each library (at most its configured number; None: that
+    number); a library configured with one thread is left alone."""
+    for lib, k in zip(libs, configured, strict=True):
+        if k > 1:
+            lib.set_num_threads(min(k, n) if n is not None else k)
 
 
 class _BlasThreads:
@@ -787,9 +791,7 @@ class _BlasThreads:
 
     def set(self, n: int | None) -> None:
         """``n`` threads (at most the configured ones; None: the configured ones)."""
-        for lib, k in zip(self.libs, self.configured, strict=True):
-            if k > 1:
-                lib.set_num_threads(min(k, n) if n is not None else k)
+        _set_blas_threads(self.libs, self.configured, n)
 
     def few(self) -> None:
         """One thread."""
