@@ -183,3 +183,104 @@ def test_compiled_engine_solves_with_one_blas_thread(monkeypatch):
     res = native.solve(_random_problem("hinf", 0), engine="compiled")
     assert res.engine == "compiled" and res.status == "optimal"
     assert entered == [1]
+
+
+# -- single-precision factorizations far from the optimum (MIXED_ABOVE) and the solves
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_chol_solve_matches_cho_solve(dtype):
+    """The two-trsv solve against scipy's cho_solve (LAPACK potrs), one and two
+    right-hand sides, on a factor in the solver's storage (Fortran order, lower)."""
+    rng = np.random.default_rng(0)
+    n = 60
+    A = rng.normal(size=(n, n))
+    M = A @ A.T + n * np.eye(n)
+    L = np.asfortranarray(np.linalg.cholesky(M).astype(dtype))
+    b = rng.normal(size=(n, 2))
+    want = np.linalg.solve(M, b)
+    rtol = 1e-12 if dtype == np.float64 else 1e-5
+    for v, w in ((b[:, 0], want[:, 0]), (b, want)):
+        got = native._chol_solve(L, v)
+        assert got.shape == w.shape
+        np.testing.assert_allclose(got, w, rtol=rtol, atol=rtol * np.abs(w).max())
+    # negative control: the factor's transpose in the wrong place gives another answer
+    wrong = native._TRSV[L.dtype](L, native._TRSV[L.dtype](L, b[:, 0], lower=1), lower=1)
+    assert np.abs(wrong - want[:, 0]).max() > 1e-3 * np.abs(want[:, 0]).max()
+
+
+def test_upper_residual_reads_the_upper_triangle_only():
+    """``_upper_residual`` against the residual computed with the full matrix, on a
+    C-ordered buffer whose lower triangle is garbage (as in the solver)."""
+    rng = np.random.default_rng(1)
+    n = 30
+    A = rng.normal(size=(n, n))
+    M = A + A.T
+    buf = np.triu(M) + np.tril(rng.normal(size=(n, n)) * 1e3, -1)
+    y = rng.normal(size=(n, 2))
+    b = M @ y + 1e-3 * rng.normal(size=(n, 2))
+    want = max(np.linalg.norm(M @ y[:, j] - b[:, j]) / np.linalg.norm(b[:, j])
+               for j in range(2))
+    assert native._upper_residual(buf, y, b) == pytest.approx(want, rel=1e-10)
+    assert native._upper_residual(buf, y, M @ y) < 1e-13
+
+
+def _batched(pbs, monkeypatch, **consts):
+    monkeypatch.setattr(native, "BATCHED_N", 0)
+    for k, v in consts.items():
+        monkeypatch.setattr(native, k, v)
+    return [native.solve(pb, engine="python") for pb in pbs]
+
+
+@pytest.mark.parametrize("family", ["hinf", "robust", "max_torque", "max_gain"])
+def test_single_precision_iterations_same_answer(monkeypatch, family):
+    """The large-problem iteration with its single-precision factorizations far from the
+    optimum and without them (``MIXED_ABOVE = 0``): the same statuses (infeasible ones
+    included) and optima to 1e-7; the single-precision path must have been taken."""
+    pbs = [_random_problem(family, seed) for seed in range(5)]
+    dbl = _batched(pbs, monkeypatch, MIXED_ABOVE=0.0)
+    mix = _batched(pbs, monkeypatch, MIXED_ABOVE=1e-3)
+    assert all(r.single_iterations == 0 for r in dbl)
+    assert sum(r.single_iterations for r in mix) >= len(pbs)
+    for r0, r1 in zip(dbl, mix, strict=True):
+        assert r1.status == r0.status, (r0.status, r1.status, r1.message)
+        if r0.status == "optimal":
+            assert abs(r1.objective - r0.objective) <= 1e-7 * max(1.0, abs(r0.objective))
+            assert max(r1.residuals["primal"], r1.residuals["dual"]) <= native.ACCEPT_FEAS
+
+
+def test_wrong_single_factor_is_caught_and_refactored_in_double(monkeypatch):
+    """Negative control of the residual check: a single-precision factor of the wrong
+    matrix (1.5 M) fails the check on its first solve; the iteration is refactored in
+    double and the answer is the double one. Without the check the corrupted
+    directions would be used (``single_iterations > 0``)."""
+    real = native._spotrf
+
+    def corrupt(a, **kw):
+        return real(1.5 * a, **kw)
+
+    pbs = [_random_problem("robust", seed) for seed in range(3)]
+    dbl = _batched(pbs, monkeypatch, MIXED_ABOVE=0.0)
+    monkeypatch.setattr(native, "_spotrf", corrupt)
+    bad = _batched(pbs, monkeypatch, MIXED_ABOVE=1e-3)
+    for r0, r1 in zip(dbl, bad, strict=True):
+        assert r1.single_iterations == 0
+        assert r1.status == r0.status
+        assert r1.iterations == r0.iterations
+        if r0.status == "optimal":
+            assert abs(r1.objective - r0.objective) <= 1e-9 * max(1.0, abs(r0.objective))
+
+
+def test_short_single_precision_step_is_redone_in_double(monkeypatch):
+    """With every single-precision step counted as short (``MIXED_MIN_STEP`` above 1),
+    each such iteration is redone in double from the same point: no single-precision
+    iteration remains, one extra iteration is spent, and the answer is the double one."""
+    pbs = [_random_problem("hinf", seed) for seed in range(3)]
+    dbl = _batched(pbs, monkeypatch, MIXED_ABOVE=0.0)
+    redo = _batched(pbs, monkeypatch, MIXED_ABOVE=1e-3, MIXED_MIN_STEP=2.0)
+    for r0, r1 in zip(dbl, redo, strict=True):
+        assert r1.single_iterations == 0
+        assert r1.status == r0.status
+        assert r1.iterations == r0.iterations + 1
+        if r0.status == "optimal":
+            assert abs(r1.objective - r0.objective) <= 1e-9 * max(1.0, abs(r0.objective))

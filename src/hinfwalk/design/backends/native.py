@@ -112,6 +112,22 @@ CORR_LO, CORR_HI = 0.5, 2.0
 CORR_TRIAL, CORR_ADD = 1.3, 0.1
 CORR_GAIN = 1.01
 
+#: Large problems factor the Schur complement in single precision (spotrf: about half
+#: the time of dpotrf) while the iterate is far from the optimum, i.e. while its primal
+#: or dual residual exceeds MIXED_ABOVE. The residuals, the scaling and the step are
+#: still computed in double precision; only the Newton direction comes from the single
+#: factor, and the first solve of every such iteration is checked against the double
+#: matrix: where its relative residual exceeds MIXED_RTOL (or spotrf fails), the
+#: iteration is refactored in double and every later one stays there. Measured on
+#: talos-full (robust / hinf): the first 13 / 11 iterations in single precision, the
+#: same iteration counts (23 / 19) and objectives to 2e-11 / 2e-9 relative as in
+#: double, 0.6 s less each. ``MIXED_ABOVE = 0`` disables it.
+MIXED_ABOVE = 1e-3
+MIXED_RTOL = 1e-4
+#: A single-precision direction whose step is shorter than this is not taken: the
+#: iteration is redone in double precision.
+MIXED_MIN_STEP = 0.1
+
 
 @dataclass
 class _VarInfo:
@@ -684,6 +700,9 @@ class NativeResult:
     infeasible_groups: list[str] = field(default_factory=list)
     message: str = ""
     engine: str = "python"
+    #: iterations whose Newton direction came from a single-precision factorization
+    #: of the Schur complement (large problems, see :data:`MIXED_ABOVE`)
+    single_iterations: int = 0
 
 
 def _nt(s: np.ndarray, z: np.ndarray):
@@ -708,6 +727,39 @@ def _scale_upper(M: np.ndarray, d: np.ndarray, rows: int = 256) -> None:
 
 
 _potrf, _potrs = scipy.linalg.lapack.get_lapack_funcs(("potrf", "potrs"), dtype=np.float64)
+_spotrf = scipy.linalg.lapack.get_lapack_funcs("potrf", dtype=np.float32)
+_dsymv = scipy.linalg.blas.get_blas_funcs("symv", dtype=np.float64)
+_TRSV = {np.dtype(np.float64): scipy.linalg.blas.get_blas_funcs("trsv", dtype=np.float64),
+         np.dtype(np.float32): scipy.linalg.blas.get_blas_funcs("trsv", dtype=np.float32)}
+
+
+def _chol_solve(L: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``(L L^T)^-1 v`` for a lower Cholesky factor ``L`` (float64 or float32, Fortran
+    order), column by column with two triangular solves (trsv).
+
+    LAPACK's potrs goes through trsm, which OpenBLAS runs slowly on one or two
+    right-hand sides: measured at order 3047, 8.2 ms per solve against 2.8 ms for the
+    two trsv (1.1 ms in single precision).
+    """
+    trsv = _TRSV[L.dtype]
+
+    def one(b):
+        return trsv(L, trsv(L, b.astype(L.dtype), lower=1), lower=1, trans=1)
+
+    if v.ndim == 1:
+        return one(v)
+    return np.column_stack([one(v[:, j]) for j in range(v.shape[1])])
+
+
+def _upper_residual(Mu: np.ndarray, y: np.ndarray, b: np.ndarray) -> float:
+    """``max_j ||M y_j - b_j|| / ||b_j||`` with ``M`` given by the upper triangle of the
+    C-ordered ``Mu`` (the lower one of its Fortran-ordered transpose)."""
+    worst = 0.0
+    for j in range(y.shape[1]):
+        nb = float(np.linalg.norm(b[:, j]))
+        r = float(np.linalg.norm(_dsymv(1.0, Mu.T, y[:, j], lower=1) - b[:, j]))
+        worst = max(worst, r / nb if nb > 0 else r)
+    return worst
 
 
 #: Order of the factorization timed at the start of each large solve, with one thread
@@ -942,6 +994,9 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
     Hx = cp_.hx
     qr_size = QR_SIZE if qr_size is None else qr_size
     Mbuf = None  # the Schur complement, formed and factored in place every iteration
+    M32 = None  # its single-precision copy (factored while ``single`` holds)
+    single = MIXED_ABOVE > 0  # single-precision factorizations still allowed (monotone)
+    n_single = 0
 
     x, s, z, tau, kap = _start(cp_, warm)
 
@@ -1032,6 +1087,8 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                     continue
         else:
             # large: M formed into one reused buffer (upper triangle), factored in place
+            # (in single precision far from the optimum, see MIXED_ABOVE)
+            single = single and max(pres, dres) > MIXED_ABOVE
             shift = 0.0
             for step in (0.0, 1e-13, 1e-10):
                 # (re)formed on each try: the factorization overwrites it
@@ -1044,7 +1101,15 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 # the upper triangle of the C-ordered M is the lower one of M^T
                 if blas is not None:
                     blas.many()
-                Lc, info = _potrf(Mbuf.T, lower=1, overwrite_a=1, clean=0)
+                info = 1
+                if single:
+                    if M32 is None:
+                        M32 = np.empty((N, N), dtype=np.float32)
+                    np.copyto(M32, Mbuf)  # (Mbuf kept: the check, or double if need be)
+                    Lc, info = _spotrf(M32.T, lower=1, overwrite_a=1, clean=0)
+                    single = info == 0
+                if info != 0:
+                    Lc, info = _potrf(Mbuf.T, lower=1, overwrite_a=1, clean=0)
                 if blas is not None:
                     blas.few()
                 if info == 0:
@@ -1070,7 +1135,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 return scipy.linalg.solve_triangular(Rq, w, check_finite=False)
             if batched:
                 dgv = dg if v.ndim == 1 else dg[:, None]
-                return _potrs(fac[0], v / dgv, lower=1)[0] / dgv
+                return _chol_solve(fac[0], v / dgv) / dgv
             return scipy.linalg.cho_solve(fac, v / dg, check_finite=False) / dg
 
         ncn = len(cones)
@@ -1118,8 +1183,26 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
             # dx2 and the predictor's first solve in one pass over the factor (a solve
             # with it reads the 3044^2 factor: memory-bound, two right-hand sides cost
             # about one)
-            both = sol(np.column_stack(
-                [c + GTap(C0t), -rx + GTap(bt_of(ys_of(rc_a), [-R for R in rz]))]))
+            rhs = np.column_stack(
+                [c + GTap(C0t), -rx + GTap(bt_of(ys_of(rc_a), [-R for R in rz]))])
+            both = sol(rhs)
+            if fac[0].dtype == np.float32:
+                # the single factor's solve checked on the double (equilibrated) matrix
+                _rr = _upper_residual(Mbuf, both * dg[:, None], rhs / dg[:, None])
+                if _rr > MIXED_RTOL:
+                    single = False
+                    if blas is not None:
+                        blas.many()
+                    Lc, info = _potrf(Mbuf.T, lower=1, overwrite_a=1, clean=0)
+                    if blas is not None:
+                        blas.few()
+                    if info != 0:
+                        msg = "Schur complement not positive definite"
+                        break
+                    fac = (Lc, True)
+                    both = sol(rhs)
+                else:
+                    n_single += 1
             dx2, dx1_a = -both[:, 0], both[:, 1]
         else:
             dx2, dx1_a = -sol(c + GTap(C0t)), None
@@ -1231,6 +1314,12 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 al = al_c
                 n_corr += 1
             a = min(1.0, STEP * al)
+            if fac[0].dtype == np.float32 and a < MIXED_MIN_STEP:
+                # a short step along a single-precision direction: the iteration is
+                # redone in double precision (from the same point)
+                single = False
+                n_single -= 1
+                continue
         for _ in range(20):  # back off where rounding leaves the cone (Cholesky fails)
             s_new = [(S + a * D + (S + a * D).T) / 2 for S, D in zip(s, ds, strict=True)]
             z_new = [(Z + a * D + (Z + a * D).T) / 2 for Z, D in zip(z, dz, strict=True)]
@@ -1247,8 +1336,10 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
         if a < 1e-10:
             msg = "step too short"
             break
-    return _result(cp_, status, msg, it, x, s, z, tau, kap, best, res,
-                   time.perf_counter() - t0)
+    out = _result(cp_, status, msg, it, x, s, z, tau, kap, best, res,
+                  time.perf_counter() - t0)
+    out.single_iterations = n_single
+    return out
 
 
 def _start(cp_: Compiled, warm: NativeResult | None):
