@@ -357,3 +357,32 @@ def test_native_design_does_not_import_cvxpy():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=120)
     assert out.stdout.split()[-2:] == ["False", "True"], out.stdout + out.stderr
+
+
+def test_design_does_not_import_the_worst_case_search():
+    """``hinfwalk.analysis`` loads its submodules on first use: a design (whose
+    certificate needs ``analysis.norms``) leaves the worst-case search and
+    scipy.optimize unimported; asking the package for ``worst_case`` imports it (the
+    control). Every name of ``__all__`` resolves to its submodule's object."""
+    import subprocess
+
+    code = ("import sys, warnings; warnings.simplefilter('ignore');"
+            "from hinfwalk.design.api import design;"
+            "from hinfwalk.model.flat_quadruped import flat_quadruped_model;"
+            "design(flat_quadruped_model(), 'hinf', rate=None);"
+            "a = 'hinfwalk.analysis.worstcase' in sys.modules;"
+            "b = 'scipy.optimize' in sys.modules;"
+            "import hinfwalk.analysis as an; an.worst_case;"
+            "print(a, b, 'hinfwalk.analysis.worstcase' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120)
+    assert out.stdout.split()[-3:] == ["False", "False", "True"], out.stdout + out.stderr
+    import importlib
+
+    import hinfwalk.analysis as an
+
+    for name in an.__all__:
+        mod = importlib.import_module(f"hinfwalk.analysis.{an._WHERE[name]}")
+        assert getattr(an, name) is getattr(mod, name)
+    with pytest.raises(AttributeError):
+        an.no_such_function  # noqa: B018

@@ -284,3 +284,35 @@ def test_short_single_precision_step_is_redone_in_double(monkeypatch):
         assert r1.iterations == r0.iterations + 1
         if r0.status == "optimal":
             assert abs(r1.objective - r0.objective) <= 1e-9 * max(1.0, abs(r0.objective))
+
+
+def test_large_problems_do_not_load_the_compiled_kernel():
+    """``engine="auto"`` imports the compiled kernel (numba) only below ``BATCHED_N``:
+    its own size rule must lie below that, or a problem it would take runs the numpy
+    loop instead. Checked in a fresh interpreter on a problem forced over the limit."""
+    import subprocess
+    import sys
+
+    from hinfwalk.design.backends import native_jit
+
+    assert native_jit.AUTO_MAX_N < native.BATCHED_N
+    code = (
+        "import sys\n"
+        "sys.path.insert(0, 'tests')\n"
+        "from test_native import _random_problem\n"
+        "from hinfwalk.design.backends import native\n"
+        "native.BATCHED_N = {n}\n"
+        "r = native.solve(_random_problem('hinf', 0))\n"
+        "print(r.engine, 'numba' in sys.modules)\n"
+    )
+    import pathlib
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    out = {}
+    for n in (0, 1000):
+        res = subprocess.run([sys.executable, "-c", code.format(n=n)], cwd=root,
+                             capture_output=True, text=True, timeout=300, check=True)
+        out[n] = res.stdout.split()
+    assert out[0] == ["python", "False"]
+    # negative control: a small problem on "auto" does load it
+    assert out[1000][1] == "True"

@@ -962,10 +962,12 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
     engine = engine or os.environ.get("HINFWALK_NATIVE_ENGINE", "auto")
     if engine not in ("auto", "python", "compiled"):
         raise ValueError(f"engine must be 'auto', 'python' or 'compiled', got {engine!r}")
-    if engine != "python":
+    # (the compiled kernel's size rule stays below BATCHED_N: a large problem on "auto"
+    # does not import numba, ~0.25 s)
+    if engine == "compiled" or (engine == "auto" and not verbose and cp_.N < BATCHED_N):
         from hinfwalk.design.backends import native_jit
 
-        if engine == "compiled" or (not verbose and native_jit.prefer(cp_)):
+        if engine == "compiled" or native_jit.prefer(cp_):
             return native_jit.solve(cp_, tol=tol, tol_feas=tol_feas, max_iter=max_iter,
                                     warm=warm, qr_size=QR_SIZE if qr_size is None else qr_size,
                                     t0=t0)
