@@ -124,8 +124,12 @@ def test_continuous_against_bisection_and_slycot():
         ours, w = hinf_norm_peak(A, B, C, D)
         oracle = hinf_norm_bisection(A, B, C, D)
         assert ours == pytest.approx(oracle, rel=ORACLE_RTOL), (i, kind)
-        # attained: sigma_max at the returned frequency is the returned norm
-        assert sigma_max_at(A, B, C, D, w) == pytest.approx(ours, rel=1e-8), (i, kind)
+        # attained: sigma_max at the returned frequency is the returned norm, to the
+        # accuracy of an evaluation on the lightly damped ones (case 136, eigenvectors'
+        # condition 2.5e3: sigma_max at the same frequency through the balanced
+        # system, the original one and the original with refined solves spreads over
+        # 1.6e-8 relative; numpy 2.4 / scipy 1.17)
+        assert sigma_max_at(A, B, C, D, w) == pytest.approx(ours, rel=5e-8), (i, kind)
         ref, wref = _slycot_peak(A, B, C, D)
         if not _check_against_slycot(ours, ref, sigma_max_at(A, B, C, D, wref)):
             slycot_low += 1

@@ -458,20 +458,26 @@ def _scaled_aug(model, balance=False):
     return ob._Aug.build(As, Bs, Rs, Cs, ob.static_basis(A_rho)), sc
 
 
-# (model, compensation, feedback, eps): points where both solvers answer "optimal"
-# (Clarabel ends the flat quadruped's (O5) with K_w = -B^+ A_w inaccurate)
-_BOTH = [("flat", "pinv", "estimate", 3.0), ("flat", "pinv", "estimate", 10.0),
-         ("flat", "design", "measured", None), ("gen0", "design", "estimate", 3.0),
-         ("gen1", "pinv", "estimate", 10.0), ("mech0", "design", "estimate", 10.0),
-         ("gen2", "pinv", "measured", None)]
+# (model, compensation, feedback, eps, reference solver): points where both solvers
+# answer "optimal" (Clarabel ends the flat quadruped's (O5) with K_w = -B^+ A_w
+# inaccurate). On the flat quadruped's (O3) at eps = 10 Clarabel 0.11.1, CVXOPT and SCS
+# all fail, and at eps = 30 Clarabel stops 1.7e-6 above the optimum that CVXOPT and the
+# native solver agree on to 4e-10: that point is checked against CVXOPT.
+_BOTH = [("flat", "pinv", "estimate", 3.0, "CLARABEL"),
+         ("flat", "pinv", "estimate", 30.0, "CVXOPT"),
+         ("flat", "design", "measured", None, "CLARABEL"),
+         ("gen0", "design", "estimate", 3.0, "CLARABEL"),
+         ("gen1", "pinv", "estimate", 10.0, "CLARABEL"),
+         ("mech0", "design", "estimate", 10.0, "CLARABEL"),
+         ("gen2", "pinv", "measured", None, "CLARABEL")]
 
 
-@pytest.mark.parametrize("which,comp,feedback,eps", _BOTH)
-def test_native_and_clarabel_solve_the_description_alike(which, comp, feedback, eps):
-    """The same observer_problem solved by the native solver and by CVXPY + Clarabel: the
-    same optimum. Measured worst cases over these points: objective 1.3e-7 relative, gamma
-    8.1e-7 (gamma is weighted against eta and the beta terms, so it is the less sharp of
-    the two; both solvers stop at gaps ~1e-8)."""
+@pytest.mark.parametrize("which,comp,feedback,eps,ref", _BOTH)
+def test_native_and_clarabel_solve_the_description_alike(which, comp, feedback, eps, ref):
+    """The same observer_problem solved by the native solver and by CVXPY + Clarabel (or
+    CVXOPT, ``ref``): the same optimum. Measured worst cases over these points: objective
+    1.3e-7 relative, gamma 8.1e-7 (gamma is weighted against eta and the beta terms, so
+    it is the less sharp of the two; both solvers stop at gaps ~1e-8)."""
     from hinfwalk.design.sdp import solve_problem
 
     model = {"flat": _quadruped, "gen0": lambda: _generic(0), "gen1": lambda: _generic(1),
@@ -480,8 +486,8 @@ def test_native_and_clarabel_solve_the_description_alike(which, comp, feedback, 
     pb = ob.observer_problem(aug, eps, alpha=1.0, beta=1e-3, compensation=comp, margin=1e-7,
                              decay=sc.tau, max_cond=1e4, feedback=feedback)
     o_nat, v_nat = solve_problem(pb, ["NATIVE"])
-    o_cla, v_cla = solve_problem(pb, ["CLARABEL"])
-    assert (o_nat.name, o_cla.name) == ("NATIVE", "CLARABEL")
+    o_cla, v_cla = solve_problem(pb, [ref])
+    assert (o_nat.name, o_cla.name) == ("NATIVE", ref)
     assert o_nat.value == pytest.approx(o_cla.value, rel=1e-6)
     assert pb.objective(v_nat) == pytest.approx(o_nat.value, rel=1e-9)
     assert v_nat["gamma"] == pytest.approx(v_cla["gamma"], rel=1e-6)

@@ -123,10 +123,17 @@ def test_native_and_clarabel_agree_on_flat_quadruped_robust():
         warnings.simplefilter("ignore")
         prob.solve(solver="CLARABEL", tol_gap_abs=1e-8, tol_gap_rel=1e-8, tol_feas=1e-8)
     assert prob.status == "optimal"
-    # native ends "optimal_inaccurate" (dual residual ~2e-6) on this one; the objective
-    # still agrees (measured 1e-7 relative)
+    # Clarabel stops above the optimum here: measured (Clarabel 0.11.1) 17.8330712, also
+    # with its tolerances at 1e-10 (then "optimal_inaccurate"), against the native
+    # 17.8330422 whose own dual objective (17.8330421) bounds the optimum from below:
+    # the native optimum is at least as good as Clarabel's and within 1e-5 of it, and
+    # where native reports "optimal" its primal-dual gap certifies it to 1e-8
     assert res.status in ("optimal", "optimal_inaccurate")
-    assert abs(res.objective - prob.value) <= 1e-6 * abs(prob.value)
+    assert res.objective <= prob.value + 1e-6 * abs(prob.value)
+    assert abs(res.objective - prob.value) <= 1e-5 * abs(prob.value)
+    if res.status == "optimal":
+        assert res.residuals["pobj"] - res.residuals["dobj"] <= 1e-8 * abs(res.objective)
+        assert max(res.residuals["primal"], res.residuals["dual"]) <= native.ACCEPT_FEAS
     for vals in (res.values, values(vs)):
         Kxi, gamma = _gain(data, vals)
         cl, cert = d.discrete_certificate(pl, Kxi, gamma)

@@ -866,13 +866,17 @@ def _probe_factor_times(blas: _BlasThreads) -> tuple[float, float]:
     thread and of three with ``blas.big`` threads (leaves one thread set)."""
     A = _PROBE.get(PROBE_N)
     if A is None:
-        G = np.random.default_rng(0).standard_normal((PROBE_N, PROBE_N))
-        A = _PROBE[PROBE_N] = np.asfortranarray(G @ G.T + PROBE_N * np.eye(PROBE_N))
+        # any dense positive definite matrix (Cholesky's work does not depend on the
+        # values); made in O(n^2), not as G G^T (~0.12 s at 1200)
+        A = np.full((PROBE_N, PROBE_N), 0.5, order="F")
+        A.reshape(-1, order="F")[:: PROBE_N + 1] += PROBE_N
+        _PROBE[PROBE_N] = A
     best = {1: math.inf, blas.big: math.inf}
+    W = np.empty_like(A, order="F")  # (one buffer: a fresh one per try pays page faults)
     for k in (1, blas.big):
         blas.set(k)
         for _ in range(3):  # (the first call after a change of threads wakes them)
-            W = A.copy(order="F")
+            np.copyto(W, A)
             t0 = time.perf_counter()
             _potrf(W, lower=1, overwrite_a=1, clean=0)
             best[k] = min(best[k], time.perf_counter() - t0)
@@ -889,6 +893,12 @@ def _h_half(cp_: Compiled) -> np.ndarray | None:
         keep = lamH > 1e-14 * max(1.0, float(lamH.max()))
         cp_._hhalf = np.sqrt(lamH[keep])[:, None] * QH[:, keep].T
     return cp_._hhalf
+
+
+def _add_dir(d, c_):
+    """The sum of two directions ``(dx, ds~, dz~, dtau, dkap)``."""
+    return (d[0] + c_[0], [X + Y for X, Y in zip(d[1], c_[1], strict=True)],
+            [X + Y for X, Y in zip(d[2], c_[2], strict=True)], d[3] + c_[3], d[4] + c_[4])
 
 
 def _pd_at(lam: np.ndarray, dtil: np.ndarray, a: float) -> bool:
@@ -1176,22 +1186,20 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
             return [2.0 * rcs[k] / (nts[k][2][:, None] + nts[k][2][None, :])
                     for k in range(ncn)]
 
-        def bt_of(Ys, r2):
-            return [Ys[k] - rtis[k].T @ r2[k] @ rtis[k] for k in range(ncn)]
-
+        # Every direction is computed and carried in the scaled space: ds~ = rti^T ds rti,
+        # dz~ = r^T dz r (so that ds~ + dz~ = Y and rti^T A(dx) rti = G dx); ds and dz
+        # themselves are formed once, for the step taken.
         C0t = [rtis[k].T @ C0[k] @ rtis[k] for k in range(ncn)]
+        rzt = [rtis[k].T @ rz[k] @ rtis[k] for k in range(ncn)]
         rc_a = [-np.diag(lam**2) for _, _, lam in nts]  # the predictor's complementarity
         if batched:
-            # dx2 and the predictor's first solve in one pass over the factor (a solve
-            # with it reads the 3044^2 factor: memory-bound, two right-hand sides cost
-            # about one)
+            # dx2 and the predictor's first solve in one call (two right-hand sides)
             rhs = np.column_stack(
-                [c + GTap(C0t), -rx + GTap(bt_of(ys_of(rc_a), [-R for R in rz]))])
+                [c + GTap(C0t), -rx + GTap([Y + R for Y, R in zip(ys_of(rc_a), rzt, strict=True)])])
             both = sol(rhs)
             if fac[0].dtype == np.float32:
                 # the single factor's solve checked on the double (equilibrated) matrix
-                _rr = _upper_residual(Mbuf, both * dg[:, None], rhs / dg[:, None])
-                if _rr > MIXED_RTOL:
+                if _upper_residual(Mbuf, both * dg[:, None], rhs / dg[:, None]) > MIXED_RTOL:
                     single = False
                     if blas is not None:
                         blas.many()
@@ -1209,60 +1217,59 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
         else:
             dx2, dx1_a = -sol(c + GTap(C0t)), None
         Gdx2 = Gap(dx2)
-        dz2 = [rtis[k] @ (-C0t[k] - Gdx2[k]) @ rtis[k].T for k in range(ncn)]
-        Adx2 = cp_.forward(dx2)
+        dz2t = [-C0t[k] - Gdx2[k] for k in range(ncn)]
         cHx = c + 2.0 * hx / tau
         den0 = -kap / tau + float(cHx @ dx2) + sum(
-            float(np.sum(C0[k] * dz2[k])) for k in range(ncn)) - xHx / tau**2
+            float(np.sum(C0t[k] * dz2t[k])) for k in range(ncn)) - xHx / tau**2
 
-        def solve_full(r1, r2, r3, Ys, r5, dx1=None):
+        def solve_full(r1, r2t, r3, Ys, r5, dx1=None):
             # the Newton system   H dx - A^* dz + c dtau = r1,  ds - A dx - C0 dtau = r2,
             # dkap + (c + 2 H x / tau)^T dx + <C0, dz> - (x^T H x / tau^2) dtau = r3,
             # ds + W dz W = r Y r^T,  kap dtau + tau dkap = r5,  through the Schur
-            # complement (Ys: the scaled right-hand sides Y of the complementarity rows;
-            # dx1: M^-1 (r1 + G^T bt) where already solved)
-            bt = bt_of(Ys, r2)
+            # complement, in the scaled space (r2t = rti^T r2 rti, None for 0; Ys: the
+            # scaled right-hand sides Y of the complementarity rows; dx1: M^-1 (r1 +
+            # G^T bt) where already solved); returns (dx, ds~, dz~, dtau, dkap)
+            bt = Ys if r2t is None else [Ys[k] - r2t[k] for k in range(ncn)]
             if dx1 is None:
                 dx1 = sol(r1 + GTap(bt))
             Gdx1 = Gap(dx1)
-            dz1 = [rtis[k] @ (bt[k] - Gdx1[k]) @ rtis[k].T for k in range(ncn)]
-            Adx1 = cp_.forward(dx1)
+            dz1t = [bt[k] - Gdx1[k] for k in range(ncn)]
             num = r3 - r5 / tau - float(cHx @ dx1) - sum(
-                float(np.sum(C0[k] * dz1[k])) for k in range(ncn))
+                float(np.sum(C0t[k] * dz1t[k])) for k in range(ncn))
             dtau = num / den0
             dx = dx1 + dtau * dx2
-            dz = [dz1[k] + dtau * dz2[k] for k in range(ncn)]
-            ds = [r2[k] + Adx1[k] + dtau * (Adx2[k] + C0[k]) for k in range(ncn)]
+            dzt = [dz1t[k] + dtau * dz2t[k] for k in range(ncn)]
+            dst = [Ys[k] - dzt[k] for k in range(ncn)]  # (ds~ + dz~ = Y)
             dkap = (r5 - kap * dtau) / tau
-            return dx, ds, dz, dtau, dkap
+            return dx, dst, dzt, dtau, dkap
 
         def direction(eta, rcs, rkap, refine=True, dx1=None):
             Ys = ys_of(rcs)
-            r1, r2, r3 = -eta * rx, [-eta * R for R in rz], -eta * rt
-            d = solve_full(r1, r2, r3, Ys, rkap, dx1)
+            r1, r3 = -eta * rx, -eta * rt
+            r2t = None if eta == 0.0 else [-eta * R for R in rzt]
+            d = solve_full(r1, r2t, r3, Ys, rkap, dx1)
             for _ in range(REFINE if refine and (score < REFINE_BELOW or kap > tau) else 0):
                 # iterative refinement on the whole Newton system (near the optimum)
-                dx, ds, dz, dtau, dkap = d
-                Adx = cp_.forward(dx)
-                e1 = r1 - (Hx(dx) - cp_.adjoint(dz) + c * dtau)
-                e2 = [r2[k] - (ds[k] - Adx[k] - C0[k] * dtau) for k in range(ncn)]
+                dx, dst, dzt, dtau, dkap = d
+                Gdx = Gap(dx)
+                e1 = r1 - (Hx(dx) - GTap(dzt) + c * dtau)
+                e2t = [(0.0 if r2t is None else r2t[k])
+                       - (dst[k] - Gdx[k] - C0t[k] * dtau) for k in range(ncn)]
                 e3 = r3 - (dkap + float(cHx @ dx) + sum(
-                    float(np.sum(C0[k] * dz[k])) for k in range(ncn)) - xHx / tau**2 * dtau)
-                e4 = [Ys[k] - (rtis[k].T @ ds[k] @ rtis[k] + nts[k][0].T @ dz[k] @ nts[k][0])
-                      for k in range(ncn)]
+                    float(np.sum(C0t[k] * dzt[k])) for k in range(ncn)) - xHx / tau**2 * dtau)
+                e4 = [Ys[k] - (dst[k] + dzt[k]) for k in range(ncn)]
                 e5 = rkap - (kap * dtau + tau * dkap)
-                c_ = solve_full(e1, e2, e3, e4, e5)
-                d = (dx + c_[0], [ds[k] + c_[1][k] for k in range(ncn)],
-                     [dz[k] + c_[2][k] for k in range(ncn)], dtau + c_[3], dkap + c_[4])
+                c_ = solve_full(e1, e2t, e3, e4, e5)
+                d = _add_dir(d, c_)
             return d
 
-        def step_len(ds, dz, dtau, dkap, cap=None):
+        def step_len(dst, dzt, dtau, dkap, cap=None):
             # (cap: only min(cap, step) is wanted; a cone with diag(lam) + a d~
             # positive definite at the current a cannot lower it: no eigenvalues)
             a = math.inf if cap is None else cap
             for k in range(ncn):
-                r, rti, lam = nts[k]
-                for dt in (rti.T @ ds[k] @ rti, r.T @ dz[k] @ r):
+                lam = nts[k][2]
+                for dt in (dst[k], dzt[k]):
                     if cap is None or not _pd_at(lam, dt, a):
                         a = min(a, _max_step(lam, dt))
             if dtau < 0:
@@ -1278,42 +1285,34 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
         # corrector: sigma mu I - lambda o lambda - (ds~ o dz~)
         rcs = []
         for k in range(ncn):
-            r, rti, lam = nts[k]
-            dst = rti.T @ dsa[k] @ rti
-            dzt = r.T @ dza[k] @ r
-            J = (dst @ dzt + dzt @ dst) / 2
+            lam = nts[k][2]
+            J = (dsa[k] @ dza[k] + dza[k] @ dsa[k]) / 2
             rcs.append(sigma * mu * np.eye(len(lam)) - np.diag(lam**2) - J)
-        dx, ds, dz, dtau, dkap = direction(1.0 - sigma, rcs, sigma * mu - tau * kap - dta * dka)
+        d = direction(1.0 - sigma, rcs, sigma * mu - tau * kap - dta * dka)
         if not batched:
-            a = min(1.0, STEP * step_len(ds, dz, dtau, dkap))
+            a = min(1.0, STEP * step_len(*d[1:]))
         else:
             # large problems: the factorization of M is most of an iteration, a solve
             # with it a few percent; centrality correctors (Gondzio) reuse it to lengthen
             # the step (talos-full: 33 -> 22 iterations, robust; 27 -> 19, hinf)
             cap = 1.0 / STEP  # (a step beyond this is cut to 1 anyway)
-            al = step_len(ds, dz, dtau, dkap, cap)
+            al = step_len(*d[1:], cap)
             n_corr = 0
             while n_corr < CORRECTORS and al < cap:
                 at = min(1.0, CORR_TRIAL * al + CORR_ADD)
                 lo, hi = CORR_LO * sigma * mu, CORR_HI * sigma * mu
-                rcc = []
-                for k in range(ncn):
-                    r, rti, lam = nts[k]
-                    rcc.append(_centrality_rhs(lam, rti.T @ ds[k] @ rti, r.T @ dz[k] @ r,
-                                               at, lo, hi))
-                vk = (tau + at * dtau) * (kap + at * dkap)
+                rcc = [_centrality_rhs(nts[k][2], d[1][k], d[2][k], at, lo, hi)
+                       for k in range(ncn)]
+                vk = (tau + at * d[3]) * (kap + at * d[4])
                 rk = max(min(max(vk, lo), hi) - vk, -hi)
                 # refined only while kappa > tau (where the main directions are, heading
                 # for a certificate); near the optimum a correction is small against the
                 # refined direction (measured on talos-full: the same iterations)
-                c_ = direction(0.0, rcc, rk, refine=kap > tau)
-                nd = (dx + c_[0], [ds[k] + c_[1][k] for k in range(ncn)],
-                      [dz[k] + c_[2][k] for k in range(ncn)], dtau + c_[3], dkap + c_[4])
-                al_c = step_len(nd[1], nd[2], nd[3], nd[4], cap)
+                nd = _add_dir(d, direction(0.0, rcc, rk, refine=kap > tau))
+                al_c = step_len(*nd[1:], cap)
                 if al_c < CORR_GAIN * al:
                     break
-                dx, ds, dz, dtau, dkap = nd
-                al = al_c
+                d, al = nd, al_c
                 n_corr += 1
             a = min(1.0, STEP * al)
             if fac[0].dtype == np.float32 and a < MIXED_MIN_STEP:
@@ -1322,6 +1321,13 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 single = False
                 n_single -= 1
                 continue
+        # the step's ds from the primal equation ds - A dx - C0 dtau = -(1 - sigma) rz
+        # (every corrector's r2 is 0; the primal residual then falls by the step to
+        # rounding), dz = rti dz~ rti^T
+        dx, _, dzt, dtau, dkap = d
+        Adx = cp_.forward(dx)
+        ds = [Adx[k] + C0[k] * dtau - (1.0 - sigma) * rz[k] for k in range(ncn)]
+        dz = [rtis[k] @ dzt[k] @ rtis[k].T for k in range(ncn)]
         for _ in range(20):  # back off where rounding leaves the cone (Cholesky fails)
             s_new = [(S + a * D + (S + a * D).T) / 2 for S, D in zip(s, ds, strict=True)]
             z_new = [(Z + a * D + (Z + a * D).T) / 2 for Z, D in zip(z, dz, strict=True)]

@@ -607,33 +607,29 @@ def _scaled_data(P, rtib):
 
 
 @_njit
-def _solve_full(P, Pt, N, Lc, dg, rtib, r1, r2, r2t, r3, Ys, r5, dx2, dz2, Adx2, cHx, den0,
-                tau, kap):
-    """The Newton system of ``native.solve`` (its ``solve_full``, same steps): ``ds`` and
-    ``dz`` unscaled, from the unscaled equations (that keeps the residuals the iteration
-    measures at rounding level); the scaled operator ``Pt`` applied directly;
-    ``r2t = rti^T r2 rti`` (the caller has it)."""
-    cinfo, C0b = P[4], P[10]
-    nb = C0b.size
+def _solve_full(Pt, N, Lc, dg, r1, r2t, r3, Ys, r5, dx2, dz2t, cHx, den0, tau, kap):
+    """The Newton system of ``native.solve`` (its ``solve_full``, same steps) in the
+    scaled space: ``r2t = rti^T r2 rti``; returns ``(dx, ds~, dz~, dtau, dkap)`` with
+    ``ds~ + dz~ = Y``; the scaled operator ``Pt`` applied directly."""
+    C0t = Pt[10]
+    nb = C0t.size
     bt = Ys - r2t
     dx1 = _chol_solve(Lc, (r1 + _adjoint(Pt, bt, N)) / dg) / dg
     Gdx1 = _forward(Pt, dx1)
-    w = bt - Gdx1
-    dz1 = _congr(rtib, w, cinfo, False)
-    Adx1 = _forward(P, dx1)
+    dz1 = bt - Gdx1
     c0dz1 = 0.0
     for i in range(nb):
-        c0dz1 += C0b[i] * dz1[i]
+        c0dz1 += C0t[i] * dz1[i]
     num = r3 - r5 / tau - cHx @ dx1 - c0dz1
     dtau = num / den0
     dx = dx1 + dtau * dx2
     dkap = (r5 - kap * dtau) / tau
-    dz = np.empty(nb)
-    ds = np.empty(nb)
+    dzt = np.empty(nb)
+    dst = np.empty(nb)
     for i in range(nb):  # (one pass, the operations of the array expressions)
-        dz[i] = dz1[i] + dtau * dz2[i]
-        ds[i] = (r2[i] + Adx1[i]) + dtau * (Adx2[i] + C0b[i])
-    return dx, ds, dz, dtau, dkap
+        dzt[i] = dz1[i] + dtau * dz2t[i]
+        dst[i] = Ys[i] - dzt[i]
+    return dx, dst, dzt, dtau, dkap
 
 
 @_njit
@@ -661,7 +657,6 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
     bres = np.zeros(6)
     bit = 0
     have_best = False
-    rb = np.zeros(C0b.size)
     rtib = np.zeros(C0b.size)
     lamb = np.zeros(nu)
     order = np.argsort(cinfo[:, 0])
@@ -728,14 +723,12 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
             try:
                 Ls = np.linalg.cholesky(S)
                 Lz = np.linalg.cholesky(Z)
-                Uu, lam, Vt = np.linalg.svd(Lz.T @ Ls)
+                Uu, lam, _ = np.linalg.svd(Lz.T @ Ls)
             except Exception:  # noqa: BLE001
                 lost = True
                 break
             isq = 1.0 / np.sqrt(lam)
-            r = (Ls @ Vt.T) * isq.reshape((1, d))
             rti = (Lz @ Uu) * isq.reshape((1, d))
-            rb[mo:mo + d * d] = r.ravel()
             rtib[mo:mo + d * d] = rti.ravel()
             lamb[loff[j]:loff[j + 1]] = lam
         if lost:
@@ -766,11 +759,9 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
             break
         C0t = Pt[10]
         dx2 = -(_chol_solve(Lc, (c + _adjoint(Pt, C0t, N)) / dg) / dg)
-        G2 = C0t + _forward(Pt, dx2)
-        dz2 = _congr(rtib, -G2, cinfo, False)
-        Adx2 = _forward(P, dx2)
+        dz2t = -(C0t + _forward(Pt, dx2))
         cHx = c + 2.0 * hx / tau
-        den0 = -kap / tau + cHx @ dx2 + np.sum(C0b * dz2) - xHx / tau**2
+        den0 = -kap / tau + cHx @ dx2 + np.sum(C0t * dz2t) - xHx / tau**2
         nref = refine if (score < refine_below or kap > tau) else 0
         rzt = _congr(rtib, rz, cinfo, True)
         dsa = np.zeros(C0b.size)
@@ -780,8 +771,8 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
         sigma = 0.0
         a = 0.0
         dx = np.zeros(N)
-        ds = np.zeros(C0b.size)
-        dz = np.zeros(C0b.size)
+        dst = np.zeros(C0b.size)
+        dzt = np.zeros(C0b.size)
         dtau = 0.0
         dkap = 0.0
         for phase in range(2):  # predictor, corrector
@@ -814,37 +805,29 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
                         Ys[mo + i * d + k] = 2.0 * rc[mo + i * d + k] / (
                             lamb[loff[j] + i] + lamb[loff[j] + k])
             r1 = -eta * rx
-            r2 = -eta * rz
+            r2t = -eta * rzt
             r3 = -eta * rt
-            dx, ds, dz, dtau, dkap = _solve_full(
-                P, Pt, N, Lc, dg, rtib, r1, r2, -eta * rzt, r3, Ys, rkap, dx2, dz2, Adx2, cHx,
-                den0, tau, kap)
+            dx, dst, dzt, dtau, dkap = _solve_full(
+                Pt, N, Lc, dg, r1, r2t, r3, Ys, rkap, dx2, dz2t, cHx, den0, tau, kap)
             for _ in range(nref):
-                Adx = _forward(P, dx)
-                e1 = r1 - (H @ dx - _adjoint(P, dz, N) + c * dtau)
-                e2 = r2 - (ds - Adx - C0b * dtau)
-                e3 = r3 - (dkap + cHx @ dx + np.sum(C0b * dz) - xHx / tau**2 * dtau)
-                e4 = Ys - (_congr(rtib, ds, cinfo, True) + _congr(rb, dz, cinfo, True))
+                # (native's refinement, in the scaled space)
+                Gdx = _forward(Pt, dx)
+                e1 = r1 - (H @ dx - _adjoint(Pt, dzt, N) + c * dtau)
+                e2t = r2t - (dst - Gdx - C0t * dtau)
+                e3 = r3 - (dkap + cHx @ dx + np.sum(C0t * dzt) - xHx / tau**2 * dtau)
+                e4 = Ys - (dst + dzt)
                 e5 = rkap - (kap * dtau + tau * dkap)
                 cx_, cs_, cz_, ct_, ck_ = _solve_full(
-                    P, Pt, N, Lc, dg, rtib, e1, e2, _congr(rtib, e2, cinfo, True), e3, e4, e5,
-                    dx2, dz2, Adx2, cHx, den0, tau, kap)
+                    Pt, N, Lc, dg, e1, e2t, e3, e4, e5, dx2, dz2t, cHx, den0, tau, kap)
                 dx = dx + cx_
-                ds = ds + cs_
-                dz = dz + cz_
+                dst = dst + cs_
+                dzt = dzt + cz_
                 dtau = dtau + ct_
                 dkap = dkap + ck_
-            # step to the boundary (on ds~ = rti^T ds rti, dz~ = r^T dz r)
-            # only min(cap, step) matters (cap: 1 for the predictor, 1 / STEP for the
-            # corrector); a cone with diag(lam) + al d~ positive definite (a Cholesky
-            # factorization, small cones first) cannot lower al: its eigenvalues are
-            # not computed
-            # (by congruence as the numpy loop: the same quantities from the solve's
-            # scaled-space terms, r^T rti = I, saved 4 % per iteration but tracked the
-            # numpy loop less closely: 2 and 3 iterations apart on two of 73 random
-            # problems, against <= 1 on all of them)
-            dst = _congr(rtib, ds, cinfo, True)
-            dzt = _congr(rb, dz, cinfo, True)
+            # step to the boundary on ds~, dz~: only min(cap, step) matters (cap: 1 for
+            # the predictor, 1 / STEP for the corrector); a cone with diag(lam) + al d~
+            # positive definite (a Cholesky factorization, small cones first) cannot
+            # lower al: its eigenvalues are not computed
             al = 1.0 if phase == 0 else 1.0 / stepf
             if dtau < 0:
                 al = min(al, -tau / dtau)
@@ -862,6 +845,10 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
                 sigma = (1.0 - min(1.0, al)) ** 3
             else:
                 a = min(1.0, stepf * al)
+        # the step's ds from the primal equation (native: the primal residual falls by
+        # the step to rounding), dz = rti dz~ rti^T
+        ds = _forward(P, dx) + C0b * dtau - (1.0 - sigma) * rz
+        dz = _congr(rtib, dzt, cinfo, False)
         s_new = s.copy()
         z_new = z.copy()
         for _ in range(20):  # back off where rounding leaves the cone
