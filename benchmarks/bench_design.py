@@ -67,6 +67,38 @@ TARGETS: list[tuple[str, str, str, float, str]] = [
 ]
 
 
+def _why(nat: dict, qty: str, bound: float) -> str | None:
+    """Where a missed target's time goes, from the cell's ``native_detail``: for the
+    compiled iteration its dense LAPACK floor (:func:`_lapack_floor`) against the time
+    per iteration; for the numpy loop the seconds factoring and forming the Schur
+    complement."""
+    det = nat.get("native_detail")
+    if not det or qty == "rss":
+        return None
+    it = max(det["iterations"], 1)
+    per = det["solve_time_s"] / it
+    if det["engine"] == "compiled":
+        fl = det.get("lapack_floor_s_per_iteration")
+        if fl is None:
+            return None
+        text = (f"an iteration (N = {det['N']}, cones {det['cones']}) takes "
+                f"{1e3 * per:.3g} ms, of which its dense LAPACK calls alone "
+                f"{1e3 * fl:.3g} ms; {it} iterations of those calls alone take "
+                f"{1e3 * fl * it:.3g} ms")
+        if qty == "solve" and fl * it > bound:
+            text += " (over the bound: the target needs fewer or cheaper iterations " \
+                    "than this interior-point method's)"
+        else:
+            text += (f"; the rest ({1e3 * (per - fl):.3g} ms per iteration) is the Schur "
+                     "complement's formation and the operators of the compiled loop")
+        return text
+    rest = det["solve_time_s"] - det["factor_time_s"] - det["schur_time_s"]
+    return (f"{it} iterations (N = {det['N']}, cones {det['cones']}): factoring the "
+            f"Schur complement {det['factor_time_s']:.3g} s ({det['single_iterations']} "
+            f"iterations in single precision), forming it {det['schur_time_s']:.3g} s, "
+            f"the rest of the iterations {rest:.3g} s")
+
+
 def _targets(results: list[dict]) -> list[dict]:
     """Each target the run measured: the value, met or not, by what factor, and the
     measured split that explains it (iterations x time per iteration, solver share)."""
@@ -92,7 +124,8 @@ def _targets(results: list[dict]) -> list[dict]:
         met = value <= bound if kind == "max" else value >= bound
         factor = value / bound if kind == "max" else bound / value
         out.append({"target": name, "value": value, "bound": bound, "met": bool(met),
-                    "factor_over": None if met else factor, "measured": split})
+                    "factor_over": None if met else factor, "measured": split,
+                    "why": None if met else _why(nat, qty, bound)})
     for r in results:  # the same optimum wherever both solve (not the observer rows:
         # there Clarabel fails grid points and the designs differ)
         if "objective_rel_diff" not in r:
@@ -109,6 +142,54 @@ def _targets(results: list[dict]) -> list[dict]:
                                 f"{'valid' if valid else 'NOT all valid'}; Clarabel "
                                 f"{cells['CLARABEL'].get('n_solves')} solve(s)"})
     return out
+
+
+def _lapack_floor(sizes: list[int], N: int, reps: int = 200) -> float | None:
+    """Seconds per iteration of the dense LAPACK calls the compiled iteration makes on
+    cones of these sizes and a Schur complement of order ``N``, timed in a compiled loop
+    of the same calls (the kernel's own wrappers): per cone two Cholesky factorizations
+    and an SVD (NT scaling) and six Cholesky tests of positive definiteness (two step
+    lengths, the back-off test), then the factorization of the Schur complement and
+    three solves with it. The floor of an iteration that does nothing else; None
+    without numba."""
+    import numpy as np
+
+    from hinfwalk.design.backends import native_jit as nj
+
+    if not nj.AVAILABLE:
+        return None
+    import numba
+
+    @numba.njit(cache=False)
+    def work(mats, M, v, reps):  # pragma: no cover - compiled
+        acc = 0.0
+        for _ in range(reps):
+            for S in mats:
+                L1 = np.linalg.cholesky(S)
+                L2 = np.linalg.cholesky(S)
+                sv = np.linalg.svd(L1.T @ L2)[1]
+                acc += sv[0]
+                for _k in range(6):
+                    T = S.copy()
+                    acc += nj._potrf_lower(T)
+            Lc = M.copy()
+            nj._potrf_lower(Lc)
+            for _k in range(3):
+                acc += nj._chol_solve(Lc, v)[0]
+        return acc
+
+    rng = np.random.default_rng(0)
+
+    def spd(d):
+        G = rng.standard_normal((d, d))
+        return G @ G.T + d * np.eye(d)
+
+    mats = numba.typed.List([spd(d) for d in sizes])
+    M, v = spd(N), rng.standard_normal(N)
+    work(mats, M, v, 1)  # compile
+    t0 = time.perf_counter()
+    work(mats, M, v, reps)
+    return (time.perf_counter() - t0) / reps
 
 
 def _model(name: str):
@@ -138,6 +219,18 @@ def _cell(row: str, solver: str, runs: int, budget: float) -> dict:
                  "n_static": model.n_static}
     walls, solves, iters = [], [], []
     ctrl = None
+    seen: dict = {}  # the native solver's last problem and result (where its time goes)
+    if solver == "native":
+        from hinfwalk.design.backends import native
+
+        real = native.solve
+
+        def spy(pb, **kw):
+            res = real(pb, **kw)
+            seen["pb"], seen["res"] = pb, res
+            return res
+
+        native.solve = spy
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
@@ -169,6 +262,18 @@ def _cell(row: str, solver: str, runs: int, budget: float) -> dict:
             hinf_norm=ctrl.certificate.hinf_norm, valid=bool(ctrl.certificate.valid),
         )
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    if seen:
+        native.solve = real
+        res = seen["res"]
+        cp_ = seen["pb"] if isinstance(seen["pb"], native.Compiled) else \
+            native.compile_problem(seen["pb"])
+        sizes = [cn.d for cn in cp_.cones]
+        out["native_detail"] = {
+            "N": cp_.N, "cones": sizes, "engine": res.engine, "iterations": res.iterations,
+            "solve_time_s": res.solve_time_s, "single_iterations": res.single_iterations,
+            "schur_time_s": res.schur_time_s, "factor_time_s": res.factor_time_s,
+            "lapack_floor_s_per_iteration": (_lapack_floor(sizes, cp_.N)
+                                             if res.engine == "compiled" else None)}
     return out
 
 
@@ -233,7 +338,8 @@ def main(argv: list[str] | None = None) -> int:
     for t in out["targets"]:
         print(f"{'met    ' if t['met'] else 'MISSED '} {t['target']}: {t['value']:.4g}"
               + ("" if t["met"] else f" ({t['factor_over']:.3g}x the bound)")
-              + f"; {t['measured']}", file=sys.stderr)
+              + f"; {t['measured']}" + (f"; why: {t['why']}" if t.get("why") else ""),
+              file=sys.stderr)
     text = json.dumps(out, indent=1)
     print(text)
     if args.out:

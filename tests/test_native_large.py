@@ -316,3 +316,18 @@ def test_large_problems_do_not_load_the_compiled_kernel():
     assert out[0] == ["python", "False"]
     # negative control: a small problem on "auto" does load it
     assert out[1000][1] == "True"
+
+
+def test_schur_and_factor_times_are_parts_of_the_solve(monkeypatch):
+    """The numpy loop reports the seconds it spent forming and factoring the Schur
+    complement (large path forced, and the small path): positive, and together less
+    than the whole solve; the compiled loop reports none."""
+    pb = _random_problem("robust", 0)
+    for batched in (0, 10**9):
+        monkeypatch.setattr(native, "BATCHED_N", batched)
+        r = native.solve(pb, engine="python")
+        assert r.status == "optimal"
+        assert r.schur_time_s > 0 and r.factor_time_s > 0
+        assert r.schur_time_s + r.factor_time_s < r.solve_time_s
+    rc = native.solve(pb, engine="compiled")
+    assert rc.engine == "compiled" and rc.schur_time_s == rc.factor_time_s == 0.0

@@ -703,6 +703,10 @@ class NativeResult:
     #: iterations whose Newton direction came from a single-precision factorization
     #: of the Schur complement (large problems, see :data:`MIXED_ABOVE`)
     single_iterations: int = 0
+    #: seconds spent forming (with its equilibration) and factoring the Schur
+    #: complement (the numpy loop; 0 from the compiled one)
+    schur_time_s: float = 0.0
+    factor_time_s: float = 0.0
 
 
 def _nt(s: np.ndarray, z: np.ndarray):
@@ -1009,6 +1013,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
     M32 = None  # its single-precision copy (factored while ``single`` holds)
     single = MIXED_ABOVE > 0  # single-precision factorizations still allowed (monotone)
     n_single = 0
+    t_schur = t_factor = 0.0  # seconds forming / factoring the Schur complement
 
     x, s, z, tau, kap = _start(cp_, warm)
 
@@ -1085,11 +1090,14 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
         use_qr = False  # QR only where the Cholesky factorization fails
         fac = None
         batched = N >= BATCHED_N
+        t_in = time.perf_counter()
         if not batched:
             M = cp_.schur(Vs)
             dM = np.diag(M)
             dg = np.sqrt(np.maximum(dM, 1e-30 * max(1.0, float(np.max(dM)))))
             Ms = M / dg[:, None] / dg[None, :]  # Jacobi equilibration before Cholesky
+            t_fac0 = time.perf_counter()
+            t_schur += t_fac0 - t_in
             for shift in (0.0, 1e-13, 1e-10):
                 try:
                     Ms[np.diag_indices_from(Ms)] += shift
@@ -1097,6 +1105,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                     break
                 except np.linalg.LinAlgError:
                     continue
+            t_factor += time.perf_counter() - t_fac0
         else:
             # large: M formed into one reused buffer (upper triangle), factored in place
             # (in single precision far from the optimum, see MIXED_ABOVE)
@@ -1110,6 +1119,8 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 _scale_upper(Mbuf, dg)  # Jacobi equilibration before Cholesky
                 shift += step
                 Mbuf.reshape(-1)[:: N + 1] += shift
+                t_fac0 = time.perf_counter()
+                t_schur += t_fac0 - t_in
                 # the upper triangle of the C-ordered M is the lower one of M^T
                 if blas is not None:
                     blas.many()
@@ -1124,6 +1135,8 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                     Lc, info = _potrf(Mbuf.T, lower=1, overwrite_a=1, clean=0)
                 if blas is not None:
                     blas.few()
+                t_in = time.perf_counter()
+                t_factor += t_in - t_fac0
                 if info == 0:
                     fac = (Lc, True)
                     break
@@ -1201,11 +1214,13 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 # the single factor's solve checked on the double (equilibrated) matrix
                 if _upper_residual(Mbuf, both * dg[:, None], rhs / dg[:, None]) > MIXED_RTOL:
                     single = False
+                    t_fac0 = time.perf_counter()
                     if blas is not None:
                         blas.many()
                     Lc, info = _potrf(Mbuf.T, lower=1, overwrite_a=1, clean=0)
                     if blas is not None:
                         blas.few()
+                    t_factor += time.perf_counter() - t_fac0
                     if info != 0:
                         msg = "Schur complement not positive definite"
                         break
@@ -1347,6 +1362,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
     out = _result(cp_, status, msg, it, x, s, z, tau, kap, best, res,
                   time.perf_counter() - t0)
     out.single_iterations = n_single
+    out.schur_time_s, out.factor_time_s = t_schur, t_factor
     return out
 
 
