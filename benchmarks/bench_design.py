@@ -77,15 +77,22 @@ def _why(nat: dict, qty: str, bound: float) -> str | None:
         return None
     it = max(det["iterations"], 1)
     per = det["solve_time_s"] / it
+    ns = nat.get("n_solves") or 1
+    pre = ""
+    if ns > 1:  # (the observer's grid: the last SDP's iteration stands for all)
+        pre = (f"{ns} SDPs, {1e3 * nat['solve_time_s']['median']:.3g} ms of solver time "
+               f"in all; in the last one ")
     if det["engine"] == "compiled":
         fl = det.get("lapack_floor_s_per_iteration")
         if fl is None:
             return None
-        text = (f"an iteration (N = {det['N']}, cones {det['cones']}) takes "
+        text = pre + (f"an iteration (N = {det['N']}, cones {det['cones']}) takes "
                 f"{1e3 * per:.3g} ms, of which its dense LAPACK calls alone "
                 f"{1e3 * fl:.3g} ms; {it} iterations of those calls alone take "
-                f"{1e3 * fl * it:.3g} ms")
-        if qty == "solve" and fl * it > bound:
+                f"{1e3 * fl * it:.3g} ms" + (f" ({ns} SDPs: ~{1e3 * fl * it * ns:.3g} ms)"
+                                              if ns > 1 else ""))
+        # (over a bound of wall time only for one SDP: the observer's run in two threads)
+        if (qty == "solve" or (qty == "wall" and ns == 1)) and fl * it * ns > bound:
             text += " (over the bound: the target needs fewer or cheaper iterations " \
                     "than this interior-point method's)"
         else:
@@ -93,7 +100,7 @@ def _why(nat: dict, qty: str, bound: float) -> str | None:
                      "complement's formation and the operators of the compiled loop")
         return text
     rest = det["solve_time_s"] - det["factor_time_s"] - det["schur_time_s"]
-    return (f"{it} iterations (N = {det['N']}, cones {det['cones']}): factoring the "
+    return pre + (f"{it} iterations (N = {det['N']}, cones {det['cones']}): factoring the "
             f"Schur complement {det['factor_time_s']:.3g} s ({det['single_iterations']} "
             f"iterations in single precision), forming it {det['schur_time_s']:.3g} s, "
             f"the rest of the iterations {rest:.3g} s")
@@ -133,6 +140,14 @@ def _targets(results: list[dict]) -> list[dict]:
         cells = r["cells"]
         valid = all(cells[k].get("valid") for k in ("native", "CLARABEL"))
         met = r["objective_rel_diff"] <= 1e-6 and r["gamma_rel_diff"] <= 1e-5 and valid
+        n_cla = cells["CLARABEL"].get("n_solves") or 1
+        why = None
+        if not met and n_cla > 1:
+            why = ("Clarabel's first solve failed; its value is the rescaled retry's "
+                   f"({n_cla} solves), the optimum of the problem with its strict-inequality "
+                   "margins rescaled (docs/solver.md, Benchmark: another solver decides)")
+        elif not met:
+            why = "the two optima differ: see the residuals of both solvers"
         out.append({"target": f"{r['row']}: same optimum as CVXPY + Clarabel (objective "
                               "1e-6, gamma 1e-5 relative, both certificates valid)",
                     "value": r["objective_rel_diff"], "bound": 1e-6, "met": bool(met),
@@ -140,7 +155,8 @@ def _targets(results: list[dict]) -> list[dict]:
                     "measured": f"objective {r['objective_rel_diff']:.2g}, gamma "
                                 f"{r['gamma_rel_diff']:.2g} relative; certificates "
                                 f"{'valid' if valid else 'NOT all valid'}; Clarabel "
-                                f"{cells['CLARABEL'].get('n_solves')} solve(s)"})
+                                f"{cells['CLARABEL'].get('n_solves')} solve(s)",
+                    "why": why})
     return out
 
 

@@ -2,9 +2,10 @@
 
 Captures the problem ``hinfwalk.design`` builds (``rate=None``), then solves it once with
 :func:`hinfwalk.design.backends.native.solve` and splits each iteration into forming the
-Schur complement, its Cholesky factorization, the triangular solves and the rest (NT
-scaling, operators, step lengths), in CPU time (robust on a shared machine) and wall
-time. JSON on stdout.
+Schur complement (with its equilibration), its Cholesky factorization (the solver's own
+counts ``schur_time_s``, ``factor_time_s``), the triangular solves and the rest (NT
+scaling, operators, step lengths, correctors), in wall time (the solves also in CPU
+time). JSON on stdout.
 
     python benchmarks/bench_native_large.py [--model talos-full] [--methods hinf robust]
 """
@@ -48,7 +49,7 @@ def _capture(model_name: str, method: str):
 def _profile(pb) -> dict:
     from hinfwalk.design.backends import native
 
-    acc = {"schur": [0.0, 0.0, 0], "potrf": [0.0, 0.0, 0], "potrs": [0.0, 0.0, 0]}
+    acc = {"solves": [0.0, 0.0, 0]}
 
     def timed(key, f):
         def g(*a, **k):
@@ -60,30 +61,28 @@ def _profile(pb) -> dict:
             return r
         return g
 
-    saved = (native.Compiled.schur_batched, native.Compiled.schur, native._potrf,
-             native._potrs, native.scipy.linalg.cho_factor, native.scipy.linalg.cho_solve)
-    native.Compiled.schur_batched = timed("schur", saved[0])
-    native.Compiled.schur = timed("schur", saved[1])
-    native._potrf = timed("potrf", saved[2])
-    native._potrs = timed("potrs", saved[3])
-    native.scipy.linalg.cho_factor = timed("potrf", saved[4])
-    native.scipy.linalg.cho_solve = timed("potrs", saved[5])
+    saved = native._chol_solve
+    native._chol_solve = timed("solves", saved)
     try:
         cp_ = native.compile_problem(pb)
         w, c = time.perf_counter(), time.process_time()
         res = native.solve(cp_)
         wall, cpu = time.perf_counter() - w, time.process_time() - c
     finally:
-        (native.Compiled.schur_batched, native.Compiled.schur, native._potrf, native._potrs,
-         native.scipy.linalg.cho_factor, native.scipy.linalg.cho_solve) = saved
+        native._chol_solve = saved
     it = max(res.iterations, 1)
-    per = {k: {"wall_ms": 1e3 * v[0] / it, "cpu_ms": 1e3 * v[1] / it, "calls": v[2] / it}
-           for k, v in acc.items()}
-    per["rest"] = {"wall_ms": 1e3 * (wall - sum(v[0] for v in acc.values())) / it,
-                   "cpu_ms": 1e3 * (cpu - sum(v[1] for v in acc.values())) / it}
+    # forming (with the equilibration) and factoring the Schur complement: the solver's
+    # own wall-clock counts (NativeResult.schur_time_s, factor_time_s)
+    per = {"schur": {"wall_ms": 1e3 * res.schur_time_s / it},
+           "factor": {"wall_ms": 1e3 * res.factor_time_s / it},
+           "solves": {"wall_ms": 1e3 * acc["solves"][0] / it,
+                      "cpu_ms": 1e3 * acc["solves"][1] / it, "calls": acc["solves"][2] / it}}
+    per["rest"] = {"wall_ms": 1e3 * (wall - res.schur_time_s - res.factor_time_s
+                                     - acc["solves"][0]) / it}
     return {"N": cp_.N, "cones": [cn.d for cn in cp_.cones], "status": res.status,
-            "iterations": res.iterations, "objective": res.objective,
-            "solve_wall_s": wall, "solve_cpu_s": cpu, "per_iteration": per,
+            "iterations": res.iterations, "single_iterations": res.single_iterations,
+            "objective": res.objective, "solve_wall_s": wall, "solve_cpu_s": cpu,
+            "per_iteration": per,
             "residuals": {k: float(v) for k, v in res.residuals.items()},
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
 
@@ -98,8 +97,9 @@ def main(argv: list[str] | None = None) -> int:
         r = {"model": args.model, "method": method, **_profile(_capture(args.model, method))}
         pi = r["per_iteration"]
         print(f"{args.model} {method}: N {r['N']}, {r['iterations']} it, solve "
-              f"{r['solve_wall_s']:.2f} s wall / {r['solve_cpu_s']:.2f} s CPU; per iteration "
-              "(CPU ms) " + ", ".join(f"{k} {v['cpu_ms']:.0f}" for k, v in pi.items()),
+              f"{r['solve_wall_s']:.2f} s wall / {r['solve_cpu_s']:.2f} s CPU "
+              f"({r['single_iterations']} iterations single precision); per iteration "
+              "(wall ms) " + ", ".join(f"{k} {v['wall_ms']:.0f}" for k, v in pi.items()),
               flush=True)
         out.append(r)
     print(json.dumps({"benchmark": "native_large", "results": out}, indent=1))
