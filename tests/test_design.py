@@ -342,21 +342,28 @@ def test_docs_design_numbers():
             assert not stable_1khz and np.abs(poles).max() > 4e3, method
 
 
-def test_native_design_does_not_import_cvxpy():
-    """CVXPY (~1 s and ~40 MB of import) is loaded only where a CVXPY solver is asked
-    for: a native design in a fresh interpreter leaves it unimported; asking for
-    Clarabel imports it (the control that the check can see an import)."""
+def _fresh_design(then: str) -> list[str]:
+    """Run ``then`` in a fresh interpreter after importing the design API and the flat
+    quadruped as ``m`` (warnings off); the words it printed last."""
     import subprocess
 
     code = ("import sys, warnings; warnings.simplefilter('ignore');"
             "from hinfwalk.design.api import design;"
             "from hinfwalk.model.flat_quadruped import flat_quadruped_model;"
-            "m = flat_quadruped_model(); design(m, 'robust', rate=None);"
-            "a = 'cvxpy' in sys.modules; design(m, 'hinf', rate=None, solver='CLARABEL');"
-            "print(a, 'cvxpy' in sys.modules)")
+            "m = flat_quadruped_model();" + then)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=120)
-    assert out.stdout.split()[-2:] == ["False", "True"], out.stdout + out.stderr
+    return (out.stdout.strip().splitlines() or [""])[-1].split()
+
+
+def test_native_design_does_not_import_cvxpy():
+    """CVXPY (~1 s and ~40 MB of import) is loaded only where a CVXPY solver is asked
+    for: a native design in a fresh interpreter leaves it unimported; asking for
+    Clarabel imports it (the control that the check can see an import)."""
+    got = _fresh_design("design(m, 'robust', rate=None); a = 'cvxpy' in sys.modules;"
+                        "design(m, 'hinf', rate=None, solver='CLARABEL');"
+                        "print(a, 'cvxpy' in sys.modules)")
+    assert got == ["False", "True"]
 
 
 def test_design_does_not_import_the_worst_case_search():
@@ -364,19 +371,12 @@ def test_design_does_not_import_the_worst_case_search():
     certificate needs ``analysis.norms``) leaves the worst-case search and
     scipy.optimize unimported; asking the package for ``worst_case`` imports it (the
     control). Every name of ``__all__`` resolves to its submodule's object."""
-    import subprocess
-
-    code = ("import sys, warnings; warnings.simplefilter('ignore');"
-            "from hinfwalk.design.api import design;"
-            "from hinfwalk.model.flat_quadruped import flat_quadruped_model;"
-            "design(flat_quadruped_model(), 'hinf', rate=None);"
-            "a = 'hinfwalk.analysis.worstcase' in sys.modules;"
-            "b = 'scipy.optimize' in sys.modules;"
-            "import hinfwalk.analysis as an; an.worst_case;"
-            "print(a, b, 'hinfwalk.analysis.worstcase' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, timeout=120)
-    assert out.stdout.split()[-3:] == ["False", "False", "True"], out.stdout + out.stderr
+    got = _fresh_design("design(m, 'hinf', rate=None);"
+                        "a = 'hinfwalk.analysis.worstcase' in sys.modules;"
+                        "b = 'scipy.optimize' in sys.modules;"
+                        "import hinfwalk.analysis as an; an.worst_case;"
+                        "print(a, b, 'hinfwalk.analysis.worstcase' in sys.modules)")
+    assert got == ["False", "False", "True"]
     import importlib
 
     import hinfwalk.analysis as an
