@@ -395,7 +395,7 @@ def test_schur_in_place_upper_triangle_equals_assembled(monkeypatch, rows):
     Lc, info = native._potrf(M.T, lower=1, overwrite_a=1, clean=0)
     assert info == 0  # (every coordinate enters an LMI with a random V: M > 0)
     v = rng.normal(size=cp_.N)
-    x = native._potrs(Lc, v, lower=1)[0]
+    x = native._chol_solve(Lc, v)  # (the solver's solve with it)
     np.testing.assert_allclose(Mb @ x, v, atol=1e-8 * np.abs(Mb).max() * np.abs(x).max())
 
 

@@ -730,7 +730,7 @@ def _scale_upper(M: np.ndarray, d: np.ndarray, rows: int = 256) -> None:
         blk /= d[None, r0:]
 
 
-_potrf, _potrs = scipy.linalg.lapack.get_lapack_funcs(("potrf", "potrs"), dtype=np.float64)
+_potrf = scipy.linalg.lapack.get_lapack_funcs("potrf", dtype=np.float64)
 _spotrf = scipy.linalg.lapack.get_lapack_funcs("potrf", dtype=np.float32)
 _dsymv = scipy.linalg.blas.get_blas_funcs("symv", dtype=np.float64)
 _TRSV = {np.dtype(np.float64): scipy.linalg.blas.get_blas_funcs("trsv", dtype=np.float64),
