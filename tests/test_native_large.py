@@ -331,3 +331,21 @@ def test_schur_and_factor_times_are_parts_of_the_solve(monkeypatch):
         assert r.schur_time_s + r.factor_time_s < r.solve_time_s
     rc = native.solve(pb, engine="compiled")
     assert rc.engine == "compiled" and rc.schur_time_s == rc.factor_time_s == 0.0
+
+
+def test_single_precision_ends_where_the_dual_residual_stops_falling(monkeypatch):
+    """Infeasible gain bounds: the iteration heads for a certificate, where the
+    residuals normalized by tau stay large and single precision alone would stay on and
+    stall ``||A^* z||``. The dual-residual test (MIXED_FALL) ends the single-precision
+    phase: the certificate in at most two iterations more than in double precision.
+    Negative control: without the test (MIXED_FALL = None) the same certificates take
+    over ten iterations more (measured 37-44 against 19-26)."""
+    pbs = [_random_problem("max_gain", seed) for seed in (13, 14, 24)]
+    dbl = _batched(pbs, monkeypatch, MIXED_ABOVE=0.0)
+    mix = _batched(pbs, monkeypatch, MIXED_ABOVE=1e-3)
+    off = _batched(pbs, monkeypatch, MIXED_ABOVE=1e-3, MIXED_FALL=None)
+    for r0, r1, r2 in zip(dbl, mix, off, strict=True):
+        assert r0.status == r1.status == r2.status == "infeasible"
+        assert 0 < r1.single_iterations < r1.iterations
+        assert r1.iterations <= r0.iterations + 2
+        assert r2.iterations >= r0.iterations + 10

@@ -127,6 +127,14 @@ MIXED_RTOL = 1e-4
 #: A single-precision direction whose step is shorter than this is not taken: the
 #: iteration is redone in double precision.
 MIXED_MIN_STEP = 0.1
+#: A step ``a`` along an exact direction lowers the dual residual to
+#: ``(1 - a (1 - sigma)) rx``; after a single-precision one at least this fraction of
+#: that fall is due, else the later iterations are in double precision (None: no such
+#: test). It ends the single-precision phase where the iterate heads for a certificate of
+#: infeasibility (the residuals normalized by tau stay large there, and single precision
+#: stalls ||A^* z||): on 320 random problems forced through this path, iterations to
+#: the same answer were +11..+70 on 18 of them without it, +5 and +17 on two with it.
+MIXED_FALL: float | None = 0.5
 
 
 @dataclass
@@ -1014,6 +1022,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
     single = MIXED_ABOVE > 0  # single-precision factorizations still allowed (monotone)
     n_single = 0
     t_schur = t_factor = 0.0  # seconds forming / factoring the Schur complement
+    rx_due = None  # after a single-precision step: the dual residual it had to reach
 
     x, s, z, tau, kap = _start(cp_, warm)
 
@@ -1028,6 +1037,10 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
         xHx = float(x @ hx)
         rx = hx - Atz + c * tau
         rz = [S - F - Cc * tau for S, F, Cc in zip(s, Ax, C0, strict=True)]
+        nrx = float(np.linalg.norm(rx))
+        if rx_due is not None and nrx > rx_due:
+            single = False  # the single factor's direction did not reduce it (MIXED_ABOVE)
+        rx_due = None
         C0z = sum(float(np.sum(Cc * Z)) for Cc, Z in zip(C0, z, strict=True))
         cx = float(c @ x)
         rt = kap + cx + C0z + xHx / tau
@@ -1210,7 +1223,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
             rhs = np.column_stack(
                 [c + GTap(C0t), -rx + GTap([Y + R for Y, R in zip(ys_of(rc_a), rzt, strict=True)])])
             both = sol(rhs)
-            if fac[0].dtype == np.float32:
+            if fac is not None and fac[0].dtype == np.float32:
                 # the single factor's solve checked on the double (equilibrated) matrix
                 if _upper_residual(Mbuf, both * dg[:, None], rhs / dg[:, None]) > MIXED_RTOL:
                     single = False
@@ -1330,12 +1343,17 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 d, al = nd, al_c
                 n_corr += 1
             a = min(1.0, STEP * al)
-            if fac[0].dtype == np.float32 and a < MIXED_MIN_STEP:
-                # a short step along a single-precision direction: the iteration is
-                # redone in double precision (from the same point)
-                single = False
-                n_single -= 1
-                continue
+            if fac is not None and fac[0].dtype == np.float32:
+                if a < MIXED_MIN_STEP:
+                    # a short step along a single-precision direction: the iteration is
+                    # redone in double precision (from the same point)
+                    single = False
+                    n_single -= 1
+                    continue
+                # the step lowers rx to (1 - a (1 - sigma)) rx with an exact direction:
+                # at least half of that fall is due (else double from then on)
+                if MIXED_FALL is not None:
+                    rx_due = (1.0 - MIXED_FALL * a * (1.0 - sigma)) * nrx
         # the step's ds from the primal equation ds - A dx - C0 dtau = -(1 - sigma) rz
         # (every corrector's r2 is 0; the primal residual then falls by the step to
         # rounding), dz = rti dz~ rti^T
