@@ -694,6 +694,12 @@ class NativeResult:
     engine : str
         ``"compiled"`` or ``"python"``: the iteration that produced it (see ``engine``
         of :func:`solve`).
+    single_iterations : int
+        Iterations whose direction came from a single-precision factorization of the
+        Schur complement (large problems, :data:`MIXED_ABOVE`).
+    schur_time_s, factor_time_s : float
+        Seconds spent forming (with its equilibration) and factoring the Schur
+        complement (the numpy loop; 0 from the compiled one).
     """
 
     status: str
