@@ -136,7 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True)
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--quick", action="store_true", help="reduced run (under a minute)")
-    r.add_argument("--solver", default=None, help="SDP solver of every design (default Clarabel)")
+    r.add_argument("--solver", default=None,
+                   help="SDP solver of every design (default: native, CLARABEL as fallback; "
+                   "Table 2 solves the hinf and robust designs with both)")
     r.add_argument(
         "--skip",
         nargs="+",
