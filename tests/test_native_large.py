@@ -224,6 +224,57 @@ def test_upper_residual_reads_the_upper_triangle_only():
     assert native._upper_residual(buf, y, b) == pytest.approx(want, rel=1e-10)
     assert native._upper_residual(buf, y, M @ y) < 1e-13
 
+    # the weighted residual is the equilibrated system's: (W M W) (y / w) - W b
+    w = np.exp(rng.uniform(-3, 3, size=n))
+    Ms = w[:, None] * M * w[None, :]
+    want_w = max(np.linalg.norm(Ms @ (y[:, j] / w) - w * b[:, j]) / np.linalg.norm(w * b[:, j])
+                 for j in range(2))
+    assert native._upper_residual(buf, y, b, w) == pytest.approx(want_w, rel=1e-10)
+    # negative control: the unweighted residual is another number here
+    assert abs(want_w - want) > 1e-2 * want
+
+
+def test_upper_to_single_equilibrates_the_upper_triangle():
+    """``_upper_to_single`` writes ``diag(d) M diag(d)`` in float32 on the upper triangle
+    (what ``spotrf`` reads of the C-ordered buffer), over several row blocks, reading
+    only the upper triangle of ``M`` (NaN below it); the factor of its result solves the original
+    system through the equilibration, as the solver uses it."""
+    rng = np.random.default_rng(2)
+    n = 45
+    A = rng.normal(size=(n, n))
+    d = np.exp(rng.uniform(-4, 4, size=n))
+    M = (A @ A.T + n * np.eye(n)) / d[:, None] / d[None, :]  # badly scaled, SPD
+    buf = np.triu(M) + np.tril(np.full((n, n), np.nan), -1)  # lower triangle unread
+    dinv = 1.0 / np.sqrt(np.diag(M))
+    out = np.zeros((n, n), dtype=np.float32)
+    native._upper_to_single(buf, dinv, out, rows=8)
+    want = dinv[:, None] * M * dinv[None, :]
+    iu = np.triu_indices(n)
+    np.testing.assert_allclose(out[iu], want[iu], rtol=1e-6)
+    np.testing.assert_allclose(np.diag(out), 1.0, rtol=1e-6)
+    L, info = native._spotrf(out.T, lower=1, overwrite_a=0, clean=0)
+    assert info == 0
+    b = rng.normal(size=n)
+    y = native._chol_solve(np.asfortranarray(L), b / (1.0 / dinv)) / (1.0 / dinv)
+    assert np.linalg.norm(M @ y - b) / np.linalg.norm(b) < 1e-4
+    # negative control: the unscaled matrix in single precision is another matrix
+    assert np.abs(np.triu(M.astype(np.float32)) - np.triu(out)).max() > 1.0
+
+
+def test_min_eig_reads_the_lower_triangle():
+    """``_min_eig`` (one eigenvalue by syevr) against the full ``eigvalsh``, on matrices
+    whose strict upper triangle is garbage (``eigvalsh`` reads the lower one)."""
+    rng = np.random.default_rng(4)
+    for d in (1, 2, 7, 60):
+        G = rng.normal(size=(d, d))
+        X = np.tril(G) + np.tril(G, -1).T
+        Y = X.copy()
+        Y[np.triu_indices(d, 1)] = 50.0
+        want = np.linalg.eigvalsh(X)[0]
+        assert native._min_eig(Y) == pytest.approx(want, abs=1e-12 * (1 + abs(want)))
+        if d > 1:  # negative control: the upper triangle would give another number
+            assert abs(np.linalg.eigvalsh(Y, UPLO="U")[0] - want) > 1e-3
+
 
 def _batched(pbs, monkeypatch, **consts):
     monkeypatch.setattr(native, "BATCHED_N", 0)

@@ -698,8 +698,9 @@ class NativeResult:
         Iterations whose direction came from a single-precision factorization of the
         Schur complement (large problems, :data:`MIXED_ABOVE`).
     schur_time_s, factor_time_s : float
-        Seconds spent forming (with its equilibration) and factoring the Schur
-        complement (the numpy loop; 0 from the compiled one).
+        Seconds spent forming (with its equilibration, or the equilibrated
+        single-precision copy of large problems) and factoring the Schur complement
+        (the numpy loop; 0 from the compiled one).
     """
 
     status: str
@@ -717,8 +718,9 @@ class NativeResult:
     #: iterations whose Newton direction came from a single-precision factorization
     #: of the Schur complement (large problems, see :data:`MIXED_ABOVE`)
     single_iterations: int = 0
-    #: seconds spent forming (with its equilibration) and factoring the Schur
-    #: complement (the numpy loop; 0 from the compiled one)
+    #: seconds spent forming (with its equilibration, or the equilibrated
+    #: single-precision copy of large problems) and factoring the Schur complement
+    #: (the numpy loop; 0 from the compiled one)
     schur_time_s: float = 0.0
     factor_time_s: float = 0.0
 
@@ -734,14 +736,17 @@ def _nt(s: np.ndarray, z: np.ndarray):
     return r, rti, lam
 
 
-def _scale_upper(M: np.ndarray, d: np.ndarray, rows: int = 256) -> None:
-    """``M <- diag(d)^-1 M diag(d)^-1`` on the upper triangle (and diagonal), in place."""
+def _upper_to_single(M: np.ndarray, dinv: np.ndarray, out: np.ndarray,
+                     rows: int = 128) -> None:
+    """``out <- diag(dinv) M diag(dinv)`` in single precision, on the upper triangle
+    (and diagonal) of the C-ordered ``M`` only (all that ``potrf`` reads of it): one pass
+    over half of ``M``, by blocks of ``rows`` rows scaled in double precision."""
     N = M.shape[0]
     for r0 in range(0, N, rows):
         r1 = min(N, r0 + rows)
-        blk = M[r0:r1, r0:]
-        blk /= d[r0:r1, None]  # (rows, then columns: the rounding of M / d_i / d_j)
-        blk /= d[None, r0:]
+        blk = M[r0:r1, r0:] * dinv[r0:r1, None]
+        blk *= dinv[None, r0:]
+        out[r0:r1, r0:] = blk
 
 
 _potrf = scipy.linalg.lapack.get_lapack_funcs("potrf", dtype=np.float64)
@@ -769,14 +774,21 @@ def _chol_solve(L: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.column_stack([one(v[:, j]) for j in range(v.shape[1])])
 
 
-def _upper_residual(Mu: np.ndarray, y: np.ndarray, b: np.ndarray) -> float:
-    """``max_j ||M y_j - b_j|| / ||b_j||`` with ``M`` given by the upper triangle of the
-    C-ordered ``Mu`` (the lower one of its Fortran-ordered transpose)."""
+def _upper_residual(Mu: np.ndarray, y: np.ndarray, b: np.ndarray,
+                    w: np.ndarray | None = None) -> float:
+    """``max_j ||w (M y_j - b_j)|| / ||w b_j||`` with ``M`` given by the upper triangle of
+    the C-ordered ``Mu`` (the lower one of its Fortran-ordered transpose) and ``w`` a
+    positive weight per row (default 1). With ``w = 1 / sqrt(diag M)`` it is the residual
+    of the Jacobi-equilibrated system ``(W M W) (y / w) = w b``."""
     worst = 0.0
     for j in range(y.shape[1]):
-        nb = float(np.linalg.norm(b[:, j]))
-        r = float(np.linalg.norm(_dsymv(1.0, Mu.T, y[:, j], lower=1) - b[:, j]))
-        worst = max(worst, r / nb if nb > 0 else r)
+        r = _dsymv(1.0, Mu.T, y[:, j], lower=1) - b[:, j]
+        bj = b[:, j]
+        if w is not None:
+            r, bj = r * w, bj * w
+        nb = float(np.linalg.norm(bj))
+        nr = float(np.linalg.norm(r))
+        worst = max(worst, nr / nb if nb > 0 else nr)
     return worst
 
 
@@ -946,10 +958,26 @@ def _centrality_rhs(lam: np.ndarray, dst: np.ndarray, dzt: np.ndarray, a: float,
     return (Q * t) @ Q.T
 
 
-def _max_step(lam: np.ndarray, dtil: np.ndarray) -> float:
-    """Largest ``a`` with ``diag(lam) + a dtil >= 0``."""
+_SYEVR = scipy.linalg.lapack.get_lapack_funcs("syevr", dtype=np.float64)
+
+
+def _min_eig(X: np.ndarray) -> float:
+    """Smallest eigenvalue of the symmetric ``X`` (its lower triangle, as ``eigvalsh``
+    reads it), by LAPACK ``syevr`` for that one eigenvalue: measured 1.7 against 2.7 ms
+    for all of them at order 211, 0.12 against 0.19 ms at 52."""
+    w, _, _, _, info = _SYEVR(X.T, compute_v=0, range="I", il=1, iu=1, lower=0)
+    if info != 0:  # (not seen; the full decomposition as the fallback)
+        return float(np.linalg.eigvalsh(X)[0])
+    return float(w[0])
+
+
+def _max_step(lam: np.ndarray, dtil: np.ndarray, one: bool = False) -> float:
+    """Largest ``a`` with ``diag(lam) + a dtil >= 0`` (``one``: from the smallest
+    eigenvalue alone, :func:`_min_eig`, as the large problems do; else from ``eigvalsh``,
+    the rounding the small problems' tests and compiled kernel were measured with)."""
     isq = 1.0 / np.sqrt(lam)
-    e = np.linalg.eigvalsh(isq[:, None] * dtil * isq[None, :])[0]
+    X = isq[:, None] * dtil * isq[None, :]
+    e = _min_eig(X) if one else float(np.linalg.eigvalsh(X)[0])
     return math.inf if e >= 0 else -1.0 / e
 
 
@@ -1127,7 +1155,11 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
             t_factor += time.perf_counter() - t_fac0
         else:
             # large: M formed into one reused buffer (upper triangle), factored in place
-            # (in single precision far from the optimum, see MIXED_ABOVE)
+            # (in single precision far from the optimum, see MIXED_ABOVE). Only the
+            # single-precision copy is equilibrated (its range; scaled while it is
+            # made): Cholesky in double is unaffected by a diagonal scaling (its
+            # rounding errors scale with it, van der Sluis), and the pass over M cost
+            # ~9 ms an iteration at order 3047.
             single = single and max(pres, dres) > MIXED_ABOVE
             shift = 0.0
             for step in (0.0, 1e-13, 1e-10):
@@ -1135,21 +1167,27 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 Mbuf = cp_.schur_batched(Vs, out=Mbuf, full=False)
                 dM = Mbuf.diagonal().copy()
                 dg = np.sqrt(np.maximum(dM, 1e-30 * max(1.0, float(np.max(dM)))))
-                _scale_upper(Mbuf, dg)  # Jacobi equilibration before Cholesky
                 shift += step
-                Mbuf.reshape(-1)[:: N + 1] += shift
-                t_fac0 = time.perf_counter()
-                t_schur += t_fac0 - t_in
+                if shift:  # relative to the diagonal: + shift I after equilibration
+                    Mbuf.reshape(-1)[:: N + 1] += shift * dg * dg
                 # the upper triangle of the C-ordered M is the lower one of M^T
-                if blas is not None:
-                    blas.many()
                 info = 1
                 if single:
                     if M32 is None:
                         M32 = np.empty((N, N), dtype=np.float32)
-                    np.copyto(M32, Mbuf)  # (Mbuf kept: the check, or double if need be)
+                    # (Mbuf kept: the check, or double if need be)
+                    _upper_to_single(Mbuf, 1.0 / dg, M32)
+                    t_fac0 = time.perf_counter()
+                    t_schur += t_fac0 - t_in
+                    if blas is not None:
+                        blas.many()
                     Lc, info = _spotrf(M32.T, lower=1, overwrite_a=1, clean=0)
                     single = info == 0
+                else:
+                    t_fac0 = time.perf_counter()
+                    t_schur += t_fac0 - t_in
+                    if blas is not None:
+                        blas.many()
                 if info != 0:
                     Lc, info = _potrf(Mbuf.T, lower=1, overwrite_a=1, clean=0)
                 if blas is not None:
@@ -1178,7 +1216,9 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 w = scipy.linalg.solve_triangular(Rq, v, trans="T", check_finite=False)
                 return scipy.linalg.solve_triangular(Rq, w, check_finite=False)
             if batched:
-                dgv = dg if v.ndim == 1 else dg[:, None]
+                if fac[0].dtype == np.float64:  # (factor of M itself)
+                    return _chol_solve(fac[0], v)
+                dgv = dg if v.ndim == 1 else dg[:, None]  # (of the equilibrated M)
                 return _chol_solve(fac[0], v / dgv) / dgv
             return scipy.linalg.cho_solve(fac, v / dg, check_finite=False) / dg
 
@@ -1231,7 +1271,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
             both = sol(rhs)
             if fac is not None and fac[0].dtype == np.float32:
                 # the single factor's solve checked on the double (equilibrated) matrix
-                if _upper_residual(Mbuf, both * dg[:, None], rhs / dg[:, None]) > MIXED_RTOL:
+                if _upper_residual(Mbuf, both, rhs, 1.0 / dg) > MIXED_RTOL:
                     single = False
                     t_fac0 = time.perf_counter()
                     if blas is not None:
@@ -1305,7 +1345,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 lam = nts[k][2]
                 for dt in (dst[k], dzt[k]):
                     if cap is None or not _pd_at(lam, dt, a):
-                        a = min(a, _max_step(lam, dt))
+                        a = min(a, _max_step(lam, dt, batched))
             if dtau < 0:
                 a = min(a, -tau / dtau)
             if dkap < 0:
