@@ -616,3 +616,94 @@ def test_discrete_time_schur_form_described_and_solved():
     bad = native.solve(pb)
     assert bad.status == "infeasible"
     _check_certificate(pb, bad)
+
+
+def _fq_problem(robust: bool) -> Problem:
+    """Problem (14) / (21) of the flat quadruped, as the design states it."""
+    from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+    m = flat_quadruped_model()
+    unc = m.uncertainty if robust else None
+    sc = Scaling.for_model(m.A_r, m.B, m.A_rho, m.C, unc)
+    As, Bs, Rs, Cs, us = sc.scale_data(m.A_r, m.B, m.A_rho, m.C, unc)
+    return brl_problem(As, Bs, Rs, Cs, us, sc, robust=robust, alpha=1.0, beta=1e-3,
+                       max_cond=1e3)
+
+
+def test_cold_start_scale_of_the_problem(monkeypatch):
+    """Problems (14) / (21) start from ``z = BRL_START_SCALE I``; a problem without a
+    scale from ``z = I`` when small and from ``Z0_LARGE I`` when large."""
+    from hinfwalk.design import problem as problem_mod
+
+    pb = _fq_problem(False)
+    assert pb.start_scale == problem_mod.BRL_START_SCALE == 100.0
+    cp_ = native.compile_problem(pb)
+    assert native.cold_scale(cp_) == 100.0
+    _, s, z, tau, kap = native._start(cp_, None)
+    assert all(np.array_equal(Z, 100.0 * np.eye(Z.shape[0])) for Z in z)
+    assert all(np.array_equal(S, np.eye(S.shape[0])) for S in s) and tau == kap == 1.0
+    plain = native.compile_problem(dataclasses.replace(pb, start_scale=None))
+    assert native.cold_scale(plain) == 1.0  # (N = 47 < Z0_LARGE_N)
+    assert all(np.array_equal(Z, np.eye(Z.shape[0])) for Z in native._start(plain, None)[2])
+    monkeypatch.setattr(native, "Z0_LARGE_N", 10)
+    assert native.cold_scale(plain) == native.Z0_LARGE
+
+
+@pytest.mark.parametrize("robust", [False, True])
+def test_start_scale_same_optimum_fewer_iterations(robust):
+    """The flat quadruped's problem from ``z = 100 I`` and from ``z = I``: the same
+    optimum (1e-7), in fewer iterations (measured 22 -> 16 hinf, 25 -> 18 robust)."""
+    pb = _fq_problem(robust)
+    big = native.solve(pb)
+    one = native.solve(dataclasses.replace(pb, start_scale=None))
+    assert big.status == one.status == "optimal"
+    assert abs(big.objective - one.objective) <= 1e-7 * abs(one.objective)
+    assert big.iterations < one.iterations, (big.iterations, one.iterations)
+
+
+def test_cold_start_without_a_verdict_is_solved_again_from_identity(monkeypatch):
+    """A cold start from ``z0 = 100`` that ends without a verdict (forced here) is solved
+    once more from ``z = I``: its answer, both solves' iterations, a message saying so.
+    Negative controls: where the second solve has no verdict either, the first result
+    is returned; a warm start is not repeated."""
+    pb = _fq_problem(False)
+    real = native._solve_from
+    seen: list[float] = []
+
+    def first_fails(cp_, *, z0, **kw):
+        seen.append(z0)
+        res = real(cp_, z0=z0, **kw)
+        if z0 != 1.0:
+            res.status, res.message = "failed", "forced"
+        return res
+
+    monkeypatch.setattr(native, "_solve_from", first_fails)
+    res = native.solve(pb)
+    assert seen == [100.0, 1.0]
+    want = real(native.compile_problem(pb), z0=1.0, tol=native.DEFAULT_TOL,
+                tol_feas=native.DEFAULT_TOL_FEAS, max_iter=100, warm=None, verbose=False,
+                qr_size=None, engine="auto", t0=0.0)
+    assert res.status == "optimal"
+    assert abs(res.objective - want.objective) <= 1e-12 * abs(want.objective)
+    first = real(native.compile_problem(pb), z0=100.0, tol=native.DEFAULT_TOL,
+                 tol_feas=native.DEFAULT_TOL_FEAS, max_iter=100, warm=None,
+                 verbose=False, qr_size=None, engine="auto", t0=0.0)
+    assert res.iterations == want.iterations + first.iterations
+    assert "solved again from z0 = 1" in res.message
+    # negative control: both solves without a verdict -> the first one is returned
+    seen.clear()
+
+    def both_fail(cp_, *, z0, **kw):
+        seen.append(z0)
+        res = real(cp_, z0=z0, **kw)
+        res.status, res.message = "failed", f"forced at {z0:g}"
+        return res
+
+    monkeypatch.setattr(native, "_solve_from", both_fail)
+    res = native.solve(pb)
+    assert seen == [100.0, 1.0] and res.message == "forced at 100"
+    # negative control: a warm start is not repeated
+    seen.clear()
+    monkeypatch.setattr(native, "_solve_from", first_fails)
+    res = native.solve(pb, warm=want)
+    assert seen == [100.0] and res.status == "failed"

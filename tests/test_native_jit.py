@@ -38,8 +38,13 @@ def _agree(pb, warm_py=None, warm_c=None):
     assert rc.status == rp.status, (rp.status, rc.status, rp.message, rc.message)
     # rounding decides a few iterations where the iteration nears REFINE_BELOW or a
     # stall (measured: equal on the flat quadruped, <= 1 on 47 of 48 random problems,
-    # 3 on one max_pole instance)
-    assert abs(rc.iterations - rp.iterations) <= 3, (rp.iterations, rc.iterations)
+    # 3 on one max_pole instance). Where both ended on a stall and returned their best
+    # iterate, rounding also picks which stall rule ends them, and when: max_gain seed 3
+    # stopped at 26 ("no progress in 4 iterations") and 22 ("step too short"), the same
+    # objective to 1e-10; there the points are compared, not the iteration counts
+    stalled = all("best iterate within the acceptance" in r.message for r in (rp, rc))
+    if not stalled:
+        assert abs(rc.iterations - rp.iterations) <= 3, (rp.iterations, rc.iterations)
     if rp.status == "optimal":
         assert abs(rc.objective - rp.objective) <= OBJ_RTOL * max(1.0, abs(rp.objective))
         # the compiled point is an optimum by its own KKT conditions, recomputed from

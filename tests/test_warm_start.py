@@ -34,9 +34,19 @@ def test_warm_start_same_optimum_fewer_iterations(model, method):
     ov_c, ov_w = cold.extra["objective_value"], warm.extra["objective_value"]
     assert abs(ov_w - ov_c) <= 1e-7 * max(1.0, abs(ov_c))
     assert warm.gamma == pytest.approx(cold.gamma, rel=2e-5)
-    # fewer iterations (measured 22 -> 12 hinf, 28 -> 17 robust)
-    assert warm.solver.iterations < cold.solver.iterations - 3, (
+    # no more iterations (measured 15 -> 12 hinf, 18 -> 17 robust; from the cold start's
+    # z = I, before problems (14) / (21) started from z = 100 I, 22 -> 12 and 28 -> 17:
+    # the warm start's count is the same, the cold one fell)
+    assert warm.solver.iterations <= cold.solver.iterations, (
         warm.solver.iterations, cold.solver.iterations)
+    if method == "hinf":
+        # a closer neighbour (alpha x 1.1): clearly fewer (measured 16 -> 11)
+        cold1 = design(model, method, rate=None, alpha=1.1)
+        warm1 = design(model, method, rate=None, alpha=1.1, warm_start=first)
+        assert warm1.solver.iterations < cold1.solver.iterations - 3, (
+            warm1.solver.iterations, cold1.solver.iterations)
+        assert abs(warm1.extra["objective_value"] - cold1.extra["objective_value"]) <= (
+            1e-7 * abs(cold1.extra["objective_value"]))
     # the same problem again: the warm start is nearly at the optimum (measured 3)
     again = design(model, method, rate=None, warm_start=first)
     assert again.solver.iterations <= first.solver.iterations // 2

@@ -218,6 +218,10 @@ class Problem:
         ``[(var, beta, L, R)]``: ``sum beta ||L X R||_F^2``.
     constant
         A constant added to the objective (reported values only).
+    start_scale
+        The scale ``z0`` of the LMI multipliers at the native solver's cold start
+        (``z_j = z0 I``), where the family's optimal multipliers are known to be large;
+        ``None``: the solver's default. Read by the native solver only.
     """
 
     name: str
@@ -226,6 +230,7 @@ class Problem:
     linear: dict[str, Any] = field(default_factory=dict)
     quadratic: list[tuple[str, float, np.ndarray, np.ndarray]] = field(default_factory=list)
     constant: float = 0.0
+    start_scale: float | None = None
 
     def var(self, name: str, shape: tuple[int, int] = (1, 1), kind: str = "scalar") -> str:
         if any(v.name == name for v in self.variables):
@@ -345,6 +350,17 @@ def torque_bound_specs(Lu, u_max, n: int, *, var: str = "U", pvar: str = "P") ->
             for i in range(m)]
 
 
+#: Cold-start multiplier scale of problems (14) / (21) (:attr:`Problem.start_scale`). In
+#: the normalized units of :class:`~hinfwalk.design.scaling.Scaling` their optimal LMI
+#: multipliers are large; measured from ``z0 = 1`` (native solver, compiled iteration),
+#: iterations: flat quadruped hinf 22 -> 16, robust 25 -> 18, robust with ``max_gain``
+#: 30 -> 25; go2 hinf 22 -> 18, robust 20 -> 19; talos hinf 24 -> 18, robust 27 -> 22
+#: (same optima to 5e-9). Not set for the sampled-loop (D7) and observer problems: there
+#: ``z0 = 100`` took as many iterations or more (sampled flat quadruped robust 28 -> 30,
+#: with ``max_gain = 500`` 28 -> 31).
+BRL_START_SCALE = 100.0
+
+
 def brl_problem(
     As, Bs, Rs, Cs, us, sc: Scaling, *, robust: bool, alpha: float, beta: float,
     max_gain: float | None = None, max_torque: np.ndarray | None = None,
@@ -366,7 +382,7 @@ def brl_problem(
     Tm, Sm = np.diag(T), np.diag(S)
     name = ("problem (21) (robust H-infinity, LMI (15))" if robust
             else "problem (14) (H-infinity, LMI (13))")
-    pb = Problem(name)
+    pb = Problem(name, start_scale=BRL_START_SCALE)
     pb.var("P", (n, n), "symmetric")
     pb.var("U", (m, n), "full")
     pb.var("gamma")

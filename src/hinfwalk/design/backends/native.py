@@ -68,15 +68,14 @@ REDUCED_TOL = 1e-5
 TOL_INFEAS = 1e-4
 #: Largest ``N * sum d_j^2`` (scaled-operator entries) solved through QR.
 QR_SIZE = 4_000_000
-#: Cold start ``x = 0, s_j = I, z_j = z0 I, tau = kappa = 1`` with ``z0 = 1``, or
-#: ``z0 = Z0_LARGE`` for problems of at least ``Z0_LARGE_N`` coordinates. In the
-#: normalized units of the designs (:class:`~hinfwalk.design.scaling.Scaling`) the
-#: optimal multipliers of the LMIs are large (from ``z = I`` the iterates' ``tau`` falls
-#: to ~1e-4 on talos-full): ``z0 = 100`` measured 40 -> 27 iterations on talos-full hinf
-#: and 47 -> 33 on robust (same optimum to 1e-9). It also saves 5-30 % of the iterations
-#: on the small designs (flat quadruped, go2, talos), but makes the badly scaled
-#: sampled-loop problems stall earlier (flat quadruped robust at 1 kHz: objective
-#: 1.7e-5 off Clarabel's instead of 1e-7): the small problems keep ``z0 = 1``.
+#: Cold start ``x = 0, s_j = I, z_j = z0 I, tau = kappa = 1`` (:func:`cold_scale`):
+#: ``z0`` the problem's ``start_scale`` where it has one (problems (14) / (21): 100, see
+#: :data:`~hinfwalk.design.problem.BRL_START_SCALE`), else ``Z0_LARGE`` for problems of
+#: at least ``Z0_LARGE_N`` coordinates, else 1. In the normalized units of the designs
+#: (:class:`~hinfwalk.design.scaling.Scaling`) the optimal multipliers of the LMIs are
+#: large (from ``z = I`` the iterates' ``tau`` falls to ~1e-4 on talos-full): ``z0 =
+#: 100`` measured 40 -> 27 iterations on talos-full hinf and 47 -> 33 on robust (same
+#: optimum to 1e-9). The sampled-loop and observer problems, small, keep ``z0 = 1``.
 Z0_LARGE = 100.0
 Z0_LARGE_N = 1000
 #: From this many coordinates on, the Schur complement is formed by
@@ -1018,6 +1017,31 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
     engine = engine or os.environ.get("HINFWALK_NATIVE_ENGINE", "auto")
     if engine not in ("auto", "python", "compiled"):
         raise ValueError(f"engine must be 'auto', 'python' or 'compiled', got {engine!r}")
+    z0 = cold_scale(cp_)
+    kw = dict(tol=tol, tol_feas=tol_feas, max_iter=max_iter, warm=warm, verbose=verbose,
+              qr_size=qr_size, engine=engine, t0=t0)
+    res = _solve_from(cp_, z0=z0, **kw)
+    if (warm is None and z0 != 1.0 and cp_.N < Z0_LARGE_N
+            and res.status not in ("optimal", "infeasible", "unbounded")):
+        # a cold start from the problem's larger multiplier scale that ended without a
+        # verdict: once more from z = I. Measured on 1600 random problems (14) / (21)
+        # with bounds, 200 per family, where Clarabel has an answer: z0 = 100 alone
+        # ended inaccurate on 19, z = I alone on 13, the two in turn on 11 (a small
+        # problem's second solve costs milliseconds)
+        again = _solve_from(cp_, z0=1.0, **kw)
+        if again.status in ("optimal", "infeasible", "unbounded"):
+            again.iterations += res.iterations
+            again.message = (f"{again.message}; " if again.message else "") + (
+                f"solved again from z0 = 1 after the cold start from z0 = {z0:g} ended "
+                f"{res.status} ({res.iterations} iterations, counted)")
+            return again
+    return res
+
+
+def _solve_from(cp_: Compiled, *, z0: float, tol: float, tol_feas: float, max_iter: int,
+                warm: NativeResult | None, verbose: bool, qr_size: int | None,
+                engine: str, t0: float) -> NativeResult:
+    """One solve of :func:`solve` (its engine choice), cold starts from ``z0``."""
     # (the compiled kernel's size rule stays below BATCHED_N: a large problem on "auto"
     # does not import numba, ~0.25 s)
     if engine == "compiled" or (engine == "auto" and not verbose and cp_.N < BATCHED_N):
@@ -1026,13 +1050,13 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
         if engine == "compiled" or native_jit.prefer(cp_):
             return native_jit.solve(cp_, tol=tol, tol_feas=tol_feas, max_iter=max_iter,
                                     warm=warm, qr_size=QR_SIZE if qr_size is None else qr_size,
-                                    t0=t0)
+                                    t0=t0, z0=z0)
     blas = _BlasThreads() if cp_.N >= BATCHED_N else None
     if blas is not None:
         blas.few()
     try:
         return _solve_loop(cp_, tol=tol, tol_feas=tol_feas, max_iter=max_iter, warm=warm,
-                           verbose=verbose, qr_size=qr_size, t0=t0, blas=blas)
+                           verbose=verbose, qr_size=qr_size, t0=t0, blas=blas, z0=z0)
     finally:
         if blas is not None:
             blas.restore()
@@ -1040,9 +1064,10 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
 
 def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 warm: NativeResult | None, verbose: bool, qr_size: int | None, t0: float,
-                blas: _BlasThreads | None) -> NativeResult:
+                blas: _BlasThreads | None, z0: float | None = None) -> NativeResult:
     """The iteration of :func:`solve` (numpy); ``blas`` (large problems) switches the
-    BLAS threads around the factorization."""
+    BLAS threads around the factorization; ``z0``: the cold start's multiplier scale
+    (default :func:`cold_scale`)."""
     cones = cp_.cones
     nu = sum(cn.d for cn in cones)
     c, N = cp_.c, cp_.N
@@ -1058,7 +1083,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
     t_schur = t_factor = 0.0  # seconds forming / factoring the Schur complement
     rx_due = None  # after a single-precision step: the dual residual it had to reach
 
-    x, s, z, tau, kap = _start(cp_, warm)
+    x, s, z, tau, kap = _start(cp_, warm, z0)
 
     status, msg = "failed", "iteration limit"
     it = 0
@@ -1430,9 +1455,19 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
     return out
 
 
-def _start(cp_: Compiled, warm: NativeResult | None):
-    """Initial ``(x, s, z, tau, kappa)``: the identities, or ``warm``'s solution pushed
-    into the interior."""
+def cold_scale(cp_: Compiled) -> float:
+    """The multiplier scale ``z0`` of a cold start: the problem's
+    :attr:`~hinfwalk.design.problem.Problem.start_scale`, else ``Z0_LARGE`` from
+    ``Z0_LARGE_N`` coordinates on, else 1."""
+    hint = getattr(cp_.problem, "start_scale", None)
+    if hint is not None:
+        return float(hint)
+    return Z0_LARGE if cp_.N >= Z0_LARGE_N else 1.0
+
+
+def _start(cp_: Compiled, warm: NativeResult | None, z0: float | None = None):
+    """Initial ``(x, s, z, tau, kappa)``: the identities (``z`` times ``z0``, default
+    :func:`cold_scale`), or ``warm``'s solution pushed into the interior."""
     cones, N = cp_.cones, cp_.N
     if warm is not None and warm.status == "optimal" and len(warm.s) == len(cp_.problem.lmis) \
             and warm.x.shape == (N,) and all(
@@ -1448,7 +1483,7 @@ def _start(cp_: Compiled, warm: NativeResult | None):
     else:
         x = np.zeros(N)
         s = [np.eye(cn.d) for cn in cones]
-        z0 = Z0_LARGE if N >= Z0_LARGE_N else 1.0
+        z0 = cold_scale(cp_) if z0 is None else z0
         z = [z0 * np.eye(cn.d) for cn in cones]
         tau, kap = 1.0, 1.0
     return x, s, z, tau, kap

@@ -233,9 +233,11 @@ def _unflat(buf: np.ndarray, cp_: _nat.Compiled) -> list[np.ndarray]:
 
 
 def solve(cp_: _nat.Compiled, *, tol: float, tol_feas: float, max_iter: int,
-          warm: _nat.NativeResult | None, qr_size: int, t0: float) -> _nat.NativeResult:
+          warm: _nat.NativeResult | None, qr_size: int, t0: float,
+          z0: float | None = None) -> _nat.NativeResult:
     """:func:`native.solve <hinfwalk.design.backends.native.solve>` through the
-    compiled kernel (called by it; same arguments, same result).
+    compiled kernel (called by it; same arguments, same result; ``z0`` the cold start's
+    multiplier scale, default ``native.cold_scale``).
 
     Where the kernel reaches the point at which the Python path factors the scaled
     operator by QR, the problem is solved again from the start by the Python path.
@@ -243,7 +245,7 @@ def solve(cp_: _nat.Compiled, *, tol: float, tol_feas: float, max_iter: int,
     if not AVAILABLE:
         raise ImportError("the compiled native engine needs numba (pip install numba)")
     P = pack(cp_)
-    x, s, z, tau, kap = _nat._start(cp_, warm)
+    x, s, z, tau, kap = _nat._start(cp_, warm, z0)
     fits = cp_.N * sum(cn.d**2 for cn in cp_.cones) <= qr_size
     prm = np.array([tol, tol_feas, float(max_iter), _nat.TOL_INFEAS, float(_nat.STALL),
                     _nat.STEP, float(_nat.REFINE), _nat.REFINE_BELOW, 1.0 if fits else 0.0])
@@ -252,8 +254,9 @@ def solve(cp_: _nat.Compiled, *, tol: float, tol_feas: float, max_iter: int,
         out = _kernel(P, np.array(x, float), _flat(s), _flat(z), float(tau), float(kap), prm)
     (code, it, x, s, z, tau, kap, res, bscore, bx, bs, bz, bres, bit) = out
     if code == _QR:
-        return _nat.solve(cp_, tol=tol, tol_feas=tol_feas, max_iter=max_iter, warm=warm,
-                          qr_size=qr_size, engine="python")
+        return _nat._solve_from(cp_, z0=_nat.cold_scale(cp_) if z0 is None else z0,
+                                tol=tol, tol_feas=tol_feas, max_iter=max_iter, warm=warm,
+                                verbose=False, qr_size=qr_size, engine="python", t0=t0)
     names = ("primal", "dual", "gap", "gap_rel", "pobj", "dobj")
     best = (bscore, bx, _unflat(bs, cp_), _unflat(bz, cp_),
             dict(zip(names, map(float, bres), strict=True)), int(bit))
