@@ -980,6 +980,10 @@ def _max_step(lam: np.ndarray, dtil: np.ndarray, one: bool = False) -> float:
     return math.inf if e >= 0 else -1.0 / e
 
 
+#: The statuses that answer the problem (a cold start ending otherwise may be repeated).
+_VERDICTS = ("optimal", "infeasible", "unbounded")
+
+
 def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
           tol_feas: float = DEFAULT_TOL_FEAS, max_iter: int = 100,
           warm: NativeResult | None = None, verbose: bool = False,
@@ -1021,15 +1025,14 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
     kw = dict(tol=tol, tol_feas=tol_feas, max_iter=max_iter, warm=warm, verbose=verbose,
               qr_size=qr_size, engine=engine, t0=t0)
     res = _solve_from(cp_, z0=z0, **kw)
-    if (warm is None and z0 != 1.0 and cp_.N < Z0_LARGE_N
-            and res.status not in ("optimal", "infeasible", "unbounded")):
+    if warm is None and z0 != 1.0 and cp_.N < Z0_LARGE_N and res.status not in _VERDICTS:
         # a cold start from the problem's larger multiplier scale that ended without a
         # verdict: once more from z = I. Measured on 1600 random problems (14) / (21)
         # with bounds, 200 per family, where Clarabel has an answer: z0 = 100 alone
         # ended inaccurate on 19, z = I alone on 13, the two in turn on 11 (a small
         # problem's second solve costs milliseconds)
         again = _solve_from(cp_, z0=1.0, **kw)
-        if again.status in ("optimal", "infeasible", "unbounded"):
+        if again.status in _VERDICTS:
             again.iterations += res.iterations
             again.message = (f"{again.message}; " if again.message else "") + (
                 f"solved again from z0 = 1 after the cold start from z0 = {z0:g} ended "
