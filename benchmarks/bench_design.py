@@ -208,6 +208,31 @@ def _lapack_floor(sizes: list[int], N: int, reps: int = 200) -> float | None:
     return (time.perf_counter() - t0) / reps
 
 
+#: The machine-speed probe timed before and after the designs of a cell (:func:`_calibrate`).
+CALIBRATION = "best of 3 of 20 x (Cholesky of a 200 x 200 matrix + SVD of a 60 x 60 one)"
+
+
+def _calibrate(rng=None) -> float:
+    """Seconds of a fixed dense workload (:data:`CALIBRATION`), timed before a cell's
+    designs and after them: the machine's speed at the time of the cell. On a shared
+    machine whose speed comes and goes by phases of tens of seconds, a cell whose
+    calibration is well above the others' ran in a slow phase."""
+    import numpy as np
+
+    rng = np.random.default_rng(0) if rng is None else rng
+    G = rng.standard_normal((200, 200))
+    S = G @ G.T + 200 * np.eye(200)
+    B = rng.standard_normal((60, 60))
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(20):
+            np.linalg.cholesky(S)
+            np.linalg.svd(B)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def _model(name: str):
     if name == "flat-quadruped":
         from hinfwalk.model.flat_quadruped import flat_quadruped_model
@@ -233,7 +258,7 @@ def _cell(row: str, solver: str, runs: int, budget: float) -> dict:
     out: dict = {"row": row, "model": model_name, "method": method, "options": opts,
                  "solver": solver, "n_active": model.n_active, "n_input": model.n_input,
                  "n_static": model.n_static}
-    walls, solves, iters = [], [], []
+    walls, solves, iters, calib = [], [], [], []
     ctrl = None
     seen: dict = {}  # the native solver's last problem and result (where its time goes)
     if solver == "native":
@@ -247,6 +272,7 @@ def _cell(row: str, solver: str, runs: int, budget: float) -> dict:
             return res
 
         native.solve = spy
+    calib.append(_calibrate())  # (before the cell's designs and after them, not between)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
@@ -262,6 +288,7 @@ def _cell(row: str, solver: str, runs: int, budget: float) -> dict:
                 iters.append(ctrl.solver.iterations)
         except Exception as exc:  # noqa: BLE001 - record and go on
             out["error"] = f"{type(exc).__name__}: {str(exc)[:300]}"
+    calib.append(_calibrate())
     if not walls and ctrl is not None:  # only the warm-up fitted in the budget
         walls, solves, iters = ([ctrl.solver.wall_time_s], [ctrl.solver.solve_time_s],
                                 [ctrl.solver.iterations])
@@ -277,6 +304,7 @@ def _cell(row: str, solver: str, runs: int, budget: float) -> dict:
             gamma=ctrl.gamma, objective=ctrl.extra.get("objective_value"),
             hinf_norm=ctrl.certificate.hinf_norm, valid=bool(ctrl.certificate.valid),
         )
+    out["calibration_ms"] = {"before": 1e3 * calib[0], "after": 1e3 * calib[1]}
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     if seen:
         native.solve = real
@@ -327,9 +355,12 @@ def main(argv: list[str] | None = None) -> int:
             cell["cell_wall_s"] = time.perf_counter() - t0
             cells[solver] = cell
             med = cell.get("wall_time_s", {}).get("median")
+            cal = cell.get("calibration_ms")
             print(f"{row:20s} {solver:9s} " + (f"median {med:.4f} s, solve "
                   f"{cell['solve_time_s']['median']:.4f} s, {cell.get('iterations')} it, "
                   f"{cell.get('peak_rss_mb', 0):.0f} MB, valid {cell.get('valid')}"
+                  + (f", calibration {cal['before']:.2f} / {cal['after']:.2f} ms"
+                     if cal else "")
                   if med is not None else f"-- {cell.get('error', '')[:120]}"),
                   file=sys.stderr, flush=True)
         row_out = {"row": row, "cells": cells}
@@ -350,6 +381,8 @@ def main(argv: list[str] | None = None) -> int:
            "blas_threads_env": {k: os.environ.get(k) for k in (
                "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")},
            "native_engine_env": os.environ.get("HINFWALK_NATIVE_ENGINE"),
+           "calibration": CALIBRATION + ", before and after the designs of each cell "
+                          "(calibration_ms)",
            "results": results, "targets": _targets(results)}
     for t in out["targets"]:
         print(f"{'met    ' if t['met'] else 'MISSED '} {t['target']}: {t['value']:.4g}"
