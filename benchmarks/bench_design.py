@@ -212,14 +212,14 @@ def _lapack_floor(sizes: list[int], N: int, reps: int = 200) -> float | None:
 CALIBRATION = "best of 3 of 20 x (Cholesky of a 200 x 200 matrix + SVD of a 60 x 60 one)"
 
 
-def _calibrate(rng=None) -> float:
+def _calibrate() -> float:
     """Seconds of a fixed dense workload (:data:`CALIBRATION`), timed before a cell's
     designs and after them: the machine's speed at the time of the cell. On a shared
     machine whose speed comes and goes by phases of tens of seconds, a cell whose
     calibration is well above the others' ran in a slow phase."""
     import numpy as np
 
-    rng = np.random.default_rng(0) if rng is None else rng
+    rng = np.random.default_rng(0)
     G = rng.standard_normal((200, 200))
     S = G @ G.T + 200 * np.eye(200)
     B = rng.standard_normal((60, 60))
