@@ -618,8 +618,9 @@ def test_discrete_time_schur_form_described_and_solved():
     _check_certificate(pb, bad)
 
 
-def _fq_problem(robust: bool) -> Problem:
-    """Problem (14) / (21) of the flat quadruped, as the design states it."""
+def _fq_problem(robust: bool, **kw) -> Problem:
+    """Problem (14) / (21) of the flat quadruped, as the design states it (``kw``: more
+    bounds)."""
     from hinfwalk.model.flat_quadruped import flat_quadruped_model
 
     m = flat_quadruped_model()
@@ -627,7 +628,7 @@ def _fq_problem(robust: bool) -> Problem:
     sc = Scaling.for_model(m.A_r, m.B, m.A_rho, m.C, unc)
     As, Bs, Rs, Cs, us = sc.scale_data(m.A_r, m.B, m.A_rho, m.C, unc)
     return brl_problem(As, Bs, Rs, Cs, us, sc, robust=robust, alpha=1.0, beta=1e-3,
-                       max_cond=1e3)
+                       max_cond=1e3, **kw)
 
 
 def test_cold_start_scale_of_the_problem(monkeypatch):

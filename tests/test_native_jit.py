@@ -14,12 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_native import CASES, FAMILIES, _check_certificate, _kkt, _random_problem
+from test_native import CASES, FAMILIES, _check_certificate, _fq_problem, _kkt, _random_problem
 
 from hinfwalk.design.backends import native, native_jit
-from hinfwalk.design.problem import brl_problem
-from hinfwalk.design.scaling import Scaling
-from hinfwalk.model.flat_quadruped import flat_quadruped_model
 
 pytestmark = pytest.mark.skipif(not native_jit.AVAILABLE, reason="numba not installed")
 
@@ -61,15 +58,6 @@ def _agree(pb, warm_py=None, warm_c=None):
         assert a.shape == b.shape
     assert sorted(rc.values) == sorted(rp.values)
     return rp, rc
-
-
-def _fq_problem(robust: bool, **kw):
-    m = flat_quadruped_model()
-    unc = m.uncertainty if robust else None
-    sc = Scaling.for_model(m.A_r, m.B, m.A_rho, m.C, unc)
-    As, Bs, Rs, Cs, us = sc.scale_data(m.A_r, m.B, m.A_rho, m.C, unc)
-    return brl_problem(As, Bs, Rs, Cs, us, sc, robust=robust, alpha=1.0, beta=1e-3,
-                       max_cond=1e3, **kw)
 
 
 @pytest.mark.parametrize(("robust", "kw"), [(False, {}), (True, {}),
