@@ -1,4 +1,4 @@
-"""Command-line interface: ``hinfwalk model|design|simulate|analyze|schedule|reproduce``.
+"""Command-line interface: ``hinfwalk model|design|simulate|analyze|schedule|gait|reproduce``.
 
 Thin: parses arguments, calls the library (``hinfwalk.commands.<verb>.run``),
 turns a :class:`~hinfwalk.errors.HinfwalkError` into a one-line message and exit
@@ -131,6 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--out", required=True, help="output folder")
 
     _schedule_parser(sub, d)
+    _gait_parser(sub)
 
     r = sub.add_parser("reproduce", help="run every experiment of the paper and write a report")
     r.add_argument("--out", required=True)
@@ -187,6 +188,20 @@ def _schedule_parser(sub, design_parser: argparse.ArgumentParser) -> None:
             g._add_action(action)
             shared.append(action.dest)
     g.set_defaults(design_options=shared)
+
+
+def _gait_parser(sub) -> None:
+    """``hinfwalk gait``: a periodic reference gait (gait.json, trajectory.npz)."""
+    g = sub.add_parser("gait", help="a periodic reference gait (gait.json, trajectory.npz)")
+    g.add_argument("robot", help="built-in quadruped on point feet (go2, solo12, anymal, ...)")
+    g.add_argument("--gait", default="trot", choices=["trot", "crawl"])
+    g.add_argument("--speed", type=float, help="forward speed [m/s] (trot 0.3, crawl 0.1)")
+    g.add_argument("--period", type=float, help="gait period [s] (trot 0.5, crawl 1.6)")
+    g.add_argument("--duty", type=float, help="duty factor (trot 0.6, crawl 0.85)")
+    g.add_argument("--step-height", type=float, default=0.06, help="swing height [m]")
+    g.add_argument("--rate", type=float, default=1000.0, help="knots per second (default 1000)")
+    g.add_argument("--mu", type=float, default=0.8, help="friction coefficient (default 0.8)")
+    g.add_argument("--out", required=True, help="output folder")
 
 
 def main(argv: list[str] | None = None) -> int:
