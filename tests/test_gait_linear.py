@@ -22,6 +22,18 @@ from hinfwalk.gait.reference import gait_robot  # noqa: E402
 NV = 18
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _one_blas_thread():
+    """Small matrices: one BLAS thread is faster, and fair to a shared machine."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - an optional speed-up only
+        yield
+        return
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
 @pytest.fixture(scope="module")
 def setup():
     g = generate_gait("go2", "trot", rate=100.0)

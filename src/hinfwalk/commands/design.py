@@ -41,6 +41,12 @@ def _fmt(x: float) -> str:
 def run(args) -> int:
     from hinfwalk.design.api import design
 
+    if getattr(args, "gait", None):
+        from hinfwalk.commands.design_periodic import run_periodic
+
+        return run_periodic(args)
+    if args.model is None:
+        raise InputError("give --model (a model.json or a built-in name) or --gait (a gait folder)")
     model = load(args.model)
     scale = getattr(args, "uncertainty_scale", None)
     if scale is not None:

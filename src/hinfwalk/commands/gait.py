@@ -33,6 +33,13 @@ def _figure(g, path: Path) -> None:
 
 
 def run(args) -> int:
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):  # small matrices: one thread is faster
+        return _run(args)
+
+
+def _run(args) -> int:
     g = generate_gait(
         args.robot,
         args.gait,

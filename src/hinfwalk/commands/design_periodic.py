@@ -1,0 +1,119 @@
+"""``hinfwalk design --gait G --method clqr|hinf --out DIR``: periodic gains along a gait.
+
+Writes ``DIR/controller.json`` (the usual keys, with ``K`` and the closed loop of the
+first knot's phase, plus ``"periodic"`` and ``certificate.periodic``) and ``DIR/gains.npz``
+(per knot: ``K`` on the active states, ``K_u`` on the held torque, the bases ``N``/``M``
+of ``dx = N r + M rho``, and the reference ``t, q, v, u``). The law, one sample late:
+``u[k+1] = u_ref[k+1] + K_k r[k] + K_u,k (u[k] - u_ref[k])``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hinfwalk import _progress
+from hinfwalk._io import dumps, write_atomic
+from hinfwalk.design import periodic as per
+from hinfwalk.design.types import Certificate, Controller, SolverInfo, StateSpace
+from hinfwalk.errors import CertificateError
+from hinfwalk.gait.linear import linearize_gait
+from hinfwalk.gait.reference import load_gait
+
+
+def _pad(mats: list, rows: int, cols: int) -> np.ndarray:
+    out = np.zeros((len(mats), rows, cols))
+    for k, m in enumerate(mats):
+        out[k, : m.shape[0], : m.shape[1]] = m
+    return out
+
+
+def run_periodic(args) -> int:
+    """Periodic gains along the gait ``args.gait`` (one BLAS thread: the matrices are small)."""
+    from threadpoolctl import threadpool_limits
+
+    per.check_method(args.method)
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run(args)
+
+
+def _run(args) -> int:
+    t0 = time.perf_counter()
+    g = load_gait(args.gait)
+    _progress.say(f"design: linearizing the {g.gait} at {g.knots} knots")
+    lin = linearize_gait(g)
+    t_lin = time.perf_counter() - t0
+    plant = per.periodic_plant(lin)
+    t1 = time.perf_counter()
+    if args.method == "clqr":
+        P, K, sweeps = per.periodic_dlqr(plant)
+        info = {"sweeps": sweeps}
+        gamma = math.nan
+    else:
+        gamma, K, P, info = per.periodic_hinf(plant, progress=_progress.say)
+    t_syn = time.perf_counter() - t1
+    cert = per.periodic_certificate(plant, K)
+    if args.method == "clqr":
+        gamma = cert["lifted_hinf_norm"]  # as for CLQR at a pose: gamma is the exact norm
+    cert["gamma"] = float(gamma)
+    valid = cert["stable"] and (
+        cert["lifted_hinf_norm_lower"] <= gamma * (1 + cert["lifted_hinf_norm_rtol"]))
+    if not cert["stable"]:
+        raise CertificateError(
+            f"the periodic {args.method} gains do not stabilize the loop (Floquet radius "
+            f"{cert['floquet_radius']:.4g})"
+        )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    N = g.knots
+    n = lin.n_active
+    nmax, mmax = int(n.max()), int(lin.n_static.max())
+    np.savez(
+        out / "gains.npz",
+        K=_pad([Kk[:, : n[k]] for k, Kk in enumerate(K)], plant.nu, nmax),
+        K_u=np.array([Kk[:, n[k]:] for k, Kk in enumerate(K)]),
+        N=_pad(lin.N, lin.N[0].shape[0], nmax), M=_pad(lin.M, lin.M[0].shape[0], mmax),
+        n_active=n, n_static=lin.n_static, touchdown=lin.touchdown,
+        t=g.t, q=g.q, v=g.v, u=g.u, P0=P[0],
+    )
+    Phi = per.closed_loop_maps(plant, K)
+    mono = per.monodromy(Phi)
+    certificate = Certificate(
+        max_real_eig=float(math.log(max(cert["floquet_radius"], 1e-300)) / g.period),
+        hinf_norm=float(cert["lifted_hinf_norm"]), lmi_margin=math.nan,
+        cond_P=float(np.linalg.cond(P[0])), gamma=float(gamma), valid=bool(valid),
+        extra={"periodic": cert},
+    )
+    ctrl = Controller(
+        method=args.method, K=K[0][:, : n[0]], gamma=float(gamma), alpha=None, beta=None,
+        closed_loop=StateSpace(mono, np.zeros((mono.shape[0], 0)), np.zeros((0, mono.shape[0])),
+                               np.zeros((0, 0))),
+        certificate=certificate,
+        solver=SolverInfo(
+            name="periodic Riccati sweeps", status="optimal", solve_time_s=t_syn,
+            wall_time_s=time.perf_counter() - t0, iterations=int(info.get("sweeps", 0)),
+            n_variables=0, tried=["periodic Riccati sweeps"],
+        ),
+        model_name=f"{g.robot} {g.gait} (periodic)",
+        options={"Q": per.Q_WEIGHT, "R": per.R_WEIGHT, "gait": str(Path(args.gait))},
+        extra={"linearization_s": t_lin, "synthesis": info,
+               "closed_loop_is": "the monodromy over one period, from knot 0"},
+    )
+    data = ctrl.to_dict()
+    data["periodic"] = {
+        "rate_hz": g.rate, "period_s": g.period, "knots": N, "gains": "gains.npz",
+        "gait": str(Path(args.gait).resolve()),
+        "law": "u[k+1] = u_ref[k+1] + K_k r[k] + K_u,k (u[k] - u_ref[k]), r = N_k^T dx",
+    }
+    p = write_atomic(out / "controller.json", dumps(data))
+    print(
+        f"periodic {args.method} along the {g.robot} {g.gait} ({N} knots at {g.rate:g} Hz): "
+        f"gamma = {gamma:.5g}, lifted H-inf norm = {cert['lifted_hinf_norm']:.5g}, Floquet "
+        f"radius = {cert['floquet_radius']:.4f} (with the static states' update "
+        f"{cert['floquet_radius_with_static_states']:.4f}); linearization {t_lin:.2f} s, "
+        f"synthesis {t_syn:.2f} s, certificate {cert['certificate_time_s']:.2f} s -> {p}"
+    )
+    return 0

@@ -1,0 +1,321 @@
+"""Periodic gains along a gait: periodic DLQR and periodic H-infinity, with their certificates.
+
+The plant is the gait's sampled linearization (:mod:`hinfwalk.gait.linear`) with one
+sample of delay: per knot ``k`` the controller's state ``xi_k = [r_k; u_k]`` (the active
+states in that knot's coordinates and the torque deviation held over the period),
+
+    xi_{k+1} = F_k xi_k + G_k w_k + E_k rho_k,     w_k = u_{k+1} = K_k xi_k,
+    z_k = [sqrt(q) r_k; sqrt(r_w) w_k],
+
+with ``F_k = [[A_r, B], [0, 0]]``, ``G_k = [0; I]``, ``E_k = [A_rho; 0]`` and the static
+states ``rho_k`` (the stance feet's position errors, i.e. unknown terrain and footholds)
+as the disturbance. The dimensions change with the contact set, so the maps are
+rectangular at a switch. The weights are those of the library's DLQR (``Q = 2000 I`` on
+``r``, nothing on the held torque, ``R = 0.5 I`` on the next torque).
+
+* **Periodic DLQR** (:func:`periodic_dlqr`): the backward Riccati recursion swept over the
+  period until ``P_0`` repeats (each sweep costs ``O(N n^3)``; the sweeps converge at the
+  square of the closed loop's Floquet radius per period).
+* **Periodic H-infinity** (:func:`periodic_hinf`): for a fixed ``gamma`` the Riccati
+  recursion of the discrete H-infinity state-feedback game (inputs ``[w; rho]``, weight
+  ``diag(R, -gamma^2 I)``, condition ``gamma^2 I - E^T P E > 0`` at every knot), swept to
+  periodicity; ``gamma`` by bisection.
+* **Certificate** (:func:`periodic_certificate`): the Floquet radius (spectral radius of
+  the closed loop's monodromy over one period; also of the loop with the static states'
+  own update ``rho_{k+1} = S_r r_k + S_rho rho_k``), and the lifted H-infinity norm
+  ``rho -> z``: the exact l2 gain of the periodic loop, by bisection on the periodic
+  bounded-real Riccati recursion (the finite-horizon worst-case cost from ``X_N = 0``
+  converges iff ``gamma`` is above the norm).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hinfwalk.errors import InfeasibleError, InputError
+
+__all__ = [
+    "PeriodicPlant",
+    "periodic_plant",
+    "periodic_dlqr",
+    "periodic_hinf",
+    "periodic_certificate",
+    "closed_loop_maps",
+    "monodromy",
+    "lifted_gain_below",
+    "lifted_system",
+    "Q_WEIGHT",
+    "R_WEIGHT",
+]
+
+Q_WEIGHT = 2000.0
+R_WEIGHT = 0.5
+
+
+@dataclass
+class PeriodicPlant:
+    """Per-knot maps of the sampled loop with delay (module text); lists of length ``N``."""
+
+    F: list
+    G: list
+    E: list
+    C: list  #: z_k = C_k xi_k + D_k w_k
+    D: list
+    S: list  #: rho_{k+1} = S_k [xi_k; rho_k] (the static states' own update)
+    nu: int
+    rate: float
+
+    @property
+    def knots(self) -> int:
+        return len(self.F)
+
+    def dim(self, k: int) -> int:
+        """Dimension of ``xi_k``."""
+        return self.F[k % self.knots].shape[1]
+
+
+def periodic_plant(lin, *, q: float = Q_WEIGHT, r: float = R_WEIGHT) -> PeriodicPlant:
+    """The periodic plant of a :class:`~hinfwalk.gait.linear.GaitLinearization`."""
+    F, G, E, C, D, S = [], [], [], [], [], []
+    for k in range(lin.knots):
+        Fk, Gk, Ek = lin.augmented(k)
+        n0 = lin.A_r[k].shape[1]
+        nu = Gk.shape[1]
+        F.append(Fk)
+        G.append(Gk)
+        E.append(Ek)
+        Ck = np.zeros((n0 + nu, n0 + nu))
+        Ck[:n0, :n0] = np.sqrt(q) * np.eye(n0)
+        Dk = np.zeros((n0 + nu, nu))
+        Dk[n0:] = np.sqrt(r) * np.eye(nu)
+        C.append(Ck)
+        D.append(Dk)
+        S.append(np.hstack([lin.S_r[k], np.zeros((lin.S_r[k].shape[0], nu)), lin.S_rho[k]]))
+    return PeriodicPlant(F, G, E, C, D, S, nu, lin.rate)
+
+
+def _sweeps(plant, P_end, step, tol, max_sweeps, what):
+    """Backward sweeps of a Riccati ``step(k, P_{k+1}) -> (P_k, K_k)`` until ``P_0`` repeats."""
+    N = plant.knots
+    P_next = P_end
+    K = [None] * N
+    P = [None] * N
+    for sweep in range(1, max_sweeps + 1):
+        for k in range(N - 1, -1, -1):
+            P[k], K[k] = step(k, P_next)
+            P_next = P[k]
+        change = np.abs(P[0] - P_end).max() / max(1e-300, np.abs(P[0]).max())
+        if not np.all(np.isfinite(P[0])):
+            raise InfeasibleError(f"the {what} recursion diverged (sweep {sweep})")
+        if change < tol:
+            return P, K, sweep
+        P_end = P[0]
+    raise InfeasibleError(
+        f"the {what} recursion did not become periodic in {max_sweeps} sweeps (last relative "
+        f"change of P_0 {change:.2g}): the loop is not stabilizable along this gait"
+    )
+
+
+def periodic_dlqr(plant: PeriodicPlant, *, tol: float = 1e-10, max_sweeps: int = 400):
+    """Periodic DLQR: gains ``K_k`` (``w_k = K_k xi_k``), cost matrices ``P_k``, sweeps."""
+    QR = [(C.T @ C, D.T @ D, C.T @ D) for C, D in zip(plant.C, plant.D, strict=True)]
+
+    def step(k, Pn):
+        F, G = plant.F[k], plant.G[k]
+        Q, R, Sx = QR[k]
+        H = R + G.T @ Pn @ G
+        L = G.T @ Pn @ F + Sx.T
+        K = -np.linalg.solve(H, L)
+        P = Q + F.T @ Pn @ F + L.T @ K
+        return 0.5 * (P + P.T), K
+
+    n0 = plant.dim(0)
+    return _sweeps(plant, np.zeros((n0, n0)), step, tol, max_sweeps, "periodic DLQR")
+
+
+def _game(plant: PeriodicPlant, gamma: float, P_end, tol, max_sweeps):
+    """Periodic H-infinity game Riccati at ``gamma``: ``(P, K, sweeps)`` or InfeasibleError."""
+    g2 = gamma * gamma
+    nu = plant.nu
+
+    def step(k, Pn):
+        F, G, E, C, D = plant.F[k], plant.G[k], plant.E[k], plant.C[k], plant.D[k]
+        W = E.T @ Pn @ E
+        mr = W.shape[0]
+        if mr and np.linalg.eigvalsh(g2 * np.eye(mr) - W).min() <= 0:
+            raise InfeasibleError(f"gamma = {gamma:.6g}: gamma^2 I - E^T P E is not positive")
+        Bt = np.hstack([G, E])
+        Rt = np.zeros((nu + mr, nu + mr))
+        Rt[:nu, :nu] = D.T @ D
+        Rt[nu:, nu:] = -g2 * np.eye(mr)
+        St = np.hstack([C.T @ D, np.zeros((C.shape[1], mr))])
+        H = Rt + Bt.T @ Pn @ Bt
+        L = Bt.T @ Pn @ F + St.T
+        KK = -np.linalg.solve(H, L)
+        P = C.T @ C + F.T @ Pn @ F + L.T @ KK
+        P = 0.5 * (P + P.T)
+        if not np.all(np.isfinite(P)) or np.abs(P).max() > 1e14:
+            raise InfeasibleError(f"gamma = {gamma:.6g}: the game Riccati diverged")
+        return P, KK[:nu]
+
+    return _sweeps(plant, P_end, step, tol, max_sweeps, "H-infinity game")
+
+
+def periodic_hinf(plant: PeriodicPlant, *, rtol: float = 1e-3, gamma_max: float | None = None,
+                  tol: float = 1e-9, max_sweeps: int = 400, progress=None):
+    """Periodic H-infinity state feedback: the least ``gamma`` (to ``rtol``) and its gains.
+
+    Returns ``(gamma, K, P, info)``.
+    """
+    n0 = plant.dim(0)
+    zero = np.zeros((n0, n0))
+    if gamma_max is None:
+        _, Kl, _ = periodic_dlqr(plant)
+        gamma_max = 1.5 * periodic_certificate(plant, Kl, rtol=0.1)["lifted_hinf_norm"]
+    hi, lo = float(gamma_max), 0.0
+    try:
+        best = (hi, *_game(plant, hi, zero, tol, max_sweeps))
+    except InfeasibleError:
+        raise InfeasibleError(f"the periodic H-infinity game is infeasible at gamma = {hi:.4g}")\
+            from None
+    tries = 1
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi) if lo > 0 else 0.5 * hi
+        tries += 1
+        try:
+            res = _game(plant, mid, best[1][0], tol, max_sweeps)
+            hi, best = mid, (mid, *res)
+        except InfeasibleError:
+            lo = mid
+        if progress:
+            progress(f"periodic hinf: gamma in [{lo:.5g}, {hi:.5g}]")
+    gamma, P, K, sweeps = best
+    return gamma, K, P, {"bisection_steps": tries, "sweeps": sweeps, "gamma_lower": lo}
+
+
+# ---------------------------------------------------------------------------------------
+# the certificate
+
+
+def closed_loop_maps(plant: PeriodicPlant, K: list) -> list:
+    """``Phi_k = F_k + G_k K_k``."""
+    return [F + G @ Kk for F, G, Kk in zip(plant.F, plant.G, K, strict=True)]
+
+
+def monodromy(maps: list) -> np.ndarray:
+    """``Phi_{N-1} ... Phi_0``."""
+    M = np.eye(maps[0].shape[1])
+    for P in maps:
+        M = P @ M
+    return M
+
+
+def lifted_gain_below(plant: PeriodicPlant, K: list, gamma: float, *,
+                      max_sweeps: int = 2000, tol: float = 1e-10, start=None):
+    """Whether the l2 gain ``rho -> z`` of the periodic loop is below ``gamma``.
+
+    The worst-case cost over ``j`` periods from ``X_N = 0`` (bounded-real recursion) is
+    finite and increasing in ``j``; it converges iff ``gamma`` exceeds the gain of the
+    (stable) loop, and fails (``gamma^2 I - E^T X E`` not positive) otherwise. ``start``
+    (a fixed point at a larger ``gamma``, below this one's) warm-starts the recursion.
+    Returns the fixed point ``X_0``, or ``None`` when ``gamma`` is not above the gain.
+    """
+    Phi = closed_loop_maps(plant, K)
+    Cc = [C + D @ Kk for C, D, Kk in zip(plant.C, plant.D, K, strict=True)]
+    g2 = gamma * gamma
+    X = np.zeros((plant.dim(0),) * 2) if start is None else start
+    for _ in range(max_sweeps):
+        X0 = X
+        for k in range(plant.knots - 1, -1, -1):
+            E = plant.E[k]
+            W = g2 * np.eye(E.shape[1]) - E.T @ X @ E
+            if E.shape[1]:
+                try:
+                    cW = np.linalg.cholesky(W)
+                except np.linalg.LinAlgError:
+                    return None
+                L = np.linalg.solve(cW, E.T @ X @ Phi[k])
+                X = Phi[k].T @ X @ Phi[k] + Cc[k].T @ Cc[k] + L.T @ L
+            else:
+                X = Phi[k].T @ X @ Phi[k] + Cc[k].T @ Cc[k]
+            X = 0.5 * (X + X.T)
+            if not np.all(np.isfinite(X)) or np.abs(X).max() > 1e16:
+                return None
+        if np.abs(X - X0).max() <= tol * max(1e-300, np.abs(X).max()):
+            return X
+    return None
+
+
+def periodic_certificate(plant: PeriodicPlant, K: list, *, rtol: float = 1e-3) -> dict:
+    """Floquet radius (active loop and with the static states) and the lifted H-inf norm."""
+    t0 = time.perf_counter()
+    Phi = closed_loop_maps(plant, K)
+    mu = np.linalg.eigvals(monodromy(Phi))
+    radius = float(np.abs(mu).max())
+    full = []
+    for k in range(plant.knots):
+        m1 = plant.S[k].shape[0]
+        top = np.hstack([Phi[k], plant.E[k]])
+        full.append(np.vstack([top, plant.S[k]]) if m1 else top)
+    radius_full = float(np.abs(np.linalg.eigvals(monodromy(full))).max())
+    norm, lo = np.nan, np.nan
+    if radius < 1:
+        hi, X = 1.0, None
+        while (X := lifted_gain_below(plant, K, hi)) is None and hi < 1e12:
+            hi *= 2.0
+        lo = 0.0
+        while hi - lo > rtol * hi and X is not None:
+            mid = 0.5 * (lo + hi)
+            Xm = lifted_gain_below(plant, K, mid, start=X)
+            if Xm is not None:
+                hi, X = mid, Xm
+            else:
+                lo = mid
+        norm = hi
+    return {
+        "floquet_radius": radius,
+        "floquet_radius_with_static_states": radius_full,
+        "floquet_multipliers_abs_top": sorted(np.abs(mu).tolist(), reverse=True)[:6],
+        "lifted_hinf_norm": float(norm),
+        "lifted_hinf_norm_lower": float(lo) if radius < 1 else float("nan"),
+        "lifted_hinf_norm_rtol": rtol,
+        "stable": bool(radius < 1),
+        "certificate_time_s": time.perf_counter() - t0,
+    }
+
+
+def lifted_system(plant: PeriodicPlant, K: list):
+    """The loop lifted over one period: ``xi_N = A xi_0 + B rho``, ``Z = C xi_0 + D rho``.
+
+    ``rho`` stacks ``rho_0 .. rho_{N-1}``, ``Z`` stacks ``z_0 .. z_{N-1}`` (dense; for checks
+    on coarse gaits).
+    """
+    Phi = closed_loop_maps(plant, K)
+    Cc = [C + D @ Kk for C, D, Kk in zip(plant.C, plant.D, K, strict=True)]
+    N = plant.knots
+    m = [E.shape[1] for E in plant.E]
+    p = [C.shape[0] for C in Cc]
+    mo, po = np.concatenate([[0], np.cumsum(m)]), np.concatenate([[0], np.cumsum(p)])
+    n0 = plant.dim(0)
+    Cl = np.zeros((po[-1], n0))
+    Dl = np.zeros((po[-1], mo[-1]))
+    X = np.eye(n0)  # xi_k from xi_0
+    Y = np.zeros((n0, mo[-1]))  # xi_k from rho
+    for k in range(N):
+        Cl[po[k]:po[k + 1]] = Cc[k] @ X
+        Dl[po[k]:po[k + 1]] = Cc[k] @ Y
+        Y = Phi[k] @ Y
+        Y[:, mo[k]:mo[k + 1]] += plant.E[k]
+        X = Phi[k] @ X
+    return X, Y, Cl, Dl
+
+
+def check_method(method: str) -> None:
+    if method not in ("clqr", "hinf"):
+        raise InputError(
+            f"--gait supports --method clqr or hinf (got {method!r}); the robust periodic "
+            "design (per-knot uncertainty) is not available"
+        )

@@ -1,0 +1,187 @@
+"""Periodic gains along a gait and their certificates, each against an independent route."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from hinfwalk.errors import InputError
+from hinfwalk.model import robots
+
+try:
+    robots.robots_dir()
+except InputError:
+    pytest.skip('example-robot-data is not installed (pip install "hinfwalk[robots]")',
+                allow_module_level=True)
+
+from hinfwalk.design import periodic as per  # noqa: E402
+from hinfwalk.gait import generate_gait, save_gait  # noqa: E402
+from hinfwalk.gait.linear import linearize_gait  # noqa: E402
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _one_blas_thread():
+    """Small matrices: one BLAS thread is faster, and fair to a shared machine."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - an optional speed-up only
+        yield
+        return
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
+@pytest.fixture(scope="module")
+def case(tmp_path_factory):
+    g = generate_gait("go2", "trot", rate=50.0)  # 25 knots: coarse, for the algebra
+    folder = tmp_path_factory.mktemp("gait")
+    save_gait(g, folder)
+    plant = per.periodic_plant(linearize_gait(g))
+    P, K, _ = per.periodic_dlqr(plant)
+    return g, folder, plant, P, K
+
+
+def _simulate(maps, x0, periods):
+    x, norms = x0, [np.linalg.norm(x0)]
+    for _ in range(periods):
+        for M in maps:
+            x = M @ x
+        norms.append(np.linalg.norm(x))
+    return np.array(norms)
+
+
+def test_floquet_radius_is_the_growth_rate(case):
+    _, _, plant, _, K = case
+    rng = np.random.default_rng(0)
+    for gains, stable in ((K, True), ([0 * Kk for Kk in K], False)):  # open loop: control
+        c = per.periodic_certificate(plant, gains)
+        assert c["stable"] == stable
+        norms = _simulate(per.closed_loop_maps(plant, gains), rng.standard_normal(plant.dim(0)), 20)
+        rate = (norms[20] / norms[10]) ** 0.1
+        assert rate == pytest.approx(c["floquet_radius"], rel=0.05)
+        assert (norms[20] < norms[0]) == stable
+
+
+def _sweep(A, B, C, D, n=160):
+    """Peak of sigma_max(T(e^{j theta})) over [0, pi], from the eigenvalues of T^H T."""
+    CC, CD, DD = C.T @ C, C.T @ D, D.T @ D
+    eye = np.eye(A.shape[0])
+
+    def sigma(t):
+        RB = np.linalg.solve(np.exp(1j * t) * eye - A, B)
+        X = CD.T @ RB
+        TT = RB.conj().T @ CC @ RB + X + X.conj().T + DD
+        top = sla.eigh(TT, eigvals_only=True, subset_by_index=[TT.shape[0] - 1] * 2)
+        return float(np.sqrt(max(0.0, top[0])))
+
+    th = np.linspace(0, np.pi, n)
+    s = [sigma(t) for t in th]
+    i = int(np.argmax(s))
+    fine = np.linspace(th[max(i - 1, 0)], th[min(i + 1, n - 1)], 30)
+    sf = [sigma(t) for t in fine]
+    j = int(np.argmax(sf))
+    return sf[j], fine[j]
+
+
+def test_lifted_norm_against_a_sweep_and_a_worst_input(case):
+    _, _, plant, _, K = case
+    c = per.periodic_certificate(plant, K)
+    A, B, C, D = per.lifted_system(plant, K)
+    peak, th = _sweep(A, B, C, D)
+    assert c["lifted_hinf_norm_lower"] * (1 - 1e-3) <= peak <= c["lifted_hinf_norm"] * (1 + 1e-6)
+    # time domain: the worst input found, repeated over 150 periods through the per-knot maps
+    T = C @ np.linalg.solve(np.exp(1j * th) * np.eye(A.shape[0]) - A, B) + D
+    v = sla.eigh(T.conj().T @ T)[1][:, -1]  # the top right singular vector
+    if th < 1e-9:
+        v = sla.eigh(T.real.T @ T.real)[1][:, -1]
+    Phi = per.closed_loop_maps(plant, K)
+    Cc = [Ck + Dk @ Kk for Ck, Dk, Kk in zip(plant.C, plant.D, K, strict=True)]
+    m = np.cumsum([0] + [E.shape[1] for E in plant.E])
+    x = np.zeros(plant.dim(0))
+    ez = ed = 0.0
+    for j in range(150):
+        rho = (v * np.exp(1j * th * j)).real
+        for k in range(plant.knots):
+            d = rho[m[k]:m[k + 1]]
+            z = Cc[k] @ x
+            if j >= 50:  # after the transient
+                ez, ed = ez + z @ z, ed + d @ d
+            x = Phi[k] @ x + plant.E[k] @ d
+    lower = np.sqrt(ez / ed)
+    assert 0.97 * peak <= lower <= c["lifted_hinf_norm"] * (1 + 1e-6)
+    # negative controls: the bounded-real test fails just below the norm, passes above
+    assert per.lifted_gain_below(plant, K, 0.99 * c["lifted_hinf_norm_lower"]) is None
+    assert per.lifted_gain_below(plant, K, 1.01 * c["lifted_hinf_norm"]) is not None
+
+
+def _lifted_open_loop(plant):
+    """The open loop lifted over one period with the inputs w_0 .. w_{N-1} (for the DARE)."""
+    N, nu, n0 = plant.knots, plant.nu, plant.dim(0)
+    X, Y = np.eye(n0), np.zeros((n0, N * nu))
+    Cs, Ds = [], []
+    for k in range(N):
+        Dk = np.zeros((plant.C[k].shape[0], N * nu))
+        Dk[:, k * nu:(k + 1) * nu] = plant.D[k]
+        Cs.append(plant.C[k] @ X)
+        Ds.append(plant.C[k] @ Y + Dk)
+        Y = plant.F[k] @ Y
+        Y[:, k * nu:(k + 1) * nu] += plant.G[k]
+        X = plant.F[k] @ X
+    return X, Y, np.vstack(Cs), np.vstack(Ds)
+
+
+def test_periodic_dlqr_is_the_lifted_dare(case):
+    _, _, plant, P, K = case
+    A, B, C, D = _lifted_open_loop(plant)
+    Q, R, S = C.T @ C, D.T @ D, C.T @ D
+    X = sla.solve_discrete_are(A, B, Q, R, s=S)
+    KL = -np.linalg.solve(R + B.T @ X @ B, B.T @ X @ A + S.T)
+    assert np.abs(X - P[0]).max() <= 1e-6 * np.abs(X).max()
+    assert np.abs(KL[:plant.nu] - K[0]).max() <= 1e-6 * np.abs(K[0]).max()
+    # negative control: one backward sweep from zero (not periodic) is a different cost
+    one, _, _ = per._sweeps(plant, np.zeros_like(P[0]), lambda k, Pn: _dlqr_step(plant, k, Pn),
+                            np.inf, 1, "one sweep")
+    assert np.abs(one[0] - X).max() > 1e-3 * np.abs(X).max()
+
+
+def _dlqr_step(plant, k, Pn):
+    F, G, C, D = plant.F[k], plant.G[k], plant.C[k], plant.D[k]
+    H = D.T @ D + G.T @ Pn @ G
+    L = G.T @ Pn @ F + D.T @ C
+    Kk = -np.linalg.solve(H, L)
+    return C.T @ C + F.T @ Pn @ F + L.T @ Kk, Kk
+
+
+def test_periodic_hinf_beats_dlqr_and_meets_its_gamma(case):
+    _, _, plant, _, K = case
+    c_lqr = per.periodic_certificate(plant, K)
+    gamma, Kh, _, info = per.periodic_hinf(plant, gamma_max=1.2 * c_lqr["lifted_hinf_norm"])
+    c = per.periodic_certificate(plant, Kh)
+    assert c["stable"] and c["lifted_hinf_norm_lower"] <= gamma
+    # the exact norm of the H-infinity gains sits at gamma (to the bisections' tolerances)
+    assert c["lifted_hinf_norm"] == pytest.approx(gamma, rel=3e-3)
+    # negative control: the DLQR gains exceed this gamma
+    assert c_lqr["lifted_hinf_norm_lower"] > gamma
+    with pytest.raises(per.InfeasibleError):
+        per._game(plant, 0.98 * info["gamma_lower"], np.zeros((plant.dim(0),) * 2), 1e-9, 400)
+
+
+def test_design_cli_writes_the_periodic_controller(case, tmp_path):
+    from hinfwalk.cli import main
+
+    g, folder, plant, _, K = case
+    out = tmp_path / "c"
+    assert main(["design", "--gait", str(folder), "--method", "clqr", "--out", str(out),
+                 "-q"]) == 0
+    d = json.loads((out / "controller.json").read_text())
+    assert d["periodic"]["knots"] == g.knots and d["periodic"]["gains"] == "gains.npz"
+    cp = d["certificate"]["periodic"]
+    assert cp["floquet_radius"] < 1 and cp["lifted_hinf_norm"] == pytest.approx(d["gamma"])
+    z = np.load(out / "gains.npz")
+    n0 = int(z["n_active"][0])
+    assert np.allclose(z["K"][0, :, :n0], K[0][:, :n0]) and z["K_u"].shape == (g.knots, 12, 12)
+    assert main(["design", "--gait", str(folder), "--method", "robust", "--out",
+                 str(tmp_path / "r"), "-q"]) == 2
