@@ -73,6 +73,7 @@ nav:
       - Simulation: simulation.md
       - URDF robots: urdf.md
       - Gain schedules and Dask: schedule.md
+      - "Walking: gaits and periodic gains": walking.md
       - Experiments and report: experiments.md
       - Tests and their independent routes: testing.md
   - API reference:
@@ -83,5 +84,6 @@ nav:
       - hinfwalk.simulate: reference/simulate.md
       - hinfwalk.experiments: reference/experiments.md
       - hinfwalk.schedule, hinfwalk.distributed: reference/schedule.md
+      - hinfwalk.gait, periodic design: reference/gait.md
       - hinfwalk.interop: reference/interop.md
       - Errors: reference/errors.md

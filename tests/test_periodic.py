@@ -112,9 +112,11 @@ def test_lifted_norm_against_a_sweep_and_a_worst_input(case):
             x = Phi[k] @ x + plant.E[k] @ d
     lower = np.sqrt(ez / ed)
     assert 0.97 * peak <= lower <= c["lifted_hinf_norm"] * (1 + 1e-6)
-    # negative controls: the bounded-real test fails just below the norm, passes above
-    assert per.lifted_gain_below(plant, K, 0.99 * c["lifted_hinf_norm_lower"]) is None
-    assert per.lifted_gain_below(plant, K, 1.01 * c["lifted_hinf_norm"]) is not None
+    # negative controls: the bounded-real tests fail just below the norm, pass above; the
+    # plain recursion from zero (the slow route) agrees with the period's DARE (the fast one)
+    for test in (per.lifted_gain_below, per.lifted_gain_below_fast):
+        assert test(plant, K, 0.99 * c["lifted_hinf_norm_lower"]) is None
+        assert test(plant, K, 1.01 * c["lifted_hinf_norm"]) is not None
 
 
 def _lifted_open_loop(plant):
@@ -165,8 +167,15 @@ def test_periodic_hinf_beats_dlqr_and_meets_its_gamma(case):
     assert c["lifted_hinf_norm"] == pytest.approx(gamma, rel=3e-3)
     # negative control: the DLQR gains exceed this gamma
     assert c_lqr["lifted_hinf_norm_lower"] > gamma
-    with pytest.raises(per.InfeasibleError):
-        per._game(plant, 0.98 * info["gamma_lower"], np.zeros((plant.dim(0),) * 2), 1e-9, 400)
+    zero = np.zeros((plant.dim(0),) * 2)
+    for game in (per._game, per._game_fast):  # sweeps to periodicity, and the period's DARE
+        with pytest.raises(per.InfeasibleError):
+            game(plant, 0.98 * info["gamma_lower"], zero, 1e-9, 400)
+    # the two routes give the same periodic solution and gains above the optimum
+    P1, K1, _ = per._game(plant, 1.05 * gamma, zero, 1e-11, 2000)
+    P2, K2, _ = per._game_fast(plant, 1.05 * gamma)
+    assert np.abs(P1[0] - P2[0]).max() <= 1e-6 * np.abs(P1[0]).max()
+    assert np.abs(K1[0] - K2[0]).max() <= 1e-6 * np.abs(K1[0]).max()
 
 
 def test_design_cli_writes_the_periodic_controller(case, tmp_path):

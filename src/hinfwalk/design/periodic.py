@@ -18,14 +18,16 @@ rectangular at a switch. The weights are those of the library's DLQR (``Q = 2000
   square of the closed loop's Floquet radius per period).
 * **Periodic H-infinity** (:func:`periodic_hinf`): for a fixed ``gamma`` the Riccati
   recursion of the discrete H-infinity state-feedback game (inputs ``[w; rho]``, weight
-  ``diag(R, -gamma^2 I)``, condition ``gamma^2 I - E^T P E > 0`` at every knot), swept to
-  periodicity; ``gamma`` by bisection.
+  ``diag(R, -gamma^2 I)``, condition ``gamma^2 I - E^T P E > 0`` at every knot), made
+  periodic (:func:`_game_fast`: the period's map as one DARE, checked by one exact sweep;
+  :func:`_game`, sweeps to periodicity, is the slower route); ``gamma`` by bisection.
 * **Certificate** (:func:`periodic_certificate`): the Floquet radius (spectral radius of
   the closed loop's monodromy over one period; also of the loop with the static states'
   own update ``rho_{k+1} = S_r r_k + S_rho rho_k``), and the lifted H-infinity norm
   ``rho -> z``: the exact l2 gain of the periodic loop, by bisection on the periodic
-  bounded-real Riccati recursion (the finite-horizon worst-case cost from ``X_N = 0``
-  converges iff ``gamma`` is above the norm).
+  bounded-real lemma (:func:`lifted_gain_below_fast`: the period's Riccati map as one
+  DARE, its solution checked knot by knot; :func:`lifted_gain_below`, the plain
+  recursion from ``X_N = 0``, is the slower independent route).
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ __all__ = [
     "closed_loop_maps",
     "monodromy",
     "lifted_gain_below",
+    "lifted_gain_below_fast",
     "lifted_system",
     "Q_WEIGHT",
     "R_WEIGHT",
@@ -164,20 +167,60 @@ def _game(plant: PeriodicPlant, gamma: float, P_end, tol, max_sweeps):
     return _sweeps(plant, P_end, step, tol, max_sweeps, "H-infinity game")
 
 
+def _game_fast(plant: PeriodicPlant, gamma: float, P_end=None, tol=None, max_sweeps=None):
+    """:func:`_game` through the Riccati map of the whole period (one DARE), then checked.
+
+    With no cross term (``C_k^T D_k = 0``) each knot's game recursion is
+    ``P_k = C^T C + F^T P (I - G_k P)^-1 F`` with ``G_k = E E^T / gamma^2 - G R^-1 G^T``;
+    the maps compose over the period (:func:`_compose`) and the periodic solution at knot
+    0 is the stabilizing solution of one DARE (scipy, with the indefinite weight of the
+    factors of ``G``). One sweep of the exact recursion from it must return to it with
+    every knot's conditions met, and the loop under the saddle point must be stable.
+    """
+    import scipy.linalg as sla
+
+    g2 = gamma * gamma
+    trip = None
+    for k in range(plant.knots - 1, -1, -1):
+        F, G, E, C, D = plant.F[k], plant.G[k], plant.E[k], plant.C[k], plant.D[k]
+        if np.abs(C.T @ D).max() > 0:
+            return _game(plant, gamma, np.zeros((plant.dim(0),) * 2), 1e-9, 400)
+        Gk = E @ E.T / g2 - G @ np.linalg.solve(D.T @ D, G.T)
+        t = (F, Gk, C.T @ C)
+        trip = t if trip is None else _compose(t, trip)
+    A, Gp, H = trip
+    lam, V = np.linalg.eigh(0.5 * (Gp + Gp.T))
+    keep = np.abs(lam) > 1e-13 * max(1.0, np.abs(lam).max())
+    Bf = V[:, keep] * np.sqrt(np.abs(lam[keep]))
+    Rf = np.diag(-np.sign(lam[keep]))  # G = -B R^-1 B^T
+    try:
+        with np.errstate(all="ignore"):
+            X0 = sla.solve_discrete_are(A, Bf, H, Rf)
+    except (np.linalg.LinAlgError, ValueError):
+        raise InfeasibleError(f"gamma = {gamma:.6g}: no stabilizing periodic solution") from None
+    if not np.all(np.isfinite(X0)) or np.linalg.eigvalsh(0.5 * (X0 + X0.T)).min() < -1e-9 * max(
+            1.0, np.abs(X0).max()):
+        raise InfeasibleError(f"gamma = {gamma:.6g}: the periodic solution is not >= 0")
+    P, K, _ = _game(plant, gamma, 0.5 * (X0 + X0.T), np.inf, 1)  # one checked sweep
+    if np.abs(P[0] - X0).max() > 1e-6 * max(1e-300, np.abs(X0).max()):
+        raise InfeasibleError(f"gamma = {gamma:.6g}: the sweep does not return to the solution")
+    if np.abs(np.linalg.eigvals(monodromy(closed_loop_maps(plant, K)))).max() >= 1.0:
+        raise InfeasibleError(f"gamma = {gamma:.6g}: the game's gains do not stabilize")
+    return P, K, 1
+
+
 def periodic_hinf(plant: PeriodicPlant, *, rtol: float = 1e-3, gamma_max: float | None = None,
-                  tol: float = 1e-9, max_sweeps: int = 400, progress=None):
+                  progress=None):
     """Periodic H-infinity state feedback: the least ``gamma`` (to ``rtol``) and its gains.
 
     Returns ``(gamma, K, P, info)``.
     """
-    n0 = plant.dim(0)
-    zero = np.zeros((n0, n0))
     if gamma_max is None:
         _, Kl, _ = periodic_dlqr(plant)
         gamma_max = 1.5 * periodic_certificate(plant, Kl, rtol=0.1)["lifted_hinf_norm"]
     hi, lo = float(gamma_max), 0.0
     try:
-        best = (hi, *_game(plant, hi, zero, tol, max_sweeps))
+        best = (hi, *_game_fast(plant, hi))
     except InfeasibleError:
         raise InfeasibleError(f"the periodic H-infinity game is infeasible at gamma = {hi:.4g}")\
             from None
@@ -186,7 +229,7 @@ def periodic_hinf(plant: PeriodicPlant, *, rtol: float = 1e-3, gamma_max: float 
         mid = 0.5 * (lo + hi) if lo > 0 else 0.5 * hi
         tries += 1
         try:
-            res = _game(plant, mid, best[1][0], tol, max_sweeps)
+            res = _game_fast(plant, mid)
             hi, best = mid, (mid, *res)
         except InfeasibleError:
             lo = mid
@@ -249,6 +292,75 @@ def lifted_gain_below(plant: PeriodicPlant, K: list, gamma: float, *,
     return None
 
 
+def _compose(a, b):
+    """The Riccati maps' composition ``a(b(X))`` for ``m(X) = H + A^T X (I - G X)^-1 A``."""
+    A1, G1, H1 = a
+    A2, G2, H2 = b
+    W = np.linalg.solve(np.eye(H2.shape[0]) - G1 @ H2, np.hstack([A1, G1]))
+    WA, WG = W[:, : A1.shape[1]], W[:, A1.shape[1]:]
+    H = H1 + A1.T @ H2 @ WA
+    return A2 @ WA, G2 + A2 @ WG @ A2.T, 0.5 * (H + H.T)
+
+
+def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float):
+    """:func:`lifted_gain_below` through the Riccati map of the whole period.
+
+    The bounded-real recursion of each knot is ``X_k = H_k + Phi_k^T X_{k+1} (I - G_k
+    X_{k+1})^-1 Phi_k`` with ``G_k = E_k E_k^T / gamma^2``; the maps compose into one of
+    the same form over the period (:func:`_compose`), whose stabilizing fixed point is a
+    DARE (scipy, with ``R = -I``). The candidate is then checked knot by knot: one sweep
+    from it must return to it with ``gamma^2 I - E^T X E > 0`` everywhere, and the loop
+    under the worst disturbance ``rho_k = L_k xi_k`` must be stable (a stabilizing
+    solution: the periodic bounded-real lemma). Returns ``X_0`` or ``None``.
+    """
+    import scipy.linalg as sla
+
+    Phi = closed_loop_maps(plant, K)
+    Cc = [C + D @ Kk for C, D, Kk in zip(plant.C, plant.D, K, strict=True)]
+    g2 = gamma * gamma
+    trip = None
+    for k in range(plant.knots - 1, -1, -1):
+        E = plant.E[k]
+        t = (Phi[k], E @ E.T / g2, Cc[k].T @ Cc[k])
+        trip = t if trip is None else _compose(t, trip)
+    A, G, H = trip
+    lam, V = np.linalg.eigh(0.5 * (G + G.T))
+    keep = lam > 1e-14 * max(1.0, lam.max(initial=0.0))
+    Bg = V[:, keep] * np.sqrt(lam[keep])
+    try:
+        with np.errstate(all="ignore"):
+            X0 = sla.solve_discrete_are(A, Bg, H, -np.eye(Bg.shape[1])) if keep.any() else \
+                sla.solve_discrete_lyapunov(A.T, H)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    if not np.all(np.isfinite(X0)):
+        return None
+    X0 = 0.5 * (X0 + X0.T)
+    X = X0
+    worst = []
+    for k in range(plant.knots - 1, -1, -1):
+        E = plant.E[k]
+        if E.shape[1]:
+            W = g2 * np.eye(E.shape[1]) - E.T @ X @ E
+            try:
+                cW = np.linalg.cholesky(W)
+            except np.linalg.LinAlgError:
+                return None
+            Lk = np.linalg.solve(cW.T, np.linalg.solve(cW, E.T @ X @ Phi[k]))
+            worst.append(Phi[k] + E @ Lk)
+            Ls = np.linalg.solve(cW, E.T @ X @ Phi[k])
+            X = Phi[k].T @ X @ Phi[k] + Cc[k].T @ Cc[k] + Ls.T @ Ls
+        else:
+            worst.append(Phi[k])
+            X = Phi[k].T @ X @ Phi[k] + Cc[k].T @ Cc[k]
+        X = 0.5 * (X + X.T)
+    if np.abs(X - X0).max() > 1e-6 * max(1e-300, np.abs(X0).max()):
+        return None
+    if np.abs(np.linalg.eigvals(monodromy(worst[::-1]))).max() >= 1.0:
+        return None
+    return X0
+
+
 def periodic_certificate(plant: PeriodicPlant, K: list, *, rtol: float = 1e-3) -> dict:
     """Floquet radius (active loop and with the static states) and the lifted H-inf norm."""
     t0 = time.perf_counter()
@@ -263,15 +375,14 @@ def periodic_certificate(plant: PeriodicPlant, K: list, *, rtol: float = 1e-3) -
     radius_full = float(np.abs(np.linalg.eigvals(monodromy(full))).max())
     norm, lo = np.nan, np.nan
     if radius < 1:
-        hi, X = 1.0, None
-        while (X := lifted_gain_below(plant, K, hi)) is None and hi < 1e12:
+        hi = 1.0
+        while lifted_gain_below_fast(plant, K, hi) is None and hi < 1e12:
             hi *= 2.0
-        lo = 0.0
-        while hi - lo > rtol * hi and X is not None:
+        lo = 0.0 if hi == 1.0 else hi / 2.0
+        while hi - lo > rtol * hi:
             mid = 0.5 * (lo + hi)
-            Xm = lifted_gain_below(plant, K, mid, start=X)
-            if Xm is not None:
-                hi, X = mid, Xm
+            if lifted_gain_below_fast(plant, K, mid) is not None:
+                hi = mid
             else:
                 lo = mid
         norm = hi

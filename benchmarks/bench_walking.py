@@ -1,0 +1,79 @@
+"""Times of the walking pipeline on go2: gait, linearization, periodic syntheses, certificate.
+
+For each gait (trot and crawl at ``--rate``, default 1000 Hz): the reference gait
+(:func:`hinfwalk.gait.generate_gait`), its linearization along the period
+(:func:`hinfwalk.gait.linear.linearize_gait`), the periodic DLQR and the periodic
+H-infinity synthesis (:mod:`hinfwalk.design.periodic`) and the certificate of each
+(Floquet radius, lifted H-infinity norm). One BLAS thread (the matrices are small).
+Prints JSON (seconds, and the figures each step measured).
+
+    python benchmarks/bench_walking.py [--rate 1000] [--gaits trot crawl]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--rate", type=float, default=1000.0)
+    p.add_argument("--gaits", nargs="+", default=["trot", "crawl"])
+    args = p.parse_args(argv)
+
+    from threadpoolctl import threadpool_limits
+
+    from hinfwalk import _progress
+    from hinfwalk.design import periodic as per
+    from hinfwalk.gait import generate_gait
+    from hinfwalk.gait.linear import linearize_gait
+
+    _progress.set_quiet(True)
+    out = {"machine": platform.processor() or platform.machine(), "rate_hz": args.rate,
+           "gaits": {}}
+    with threadpool_limits(limits=1, user_api="blas"):
+        for name in args.gaits:
+            r: dict = {}
+            t = time.perf_counter()
+            g = generate_gait("go2", name, rate=args.rate)
+            r["gait_s"] = time.perf_counter() - t
+            r["knots"] = g.knots
+            r["gait_check"] = {k: g.info["check"][k] for k in (
+                "dynamics_residual", "stance_velocity", "cone_ratio", "torque_ratio",
+                "periodicity")}
+            t = time.perf_counter()
+            lin = linearize_gait(g)
+            r["linearization_s"] = time.perf_counter() - t
+            r["active_states"] = sorted({int(n) for n in lin.n_active})
+            plant = per.periodic_plant(lin)
+            t = time.perf_counter()
+            _, K, sweeps = per.periodic_dlqr(plant)
+            r["dlqr_s"] = time.perf_counter() - t
+            r["dlqr_sweeps"] = sweeps
+            c = per.periodic_certificate(plant, K)
+            r["dlqr_certificate_s"] = c["certificate_time_s"]
+            r["dlqr_floquet_radius"] = c["floquet_radius"]
+            r["dlqr_floquet_radius_with_static_states"] = c["floquet_radius_with_static_states"]
+            r["dlqr_lifted_hinf_norm"] = c["lifted_hinf_norm"]
+            t = time.perf_counter()
+            gamma, Kh, _, info = per.periodic_hinf(
+                plant, gamma_max=1.05 * c["lifted_hinf_norm"])
+            r["hinf_s"] = time.perf_counter() - t
+            r["hinf_gamma"] = gamma
+            r["hinf_bisection_steps"] = info["bisection_steps"]
+            c = per.periodic_certificate(plant, Kh)
+            r["hinf_certificate_s"] = c["certificate_time_s"]
+            r["hinf_floquet_radius"] = c["floquet_radius"]
+            r["hinf_floquet_radius_with_static_states"] = c["floquet_radius_with_static_states"]
+            r["hinf_lifted_hinf_norm"] = c["lifted_hinf_norm"]
+            out["gaits"][name] = r
+            print(json.dumps({name: r}), flush=True)
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
