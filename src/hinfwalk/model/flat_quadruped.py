@@ -31,7 +31,16 @@ import numpy as np
 import pinocchio as pin
 
 from hinfwalk.errors import RobotError
+from hinfwalk.model.linear import Uncertainty
+from hinfwalk.model.linearize import (
+    constraint_bases,
+    default_linearization,
+    linear_model_from_robot,
+    linearize,
+    solve_statics,
+)
 from hinfwalk.model.robot import Contact, ContactRobot
+from hinfwalk.model.uncertainty import fit_uncertainty, pin_scaled, project_changes
 
 __all__ = [
     "FlatQuadrupedParams",
@@ -40,6 +49,7 @@ __all__ = [
     "flat_quadruped_robot",
     "solve_pose",
     "flat_quadruped_model",
+    "default_flat_quadruped_uncertainty",
     "pose_description",
 ]
 
@@ -178,7 +188,13 @@ def flat_quadruped_robot(
     pose = pose or Pose()
     model = build_flat_quadruped(p)
     q0 = solve_pose(pose, p)
-    contacts = [Contact(f"{leg}_foot", (0, 2), np.zeros(3)) for leg in ("front", "rear")]
+    # the feet are on the ground (z = 0) by construction of q0: the contact targets
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q0)
+    contacts = [
+        Contact(f"{leg}_foot", (0, 2), data.oMf[model.getFrameId(f"{leg}_foot")].translation.copy())
+        for leg in ("front", "rear")
+    ]
     robot = ContactRobot(
         model,
         contacts,
@@ -194,10 +210,6 @@ def flat_quadruped_robot(
                 "body_x": pose.body_x,
             },
         },
-    )
-    feet = robot.contact_positions(q0)  # on the ground (z = 0) by construction of q0
-    robot = robot.with_contacts(
-        [Contact(c.frame, c.rows, f) for c, f in zip(contacts, feet, strict=True)]
     )
     return robot, q0
 
@@ -222,6 +234,67 @@ def pose_description(robot: ContactRobot, q: np.ndarray) -> dict:
     }
 
 
+def default_flat_quadruped_uncertainty(
+    pose: Pose | None = None,
+    params: FlatQuadrupedParams | None = None,
+    *,
+    count: int = 64,
+    mass_rel: float = 0.03,
+    length_rel: float = 0.005,
+    foot_dx: float = 0.003,
+    ranks: tuple[int | None, int | None, int | None] = (None, None, None),
+    seed: int = 0,
+    linearization: str | None = None,
+) -> tuple[Uncertainty, dict]:
+    """The documented default uncertainty of the flat quadruped.
+
+    ``count`` parameter sets uniform in a box: the five bodies' masses (and rotational
+    inertias) ``+-mass_rel``, the leg and body lengths ``+-length_rel``, each foot's x
+    ``+-foot_dx`` [m]; each robot re-posed, its statics re-solved and relinearized
+    (``linearization``: the method of :func:`~hinfwalk.model.linearize.linearize`), the
+    changes projected on the nominal bases and fitted (see
+    :mod:`hinfwalk.model.uncertainty`).
+    """
+    from dataclasses import replace
+
+    pose = pose or Pose()
+    params = params or FlatQuadrupedParams()
+    robot, q0 = flat_quadruped_robot(pose, params)
+    st = solve_statics(robot, q0)
+    A, Bx, _ = linearize(robot, q0, st.u0, method=linearization)
+    _, N, Np = constraint_bases(robot, q0)
+    feet_x = robot.contact_positions(q0)[:, 0]
+
+    rng = np.random.default_rng(seed)
+    # per sample: mass factors of body, front thigh, front shank, rear thigh, rear shank;
+    # leg and body length factors; the two feet's x shifts (one draw, in that order)
+    draws = rng.uniform(-1, 1, (count, 9))
+    perturbed = []
+    for row in draws:
+        mf = 1 + mass_rel * row[:5]
+        lf = 1 + length_rel * row[5:7]
+        p2 = replace(params, l1=params.l1 * lf[0], l2=params.l2 * lf[1])
+        pose2 = replace(pose, feet_x=tuple(feet_x + foot_dx * row[7:9]))
+        rob2, q2 = flat_quadruped_robot(pose2, p2)
+        # joints: 1 x, 2 z, 3 pitch (body), 4/5 front hip/knee, 6/7 rear hip/knee
+        for body, f in zip((3, 4, 5, 6, 7), mf, strict=True):
+            rob2.model.inertias[body] = pin_scaled(rob2.model.inertias[body], f)
+        rob2.data = rob2.model.createData()
+        st2 = solve_statics(rob2, q2)
+        A2, Bx2, _ = linearize(rob2, q2, st2.u0, method=linearization)
+        perturbed.append((A2, Bx2))
+    unc, info = fit_uncertainty(*project_changes((A, Bx), perturbed, N, Np), ranks)
+    info = {
+        "source": "fitted to sampled physical uncertainty",
+        "samples": count,
+        "seed": seed,
+        "box": {"mass_rel": mass_rel, "length_rel": length_rel, "foot_dx_m": foot_dx},
+        "ranks": list(ranks),
+        "blocks": info,
+    }
+    return unc, info
+
+
 @dataclass(frozen=True)
 class _Cache:
     store: dict = field(default_factory=dict)
@@ -236,6 +309,7 @@ def flat_quadruped_model(
     *,
     uncertainty: str | object = "default",
     seed: int = 0,
+    linearization: str | None = None,
 ):
     """The flat quadruped's :class:`~hinfwalk.model.linear.ConstrainedLinearModel`.
 
@@ -248,15 +322,21 @@ def flat_quadruped_model(
         (see :func:`hinfwalk.model.uncertainty.fit_uncertainty`); ``None`` for none.
     seed : int
         Seed of the uncertainty sampling.
+    linearization : {"analytical", "fd"}, optional
+        How the model and the uncertainty samples are linearized (see
+        :func:`hinfwalk.model.linearize.linearize`; default
+        :func:`~hinfwalk.model.linearize.default_linearization`).
     """
-    from hinfwalk.model.linearize import linear_model_from_robot
-    from hinfwalk.model.uncertainty import default_flat_quadruped_uncertainty
-
     pose = pose or Pose()
     params = params or FlatQuadrupedParams()
+    method = linearization or default_linearization()
     # only models built from hashable inputs are cached (the default uncertainty's
     # sampling is the costly part); a user's Uncertainty object is not a safe key
-    key = (pose, params, uncertainty, seed) if isinstance(uncertainty, str | None) else None
+    key = (
+        (pose, params, uncertainty, seed, method)
+        if isinstance(uncertainty, str | None)
+        else None
+    )
     if key is not None and key in _CACHE.store:
         return _CACHE.store[key]
     robot, q0 = flat_quadruped_robot(pose, params)
@@ -266,7 +346,9 @@ def flat_quadruped_model(
             raise RobotError(
                 f"uncertainty must be 'default', None or an Uncertainty; got {uncertainty!r}"
             )
-        unc, unc_info = default_flat_quadruped_uncertainty(pose, params, seed=seed)
+        unc, unc_info = default_flat_quadruped_uncertainty(
+            pose, params, seed=seed, linearization=method
+        )
     else:
         unc, unc_info = uncertainty, {"source": "user" if uncertainty is not None else "none"}
     model = linear_model_from_robot(
@@ -275,6 +357,7 @@ def flat_quadruped_model(
         uncertainty=unc,
         pose=pose_description(robot, q0),
         extra_parameters={"uncertainty": unc_info},
+        linearization=method,
     )
     if key is not None:
         _CACHE.store[key] = model

@@ -6,12 +6,19 @@ difference, so that the quaternion adds no spurious direction). The nonlinear
 constrained dynamics ``x' = f(x, u) = [qdd(q, v, u); v]`` come from the KKT system of
 :meth:`ContactRobot.constrained_dynamics`.
 
-``A = df/dx`` and ``B_x = df/du`` at ``(x0, u0)`` are central differences; their
-error is measured by Richardson's comparison of the steps ``h`` and ``2h`` and kept
-in the model's parameters. (Pinocchio's analytic constrained-dynamics derivatives
-would serve too; central differences of our own KKT solve keep the linearization
-on exactly the equations the simulation integrates, and the measured error, ~1e-9,
-is far below anything the designs see.)
+``A = df/dx`` and ``B_x = df/du`` at ``(x0, u0)``, ``x0 = [v0; 0]``, come one of two ways
+(``method``):
+
+* ``"analytical"`` (the default): implicit differentiation of that same KKT system
+  with Pinocchio's analytical derivatives
+  (:func:`hinfwalk.model.derivatives.constrained_dynamics_derivatives`); its error is
+  rounding, estimated as ``eps cond(KKT) max |entry|``;
+* ``"fd"``: central differences of the KKT solve at the steps ``h`` and ``2h``, with
+  Richardson's estimate ``max |D_h - D_2h| / 3`` of the error (the cross-check, and the
+  route for robots the analytical one does not cover).
+
+:func:`linearization` switches the default for a block of code (e.g. the URDF robots'
+uncertainty sampling, which calls :func:`linearize` without a method).
 
 The constraint matrix ``G = [[0, J], [J, d(J v)/dq]]`` maps ``x - x0`` to the
 first-order violation of ``[h(q); J v]``. ``N`` spans its null space, ``N_perp`` its
@@ -24,10 +31,15 @@ the second half positions, and likewise for ``rho``.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+from collections.abc import Iterator
+
 import numpy as np
 import scipy.linalg as sla
 
-from hinfwalk.errors import RobotError
+from hinfwalk.errors import InputError, RobotError
+from hinfwalk.model.derivatives import constrained_dynamics_derivatives, contact_rate_derivatives
 from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
 from hinfwalk.model.robot import ContactRobot
 
@@ -36,10 +48,20 @@ __all__ = [
     "solve_statics",
     "tangent_dynamics",
     "linearize",
+    "LINEARIZATIONS",
+    "linearization",
+    "default_linearization",
     "constraint_bases",
     "linear_model_from_robot",
     "static_state_from_contact_offset",
 ]
+
+
+def _null_space(a: np.ndarray) -> np.ndarray:
+    """Orthonormal basis of ``null(a)`` (:func:`scipy.linalg.null_space`'s rule, numpy's SVD)."""
+    _, s, vh = np.linalg.svd(a, full_matrices=True)
+    tol = np.finfo(float).eps * max(a.shape) * (s[0] if s.size else 0.0)
+    return vh[int(np.sum(s > tol)) :].T
 
 
 class Statics:
@@ -97,7 +119,7 @@ def solve_statics(robot: ContactRobot, q0: np.ndarray) -> Statics:
             f"the contacts cannot hold the base in this pose (residual {base_res:.3g} N): "
             "add contacts or change the pose"
         )
-    Z = sla.null_space(Jb.T)
+    Z = _null_space(Jb.T)
     if Z.shape[1]:
         c, *_ = np.linalg.lstsq(Ja.T @ Z, ga - Ja.T @ lam_p, rcond=None)
         lam = lam_p + Z @ c
@@ -128,20 +150,102 @@ def _jac_central(fun, x0: np.ndarray, h: float) -> np.ndarray:
     return np.array(cols).T
 
 
+#: The linearization methods: Pinocchio's analytical derivatives, central differences.
+LINEARIZATIONS = ("analytical", "fd")
+_METHOD: contextvars.ContextVar[str] = contextvars.ContextVar(
+    "hinfwalk_linearization", default="analytical"
+)
+_DESCRIPTION = {
+    "analytical": "implicit differentiation of the KKT dynamics with Pinocchio's analytical "
+    "derivatives (RNEA, point and frame acceleration derivatives)",
+    "fd": "central differences of the KKT dynamics, step {step:g}",
+}
+_ERROR_KIND = {
+    "analytical": "rounding: eps * cond(KKT) * max |entry|",
+    "fd": "Richardson: max |D_h - D_2h| / 3",
+}
+
+
+def _check_method(method: str | None) -> str:
+    method = _METHOD.get() if method is None else method
+    if method not in LINEARIZATIONS:
+        raise InputError(
+            f"linearization must be one of {', '.join(LINEARIZATIONS)}; got {method!r}"
+        )
+    return method
+
+
+def default_linearization() -> str:
+    """The method :func:`linearize` uses when none is given (``"analytical"`` unless set)."""
+    return _METHOD.get()
+
+
+@contextlib.contextmanager
+def linearization(method: str) -> Iterator[str]:
+    """Make ``method`` (one of :data:`LINEARIZATIONS`) the default inside a ``with`` block.
+
+    Every model built inside, including the uncertainty samples of the URDF robots,
+    is linearized by ``method``. (Cached models, e.g. of
+    :func:`hinfwalk.model.robots.builtin_model`, are returned as they were built.)
+    """
+    token = _METHOD.set(_check_method(method))
+    try:
+        yield method
+    finally:
+        _METHOD.reset(token)
+
+
 def linearize(
-    robot: ContactRobot, q0: np.ndarray, u0: np.ndarray, *, step: float = 1e-5
+    robot: ContactRobot,
+    q0: np.ndarray,
+    u0: np.ndarray,
+    *,
+    v0: np.ndarray | None = None,
+    step: float = 1e-5,
+    method: str | None = None,
 ) -> tuple[np.ndarray, np.ndarray, float]:
-    """``A = df/dx`` (2nv x 2nv) and ``B_x = df/du`` (2nv x nu) by central differences.
+    """``A = df/dx`` (2nv x 2nv) and ``B_x = df/du`` (2nv x nu) at ``x0 = [v0; 0]``, ``u0``.
+
+    Parameters
+    ----------
+    robot : ContactRobot
+    q0 : ndarray, shape (nq,)
+        Configuration (``dq = 0``).
+    u0 : ndarray, shape (nu,)
+        Joint torques.
+    v0 : ndarray, shape (nv,), optional
+        Velocity (default 0: a pose at rest).
+    step : float
+        Central-difference step of ``method="fd"``.
+    method : {"analytical", "fd"}, optional
+        Default: :func:`default_linearization` (``"analytical"``).
 
     Returns
     -------
     A, Bx : ndarray
     error : float
-        Richardson estimate of the largest absolute error of an entry,
-        ``max |D_h - D_2h| / 3``.
+        ``"fd"``: Richardson estimate of the largest absolute error of an entry,
+        ``max |D_h - D_2h| / 3``; ``"analytical"``: the rounding estimate
+        ``eps cond(KKT) max |entry|``.
     """
-    x0 = np.zeros(2 * robot.nv)
+    method = _check_method(method)
+    nv = robot.nv
+    v0 = np.zeros(nv) if v0 is None else np.asarray(v0, dtype=float)
     u0 = np.asarray(u0, dtype=float)
+    if v0.shape != (nv,) or u0.shape != (robot.nu,):
+        raise InputError(
+            f"linearize: v0 needs {nv} entries and u0 {robot.nu}; got {v0.size} and {u0.size}"
+        )
+    if method == "analytical":
+        d = constrained_dynamics_derivatives(robot, q0, v0, u0)
+        A = np.zeros((2 * nv, 2 * nv))
+        A[:nv, :nv] = d.dqdd_dv
+        A[:nv, nv:] = d.dqdd_dq  # q = q0 (+) dq: d q / d dq = I at dq = 0
+        A[nv:, :nv] = np.eye(nv)
+        Bx = np.zeros((2 * nv, robot.nu))
+        Bx[:nv] = d.dqdd_dtau
+        return A, Bx, d.rounding_estimate()
+    x0 = np.concatenate([v0, np.zeros(nv)])
 
     def fx(x):
         return tangent_dynamics(robot, q0, x, u0)
@@ -155,37 +259,52 @@ def linearize(
     return A, Bx, float(err)
 
 
-def constraint_bases(robot: ContactRobot, q0: np.ndarray, v0: np.ndarray | None = None):
+def constraint_bases(
+    robot: ContactRobot,
+    q0: np.ndarray,
+    v0: np.ndarray | None = None,
+    *,
+    method: str | None = None,
+):
     """``G``, ``N`` and ``N_perp`` at ``(q0, v0)`` (``v0 = 0`` at an equilibrium).
+
+    ``d(J v0)/dq`` is 0 at rest; with a velocity it comes from Pinocchio's velocity
+    derivatives (``method="analytical"``) or central differences (``"fd"``).
 
     Raises
     ------
     RobotError
         If the constraints are not independent (``J`` rank deficient).
     """
+    method = _check_method(method)
     nv = robot.nv
-    v0 = np.zeros(nv) if v0 is None else v0
+    v0 = np.zeros(nv) if v0 is None else np.asarray(v0, dtype=float)
     J = robot.constraint_jacobian(q0)
     k = J.shape[0]
-    if np.linalg.matrix_rank(J) < k:
+    rank = np.linalg.matrix_rank(J)
+    if rank < k:
         raise RobotError(
-            f"the {k} contact constraints are not independent (rank {np.linalg.matrix_rank(J)}); "
+            f"the {k} contact constraints are not independent (rank {rank}); "
             "remove redundant contacts or use point instead of flat feet"
         )
-    # d(J(q) v0)/dq by central differences in the tangent space
-    h = 1e-6
-    Jv_q = np.array(
-        [
-            (
-                robot.constraint_jacobian(robot.integrate(q0, h * e)) @ v0
-                - robot.constraint_jacobian(robot.integrate(q0, -h * e)) @ v0
-            )
-            / (2 * h)
-            for e in np.eye(nv)
-        ]
-    ).T
+    if not v0.any():
+        Jv_q = np.zeros((k, nv))
+    elif method == "analytical":
+        Jv_q = contact_rate_derivatives(robot, q0, v0, np.zeros(nv))[0]
+    else:  # d(J(q) v0)/dq by central differences in the tangent space
+        h = 1e-6
+        Jv_q = np.array(
+            [
+                (
+                    robot.constraint_jacobian(robot.integrate(q0, h * e)) @ v0
+                    - robot.constraint_jacobian(robot.integrate(q0, -h * e)) @ v0
+                )
+                / (2 * h)
+                for e in np.eye(nv)
+            ]
+        ).T
     G = np.block([[np.zeros((k, nv)), J], [J, Jv_q]])
-    if np.abs(Jv_q).max() == 0.0:
+    if np.abs(Jv_q).max(initial=0.0) == 0.0:
         Z = sla.null_space(J)
         W = sla.orth(J.T)
         N = sla.block_diag(Z, Z)
@@ -203,11 +322,19 @@ def linear_model_from_robot(
     uncertainty: Uncertainty | None = None,
     pose: dict | None = None,
     extra_parameters: dict | None = None,
+    linearization: str | None = None,
 ) -> ConstrainedLinearModel:
-    """Statics, linearization and projection (9): the robot's :class:`ConstrainedLinearModel`."""
+    """Statics, linearization and projection (9): the robot's :class:`ConstrainedLinearModel`.
+
+    ``linearization`` is the method of :func:`linearize` (default
+    :func:`default_linearization`); ``parameters.linearization`` records it with its
+    error estimate.
+    """
+    method = _check_method(linearization)
     st = solve_statics(robot, q0)
-    A, Bx, err = linearize(robot, q0, st.u0)
-    G, N, N_perp = constraint_bases(robot, q0)
+    step = 1e-5
+    A, Bx, err = linearize(robot, q0, st.u0, step=step, method=method)
+    G, N, N_perp = constraint_bases(robot, q0, method=method)
     A_r = N.T @ A @ N
     B = N.T @ Bx
     A_rho = N.T @ A @ N_perp
@@ -223,8 +350,10 @@ def linear_model_from_robot(
         ],
         "statics": st.to_dict(),
         "linearization": {
-            "method": "central differences of the KKT dynamics, step 1e-5",
+            "method": _DESCRIPTION[method].format(step=step),
+            "kind": method,
             "error_estimate": err,
+            "error_kind": _ERROR_KIND[method],
             "state": "x = [v; dq], dq = pinocchio.difference(q0, q)",
         },
         **(extra_parameters or {}),

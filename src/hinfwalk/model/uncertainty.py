@@ -1,5 +1,10 @@
 """Default norm-bounded uncertainty from sampled physical uncertainty.
 
+This module holds the robot-independent part (the projection of sampled model changes
+and the fit); the sampling of the flat quadruped is
+:func:`hinfwalk.model.flat_quadruped.default_flat_quadruped_uncertainty`, that of the
+URDF robots :func:`hinfwalk.model.urdf.default_urdf_uncertainty`.
+
 Appendix A's blocks cannot be used (their signs were lost), so the default blocks
 ``M_i, N_i`` of (10) are fitted to the model changes caused by physical
 uncertainty:
@@ -36,7 +41,22 @@ import numpy as np
 
 from hinfwalk.model.linear import Uncertainty
 
-__all__ = ["fit_block", "fit_uncertainty", "default_flat_quadruped_uncertainty"]
+__all__ = ["fit_block", "fit_uncertainty", "project_changes", "pin_scaled"]
+
+
+def _sign_fixed(V: np.ndarray) -> np.ndarray:
+    """Rows of ``V`` with the sign that makes each row's largest-magnitude entry positive.
+
+    A singular vector's sign is arbitrary; LAPACK's choice follows rounding-level
+    details of the data (e.g. finite-difference noise in columns that are zero), and a
+    sampled realization ``M F N`` depends on it. This fixes it from the data alone.
+    """
+    if V.size == 0:
+        return V
+    idx = np.argmax(np.abs(V), axis=1)
+    sign = np.sign(V[np.arange(V.shape[0]), idx])
+    sign[sign == 0] = 1.0
+    return V * sign[:, None]
 
 
 def fit_block(
@@ -70,6 +90,7 @@ def fit_block(
     rows, cols = D.shape[1:]
     Ul, sl, _ = np.linalg.svd(np.hstack(list(D)), full_matrices=False)
     _, sr, Vr = np.linalg.svd(np.vstack(list(D)), full_matrices=False)
+    Ul, Vr = _sign_fixed(Ul.T).T, _sign_fixed(Vr)
     if rank is None:
         a = max(1, int(np.sum(sl > rtol * max(sl[0], 1e-300))))
         b = max(1, int(np.sum(sr > rtol * max(sr[0], 1e-300))))
@@ -82,12 +103,12 @@ def fit_block(
     wr = np.sqrt(sr[:b] / sr[0]) if shape == "data" else np.ones(b)
     Phi = np.einsum("ir,kij,jc->krc", U, D, V)
     Fs = Phi / wl[None, :, None] / wr[None, None, :]
-    norms = np.array([np.linalg.norm(F, 2) for F in Fs])
+    norms = np.linalg.svd(Fs, compute_uv=False)[:, 0]  # ||F_k||_2, all samples at once
     s = float(norms.max()) if norms.size and norms.max() > 0 else 1e-12
-    resid = [
-        np.linalg.norm(Dk - U @ P @ V.T) / max(np.linalg.norm(Dk), 1e-300)
-        for Dk, P in zip(D, Phi, strict=True)
-    ]
+    outside = D - np.einsum("ir,krc,jc->kij", U, Phi, V)
+    resid = np.sqrt((outside**2).sum(axis=(1, 2))) / np.maximum(
+        np.sqrt((D**2).sum(axis=(1, 2))), 1e-300
+    )
     U = U * (s * wl)[None, :]
     V = V * wr[None, :]
     k = max(a, b)
@@ -118,60 +139,36 @@ def fit_uncertainty(
     return Uncertainty(M1, N1, M2, N2, M3, N3), {"A_r": i1, "B": i2, "A_rho": i3}
 
 
-def default_flat_quadruped_uncertainty(
-    pose=None,
-    params=None,
-    *,
-    count: int = 64,
-    mass_rel: float = 0.03,
-    length_rel: float = 0.005,
-    foot_dx: float = 0.003,
-    ranks: tuple[int | None, int | None, int | None] = (None, None, None),
-    seed: int = 0,
-) -> tuple[Uncertainty, dict]:
-    """The documented default uncertainty of the flat quadruped (see the module docstring)."""
-    from dataclasses import replace
+def project_changes(
+    nominal: tuple[np.ndarray, np.ndarray],
+    perturbed: list[tuple[np.ndarray, np.ndarray]],
+    N: np.ndarray,
+    N_perp: np.ndarray,
+) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    """The sampled changes of ``A_r``, ``B``, ``A_rho`` in the *nominal* coordinates.
 
-    from hinfwalk.model.flat_quadruped import FlatQuadrupedParams, Pose, flat_quadruped_robot
-    from hinfwalk.model.linearize import constraint_bases, linearize, solve_statics
+    Parameters
+    ----------
+    nominal : (A, B_x)
+        The nominal robot's linearization (2nv x 2nv, 2nv x nu).
+    perturbed : list of (A, B_x)
+        The perturbed robots' linearizations, in the same tangent coordinates.
+    N, N_perp : ndarray
+        The nominal bases.
 
-    pose = pose or Pose()
-    params = params or FlatQuadrupedParams()
-    robot, q0 = flat_quadruped_robot(pose, params)
-    st = solve_statics(robot, q0)
-    A, Bx, _ = linearize(robot, q0, st.u0)
-    _, N, Np = constraint_bases(robot, q0)
-    A_r, B, A_rho = N.T @ A @ N, N.T @ Bx, N.T @ A @ Np
-    feet_x = robot.contact_positions(q0)[:, 0]
-
-    rng = np.random.default_rng(seed)
+    Returns
+    -------
+    dA_r, dB, dA_rho : list of ndarray
+        ``N^T A' N - A_r``, ``N^T B' - B``, ``N^T A' N_perp - A_rho`` per sample.
+    """
+    A, Bx = nominal
+    A_r, B, A_rho = N.T @ A @ N, N.T @ Bx, N.T @ A @ N_perp
     dAr, dB, dArho = [], [], []
-    for _ in range(count):
-        # per-body mass factors: body, front thigh, front shank, rear thigh, rear shank
-        mf = 1 + mass_rel * rng.uniform(-1, 1, 5)
-        lf = 1 + length_rel * rng.uniform(-1, 1, 2)
-        p2 = replace(params, l1=params.l1 * lf[0], l2=params.l2 * lf[1])
-        pose2 = replace(pose, feet_x=tuple(feet_x + foot_dx * rng.uniform(-1, 1, 2)))
-        rob2, q2 = flat_quadruped_robot(pose2, p2)
-        # joints: 1 x, 2 z, 3 pitch (body), 4/5 front hip/knee, 6/7 rear hip/knee
-        for body, f in zip((3, 4, 5, 6, 7), mf, strict=True):
-            rob2.model.inertias[body] = pin_scaled(rob2.model.inertias[body], f)
-        rob2.data = rob2.model.createData()
-        st2 = solve_statics(rob2, q2)
-        A2, Bx2, _ = linearize(rob2, q2, st2.u0)
+    for A2, Bx2 in perturbed:
         dAr.append(N.T @ A2 @ N - A_r)
         dB.append(N.T @ Bx2 - B)
-        dArho.append(N.T @ A2 @ Np - A_rho)
-    unc, info = fit_uncertainty(dAr, dB, dArho, ranks)
-    info = {
-        "source": "fitted to sampled physical uncertainty",
-        "samples": count,
-        "seed": seed,
-        "box": {"mass_rel": mass_rel, "length_rel": length_rel, "foot_dx_m": foot_dx},
-        "ranks": list(ranks),
-        "blocks": info,
-    }
-    return unc, info
+        dArho.append(N.T @ A2 @ N_perp - A_rho)
+    return dAr, dB, dArho
 
 
 def pin_scaled(inertia, factor: float):
