@@ -92,6 +92,16 @@ class KKTDerivatives:
         return float(np.finfo(float).eps * big / max(self.kkt_rcond, 1e-300))
 
 
+def _workspace(robot: ContactRobot):
+    """A ``pinocchio.Data`` of ``robot.model`` kept with the robot for these routines
+    (``robot.data`` is left as the robot's own methods use it)."""
+    data = getattr(robot, "_derivatives_data", None)
+    if data is None or getattr(robot, "_derivatives_model", None) is not robot.model:
+        data = robot.model.createData()
+        robot._derivatives_data, robot._derivatives_model = data, robot.model
+    return data
+
+
 def _frame_rows(c) -> tuple[list[int], list[int]]:
     return [r for r in c.rows if r < 3], [r - 3 for r in c.rows if r >= 3]
 
@@ -198,18 +208,25 @@ def constrained_dynamics_derivatives(
     H = robot.mass_matrix(q)
     J = robot.constraint_jacobian(q)  # also leaves the frame placements in robot.data
     k = J.shape[0]
-    data = model.createData()
+    data = _workspace(robot)
 
     # the contact wrenches, world axes at the frame origins, as body-fixed external forces
     fext = [pin.Force.Zero() for _ in range(model.njoints)]
     corr = np.zeros((nv, nv))
-    for fid, w in zip(robot.frame_ids, robot.contact_forces(lam), strict=True):
+    i = 0
+    for c, fid in zip(robot.contacts, robot.frame_ids, strict=True):
+        w = np.zeros(6)
+        w[list(c.rows)] = lam[i : i + len(c.rows)]
+        i += len(c.rows)
         fr = model.frames[fid]
         R = robot.data.oMf[fid].rotation
         f_loc, t_loc = R.T @ w[:3], R.T @ w[3:]
         fext[fr.parentJoint] += fr.placement.act(pin.Force(f_loc, t_loc))
         JL = pin.getFrameJacobian(model, robot.data, fid, _LOCAL)
-        corr += JL.T @ (np.vstack([pin.skew(f_loc), pin.skew(t_loc)]) @ JL[3:])
+        Jw = JL[3:]
+        corr += JL[:3].T @ (pin.skew(f_loc) @ Jw)
+        if c.kind == "flat":
+            corr += Jw.T @ (pin.skew(t_loc) @ Jw)
     dtau_dq, dtau_dv, _ = pin.computeRNEADerivatives(model, data, q, v, qdd, fext)
 
     dJv_dq, dac_dq, dac_dv = contact_rate_derivatives(robot, q, v, qdd, data)
