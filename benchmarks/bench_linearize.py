@@ -12,8 +12,14 @@ robots where example-robot-data is installed), in one run:
 * ``schedule_point``: one grid point of a gain schedule (its model at a new pose, then
   its design), both methods, and the ratio of the point's wall time to its design's.
 
+Every time is given as wall time and as this process's CPU time (``process_time``),
+which a loaded machine inflates less; the targets are checked on both.
+
 Prints JSON (``--out FILE`` writes it too); progress on stderr. Timings are wall times
-on whatever machine runs it; the ratios are measured in the same run.
+on whatever machine runs it; the ratios are measured in the same run. On a small shared
+machine run it with ``OPENBLAS_NUM_THREADS=1``: OpenBLAS's threads contend with the
+other processes there (the SVD of talos-full's 52 x 1664 sample stack took 2.4 s instead of
+20 ms); the JSON records the setting.
 
     python benchmarks/bench_linearize.py [--robots flat-quadruped go2] [--repeats 20]
                                          [--method hinf] [--no-fd-model] [--out FILE]
@@ -50,13 +56,15 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _median_time(fun, repeats: int) -> tuple[float, list[float]]:
-    times = []
+def _median_time(fun, repeats: int) -> tuple[float, float]:
+    """Median wall time and median CPU time (this process) of ``repeats`` calls."""
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fun()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), times
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def _robot(name):
@@ -106,12 +114,13 @@ def _schedule_point(name, method, design_method, i):
     pose = {"height": 0.44 - 0.002 * i} if name == "flat-quadruped" else {"pitch": 0.004 * i}
     with linearization(method), warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         model = point_model(name, pose, {})
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         design(model, design_method)
-        t2 = time.perf_counter()
-    return {"point_s": t2 - t0, "model_s": t1 - t0, "design_s": t2 - t1}
+        t2, c2 = time.perf_counter(), time.process_time()
+    return {"point_s": t2 - t0, "model_s": t1 - t0, "design_s": t2 - t1,
+            "point_cpu_s": c2 - c0, "model_cpu_s": c1 - c0, "design_cpu_s": c2 - c1}
 
 
 def bench_robot(name: str, repeats: int, design_method: str, fd_model: bool) -> dict:
@@ -123,37 +132,41 @@ def bench_robot(name: str, repeats: int, design_method: str, fd_model: bool) -> 
     # -- one linearization
     A, B, rounding = linearize(robot, q0, u0, method="analytical")
     Af, Bf, rich = linearize(robot, q0, u0, method="fd")
-    t_an, _ = _median_time(lambda: linearize(robot, q0, u0, method="analytical"), repeats)
-    t_fd, _ = _median_time(lambda: linearize(robot, q0, u0, method="fd"),
-                           max(3, repeats // 5))
+    t_an, c_an = _median_time(lambda: linearize(robot, q0, u0, method="analytical"), repeats)
+    t_fd, c_fd = _median_time(lambda: linearize(robot, q0, u0, method="fd"),
+                              max(3, repeats // 5))
     out["linearize"] = {
         "analytical_s": t_an, "fd_s": t_fd, "speedup": t_fd / t_an,
+        "analytical_cpu_s": c_an, "fd_cpu_s": c_fd,
         "max_abs_difference": float(max(np.abs(A - Af).max(), np.abs(B - Bf).max())),
         "fd_richardson_error": rich, "analytical_rounding_estimate": rounding,
         "max_abs_entry": float(max(np.abs(Af).max(), np.abs(Bf).max())),
     }
-    _log(f"{name}: linearize {t_an * 1e3:.2f} ms analytical, {t_fd * 1e3:.1f} ms fd")
+    _log(f"{name}: linearize {t_an * 1e3:.2f} ms analytical ({c_an * 1e3:.2f} ms CPU), "
+         f"{t_fd * 1e3:.1f} ms fd")
     # -- the whole model with its default uncertainty
     build = _model_builder(name)
     build("analytical", 0)  # warm-up: imports, file reads
     calls = iter(range(1, 1000))
-    t_man, _ = _median_time(lambda: build("analytical", next(calls)), 3)
-    model: dict = {"analytical_s": t_man}
+    t_man, c_man = _median_time(lambda: build("analytical", next(calls)), 3)
+    model: dict = {"analytical_s": t_man, "analytical_cpu_s": c_man}
     if fd_model:
-        t_mfd, _ = _median_time(lambda: build("fd", 200), 1)
-        model.update(fd_s=t_mfd, speedup=t_mfd / t_man)
+        t_mfd, c_mfd = _median_time(lambda: build("fd", 200), 1)
+        model.update(fd_s=t_mfd, fd_cpu_s=c_mfd, speedup=t_mfd / t_man)
     out["model"] = model
-    _log(f"{name}: model {t_man * 1e3:.0f} ms analytical"
+    _log(f"{name}: model {t_man * 1e3:.0f} ms analytical ({c_man * 1e3:.0f} ms CPU)"
          + (f", {model['fd_s'] * 1e3:.0f} ms fd" if fd_model else ""))
     # -- one schedule grid point
     _schedule_point(name, "analytical", design_method, 0)  # warm-up of the design
     an = [_schedule_point(name, "analytical", design_method, i) for i in (1, 2, 3)]
     pt = {k: statistics.median(r[k] for r in an) for k in an[0]}
     pt["point_over_design"] = pt["point_s"] / pt["design_s"]
+    pt["point_over_design_cpu"] = pt["point_cpu_s"] / pt["design_cpu_s"]
     res = {"method": design_method, "analytical": pt}
     if fd_model:
         fd = _schedule_point(name, "fd", design_method, 4)
         fd["point_over_design"] = fd["point_s"] / fd["design_s"]
+        fd["point_over_design_cpu"] = fd["point_cpu_s"] / fd["design_cpu_s"]
         res["fd"] = fd
         res["speedup_point"] = fd["point_s"] / pt["point_s"]
     out["schedule_point"] = res
@@ -169,13 +182,16 @@ def _check_targets(rows: list[dict]) -> list[dict]:
         if robot not in by:
             continue
         r = by[robot]
-        value = {
-            "linearize": lambda r: r["linearize"]["analytical_s"],
-            "model": lambda r: r["model"]["analytical_s"],
-            "point_over_design": lambda r: r["schedule_point"]["analytical"][
-                "point_over_design"],
+        wall, cpu = {
+            "linearize": lambda r: (r["linearize"]["analytical_s"],
+                                    r["linearize"]["analytical_cpu_s"]),
+            "model": lambda r: (r["model"]["analytical_s"], r["model"]["analytical_cpu_s"]),
+            "point_over_design": lambda r: (
+                r["schedule_point"]["analytical"]["point_over_design"],
+                r["schedule_point"]["analytical"]["point_over_design_cpu"]),
         }[what](r)
-        out.append({"target": label, "value": value, "bound": bound, "met": value <= bound})
+        out.append({"target": label, "bound": bound, "wall": wall, "met_wall": wall <= bound,
+                    "cpu": cpu, "met_cpu": cpu <= bound})
     return out
 
 
@@ -206,7 +222,9 @@ def main() -> None:
     doc = {
         "benchmark": "bench_linearize",
         "machine": {"cpu_count": os.cpu_count(), "load_average": os.getloadavg(),
-                    "python": platform.python_version()},
+                    "python": platform.python_version(),
+                    "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
+                    "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS")},
         "total_s": time.perf_counter() - t0,
         "robots": rows,
         "skipped": skipped,

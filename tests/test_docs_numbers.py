@@ -65,10 +65,14 @@ def test_statics_of_the_default_pose(fq):
 
 
 def test_linearization_error_and_uncertainty_shapes(fq):
-    """"error measured by Richardson comparison ... ~5e-9"; block shapes M1 6x3, N1 3x6,
-    M2 6x4, N2 4x4, M3 6x4, N3 4x8."""
-    err = fq.parameters["linearization"]["error_estimate"]
-    assert 1e-9 < err < 1e-8  # measured 5.2e-9
+    """"rounding ... 2.3e-11" (analytical, the default), "Richardson ... 4.9e-9" (fd);
+    block shapes M1 6x3, N1 3x6, M2 6x4, N2 4x4, M3 6x4, N3 4x8."""
+    lin = fq.parameters["linearization"]
+    assert lin["kind"] == "analytical"
+    assert 1e-11 < lin["error_estimate"] < 5e-11  # measured 2.3e-11
+    fd = flat_quadruped_model(uncertainty=None, linearization="fd")
+    err = fd.parameters["linearization"]["error_estimate"]
+    assert 4e-9 < err < 6e-9  # measured 4.9e-9
     u = fq.uncertainty
     shapes = [getattr(u, k).shape for k in ("M1", "N1", "M2", "N2", "M3", "N3")]
     assert shapes == [(6, 3), (3, 6), (6, 4), (4, 4), (6, 4), (4, 8)]
