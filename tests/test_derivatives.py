@@ -418,3 +418,17 @@ def test_urdf_uncertainty_on_the_fast_path():
         a, b = getattr(an, k), getattr(fd, k)
         assert a.shape == b.shape
         assert np.abs(a - b).max() <= 1e-5 * np.abs(b).max(), k
+
+
+@needs_erd
+def test_model_caches_keep_the_methods_apart():
+    """A model built under ``linearization("fd")`` is not answered from the analytical
+    model's cache entry (and the other way round)."""
+    an = robots.builtin_model("solo12", samples=2, seed=5)
+    with linearization("fd"):
+        fd = robots.builtin_model("solo12", samples=2, seed=5)
+    assert an.parameters["linearization"]["kind"] == "analytical"
+    assert fd.parameters["linearization"]["kind"] == "fd"
+    assert robots.builtin_model("solo12", samples=2, seed=5) is an
+    np.testing.assert_allclose(an.A_r, fd.A_r, atol=10 * fd.parameters["linearization"][
+        "error_estimate"])

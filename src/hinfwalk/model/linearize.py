@@ -185,8 +185,9 @@ def linearization(method: str) -> Iterator[str]:
     """Make ``method`` (one of :data:`LINEARIZATIONS`) the default inside a ``with`` block.
 
     Every model built inside, including the uncertainty samples of the URDF robots,
-    is linearized by ``method``. (Cached models, e.g. of
-    :func:`hinfwalk.model.robots.builtin_model`, are returned as they were built.)
+    is linearized by ``method`` (the model caches of
+    :func:`~hinfwalk.model.flat_quadruped.flat_quadruped_model` and
+    :func:`~hinfwalk.model.robots.builtin_model` keep the methods apart).
     """
     token = _METHOD.set(_check_method(method))
     try:

@@ -265,7 +265,8 @@ def builtin_model(
     """The :class:`ConstrainedLinearModel` of a built-in robot (see the module table).
 
     Same arguments as :func:`hinfwalk.model.urdf.urdf_model`; results of the default
-    arguments are cached per process.
+    arguments are cached per process (and per linearization method, see
+    :func:`hinfwalk.model.linearize.linearization`).
     """
     from hinfwalk.model.urdf import urdf_model
 
@@ -274,7 +275,10 @@ def builtin_model(
         raise InputError(f"unknown robot {name!r}; built-in: flat-quadruped, {', '.join(ROBOTS)}")
     key = None
     if q is None and (uncertainty is None or isinstance(uncertainty, str)):
-        key = (name, height, pitch, tuple(contacts or ()), contact_type, uncertainty, samples, seed)
+        from hinfwalk.model.linearize import default_linearization
+
+        key = (name, height, pitch, tuple(contacts or ()), contact_type, uncertainty, samples, seed,
+               default_linearization())
         if key in _CACHE:
             return _CACHE[key]
     urdf, kw = _load_kw(name)
