@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from hinfwalk.errors import RobotError
-from hinfwalk.model.robot import Contact, ContactRobot
+from hinfwalk.model.contact_robot import Contact, ContactRobot
 
 __all__ = [
     "FlatQuadrupedParams",

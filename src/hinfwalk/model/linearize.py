@@ -29,7 +29,7 @@ import scipy.linalg as sla
 
 from hinfwalk.errors import RobotError
 from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
-from hinfwalk.model.robot import ContactRobot
+from hinfwalk.model.contact_robot import ContactRobot
 
 __all__ = [
     "Statics",

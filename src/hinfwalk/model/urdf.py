@@ -1,6 +1,6 @@
 """Robots from URDF: a floating base, point or flat-foot contacts, a standing pose, a model.
 
-Any URDF goes through the same :class:`~hinfwalk.model.robot.ContactRobot` and the same
+Any URDF goes through the same :class:`~hinfwalk.model.contact_robot.ContactRobot` and the same
 :func:`~hinfwalk.model.linearize.linear_model_from_robot` as the built-in flat quadruped;
 this module only decides *which* robot, *which* contacts and *which* pose.
 
@@ -20,7 +20,7 @@ The base
 Contacts
 --------
 A point contact fixes the 3 linear rows of the frame's velocity, a flat foot all 6
-(LOCAL_WORLD_ALIGNED, see :class:`~hinfwalk.model.robot.Contact`). A robot whose
+(LOCAL_WORLD_ALIGNED, see :class:`~hinfwalk.model.contact_robot.Contact`). A robot whose
 motion stays in the x-z plane (detected from its Jacobians) gets the planar rows:
 ``(0, 2)`` for a point, ``(0, 2, 4)`` for a flat foot.
 
@@ -71,7 +71,7 @@ import pinocchio as pin
 
 from hinfwalk.errors import InputError, RobotError
 from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
-from hinfwalk.model.robot import Contact, ContactRobot
+from hinfwalk.model.contact_robot import Contact, ContactRobot
 
 __all__ = [
     "LoadedURDF",

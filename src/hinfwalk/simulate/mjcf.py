@@ -1,4 +1,4 @@
-"""MJCF for any :class:`~hinfwalk.model.robot.ContactRobot`, generated from its Pinocchio model.
+"""MJCF for any :class:`~hinfwalk.model.contact_robot.ContactRobot`, generated from its Pinocchio model.
 
 :func:`robot_mjcf` writes the MuJoCo model of exactly the multibody system the linear
 model was linearized from and the nonlinear engine integrates:
@@ -49,7 +49,7 @@ import numpy as np
 import pinocchio as pin
 
 from hinfwalk.errors import InputError
-from hinfwalk.model.robot import ContactRobot
+from hinfwalk.model.contact_robot import ContactRobot
 
 __all__ = ["FOOT_RADIUS", "SOLE_HALF_HEIGHT", "robot_mjcf", "MJCFMap", "mjcf_map"]
 

@@ -1,6 +1,6 @@
 """The closed loop on the nonlinear multibody robot (Pinocchio, KKT dynamics).
 
-The *true* robot is a :class:`~hinfwalk.model.robot.ContactRobot` whose contact
+The *true* robot is a :class:`~hinfwalk.model.contact_robot.ContactRobot` whose contact
 targets are the modelled ones plus the scenario's offset (and whose masses and
 lengths may differ from the model's). Its constrained dynamics
 (:meth:`ContactRobot.constrained_dynamics`, the KKT system of Section 3) are
@@ -54,7 +54,7 @@ import scipy.linalg as sla
 from scipy.linalg.lapack import dgesv
 
 from hinfwalk.errors import InputError, RobotError
-from hinfwalk.model.robot import Contact, ContactRobot
+from hinfwalk.model.contact_robot import Contact, ContactRobot
 
 __all__ = [
     "BAUMGARTE",

@@ -332,7 +332,7 @@ def make_scenario(
     quick : bool
         Shorter default durations (for CI).
     robot, q0 : optional
-        The modelled :class:`~hinfwalk.model.robot.ContactRobot` and its ``q0``
+        The modelled :class:`~hinfwalk.model.contact_robot.ContactRobot` and its ``q0``
         (rebuilt from the model when not given).
     **overrides
         Any :class:`Scenario` field (e.g. ``duration=1.0``, ``friction=0.1``,
