@@ -18,8 +18,8 @@ from scipy.signal import place_poles
 
 from hinfwalk.errors import InputError
 from hinfwalk.model.flat_quadruped import flat_quadruped_model
+from hinfwalk.simulate.constrained import KKTDynamics
 from hinfwalk.simulate.nonlinear import (
-    _KKT,
     Feedback,
     consistent_state,
     contact_check,
@@ -44,7 +44,7 @@ def K(model):
 
 def test_fast_kkt_equals_robot_method(model):
     robot, q0 = true_robot(model, np.array([0.01, 0.005, -0.01, 0.0]))
-    kkt = _KKT(robot)
+    kkt = KKTDynamics(robot)
     rng = np.random.default_rng(3)
     for _ in range(5):
         q = q0 + 0.05 * rng.normal(size=7)

@@ -103,14 +103,14 @@ def test_generated_mjcf_matches_pinocchio(models, name):
 def test_contact_dynamics_hold_the_acceleration_constraint(models, name):
     """``J qdd + Jdot v = 0`` with ``Jdot v`` by central differences of ``J(q) v`` along v
     (an independent route to the drift term, angular rows of the flat feet included)."""
-    from hinfwalk.simulate.nonlinear import _KKT
+    from hinfwalk.simulate.constrained import KKTDynamics
 
     model = models[name]
     robot, q0 = robot_from_model(model)
     rng = np.random.default_rng(2)
     q = robot.integrate(q0, 0.05 * rng.normal(size=robot.nv))
     v = rng.normal(size=robot.nv)
-    qdd, _ = _KKT(robot).dynamics(q, v, np.asarray(model.u0))
+    qdd, _ = KKTDynamics(robot).dynamics(q, v, np.asarray(model.u0))
     h = 1e-6
     Jv = [robot.constraint_jacobian(robot.integrate(q, s * h * v)) @ v for s in (1, -1)]
     jdot_v = (Jv[0] - Jv[1]) / (2 * h)

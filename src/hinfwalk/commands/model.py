@@ -6,7 +6,14 @@ import json
 from pathlib import Path
 
 from hinfwalk.errors import InputError, ModelFormatError
-from hinfwalk.model.linear import Uncertainty, model_from_dict, save_model
+from hinfwalk.model import robots
+from hinfwalk.model.linear import (
+    ConstrainedLinearModel,
+    Uncertainty,
+    model_from_dict,
+    save_model,
+)
+from hinfwalk.model.urdf import load_urdf, read_configuration, urdf_model
 
 
 def _user_uncertainty(path: str) -> Uncertainty:
@@ -22,6 +29,59 @@ def _user_uncertainty(path: str) -> Uncertainty:
     if not isinstance(data, dict) or any(k not in data for k in keys):
         raise ModelFormatError(f"{path}: needs an object with the fields {', '.join(keys)}")
     return Uncertainty(*(data[k] for k in keys))
+
+
+def model_from_args(args) -> ConstrainedLinearModel:
+    """``hinfwalk model urdf PATH --contacts ...`` or ``hinfwalk model go2`` (built-in names)."""
+    if getattr(args, "feet", None) is not None:
+        raise InputError("--feet is for the flat quadruped only; URDF robots take --q or --height")
+    q = None
+    samples = getattr(args, "samples", None)
+    seed = getattr(args, "seed", None) or 0
+    kw = {"height": args.height, "pitch": args.pitch or 0.0, "seed": seed}
+    if samples is not None:
+        kw["samples"] = samples
+    # a user's blocks (--uncertainty) replace the default afterwards: do not sample then
+    skip = getattr(args, "no_uncertainty", False) or getattr(args, "uncertainty", None)
+    unc = None if skip else "default"
+    if args.robot == "urdf":
+        if not args.path:
+            raise InputError("hinfwalk model urdf PATH --contacts FRAME ...: give the URDF file")
+        if not args.contacts:
+            raise InputError(
+                "name the contact frames: hinfwalk model urdf PATH --contacts FRAME [FRAME ...]"
+            )
+        load_kw = {
+            "base": getattr(args, "base", None) or "auto",
+            "srdf": getattr(args, "srdf", None),
+            "reference": getattr(args, "reference", None),
+            "locked_joints": getattr(args, "lock", None) or (),
+        }
+        if getattr(args, "q", None):
+            q = read_configuration(args.q, load_urdf(args.path, **load_kw).model)
+        return urdf_model(
+            args.path,
+            args.contacts,
+            args.contact_type,
+            q=q,
+            uncertainty=unc,
+            **kw,
+            **load_kw,
+        )
+    if args.robot not in robots.ROBOTS:
+        raise InputError(
+            f"unknown robot {args.robot!r}: built-in are flat-quadruped, "
+            f"{', '.join(robots.ROBOTS)}; or 'urdf PATH --contacts FRAME ...'"
+        )
+    if args.path:
+        raise InputError(f"built-in robot {args.robot!r} takes no PATH (that is for 'urdf')")
+    if args.contacts:
+        kw["contacts"], kw["contact_type"] = list(args.contacts), args.contact_type
+    elif args.contact_type != "point":  # the robot's own feet, another contact model
+        kw["contact_type"] = args.contact_type
+    if getattr(args, "q", None):
+        q = read_configuration(args.q, robots.load_builtin(args.robot).model)
+    return robots.builtin_model(args.robot, q=q, uncertainty=unc, **kw)
 
 
 def build(args):
@@ -42,14 +102,7 @@ def build(args):
         unc = _user_uncertainty(args.uncertainty) if args.uncertainty else "default"
         model = flat_quadruped_model(Pose(**kw), uncertainty=unc)
     else:
-        try:
-            from hinfwalk.model import urdf
-        except ImportError:
-            raise InputError(
-                f"unknown robot {robot!r}: built-in is 'flat-quadruped'; URDF robots need "
-                "the URDF support (hinfwalk.model.urdf)"
-            ) from None
-        model = urdf.model_from_args(args)
+        model = model_from_args(args)
         if args.uncertainty:
             model = model.with_uncertainty(_user_uncertainty(args.uncertainty))
     return model

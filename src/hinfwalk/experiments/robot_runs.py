@@ -195,12 +195,10 @@ def robot_runs(
         ``rows``, ``designs``, ``fallback``, ``claims``, ``settings``, ``errors``,
         ``wall_time_s`` (see the module docstring).
     """
-    from hinfwalk.simulate.mujoco_sim import SOLIMP, SOLREF, TIMESTEP, simulate_mujoco
-    from hinfwalk.simulate.nonlinear import (
-        BAUMGARTE,
-        sampled_spectral_radius,
-        simulate_nonlinear,
-    )
+    from hinfwalk.simulate.feedback import sampled_spectral_radius
+    from hinfwalk.simulate.mjcf import SOLIMP, SOLREF, TIMESTEP
+    from hinfwalk.simulate.mujoco_sim import simulate_mujoco
+    from hinfwalk.simulate.nonlinear import BAUMGARTE, simulate_nonlinear
     from hinfwalk.simulate.scenarios import (
         MISMATCH,
         OFFSET_SIZE,

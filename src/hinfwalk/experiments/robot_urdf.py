@@ -49,7 +49,7 @@ def _designs(model, method: str, say, all_bounds: bool,
     import warnings
 
     from hinfwalk.design.api import design
-    from hinfwalk.simulate.nonlinear import sampled_spectral_radius
+    from hinfwalk.simulate.feedback import sampled_spectral_radius
 
     out: list[tuple[Any, dict]] = []
     bounds = (None,) if method == "clqr" else tuple(gain_bounds)
@@ -100,7 +100,7 @@ def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | No
         ``settings``, ``markdown`` and ``_arrays`` (responses for the figure).
     """
     from hinfwalk.model.robots import builtin_model
-    from hinfwalk.simulate.mujoco_robot import simulate_mujoco_robot
+    from hinfwalk.simulate.mujoco_sim import simulate_mujoco_robot
     from hinfwalk.simulate.nonlinear import simulate_nonlinear
     from hinfwalk.simulate.scenarios import make_scenario
 

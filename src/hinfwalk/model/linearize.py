@@ -28,8 +28,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from hinfwalk.errors import RobotError
-from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
 from hinfwalk.model.contact_robot import ContactRobot
+from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
 
 __all__ = [
     "Statics",

@@ -30,8 +30,18 @@ import numpy as np
 
 from hinfwalk.errors import InputError
 from hinfwalk.model.linear import ConstrainedLinearModel
+from hinfwalk.model.urdf import load_urdf, read_model, urdf_model, urdf_robot
 
-__all__ = ["RobotSpec", "ROBOTS", "robots_dir", "robot_files", "load_builtin", "builtin_model"]
+__all__ = [
+    "RobotSpec",
+    "ROBOTS",
+    "robots_dir",
+    "robot_files",
+    "load_arguments",
+    "load_builtin",
+    "builtin_robot",
+    "builtin_model",
+]
 
 _INSTALL = 'pip install "hinfwalk[robots]"'
 
@@ -192,13 +202,13 @@ def robot_files(name: str) -> tuple[RobotSpec, Path, Path | None]:
     return spec, urdf, srdf
 
 
-def _load_kw(name: str) -> tuple[Path, dict]:
-    from hinfwalk.model.urdf import _read_model
-
+def load_arguments(name: str) -> tuple[Path, dict]:
+    """The URDF path and the :func:`~hinfwalk.model.urdf.urdf_robot` keywords of a built-in
+    robot (``sole``, base, SRDF, reference, locked joints, overrides, added frames)."""
     spec, urdf, srdf = robot_files(name)
     locked: tuple[str, ...] = ()
     if spec.keep_joints is not None:
-        full = _read_model(str(urdf), free_flyer=True)
+        full = read_model(str(urdf), free_flyer=True)
         locked = tuple(nm for nm in list(full.names)[2:] if nm not in spec.keep_joints)
     kw = {
         "sole": spec.sole,
@@ -214,9 +224,7 @@ def _load_kw(name: str) -> tuple[Path, dict]:
 
 def load_builtin(name: str):
     """The :class:`~hinfwalk.model.urdf.LoadedURDF` of a built-in robot."""
-    from hinfwalk.model.urdf import load_urdf
-
-    urdf, kw = _load_kw(name)
+    urdf, kw = load_arguments(name)
     kw.pop("sole")
     return load_urdf(urdf, **kw)
 
@@ -231,10 +239,8 @@ def builtin_robot(
     contact_type=None,
 ):
     """``(robot, q0, loaded)`` of a built-in robot standing on its feet."""
-    from hinfwalk.model.urdf import urdf_robot
-
     spec = ROBOTS.get(name)
-    urdf, kw = _load_kw(name)
+    urdf, kw = load_arguments(name)
     return urdf_robot(
         urdf,
         list(contacts or spec.contacts),
@@ -267,8 +273,6 @@ def builtin_model(
     Same arguments as :func:`hinfwalk.model.urdf.urdf_model`; results of the default
     arguments are cached per process.
     """
-    from hinfwalk.model.urdf import urdf_model
-
     spec = ROBOTS.get(name)
     if spec is None:
         raise InputError(f"unknown robot {name!r}; built-in: flat-quadruped, {', '.join(ROBOTS)}")
@@ -277,7 +281,7 @@ def builtin_model(
         key = (name, height, pitch, tuple(contacts or ()), contact_type, uncertainty, samples, seed)
         if key in _CACHE:
             return _CACHE[key]
-    urdf, kw = _load_kw(name)
+    urdf, kw = load_arguments(name)
     model = urdf_model(
         urdf,
         list(contacts or spec.contacts),

@@ -10,7 +10,7 @@ The base
 
 * if the URDF's own leading joints carry ``<limit effort="0">`` they are the
   unactuated base (a planar base written in the URDF, e.g. prismatic x, prismatic z,
-  revolute y, as :func:`write_flat_quadruped_urdf` writes the flat quadruped);
+  revolute y, as :mod:`hinfwalk.model.flat_quadruped_urdf` writes the flat quadruped);
 * otherwise a free-flyer root joint is added
   (``pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer())``) and its six velocity
   coordinates are the unactuated base.
@@ -70,8 +70,9 @@ import numpy as np
 import pinocchio as pin
 
 from hinfwalk.errors import InputError, RobotError
-from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
 from hinfwalk.model.contact_robot import Contact, ContactRobot
+from hinfwalk.model.flat_quadruped_urdf import write_flat_quadruped_urdf  # its former path
+from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
 
 __all__ = [
     "LoadedURDF",
@@ -83,10 +84,9 @@ __all__ = [
     "default_urdf_uncertainty",
     "urdf_model",
     "urdf_pose_description",
-    "model_from_args",
     "write_flat_quadruped_urdf",
     "read_configuration",
-    "robot_of_model",
+    "read_model",
 ]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -131,7 +131,14 @@ class LoadedURDF:
     q_feet: np.ndarray | None = None
 
 
-def _read_model(path: str, free_flyer: bool) -> pin.Model:
+def read_model(path: str, free_flyer: bool) -> pin.Model:
+    """The Pinocchio model of a URDF file, with a free-flyer root joint or as written.
+
+    Raises
+    ------
+    InputError
+        If Pinocchio cannot read the file.
+    """
     try:
         if free_flyer:
             return pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer())
@@ -271,7 +278,7 @@ def load_urdf(
         raise InputError(f"base must be 'auto', 'free-flyer' or 'urdf'; got {base!r}")
     plain = None
     if base in ("auto", "urdf"):
-        plain = _read_model(path, free_flyer=False)
+        plain = read_model(path, free_flyer=False)
         zero = _leading_zero_effort_joints(plain)
         if base_joints:
             ids = []
@@ -295,7 +302,7 @@ def load_urdf(
             actuated[j.idx_v : j.idx_v + j.nv] = False
         base_joint = max(zero)
     else:
-        model = _read_model(path, free_flyer=True)
+        model = read_model(path, free_flyer=True)
         actuated = np.ones(model.nv, dtype=bool)
         actuated[:6] = False
         base_joint = 1
@@ -620,89 +627,6 @@ def _load_record(load_kw: dict) -> dict:
     }
 
 
-def robot_of_model(model: ConstrainedLinearModel) -> tuple[ContactRobot, np.ndarray]:
-    """The :class:`ContactRobot` a URDF model was linearized from, and its ``q0``.
-
-    Read from ``model.parameters``: ``urdf`` (the file), ``load`` (the :func:`load_urdf`
-    arguments: base, SRDF, locked joints, reference overrides, added frames) and
-    ``contacts`` (frames, constrained rows, targets); ``q0`` is ``model.x0``'s
-    configuration block. A model written before ``load`` was recorded is rebuilt from
-    its built-in robot name, or from the URDF with a free-flyer base.
-
-    Raises
-    ------
-    InputError
-        If the model has no URDF behind it (a bare matrices model), the URDF is gone, or
-        the rebuilt robot does not match the model (sizes, contact targets).
-    """
-    p = dict(model.parameters or {})
-    missing = [k for k in ("urdf", "contacts") if k not in p]
-    if missing or model.x0 is None or model.N is None or model.u0 is None:
-        what = ", ".join(
-            [f"parameters.{k}" for k in missing]
-            + [k for k in ("x0", "N", "u0") if getattr(model, k) is None]
-        )
-        raise InputError(
-            f"model {model.name!r} has no robot behind it (missing {what}): the nonlinear and "
-            "MuJoCo engines rebuild the robot (the built-in flat quadruped, or the URDF a model "
-            "was made from); write the model with 'hinfwalk model <robot>' or 'hinfwalk model "
-            "urdf PATH --contacts ...', or use --engine linear"
-        )
-    load_kw = p.get("load")
-    if load_kw is None:
-        from hinfwalk.model import robots
-
-        if model.name in robots.ROBOTS:
-            _, load_kw = robots._load_kw(model.name)
-            load_kw.pop("sole")
-        else:
-            load_kw = {"base": p.get("base", "auto")}
-    else:
-        load_kw = dict(load_kw)
-        load_kw["extra_frames"] = {
-            k: (par, tuple(xyz)) for k, (par, xyz) in (load_kw.get("extra_frames") or {}).items()
-        }
-        load_kw = {k: v for k, v in load_kw.items() if v is not None}
-    urdf = p["urdf"]
-    if not Path(urdf).is_file():
-        raise InputError(
-            f"model {model.name!r} was made from {urdf}, which is not there any more: "
-            "rebuild the model on this machine ('hinfwalk model ...')"
-        )
-    lu = load_urdf(urdf, **load_kw)
-    nv = lu.model.nv
-    x0 = np.asarray(model.x0, dtype=float)
-    if x0.size != nv + lu.model.nq:
-        raise InputError(
-            f"model {model.name!r}: x0 has {x0.size} entries but the robot rebuilt from {urdf} "
-            f"has nv + nq = {nv} + {lu.model.nq}"
-        )
-    q0 = x0[nv:].copy()
-    contacts = []
-    robot = ContactRobot(
-        lu.model,
-        [Contact(c["frame"], tuple(c["rows"]), np.asarray(c["target"], float))
-         for c in p["contacts"]],
-        lu.actuated,
-        model.name,
-        {k: v for k, v in p.items() if k in ("urdf", "base", "reference", "contact_type",
-                                             "mass", "load", "soles", "builtin")},
-    )
-    for c, M in zip(robot.contacts, robot.frame_placements(q0), strict=True):
-        if np.max(np.abs(M.translation - c.target)) > 1e-6:
-            raise InputError(
-                f"model {model.name!r}: contact '{c.frame}' is at {M.translation.round(6)} in the "
-                f"rebuilt robot's pose but the model has its target at {c.target.round(6)}: the "
-                "URDF changed since the model was made"
-            )
-        contacts.append(Contact(c.frame, c.rows, M.translation.copy(), M.rotation.copy()))
-    if robot.nu != model.n_input:
-        raise InputError(
-            f"model {model.name!r} has {model.n_input} inputs, the rebuilt robot {robot.nu} motors"
-        )
-    return robot.with_contacts(contacts), q0
-
-
 def _scale_inertias(model: pin.Model, factors: np.ndarray) -> pin.Model:
     m2 = model.copy()
     for k, f in enumerate(factors, start=1):
@@ -881,141 +805,3 @@ def urdf_model(
             "normal_forces": [float(f[2]) for f in st.forces],
         },
     )
-
-
-def model_from_args(args) -> ConstrainedLinearModel:
-    """``hinfwalk model urdf PATH --contacts ...`` or ``hinfwalk model go2`` (built-in names)."""
-    from hinfwalk.model import robots
-
-    if getattr(args, "feet", None) is not None:
-        raise InputError("--feet is for the flat quadruped only; URDF robots take --q or --height")
-    q = None
-    samples = getattr(args, "samples", None)
-    seed = getattr(args, "seed", None) or 0
-    kw = {"height": args.height, "pitch": args.pitch or 0.0, "seed": seed}
-    if samples is not None:
-        kw["samples"] = samples
-    # a user's blocks (--uncertainty) replace the default afterwards: do not sample then
-    skip = getattr(args, "no_uncertainty", False) or getattr(args, "uncertainty", None)
-    unc = None if skip else "default"
-    if args.robot == "urdf":
-        if not args.path:
-            raise InputError("hinfwalk model urdf PATH --contacts FRAME ...: give the URDF file")
-        if not args.contacts:
-            raise InputError(
-                "name the contact frames: hinfwalk model urdf PATH --contacts FRAME [FRAME ...]"
-            )
-        load_kw = {
-            "base": getattr(args, "base", None) or "auto",
-            "srdf": getattr(args, "srdf", None),
-            "reference": getattr(args, "reference", None),
-            "locked_joints": getattr(args, "lock", None) or (),
-        }
-        if getattr(args, "q", None):
-            q = read_configuration(args.q, load_urdf(args.path, **load_kw).model)
-        return urdf_model(
-            args.path,
-            args.contacts,
-            args.contact_type,
-            q=q,
-            uncertainty=unc,
-            **kw,
-            **load_kw,
-        )
-    if args.robot not in robots.ROBOTS:
-        raise InputError(
-            f"unknown robot {args.robot!r}: built-in are flat-quadruped, "
-            f"{', '.join(robots.ROBOTS)}; or 'urdf PATH --contacts FRAME ...'"
-        )
-    if args.path:
-        raise InputError(f"built-in robot {args.robot!r} takes no PATH (that is for 'urdf')")
-    if args.contacts:
-        kw["contacts"], kw["contact_type"] = list(args.contacts), args.contact_type
-    elif args.contact_type != "point":  # the robot's own feet, another contact model
-        kw["contact_type"] = args.contact_type
-    if getattr(args, "q", None):
-        q = read_configuration(args.q, robots.load_builtin(args.robot).model)
-    return robots.builtin_model(args.robot, q=q, uncertainty=unc, **kw)
-
-
-# --------------------------------------------------------------------------------------
-# the flat quadruped as a URDF
-# --------------------------------------------------------------------------------------
-
-
-def write_flat_quadruped_urdf(path: str | Path, params=None) -> Path:
-    """Write the flat quadruped of Table 1 as a fixed-base URDF with a planar base.
-
-    The base is the URDF's own first three joints, prismatic x (``base_x``), prismatic z
-    (``base_z``) and revolute y (``base_pitch``), each with ``effort="0"`` (unactuated: see
-    :func:`load_urdf`); then the body (a rod of length ``l2``), and front and rear legs
-    (hip, knee: revolute y) with point feet ``front_foot`` / ``rear_foot`` at the shank
-    ends: the same joints, bodies, inertias and frame names as
-    :func:`hinfwalk.model.flat_quadruped.build_flat_quadruped`.
-    """
-    from hinfwalk.model.flat_quadruped import FlatQuadrupedParams
-
-    p = params or FlatQuadrupedParams()
-    if min(p.l1, p.m1, p.l2, p.m2) <= 0:
-        raise RobotError(f"link lengths and masses must be positive; got {p}")
-    I2 = p.m2 * p.l2**2 / 12.0
-    I1 = p.m1 * p.l1**2 / 12.0
-
-    def inertial(mass, z, ixx, iyy, izz):
-        return (
-            f'    <inertial><origin xyz="0 0 {z!r}" rpy="0 0 0"/><mass value="{mass!r}"/>'
-            f'<inertia ixx="{ixx!r}" ixy="0" ixz="0" iyy="{iyy!r}" iyz="0" izz="{izz!r}"/>'
-            "</inertial>\n"
-        )
-
-    def joint(name, kind, parent, child, xyz, axis, effort):
-        lim = f'<limit lower="-10" upper="10" effort="{effort}" velocity="100"/>'
-        return (
-            f'  <joint name="{name}" type="{kind}">\n'
-            f'    <parent link="{parent}"/><child link="{child}"/>\n'
-            f'    <origin xyz="{xyz}" rpy="0 0 0"/><axis xyz="{axis}"/>{lim}\n'
-            "  </joint>\n"
-        )
-
-    s = [
-        '<?xml version="1.0"?>\n',
-        "<!-- The flat quadruped of Table 1 (Aldaher & Savin), written by hinfwalk. -->\n",
-        '<robot name="flat-quadruped">\n  <link name="world"/>\n',
-        '  <link name="base_x_link"/>\n  <link name="base_z_link"/>\n',
-        f'  <link name="body">\n{inertial(p.m2, 0.0, 1e-9, I2, I2)}  </link>\n',
-        joint("base_x", "prismatic", "world", "base_x_link", "0 0 0", "1 0 0", 0),
-        joint("base_z", "prismatic", "base_x_link", "base_z_link", "0 0 0", "0 0 1", 0),
-        joint("base_pitch", "revolute", "base_z_link", "body", "0 0 0", "0 1 0", 0),
-    ]
-    for leg, sx in (("front", 1.0), ("rear", -1.0)):
-        s += [
-            f'  <link name="{leg}_thigh">\n{inertial(p.m1, -p.l1 / 2, I1, I1, 1e-9)}  </link>\n',
-            f'  <link name="{leg}_shank">\n{inertial(p.m1, -p.l1 / 2, I1, I1, 1e-9)}  </link>\n',
-            f'  <link name="{leg}_foot"/>\n',
-            joint(
-                f"{leg}_hip",
-                "revolute",
-                "body",
-                f"{leg}_thigh",
-                f"{sx * p.l2 / 2!r} 0 0",
-                "0 1 0",
-                100,
-            ),
-            joint(
-                f"{leg}_knee",
-                "revolute",
-                f"{leg}_thigh",
-                f"{leg}_shank",
-                f"0 0 {-p.l1!r}",
-                "0 1 0",
-                100,
-            ),
-            f'  <joint name="{leg}_foot_joint" type="fixed">\n'
-            f'    <parent link="{leg}_shank"/><child link="{leg}_foot"/>\n'
-            f'    <origin xyz="0 0 {-p.l1!r}" rpy="0 0 0"/>\n  </joint>\n',
-        ]
-    s.append("</robot>\n")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("".join(s))
-    return path

@@ -1,4 +1,5 @@
-"""MJCF for any :class:`~hinfwalk.model.contact_robot.ContactRobot`, generated from its Pinocchio model.
+"""MJCF for any :class:`~hinfwalk.model.contact_robot.ContactRobot`, generated from its
+Pinocchio model.
 
 :func:`robot_mjcf` writes the MuJoCo model of exactly the multibody system the linear
 model was linearized from and the nonlinear engine integrates:
@@ -19,8 +20,9 @@ model was linearized from and the nonlinear engine integrates:
   the model's inputs, ``ctrlrange`` the URDF's effort limit (or the ``torque_limit``
   given); the unactuated base has none;
 * **ground**: a plane, friction ``mu`` (``condim = 3``, elliptic cone), the contact
-  parameters of :mod:`hinfwalk.simulate.mujoco_sim` (``solref``, ``solimp``, margin,
-  ``impratio``, no-slip iterations);
+  parameters of this module (:data:`SOLREF`, :data:`SOLIMP`, :data:`MARGIN`,
+  :data:`IMPRATIO`, :data:`NOSLIP_ITERATIONS`; the reasons for each are in
+  :mod:`hinfwalk.simulate.mujoco_sim`), shared with the flat quadruped's own MJCF;
 * **collision model = the contacts only**: a sphere of radius :data:`FOOT_RADIUS`
   centred on each point contact's frame, a thin box the size of the sole under each
   flat foot (its bottom face :data:`FOOT_RADIUS` below the sole frame, so that every
@@ -50,11 +52,38 @@ import pinocchio as pin
 
 from hinfwalk.errors import InputError
 from hinfwalk.model.contact_robot import ContactRobot
+from hinfwalk.model.rebuild import robot_soles
 
-__all__ = ["FOOT_RADIUS", "SOLE_HALF_HEIGHT", "robot_mjcf", "MJCFMap", "mjcf_map"]
+__all__ = [
+    "FOOT_RADIUS",
+    "SOLE_HALF_HEIGHT",
+    "TIMESTEP",
+    "SOLREF",
+    "SOLIMP",
+    "IMPRATIO",
+    "NOSLIP_ITERATIONS",
+    "MARGIN",
+    "mjcf_name",
+    "robot_mjcf",
+    "MJCFMap",
+    "mjcf_map",
+]
 
 #: Radius of a point contact's sphere [m] (the shipped flat quadruped's).
 FOOT_RADIUS = 0.0002
+#: MuJoCo's physics step [s] (``implicitfast``).
+TIMESTEP = 0.0005
+#: Contact ``solref``: a critically damped contact with a 4 ms time constant.
+SOLREF = (0.004, 1.0)
+#: Contact ``solimp``: impedance 0.99 beyond 1 mm of penetration.
+SOLIMP = (0.95, 0.99, 0.001)
+#: ``impratio`` of the elliptic friction cone.
+IMPRATIO = 10.0
+#: No-slip post-processing iterations (no creep of a foot inside the cone).
+NOSLIP_ITERATIONS = 20
+#: Contact margin [m]: a foot resting exactly on the surface (distance 0 up to round-off)
+#: is detected; the contact surface is raised by this much (10 micrometres).
+MARGIN = 1e-5
 #: Half height of a flat foot's contact box [m].
 SOLE_HALF_HEIGHT = 0.005
 _MESH_EXT = (".stl", ".obj")
@@ -141,7 +170,8 @@ def _urdf_visuals(urdf: str | None) -> list[tuple[str, str, np.ndarray, np.ndarr
     return out
 
 
-def _name(s: str) -> str:
+def mjcf_name(s: str) -> str:
+    """A Pinocchio name as an MJCF name (characters outside ``[A-Za-z0-9_.-]`` become ``_``)."""
     return re.sub(r"[^A-Za-z0-9_.\-]", "_", s)
 
 
@@ -168,7 +198,7 @@ def robot_mjcf(
     friction : float
         Ground friction coefficient ``mu``.
     timestep : float, optional
-        MuJoCo's physics step [s] (default :data:`hinfwalk.simulate.mujoco_sim.TIMESTEP`).
+        MuJoCo's physics step [s] (default :data:`TIMESTEP`).
     torque_limit : float or ndarray, optional
         Motor ``ctrlrange`` (one per input or one for all); default the URDF's effort
         limits (none where it gives none).
@@ -183,11 +213,8 @@ def robot_mjcf(
         For a joint type MJCF cannot express here (e.g. an unbounded revolute) or bad
         numbers.
     """
-    from hinfwalk.simulate import mujoco_sim as ms
-    from hinfwalk.simulate.nonlinear import robot_soles
-
     model = robot.model
-    timestep = ms.TIMESTEP if timestep is None else float(timestep)
+    timestep = TIMESTEP if timestep is None else float(timestep)
     if not (friction > 0 and timestep > 0 and foot_radius > 0):
         raise InputError(f"MJCF parameters must be positive: friction {friction}, timestep "
                          f"{timestep}, foot radius {foot_radius}")
@@ -226,8 +253,8 @@ def robot_mjcf(
             v_to_joint[jm.idx_v + k] = j
 
     contact_attr = (
-        f'condim="3" friction="{_f(friction)} 0 0" solref="{_f(ms.SOLREF[0])} '
-        f'{_f(ms.SOLREF[1])}" solimp="{_v(ms.SOLIMP)}" margin="{_f(ms.MARGIN)}"'
+        f'condim="3" friction="{_f(friction)} 0 0" solref="{_f(SOLREF[0])} '
+        f'{_f(SOLREF[1])}" solimp="{_v(SOLIMP)}" margin="{_f(MARGIN)}"'
     )
     soles = robot_soles(robot)
     # geometry per body joint
@@ -235,7 +262,7 @@ def robot_mjcf(
     for c, fid, sole in zip(robot.contacts, robot.frame_ids, soles, strict=True):
         fr = model.frames[fid]
         P = fr.placement
-        nm = _name(c.frame)
+        nm = mjcf_name(c.frame)
         geoms[fr.parentJoint].append(
             f'<site name="{nm}_site" pos="{_v(P.translation)}" quat="{_quat(P.rotation)}" '
             f'size="0.003"/>'
@@ -264,7 +291,7 @@ def robot_mjcf(
                 continue
             fr = model.frames[model.getFrameId(link)]
             M = fr.placement * pin.SE3(H)
-            mname = f"mesh{k}_{_name(link)}"
+            mname = f"mesh{k}_{mjcf_name(link)}"
             assets.append(f'<mesh name="{mname}" file="{path}" scale="{_v(scale)}"/>')
             geoms[fr.parentJoint].append(
                 f'<geom type="mesh" mesh="{mname}" pos="{_v(M.translation)}" '
@@ -276,8 +303,8 @@ def robot_mjcf(
     def body_name(j: int) -> str:
         for fr in model.frames:
             if fr.parentJoint == j and fr.type == pin.FrameType.BODY:
-                return _name(fr.name)
-        return _name(model.names[j]) + "_body"
+                return mjcf_name(fr.name)
+        return mjcf_name(model.names[j]) + "_body"
 
     out: list[str] = []
 
@@ -288,7 +315,7 @@ def robot_mjcf(
         ind = indent + "  "
         for jj in chain:
             jm = model.joints[jj]
-            nm = _name(model.names[jj])
+            nm = mjcf_name(model.names[jj])
             if jm.shortname() == "JointModelFreeFlyer":
                 out.append(f'{ind}<freejoint name="{nm}"/>')
                 continue
@@ -346,7 +373,7 @@ def robot_mjcf(
         if hgt > 1e-12:
             hx, hy = (0.06, 0.1) if sole is None else (sole[2][0] + 0.05, sole[2][1] + 0.05)
             steps.append(
-                f'    <geom name="{_name(c.frame)}_step" type="box" '
+                f'    <geom name="{mjcf_name(c.frame)}_step" type="box" '
                 f'pos="{_f(t[0])} {_f(t[1])} {_f(z_low - r + hgt / 2)}" '
                 f'size="{_f(hx)} {_f(hy)} {_f(hgt / 2)}" rgba="0.55 0.5 0.45 1" contype="1" '
                 f'conaffinity="1" {contact_attr}/>'
@@ -359,18 +386,18 @@ def robot_mjcf(
                              "the MJCF export puts motors on 1-DoF joints only")
         cr = (f' ctrllimited="true" ctrlrange="{_f(-L)} {_f(L)}"' if np.isfinite(L)
               else ' ctrllimited="false"')
-        motors.append(f'    <motor name="motor{a}_{_name(model.names[j])}" '
-                      f'joint="{_name(model.names[j])}" gear="1"{cr}/>')
+        motors.append(f'    <motor name="motor{a}_{mjcf_name(model.names[j])}" '
+                      f'joint="{mjcf_name(model.names[j])}" gear="1"{cr}/>')
     g = np.asarray(model.gravity.linear, dtype=float)
     asset = ("  <asset>\n" + "\n".join("    " + a for a in assets) + "\n  </asset>\n"
              if assets else "")
     return f"""<!-- {robot.name}: generated by hinfwalk.simulate.mjcf.robot_mjcf from the Pinocchio
      model the linear model was linearized from (see that module's docstring: what is and
      is not modelled). Joint order = Pinocchio's. Collision model: the contacts only. -->
-<mujoco model="{_name(robot.name)}">
+<mujoco model="{mjcf_name(robot.name)}">
   <compiler angle="radian" inertiafromgeom="false" balanceinertia="false"/>
   <option timestep="{_f(timestep)}" gravity="{_v(g)}" integrator="implicitfast"
-          cone="elliptic" impratio="{_f(ms.IMPRATIO)}" noslip_iterations="{ms.NOSLIP_ITERATIONS}"/>
+          cone="elliptic" impratio="{_f(IMPRATIO)}" noslip_iterations="{NOSLIP_ITERATIONS}"/>
   <default>
     <geom contype="0" conaffinity="0"/>
   </default>
@@ -485,7 +512,7 @@ def mjcf_map(robot: ContactRobot, mj_model) -> MJCFMap:
         jm = model.joints[j]
         if jm.nq == 0:
             continue
-        jid = mj.mj_name2id(mj_model, mj.mjtObj.mjOBJ_JOINT, _name(model.names[j]))
+        jid = mj.mj_name2id(mj_model, mj.mjtObj.mjOBJ_JOINT, mjcf_name(model.names[j]))
         if jid < 0:
             raise InputError(f"the MuJoCo model has no joint '{model.names[j]}'")
         a, b = int(mj_model.jnt_qposadr[jid]), int(mj_model.jnt_dofadr[jid])

@@ -1,6 +1,17 @@
 """The closed loop in MuJoCo: the same robot, real frictional contact, control at 1 kHz.
 
-The MJCF (:func:`mjcf_xml`; the default robot is shipped as
+:func:`simulate_mujoco` is the one MuJoCo engine: it runs any robot of a model on an
+MJCF, either the flat quadruped's own (:func:`mjcf_xml`, below) or the one generated
+from the robot's Pinocchio model (:func:`hinfwalk.simulate.mjcf.robot_mjcf`, every
+URDF robot; the flat quadruped too, as a check of the generator), with one run loop,
+one contact reading and the metrics of :func:`hinfwalk.simulate.results.loop_metrics`
+(the nonlinear engine's). The robot starts in the scenario's consistent state (the
+nonlinear engine's, :func:`~hinfwalk.simulate.constrained.scenario_start`), on a ground
+whose contact points are the true contacts; states and the scenario's generalized
+forces go through :class:`~hinfwalk.simulate.mjcf.MJCFMap` (a free flyer's base
+velocity and force rotated to the world frame).
+
+The flat quadruped's own MJCF (:func:`mjcf_xml`; shipped as
 ``hinfwalk/data/flat_quadruped.xml``) is the flat quadruped of Table 1 with the
 conventions of :mod:`hinfwalk.model.flat_quadruped`:
 
@@ -41,11 +52,19 @@ Contact (documented choices):
   controller runs every :data:`CONTROL_PERIOD` = 1 ms (two physics steps per
   sample, torques held: zero-order hold).
 
-Lift and slip are *measured* (the contacts are real): a foot **lifts** when it has
-no contact with positive normal force at a control sample; it **slips** when its
-contact point has moved more than :data:`SLIP_DISTANCE` = 2 mm horizontally from
-where it stood at ``t = 0``. The contact forces are read with ``mj_contactForce``
-and reported as the force of the ground on the robot, ``[fx, fz]`` per foot.
+Lift, slip and tilt are *measured* (the contacts are real), per contact at every
+control sample:
+
+* **lift**: no MuJoCo contact of its geometry with a positive normal force;
+* **slip**: its contact frame (the site at the foot point) moved more than
+  :data:`SLIP_DISTANCE` = 2 mm horizontally from where it stood at ``t = 0``;
+* **tilt** (flat feet): the sole turned by more than :data:`TILT_ANGLE` from its start.
+
+The contact forces are read with ``mj_contactForce`` and recorded as the force of the
+ground on the robot: ``[fx, fz]`` per foot on the flat quadruped's own MJCF (the
+nonlinear engine's layout for it), else the wrench ``[fx, fy, fz, mx, my, mz]`` per
+contact (world axes, moments about the contact frame's origin), summed over the MuJoCo
+contacts of its geometry.
 """
 
 from __future__ import annotations
@@ -56,17 +75,34 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 from hinfwalk.errors import InputError
-from hinfwalk.simulate.nonlinear import (
-    DIVERGENCE_LIMIT,
-    FOOT_NAMES,
-    SimResult,
-    _setup,
-    contact_check,
-    make_feedback,
-    run_metrics,
+from hinfwalk.model.rebuild import default_torque_limit, is_flat_quadruped, robot_soles
+from hinfwalk.simulate.constrained import scenario_start
+from hinfwalk.simulate.feedback import make_feedback
+from hinfwalk.simulate.mjcf import (
+    FOOT_RADIUS,
+    IMPRATIO,
+    MARGIN,
+    NOSLIP_ITERATIONS,
+    SOLIMP,
+    SOLREF,
+    TIMESTEP,
+    mjcf_map,
+    mjcf_name,
+    robot_mjcf,
 )
+from hinfwalk.simulate.results import (
+    FOOT_NAMES,
+    Records,
+    SimResult,
+    contact_check,
+    contact_check_wrench,
+    divergence,
+    loop_metrics,
+)
+from hinfwalk.simulate.scenarios import resolve_run
 
 __all__ = [
     "FOOT_RADIUS",
@@ -75,23 +111,22 @@ __all__ = [
     "SOLREF",
     "SOLIMP",
     "SLIP_DISTANCE",
+    "TILT_ANGLE",
+    "MJCF_KINDS",
     "mjcf_xml",
     "default_mjcf_path",
     "load_mjmodel",
+    "control_substeps",
     "simulate_mujoco",
+    "simulate_mujoco_robot",
 ]
 
-FOOT_RADIUS = 0.0002
-TIMESTEP = 0.0005
 CONTROL_PERIOD = 0.001
-SOLREF = (0.004, 1.0)
-SOLIMP = (0.95, 0.99, 0.001)
-IMPRATIO = 10.0
-NOSLIP_ITERATIONS = 20
 SLIP_DISTANCE = 0.002
-#: Contact margin [m]: a foot resting exactly on the surface (distance 0 up to round-off)
-#: is detected; the contact surface is raised by this much (10 micrometres).
-MARGIN = 1e-5
+#: A flat foot whose sole turned by more than this from its start has tilted [rad].
+TILT_ANGLE = 0.02
+#: The MJCF a run uses: the flat quadruped's own, or the one generated from the robot.
+MJCF_KINDS = ("flat-quadruped", "generated")
 _DEFAULT_PARAMS = {"l1": 0.3, "m1": 3.0, "l2": 0.3, "m2": 10.0, "gravity": 9.81}
 
 
@@ -201,28 +236,6 @@ def mjcf_xml(
 """
 
 
-def contact_summary(events: list[dict], cone: dict, friction: float, *, measured: str,
-                    **extra) -> dict:
-    """The contact entries of a MuJoCo run's metrics: feasibility, the first lift / slip
-    (/ tilt) event, the cone check of the recorded forces, and how each was measured."""
-    first = events[0]["time"] if events else None
-    return {
-        "contact_feasible": not events,
-        "lift_or_slip_time": first,
-        "contact": {
-            "feasible": not events,
-            "first_violation_time": first,
-            "events": events,
-            "min_normal_force": cone["min_normal_force"],
-            "max_friction_ratio": cone["max_friction_ratio"],
-            "friction": friction,
-            "slip_distance_m": SLIP_DISTANCE,
-            **extra,
-            "measured": measured,
-        },
-    }
-
-
 def control_substeps(rate: float, timestep: float) -> int:
     """MuJoCo steps per control period; the period must be a whole number of them."""
     n_sub = int(round(1.0 / (rate * timestep)))
@@ -251,25 +264,38 @@ def load_mjmodel(xml: str | None = None):
     return mujoco.MjModel.from_xml_string(xml)
 
 
-def _foot_contacts(mj, m, d, foot_geoms: list[int]) -> tuple[np.ndarray, list[bool]]:
-    """``[fx, fz]`` per foot (force of the ground on the foot, world) and contact flags."""
-    out = np.zeros(2 * len(foot_geoms))
-    touching = [False] * len(foot_geoms)
+def _flat_quadruped_xml(model, scenario, robot, timestep: float) -> str:
+    """:func:`mjcf_xml` of a scenario: its true parameters, steps under the true feet."""
+    params = scenario.params or {k: model.parameters[k] for k in ("l1", "m1", "l2", "m2")}
+    params = {**params, "gravity": model.parameters.get("gravity", 9.81)}
+    if scenario.params and "gravity" in scenario.params:
+        params["gravity"] = scenario.params["gravity"]
+    targets = [np.asarray(c.target, dtype=float) for c in robot.contacts]
+    return mjcf_xml(params, friction=scenario.friction, timestep=timestep,
+                    feet=[(float(tg[0]), float(tg[2])) for tg in targets])
+
+
+def _contact_wrenches(mj, m, d, geoms: list[int], origins: list[np.ndarray]):
+    """Per contact the ground's wrench on the robot (6,) and whether it touches."""
+    W = np.zeros((len(geoms), 6))
+    touching = [False] * len(geoms)
     f6 = np.zeros(6)
+    index = {g: k for k, g in enumerate(geoms)}
     for i in range(d.ncon):
         c = d.contact[i]
-        for j, g in enumerate(foot_geoms):
-            if c.geom1 == g or c.geom2 == g:
-                mj.mj_contactForce(m, d, i, f6)
-                frame = c.frame.reshape(3, 3)  # rows: normal, tangent1, tangent2
-                fw = frame.T @ f6[:3]  # force on geom2 from geom1, world axes
-                if c.geom1 == g:  # the force on the foot is minus that
-                    fw = -fw
-                out[2 * j] += fw[0]
-                out[2 * j + 1] += fw[2]
-                if f6[0] > 0:
-                    touching[j] = True
-    return out, touching
+        k = index.get(c.geom1, index.get(c.geom2))
+        if k is None:
+            continue
+        mj.mj_contactForce(m, d, i, f6)
+        frame = c.frame.reshape(3, 3)  # rows: normal, tangent1, tangent2
+        fw = frame.T @ f6[:3]  # force on geom2 from geom1, world axes
+        if c.geom1 == geoms[k]:  # the force on the robot is minus that
+            fw = -fw
+        W[k, :3] += fw
+        W[k, 3:] += np.cross(np.asarray(c.pos) - origins[k], fw)
+        if f6[0] > 0:
+            touching[k] = True
+    return W, touching
 
 
 def simulate_mujoco(
@@ -278,156 +304,183 @@ def simulate_mujoco(
     scenario,
     *,
     rate: float = 1000.0,
-    timestep: float = TIMESTEP,
+    timestep: float | None = None,
     torque_limit: float | np.ndarray | None = None,
     initial_state: tuple[np.ndarray, np.ndarray] | None = None,
     stop_on_divergence: bool = True,
     delay_samples: int = 1,
     xml: str | None = None,
+    mjcf: str | None = None,
+    visuals: bool = True,
 ) -> SimResult:
-    """Closed loop of a controller on the flat quadruped in MuJoCo.
+    """Closed loop of a controller on the model's robot in MuJoCo.
 
-    Same arguments and :class:`~hinfwalk.simulate.nonlinear.SimResult` as
-    :func:`~hinfwalk.simulate.nonlinear.simulate_nonlinear`; the robot starts in the
-    scenario's consistent state (the one the nonlinear simulation starts from), on a
-    ground whose contact points are the true contacts. ``metrics`` adds
+    Same arguments and :class:`~hinfwalk.simulate.results.SimResult` as
+    :func:`~hinfwalk.simulate.nonlinear.simulate_nonlinear`; ``metrics`` adds
     ``foot_displacement_max`` [m] and the measured ``contact`` events.
 
     Parameters
     ----------
     rate : float
         Control rate [Hz]; ``1 / rate`` must be a whole number of ``timestep``.
-    timestep : float
-        MuJoCo's physics step [s].
+    timestep : float, optional
+        MuJoCo's physics step [s] (default :data:`TIMESTEP`).
     xml : str, optional
-        MJCF text to use instead of :func:`mjcf_xml` of the scenario.
+        MJCF text to run instead of the one ``mjcf`` names (with its naming: the
+        flat quadruped's contact geometry ``<foot>_foot``, a generated one's
+        ``<frame>_contact``, and a site ``<frame>_site`` per contact).
+    mjcf : {"flat-quadruped", "generated"}, optional
+        The flat quadruped's own MJCF (:func:`mjcf_xml`, forces recorded ``[fx, fz]``
+        per foot) or the one generated from the Pinocchio model
+        (:func:`~hinfwalk.simulate.mjcf.robot_mjcf`, a 6-D wrench per contact,
+        ``res.extra['mjcf']`` its text). Default: the flat quadruped's own for the
+        built-in flat quadruped, else generated.
+    visuals : bool
+        A generated MJCF with the visual meshes (``False``: faster to compile, the same
+        dynamics).
+
+    Raises
+    ------
+    InputError
+        Bad arguments, a model without a robot behind it, or an MJCF that does not fit
+        the robot.
     """
     import mujoco as mj
 
-    from hinfwalk.simulate.nonlinear import is_flat_quadruped
-    from hinfwalk.simulate.scenarios import resolve_run
-
-    if not is_flat_quadruped(model):  # any other robot: the MJCF generated from its URDF
-        from hinfwalk.simulate.mujoco_robot import simulate_mujoco_robot
-
-        return simulate_mujoco_robot(
-            controller, model, scenario, rate=rate, timestep=timestep,
-            torque_limit=torque_limit, initial_state=initial_state,
-            stop_on_divergence=stop_on_divergence, delay_samples=delay_samples, xml=xml,
-        )
     t_wall = time.perf_counter()
+    if mjcf is not None and mjcf not in MJCF_KINDS:
+        raise InputError(f"mjcf must be one of {', '.join(MJCF_KINDS)}; got {mjcf!r}")
+    # own: the flat quadruped on its own MJCF (its records are the nonlinear engine's)
+    own = is_flat_quadruped(model) if mjcf is None else mjcf == "flat-quadruped"
+    if own and not is_flat_quadruped(model):
+        raise InputError("the flat quadruped's own MJCF runs the built-in flat quadruped only")
+    timestep = TIMESTEP if timestep is None else float(timestep)
     scenario, rate = resolve_run(scenario, model, rate, delay_samples)
     n_sub = control_substeps(rate, timestep)
-    robot, q0, q, v = _setup(model, scenario)
-    if initial_state is not None:
-        from hinfwalk.simulate.nonlinear import project_state
-
-        q, v, _, _ = project_state(robot, *(np.asarray(a, dtype=float) for a in initial_state))
-    targets = [np.asarray(c.target, dtype=float) for c in robot.contacts]
+    robot, q0, q, v = scenario_start(model, scenario, initial_state)
+    lim = default_torque_limit(robot, model) if torque_limit is None else torque_limit
+    given = xml is not None
     if xml is None:
-        params = scenario.params or {k: model.parameters[k] for k in ("l1", "m1", "l2", "m2")}
-        params = {**params, "gravity": model.parameters.get("gravity", 9.81)}
-        if scenario.params and "gravity" in scenario.params:
-            params["gravity"] = scenario.params["gravity"]
-        xml = mjcf_xml(
-            params, friction=scenario.friction, timestep=timestep,
-            feet=[(float(tg[0]), float(tg[2])) for tg in targets],
-        )
+        xml = (_flat_quadruped_xml(model, scenario, robot, timestep) if own else
+               robot_mjcf(robot, friction=scenario.friction, timestep=timestep,
+                          torque_limit=lim if torque_limit is not None else None,
+                          visuals=visuals))
     m = load_mjmodel(xml)
     d = mj.MjData(m)
-    if m.nq != robot.nq or m.nu != robot.nu:
-        raise InputError(f"MJCF has nq={m.nq}, nu={m.nu}; the robot needs {robot.nq}, {robot.nu}")
-    d.qpos[:] = q
-    d.qvel[:] = v
+    mp = mjcf_map(robot, m)
+    if m.nu != robot.nu:
+        raise InputError(f"the MJCF has {m.nu} motors, the robot {robot.nu}")
+    d.qpos[:], d.qvel[:] = mp.to_mujoco(q, v, m.nq, m.nv)
     mj.mj_forward(m, d)
-    fb = make_feedback(controller, model, rate, robot.difference,
-                       delay_samples=delay_samples, torque_limit=torque_limit)
-    foot_geoms = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, f"{n}_foot") for n in FOOT_NAMES]
-    foot_sites = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, f"{n}_foot_site") for n in FOOT_NAMES]
-    r_foot = float(m.geom_size[foot_geoms[0], 0])
-    start = [d.site_xpos[s].copy() for s in foot_sites]
+    fb = make_feedback(controller, model, rate, robot.difference, delay_samples=delay_samples,
+                       torque_limit=lim)
+    frames = [c.frame for c in robot.contacts]
+    names = list(FOOT_NAMES) if own else frames  # how the contact events name a contact
+    suffix = "" if own else "_contact"
+    geoms = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, f"{mjcf_name(n)}{suffix}") for n in frames]
+    sites = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, f"{mjcf_name(n)}_site") for n in frames]
+    if min(geoms + sites) < 0:
+        raise InputError(f"the MJCF lacks a contact geometry '<frame>{suffix}' / site "
+                         "'<frame>_site' for every contact")
+    flat_kind = [c.kind == "flat" for c in robot.contacts]
+    start = [d.site_xpos[s].copy() for s in sites]
+    start_R = [d.site_xmat[s].reshape(3, 3).copy() for s in sites]
 
     n_steps = int(round(scenario.duration * rate))
-    T = n_steps + 1
-    rec_t = np.zeros(T)
-    rec_q, rec_v = np.zeros((T, m.nq)), np.zeros((T, m.nv))
-    rec_r, rec_u = np.zeros((T, model.n_active)), np.zeros((T, m.nu))
-    rec_f, rec_d = np.zeros((T, 2 * len(foot_geoms))), np.zeros(T)
-    rec_foot = np.zeros((T, len(foot_sites)))
-    lift_first: list[float | None] = [None] * len(foot_geoms)
-    slip_first: list[float | None] = [None] * len(foot_geoms)
+    nc = len(frames)
+    rec = Records(n_steps, robot.nq, robot.nv, model.n_active, robot.nu, (2 if own else 6) * nc)
+    rec_disp = np.zeros((n_steps + 1, nc))
+    first: dict[tuple[int, str], float] = {}
     diverged = None
     k_end = n_steps
     h = 1.0 / rate
+
+    def applied(tt, qq):
+        fext = scenario.external_force(tt, robot.nv)
+        return 0.0 if fext is None else mp.force_to_mujoco(fext, qq, m.nv)
+
     for k in range(n_steps + 1):
         tk = k * h
-        qk, vk = d.qpos.copy(), d.qvel.copy()
+        qk, vk = mp.to_pinocchio(d.qpos, d.qvel)
         u, r = fb(qk, vk)  # the torque held over [t_k, t_k+1): delay, law, clipping
         # contact forces of this sample: the current state under this sample's torques
         d.ctrl[:] = u
-        fext = scenario.external_force(tk, m.nv)
-        d.qfrc_applied[:] = 0.0 if fext is None else fext
+        d.qfrc_applied[:] = applied(tk, qk)
         mj.mj_forward(m, d)
-        forces, touching = _foot_contacts(mj, m, d, foot_geoms)
-        rec_t[k], rec_q[k], rec_v[k], rec_r[k], rec_u[k] = tk, qk, vk, r, u
-        rec_f[k] = forces
-        rec_d[k] = scenario.disturbance_value(tk)
-        for j, s in enumerate(foot_sites):
-            # contact point = sphere centre - r (rolling moves the centre by r * angle)
-            disp = abs(float(d.site_xpos[s][0] - start[j][0]))
-            rec_foot[k, j] = disp
-            if not touching[j] and lift_first[j] is None:
-                lift_first[j] = tk
-            if disp > SLIP_DISTANCE and slip_first[j] is None:
-                slip_first[j] = tk
-        dq_norm = float(np.max(np.abs(qk - q0)))
-        if not np.all(np.isfinite(qk)) or dq_norm > DIVERGENCE_LIMIT:
-            reason = f"max |q - q0| = {dq_norm:.3g} > {DIVERGENCE_LIMIT}"
-            diverged = {"time": tk, "reason": reason}
-            k_end = k
+        origins = [d.site_xpos[s].copy() for s in sites]
+        W, touching = _contact_wrenches(mj, m, d, geoms, origins)
+        rec.put(k, tk, qk, vk, r, u, W[:, [0, 2]].ravel() if own else W.ravel(),
+                scenario.disturbance_value(tk))
+        for j, s in enumerate(sites):
+            disp = float(np.hypot(*(origins[j][:2] - start[j][:2])))
+            rec_disp[k, j] = disp
+            if not touching[j]:
+                first.setdefault((j, "lift"), tk)
+            if disp > SLIP_DISTANCE:
+                first.setdefault((j, "slip"), tk)
+            if flat_kind[j]:
+                Rj = d.site_xmat[s].reshape(3, 3)
+                if np.linalg.norm(pin.log3(start_R[j].T @ Rj)) > TILT_ANGLE:
+                    first.setdefault((j, "tilt"), tk)
+        fall = divergence(robot, q0, qk, tk)
+        if fall is not None:  # the latest fall is reported (the run may go on)
+            diverged, k_end = fall, k
             if stop_on_divergence:
                 break
         if k == n_steps:
             break
         for j in range(n_sub):
-            ts = tk + j * timestep
-            fext = scenario.external_force(ts, m.nv)
-            d.qfrc_applied[:] = 0.0 if fext is None else fext
+            if j:
+                d.qfrc_applied[:] = applied(tk + j * timestep, mp.to_pinocchio(d.qpos, d.qvel)[0])
             mj.mj_step(m, d)
-    sl = slice(0, k_end + 1)
-    res = SimResult(
-        engine="mujoco", scenario=scenario.summary(), method=fb.method, t=rec_t[sl],
-        q=rec_q[sl], v=rec_v[sl], r=rec_r[sl], u=rec_u[sl], forces=rec_f[sl], d=rec_d[sl],
+    res = rec.result("mujoco", scenario.summary(), fb.method, k_end)
+    events = sorted(
+        ({"foot": names[j], "kind": kind, "time": tt} for (j, kind), tt in first.items()),
+        key=lambda e: e["time"],
     )
-    metrics = run_metrics(res.t, res.r, res.u, fb.u0, scenario.ss_window)
-    events = []
-    for j, name in enumerate(FOOT_NAMES):
-        if lift_first[j] is not None:
-            events.append({"foot": name, "kind": "lift", "time": lift_first[j]})
-        if slip_first[j] is not None:
-            events.append({"foot": name, "kind": "slip", "time": slip_first[j]})
-    events.sort(key=lambda e: e["time"])
-    cone = contact_check(res.t, res.forces, scenario.friction, normal_tol=-math.inf)
-    metrics.update(
-        **contact_summary(events, cone, scenario.friction,
-                          measured="lift: no contact with positive normal force; slip: foot "
-                                   "moved > 2 mm"),
-        foot_displacement_max=float(np.max(rec_foot[sl])) if k_end >= 0 else math.nan,
-        diverged=diverged is not None,
-        divergence=diverged,
-        completed=bool(diverged is None and res.t.size == n_steps + 1),
-        rate_hz=rate,
-        delay_samples=delay_samples,
-        sampled_law=bool(fb.sampling),
-        torque_limit=None if fb.torque_limit is None else fb.torque_limit.tolist(),
-        timestep_s=timestep,
-        foot_radius_m=r_foot,
-        solref=list(SOLREF),
-        solimp=list(SOLIMP),
-        wall_time_s=time.perf_counter() - t_wall,
+    if own:
+        cone = contact_check(res.t, res.forces, scenario.friction, normal_tol=-math.inf)
+        extra, measured = {}, "lift: no contact with positive normal force; slip: foot moved > 2 mm"
+    else:
+        cone = contact_check_wrench(res.t, res.forces, scenario.friction, frames,
+                                    robot_soles(robot), normal_tol=-math.inf)
+        extra = {"tilt_angle_rad": TILT_ANGLE}
+        measured = ("lift: no contact with positive normal force; slip: contact frame moved "
+                    "> 2 mm; tilt: a sole turned > 0.02 rad")
+    contact = {
+        "feasible": not events,
+        "first_violation_time": events[0]["time"] if events else None,
+        "events": events,
+        "min_normal_force": cone["min_normal_force"],
+        "max_friction_ratio": cone["max_friction_ratio"],
+        "friction": scenario.friction,
+        "slip_distance_m": SLIP_DISTANCE,
+        **extra,
+        "measured": measured,
+    }
+    settings: dict = {"timestep_s": timestep}
+    if own:
+        settings["foot_radius_m"] = float(m.geom_size[geoms[0], 0])
+    settings.update(solref=list(SOLREF), solimp=list(SOLIMP))
+    if not own:
+        settings["mjcf"] = "given" if given else "generated from the Pinocchio model"
+    res.metrics = loop_metrics(
+        res, fb.u0, scenario, contact,
+        measures={"foot_displacement_max": float(np.max(rec_disp[: k_end + 1]))
+                  if k_end >= 0 else math.nan},
+        diverged=diverged, n_steps=n_steps, rate=rate, delay_samples=delay_samples,
+        sampled_law=bool(fb.sampling) if own else None,
+        torque_limit=None if lim is None else np.broadcast_to(
+            np.asarray(lim, dtype=float), (robot.nu,)).tolist(),
+        settings=settings, t_wall=t_wall,
     )
-    if diverged is not None:
-        metrics["ss_error"] = math.inf
-    res.metrics = metrics
     res.extra = {"q0_model": q0, "u0_model": fb.u0}
+    if not own:
+        res.extra.update(contacts=frames, mjcf=xml)
     return res
+
+
+def simulate_mujoco_robot(controller, model, scenario, **kwargs) -> SimResult:
+    """:func:`simulate_mujoco` on the MJCF generated from the model's robot
+    (``mjcf="generated"``), the flat quadruped included; the same keywords."""
+    return simulate_mujoco(controller, model, scenario, mjcf="generated", **kwargs)

@@ -65,6 +65,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hinfwalk.errors import InputError
+from hinfwalk.model.linearize import static_state_from_contact_offset
+from hinfwalk.model.rebuild import BASE_MASS_FACTOR, is_flat_quadruped, robot_from_model
+from hinfwalk.simulate.linear import DEFAULT_CONFIGURATION_ERROR, DEFAULT_CONTACT_OFFSET, RHO_NORM
 
 __all__ = [
     "SCENARIOS",
@@ -267,12 +270,6 @@ def physical_offset(model, size: float = OFFSET_SIZE) -> tuple[np.ndarray, np.nd
     rho : ndarray, shape (s,)
         ``static_state_from_contact_offset(model, offset)``.
     """
-    from hinfwalk.model.linearize import static_state_from_contact_offset
-
-    try:
-        from hinfwalk.simulate.linear import DEFAULT_CONTACT_OFFSET
-    except ImportError:  # pragma: no cover - the linear module is part of the package
-        DEFAULT_CONTACT_OFFSET = (1.0, 1.0, -1.0, 0.0)
     direction = np.asarray(DEFAULT_CONTACT_OFFSET, dtype=float)
     offset = direction * (size / np.abs(direction).max())
     rho = static_state_from_contact_offset(model, offset)
@@ -281,12 +278,7 @@ def physical_offset(model, size: float = OFFSET_SIZE) -> tuple[np.ndarray, np.nd
 
 def _initial_body_error() -> np.ndarray:
     """:data:`INITIAL_ERROR_SCALE` times the linear experiments' initial body error."""
-    try:
-        from hinfwalk.simulate.linear import DEFAULT_CONFIGURATION_ERROR
-
-        base = np.asarray(DEFAULT_CONFIGURATION_ERROR[:3], dtype=float)
-    except ImportError:  # pragma: no cover
-        base = np.array([0.01, 0.02, 0.05])
+    base = np.asarray(DEFAULT_CONFIGURATION_ERROR[:3], dtype=float)
     return INITIAL_ERROR_SCALE * base
 
 
@@ -355,8 +347,6 @@ def make_scenario(
             f"unknown scenario field(s) {', '.join(sorted(bad))}; "
             f"known: {', '.join(sorted(fields))}"
         )
-    from hinfwalk.simulate.nonlinear import is_flat_quadruped
-
     if not is_flat_quadruped(model):
         return _urdf_scenario(key, model, quick, robot, q0, contact_offset, overrides)
     n_c = 4
@@ -367,10 +357,6 @@ def make_scenario(
     else:
         offset, rho = physical_offset(model)
     rho_norm = float(np.linalg.norm(rho))
-    try:
-        from hinfwalk.simulate.linear import RHO_NORM
-    except ImportError:  # pragma: no cover
-        RHO_NORM = 0.412
     if key in ("rest", "mismatch"):
         scale = physical_offset(model)[1]
         scale = float(np.linalg.norm(scale)) / RHO_NORM
@@ -387,8 +373,6 @@ def make_scenario(
     }
     if key in ("sine", "square"):
         if robot is None or q0 is None:
-            from hinfwalk.simulate.nonlinear import robot_from_model
-
             robot, q0 = robot_from_model(model)
         rho_hat = rho / rho_norm
         kw["disturbance"] = "sines" if key == "sine" else "square"
@@ -450,15 +434,8 @@ def _urdf_scenario(key, model, quick, robot, q0, contact_offset, overrides) -> S
     * ``mismatch``: the base body's mass and inertia x :data:`URDF_BASE_MASS_FACTOR`,
       contacts where the model puts them.
     """
-    from hinfwalk.model.linearize import static_state_from_contact_offset
-    from hinfwalk.simulate.nonlinear import BASE_MASS_FACTOR, robot_from_model
-
     if robot is None or q0 is None:
         robot, q0 = robot_from_model(model)
-    try:
-        from hinfwalk.simulate.linear import RHO_NORM
-    except ImportError:  # pragma: no cover
-        RHO_NORM = 0.412
     d = np.asarray(URDF_CONTACT_OFFSET if contact_offset is None else contact_offset,
                    dtype=float).ravel()
     if d.shape != (3,) or not np.all(np.isfinite(d)):
