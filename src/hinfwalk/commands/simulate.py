@@ -279,6 +279,41 @@ def write_robot_run(res, out: Path, title: str) -> dict[str, Path]:
     return {"npz": npz, "csv": csv, "png": png, "summary": summary, **out_files}
 
 
+def run_schedule(args) -> int:
+    """The ``--schedule`` branch of ``hinfwalk simulate``."""
+    from hinfwalk.schedule.sim import simulate_schedule
+
+    if getattr(args, "controller", None):
+        raise InputError("give either --controller or --schedule, not both")
+    duration = args.duration
+    if duration is not None and not (duration > 0 and math.isfinite(duration)):
+        raise InputError(f"--duration must be a positive number of seconds, got {duration}")
+    res, _ = simulate_schedule(args.schedule, args.engine, args.scenario, duration=duration,
+                               rate=getattr(args, "rate", None) or 1000.0,
+                               delay_samples=1 if getattr(args, "delay", None) is None
+                               else args.delay)
+    out = Path(args.out)
+    title = f"gain schedule {args.schedule}, {args.engine} engine, scenario '{args.scenario}'"
+    write_robot_run(res, out, title)
+    with np.load(out / "trajectory.npz") as z:
+        arrays = dict(z)
+    np.savez(out / "trajectory.npz", **arrays, pose_reference=res.extra["pose_reference"],
+             pose_measured=res.extra["pose_measured"])
+    m = res.metrics
+    s = m["schedule"]
+    state = ("DIVERGED (fell) at t = {:.3f} s".format(m["divergence"]["time"]) if m["diverged"]
+             else f"stood, ss error {m['ss_error']:.4g}")
+    extra = ""
+    if "height_visited" in s:
+        extra = (f", height {s['height_visited'][0]:.4f} .. {s['height_visited'][1]:.4f} m "
+                 f"(max |h - h_ref| {s['max_height_error']:.2e} m)")
+    flag = "contacts feasible" if m["contact_feasible"] else (
+        f"FOOT LIFT/SLIP at t = {m['lift_or_slip_time']:.3f} s")
+    print(f"{args.engine} {args.scenario} with the schedule: {state}{extra}, peak torque "
+          f"{m['peak_torque']:.4g} N m, {flag}; wrote {out}")
+    return 0 if not m["diverged"] else 1
+
+
 def run(args) -> int:
     from hinfwalk.design.types import load_controller
     from hinfwalk.simulate.scenarios import make_scenario
@@ -290,8 +325,6 @@ def run(args) -> int:
     if duration is not None and not (duration > 0 and math.isfinite(duration)):
         raise InputError(f"--duration must be a positive number of seconds, got {duration}")
     if getattr(args, "schedule", None):
-        from hinfwalk.schedule.sim import run_schedule
-
         return run_schedule(args)
     if not args.controller:
         raise InputError("give --controller controller.json (or --schedule SCHEDULE_DIR)")

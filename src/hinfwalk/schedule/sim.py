@@ -1,8 +1,8 @@
-"""``hinfwalk simulate --schedule DIR --engine nonlinear|mujoco --scenario sweep-height``.
+"""A gain schedule's law on a robot engine (``hinfwalk simulate --schedule DIR``).
 
-The library function :func:`simulate_schedule` runs a schedule's law (see
-:mod:`hinfwalk.schedule.feedback`) on a robot engine; the command writes the same
-files as ``hinfwalk simulate --controller`` (``trajectory.npz``, ``.csv``, ``.png``,
+:func:`simulate_schedule` runs a schedule's law (see :mod:`hinfwalk.schedule.feedback`)
+on a robot engine; the command (:func:`hinfwalk.commands.simulate.run_schedule`) writes
+the same files as ``hinfwalk simulate --controller`` (``trajectory.npz``, ``.csv``, ``.png``,
 ``summary.json``), with the reference and measured poses added to the npz
 (``pose_reference``, ``pose_measured``, one column per schedule axis) and a
 ``schedule`` block in the metrics: the height range visited, the largest tracking
@@ -11,7 +11,6 @@ error ``max |h - h_ref|``, the grid's range.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +21,7 @@ from hinfwalk.schedule.feedback import ScheduledController, start_pose, sweep_re
 from hinfwalk.schedule.grid import point_model
 from hinfwalk.schedule.law import GainSchedule
 
-__all__ = ["simulate_schedule", "run_schedule", "SWEEP_DURATION"]
+__all__ = ["simulate_schedule", "SWEEP_DURATION"]
 
 #: Default duration of ``sweep-height`` [s] (lowest to highest grid height and back).
 SWEEP_DURATION = 20.0
@@ -91,38 +90,3 @@ def simulate_schedule(schedule_dir: str | Path, engine: str = "nonlinear",
     res.extra["pose_reference"] = ref
     res.extra["pose_measured"] = meas
     return res, ctrl
-
-
-def run_schedule(args) -> int:
-    """The ``--schedule`` branch of ``hinfwalk simulate``."""
-    from hinfwalk.commands.simulate import write_robot_run
-
-    if getattr(args, "controller", None):
-        raise InputError("give either --controller or --schedule, not both")
-    duration = args.duration
-    if duration is not None and not (duration > 0 and math.isfinite(duration)):
-        raise InputError(f"--duration must be a positive number of seconds, got {duration}")
-    res, _ = simulate_schedule(args.schedule, args.engine, args.scenario, duration=duration,
-                               rate=getattr(args, "rate", None) or 1000.0,
-                               delay_samples=1 if getattr(args, "delay", None) is None
-                               else args.delay)
-    out = Path(args.out)
-    title = f"gain schedule {args.schedule}, {args.engine} engine, scenario '{args.scenario}'"
-    write_robot_run(res, out, title)
-    with np.load(out / "trajectory.npz") as z:
-        arrays = dict(z)
-    np.savez(out / "trajectory.npz", **arrays, pose_reference=res.extra["pose_reference"],
-             pose_measured=res.extra["pose_measured"])
-    m = res.metrics
-    s = m["schedule"]
-    state = ("DIVERGED (fell) at t = {:.3f} s".format(m["divergence"]["time"]) if m["diverged"]
-             else f"stood, ss error {m['ss_error']:.4g}")
-    extra = ""
-    if "height_visited" in s:
-        extra = (f", height {s['height_visited'][0]:.4f} .. {s['height_visited'][1]:.4f} m "
-                 f"(max |h - h_ref| {s['max_height_error']:.2e} m)")
-    flag = "contacts feasible" if m["contact_feasible"] else (
-        f"FOOT LIFT/SLIP at t = {m['lift_or_slip_time']:.3f} s")
-    print(f"{args.engine} {args.scenario} with the schedule: {state}{extra}, peak torque "
-          f"{m['peak_torque']:.4g} N m, {flag}; wrote {out}")
-    return 0 if not m["diverged"] else 1
