@@ -26,8 +26,8 @@ conventions of :mod:`hinfwalk.model.flat_quadruped`:
 * each foot a sphere of radius :data:`FOOT_RADIUS` = 0.2 mm centred on the Pinocchio
   foot point (a point foot: the ground's tangential force acts at the sphere's bottom,
   a lever arm ``r`` below the foot point, and its moment ``r f_x`` is a torque the
-  point-foot model does not have; with ``r = 5 mm`` it alone left an error of
-  ``||r|| ~ 5e-3`` at rest, with 0.2 mm ``1e-4``); the ground is a plane at
+  point-foot model does not have: hence the small radius, whose effect
+  ``docs/simulation.md`` gives); the ground is a plane at
   ``z = -FOOT_RADIUS`` (so a foot at rest on it has its centre at Pinocchio's
   ``z = 0``). When a scenario puts a foot higher than another (a contact offset with
   ``dz``), the plane is lowered to the lowest foot
