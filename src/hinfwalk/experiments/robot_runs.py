@@ -187,7 +187,7 @@ def robot_runs(
         do not depend on it).
     torque_limit : float, optional
         Motor saturation [N m], the same for every design and joint (the law clips its
-        command, :class:`~hinfwalk.simulate.nonlinear.Feedback`).
+        command, :class:`~hinfwalk.simulate.feedback.Feedback`).
 
     Returns
     -------

@@ -18,7 +18,7 @@ feedback (``make_feedback``), a :class:`ScheduledFeedback`. At every control sam
 A schedule of sampled-data laws (``--discrete``) runs the sampled law itself,
 ``u[k+1] = u0(p_ref) + Kx(p_measured) e[k] + K_u(p_measured) (u[k] - u0(p_ref))`` with its
 own sample of delay (it starts holding ``u[0] = u0 + Kx e[0]``) and its own clipping (so
-that ``K_u`` sees the clipped command, as :class:`~hinfwalk.simulate.nonlinear.Feedback`
+that ``K_u`` sees the clipped command, as :class:`~hinfwalk.simulate.feedback.Feedback`
 runs a sampled controller); it runs at the schedule's rate only.
 
 The scenario ``sweep-height`` moves the reference height slowly from the lowest grid
@@ -83,7 +83,7 @@ def flat_quadruped_pose(q: np.ndarray, reference: dict[str, float]) -> dict[str,
 
 class ScheduledFeedback:
     """One run's feedback (see the module docstring); the interface of
-    :class:`~hinfwalk.simulate.nonlinear.Feedback` the engines use."""
+    :class:`~hinfwalk.simulate.feedback.Feedback` the engines use."""
 
     observer = False
 
