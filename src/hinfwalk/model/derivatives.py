@@ -1,7 +1,7 @@
 """Analytical derivatives of the contact KKT dynamics, from Pinocchio's derivative routines.
 
-:meth:`ContactRobot.constrained_dynamics <hinfwalk.model.robot.ContactRobot.constrained_dynamics>`
-solves, for ``qdd`` and ``lam``, the residual equations::
+:meth:`hinfwalk.model.contact_robot.ContactRobot.constrained_dynamics` solves, for ``qdd``
+and ``lam``, the residual equations::
 
     R_dyn = ID(q, v, qdd) - J(q)^T lam - S tau - external = 0     (ID = H qdd + V v + g)
     R_con = a_c(q, v, qdd) [+ kd J v + kp h(q)]            = 0     (a_c = J qdd + Jdot v)
@@ -48,7 +48,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg.lapack as sla_lapack
 
-from hinfwalk.model.robot import ContactRobot
+from hinfwalk.model.contact_robot import ContactRobot
 
 __all__ = ["KKTDerivatives", "contact_rate_derivatives", "constrained_dynamics_derivatives"]
 

@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from hinfwalk.errors import RobotError
+from hinfwalk.model.contact_robot import Contact, ContactRobot
 from hinfwalk.model.linear import Uncertainty
 from hinfwalk.model.linearize import (
     constraint_bases,
@@ -39,7 +40,6 @@ from hinfwalk.model.linearize import (
     linearize,
     solve_statics,
 )
-from hinfwalk.model.robot import Contact, ContactRobot
 from hinfwalk.model.uncertainty import fit_uncertainty, pin_scaled, project_changes
 
 __all__ = [

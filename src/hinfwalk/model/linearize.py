@@ -39,9 +39,9 @@ import numpy as np
 import scipy.linalg as sla
 
 from hinfwalk.errors import InputError, RobotError
+from hinfwalk.model.contact_robot import ContactRobot
 from hinfwalk.model.derivatives import constrained_dynamics_derivatives, contact_rate_derivatives
 from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
-from hinfwalk.model.robot import ContactRobot
 
 __all__ = [
     "Statics",
