@@ -55,9 +55,10 @@ Theorem 1's LMI (15) is infeasible for go2 (the design's diagnosis: solvable wit
 M blocks scaled by 0.81); the smaller box leaves a margin for go2, solo12, anymal and
 talos (checked). Both are arguments (``mass_rel``, ``contact_dxy``).
 
-One sample costs one linearization, i.e. ``4 (2 nv + nu)`` KKT solves (central
-differences at the steps h and 2h); the default count is modest (32 samples, about
-1 s for an 18-DoF robot) and a user can change it (``--samples``).
+One sample costs an inverse kinematics, a statics and one linearization by
+:func:`~hinfwalk.model.linearize.linearize` (analytical by default; under
+``linearization("fd")``, ``4 (2 nv + nu)`` KKT solves); the count is an argument
+(``--samples``, default 32; docs/urdf.md gives the measured cost).
 """
 
 from __future__ import annotations
@@ -651,7 +652,7 @@ def default_urdf_uncertainty(
     Parameters
     ----------
     count : int
-        Number of samples (each costs one relinearization, ``4 (2 nv + nu)`` KKT solves).
+        Number of samples (each costs one re-posing, statics and relinearization).
     mass_rel : float
         Relative box on every body's mass and rotational inertia.
     contact_dxy : float
