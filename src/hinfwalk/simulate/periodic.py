@@ -1,0 +1,706 @@
+"""A periodic controller on the robot engines: a gait's gains per knot, on a phase clock.
+
+The law of a periodic design (``hinfwalk design --gait``; ``docs/walking.md``, section
+*Walking in the engines*) runs on a **time-based phase clock** at the controller's rate:
+sample ``j`` is knot ``k = j mod N`` of cycle ``c = j div N``, whatever the feet do (a
+touchdown measured early or late is reported, the clock is not reset). The reference of
+sample ``j`` is the gait's knot ``k`` moved forward by ``c`` strides. With the one
+sample of delay the torque held over ``[t_j, t_{j+1})`` is ``u_j``, computed at sample
+``j - 1``:
+
+    u_{j+1} = u_ref[k+1] + K_k r_j + K_u,k (u_j - u_ref[k]),   r_j = N_k^T dx_j,
+
+``dx_j = [v - v_ref; difference(q_ref, q)]`` (Pinocchio's tangent-space difference at the
+knot), clipped to the URDF's effort limits (the clipped value is the one held and fed
+back through ``K_u``). ``K = 0`` is the feed-forward-only law (``u_ref`` alone).
+
+Two engines run it:
+
+* :func:`simulate_periodic_nonlinear`: the constrained (KKT) dynamics by Lie-group RK4
+  (:func:`~hinfwalk.simulate.rk4.rk4_step`) with the contact set switched on the gait's
+  schedule: a foot that lands at sample ``j`` becomes a contact where it is
+  horizontally, at the ground's height there (the state projected onto it by
+  :func:`~hinfwalk.simulate.constrained.project_state`), with the plastic impact on the
+  velocity; a foot that lifts leaves the set. The feet cannot slip or lift in these
+  dynamics: a stance foot whose contact force pulls (``f_n < 0``) is reported as a lift,
+  one whose force leaves the friction cone as a slip.
+* :func:`simulate_periodic_mujoco`: MuJoCo on the MJCF generated from the Pinocchio
+  model (:func:`~hinfwalk.simulate.mjcf.robot_mjcf`), friction as given; lift and slip
+  are then real and measured.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from hinfwalk.errors import InputError
+
+__all__ = [
+    "PeriodicLaw",
+    "load_periodic",
+    "WalkRun",
+    "Ground",
+    "simulate_periodic_nonlinear",
+    "simulate_periodic_mujoco",
+    "walk_metrics",
+]
+
+#: Fall: base height below this fraction of its nominal, or roll/pitch beyond FALL_TILT.
+FALL_HEIGHT = 0.5
+FALL_TILT = 0.6  # rad
+#: A scheduled touchdown whose foot is higher than this above the ground is late [m].
+TOUCHDOWN_TOL = 0.005
+
+
+@dataclass
+class PeriodicLaw:
+    """The per-knot law of a periodic controller (module text).
+
+    Attributes
+    ----------
+    K : ndarray, shape (N, nu, n_max)
+        Gains on the active states (zero-padded beyond ``n_active[k]``).
+    K_u : ndarray, shape (N, nu, nu)
+        Gains on the held torque deviation.
+    N : ndarray, shape (N, 2 nv, n_max)
+        Active bases ``r = N_k^T dx``.
+    n_active : ndarray of int
+    q, v, u : ndarray
+        Reference per knot (one period).
+    contact : ndarray of bool, shape (N, n_legs)
+    shift : ndarray (3,)
+        Base translation per period (the stride).
+    rate : float
+    torque_limit : ndarray or None
+    delay_samples : {0, 1}
+        With 0 the torque computed from sample ``j`` is applied at once (not the
+        design's loop; for comparison only).
+    method : str
+    """
+
+    K: np.ndarray
+    K_u: np.ndarray
+    N: np.ndarray
+    n_active: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    u: np.ndarray
+    contact: np.ndarray
+    shift: np.ndarray
+    rate: float
+    torque_limit: np.ndarray | None = None
+    delay_samples: int = 1
+    method: str = "periodic"
+    certificate: dict = field(default_factory=dict)
+
+    @property
+    def knots(self) -> int:
+        return int(self.q.shape[0])
+
+    @property
+    def period(self) -> float:
+        return self.knots / self.rate
+
+    def knot(self, j: int) -> int:
+        """The knot of sample ``j`` (the phase clock)."""
+        return int(j) % self.knots
+
+    def reference(self, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(q_ref, v_ref, u_ref)`` of sample ``j`` (knot moved by whole strides)."""
+        k = self.knot(j)
+        c = int(j) // self.knots
+        q = self.q[k].copy()
+        q[:3] += c * self.shift
+        return q, self.v[k], self.u[k]
+
+    def deviation(self, model, j: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``dx = [v - v_ref; difference(q_ref, q)]`` at sample ``j``."""
+        qr, vr, _ = self.reference(j)
+        return np.concatenate([v - vr, pin.difference(model, qr, q)])
+
+    def active(self, model, j: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The active states ``r_j = N_k^T dx_j`` (length ``n_active[k]``)."""
+        k = self.knot(j)
+        n = int(self.n_active[k])
+        return self.N[k][:, :n].T @ self.deviation(model, j, q, v)
+
+    def clip(self, u: np.ndarray) -> np.ndarray:
+        return u if self.torque_limit is None else np.clip(u, -self.torque_limit,
+                                                           self.torque_limit)
+
+    def next_torque(self, j: int, r: np.ndarray, u_held: np.ndarray) -> np.ndarray:
+        """``u_{j+1}`` from ``r_j`` and the torque held over ``[t_j, t_{j+1})``."""
+        k = self.knot(j)
+        n = int(self.n_active[k])
+        u_next = self.u[self.knot(j + 1)]
+        return self.clip(u_next + self.K[k][:, :n] @ r + self.K_u[k] @ (u_held - self.u[k]))
+
+    def feedforward_only(self) -> PeriodicLaw:
+        """The same reference with no feedback (``K = 0``, ``K_u = 0``)."""
+        return PeriodicLaw(np.zeros_like(self.K), np.zeros_like(self.K_u), self.N,
+                           self.n_active, self.q, self.v, self.u, self.contact, self.shift,
+                           self.rate, self.torque_limit, self.delay_samples, "feedforward",
+                           {})
+
+
+class _Clock:
+    """The delay: which torque is held over each sample's interval."""
+
+    def __init__(self, law: PeriodicLaw, model) -> None:
+        self.law, self.model = law, model
+        self.u_held = law.clip(law.u[0].copy())
+
+    def __call__(self, j: int, q: np.ndarray, v: np.ndarray):
+        """``(u_j, r_j)``: the torque over ``[t_j, t_{j+1})`` and the active states."""
+        law = self.law
+        r = law.active(self.model, j, q, v)
+        if law.delay_samples == 0:
+            k = law.knot(j)
+            n = int(law.n_active[k])
+            u = law.clip(law.u[k] + law.K[k][:, :n] @ r)
+            return u, r
+        u = self.u_held
+        self.u_held = law.next_torque(j, r, u)
+        return u, r
+
+
+def load_periodic(controller: str | Path, *, torque_limit=None) -> tuple[PeriodicLaw, object]:
+    """The :class:`PeriodicLaw` of a ``controller.json`` with a ``periodic`` entry, and its
+    :class:`~hinfwalk.gait.Gait`.
+
+    Raises
+    ------
+    InputError
+        If the controller is not periodic or its files are missing.
+    """
+    from hinfwalk.gait.reference import load_gait
+
+    path = Path(controller)
+    if path.is_dir():
+        path = path / "controller.json"
+    if not path.is_file():
+        raise InputError(f"no controller file {path}")
+    data = json.loads(path.read_text())
+    per = data.get("periodic")
+    if not per:
+        raise InputError(f"{path} is not a periodic controller (no 'periodic' entry: design "
+                         "it with 'hinfwalk design --gait')")
+    gfile = path.parent / per["gains"]
+    if not gfile.is_file():
+        raise InputError(f"the periodic controller's gains {gfile} are missing")
+    gpath = Path(per["gait"])
+    if not gpath.exists():
+        gpath = Path(data.get("options", {}).get("gait", ""))
+    if not gpath.exists():
+        raise InputError(f"the periodic controller's gait {per['gait']} is missing")
+    g = load_gait(gpath)
+    z = np.load(gfile)
+    if z["K"].shape[0] != g.knots:
+        raise InputError(f"{gfile} has {z['K'].shape[0]} knots, the gait {g.knots}")
+    law = PeriodicLaw(
+        K=z["K"], K_u=z["K_u"], N=z["N"], n_active=z["n_active"], q=g.q, v=g.v, u=g.u,
+        contact=g.contact, shift=np.asarray(g.q_end[:3] - g.q[0][:3], dtype=float),
+        rate=float(per["rate_hz"]), torque_limit=torque_limit,
+        method=f"periodic {data.get('method', '')}".strip(),
+        certificate=data.get("certificate", {}),
+    )
+    return law, g
+
+
+# ---------------------------------------------------------------------------------------
+# ground
+
+
+@dataclass
+class Ground:
+    """The ground a run simulates: flat, or bumps and a step the controller does not know.
+
+    ``height(x, y)`` [m]. Terrain: a grid of cells of ``cell`` metres whose heights are
+    drawn uniformly in ``+-bump`` (seeded), plus ``step`` for ``x >= step_x``.
+    """
+
+    kind: str = "flat"
+    bump: float = 0.0
+    step: float = 0.0
+    step_x: float = 0.0
+    cell: float = 0.1
+    seed: int = 0
+    extent: float = 8.0
+    _grid: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        n = int(round(2 * self.extent / self.cell)) + 1
+        rng = np.random.default_rng(self.seed)
+        self._grid = (rng.uniform(-self.bump, self.bump, (n, n)) if self.bump > 0
+                      else np.zeros((n, n)))
+
+    def _index(self, x: float, y: float) -> tuple[int, int]:
+        n = self._grid.shape[0]
+        i = int(np.clip(np.floor((x + self.extent) / self.cell + 0.5), 0, n - 1))
+        jj = int(np.clip(np.floor((y + self.extent) / self.cell + 0.5), 0, n - 1))
+        return i, jj
+
+    def height(self, x: float, y: float) -> float:
+        if self.kind == "flat":
+            return 0.0
+        i, jj = self._index(x, y)
+        return float(self._grid[i, jj] + (self.step if x >= self.step_x else 0.0))
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "bump_m": self.bump, "step_m": self.step,
+                "step_x_m": self.step_x, "cell_m": self.cell, "seed": self.seed,
+                "extent_m": self.extent}
+
+
+# ---------------------------------------------------------------------------------------
+# records and metrics
+
+
+@dataclass
+class WalkRun:
+    """A walking run's records (one row per control sample) and its metrics."""
+
+    engine: str
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    u: np.ndarray
+    r_norm: np.ndarray
+    forces: np.ndarray  #: (T, n_legs, 3) ground force on each foot, world axes
+    feet: np.ndarray  #: (T, n_legs, 3) foot positions
+    contact: np.ndarray  #: (T, n_legs) measured (MuJoCo) or scheduled (nonlinear)
+    touchdowns: list  #: per touchdown: leg, scheduled and measured time
+    events: list
+    footholds: list  #: per touchdown: leg, x, y, ground height
+    metrics: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+
+    def save(self, out: str | Path) -> Path:
+        p = Path(out)
+        np.savez_compressed(p, t=self.t, q=self.q, v=self.v, u=self.u, r_norm=self.r_norm,
+                            forces=self.forces, feet=self.feet, contact=self.contact)
+        return p
+
+
+def _rpy(q: np.ndarray) -> np.ndarray:
+    x, y, z, w = q[3:7]
+    return pin.rpy.matrixToRpy(pin.Quaternion(w, x, y, z).normalized().toRotationMatrix())
+
+
+def fell(q: np.ndarray, z_nominal: float, ground: float = 0.0) -> bool:
+    """Base height below half its nominal above the ground, or roll/pitch beyond 0.6 rad."""
+    rpy = _rpy(q)
+    return bool(q[2] - ground < FALL_HEIGHT * z_nominal or abs(rpy[0]) > FALL_TILT
+                or abs(rpy[1]) > FALL_TILT)
+
+
+def walk_metrics(run: WalkRun, law: PeriodicLaw, *, speed: float, z_nominal: float,
+                 fall_time: float | None, duration: float) -> dict:
+    """``summary.json`` metrics of a walking run (``docs/walking.md``)."""
+    t, q = run.t, run.q
+    x0 = q[0, 0]
+    dist = float(q[-1, 0] - x0)
+    T = float(t[-1] - t[0]) if t.size > 1 else 0.0
+    mean_speed = dist / T if T > 0 else 0.0
+    rpy = np.array([_rpy(qq) for qq in q])
+    ref_z = np.array([law.reference(j)[0][2] for j in range(t.size)])
+    slip = 0.0
+    # stance slip: a foot's horizontal motion while in measured contact, per stance
+    for i in range(run.contact.shape[1]):
+        c = run.contact[:, i]
+        start = None
+        for j in range(t.size):
+            if c[j] and start is None:
+                start = run.feet[j, i, :2].copy()
+            elif c[j]:
+                slip = max(slip, float(np.hypot(*(run.feet[j, i, :2] - start))))
+            else:
+                start = None
+    td_err = [abs(e["measured"] - e["scheduled"]) for e in run.touchdowns
+              if e["measured"] is not None]
+    cert = law.certificate.get("extra", {}).get("periodic", {}) if law.certificate else {}
+    return {
+        "distance_m": dist,
+        "mean_speed_m_s": mean_speed,
+        "speed_error_m_s": abs(mean_speed - speed),
+        "fell": fall_time is not None,
+        "time_to_fall_s": fall_time,
+        "duration_s": duration,
+        "max_stance_slip_m": slip,
+        "peak_torque_nm": float(np.max(np.abs(run.u))) if run.u.size else 0.0,
+        "base_height_rms_m": float(np.sqrt(np.mean((q[:, 2] - ref_z) ** 2))),
+        "attitude_rms_rad": float(np.sqrt(np.mean(rpy[:, 0] ** 2 + rpy[:, 1] ** 2))),
+        "touchdown_timing_error_s": float(max(td_err)) if td_err else None,
+        "touchdown_timing_error_mean_s": float(np.mean(td_err)) if td_err else None,
+        "touchdowns": len(run.touchdowns),
+        "touchdowns_missed": sum(e["measured"] is None for e in run.touchdowns),
+        "events": run.events[:50],
+        "events_total": len(run.events),
+        "z_nominal_m": z_nominal,
+        "certificate": {k: cert[k] for k in ("floquet_radius", "lifted_hinf_norm", "gamma",
+                                             "floquet_radius_with_static_states")
+                        if k in cert},
+        "method": law.method,
+        "rate_hz": law.rate,
+        "delay_samples": law.delay_samples,
+        "torque_limit": None if law.torque_limit is None else law.torque_limit.tolist(),
+    }
+
+
+# ---------------------------------------------------------------------------------------
+# the nonlinear engine
+
+
+def _stance_robot(robot, legs_in: np.ndarray, targets: list):
+    from hinfwalk.model.robot import Contact
+
+    cs = [Contact(c.frame, (0, 1, 2), targets[i]) for i, c in enumerate(robot.contacts)
+          if legs_in[i]]
+    return robot.with_contacts(cs)
+
+
+def _impact(robot, kkt, q, v):
+    """Plastic impact of every contact of ``robot`` at ``q`` (velocity after)."""
+    _, J = kkt.constraints(q)
+    H = robot.mass_matrix(q)
+    HiJt = np.linalg.solve(H, J.T)
+    return v - HiJt @ np.linalg.solve(J @ HiJt, J @ v)
+
+
+def _feet(robot, q):
+    return np.asarray(robot.contact_positions(q), dtype=float)
+
+
+def simulate_periodic_nonlinear(
+    law: PeriodicLaw,
+    robot,
+    *,
+    duration: float,
+    q0: np.ndarray | None = None,
+    v0: np.ndarray | None = None,
+    ground: Ground | None = None,
+    mu: float = 0.8,
+    push=None,
+    true_robot=None,
+    substeps: int = 2,
+    baumgarte: tuple[float, float] | None = (400.0, 40.0),
+    speed: float = 0.0,
+    stop_on_fall: bool = True,
+    progress=None,
+) -> WalkRun:
+    """The periodic law on the constrained nonlinear dynamics (module text).
+
+    Parameters
+    ----------
+    law : PeriodicLaw
+    robot : ContactRobot
+        The gait's robot (its contacts name the feet, in the gait's leg order).
+    duration : float
+        Seconds to run.
+    q0, v0 : ndarray, optional
+        Start state (default the reference of sample 0).
+    ground : Ground, optional
+        Heights the landing feet meet (default flat).
+    mu : float
+        Friction coefficient of the slip report.
+    push : callable, optional
+        ``push(t) -> ndarray (3,)``: a world force on the base [N].
+    true_robot : ContactRobot, optional
+        The plant (for a model mismatch), default ``robot``.
+    substeps : int
+        RK4 steps per control sample.
+    """
+    from hinfwalk.simulate.constrained import KKTDynamics, project_state
+    from hinfwalk.simulate.rk4 import rk4_step
+
+    plant = robot if true_robot is None else true_robot
+    ground = ground or Ground()
+    model = plant.model
+    nleg = len(robot.contacts)
+    qr, vr, _ = law.reference(0)
+    q = qr.copy() if q0 is None else np.asarray(q0, dtype=float).copy()
+    v = vr.copy() if v0 is None else np.asarray(v0, dtype=float).copy()
+    z_nom = float(law.q[:, 2].mean())
+    n_steps = int(round(duration * law.rate))
+    h = 1.0 / (law.rate * substeps)
+    clock = _Clock(law, robot.model)
+    feet = _feet(plant, q)
+    targets = [np.array([f[0], f[1], ground.height(f[0], f[1])]) for f in feet]
+    legs = law.contact[0].copy()
+    rk = _stance_robot(plant, legs, targets)
+    kkt = KKTDynamics(rk)
+    q, v, _, _ = project_state(rk, q, v, kkt=kkt)
+    rows = {"t": [], "q": [], "v": [], "u": [], "r": [], "F": [], "feet": [], "c": []}
+    touchdowns, events, footholds = [], [], []
+    fall_time = None
+    for j in range(n_steps + 1):
+        tj = j / law.rate
+        u, r = clock(j, q, v)
+        ext = None
+        if push is not None:
+            fw = push(tj)
+            if fw is not None and np.any(fw):
+                R = pin.Quaternion(q[6], q[3], q[4], q[5]).normalized().toRotationMatrix()
+                ext = np.zeros(model.nv)
+                ext[:3] = R.T @ fw
+        try:
+            a1, lam = kkt.dynamics(q, v, u, baumgarte, ext)
+        except np.linalg.LinAlgError:
+            fall_time = tj
+            break
+        F = np.zeros((nleg, 3))
+        F[np.flatnonzero(legs)] = lam.reshape(-1, 3)
+        for i in np.flatnonzero(legs):
+            fn, ft = F[i, 2], float(np.hypot(F[i, 0], F[i, 1]))
+            if fn < 0:
+                events.append({"kind": "lift", "leg": robot.contacts[i].frame, "time": tj})
+            elif ft > mu * fn:
+                events.append({"kind": "slip", "leg": robot.contacts[i].frame, "time": tj})
+        rows["t"].append(tj)
+        rows["q"].append(q)
+        rows["v"].append(v)
+        rows["u"].append(u)
+        rows["r"].append(float(np.linalg.norm(r)))
+        rows["F"].append(F)
+        rows["feet"].append(_feet(plant, q))
+        rows["c"].append(legs.copy())
+        if fell(q, z_nom, 0.0):
+            fall_time = tj
+            if stop_on_fall:
+                break
+        if j == n_steps:
+            break
+        try:
+            for s in range(substeps):
+                ts = tj + s * h
+                if s:
+                    a1, _ = kkt.dynamics(q, v, u, baumgarte, ext)
+
+                def fdyn(qq, vv, uu, tt, _ext=ext, _kkt=kkt):
+                    return _kkt.dynamics(qq, vv, uu, baumgarte, _ext)
+
+                q, v = rk4_step(rk, fdyn, q, v, u, ts, h, a1)
+                q, v, _, _ = project_state(rk, q, v, kkt=kkt)
+            # the schedule of sample j + 1
+            nxt = law.contact[law.knot(j + 1)]
+            if not np.array_equal(nxt, legs):
+                fe = _feet(plant, q)
+                new = nxt & ~legs
+                for i in np.flatnonzero(new):
+                    gz = ground.height(fe[i, 0], fe[i, 1])
+                    targets[i] = np.array([fe[i, 0], fe[i, 1], gz])
+                    hgt = float(fe[i, 2] - gz)
+                    vz = float(np.linalg.norm(v[:3])) + 1e-9
+                    td = {"leg": robot.contacts[i].frame, "scheduled": (j + 1) / law.rate,
+                          "height_m": hgt}
+                    # a foot above the ground lands late (by height / its descent speed),
+                    # one below it has met the ground early
+                    td["measured"] = td["scheduled"] + (hgt / vz if hgt > 0 else hgt / vz)
+                    if abs(hgt) > TOUCHDOWN_TOL:
+                        events.append({"kind": "late touchdown" if hgt > 0 else
+                                       "early touchdown", "leg": td["leg"],
+                                       "time": td["scheduled"], "height_m": hgt})
+                    touchdowns.append(td)
+                    footholds.append({"leg": td["leg"], "x": float(fe[i, 0]),
+                                      "y": float(fe[i, 1]), "z": gz})
+                legs = nxt.copy()
+                rk = _stance_robot(plant, legs, targets)
+                kkt = KKTDynamics(rk)
+                q, v, _, _ = project_state(rk, q, v, kkt=kkt)
+                if new.any():
+                    v = _impact(rk, kkt, q, v)
+        except np.linalg.LinAlgError:
+            fall_time = tj
+            break
+        if progress is not None and j % int(law.rate) == 0:
+            progress(tj)
+    run = WalkRun(
+        "nonlinear", np.array(rows["t"]), np.array(rows["q"]), np.array(rows["v"]),
+        np.array(rows["u"]), np.array(rows["r"]), np.array(rows["F"]),
+        np.array(rows["feet"]), np.array(rows["c"]), touchdowns, events, footholds)
+    run.metrics = walk_metrics(run, law, speed=speed, z_nominal=z_nom, fall_time=fall_time,
+                               duration=duration)
+    run.metrics["settings"] = {"integrator": "RK4 fixed step, ZOH control",
+                               "substeps": substeps, "baumgarte": list(baumgarte or []),
+                               "contacts": "switched on the gait's schedule",
+                               "friction_reported": mu}
+    return run
+
+
+# ---------------------------------------------------------------------------------------
+# MuJoCo
+
+
+def _terrain_xml(xml: str, ground: Ground) -> str:
+    """Replace the generated MJCF's ground plane by a height field of ``ground``."""
+    import re
+
+    if ground.kind == "flat":
+        return xml
+    n = ground._grid.shape[0]
+    zs = np.array([[ground.height(-ground.extent + i * ground.cell,
+                                  -ground.extent + jj * ground.cell)
+                    for i in range(n)] for jj in range(n)])  # rows along y
+    lo = float(zs.min()) - 0.05
+    hi = float(zs.max())
+    span = max(hi - lo, 1e-6)
+    data = " ".join(f"{(z - lo) / span:.9g}" for z in zs.ravel())
+    asset = (f'<asset><hfield name="terrain" nrow="{n}" ncol="{n}" '
+             f'size="{ground.extent:.9g} {ground.extent:.9g} {span:.9g} 0.05" '
+             f'elevation="{data}"/></asset>')
+    m = re.search(r'<geom name="ground"[^>]*/>', xml)
+    if m is None:
+        raise InputError("the generated MJCF has no ground plane to replace")
+    plane = m.group(0)
+    attrs = re.sub(r'type="plane"', 'type="hfield" hfield="terrain"', plane)
+    attrs = re.sub(r'pos="[^"]*"', f'pos="0 0 {lo:.9g}"', attrs)
+    attrs = re.sub(r'\ssize="[^"]*"', "", attrs)
+    xml = xml.replace(plane, attrs)
+    return xml.replace("<worldbody>", asset + "\n  <worldbody>", 1)
+
+
+def simulate_periodic_mujoco(
+    law: PeriodicLaw,
+    robot,
+    *,
+    duration: float,
+    q0: np.ndarray | None = None,
+    v0: np.ndarray | None = None,
+    ground: Ground | None = None,
+    mu: float = 0.8,
+    push=None,
+    true_robot=None,
+    timestep: float | None = None,
+    speed: float = 0.0,
+    stop_on_fall: bool = True,
+    visuals: bool = False,
+    progress=None,
+) -> WalkRun:
+    """The periodic law in MuJoCo on the MJCF generated from the robot (module text).
+
+    Same arguments as :func:`simulate_periodic_nonlinear`; ``timestep`` is MuJoCo's step
+    (default :data:`~hinfwalk.simulate.mjcf.TIMESTEP`), a whole number of which make one
+    control period. ``run.extra['mjcf']`` is the MJCF text.
+    """
+    import mujoco as mj
+
+    from hinfwalk.simulate.mjcf import TIMESTEP, mjcf_map, mjcf_name, robot_mjcf
+    from hinfwalk.simulate.mujoco_sim import _contact_wrenches, control_substeps, load_mjmodel
+
+    plant = robot if true_robot is None else true_robot
+    ground = ground or Ground()
+    timestep = TIMESTEP if timestep is None else float(timestep)
+    n_sub = control_substeps(law.rate, timestep)
+    xml = robot_mjcf(plant, friction=mu, timestep=timestep, torque_limit=law.torque_limit,
+                     visuals=visuals)
+    xml = _terrain_xml(xml, ground)
+    m = load_mjmodel(xml)
+    d = mj.MjData(m)
+    mp = mjcf_map(plant, m)
+    qr, vr, _ = law.reference(0)
+    q = qr.copy() if q0 is None else np.asarray(q0, dtype=float)
+    v = vr.copy() if v0 is None else np.asarray(v0, dtype=float)
+    if ground.kind != "flat":  # start on the ground under the feet
+        fe = _feet(plant, q)
+        q = q.copy()
+        q[2] += float(np.mean([ground.height(f[0], f[1]) for f in fe[law.contact[0]]]))
+    d.qpos[:], d.qvel[:] = mp.to_mujoco(q, v, m.nq, m.nv)
+    mj.mj_forward(m, d)
+    frames = [c.frame for c in plant.contacts]
+    geoms = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, f"{mjcf_name(n)}_contact") for n in frames]
+    sites = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, f"{mjcf_name(n)}_site") for n in frames]
+    if min(geoms + sites) < 0:
+        raise InputError("the generated MJCF lacks a contact geometry or site per foot")
+    z_nom = float(law.q[:, 2].mean())
+    n_steps = int(round(duration * law.rate))
+    clock = _Clock(law, plant.model)
+    rows = {"t": [], "q": [], "v": [], "u": [], "r": [], "F": [], "feet": [], "c": []}
+    touchdowns, events, footholds = [], [], []
+    pending: dict[int, dict] = {}
+    was = None
+    fall_time = None
+    for j in range(n_steps + 1):
+        tj = j / law.rate
+        qk, vk = mp.to_pinocchio(d.qpos, d.qvel)
+        u, r = clock(j, qk, vk)
+        d.ctrl[:] = u
+        fw = None if push is None else push(tj)
+        d.xfrc_applied[:] = 0.0
+        if fw is not None and np.any(fw):
+            d.xfrc_applied[1, :3] = fw  # body 1: the base
+        mj.mj_forward(m, d)
+        origins = [d.site_xpos[s].copy() for s in sites]
+        W, touching = _contact_wrenches(mj, m, d, geoms, origins)
+        touching = np.array(touching)
+        sched = law.contact[law.knot(j)]
+        # touchdowns: scheduled at a knot whose foot enters the schedule; measured at the
+        # first contact of a foot that was in the air
+        if was is not None:
+            prev_sched = law.contact[law.knot(j - 1)]
+            for i in np.flatnonzero(sched & ~prev_sched):
+                if i in pending and pending[i]["scheduled"] is None:
+                    pending[i]["scheduled"] = tj  # the foot met the ground early
+                else:
+                    pending[i] = {"leg": frames[i], "scheduled": tj, "measured": None}
+            for i in np.flatnonzero(touching & ~was):
+                if i in pending and pending[i]["measured"] is None:
+                    pending[i]["measured"] = tj
+                elif not sched[i]:
+                    # an early touchdown: record it against the next scheduled one
+                    pending.setdefault(i, {"leg": frames[i], "scheduled": None,
+                                           "measured": tj})
+                footholds.append({"leg": frames[i], "x": float(origins[i][0]),
+                                  "y": float(origins[i][1]),
+                                  "z": ground.height(origins[i][0], origins[i][1])})
+            for i in list(pending):
+                e = pending[i]
+                if e["scheduled"] is not None and (
+                        e["measured"] is not None or tj - e["scheduled"] > 0.5 * law.period):
+                    touchdowns.append(e)
+                    late = e["measured"] is None or abs(e["measured"] - e["scheduled"])
+                    if late is True or late > 1.5 / law.rate:
+                        events.append({"kind": "touchdown timing", **e})
+                    del pending[i]
+            for i in np.flatnonzero(sched & ~touching):
+                if was[i]:
+                    events.append({"kind": "lift", "leg": frames[i], "time": tj})
+        was = touching.copy()
+        F = W[:, :3]
+        rows["t"].append(tj)
+        rows["q"].append(qk)
+        rows["v"].append(vk)
+        rows["u"].append(u)
+        rows["r"].append(float(np.linalg.norm(r)))
+        rows["F"].append(F)
+        rows["feet"].append(np.array(origins))
+        rows["c"].append(touching)
+        gz = 0.0 if ground.kind == "flat" else ground.height(qk[0], qk[1])
+        if fell(qk, z_nom, gz):
+            fall_time = tj
+            if stop_on_fall:
+                break
+        if j == n_steps:
+            break
+        for _ in range(n_sub):
+            mj.mj_step(m, d)
+        if progress is not None and j % int(law.rate) == 0:
+            progress(tj)
+    for e in pending.values():
+        if e["scheduled"] is not None:
+            touchdowns.append(e)
+    run = WalkRun(
+        "mujoco", np.array(rows["t"]), np.array(rows["q"]), np.array(rows["v"]),
+        np.array(rows["u"]), np.array(rows["r"]), np.array(rows["F"]), np.array(rows["feet"]),
+        np.array(rows["c"]), touchdowns, events, footholds)
+    run.metrics = walk_metrics(run, law, speed=speed, z_nominal=z_nom, fall_time=fall_time,
+                               duration=duration)
+    run.metrics["settings"] = {"timestep_s": timestep, "mjcf": "generated from the "
+                               "Pinocchio model", "friction": mu}
+    run.extra["mjcf"] = xml
+    return run
+
