@@ -62,7 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--model", help="model.json (or built-in robot name); or --gait")
     d.add_argument("--gait", help="a gait folder written by 'hinfwalk gait': periodic gains "
                    "along it (--method clqr or hinf), written with gains.npz")
-    d.add_argument("--method", default="robust", choices=["hinf", "robust", "clqr", "observer"])
+    d.add_argument("--method", default="robust", choices=["hinf", "robust", "clqr", "observer",
+                                                            "clqr-feet"])
     d.add_argument("--alpha", type=float)
     d.add_argument("--beta", type=float)
     d.add_argument("--solver", default=None,
@@ -117,6 +118,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--torque-limit", type=float, nargs="+", default=None,
                    help="motor saturation [N m] of the robot engines: one value or one per "
                         "joint (the law clips its command)")
+    s.add_argument("--seed", type=int, default=0,
+                   help="seed of a walking scenario's push phases and terrain (periodic "
+                        "controllers: scenarios walk, push, mismatch, terrain, slip)")
+    s.add_argument("--feedforward", action="store_true",
+                   help="periodic controllers: the reference torques alone, no feedback")
+    s.add_argument("--no-replan", action="store_true",
+                   help="periodic controllers: keep the reference's footholds (no shift by the "
+                        "measured feet's common error)")
     s.add_argument("--out", required=True)
 
     a = sub.add_parser("analyze", help="worst-case gain and stability margin (analysis.json)")

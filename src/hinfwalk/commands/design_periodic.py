@@ -35,7 +35,8 @@ def run_periodic(args) -> int:
     """Periodic gains along the gait ``args.gait`` (one BLAS thread: the matrices are small)."""
     from threadpoolctl import threadpool_limits
 
-    per.check_method(args.method)
+    if args.method != "clqr-feet":
+        per.check_method(args.method)
     with threadpool_limits(limits=1, user_api="blas"):
         return _run(args)
 
@@ -48,15 +49,27 @@ def _run(args) -> int:
     t_lin = time.perf_counter() - t0
     plant = per.periodic_plant(lin)
     t1 = time.perf_counter()
+    K_rho = None
     if args.method == "clqr":
         P, K, sweeps = per.periodic_dlqr(plant)
         info = {"sweeps": sweeps}
+        gamma = math.nan
+    elif args.method == "clqr-feet":
+        from hinfwalk.design.periodic_feet import feet_floquet_radius, periodic_dlqr_feet
+
+        P, Ka, sweeps = periodic_dlqr_feet(plant)
+        K = [Kk[:, : plant.dim(k)] for k, Kk in enumerate(Ka)]
+        K_rho = [Kk[:, plant.dim(k):] for k, Kk in enumerate(Ka)]
+        P = [Pk[: plant.dim(k), : plant.dim(k)] for k, Pk in enumerate(P)]
+        info = {"sweeps": sweeps, "feet_floquet_radius": feet_floquet_radius(plant, Ka)}
         gamma = math.nan
     else:
         gamma, K, P, info = per.periodic_hinf(plant, progress=_progress.say)
     t_syn = time.perf_counter() - t1
     cert = per.periodic_certificate(plant, K)
-    if args.method == "clqr":
+    if K_rho is not None:  # the loop with the feet's errors as states, under K and K_rho
+        cert["floquet_radius_with_static_states"] = info["feet_floquet_radius"]
+    if args.method in ("clqr", "clqr-feet"):
         gamma = cert["lifted_hinf_norm"]  # as for CLQR at a pose: gamma is the exact norm
     cert["gamma"] = float(gamma)
     valid = cert["stable"] and (
@@ -78,6 +91,7 @@ def _run(args) -> int:
         N=_pad(lin.N, lin.N[0].shape[0], nmax), M=_pad(lin.M, lin.M[0].shape[0], mmax),
         n_active=n, n_static=lin.n_static, touchdown=lin.touchdown,
         t=g.t, q=g.q, v=g.v, u=g.u, P0=P[0],
+        **({} if K_rho is None else {"K_rho": _pad(K_rho, plant.nu, mmax)}),
     )
     Phi = per.closed_loop_maps(plant, K)
     mono = per.monodromy(Phi)

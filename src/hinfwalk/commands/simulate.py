@@ -328,6 +328,10 @@ def run(args) -> int:
         return run_schedule(args)
     if not args.controller:
         raise InputError("give --controller controller.json (or --schedule SCHEDULE_DIR)")
+    from hinfwalk.commands.walk import is_periodic, run_walk
+
+    if is_periodic(args.controller):
+        return run_walk(args)
     controller = load_controller(args.controller)
     model = resolve_model(controller, args.model)
     out = Path(args.out)

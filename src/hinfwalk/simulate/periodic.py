@@ -97,6 +97,7 @@ class PeriodicLaw:
     delay_samples: int = 1
     method: str = "periodic"
     certificate: dict = field(default_factory=dict)
+    K_rho: np.ndarray | None = None  #: (N, nu, m_max) gains on the stance feet's errors
 
     @property
     def knots(self) -> int:
@@ -110,62 +111,103 @@ class PeriodicLaw:
         """The knot of sample ``j`` (the phase clock)."""
         return int(j) % self.knots
 
-    def reference(self, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(q_ref, v_ref, u_ref)`` of sample ``j`` (knot moved by whole strides)."""
+    def reference(self, j: int, offset: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(q_ref, v_ref, u_ref)`` of sample ``j`` (knot moved by whole strides, and by
+        ``offset`` [m, world axes], the re-planned footholds' shift)."""
         k = self.knot(j)
         c = int(j) // self.knots
         q = self.q[k].copy()
         q[:3] += c * self.shift
+        if offset is not None:
+            q[:3] += offset
         return q, self.v[k], self.u[k]
 
-    def deviation(self, model, j: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def deviation(self, model, j: int, q: np.ndarray, v: np.ndarray,
+                  offset: np.ndarray | None = None) -> np.ndarray:
         """``dx = [v - v_ref; difference(q_ref, q)]`` at sample ``j``."""
-        qr, vr, _ = self.reference(j)
+        qr, vr, _ = self.reference(j, offset)
         return np.concatenate([v - vr, pin.difference(model, qr, q)])
 
-    def active(self, model, j: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def active(self, model, j: int, q: np.ndarray, v: np.ndarray,
+               offset: np.ndarray | None = None) -> np.ndarray:
         """The active states ``r_j = N_k^T dx_j`` (length ``n_active[k]``)."""
         k = self.knot(j)
         n = int(self.n_active[k])
-        return self.N[k][:, :n].T @ self.deviation(model, j, q, v)
+        return self.N[k][:, :n].T @ self.deviation(model, j, q, v, offset)
 
     def clip(self, u: np.ndarray) -> np.ndarray:
         return u if self.torque_limit is None else np.clip(u, -self.torque_limit,
                                                            self.torque_limit)
 
-    def next_torque(self, j: int, r: np.ndarray, u_held: np.ndarray) -> np.ndarray:
-        """``u_{j+1}`` from ``r_j`` and the torque held over ``[t_j, t_{j+1})``."""
+    def next_torque(self, j: int, r: np.ndarray, u_held: np.ndarray,
+                    rho: np.ndarray | None = None) -> np.ndarray:
+        """``u_{j+1}`` from ``r_j``, the torque held over ``[t_j, t_{j+1})`` and (with
+        ``K_rho``) the stance feet's position errors ``rho_j``."""
         k = self.knot(j)
         n = int(self.n_active[k])
         u_next = self.u[self.knot(j + 1)]
-        return self.clip(u_next + self.K[k][:, :n] @ r + self.K_u[k] @ (u_held - self.u[k]))
+        u = u_next + self.K[k][:, :n] @ r + self.K_u[k] @ (u_held - self.u[k])
+        if self.K_rho is not None and rho is not None and rho.size:
+            u = u + self.K_rho[k][:, : rho.size] @ rho
+        return self.clip(u)
 
     def feedforward_only(self) -> PeriodicLaw:
         """The same reference with no feedback (``K = 0``, ``K_u = 0``)."""
         return PeriodicLaw(np.zeros_like(self.K), np.zeros_like(self.K_u), self.N,
                            self.n_active, self.q, self.v, self.u, self.contact, self.shift,
                            self.rate, self.torque_limit, self.delay_samples, "feedforward",
-                           {})
+                           {}, None)
 
 
 class _Clock:
-    """The delay: which torque is held over each sample's interval."""
+    """The phase clock, the delay and the re-planned footholds of a run.
 
-    def __init__(self, law: PeriodicLaw, model) -> None:
-        self.law, self.model = law, model
+    With ``replan`` the reference is shifted by the mean over the legs of each leg's
+    foothold error (its measured foot position less the reference's, taken at the leg's
+    latest scheduled stance sample, relative to the unshifted reference): the stance
+    feet's common position error, which the law on the active states alone does not
+    correct (``docs/walking.md``, section *Re-planned footholds*).
+    """
+
+    def __init__(self, law: PeriodicLaw, robot, replan: bool = True) -> None:
+        self.law, self.robot, self.model = law, robot, robot.model
         self.u_held = law.clip(law.u[0].copy())
+        self.feet_law = law.K_rho is not None
+        self.replan = replan and not self.feet_law  # a law on rho corrects the feet itself
+        self.ref_feet = np.array([robot.contact_positions(qk) for qk in law.q]) \
+            if (self.replan or self.feet_law) else None
+        nleg = law.contact.shape[1]
+        self.errors = np.zeros((nleg, 3))
+        self.offset = np.zeros(3)
 
     def __call__(self, j: int, q: np.ndarray, v: np.ndarray):
         """``(u_j, r_j)``: the torque over ``[t_j, t_{j+1})`` and the active states."""
         law = self.law
-        r = law.active(self.model, j, q, v)
+        if self.replan:
+            k = law.knot(j)
+            legs = np.flatnonzero(law.contact[k])
+            if legs.size:
+                feet = np.asarray(self.robot.contact_positions(q), dtype=float)
+                ref = self.ref_feet[k] + (int(j) // law.knots) * law.shift
+                self.errors[legs] = feet[legs] - ref[legs]
+                self.offset = self.errors.mean(axis=0)
+        off = self.offset if self.replan else None
+        r = law.active(self.model, j, q, v, off)
+        rho = None
+        if self.feet_law:
+            k = law.knot(j)
+            legs = np.flatnonzero(law.contact[k])
+            feet = np.asarray(self.robot.contact_positions(q), dtype=float)
+            ref = self.ref_feet[k] + (int(j) // law.knots) * law.shift
+            rho = (feet[legs] - ref[legs]).ravel()
         if law.delay_samples == 0:
             k = law.knot(j)
             n = int(law.n_active[k])
             u = law.clip(law.u[k] + law.K[k][:, :n] @ r)
             return u, r
         u = self.u_held
-        self.u_held = law.next_torque(j, r, u)
+        self.u_held = law.next_torque(j, r, u, rho)
         return u, r
 
 
@@ -208,6 +250,7 @@ def load_periodic(controller: str | Path, *, torque_limit=None) -> tuple[Periodi
         rate=float(per["rate_hz"]), torque_limit=torque_limit,
         method=f"periodic {data.get('method', '')}".strip(),
         certificate=data.get("certificate", {}),
+        K_rho=z["K_rho"] if "K_rho" in z.files else None,
     )
     return law, g
 
@@ -277,13 +320,16 @@ class WalkRun:
     touchdowns: list  #: per touchdown: leg, scheduled and measured time
     events: list
     footholds: list  #: per touchdown: leg, x, y, ground height
+    offset: np.ndarray | None = None  #: (T, 3) the re-planned footholds' shift
     metrics: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
 
     def save(self, out: str | Path) -> Path:
         p = Path(out)
         np.savez_compressed(p, t=self.t, q=self.q, v=self.v, u=self.u, r_norm=self.r_norm,
-                            forces=self.forces, feet=self.feet, contact=self.contact)
+                            forces=self.forces, feet=self.feet, contact=self.contact,
+                            offset=np.zeros((self.t.size, 3)) if self.offset is None
+                            else self.offset)
         return p
 
 
@@ -391,6 +437,7 @@ def simulate_periodic_nonlinear(
     baumgarte: tuple[float, float] | None = (400.0, 40.0),
     speed: float = 0.0,
     stop_on_fall: bool = True,
+    replan: bool = True,
     progress=None,
 ) -> WalkRun:
     """The periodic law on the constrained nonlinear dynamics (module text).
@@ -428,14 +475,15 @@ def simulate_periodic_nonlinear(
     z_nom = float(law.q[:, 2].mean())
     n_steps = int(round(duration * law.rate))
     h = 1.0 / (law.rate * substeps)
-    clock = _Clock(law, robot.model)
+    clock = _Clock(law, robot, replan)
     feet = _feet(plant, q)
     targets = [np.array([f[0], f[1], ground.height(f[0], f[1])]) for f in feet]
     legs = law.contact[0].copy()
     rk = _stance_robot(plant, legs, targets)
     kkt = KKTDynamics(rk)
     q, v, _, _ = project_state(rk, q, v, kkt=kkt)
-    rows = {"t": [], "q": [], "v": [], "u": [], "r": [], "F": [], "feet": [], "c": []}
+    rows = {"t": [], "q": [], "v": [], "u": [], "r": [], "F": [], "feet": [], "c": [],
+            "off": []}
     touchdowns, events, footholds = [], [], []
     fall_time = None
     for j in range(n_steps + 1):
@@ -466,6 +514,7 @@ def simulate_periodic_nonlinear(
         rows["v"].append(v)
         rows["u"].append(u)
         rows["r"].append(float(np.linalg.norm(r)))
+        rows["off"].append(clock.offset.copy())
         rows["F"].append(F)
         rows["feet"].append(_feet(plant, q))
         rows["c"].append(legs.copy())
@@ -523,6 +572,7 @@ def simulate_periodic_nonlinear(
         "nonlinear", np.array(rows["t"]), np.array(rows["q"]), np.array(rows["v"]),
         np.array(rows["u"]), np.array(rows["r"]), np.array(rows["F"]),
         np.array(rows["feet"]), np.array(rows["c"]), touchdowns, events, footholds)
+    run.offset = np.array(rows["off"])
     run.metrics = walk_metrics(run, law, speed=speed, z_nominal=z_nom, fall_time=fall_time,
                                duration=duration)
     run.metrics["settings"] = {"integrator": "RK4 fixed step, ZOH control",
@@ -578,6 +628,7 @@ def simulate_periodic_mujoco(
     timestep: float | None = None,
     speed: float = 0.0,
     stop_on_fall: bool = True,
+    replan: bool = True,
     visuals: bool = False,
     progress=None,
 ) -> WalkRun:
@@ -618,8 +669,9 @@ def simulate_periodic_mujoco(
         raise InputError("the generated MJCF lacks a contact geometry or site per foot")
     z_nom = float(law.q[:, 2].mean())
     n_steps = int(round(duration * law.rate))
-    clock = _Clock(law, plant.model)
-    rows = {"t": [], "q": [], "v": [], "u": [], "r": [], "F": [], "feet": [], "c": []}
+    clock = _Clock(law, robot, replan)
+    rows = {"t": [], "q": [], "v": [], "u": [], "r": [], "F": [], "feet": [], "c": [],
+            "off": []}
     touchdowns, events, footholds = [], [], []
     pending: dict[int, dict] = {}
     was = None
@@ -676,6 +728,7 @@ def simulate_periodic_mujoco(
         rows["v"].append(vk)
         rows["u"].append(u)
         rows["r"].append(float(np.linalg.norm(r)))
+        rows["off"].append(clock.offset.copy())
         rows["F"].append(F)
         rows["feet"].append(np.array(origins))
         rows["c"].append(touching)
@@ -697,6 +750,7 @@ def simulate_periodic_mujoco(
         "mujoco", np.array(rows["t"]), np.array(rows["q"]), np.array(rows["v"]),
         np.array(rows["u"]), np.array(rows["r"]), np.array(rows["F"]), np.array(rows["feet"]),
         np.array(rows["c"]), touchdowns, events, footholds)
+    run.offset = np.array(rows["off"])
     run.metrics = walk_metrics(run, law, speed=speed, z_nominal=z_nom, fall_time=fall_time,
                                duration=duration)
     run.metrics["settings"] = {"timestep_s": timestep, "mjcf": "generated from the "
