@@ -63,7 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--gait", help="a gait folder written by 'hinfwalk gait': periodic gains "
                    "along it (--method clqr or hinf), written with gains.npz")
     d.add_argument("--method", default="robust", choices=["hinf", "robust", "clqr", "observer",
-                                                            "clqr-feet"])
+                                                            "clqr-feet", "hinf-feet"],
+                   help="with --gait: clqr, hinf, or clqr-feet / hinf-feet (the stance feet's "
+                        "errors fed back too: docs/walking.md, re-planned footholds)")
     d.add_argument("--alpha", type=float)
     d.add_argument("--beta", type=float)
     d.add_argument("--solver", default=None,

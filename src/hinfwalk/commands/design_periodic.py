@@ -35,7 +35,7 @@ def run_periodic(args) -> int:
     """Periodic gains along the gait ``args.gait`` (one BLAS thread: the matrices are small)."""
     from threadpoolctl import threadpool_limits
 
-    if args.method != "clqr-feet":
+    if args.method not in ("clqr-feet", "hinf-feet"):
         per.check_method(args.method)
     with threadpool_limits(limits=1, user_api="blas"):
         return _run(args)
@@ -54,26 +54,39 @@ def _run(args) -> int:
         P, K, sweeps = per.periodic_dlqr(plant)
         info = {"sweeps": sweeps}
         gamma = math.nan
-    elif args.method == "clqr-feet":
-        from hinfwalk.design.periodic_feet import feet_floquet_radius, periodic_dlqr_feet
+    elif args.method in ("clqr-feet", "hinf-feet"):
+        from hinfwalk.design import periodic_feet as pf
 
-        P, Ka, sweeps = periodic_dlqr_feet(plant)
+        if args.method == "clqr-feet":
+            P, Ka, sweeps = pf.periodic_dlqr_feet(plant)
+            info = {"sweeps": sweeps}
+        else:
+            _, Ka, P, info = pf.periodic_hinf_feet(plant, progress=_progress.say)
         K = [Kk[:, : plant.dim(k)] for k, Kk in enumerate(Ka)]
         K_rho = [Kk[:, plant.dim(k):] for k, Kk in enumerate(Ka)]
         P = [Pk[: plant.dim(k), : plant.dim(k)] for k, Pk in enumerate(P)]
-        info = {"sweeps": sweeps, "feet_floquet_radius": feet_floquet_radius(plant, Ka)}
-        gamma = math.nan
+        norm, lower = pf.feet_lifted_norm(plant, Ka)
+        info.update(feet_floquet_radius=pf.feet_floquet_radius(plant, Ka),
+                    feet_lifted_hinf_norm=norm, feet_lifted_hinf_norm_lower=lower)
+        gamma = norm
     else:
         gamma, K, P, info = per.periodic_hinf(plant, progress=_progress.say)
     t_syn = time.perf_counter() - t1
     cert = per.periodic_certificate(plant, K)
     if K_rho is not None:  # the loop with the feet's errors as states, under K and K_rho
         cert["floquet_radius_with_static_states"] = info["feet_floquet_radius"]
-    if args.method in ("clqr", "clqr-feet"):
+        cert["feet_lifted_hinf_norm"] = info["feet_lifted_hinf_norm"]
+        cert["lifted_hinf_norm_is"] = "rho -> z with rho exogenous and K_rho off"
+        cert["feet_lifted_hinf_norm_is"] = ("feet-error perturbation -> z with the feet's "
+                                            "errors as states under K and K_rho")
+    if args.method == "clqr":
         gamma = cert["lifted_hinf_norm"]  # as for CLQR at a pose: gamma is the exact norm
     cert["gamma"] = float(gamma)
     valid = cert["stable"] and (
         cert["lifted_hinf_norm_lower"] <= gamma * (1 + cert["lifted_hinf_norm_rtol"]))
+    if K_rho is not None:
+        valid = bool(info["feet_floquet_radius"] < 1
+                     and info["feet_lifted_hinf_norm_lower"] <= gamma)
     if not cert["stable"]:
         raise CertificateError(
             f"the periodic {args.method} gains do not stabilize the loop (Floquet radius "

@@ -43,6 +43,7 @@ from hinfwalk.errors import InputError
 __all__ = [
     "PeriodicLaw",
     "load_periodic",
+    "design_law",
     "WalkRun",
     "Ground",
     "simulate_periodic_nonlinear",
@@ -255,6 +256,58 @@ def load_periodic(controller: str | Path, *, torque_limit=None) -> tuple[Periodi
     return law, g
 
 
+def design_law(g, method: str, *, lin=None, plant=None, torque_limit=None) -> PeriodicLaw:
+    """The :class:`PeriodicLaw` of a periodic design along gait ``g`` in memory (what
+    ``hinfwalk design --gait`` writes, without the files): ``method`` one of ``clqr``,
+    ``hinf``, ``clqr-feet``, ``hinf-feet``. ``lin`` / ``plant``: the gait's linearization
+    and periodic plant, when already computed. ``certificate['extra']['periodic']`` holds
+    the Floquet radii and lifted norms."""
+    from hinfwalk.design import periodic as per
+    from hinfwalk.design import periodic_feet as pf
+    from hinfwalk.gait.linear import linearize_gait
+
+    if lin is None:
+        lin = linearize_gait(g)
+    plant = per.periodic_plant(lin) if plant is None else plant
+    K_rho = None
+    if method == "clqr":
+        _, K, _ = per.periodic_dlqr(plant)
+    elif method == "hinf":
+        _, K, _, _ = per.periodic_hinf(plant)
+    elif method in ("clqr-feet", "hinf-feet"):
+        Ka = (pf.periodic_dlqr_feet(plant)[1] if method == "clqr-feet"
+              else pf.periodic_hinf_feet(plant)[1])
+        K = [Kk[:, : plant.dim(k)] for k, Kk in enumerate(Ka)]
+        K_rho = [Kk[:, plant.dim(k):] for k, Kk in enumerate(Ka)]
+    else:
+        raise InputError(f"unknown periodic method {method!r}")
+    cert = per.periodic_certificate(plant, K)
+    if K_rho is not None:
+        cert["floquet_radius_with_static_states"] = pf.feet_floquet_radius(plant, Ka)
+        cert["feet_lifted_hinf_norm"] = pf.feet_lifted_norm(plant, Ka)[0]
+    n = lin.n_active
+    nmax = int(n.max())
+    N_ = len(K)
+    Kp = np.zeros((N_, plant.nu, nmax))
+    Np = np.zeros((N_, lin.N[0].shape[0], nmax))
+    for k in range(N_):
+        Kp[k, :, : n[k]] = K[k][:, : n[k]]
+        Np[k, :, : n[k]] = lin.N[k]
+    Kr = None
+    if K_rho is not None:
+        mmax = max(x.shape[1] for x in K_rho)
+        Kr = np.zeros((N_, plant.nu, mmax))
+        for k, x in enumerate(K_rho):
+            Kr[k, :, : x.shape[1]] = x
+    return PeriodicLaw(
+        K=Kp, K_u=np.array([K[k][:, n[k]:] for k in range(N_)]), N=Np, n_active=n,
+        q=g.q, v=g.v, u=g.u, contact=g.contact,
+        shift=np.asarray(g.q_end[:3] - g.q[0][:3], dtype=float), rate=float(g.rate),
+        torque_limit=torque_limit, method=f"periodic {method}",
+        certificate={"extra": {"periodic": cert}}, K_rho=Kr,
+    )
+
+
 # ---------------------------------------------------------------------------------------
 # ground
 
@@ -263,8 +316,13 @@ def load_periodic(controller: str | Path, *, torque_limit=None) -> tuple[Periodi
 class Ground:
     """The ground a run simulates: flat, or bumps and a step the controller does not know.
 
-    ``height(x, y)`` [m]. Terrain: a grid of cells of ``cell`` metres whose heights are
-    drawn uniformly in ``+-bump`` (seeded), plus ``step`` for ``x >= step_x``.
+    ``height(x, y)`` [m]: on ``[x_min, x_max] x [-half_width, half_width]`` (flat before
+    ``x_min``, where go2 starts) a grid of
+    square cells of ``cell`` metres, each at a height drawn uniformly in ``+-bump``
+    (seeded), plus ``step`` for ``x >= step_x``; zero outside. MuJoCo gets it as a height
+    field sampled every ``resolution`` metres (the surface between samples is MuJoCo's
+    interpolation: within ``resolution`` of a cell edge it ramps, elsewhere it is the
+    cell's height exactly).
     """
 
     kind: str = "flat"
@@ -273,31 +331,33 @@ class Ground:
     step_x: float = 0.0
     cell: float = 0.1
     seed: int = 0
-    extent: float = 8.0
+    x_min: float = 0.4
+    x_max: float = 5.0
+    half_width: float = 0.5
+    resolution: float = 0.01
     _grid: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        n = int(round(2 * self.extent / self.cell)) + 1
+        nx = int(np.ceil((self.x_max - self.x_min) / self.cell))
+        ny = int(np.ceil(2 * self.half_width / self.cell))
         rng = np.random.default_rng(self.seed)
-        self._grid = (rng.uniform(-self.bump, self.bump, (n, n)) if self.bump > 0
-                      else np.zeros((n, n)))
-
-    def _index(self, x: float, y: float) -> tuple[int, int]:
-        n = self._grid.shape[0]
-        i = int(np.clip(np.floor((x + self.extent) / self.cell + 0.5), 0, n - 1))
-        jj = int(np.clip(np.floor((y + self.extent) / self.cell + 0.5), 0, n - 1))
-        return i, jj
+        self._grid = (rng.uniform(-self.bump, self.bump, (nx, ny)) if self.bump > 0
+                      else np.zeros((nx, ny)))
 
     def height(self, x: float, y: float) -> float:
         if self.kind == "flat":
             return 0.0
-        i, jj = self._index(x, y)
+        if not (self.x_min <= x < self.x_max and -self.half_width <= y < self.half_width):
+            return 0.0
+        i = min(int((x - self.x_min) // self.cell), self._grid.shape[0] - 1)
+        jj = min(int((y + self.half_width) // self.cell), self._grid.shape[1] - 1)
         return float(self._grid[i, jj] + (self.step if x >= self.step_x else 0.0))
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, "bump_m": self.bump, "step_m": self.step,
                 "step_x_m": self.step_x, "cell_m": self.cell, "seed": self.seed,
-                "extent_m": self.extent}
+                "x_range_m": [self.x_min, self.x_max], "half_width_m": self.half_width,
+                "mujoco_resolution_m": self.resolution}
 
 
 # ---------------------------------------------------------------------------------------
@@ -587,30 +647,43 @@ def simulate_periodic_nonlinear(
 
 
 def _terrain_xml(xml: str, ground: Ground) -> str:
-    """Replace the generated MJCF's ground plane by a height field of ``ground``."""
+    """Replace the generated MJCF's ground plane by a height field of ``ground`` on its
+    patch (sampled every ``ground.resolution``), the plane kept around it."""
     import re
 
     if ground.kind == "flat":
         return xml
-    n = ground._grid.shape[0]
-    zs = np.array([[ground.height(-ground.extent + i * ground.cell,
-                                  -ground.extent + jj * ground.cell)
-                    for i in range(n)] for jj in range(n)])  # rows along y
-    lo = float(zs.min()) - 0.05
-    hi = float(zs.max())
-    span = max(hi - lo, 1e-6)
+    res = ground.resolution
+    xs = np.arange(ground.x_min - 1.5, ground.x_max + 0.5 * res, res)  # flat start in it
+    ys = np.arange(-ground.half_width, ground.half_width + 0.5 * res, res)
+    # a sample at a cell edge takes the lower neighbour's height, so that the ramp lies
+    # inside the lower cell's margin and every cell's interior is exact
+    zs = np.array([[min(ground.height(x, y), ground.height(x - 1e-9, y),
+                        ground.height(x, y - 1e-9), ground.height(x - 1e-9, y - 1e-9))
+                    for x in xs] for y in ys[::-1]])  # MuJoCo's first row is at +y
+    lo = float(zs.min())  # MuJoCo normalizes the samples to [0, 1]: min 0, max 1
+    span = max(float(zs.max()) - lo, 1e-6)
     data = " ".join(f"{(z - lo) / span:.9g}" for z in zs.ravel())
-    asset = (f'<asset><hfield name="terrain" nrow="{n}" ncol="{n}" '
-             f'size="{ground.extent:.9g} {ground.extent:.9g} {span:.9g} 0.05" '
-             f'elevation="{data}"/></asset>')
+    rx = 0.5 * (xs[-1] - xs[0])
+    ry = 0.5 * (ys[-1] - ys[0])
+    cx = 0.5 * (xs[-1] + xs[0])
+    asset = (f'<asset><hfield name="terrain" nrow="{ys.size}" ncol="{xs.size}" '
+             f'size="{rx:.9g} {ry:.9g} {span:.9g} 0.02" elevation="{data}"/></asset>')
     m = re.search(r'<geom name="ground"[^>]*/>', xml)
     if m is None:
         raise InputError("the generated MJCF has no ground plane to replace")
     plane = m.group(0)
-    attrs = re.sub(r'type="plane"', 'type="hfield" hfield="terrain"', plane)
-    attrs = re.sub(r'pos="[^"]*"', f'pos="0 0 {lo:.9g}"', attrs)
-    attrs = re.sub(r'\ssize="[^"]*"', "", attrs)
-    xml = xml.replace(plane, attrs)
+    # the plane sits a foot radius below the contact points' zero: so does the field
+    z0 = float(re.search(r'pos="[^" ]* [^" ]* ([^"]*)"', plane).group(1))
+    lo_geom = lo + z0
+    field = re.sub(r'name="ground"', 'name="terrain"', plane)
+    field = re.sub(r'type="plane"', 'type="hfield" hfield="terrain"', field)
+    field = re.sub(r'pos="[^"]*"', f'pos="{cx:.9g} 0 {lo_geom:.9g}"', field)
+    field = re.sub(r'\ssize="[^"]*"', "", field)
+    # the plane stays below, at the lowest sample: the ground beyond the patch
+    plane_low = re.sub(r'pos="([^" ]*) ([^" ]*) ([^"]*)"', lambda g: f'pos="{g.group(1)} '
+                       f'{g.group(2)} {lo_geom - 0.02:.9g}"', plane)
+    xml = xml.replace(plane, plane_low + "\n    " + field)
     return xml.replace("<worldbody>", asset + "\n  <worldbody>", 1)
 
 

@@ -1,0 +1,265 @@
+"""Walking comparison: go2's trot in both robot engines under the walking scenarios.
+
+Methods on the same loop (the gait's rate, one sample of delay, the URDF's torque
+limits): periodic H-infinity and periodic DLQR with the stance feet's errors fed back
+(``hinf-feet``, ``clqr-feet``: ``docs/walking.md``, section *Re-planned footholds*), the
+same two on the active states alone (``hinf``, ``clqr``) and the reference torques
+alone (``feedforward``, the negative control). The robust periodic design (per-knot
+uncertainty) does not exist yet, and Crocoddyl is not installable beside this
+project's example-robot-data (``docs/walking.md``), so neither is compared.
+
+Seeds change the push phases and directions and the terrain; ``walk``, ``mismatch`` and
+``slip`` are deterministic and run once per method and engine.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["METHODS", "SCENARIOS", "walking_comparison", "plot_walking", "claims",
+           "walking_section"]
+
+METHODS = ("hinf-feet", "clqr-feet", "hinf", "clqr", "feedforward")
+SCENARIOS = ("walk", "push", "mismatch", "terrain", "slip")
+SEEDED = ("push", "terrain")
+ENGINES = ("nonlinear", "mujoco")
+FIGURE_TIME = "fig_walking_time.png"
+FIGURE_FLOQUET = "fig_walking_floquet.png"
+FIGURE_STRIP = "fig_walking_strip.png"
+_KEYS = ("distance_m", "fell", "time_to_fall_s", "speed_error_m_s", "max_stance_slip_m",
+         "peak_torque_nm", "base_height_rms_m", "attitude_rms_rad", "touchdown_timing_error_s")
+
+
+def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: float = 10.0,
+                       seeds: int = 5, methods=METHODS, scenarios=SCENARIOS,
+                       engines=ENGINES, progress=None) -> dict:
+    """Design the controllers along a go2 trot at ``rate`` and run the matrix.
+
+    Returns ``{"runs": [...], "controllers": {...}, "settings": {...}, "_traces": {...}}``
+    (``_traces``: base forward speed and height over time of seed 0 in ``push`` and
+    ``terrain``, and the positions of one run for the strip).
+    """
+    from hinfwalk.design import periodic as per
+    from hinfwalk.gait import generate_gait, save_gait
+    from hinfwalk.gait.linear import linearize_gait
+    from hinfwalk.gait.reference import gait_robot
+    from hinfwalk.simulate import periodic as P
+    from hinfwalk.simulate.walk_scenarios import walk_scenario
+
+    say = progress or (lambda m: None)
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    g = generate_gait("go2", "trot", rate=rate)
+    save_gait(g, folder / "gait")
+    robot, _ = gait_robot("go2")
+    lim = np.asarray(robot.model.effortLimit[-robot.nu:], dtype=float)
+    laws, ctrl = {}, {}
+    say(f"walking: linearizing the trot at {g.knots} knots")
+    lin = linearize_gait(g, robot)
+    plant = per.periodic_plant(lin)
+    for m in methods:
+        if m == "feedforward":
+            continue
+        say(f"walking: designing {m}")
+        laws[m] = P.design_law(g, m, lin=lin, plant=plant, torque_limit=lim)
+        ctrl[m] = {k: v for k, v in laws[m].certificate["extra"]["periodic"].items()
+                   if isinstance(v, float | int | bool)}
+    if "feedforward" in methods:
+        base = next(iter(laws.values()))
+        laws["feedforward"] = base.feedforward_only()
+    runs, traces = [], {}
+    for sc in scenarios:
+        for s in (range(seeds) if sc in SEEDED else [0]):
+            for eng in engines:
+                sim = (P.simulate_periodic_nonlinear if eng == "nonlinear"
+                       else P.simulate_periodic_mujoco)
+                for m in methods:
+                    law = laws[m]
+                    spec = walk_scenario(sc, robot, law, g, s, duration)
+                    t1 = time.perf_counter()
+                    run = sim(law, robot, duration=duration, speed=g.speed, **spec["kw"])
+                    row = {"method": m, "scenario": sc, "seed": s, "engine": eng,
+                           "wall_s": time.perf_counter() - t1,
+                           **{k: run.metrics[k] for k in _KEYS}}
+                    runs.append(row)
+                    state = (f"fell at {row['time_to_fall_s']:.2f} s" if row["fell"]
+                             else "walked")
+                    say(f"walking: {eng} {sc} seed {s} {m}: {state} {row['distance_m']:.2f} m")
+                    if s == 0 and sc in ("push", "terrain"):
+                        dt = np.diff(run.t)
+                        vx = np.diff(run.q[:, 0]) / np.where(dt > 0, dt, 1)
+                        traces[(sc, eng, m)] = (run.t[1:], vx, run.q[1:, 2])
+                    if sc == "walk" and eng == "mujoco" and m == methods[0]:
+                        traces["strip"] = run.q[:: max(1, int(law.rate * 0.1))].copy()
+    return {"runs": runs, "controllers": ctrl,
+            "settings": {"robot": "go2", "gait": "trot", "rate_hz": rate,
+                         "duration_s": duration, "seeds": seeds, "methods": list(methods),
+                         "scenarios": list(scenarios), "engines": list(engines),
+                         "wall_s": time.perf_counter() - t0},
+            "_traces": traces, "_laws": laws, "_robot": robot, "_plant": plant}
+
+
+def _mean(rows, key):
+    vals = [r[key] for r in rows if r[key] is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def table(res: dict) -> list[dict]:
+    """Per method, scenario and engine: runs, falls, mean distance and errors."""
+    out = []
+    rows = res["runs"]
+    for sc in res["settings"]["scenarios"]:
+        for eng in res["settings"]["engines"]:
+            for m in res["settings"]["methods"]:
+                sel = [r for r in rows if r["scenario"] == sc and r["engine"] == eng
+                       and r["method"] == m]
+                if not sel:
+                    continue
+                out.append({"scenario": sc, "engine": eng, "method": m, "runs": len(sel),
+                            "falls": sum(r["fell"] for r in sel),
+                            **{k: _mean(sel, k) for k in
+                               ("distance_m", "speed_error_m_s", "max_stance_slip_m",
+                                "peak_torque_nm", "base_height_rms_m", "attitude_rms_rad")}})
+    return out
+
+
+def claims(res: dict) -> list[dict]:
+    """Like-for-like claim rows, with the numbers whichever way they fall."""
+    t = table(res)
+
+    def cell(sc, eng, m):
+        return next((r for r in t if r["scenario"] == sc and r["engine"] == eng
+                     and r["method"] == m), None)
+
+    out = []
+    for eng in res["settings"]["engines"]:
+        for a, b in (("hinf-feet", "clqr-feet"), ("hinf", "clqr")):
+            falls_a = sum(cell(sc, eng, a)["falls"] for sc in res["settings"]["scenarios"]
+                          if cell(sc, eng, a))
+            falls_b = sum(cell(sc, eng, b)["falls"] for sc in res["settings"]["scenarios"]
+                          if cell(sc, eng, b))
+            out.append({"claim": f"{a} walks where {b} falls ({eng})",
+                        "value": f"falls over all scenarios: {a} {falls_a}, {b} {falls_b}",
+                        "holds": falls_a < falls_b})
+            ta, tb = cell("terrain", eng, a), cell("terrain", eng, b)
+            if ta and tb and ta["base_height_rms_m"] is not None:
+                ha, hb = ta["base_height_rms_m"], tb["base_height_rms_m"]
+                aa, ab = ta["attitude_rms_rad"], tb["attitude_rms_rad"]
+                out.append({"claim": f"{a} leaves less height and attitude error than {b} on "
+                                     f"unknown terrain ({eng})",
+                            "value": f"height rms {ha * 1e3:.2f} vs {hb * 1e3:.2f} mm, attitude "
+                                     f"rms {aa * 1e3:.2f} vs {ab * 1e3:.2f} mrad",
+                            "holds": ha < hb and aa < ab})
+        ff = cell("walk", eng, "feedforward")
+        if ff:
+            out.append({"claim": f"feed-forward alone falls in walk ({eng}; negative control)",
+                        "value": f"{ff['falls']} of {ff['runs']} runs fell",
+                        "holds": ff["falls"] == ff["runs"]})
+    return out
+
+
+def plot_walking(res: dict, folder: Path) -> dict[str, str]:
+    """The figures: speed and height over time (terrain, push), Floquet multipliers, the
+    strip of link drawings."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pinocchio as pin
+
+    written = {}
+    tr = res["_traces"]
+    fig, ax = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
+    for c, sc in enumerate(("terrain", "push")):
+        for m in res["settings"]["methods"]:
+            key = (sc, "mujoco", m)
+            if key not in tr:
+                continue
+            t, vx, z = tr[key]
+            ax[0, c].plot(t, vx, lw=0.8, label=m)
+            ax[1, c].plot(t, z, lw=0.8, label=m)
+        ax[0, c].set_title(f"MuJoCo, {sc} (seed 0)")
+        ax[0, c].set_ylabel("forward speed [m/s]")
+        ax[1, c].set_ylabel("base height [m]")
+        ax[1, c].set_xlabel("time [s]")
+    ax[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(folder / FIGURE_TIME, dpi=110)
+    plt.close(fig)
+    written["walking_time"] = FIGURE_TIME
+    # Floquet multipliers of each loop with the feet's errors as states
+    fig, ax = plt.subplots(figsize=(5, 5))
+    th = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(np.cos(th), np.sin(th), "k-", lw=0.8)
+    for m, v in res.get("_laws_mono", {}).items():
+        mu = v["floquet"]
+        ax.plot(mu.real, mu.imag, ".", ms=4, label=m)
+    ax.set_aspect("equal")
+    ax.set_title("Floquet multipliers (with the feet's errors)")
+    ax.legend(fontsize=7)
+    fig.savefig(folder / FIGURE_FLOQUET, dpi=110)
+    plt.close(fig)
+    written["walking_floquet"] = FIGURE_FLOQUET
+    # strip: links drawn from simulated positions (side view)
+    if "strip" in tr:
+        robot = res["_robot"]
+        model = robot.model
+        data = model.createData()
+        fig, ax = plt.subplots(figsize=(12, 2.6))
+        for q in tr["strip"]:
+            pin.forwardKinematics(model, data, q)
+            for j in range(2, model.njoints):
+                a = data.oMi[model.parents[j]].translation
+                b = data.oMi[j].translation
+                ax.plot([a[0], b[0]], [a[2], b[2]], "-", color="0.3", lw=0.8)
+            for p in robot.contact_positions(q):
+                ax.plot(p[0], p[2], "o", color="tab:red", ms=2)
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set_aspect("equal")
+        ax.set_title("go2 trot in MuJoCo, every 0.1 s (links from the simulated positions)")
+        ax.set_xlabel("x [m]")
+        fig.tight_layout()
+        fig.savefig(folder / FIGURE_STRIP, dpi=110)
+        plt.close(fig)
+        written["walking_strip"] = FIGURE_STRIP
+    return written
+
+
+def floquet(res: dict) -> None:
+    """The multipliers of each designed loop with the feet's errors as states."""
+    from hinfwalk.design import periodic as per
+    from hinfwalk.design.periodic_feet import foothold_plant
+
+    plant = res["_plant"]
+    ap = foothold_plant(plant)
+    out = {}
+    for m, law in res["_laws"].items():
+        if m == "feedforward":
+            continue
+        K = []
+        for k in range(law.knots):
+            n = int(law.n_active[k])
+            ms = ap.F[k].shape[1] - n - plant.nu
+            Kr = (law.K_rho[k][:, :ms] if law.K_rho is not None else np.zeros((plant.nu, ms)))
+            K.append(np.hstack([law.K[k][:, :n], law.K_u[k], Kr]))
+        mono = per.monodromy(per.closed_loop_maps(ap, K))
+        out[m] = {"floquet": np.linalg.eigvals(mono)}
+    res["_laws_mono"] = out
+
+
+def walking_section(folder: str | Path, *, quick: bool = False, progress=None) -> dict:
+    """The ``walking`` section of ``hinfwalk reproduce``: the comparison, its table, the
+    claims and the figures in ``folder``."""
+    folder = Path(folder)
+    res = walking_comparison(folder / "walking", duration=3.0 if quick else 10.0,
+                             seeds=1 if quick else 5, progress=progress)
+    floquet(res)
+    figs = plot_walking(res, folder)
+    return {"settings": res["settings"], "table": table(res), "claims": claims(res),
+            "runs": res["runs"], "figures": figs,
+            "floquet_radius_with_feet": {m: float(np.abs(v["floquet"]).max())
+                                         for m, v in res["_laws_mono"].items()}}
