@@ -4,7 +4,7 @@ section *Walking in the engines*), each check against an independent route."""
 from __future__ import annotations
 
 import dataclasses
-import types
+import json
 
 import numpy as np
 import pinocchio as pin
@@ -37,19 +37,25 @@ def _one_blas_thread():
 
 
 @pytest.fixture(scope="module")
-def case(tmp_path_factory):
-    """A 500 Hz trot (250 knots) with its periodic DLQR gains, through the CLI's code."""
-    from hinfwalk.commands.design_periodic import run_periodic
+def designs():
+    """A 500 Hz trot (250 knots) with its periodic DLQR gains, on the active states alone
+    and with the feet's errors (``design_law``: the design without the files)."""
+    from hinfwalk.design import periodic as per
 
-    folder = tmp_path_factory.mktemp("walk")
     g = generate_gait("go2", "trot", rate=500.0)
-    save_gait(g, folder / "g")
-    run_periodic(types.SimpleNamespace(gait=str(folder / "g"), method="clqr",
-                                       out=str(folder / "c")))
     robot, _ = gait_robot("go2")
     lim = np.asarray(robot.model.effortLimit[-robot.nu:], dtype=float)
-    law, g = P.load_periodic(folder / "c", torque_limit=lim)
-    return law, g, robot
+    lin = linearize_gait(g, robot)
+    plant = per.periodic_plant(lin)
+    laws = {m: P.design_law(g, m, lin=lin, plant=plant, torque_limit=lim)
+            for m in ("clqr", "clqr-feet")}
+    return laws, g, robot
+
+
+@pytest.fixture(scope="module")
+def case(designs):
+    laws, g, robot = designs
+    return laws["clqr"], g, robot
 
 
 class _OffByOne(P.PeriodicLaw):
@@ -67,17 +73,30 @@ def _law_residual(law, robot, run) -> float:
     """Largest gap between the recorded torques and the law recomputed from the records.
 
     Independent of the engine's clock: knot ``j mod N`` by hand, the reference moved by
-    whole strides, ``r = N^T [v - v_ref; q - q_ref]``, ``u_{j+1}`` from ``r_j`` and ``u_j``."""
+    whole strides and (without ``K_rho``) by the mean of the legs' latest stance errors,
+    ``r = N^T [v - v_ref; q - q_ref]``, the stance feet's errors ``rho`` (with ``K_rho``),
+    ``u_{j+1}`` from ``r_j``, ``rho_j`` and ``u_j``."""
     Nk = law.knots
+    ref_feet = [np.array(robot.contact_positions(qk)) for qk in law.q]
+    errors = np.zeros((law.contact.shape[1], 3))
     worst = 0.0
     for j in range(run.t.size - 1):
         k, c = j % Nk, j // Nk
+        legs = np.flatnonzero(law.contact[k])
+        fe = np.array(robot.contact_positions(run.q[j]))
+        err = fe - (ref_feet[k] + c * law.shift)
+        errors[legs] = err[legs]
         qr = law.q[k].copy()
         qr[:3] += c * law.shift
+        if law.K_rho is None:
+            qr[:3] += errors.mean(axis=0)
         dx = np.concatenate([run.v[j] - law.v[k], pin.difference(robot.model, qr, run.q[j])])
         n = int(law.n_active[k])
         r = law.N[k][:, :n].T @ dx
         u = law.u[(j + 1) % Nk] + law.K[k][:, :n] @ r + law.K_u[k] @ (run.u[j] - law.u[k])
+        if law.K_rho is not None:
+            rho = err[legs].ravel()
+            u = u + law.K_rho[k][:, : rho.size] @ rho
         u = np.clip(u, -law.torque_limit, law.torque_limit)
         worst = max(worst, float(np.max(np.abs(u - run.u[j + 1]))))
     return worst
@@ -87,13 +106,21 @@ def _law_residual(law, robot, run) -> float:
 def test_law_applies_the_knots_gain_at_the_right_sample(case, engine):
     law, g, robot = case
     sim = P.simulate_periodic_nonlinear if engine == "nonlinear" else P.simulate_periodic_mujoco
-    run = sim(law, robot, duration=0.3, speed=g.speed, mu=g.mu)  # across a touchdown
-    assert np.allclose(run.u[0], np.clip(law.u[0], -law.torque_limit, law.torque_limit))
-    assert _law_residual(law, robot, run) < 1e-9
-    # negative controls: the phase one knot off, the delay dropped
-    for bad in (_broken(law), dataclasses.replace(law, delay_samples=0)):
-        run_bad = sim(bad, robot, duration=0.3, speed=g.speed, mu=g.mu)
-        assert _law_residual(law, robot, run_bad) > 1e-3
+    rng = np.random.default_rng(1)
+    m = int(np.max(law.contact.sum(axis=1))) * 3
+    # a gain on the feet's errors too (small, arbitrary: the law, not its quality)
+    feet = dataclasses.replace(law, K_rho=20.0 * rng.standard_normal((law.knots, robot.nu, m)))
+    for lw in (law, feet):
+        run = sim(lw, robot, duration=0.3, speed=g.speed, mu=g.mu)  # across a touchdown
+        assert np.allclose(run.u[0], np.clip(lw.u[0], -lw.torque_limit, lw.torque_limit))
+        assert _law_residual(lw, robot, run) < 1e-9
+        # negative controls: the phase one knot off, the delay dropped
+        for bad in (_broken(lw), dataclasses.replace(lw, delay_samples=0)):
+            run_bad = sim(bad, robot, duration=0.3, speed=g.speed, mu=g.mu)
+            assert _law_residual(lw, robot, run_bad) > 1e-3
+    # the feet's errors are measured: a law without that term differs from the records
+    run = sim(feet, robot, duration=0.3, speed=g.speed, mu=g.mu)
+    assert _law_residual(dataclasses.replace(feet, K_rho=0.0 * feet.K_rho), robot, run) > 1e-6
 
 
 def test_nonlinear_engine_against_the_linear_periodic_loop(case):
@@ -138,8 +165,9 @@ def test_nonlinear_engine_against_the_linear_periodic_loop(case):
 
 
 @pytest.mark.parametrize("engine", ["nonlinear", "mujoco"])
-def test_feedforward_falls_and_dlqr_walks(case, engine):
-    law, g, robot = case
+def test_feedforward_falls_and_dlqr_walks(designs, engine):
+    laws, g, robot = designs
+    law = laws["clqr-feet"]
     sim = P.simulate_periodic_nonlinear if engine == "nonlinear" else P.simulate_periodic_mujoco
     ff = sim(law.feedforward_only(), robot, duration=3.0, speed=g.speed, mu=g.mu)
     assert ff.metrics["fell"] and ff.metrics["time_to_fall_s"] < 3.0
@@ -165,14 +193,58 @@ def test_engines_agree_on_the_first_half_second(case):
 
 
 def test_terrain_heights_at_the_footholds(case):
+    """The nonlinear engine's feet stand on the recorded ground; MuJoCo's height field,
+    probed by rays, has the same heights there (less the foot sphere's radius)."""
+    import mujoco as mj
+
+    from hinfwalk.simulate.mjcf import FOOT_RADIUS, robot_mjcf
+
     law, g, robot = case
-    ground = P.Ground("terrain", bump=0.01, step=0.015, step_x=0.3, seed=3)
-    run = P.simulate_periodic_nonlinear(law, robot, duration=1.0, ground=ground)
-    assert run.footholds
+    ground = P.Ground("terrain", bump=0.01, step=0.015, step_x=0.6, seed=3)
+    run = P.simulate_periodic_nonlinear(law, robot, duration=1.5, ground=ground)
+    inside = [f for f in run.footholds if f["x"] >= ground.x_min]
+    assert len({round(f["z"], 9) for f in inside}) > 2  # not flat
+    frames = [c.frame for c in robot.contacts]
     for f in run.footholds:
         assert f["z"] == ground.height(f["x"], f["y"])
-        i = [c.frame for c in robot.contacts].index(f["leg"])
-        k = int(np.argmin(np.abs(run.feet[:, i, 0] - f["x"]) + np.abs(run.feet[:, i, 1] - f["y"])))
+        i = frames.index(f["leg"])
+        k = int(np.argmin(np.hypot(run.feet[:, i, 0] - f["x"], run.feet[:, i, 1] - f["y"])))
         assert abs(run.feet[k, i, 2] - f["z"]) < 1e-6  # the foot stands on that ground
-    zs = {round(f["z"], 9) for f in run.footholds}
-    assert len(zs) > 1  # not flat
+    m = mj.MjModel.from_xml_string(P._terrain_xml(robot_mjcf(robot, visuals=False), ground))
+    d = mj.MjData(m)
+    mj.mj_forward(m, d)
+    gid = np.zeros(1, np.int32)
+    checked = 0
+    for f in inside:
+        # away from a cell edge (the height field ramps within one sample of it)
+        fx = (f["x"] - ground.x_min) / ground.cell
+        fy = (f["y"] + ground.half_width) / ground.cell
+        if min(fx % 1, 1 - fx % 1, fy % 1, 1 - fy % 1) * ground.cell < 2 * ground.resolution:
+            continue
+        top = mj.mj_ray(m, d, np.array([f["x"], f["y"], 1.0]), np.array([0.0, 0.0, -1.0]),
+                        None, 1, -1, gid)
+        assert abs((1.0 - top) - (f["z"] - FOOT_RADIUS)) < 1e-6
+        checked += 1
+    assert checked >= 3
+    # negative control: another seed's ground differs at those footholds
+    other = P.Ground("terrain", bump=0.01, step=0.015, step_x=0.6, seed=4)
+    assert any(abs(other.height(f["x"], f["y"]) - f["z"]) > 1e-3 for f in inside)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["clqr-feet", "hinf-feet"])
+def test_walks_ten_seconds_in_both_engines(tmp_path, method):
+    """10 s of walk in both engines through the CLI (about 60 s per method on 2 cores)."""
+    from hinfwalk.cli import main
+
+    save_gait(generate_gait("go2", "trot", rate=500.0), tmp_path / "g")
+    assert main(["design", "--gait", str(tmp_path / "g"), "--method", method,
+                 "--out", str(tmp_path / "c")]) == 0
+    for engine in ("nonlinear", "mujoco"):
+        out = tmp_path / engine
+        assert main(["simulate", "--controller", str(tmp_path / "c"), "--engine", engine,
+                     "--scenario", "walk", "--duration", "10", "--out", str(out)]) == 0
+        s = json.loads((out / "summary.json").read_text())
+        assert not s["fell"] and s["distance_m"] > 2.9
+        assert (out / "trajectory.npz").is_file()
+        assert (out / "robot.xml").is_file() == (engine == "mujoco")

@@ -156,10 +156,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--skip",
         nargs="+",
-        choices=["robot", "spatial", "robot-urdf"],
+        choices=["robot", "spatial", "robot-urdf", "walking"],
         default=[],
-        help="leave out the nonlinear/MuJoCo (robot), spatial-quadruped or URDF robots "
-             "(robot-urdf: go2 and g1 on both robot engines) section",
+        help="leave out the nonlinear/MuJoCo (robot), spatial-quadruped, URDF robots "
+             "(robot-urdf: go2 and g1 on both robot engines) or walking (go2 trotting on "
+             "its periodic gains in both robot engines) section",
     )
     rw = r.add_mutually_exclusive_group()
     rw.add_argument("--workers", type=int, help="alpha / kappa sweeps on a local Dask cluster")

@@ -152,6 +152,44 @@ def _robot_urdf(results: dict, quick: bool, skip: tuple[str, ...], say):
     return draw
 
 
+def _walking(results: dict, quick: bool, skip: tuple[str, ...], say):
+    """The walking section (go2's trot on its periodic gains in both robot engines) into
+    ``results``; returns the function that writes its figures and ``walking.md``."""
+    if "walking" in skip:
+        results["walking"] = {"available": False, "reason": "section skipped"}
+        return None
+    import tempfile
+
+    from hinfwalk.experiments import walking
+
+    t0 = time.perf_counter()
+    work = Path(tempfile.mkdtemp(prefix="hinfwalk-walking-"))
+    try:
+        kw = ({"duration": 2.0, "seeds": 1, "methods": ("hinf-feet", "clqr-feet", "feedforward"),
+               "scenarios": ("walk", "terrain")} if quick else {"duration": 10.0, "seeds": 5})
+        res = walking.walking_comparison(work, progress=say, **kw)
+        walking.floquet(res)
+    except Exception as exc:  # noqa: BLE001 - one section's failure is reported, not fatal
+        results["walking"] = {"available": False, "reason": f"stage failed: {exc}"}
+        results.setdefault("errors", {})["walking"] = str(exc)
+        shutil.rmtree(work, ignore_errors=True)
+        return None
+    shutil.rmtree(work, ignore_errors=True)
+    results["walking"] = walking.summary(res)
+    (results.get("meta") or {}).setdefault("stage_times_s", {})["walking"] = (
+        time.perf_counter() - t0)
+
+    def draw(folder: Path):
+        try:
+            results["walking"]["figures"] = walking.plot_walking(res, folder)
+            walking.write_markdown(results["walking"], folder / "walking.md")
+            return None
+        except Exception as exc:  # noqa: BLE001
+            return str(exc)[:200]
+
+    return draw
+
+
 def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: str | None = None,
               skip: tuple[str, ...] = (), progress=None, workers: int | None = None,
               scheduler: str | None = None, torque_limit: float | None = None) -> dict:
@@ -199,6 +237,7 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
     try:
         results = paper.run_all(settings, say)
         urdf_fig = _robot_urdf(results, quick, skip, say)
+        walking_fig = _walking(results, quick, skip, say)
         say("[figures] ...")
         t0 = time.perf_counter()
         written, skipped = figs.make_figures(results, tmp, say)
@@ -208,6 +247,12 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
                 written["robot_urdf"] = "fig_robot_urdf.png"
             else:
                 skipped["robot_urdf"] = why
+        if walking_fig is not None:
+            why = walking_fig(tmp)
+            if why is None:
+                written.update(results["walking"]["figures"])
+            else:
+                skipped["walking"] = why
         for k, why in skipped.items():
             say(f"figure {k} not drawn: {why[:200]}")
         say(f"[figures] done in {time.perf_counter() - t0:.1f} s")

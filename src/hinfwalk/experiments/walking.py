@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["METHODS", "SCENARIOS", "walking_comparison", "plot_walking", "claims",
-           "walking_section"]
+__all__ = ["METHODS", "SCENARIOS", "walking_comparison", "plot_walking", "claims", "table",
+           "floquet", "summary", "write_markdown"]
 
 METHODS = ("hinf-feet", "clqr-feet", "hinf", "clqr", "feedforward")
 SCENARIOS = ("walk", "push", "mismatch", "terrain", "slip")
@@ -251,15 +251,37 @@ def floquet(res: dict) -> None:
     res["_laws_mono"] = out
 
 
-def walking_section(folder: str | Path, *, quick: bool = False, progress=None) -> dict:
-    """The ``walking`` section of ``hinfwalk reproduce``: the comparison, its table, the
-    claims and the figures in ``folder``."""
-    folder = Path(folder)
-    res = walking_comparison(folder / "walking", duration=3.0 if quick else 10.0,
-                             seeds=1 if quick else 5, progress=progress)
-    floquet(res)
-    figs = plot_walking(res, folder)
-    return {"settings": res["settings"], "table": table(res), "claims": claims(res),
-            "runs": res["runs"], "figures": figs,
+def summary(res: dict) -> dict:
+    """The JSON part of the section: settings, table, claims, runs, certificates."""
+    return {"available": True, "settings": res["settings"], "table": table(res),
+            "claims": claims(res), "runs": res["runs"], "controllers": res["controllers"],
             "floquet_radius_with_feet": {m: float(np.abs(v["floquet"]).max())
-                                         for m, v in res["_laws_mono"].items()}}
+                                         for m, v in res.get("_laws_mono", {}).items()}}
+
+
+def write_markdown(sec: dict, path: Path) -> Path:
+    """``walking.md``: the table method x scenario x engine and the claim rows."""
+    st = sec["settings"]
+    lines = [f"# Walking: go2 {st['gait']} at {st['rate_hz']:g} Hz, {st['duration_s']:g} s runs",
+             "", f"Seeds per seeded scenario (push, terrain): {st['seeds']}.", "",
+             "| scenario | engine | method | runs | falls | distance [m] | speed error [m/s] "
+             "| slip [mm] | peak torque [N m] | height rms [mm] | attitude rms [mrad] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+
+    def f(x, scale=1.0, fmt=".3g"):
+        return "-" if x is None else format(x * scale, fmt)
+
+    for r in sec["table"]:
+        lines.append(f"| {r['scenario']} | {r['engine']} | {r['method']} | {r['runs']} | "
+                     f"{r['falls']} | {f(r['distance_m'])} | {f(r['speed_error_m_s'])} | "
+                     f"{f(r['max_stance_slip_m'], 1e3)} | {f(r['peak_torque_nm'])} | "
+                     f"{f(r['base_height_rms_m'], 1e3)} | {f(r['attitude_rms_rad'], 1e3)} |")
+    lines += ["", "| claim | numbers | holds |", "|---|---|---|"]
+    lines += [f"| {c['claim']} | {c['value']} | {'yes' if c['holds'] else 'no'} |"
+              for c in sec["claims"]]
+    lines += ["", "Floquet radius with the feet's errors as states: " + ", ".join(
+        f"{m} {v:.4f}" for m, v in sec.get("floquet_radius_with_feet", {}).items()), ""]
+    for key, name in sec.get("figures", {}).items():
+        lines.append(f"![{key}]({name})")
+    path.write_text("\n".join(lines) + "\n")
+    return path
