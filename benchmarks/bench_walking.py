@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
             r["hinf_s"] = time.perf_counter() - t
             r["hinf_gamma"] = gamma
             r["hinf_bisection_steps"] = info["bisection_steps"]
-            c = per.periodic_certificate(plant, Kh)
+            c = per.periodic_certificate(plant, Kh, gamma_hint=gamma)
             r["hinf_certificate_s"] = c["certificate_time_s"]
             r["hinf_floquet_radius"] = c["floquet_radius"]
             r["hinf_floquet_radius_with_static_states"] = c["floquet_radius_with_static_states"]

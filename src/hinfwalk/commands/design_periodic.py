@@ -55,7 +55,7 @@ def _run(args) -> int:
     else:
         gamma, K, P, info = per.periodic_hinf(plant, progress=_progress.say)
     t_syn = time.perf_counter() - t1
-    cert = per.periodic_certificate(plant, K)
+    cert = per.periodic_certificate(plant, K, gamma_hint=None if args.method == "clqr" else gamma)
     if args.method == "clqr":
         gamma = cert["lifted_hinf_norm"]  # as for CLQR at a pose: gamma is the exact norm
     cert["gamma"] = float(gamma)

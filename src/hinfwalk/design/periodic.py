@@ -361,8 +361,13 @@ def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float):
     return X0
 
 
-def periodic_certificate(plant: PeriodicPlant, K: list, *, rtol: float = 1e-3) -> dict:
-    """Floquet radius (active loop and with the static states) and the lifted H-inf norm."""
+def periodic_certificate(plant: PeriodicPlant, K: list, *, rtol: float = 1e-3,
+                         gamma_hint: float | None = None) -> dict:
+    """Floquet radius (active loop and with the static states) and the lifted H-inf norm.
+
+    The norm is bracketed from ``gamma_hint`` (e.g. the design's gamma; else from 1) by
+    factors of 1.1 up or down, then bisected to ``rtol``.
+    """
     t0 = time.perf_counter()
     Phi = closed_loop_maps(plant, K)
     mu = np.linalg.eigvals(monodromy(Phi))
@@ -375,10 +380,16 @@ def periodic_certificate(plant: PeriodicPlant, K: list, *, rtol: float = 1e-3) -
     radius_full = float(np.abs(np.linalg.eigvals(monodromy(full))).max())
     norm, lo = np.nan, np.nan
     if radius < 1:
-        hi = 1.0
-        while lifted_gain_below_fast(plant, K, hi) is None and hi < 1e12:
-            hi *= 2.0
-        lo = 0.0 if hi == 1.0 else hi / 2.0
+        f = 1.1 if gamma_hint else 4.0
+        hi = float(gamma_hint) * (1 + rtol) if gamma_hint else 1.0
+        if lifted_gain_below_fast(plant, K, hi) is None:
+            lo = hi
+            while lifted_gain_below_fast(plant, K, hi := hi * f) is None and hi < 1e12:
+                lo = hi
+        else:
+            lo = hi / f
+            while lo > 1e-12 and lifted_gain_below_fast(plant, K, lo) is not None:
+                hi, lo = lo, lo / f
         while hi - lo > rtol * hi:
             mid = 0.5 * (lo + hi)
             if lifted_gain_below_fast(plant, K, mid) is not None:
