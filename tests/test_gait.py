@@ -12,7 +12,7 @@ from hinfwalk.errors import InputError
 from hinfwalk.gait import check_gait, generate_gait, load_gait, save_gait
 from hinfwalk.gait.reference import gait_robot
 from hinfwalk.model import robots
-from hinfwalk.model.robot import Contact
+from hinfwalk.model.contact_robot import Contact
 
 try:
     robots.robots_dir()

@@ -39,7 +39,7 @@ import pinocchio as pin
 import scipy.linalg as sla
 
 from hinfwalk.gait.reference import Gait, gait_robot
-from hinfwalk.model.robot import Contact
+from hinfwalk.model.contact_robot import Contact
 
 __all__ = ["GaitLinearization", "linearize_gait", "knot_robot", "chart_dynamics",
            "impact_matrix"]
