@@ -130,3 +130,11 @@ def test_split_dimensions_and_static_states(setup):
     assert L.A_r[k_td].shape == (L.n_active[k_td + 1], L.n_active[k_td])
     F, Gu, Gr = L.augmented(k_in)
     assert F.shape == (L.n_active[k_in + 1] + 12, L.n_active[k_in] + 12)
+
+
+def test_analytical_and_finite_difference_linearizations_agree(setup):
+    g, robot, (k_in, k_td), L = setup
+    F = linearize_gait(g, robot, knots=[k_in, k_td], method="fd")
+    for k in (k_in, k_td):
+        assert np.abs(F.Phi[k] - L.Phi[k]).max() <= 1e-6 * np.abs(L.Phi[k]).max()
+        assert np.abs(F.Gamma[k] - L.Gamma[k]).max() <= 1e-6 * np.abs(L.Gamma[k]).max()

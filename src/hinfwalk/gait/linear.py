@@ -7,9 +7,9 @@ Per knot ``k`` (``docs/walking.md``, section *Linearization along the gait*):
 * **continuous linearization** ``dx' = A dx + B du`` of the constrained dynamics with
   the knot's contacts and torque, at the gait's state (with its velocity) in the middle
   of the control period (Magnus' midpoint rule: second order in the period for the
-  time-varying flow): ``A`` by central differences of the KKT dynamics in that chart
-  (where ``dq' = dDifference(q_mid, q) v``), ``B`` exactly (the dynamics are affine in
-  the torque);
+  time-varying flow): ``A`` and ``B`` from Pinocchio's analytical derivatives of the
+  KKT dynamics (:mod:`hinfwalk.model.derivatives`) plus the chart's own term (where
+  ``dq' = dDifference(q_mid, q) v``), or by central differences (``method="fd"``);
 * **exact ZOH** over one control period ``h``: ``[Phi Gamma] = expm([[A, B], [0, 0]] h)``,
   with the charts moved from ``q_k`` to the midpoint and from there to ``q_{k+1}``
   (``dDifference``, ``dIntegrate``);
@@ -64,7 +64,30 @@ def chart_dynamics(robot, q0: np.ndarray, v0: np.ndarray, dx: np.ndarray, u: np.
     return np.concatenate([qdd, pin.dDifference(robot.model, q0, q, _A1) @ v])
 
 
-def _continuous(robot, q0, v0, u0, step=1e-6):
+def _continuous(robot, q0, v0, u0, method: str = "analytical"):
+    """``A``, ``B`` of the chart dynamics at ``(q0, v0, u0)``: analytical or ``"fd"``."""
+    if method == "fd":
+        return _continuous_fd(robot, q0, v0, u0)
+    from hinfwalk.model.derivatives import constrained_dynamics_derivatives
+
+    nv = robot.nv
+    d = constrained_dynamics_derivatives(robot, q0, v0, u0)
+    # d/d(dq) of dDifference(q0, q0 (+) dq) v0 at dq = 0: the chart's own second-order
+    # term (kinematics only, central differences)
+    h = 1e-6
+    Dk = np.zeros((nv, nv))
+    for i in range(nv):
+        e = np.zeros(nv)
+        e[i] = h
+        Dk[:, i] = (pin.dDifference(robot.model, q0, pin.integrate(robot.model, q0, e), _A1)
+                    - pin.dDifference(robot.model, q0, pin.integrate(robot.model, q0, -e), _A1)
+                    ) @ v0 / (2 * h)
+    A = np.block([[d.dqdd_dv, d.dqdd_dq], [np.eye(nv), Dk]])
+    B = np.vstack([d.dqdd_dtau, np.zeros((nv, robot.nu))])
+    return A, B
+
+
+def _continuous_fd(robot, q0, v0, u0, step=1e-6):
     nv, nu = robot.nv, robot.nu
     n = 2 * nv
     A = np.zeros((n, n))
@@ -183,8 +206,13 @@ class GaitLinearization:
         return F, Gu, Gr
 
 
-def linearize_gait(g: Gait, robot=None, *, knots=None) -> GaitLinearization:
+def linearize_gait(g: Gait, robot=None, *, knots=None,
+                   method: str = "analytical") -> GaitLinearization:
     """Linearize a gait at every knot (or at ``knots``, a list of knot indices).
+
+    ``method``: ``"analytical"`` (Pinocchio's derivatives of the KKT dynamics,
+    :mod:`hinfwalk.model.derivatives`) or ``"fd"`` (central differences of the chart
+    dynamics, step 1e-6).
 
     ``robot`` is the gait's :class:`~hinfwalk.model.robot.ContactRobot` (rebuilt when not
     given). With ``knots`` given, the entries not asked for are ``None`` (and the bases
@@ -222,7 +250,7 @@ def linearize_gait(g: Gait, robot=None, *, knots=None) -> GaitLinearization:
         v_next = g.v_end if k == N - 1 else g.v[k1]
         # the midpoint of the step (Magnus' second-order rule): its chart and state
         q_mid = pin.integrate(model, g.q[k], 0.5 * pin.difference(model, g.q[k], q_next))
-        A, Bc = _continuous(rk, q_mid, 0.5 * (g.v[k] + v_next), g.u[k])
+        A, Bc = _continuous(rk, q_mid, 0.5 * (g.v[k] + v_next), g.u[k], method)
         E = sla.expm(np.block([[A, Bc], [np.zeros((nu, 2 * nv + nu))]]) * h)
         Phi, Gam = E[: 2 * nv, : 2 * nv], E[: 2 * nv, 2 * nv:]
         T0, T1 = np.eye(2 * nv), np.eye(2 * nv)
@@ -252,6 +280,6 @@ def linearize_gait(g: Gait, robot=None, *, knots=None) -> GaitLinearization:
         n_active=np.array([bases[k][0].shape[1] if k in bases else -1 for k in range(N)]),
         n_static=np.array([bases[k][1].shape[1] if k in bases else -1 for k in range(N)]),
         touchdown=td,
-        info={"method": "central differences in the knot's chart (step 1e-6), exact ZOH, "
-                        "linearized plastic impact at touchdown"},
+        info={"method": f"{method} derivatives of the KKT dynamics at the step's midpoint in "
+                        "its chart, exact ZOH, linearized plastic impact at touchdown"},
     )
