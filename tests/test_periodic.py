@@ -194,3 +194,25 @@ def test_design_cli_writes_the_periodic_controller(case, tmp_path):
     assert np.allclose(z["K"][0, :, :n0], K[0][:, :n0]) and z["K_u"].shape == (g.knots, 12, 12)
     assert main(["design", "--gait", str(folder), "--method", "robust", "--out",
                  str(tmp_path / "r"), "-q"]) == 2
+
+
+def test_static_states_fed_back_stabilize_the_full_loop(case):
+    """With rho exogenous the full loop (rho's own update included) grows; fed back, not."""
+    g, _, plant, _, K = case
+    c = per.periodic_certificate(plant, K)
+    assert c["floquet_radius"] < 1 < c["floquet_radius_with_static_states"]
+    lin = linearize_gait(g)
+    fp = per.periodic_plant(lin, static="feedback")
+    _, Kf, _ = per.periodic_dlqr(fp)
+    cf = per.periodic_certificate(fp, Kf)
+    assert cf["floquet_radius"] < 1 and cf["floquet_radius_with_static_states"] == \
+        cf["floquet_radius"]
+    # the full loop's growth rate, simulated (the exogenous design's full loop as control)
+    rng = np.random.default_rng(1)
+    norms = _simulate(per.closed_loop_maps(fp, Kf), rng.standard_normal(fp.dim(0)), 20)
+    assert (norms[20] / norms[10]) ** 0.1 == pytest.approx(cf["floquet_radius"], rel=0.05)
+    full = [np.vstack([np.hstack([P, E]), S]) for P, E, S in
+            zip(per.closed_loop_maps(plant, K), plant.E, plant.S, strict=True)]
+    norms = _simulate(full, rng.standard_normal(full[0].shape[1]), 20)
+    assert (norms[20] / norms[10]) ** 0.1 == pytest.approx(
+        c["floquet_radius_with_static_states"], rel=0.05)

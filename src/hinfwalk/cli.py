@@ -62,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--model", help="model.json (or built-in robot name); or --gait")
     d.add_argument("--gait", help="a gait folder written by 'hinfwalk gait': periodic gains "
                    "along it (--method clqr or hinf), written with gains.npz")
+    d.add_argument("--static-states", choices=["exogenous", "feedback"], default="exogenous",
+                   help="with --gait: the stance feet's errors as a disturbance (the paper's "
+                   "split), or measured, fed back, with terrain at touchdown as disturbance")
     d.add_argument("--method", default="robust", choices=["hinf", "robust", "clqr", "observer"])
     d.add_argument("--alpha", type=float)
     d.add_argument("--beta", type=float)
@@ -186,7 +189,7 @@ def _schedule_parser(sub, design_parser: argparse.ArgumentParser) -> None:
     shared = []
     for action in design_parser._actions:  # every design option, also those added later
         own = any(o in g._option_string_actions for o in action.option_strings)
-        if action.dest not in ("help", "model", "out", "gait") and not own:
+        if action.dest not in ("help", "model", "out", "gait", "static_states") and not own:
             g._add_action(action)
             shared.append(action.dest)
     g.set_defaults(design_options=shared)

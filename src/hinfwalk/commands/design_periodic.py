@@ -2,7 +2,8 @@
 
 Writes ``DIR/controller.json`` (the usual keys, with ``K`` and the closed loop of the
 first knot's phase, plus ``"periodic"`` and ``certificate.periodic``) and ``DIR/gains.npz``
-(per knot: ``K`` on the active states, ``K_u`` on the held torque, the bases ``N``/``M``
+(per knot: ``K`` on the active states, ``K_u`` on the held torque, ``K_rho`` on the
+static states (zero unless ``--static-states feedback``), the bases ``N``/``M``
 of ``dx = N r + M rho``, and the reference ``t, q, v, u``). The law, one sample late:
 ``u[k+1] = u_ref[k+1] + K_k r[k] + K_u,k (u[k] - u_ref[k])``.
 """
@@ -46,7 +47,8 @@ def _run(args) -> int:
     _progress.say(f"design: linearizing the {g.gait} at {g.knots} knots")
     lin = linearize_gait(g)
     t_lin = time.perf_counter() - t0
-    plant = per.periodic_plant(lin)
+    static = getattr(args, "static_states", None) or "exogenous"
+    plant = per.periodic_plant(lin, static=static)
     t1 = time.perf_counter()
     if args.method == "clqr":
         P, K, sweeps = per.periodic_dlqr(plant)
@@ -74,7 +76,8 @@ def _run(args) -> int:
     np.savez(
         out / "gains.npz",
         K=_pad([Kk[:, : n[k]] for k, Kk in enumerate(K)], plant.nu, nmax),
-        K_u=np.array([Kk[:, n[k]:] for k, Kk in enumerate(K)]),
+        K_u=np.array([Kk[:, n[k]:n[k] + plant.nu] for k, Kk in enumerate(K)]),
+        K_rho=_pad([Kk[:, n[k] + plant.nu:] for k, Kk in enumerate(K)], plant.nu, mmax),
         N=_pad(lin.N, lin.N[0].shape[0], nmax), M=_pad(lin.M, lin.M[0].shape[0], mmax),
         n_active=n, n_static=lin.n_static, touchdown=lin.touchdown,
         t=g.t, q=g.q, v=g.v, u=g.u, P0=P[0],
@@ -98,7 +101,9 @@ def _run(args) -> int:
             n_variables=0, tried=["periodic Riccati sweeps"],
         ),
         model_name=f"{g.robot} {g.gait} (periodic)",
-        options={"Q": per.Q_WEIGHT, "R": per.R_WEIGHT, "gait": str(Path(args.gait))},
+        options={"Q": per.Q_WEIGHT, "R": per.R_WEIGHT, "gait": str(Path(args.gait)),
+                 "static_states": static,
+                 "Q_static": per.Q_STATIC if static == "feedback" else None},
         extra={"linearization_s": t_lin, "synthesis": info,
                "closed_loop_is": "the monodromy over one period, from knot 0"},
     )
@@ -106,7 +111,9 @@ def _run(args) -> int:
     data["periodic"] = {
         "rate_hz": g.rate, "period_s": g.period, "knots": N, "gains": "gains.npz",
         "gait": str(Path(args.gait).resolve()),
-        "law": "u[k+1] = u_ref[k+1] + K_k r[k] + K_u,k (u[k] - u_ref[k]), r = N_k^T dx",
+        "law": "u[k+1] = u_ref[k+1] + K_k r[k] + K_u,k (u[k] - u_ref[k]) (+ K_rho,k rho[k] "
+               "with --static-states feedback), r = N_k^T dx, rho = stance feet's errors",
+        "static_states": static,
     }
     p = write_atomic(out / "controller.json", dumps(data))
     print(

@@ -52,10 +52,13 @@ __all__ = [
     "lifted_system",
     "Q_WEIGHT",
     "R_WEIGHT",
+    "Q_STATIC",
 ]
 
 Q_WEIGHT = 2000.0
 R_WEIGHT = 0.5
+#: weight of the static states (stance feet's position errors [m]) with static="feedback"
+Q_STATIC = 1e4
 
 
 @dataclass
@@ -80,23 +83,48 @@ class PeriodicPlant:
         return self.F[k % self.knots].shape[1]
 
 
-def periodic_plant(lin, *, q: float = Q_WEIGHT, r: float = R_WEIGHT) -> PeriodicPlant:
-    """The periodic plant of a :class:`~hinfwalk.gait.linear.GaitLinearization`."""
+def periodic_plant(lin, *, q: float = Q_WEIGHT, r: float = R_WEIGHT,
+                   static: str = "exogenous", q_static: float = Q_STATIC) -> PeriodicPlant:
+    """The periodic plant of a :class:`~hinfwalk.gait.linear.GaitLinearization`.
+
+    ``static="exogenous"``: the controller's state is ``xi = [r; u]`` and ``rho`` is the
+    disturbance (the paper's split). ``static="feedback"``: ``xi = [r; u; rho]`` with the
+    static states' own update ``rho_{k+1} = S_r r_k + S_rho rho_k`` in the plant (a
+    landing foot's error comes from the swing foot's), ``rho`` measured and weighted by
+    ``q_static`` in ``z``, and the disturbance the terrain: an offset of each landing
+    foot's contact point, entering the new contacts' rows of ``rho`` at touchdown.
+    """
+    if static not in ("exogenous", "feedback"):
+        raise InputError(f"static must be 'exogenous' or 'feedback'; got {static!r}")
     F, G, E, C, D, S = [], [], [], [], [], []
-    for k in range(lin.knots):
+    N = lin.knots
+    for k in range(N):
         Fk, Gk, Ek = lin.augmented(k)
         n0 = lin.A_r[k].shape[1]
         nu = Gk.shape[1]
-        F.append(Fk)
-        G.append(Gk)
-        E.append(Ek)
         Ck = np.zeros((n0 + nu, n0 + nu))
         Ck[:n0, :n0] = np.sqrt(q) * np.eye(n0)
         Dk = np.zeros((n0 + nu, nu))
         Dk[n0:] = np.sqrt(r) * np.eye(nu)
+        Sk = np.hstack([lin.S_r[k], np.zeros((lin.S_r[k].shape[0], nu)), lin.S_rho[k]])
+        if static == "feedback":
+            m0, m1 = Ek.shape[1], Sk.shape[0]
+            Fk = np.vstack([np.hstack([Fk, Ek]), Sk])
+            Gk = np.vstack([Gk, np.zeros((m1, nu))])
+            c0, c1 = lin.contact[k], lin.contact[(k + 1) % N]
+            new = np.repeat((c1 & ~c0)[c1], 3)  # rows of rho_{k+1} of the landing feet
+            Ek = np.vstack([np.zeros((Fk.shape[0] - m1, int(new.sum()))),
+                            np.eye(m1)[:, new]])
+            Ck = np.block([[Ck, np.zeros((n0 + nu, m0))],
+                           [np.zeros((m0, n0 + nu)), np.sqrt(q_static) * np.eye(m0)]])
+            Dk = np.vstack([Dk, np.zeros((m0, nu))])
+            Sk = None
+        F.append(Fk)
+        G.append(Gk)
+        E.append(Ek)
         C.append(Ck)
         D.append(Dk)
-        S.append(np.hstack([lin.S_r[k], np.zeros((lin.S_r[k].shape[0], nu)), lin.S_rho[k]]))
+        S.append(Sk)
     return PeriodicPlant(F, G, E, C, D, S, nu, lin.rate)
 
 
@@ -372,12 +400,14 @@ def periodic_certificate(plant: PeriodicPlant, K: list, *, rtol: float = 1e-3,
     Phi = closed_loop_maps(plant, K)
     mu = np.linalg.eigvals(monodromy(Phi))
     radius = float(np.abs(mu).max())
-    full = []
-    for k in range(plant.knots):
-        m1 = plant.S[k].shape[0]
-        top = np.hstack([Phi[k], plant.E[k]])
-        full.append(np.vstack([top, plant.S[k]]) if m1 else top)
-    radius_full = float(np.abs(np.linalg.eigvals(monodromy(full))).max())
+    if any(S is None for S in plant.S):  # the static states are in xi already
+        radius_full = radius
+    else:
+        full = []
+        for k in range(plant.knots):
+            top = np.hstack([Phi[k], plant.E[k]])
+            full.append(np.vstack([top, plant.S[k]]) if plant.S[k].shape[0] else top)
+        radius_full = float(np.abs(np.linalg.eigvals(monodromy(full))).max())
     norm, lo = np.nan, np.nan
     if radius < 1:
         f = 1.1 if gamma_hint else 4.0

@@ -187,6 +187,8 @@ class GaitLinearization:
     n_static: np.ndarray
     touchdown: np.ndarray
     info: dict = field(default_factory=dict)
+    #: the gait's stance flags per knot, (N, legs): which rows of rho belong to which foot
+    contact: np.ndarray | None = None
 
     @property
     def knots(self) -> int:
@@ -280,6 +282,7 @@ def linearize_gait(g: Gait, robot=None, *, knots=None,
         n_active=np.array([bases[k][0].shape[1] if k in bases else -1 for k in range(N)]),
         n_static=np.array([bases[k][1].shape[1] if k in bases else -1 for k in range(N)]),
         touchdown=td,
+        contact=g.contact.copy(),
         info={"method": f"{method} derivatives of the KKT dynamics at the step's midpoint in "
                         "its chart, exact ZOH, linearized plastic impact at touchdown"},
     )
