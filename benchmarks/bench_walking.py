@@ -4,7 +4,8 @@ For each gait (trot and crawl at ``--rate``, default 1000 Hz): the reference gai
 (:func:`hinfwalk.gait.generate_gait`), its linearization along the period
 (:func:`hinfwalk.gait.linear.linearize_gait`), the periodic DLQR and the periodic
 H-infinity synthesis (:mod:`hinfwalk.design.periodic`) and the certificate of each
-(Floquet radius, lifted H-infinity norm). One BLAS thread (the matrices are small).
+(Floquet radius, lifted H-infinity norm), with the static states exogenous and fed
+back (``static="feedback"``). One BLAS thread (the matrices are small).
 Prints JSON (seconds, and the figures each step measured).
 
     python benchmarks/bench_walking.py [--rate 1000] [--gaits trot crawl]
@@ -69,6 +70,21 @@ def main(argv: list[str] | None = None) -> int:
             r["hinf_floquet_radius"] = c["floquet_radius"]
             r["hinf_floquet_radius_with_static_states"] = c["floquet_radius_with_static_states"]
             r["hinf_lifted_hinf_norm"] = c["lifted_hinf_norm"]
+            fp = per.periodic_plant(lin, static="feedback")
+            t = time.perf_counter()
+            _, Kf, sweeps = per.periodic_dlqr(fp)
+            r["feedback_dlqr_s"] = time.perf_counter() - t
+            c = per.periodic_certificate(fp, Kf)
+            r["feedback_dlqr_floquet_radius"] = c["floquet_radius"]
+            r["feedback_dlqr_lifted_hinf_norm"] = c["lifted_hinf_norm"]
+            t = time.perf_counter()
+            gamma, Kf, _, _ = per.periodic_hinf(fp, gamma_max=1.05 * c["lifted_hinf_norm"])
+            r["feedback_hinf_s"] = time.perf_counter() - t
+            c = per.periodic_certificate(fp, Kf, gamma_hint=gamma)
+            r["feedback_hinf_gamma"] = gamma
+            r["feedback_hinf_certificate_s"] = c["certificate_time_s"]
+            r["feedback_hinf_floquet_radius"] = c["floquet_radius"]
+            r["feedback_hinf_lifted_hinf_norm"] = c["lifted_hinf_norm"]
             out["gaits"][name] = r
             print(json.dumps({name: r}), flush=True)
     print(json.dumps(out, indent=2))
