@@ -23,6 +23,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--rate", type=float, default=1000.0)
     p.add_argument("--gaits", nargs="+", default=["trot", "crawl"])
+    p.add_argument("--realizations", type=int, default=0,
+                   help="mass/inertia realizations (+-2 %%) on which to check the H-inf gains")
     args = p.parse_args(argv)
 
     from threadpoolctl import threadpool_limits
@@ -30,7 +32,8 @@ def main(argv: list[str] | None = None) -> int:
     from hinfwalk import _progress
     from hinfwalk.design import periodic as per
     from hinfwalk.gait import generate_gait
-    from hinfwalk.gait.linear import linearize_gait
+    from hinfwalk.gait.linear import linearize_gait, perturbed_robot
+    from hinfwalk.gait.reference import gait_robot
 
     _progress.set_quiet(True)
     out = {"machine": platform.processor() or platform.machine(), "rate_hz": args.rate,
@@ -70,6 +73,24 @@ def main(argv: list[str] | None = None) -> int:
             r["hinf_floquet_radius"] = c["floquet_radius"]
             r["hinf_floquet_radius_with_static_states"] = c["floquet_radius_with_static_states"]
             r["hinf_lifted_hinf_norm"] = c["lifted_hinf_norm"]
+            if args.realizations:
+                import numpy as np
+
+                robot, _ = gait_robot("go2")
+                rng = np.random.default_rng(0)
+                rr, nn = [], []
+                t = time.perf_counter()
+                for _ in range(args.realizations):
+                    pr = per.periodic_plant(linearize_gait(g, perturbed_robot(robot, 0.02, rng)))
+                    cr = per.periodic_certificate(pr, Kh, gamma_hint=gamma)
+                    rr.append(cr["floquet_radius"])
+                    nn.append(cr["lifted_hinf_norm"])
+                r["realizations"] = {
+                    "count": args.realizations, "mass_rel": 0.02,
+                    "hinf_floquet_radius_max": max(rr), "hinf_lifted_norm_max": max(nn),
+                    "hinf_lifted_norm_min": min(nn), "gamma": gamma,
+                    "time_s": time.perf_counter() - t,
+                }
             fp = per.periodic_plant(lin, static="feedback")
             t = time.perf_counter()
             _, Kf, sweeps = per.periodic_dlqr(fp)

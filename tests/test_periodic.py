@@ -216,3 +216,26 @@ def test_static_states_fed_back_stabilize_the_full_loop(case):
     norms = _simulate(full, rng.standard_normal(full[0].shape[1]), 20)
     assert (norms[20] / norms[10]) ** 0.1 == pytest.approx(
         c["floquet_radius_with_static_states"], rel=0.05)
+
+
+def test_gains_on_mass_realizations(case):
+    """Realizations of the per-knot model error (+-2 % masses and inertias, 4 samples)."""
+    from hinfwalk.gait.linear import perturbed_robot
+    from hinfwalk.gait.reference import gait_robot
+
+    g, _, plant, _, K = case
+    robot, _ = gait_robot("go2")
+    rng = np.random.default_rng(0)
+    nominal = per.periodic_certificate(plant, K)
+    radii = []
+    for _ in range(4):
+        pr = per.periodic_plant(linearize_gait(g, perturbed_robot(robot, 0.02, rng)))
+        c = per.periodic_certificate(pr, K)
+        radii.append(c["floquet_radius"])
+        assert c["stable"]
+        # the same bases: the gains apply unchanged, and the plant did change
+        assert 0 < np.abs(pr.F[3] - plant.F[3]).max() < 0.1 * np.abs(plant.F[3]).max()
+    assert max(abs(r - nominal["floquet_radius"]) for r in radii) < 0.1
+    # control of the machinery: with rel = 0 the realization is the nominal plant
+    same = per.periodic_plant(linearize_gait(g, perturbed_robot(robot, 0.0, rng)))
+    assert np.abs(same.F[3] - plant.F[3]).max() < 1e-9

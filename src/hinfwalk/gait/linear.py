@@ -42,9 +42,24 @@ from hinfwalk.gait.reference import Gait, gait_robot
 from hinfwalk.model.contact_robot import Contact
 
 __all__ = ["GaitLinearization", "linearize_gait", "knot_robot", "chart_dynamics",
-           "impact_matrix"]
+           "impact_matrix", "perturbed_robot"]
 
 _A1 = pin.ArgumentPosition.ARG1
+
+
+def perturbed_robot(robot, rel: float, rng: np.random.Generator):
+    """The robot with every body's mass and rotational inertia scaled by ``1 + U(-rel, rel)``.
+
+    The kinematics (and so the contact Jacobians and the bases of the split) are the
+    nominal ones; linearized along the nominal gait (its states and torques), such a robot
+    gives one realization of the per-knot model error.
+    """
+    model = robot.model.copy()
+    for i in range(1, model.njoints):
+        f = 1.0 + rng.uniform(-rel, rel)
+        I = model.inertias[i]
+        model.inertias[i] = pin.Inertia(I.mass * f, I.lever.copy(), I.inertia * f)
+    return type(robot)(model, robot.contacts, robot.actuated, robot.name, robot.parameters)
 
 
 def knot_robot(robot, g: Gait, k: int):
