@@ -28,7 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
     m = sub.add_parser("model", help="build a constrained linear model (model.json)")
     m.add_argument(
         "robot",
-        help="built-in robot name (flat-quadruped, go2, solo12, anymal, talos, ...) or 'urdf'",
+        help="built-in robot name (flat-quadruped, flat-quadruped-paper: the authors' matrices, "
+        "go2, solo12, anymal, talos, ...) or 'urdf'",
     )
     m.add_argument("path", nargs="?", help="URDF file (with robot 'urdf')")
     m.add_argument("--contacts", nargs="+", metavar="FRAME", help="contact frames (URDF)")

@@ -1,8 +1,8 @@
 """``hinfwalk design --model M --method METHOD [...] --out DIR``: write DIR/controller.json.
 
-``--model`` is a ``model.json`` (or a folder holding one) or the built-in name
-``flat-quadruped``. Warnings of the design (e.g. not stable at ``--rate``) go to
-stderr; a short summary goes to stdout.
+``--model`` is a ``model.json`` (or a folder holding one) or a built-in name,
+``flat-quadruped`` or ``flat-quadruped-paper``. Warnings of the design (e.g. not
+stable at ``--rate``) go to stderr; a short summary goes to stdout.
 """
 
 from __future__ import annotations
@@ -16,11 +16,15 @@ from hinfwalk.design.types import save_controller
 from hinfwalk.errors import InputError
 from hinfwalk.model.linear import ConstrainedLinearModel, load_model
 
-BUILTIN = ("flat-quadruped",)
+BUILTIN = ("flat-quadruped", "flat-quadruped-paper")
 
 
 def load(model_arg: str) -> ConstrainedLinearModel:
     """A model from a path or a built-in name."""
+    if model_arg == "flat-quadruped-paper":
+        from hinfwalk.model.paper import paper_model
+
+        return paper_model()
     if model_arg in BUILTIN:
         from hinfwalk.model.flat_quadruped import flat_quadruped_model
 

@@ -27,6 +27,17 @@ def _user_uncertainty(path: str) -> Uncertainty:
 def build(args):
     """The model named by the parsed arguments."""
     robot = args.robot
+    if robot == "flat-quadruped-paper":
+        from hinfwalk.model.paper import paper_model
+
+        for opt in ("height", "pitch", "feet"):
+            if getattr(args, opt, None) is not None:
+                raise InputError(
+                    f"--{opt} does not apply to flat-quadruped-paper: its matrices are the "
+                    "authors' (one fixed pose); use flat-quadruped for other poses"
+                )
+        unc = _user_uncertainty(args.uncertainty) if args.uncertainty else "printed"
+        return paper_model(unc)
     if robot == "flat-quadruped":
         from hinfwalk.model.flat_quadruped import Pose, flat_quadruped_model
 
@@ -46,7 +57,7 @@ def build(args):
             from hinfwalk.model import urdf
         except ImportError:
             raise InputError(
-                f"unknown robot {robot!r}: built-in is 'flat-quadruped'; URDF robots need "
+                f"unknown robot {robot!r}: built-in are 'flat-quadruped' and 'flat-quadruped-paper'; URDF robots need "
                 "the URDF support (hinfwalk.model.urdf)"
             ) from None
         model = urdf.model_from_args(args)

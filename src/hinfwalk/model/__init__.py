@@ -9,6 +9,7 @@ from hinfwalk.model.linear import (
     model_to_dict,
     save_model,
 )
+from hinfwalk.model.paper import paper_model
 
 __all__ = [
     "ConstrainedLinearModel",
@@ -17,5 +18,6 @@ __all__ = [
     "load_model",
     "model_from_dict",
     "model_to_dict",
+    "paper_model",
     "save_model",
 ]
