@@ -57,8 +57,8 @@ def build(args):
             from hinfwalk.model import urdf
         except ImportError:
             raise InputError(
-                f"unknown robot {robot!r}: built-in are 'flat-quadruped' and 'flat-quadruped-paper'; URDF robots need "
-                "the URDF support (hinfwalk.model.urdf)"
+                f"unknown robot {robot!r}: built-in are 'flat-quadruped' and "
+                "'flat-quadruped-paper'; URDF robots need the URDF support (hinfwalk.model.urdf)"
             ) from None
         model = urdf.model_from_args(args)
         if args.uncertainty:
