@@ -438,7 +438,9 @@ def design_observer_authors(
     basis: str | tuple[np.ndarray, np.ndarray] = "notebook",
     eps_grid: Sequence[float] | None = None,
     search: int = 10,
+    coarse: int = 9,
     solver: str = "CLARABEL",
+    solver_kw: dict[str, Any] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """The authors' observer design: the SDP of :func:`authors_problem` over Young scalars.
@@ -449,11 +451,12 @@ def design_observer_authors(
         See :func:`authors_setting`.
     eps_grid
         The Young scalars to solve (e.g. :func:`notebook_eps_grid`, the notebook's 1000
-        point grid). ``None``: a coarse log grid (9 points over 1e-3..1) followed by a
-        golden-section refinement of ``log eps`` around its best point (``search``
+        point grid). ``None``: a coarse log grid (``coarse`` points over 1e-3..1) followed
+        by a golden-section refinement of ``log eps`` around its best point (``search``
         steps): far fewer SDPs for the same minimum where ``gamma(eps)`` is unimodal.
-    solver
-        A CVXPY solver (``"CLARABEL"``, ``"SCS"``, ...).
+    solver, solver_kw
+        A CVXPY solver (``"CLARABEL"``, ``"SCS"``, ...) and its options (see
+        :func:`solve_point`).
 
     Returns
     -------
@@ -470,7 +473,7 @@ def design_observer_authors(
         eps = float(10.0**log_eps)
         if eps in cache:
             return cache[eps]
-        pt = solve_point(st, eps, solver)
+        pt = solve_point(st, eps, solver, **(solver_kw or {}))
         if pt.gamma is not None:
             pt.certificate = certify_point(st, pt.K_r, pt.L, pt.gamma)
         points.append(pt)
@@ -485,7 +488,7 @@ def design_observer_authors(
         for e in eps_grid:
             f(math.log10(float(e)))
     else:
-        logs = np.linspace(-3.0, 0.0, 9)
+        logs = np.linspace(-3.0, 0.0, max(int(coarse), 2))
         vals = [f(x) for x in logs]
         k = int(np.argmin(vals))
         if math.isfinite(vals[k]) and search > 0:

@@ -1198,6 +1198,11 @@ def claims(results: dict[str, Any]) -> list[dict[str, Any]]:
            "are dominated by the solver's fixed costs, so the fit is rough")
     add("cost", "computational cost grows as O(p^4) in the decision variables p",
         "O(p^4)", ours, ok, why)
+    pm = _get(results, "paper_model", default={}) or {}
+    for i, row in enumerate(pm.get("rows") or []):
+        add(f"paper_model_{i}", f"{row['quantity']} (the paper's own model)", row["paper"],
+            row["paper_model"], row["agree"],
+            f"{row['why']}; derived model: {row['derived_model']}")
     return out
 
 
@@ -1245,6 +1250,14 @@ def _versions() -> dict[str, str]:
     return out
 
 
+def _paper_model_stage(settings: Settings, designs: dict,
+                       say: Callable[[str], None]) -> dict[str, Any]:
+    """Table 2 and the claims on the paper's own model (:mod:`.paper_model`)."""
+    from hinfwalk.experiments.paper_model import paper_model_section
+
+    return paper_model_section(settings, designs, say)
+
+
 def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
             model: ConstrainedLinearModel | None = None) -> dict[str, Any]:
     """Run every experiment; return all results as plain data.
@@ -1271,7 +1284,7 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
 
     from hinfwalk._progress import track
 
-    n_stages = 10 + sum(s in settings.sections for s in ("robot", "spatial"))
+    n_stages = 11 + sum(s in settings.sections for s in ("robot", "spatial"))
     bar = iter(track(range(n_stages), desc="reproduce", unit="stage", leave=True))
 
     def stage(name: str, fn: Callable[[], Any], default: Any = None) -> Any:
@@ -1332,6 +1345,9 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
                                    {"available": False, "reason": "stage failed"})
     else:
         results["spatial"] = {"available": False, "reason": "section skipped (--skip spatial)"}
+    results["paper_model"] = stage(
+        "paper_model", lambda: _paper_model_stage(settings, designs, say),
+        {"available": False, "reason": "stage failed"})
     for _ in bar:  # close the bar
         pass
     results["claims"] = claims(results)

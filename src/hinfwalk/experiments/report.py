@@ -25,7 +25,7 @@ __all__ = ["REPORT_KEYS", "to_json", "write_json", "render_markdown", "write_mar
 REPORT_KEYS = (
     "format", "format_version", "settings", "meta", "model", "designs", "table2", "responses",
     "rms_gain", "brl_vs_exact", "realizations", "kappa_sweep", "alpha_sweeps", "pareto",
-    "robot", "spatial", "claims", "figures", "errors",
+    "robot", "spatial", "paper_model", "claims", "figures", "errors",
 )
 
 
@@ -207,6 +207,10 @@ def render_markdown(data: dict[str, Any]) -> str:
     warn = [(n, w) for n, d in des.items() for w in d.get("warnings", [])]
     if warn:
         L += ["Design warnings:", ""] + [f"- {n}: {w[:300]}" for n, w in warn] + [""]
+
+    from hinfwalk.experiments.paper_model import render_markdown as _paper_model_md
+
+    L += _paper_model_md(data.get("paper_model"))
 
     L += ["## Responses (Figs. 3-8)", ""]
     rows = []
