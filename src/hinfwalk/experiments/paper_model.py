@@ -89,17 +89,23 @@ def _best_direction(gains: dict[str, np.ndarray], target: dict[str, float],
     if not names:
         return {"available": False}
     s = next(iter(gains.values())).shape[1]
+    grams = [gains[k].T @ gains[k] for k in names]
+    logt = np.array([math.log(target[k] / RHO_NORM) for k in names])
 
-    def f(v: np.ndarray) -> float:
-        u = v / max(np.linalg.norm(v), 1e-300)
-        return float(sum(math.log(max(RHO_NORM * np.linalg.norm(gains[k] @ u), 1e-300)
-                                  / target[k]) ** 2 for k in names))
+    def f(v: np.ndarray) -> tuple[float, np.ndarray]:
+        # log(||T v|| / ||v||) - log(target / ||rho||), with its gradient in v
+        vv = float(v @ v)
+        tv = np.array([float(v @ G @ v) for G in grams])
+        e = 0.5 * np.log(np.maximum(tv, 1e-300) / vv) - logt
+        g = sum(2 * ek * (G @ v / max(t, 1e-300) - v / vv)
+                for ek, G, t in zip(e, grams, tv, strict=True))
+        return float(e @ e), g
 
     rng = np.random.default_rng(seed)
     best = None
-    for _ in range(24):
-        r = minimize(f, rng.normal(size=s), method="Nelder-Mead",
-                     options={"maxiter": 4000, "xatol": 1e-8, "fatol": 1e-12})
+    for _ in range(16):
+        r = minimize(f, rng.normal(size=s), jac=True, method="BFGS",
+                     options={"maxiter": 2000, "gtol": 1e-12})
         if best is None or r.fun < best.fun:
             best = r
     u = best.x / np.linalg.norm(best.x)
@@ -201,8 +207,8 @@ def _gamma_i(model, K, count: int, seed: int, with_brl: bool) -> dict[str, Any]:
 def _observer_authors(model, l: int, search: int, say, quick: bool = False) -> dict[str, Any]:
     from hinfwalk.design.observer_authors import design_observer_authors, static_error_gain
 
-    # quick: 6 coarse points, Clarabel at its default tolerances (0.3 % on gamma)
-    res = design_observer_authors(model, l=l, search=search, coarse=6 if quick else 9,
+    # quick: 4 coarse points, Clarabel at its default tolerances (0.3 % on gamma)
+    res = design_observer_authors(model, l=l, search=search, coarse=4 if quick else 9,
                                   solver_kw={"max_iter": 200} if quick else None)
     b = res["best"]
     out: dict[str, Any] = {"l": l, "n_variables": res["n_variables"],
@@ -463,30 +469,42 @@ def comparison_rows(sec: dict[str, Any]) -> list[dict[str, Any]]:
         ds = der.get(dkey, {}).get("steady")
         paper_v = PAPER_STEADY["observer" if key == "observer_authors" else key]
         inside = bool(s and s["min"] <= paper_v <= s["max"]) if s else None
-        why = ("the paper's value lies in the range over directions of rho"
-               if inside else "the paper's value is outside the range over all directions")
+        # inside the range is all one design can say (rho's direction is unknown): the
+        # verdict is left to the joint fit below; outside the range is a disagreement
+        verdict = None if inside else (False if s else None)
+        why = ("the paper's value lies in the range over directions of rho (its direction "
+               "is not given; see the joint fit)" if inside
+               else "the paper's value is outside the range over all directions")
         if key == "proposed" and s:
             why += (f"; problem (14) without a conditioning bound returns ||K||_F = "
-                    f"{_f(d['proposed'].get('gain_fro'))} on this model (both solvers), "
-                    "whose DC gain is large")
+                    f"{_f(d['proposed'].get('gain_fro'))} on this model (native and Clarabel "
+                    "agree), whose DC gain is large")
         if key == "observer_authors" and s:
-            why += ("; the compensation K_q cancels A_rho up to its part outside the range "
-                    f"of B ({_f(sec['model']['A_rho_outside_range_B'])}), so the estimated "
-                    "static states leave ~1e-7; the paper's 0.0007 is a simulation's end value "
-                    "(slowest closed-loop pole -0.13 at the notebook's setting)")
+            mre = sec.get("observer_authors", {}).get("l8", {}).get("max_real_eig")
+            why += ("; K_q cancels A_rho up to its part outside the range of B "
+                    f"({_f(sec['model']['A_rho_outside_range_B'])}), and the static states "
+                    "are estimated exactly in steady state, so ~1e-7 is left; 0.0007 is "
+                    "plausibly the value a finite simulation ends at (slowest closed-loop "
+                    f"pole {_f(mre)} rad/s)")
         add(f"||r(inf)||, ||rho|| = 0.412: {label}", _f(paper_v),
             _range(s), ("rebuilt: " if key == "observer_authors" else "") + _range(ds),
-            inside, why)
+            verdict, why)
     bd = sec.get("best_direction", {})
     bd2 = sec.get("best_direction_two", {})
     if bd.get("available"):
         vals = " / ".join(_f(bd["values"].get(k)) for k in ("proposed", "clqr", "observer"))
         v2 = " / ".join(_f(bd2.get("values", {}).get(k)) for k in ("proposed", "clqr"))
-        add("best-fitting single direction of rho (diagnostic, fitted)",
-            "0.0036 / 0.2094 / 0.0007", vals, "n/a (other basis)",
-            bool(bd["log_rms_misfit"] < 0.1),
-            f"one rho for all three designs: rms log misfit {_f(bd['log_rms_misfit'])}; "
-            f"fitting proposed and CLQR only: {v2} (misfit {_f(bd2.get('log_rms_misfit'))})")
+        mis2 = bd2.get("log_rms_misfit", math.inf)
+        v2d = bd2.get("values", {})
+        ratio = v2d.get("clqr", math.nan) / max(v2d.get("proposed", math.nan), 1e-300)
+        add("one direction of rho for all designs (fitted, a diagnostic)",
+            "0.0036 / 0.2094 / 0.0007", vals, "n/a (another basis)",
+            bool(mis2 < 0.05),
+            f"the best single rho for all three: rms log misfit {_f(bd['log_rms_misfit'])}; "
+            f"for proposed and CLQR only: {v2} (rms log misfit {_f(mis2)}): "
+            + ("one direction gives both" if mis2 < 0.05 else
+               "no direction gives both at the default weights (CLQR / proposed "
+               f"{_f(ratio)} along the fitted one, paper 58)"))
     rob = sec.get("robust", {})
     dflt, mt = rob.get("default", {}), rob.get("matched", {})
     add("gamma of the robust design (problem (21))", "0.092",
@@ -551,7 +569,7 @@ def _cell(v: Any) -> str:
         return "n/a"
     if isinstance(v, bool):
         return "yes" if v else "no"
-    return str(v).replace("|", "/")
+    return str(v).replace("|", "\\|")
 
 
 def render_markdown(sec: dict[str, Any] | None) -> list[str]:
