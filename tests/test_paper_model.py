@@ -219,3 +219,60 @@ def test_closed_loop_matches_a_simulation_of_the_notebook_equations():
                    [np.zeros((14, 6)), st.A2 - L @ st.C @ st.E]])
     Mw = expm(np.block([[Aw, cl.B @ w[:, None]], [np.zeros((1, n + 1))]]) * T)
     assert not np.allclose((Mw[:n, :n] @ s0 + Mw[:n, n])[:6], a[:6], atol=1e-3)
+
+
+# ------------------------------------------------------------ the report's section
+def test_clqr_lmi_counts_60_and_gives_the_riccati_gain():
+    from hinfwalk.design import design
+    from hinfwalk.experiments.paper_model import clqr_lmi
+
+    m = paper_model(None)
+    res = clqr_lmi(m)
+    assert res["n_variables"] == 60
+    K_ric = np.asarray(design(m, "clqr").K)
+    assert np.linalg.norm(res["K"] - K_ric) / np.linalg.norm(K_ric) < 1e-3
+    # negative control: other weights give another gain
+    other = clqr_lmi(m, Q=20.0)
+    assert np.linalg.norm(other["K"] - K_ric) / np.linalg.norm(K_ric) > 0.1
+
+
+def test_steady_state_range_and_joint_fit():
+    from hinfwalk.experiments.paper_model import _best_direction, steady_state_range
+
+    rng = np.random.default_rng(1)
+    T1, T2 = rng.normal(size=(6, 8)), rng.normal(size=(6, 8))
+    r = steady_state_range(T1, 0.412)
+    sv = np.linalg.svd(T1, compute_uv=False)
+    assert np.isclose(r["max"], 0.412 * sv[0]) and np.isclose(r["min_row_space"], 0.412 * sv[-1])
+    assert r["min"] == 0.0 and r["rank"] == 6  # 8 columns: a null space
+    # brute force over random directions never leaves the range
+    u = rng.normal(size=(8, 2000))
+    u /= np.linalg.norm(u, axis=0)
+    vals = 0.412 * np.linalg.norm(T1 @ u, axis=0)
+    assert vals.max() <= r["max"] * (1 + 1e-12)
+    # a joint target that one direction reaches exactly is found; one that none does is not
+    u0 = rng.normal(size=8)
+    u0 /= np.linalg.norm(u0)
+    target = {"a": float(0.412 * np.linalg.norm(T1 @ u0)),
+              "b": float(0.412 * np.linalg.norm(T2 @ u0))}
+    fit = _best_direction({"a": T1, "b": T2}, target, seed=0)
+    assert fit["log_rms_misfit"] < 1e-6
+    far = _best_direction({"a": T1, "b": 1e-3 * T1}, {"a": 1.0, "b": 1.0}, seed=0)
+    assert far["log_rms_misfit"] > 1.0
+
+
+def test_comparison_rows_render():
+    from hinfwalk.experiments.paper_model import comparison_rows, render_markdown
+
+    sec = {"available": True, "model": {"A_rho_outside_range_B": 1e-7},
+           "designs": {"proposed": {"ok": True, "n_variables": 62, "gamma": 1.0,
+                                    "steady": {"min": 0.0, "min_row_space": 1e-3, "max": 0.1,
+                                               "ones": 0.01}}},
+           "clqr_lmi": {"n_variables": 60}, "derived": {}}
+    rows = comparison_rows(sec)
+    assert rows[0]["agree"] is False  # no observer count: not 62 / 60 / 369
+    steady = [r for r in rows if r["quantity"].startswith("||r(inf)||")]
+    assert steady[0]["agree"] is None  # inside the range: left to the joint fit
+    sec["rows"] = rows
+    md = "\n".join(render_markdown(sec))
+    assert "\\|\\|r(inf)\\|\\|" in md and "| 62 / 60 / n/a |" in md

@@ -472,10 +472,11 @@ def comparison_rows(sec: dict[str, Any]) -> list[dict[str, Any]]:
         # inside the range is all one design can say (rho's direction is unknown): the
         # verdict is left to the joint fit below; outside the range is a disagreement
         verdict = None if inside else (False if s else None)
-        why = ("the paper's value lies in the range over directions of rho (its direction "
+        why = ("not available" if not s else
+               "the paper's value lies in the range over directions of rho (its direction "
                "is not given; see the joint fit)" if inside
                else "the paper's value is outside the range over all directions")
-        if key == "proposed" and s:
+        if key == "proposed" and s and (d["proposed"].get("gain_fro") or 0) > 1e6:
             why += (f"; problem (14) without a conditioning bound returns ||K||_F = "
                     f"{_f(d['proposed'].get('gain_fro'))} on this model (native and Clarabel "
                     "agree), whose DC gain is large")
