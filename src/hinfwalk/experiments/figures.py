@@ -49,6 +49,7 @@ FIGURES = {
     "pareto": "fig13_pareto.png",
     "robot_ss": "fig14_robot_error_torque.png",
     "robot_responses": "fig15_sampled_responses.png",
+    "paper_model": "fig16_paper_model.png",
 }
 
 _STATE_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
@@ -649,6 +650,13 @@ def make_figures(results: dict, out: str | Path,
         draw("pareto", plot_pareto, par, alpha_sweep=sweeps[0] if sweeps else None)
     else:
         skipped["pareto"] = par.get("error", "Pareto sweep not available")
+    pm = results.get("paper_model") or {}
+    if pm.get("available"):
+        from hinfwalk.experiments.paper_model import plot_paper_model
+
+        draw("paper_model", plot_paper_model, pm)
+    else:
+        skipped["paper_model"] = pm.get("reason", "paper's-model section not available")
     rob = results.get("robot") or {}
     if rob.get("available") and rob.get("rows"):
         draw("robot_ss", plot_robot_summary, rob)

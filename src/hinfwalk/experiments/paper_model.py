@@ -42,6 +42,7 @@ __all__ = [
     "comparison_rows",
     "dc_gain",
     "paper_model_section",
+    "plot_paper_model",
     "render_markdown",
     "steady_state_range",
 ]
@@ -254,6 +255,20 @@ def _notebook_point() -> dict[str, Any]:
     }
 
 
+def _notebook_scan(eps: tuple[float, ...] = (0.01, 0.02, 0.04, 0.06845019317659706, 0.08,
+                                              0.1)) -> dict[str, list]:
+    """gamma(eps) of the notebook's LMI (l = 10) in its basis and in the other order."""
+    from hinfwalk.design import observer_authors as oa
+
+    st = oa.authors_setting(l=10)
+    sw = oa.authors_setting(l=10, basis=(st.N, st.R[:, [1, 0, 3, 2, 5, 4, 6, 7]]))
+    out: dict[str, list] = {"eps": list(eps), "notebook_basis": [], "other_order": []}
+    for e in eps:
+        for key, setting in (("notebook_basis", st), ("other_order", sw)):
+            out[key].append(oa.solve_point(setting, e, "CLARABEL", max_iter=200).gamma)
+    return out
+
+
 def _sign_study(draws: int, alpha_matched: float | None, count: int, seed: int,
                 solver_kw: dict) -> dict[str, Any]:
     from hinfwalk.model.paper import paper_model
@@ -349,6 +364,8 @@ def paper_model_section(settings, derived: dict[str, Any] | None = None,
     out["observer_authors"] = {k: {kk: vv for kk, vv in v.items() if kk != "T"}
                                for k, v in obs.items()}
     out["notebook"] = _notebook_point()
+    if not quick:
+        out["notebook"]["scan"] = _notebook_scan()
     say(f"[paper_model] notebook point: printed gamma {out['notebook']['gamma_printed']:.4g}, "
         f"re-solved {out['notebook']['resolve']['gamma']:.4g}, other basis order "
         f"{out['notebook']['other_order']['gamma']:.4g}")
@@ -630,3 +647,65 @@ def render_markdown(sec: dict[str, Any] | None) -> list[str]:
               + "; ".join(f"{k} {_rng(v)}" for k, v in (sg.get("ranges") or {}).items())]
     L.append("")
     return L
+
+
+def plot_paper_model(sec: dict[str, Any], path) -> Any:
+    """Two panels: gamma(eps) of the authors' observer LMI (the notebook's printed grid,
+    our re-solves in its basis and in the other basis order, the l = 8 search), and each
+    design's range of ||r(inf)|| over the directions of rho beside the paper's values."""
+    from hinfwalk.experiments.figures import _figure, _save
+
+    fig = _figure(11.0, 4.5)
+    ax1, ax2 = fig.subplots(1, 2)
+    from hinfwalk.design.observer_authors import notebook_record
+
+    grid = np.array(notebook_record()["grid"])
+    grid = grid[grid[:, 0] > 1e-4]
+    ax1.loglog(grid[:, 0], grid[:, 1], "k-", lw=1, label="notebook, printed (MOSEK, l = 10)")
+    nb = sec.get("notebook") or {}
+    sc = nb.get("scan")
+    if sc:
+        for key, mk, lab in (("notebook_basis", "o", "re-solved, notebook's basis (l = 10)"),
+                             ("other_order", "s", "re-solved, other basis order (l = 10)")):
+            pts = [(e, g) for e, g in zip(sc["eps"], sc[key], strict=True) if g is not None]
+            if pts:
+                ax1.loglog(*zip(*pts, strict=True), mk, mfc="none", label=lab)
+    else:
+        for key, mk, lab in (("resolve", "o", "re-solved, notebook's basis (l = 10)"),
+                             ("other_order", "s", "re-solved, other basis order (l = 10)")):
+            g = (nb.get(key) or {}).get("gamma")
+            if g:
+                ax1.loglog([nb["eps"]], [g], mk, mfc="none", label=lab)
+    l8 = (sec.get("observer_authors") or {}).get("l8") or {}
+    pts = [(p["eps"], p["gamma"]) for p in l8.get("grid", [])
+           if p.get("gamma") and (p.get("certificate") or {}).get("valid")]
+    if pts:
+        pts.sort()
+        ax1.loglog(*zip(*pts, strict=True), "^", ms=4, label="search, l = 8 (369 variables)")
+    ax1.set_xlabel("Young's scalar eps")
+    ax1.set_ylabel("gamma of the observer LMI")
+    ax1.set_title("Authors' observer LMI on the paper's model")
+    ax1.grid(True, which="both", alpha=0.3)
+    ax1.legend(fontsize=7)
+    names = [("proposed", "proposed (14)"), ("proposed_conditioned", "(14), cond(P) <= 1e3"),
+             ("robust", "robust (21)"), ("clqr", "CLQR"),
+             ("observer_authors", "observer, authors' (l = 8)")]
+    d = sec.get("designs") or {}
+    ys = []
+    for i, (k, lab) in enumerate(names):
+        st = (d.get(k) or {}).get("steady")
+        if not st:
+            continue
+        lo = max(st["min_row_space"], 1e-16)
+        ax2.plot([lo, st["max"]], [i, i], "-", color="C0", lw=4, alpha=0.6)
+        ax2.plot([st["ones"]], [i], "o", color="C1")
+        ys.append((i, lab))
+    for k, v in PAPER_STEADY.items():
+        idx = {"proposed": 0, "clqr": 3, "observer": 4}[k]
+        ax2.plot([v], [idx], "k*", ms=10)
+    ax2.set_xscale("log")
+    ax2.set_yticks([i for i, _ in ys], [lab for _, lab in ys], fontsize=8)
+    ax2.set_xlabel("||r(inf)|| over the directions of rho, ||rho|| = 0.412")
+    ax2.set_title("Steady state: range (bar), ones direction (o), paper (*)")
+    ax2.grid(True, which="both", axis="x", alpha=0.3)
+    return _save(fig, path)
