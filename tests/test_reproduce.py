@@ -318,3 +318,37 @@ def test_interrupted_run_leaves_the_old_report(monkeypatch, tmp_path):
         reproduce(out, quick=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
     assert (out / "report.json").read_text() == "{}"
+
+
+def test_paper_model_section_numbers_against_independent_routes(quick_report):
+    """The paper's-model section: its counts and steady-state ranges recomputed here (scipy
+    Riccati for CLQR, an SVD of the DC gain), the notebook point's verdicts from numbers."""
+    _, out, _, data = quick_report
+    sec = data["paper_model"]
+    assert sec["available"], sec
+    assert (sec["designs"]["proposed"]["n_variables"], sec["clqr_lmi"]["n_variables"],
+            sec["designs"]["observer_authors"]["n_variables"]) == (62, 60, 369)
+    from hinfwalk.model.paper import paper_model
+
+    m = paper_model()
+    X = sla.solve_continuous_are(m.A_r, m.B, 2000 * np.eye(6), 0.5 * np.eye(4))
+    K = -np.linalg.solve(0.5 * np.eye(4), m.B.T @ X)
+    sv = np.linalg.svd(np.linalg.solve(m.A_r + m.B @ K, m.A_rho), compute_uv=False)
+    st = sec["designs"]["clqr"]["steady"]
+    assert st["max"] == pytest.approx(0.412 * sv[0], rel=1e-6)
+    assert st["ones"] <= st["max"] and st["min"] == 0.0
+    nb = sec["notebook"]
+    assert nb["resolve"]["certificate"]["valid"] and nb["printed_gains_certificate"]["valid"]
+    assert nb["resolve"]["gamma"] == pytest.approx(nb["gamma_printed"], rel=1e-2)
+    assert nb["other_order"]["gamma"] > 2 * nb["gamma_printed"]
+    ids = {c["id"] for c in data["claims"]}
+    assert any(i.startswith("paper_model_") for i in ids)
+    md = (out / "report.md").read_text()
+    assert "## Table 2 and the claims on the paper's own model" in md
+    # the verdict follows the numbers: an other-order optimum near the printed gamma
+    from hinfwalk.experiments.paper_model import _explained
+
+    assert _explained(nb)
+    fake = json.loads(json.dumps(nb))
+    fake["other_order"]["gamma"] = nb["gamma_printed"]
+    assert not _explained(fake)
