@@ -104,6 +104,23 @@ def test_uncertainty_shapes_and_signs():
     assert not np.array_equal(a.M1, c.M1)
 
 
+def test_design_cli_takes_the_built_in_name(tmp_path, capsys):
+    from hinfwalk.cli import main
+    from hinfwalk.design.types import load_controller
+
+    assert main(["design", "--model", "flat-quadruped-paper", "--method", "clqr",
+                 "--out", str(tmp_path / "c")]) == 0
+    c = load_controller(tmp_path / "c")
+    X = __import__("scipy.linalg", fromlist=["x"]).solve_continuous_are(
+        paper_model().A_r, paper_model().B, 2000 * np.eye(6), 0.5 * np.eye(4))
+    K = -np.linalg.solve(0.5 * np.eye(4), paper_model().B.T @ X)
+    assert np.allclose(np.asarray(c.K), K, rtol=1e-6, atol=1e-8)
+    # a pose option does not apply to the authors' fixed matrices
+    assert main(["model", "flat-quadruped-paper", "--height", "0.4",
+                 "--out", str(tmp_path / "m")]) == 2
+    assert "does not apply" in capsys.readouterr().err
+
+
 def test_cli_writes_the_paper_model(tmp_path):
     out = tmp_path / "m"
     r = subprocess.run([sys.executable, "-m", "hinfwalk.cli", "model", "flat-quadruped-paper",
@@ -169,6 +186,11 @@ def test_notebook_point_gamma_two_solvers_and_exact_certificate():
     # and the same LMI in that basis has a different optimum (the re-solves' 0.176)
     alt = oa.solve_point(other, rec["eps"], "CLARABEL", max_iter=200)  # default tolerances
     assert alt.gamma > 2 * clar.gamma
+    # the numbers docs/observer.md quotes are these
+    doc = (HERE.parent / "docs" / "observer.md").read_text()
+    for quoted in (f"{clar.gamma:.6f}", f"{alt.gamma:.4f}", f"{pr['hinf_norm']:.4f}",
+                   f"{ex:.4f}"):
+        assert quoted in doc, quoted
 
 
 def test_closed_loop_matches_a_simulation_of_the_notebook_equations():
