@@ -298,3 +298,12 @@ def test_comparison_rows_render():
     sec["rows"] = rows
     md = "\n".join(render_markdown(sec))
     assert "\\|\\|r(inf)\\|\\|" in md and "| 62 / 60 / n/a |" in md
+
+
+def test_notebook_eps_grid_is_the_printed_one():
+    printed = np.array(oa.notebook_record()["grid"])[:, 0]
+    grid = oa.notebook_eps_grid()
+    assert grid[-1] > 1 >= grid[-2]  # the notebook's loop stops after the first eps > 1
+    assert np.all(np.min(np.abs(printed[:, None] - grid[None, :]), axis=1) < 1e-12)
+    other = oa.notebook_eps_grid(count=999)  # negative control: another grid
+    assert not np.all(np.min(np.abs(printed[:, None] - other[None, :]), axis=1) < 1e-12)
