@@ -532,6 +532,8 @@ def comparison_rows(sec: dict[str, Any]) -> list[dict[str, Any]]:
         + (f"alpha = {_f(mt.get('alpha'))} gives gamma = {_f(mt.get('gamma'))} "
            f"(||K||_F = {_f(mt.get('gain_fro'))})" if mt.get("available", True) and "alpha"
            in mt else f"no alpha in the range tried gives 0.092 ({mt.get('reason', '')})"))
+    paper_mean = 0.5 * (PAPER_GAMMA_I[0] + PAPER_GAMMA_I[1])
+    paper_spread = (PAPER_GAMMA_I[1] - PAPER_GAMMA_I[0]) / paper_mean
     for which, entry in (("default alpha", dflt), ("alpha matching gamma = 0.092", mt)):
         gi = entry.get("gamma_i") if isinstance(entry, dict) else None
         if not gi:
@@ -543,8 +545,10 @@ def comparison_rows(sec: dict[str, Any]) -> list[dict[str, Any]]:
             f"{_f(100 * gi['relative_spread'], 2)} % ({gi['bound']}, {gi['count']})",
             "see the realizations section",
             bool(gi["min"] <= PAPER_GAMMA_I[1] and gi["max"] >= PAPER_GAMMA_I[0]),
-            "Appendix A's blocks with the signs as printed; the spread depends on the "
-            "signs (see the sign study)")
+            f"mean gamma_i {_f(gi['mean'] / paper_mean)}x the paper's, relative spread "
+            f"{_f(gi['relative_spread'] / paper_spread)}x the paper's, gamma / mean "
+            f"{_f(ratio / (PAPER_ROBUST_GAMMA / paper_mean))}x; Appendix A's blocks with the "
+            "signs as printed, and the level of gamma_i moves with the signs (sign study)")
     sg = sec.get("signs", {}).get("ranges", {})
     if sg:
         add("over random signs of Appendix A's blocks", "n/a",
