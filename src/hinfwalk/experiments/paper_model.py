@@ -194,15 +194,22 @@ def _alpha_for_gamma(model, target: float, solver_kw: dict, lo: float = 0.0,
 
 
 def _gamma_i(model, K, count: int, seed: int, with_brl: bool) -> dict[str, Any]:
+    """Realization bounds at kappa = 1: the exact norm of each realization (the tight
+    bound; ``min``, ``max``, ``mean``, ``relative_spread``) and, ``with_brl``, the BRL SDP's
+    bound of each beside (``brl``: its solver accuracy shows where the gain is large)."""
     from hinfwalk.analysis.realizations import realization_study
 
     st = realization_study(model, K, 1.0, count, seed, ("CLARABEL", "CVXOPT"),
                            with_brl=with_brl)
-    key = "gamma_brl_stats" if with_brl else "hinf_norm_stats"
-    s = st[key]
-    return {"min": s["min"], "max": s["max"], "mean": s["mean"], "count": st["count"],
-            "n_unstable": st["n_unstable"], "bound": "BRL" if with_brl else "exact norm",
-            "relative_spread": (s["max"] - s["min"]) / s["mean"] if s["mean"] else math.nan}
+    s = st["hinf_norm_stats"]
+    out = {"min": s["min"], "max": s["max"], "mean": s["mean"], "count": st["count"],
+           "n_unstable": st["n_unstable"], "bound": "exact norm",
+           "relative_spread": (s["max"] - s["min"]) / s["mean"] if s["mean"] else math.nan}
+    if with_brl:
+        b = st["gamma_brl_stats"]
+        out["brl"] = {"min": b["min"], "max": b["max"], "mean": b["mean"],
+                      "failures": len(st["brl_failures"])}
+    return out
 
 
 def _observer_authors(model, l: int, search: int, say, quick: bool = False) -> dict[str, Any]:
@@ -542,7 +549,9 @@ def comparison_rows(sec: dict[str, Any]) -> list[dict[str, Any]]:
         add(f"gamma_i over realizations, kappa = 1 ({which})", "[0.02167, 0.02178], "
             "gamma / mean 4.24, spread 0.5 %",
             f"[{_f(gi['min'], 4)}, {_f(gi['max'], 4)}], gamma / mean {_f(ratio)}, spread "
-            f"{_f(100 * gi['relative_spread'], 2)} % ({gi['bound']}, {gi['count']})",
+            f"{_f(100 * gi['relative_spread'], 2)} % ({gi['bound']}, {gi['count']})"
+            + (f"; BRL bounds [{_f(gi['brl']['min'], 4)}, {_f(gi['brl']['max'], 4)}]"
+               if gi.get("brl") else ""),
             "see the realizations section",
             bool(gi["min"] <= PAPER_GAMMA_I[1] and gi["max"] >= PAPER_GAMMA_I[0]),
             f"mean gamma_i {_f(gi['mean'] / paper_mean)}x the paper's, relative spread "
