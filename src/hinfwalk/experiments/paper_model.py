@@ -365,9 +365,9 @@ def paper_model_section(settings, derived: dict[str, Any] | None = None,
         lmi["K_rel_diff_riccati"] = float(np.linalg.norm(lmi["K"] - K_r) / np.linalg.norm(K_r))
     lmi["K"] = None if lmi["K"] is None else np.asarray(lmi["K"]).tolist()
     out["clqr_lmi"] = lmi
-    obs = {"l8": _observer_authors(m, 8, 3 if quick else 10, say, quick)}
+    obs = {"l8": _observer_authors(m, 8, 3 if quick else 8, say, quick)}
     if not quick:
-        obs["l10"] = _observer_authors(m, 10, 10, say)
+        obs["l10"] = _observer_authors(m, 10, 8, say)
     out["observer_authors"] = {k: {kk: vv for kk, vv in v.items() if kk != "T"}
                                for k, v in obs.items()}
     out["notebook"] = _notebook_point()
@@ -400,7 +400,7 @@ def paper_model_section(settings, derived: dict[str, Any] | None = None,
         rob["default"] = {"gamma": float(ctrls["robust"].gamma),
                           "gamma_i": _gamma_i(m, ctrls["robust"].K,
                                               20 if quick else settings.realizations,
-                                              seed, with_brl=not quick)}
+                                              seed, with_brl=False)}
     mt = _alpha_for_gamma(m, PAPER_ROBUST_GAMMA, solver_kw, steps=6 if quick else 14)
     if mt.get("available"):
         cm = mt.pop("controller")
@@ -438,7 +438,7 @@ def paper_model_section(settings, derived: dict[str, Any] | None = None,
                       None)
         if dm is not None and not quick and dm.N is not None:
             try:
-                dob = _observer_authors(dm, 8, 6, say)
+                dob = _observer_authors(dm, 8, 3, say, quick=True)  # a beside comparison
                 der["observer_authors"] = {k: v for k, v in dob.items() if k != "T"}
             except HinfwalkError as exc:
                 der["observer_authors"] = {"available": False, "error": str(exc)[:200]}
