@@ -196,7 +196,7 @@ def _alpha_for_gamma(model, target: float, solver_kw: dict, lo: float = 0.0,
 def _gamma_i(model, K, count: int, seed: int, with_brl: bool) -> dict[str, Any]:
     """Realization bounds at kappa = 1: the exact norm of each realization (the tight
     bound; ``min``, ``max``, ``mean``, ``relative_spread``) and, ``with_brl``, the BRL SDP's
-    bound of each beside (``brl``: its solver accuracy shows where the gain is large)."""
+    bound of each beside (``brl``, the paper's route; equal up to the solver's accuracy)."""
     from hinfwalk.analysis.realizations import realization_study
 
     st = realization_study(model, K, 1.0, count, seed, ("CLARABEL", "CVXOPT"),
