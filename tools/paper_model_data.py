@@ -124,6 +124,19 @@ def main(path: str) -> None:
         "l": 10,
     }
     (DATA / "authors_observer_notebook.json").write_text(json.dumps(obs, indent=1) + "\n")
+    # scipy's basis depends on the machine's LAPACK: check that the one written is the
+    # notebook's (its printed gains give its printed eigenvalues)
+    sys.path.insert(0, str(ROOT / "src"))
+    from hinfwalk.design.observer_authors import _record, basis_residual
+    from hinfwalk.model.paper import _load
+
+    _load.cache_clear()
+    _record.cache_clear()
+    res = basis_residual(N, R)
+    if res > 1e-5:
+        raise SystemExit(f"this machine's null_space / orth give another basis (residual "
+                         f"{res:.3g}): reorder R's pairs (R_ORDER) or N until it is ~1e-7")
+    print(f"basis residual {res:.2e}: the notebook's basis")
 
 
 if __name__ == "__main__":
