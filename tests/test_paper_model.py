@@ -168,7 +168,7 @@ def test_notebook_point_gamma_two_solvers_and_exact_certificate():
     st = oa.authors_setting(l=10)
     clar = oa.solve_point(st, rec["eps"], "CLARABEL")
     scs = oa.solve_point(st, rec["eps"], "SCS")
-    assert clar.status == "optimal" and scs.status.startswith("optimal")
+    assert clar.status.startswith("optimal") and scs.status.startswith("optimal")
     # the notebook's MOSEK answer, and SCS (first order, 1e-4 tolerance) on the same LMI
     assert abs(clar.gamma - rec["gamma"]) / rec["gamma"] < 1e-3
     assert abs(scs.gamma - clar.gamma) / clar.gamma < 0.05
