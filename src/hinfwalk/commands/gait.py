@@ -25,7 +25,7 @@ def _figure(g, path: Path) -> None:
     ax[0].set_title(f"{g.robot} {g.gait}: stance (filled), {g.speed:g} m/s, period {g.period:g} s")
     ax[1].set_ylabel("normal force [N]")
     ax[1].legend(ncol=4, fontsize=8)
-    ax[2].plot(g.t, np.abs(g.u).max(axis=1) / 1.0)
+    ax[2].plot(g.t, np.abs(g.u).max(axis=1))
     ax[2].set_ylabel("max |u| [N m]")
     ax[2].set_xlabel("t [s]")
     fig.tight_layout()

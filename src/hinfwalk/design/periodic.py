@@ -466,6 +466,7 @@ def lifted_system(plant: PeriodicPlant, K: list):
 
 
 def check_method(method: str) -> None:
+    """Raise :class:`InputError` for a method the periodic design does not offer."""
     if method not in ("clqr", "hinf"):
         raise InputError(
             f"--gait supports --method clqr or hinf (got {method!r}); the robust periodic "
