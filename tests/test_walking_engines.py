@@ -40,15 +40,12 @@ def _one_blas_thread():
 def designs():
     """A 500 Hz trot (250 knots) with its periodic DLQR gains, on the active states alone
     and with the feet's errors (``design_law``: the design without the files)."""
-    from hinfwalk.design import periodic as per
-
     g = generate_gait("go2", "trot", rate=500.0)
     robot, _ = gait_robot("go2")
     lim = np.asarray(robot.model.effortLimit[-robot.nu:], dtype=float)
     lin = linearize_gait(g, robot)
-    plant = per.periodic_plant(lin)
-    laws = {m: P.design_law(g, m, lin=lin, plant=plant, torque_limit=lim)
-            for m in ("clqr", "clqr-feet")}
+    laws = {m: P.design_law(g, m, lin=lin, torque_limit=lim)
+            for m in ("clqr", "clqr-feedback")}
     return laws, g, robot
 
 
@@ -167,7 +164,7 @@ def test_nonlinear_engine_against_the_linear_periodic_loop(case):
 @pytest.mark.parametrize("engine", ["nonlinear", "mujoco"])
 def test_feedforward_falls_and_dlqr_walks(designs, engine):
     laws, g, robot = designs
-    law = laws["clqr-feet"]
+    law = laws["clqr-feedback"]
     sim = P.simulate_periodic_nonlinear if engine == "nonlinear" else P.simulate_periodic_mujoco
     ff = sim(law.feedforward_only(), robot, duration=3.0, speed=g.speed, mu=g.mu)
     assert ff.metrics["fell"] and ff.metrics["time_to_fall_s"] < 3.0
@@ -232,14 +229,14 @@ def test_terrain_heights_at_the_footholds(case):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("method", ["clqr-feet", "hinf-feet"])
+@pytest.mark.parametrize("method", ["clqr", "hinf"])
 def test_walks_ten_seconds_in_both_engines(tmp_path, method):
     """10 s of walk in both engines through the CLI (about 60 s per method on 2 cores)."""
     from hinfwalk.cli import main
 
     save_gait(generate_gait("go2", "trot", rate=500.0), tmp_path / "g")
     assert main(["design", "--gait", str(tmp_path / "g"), "--method", method,
-                 "--out", str(tmp_path / "c")]) == 0
+                 "--static-states", "feedback", "--out", str(tmp_path / "c")]) == 0
     for engine in ("nonlinear", "mujoco"):
         out = tmp_path / engine
         assert main(["simulate", "--controller", str(tmp_path / "c"), "--engine", engine,

@@ -28,7 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
     m = sub.add_parser("model", help="build a constrained linear model (model.json)")
     m.add_argument(
         "robot",
-        help="built-in robot name (flat-quadruped, go2, solo12, anymal, talos, ...) or 'urdf'",
+        help="built-in robot name (flat-quadruped, flat-quadruped-paper: the authors' matrices, "
+        "go2, solo12, anymal, talos, ...) or 'urdf'",
     )
     m.add_argument("path", nargs="?", help="URDF file (with robot 'urdf')")
     m.add_argument("--contacts", nargs="+", metavar="FRAME", help="contact frames (URDF)")
@@ -62,10 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--model", help="model.json (or built-in robot name); or --gait")
     d.add_argument("--gait", help="a gait folder written by 'hinfwalk gait': periodic gains "
                    "along it (--method clqr or hinf), written with gains.npz")
-    d.add_argument("--method", default="robust", choices=["hinf", "robust", "clqr", "observer",
-                                                            "clqr-feet", "hinf-feet"],
-                   help="with --gait: clqr, hinf, or clqr-feet / hinf-feet (the stance feet's "
-                        "errors fed back too: docs/walking.md, re-planned footholds)")
+    d.add_argument("--static-states", choices=["exogenous", "feedback"], default="exogenous",
+                   help="with --gait: the stance feet's errors as a disturbance (the paper's "
+                   "split), or measured, fed back, with terrain at touchdown as disturbance")
+    d.add_argument("--method", default="robust", choices=["hinf", "robust", "clqr", "observer"])
     d.add_argument("--alpha", type=float)
     d.add_argument("--beta", type=float)
     d.add_argument("--solver", default=None,
@@ -126,8 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--feedforward", action="store_true",
                    help="periodic controllers: the reference torques alone, no feedback")
     s.add_argument("--no-replan", action="store_true",
-                   help="periodic controllers: keep the reference's footholds (no shift by the "
-                        "measured feet's common error)")
+                   help="periodic controllers without static-state feedback: keep the "
+                        "reference's footholds (no shift by the measured feet's common error)")
     s.add_argument("--out", required=True)
 
     a = sub.add_parser("analyze", help="worst-case gain and stability margin (analysis.json)")
@@ -198,7 +199,7 @@ def _schedule_parser(sub, design_parser: argparse.ArgumentParser) -> None:
     shared = []
     for action in design_parser._actions:  # every design option, also those added later
         own = any(o in g._option_string_actions for o in action.option_strings)
-        if action.dest not in ("help", "model", "out", "gait") and not own:
+        if action.dest not in ("help", "model", "out", "gait", "static_states") and not own:
             g._add_action(action)
             shared.append(action.dest)
     g.set_defaults(design_options=shared)

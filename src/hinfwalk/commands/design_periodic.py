@@ -2,7 +2,8 @@
 
 Writes ``DIR/controller.json`` (the usual keys, with ``K`` and the closed loop of the
 first knot's phase, plus ``"periodic"`` and ``certificate.periodic``) and ``DIR/gains.npz``
-(per knot: ``K`` on the active states, ``K_u`` on the held torque, the bases ``N``/``M``
+(per knot: ``K`` on the active states, ``K_u`` on the held torque, ``K_rho`` on the
+static states (zero unless ``--static-states feedback``), the bases ``N``/``M``
 of ``dx = N r + M rho``, and the reference ``t, q, v, u``). The law, one sample late:
 ``u[k+1] = u_ref[k+1] + K_k r[k] + K_u,k (u[k] - u_ref[k])``.
 """
@@ -35,8 +36,7 @@ def run_periodic(args) -> int:
     """Periodic gains along the gait ``args.gait`` (one BLAS thread: the matrices are small)."""
     from threadpoolctl import threadpool_limits
 
-    if args.method not in ("clqr-feet", "hinf-feet"):
-        per.check_method(args.method)
+    per.check_method(args.method)
     with threadpool_limits(limits=1, user_api="blas"):
         return _run(args)
 
@@ -47,46 +47,22 @@ def _run(args) -> int:
     _progress.say(f"design: linearizing the {g.gait} at {g.knots} knots")
     lin = linearize_gait(g)
     t_lin = time.perf_counter() - t0
-    plant = per.periodic_plant(lin)
+    static = getattr(args, "static_states", None) or "exogenous"
+    plant = per.periodic_plant(lin, static=static)
     t1 = time.perf_counter()
-    K_rho = None
     if args.method == "clqr":
         P, K, sweeps = per.periodic_dlqr(plant)
         info = {"sweeps": sweeps}
         gamma = math.nan
-    elif args.method in ("clqr-feet", "hinf-feet"):
-        from hinfwalk.design import periodic_feet as pf
-
-        if args.method == "clqr-feet":
-            P, Ka, sweeps = pf.periodic_dlqr_feet(plant)
-            info = {"sweeps": sweeps}
-        else:
-            _, Ka, P, info = pf.periodic_hinf_feet(plant, progress=_progress.say)
-        K = [Kk[:, : plant.dim(k)] for k, Kk in enumerate(Ka)]
-        K_rho = [Kk[:, plant.dim(k):] for k, Kk in enumerate(Ka)]
-        P = [Pk[: plant.dim(k), : plant.dim(k)] for k, Pk in enumerate(P)]
-        norm, lower = pf.feet_lifted_norm(plant, Ka)
-        info.update(feet_floquet_radius=pf.feet_floquet_radius(plant, Ka),
-                    feet_lifted_hinf_norm=norm, feet_lifted_hinf_norm_lower=lower)
-        gamma = norm
     else:
         gamma, K, P, info = per.periodic_hinf(plant, progress=_progress.say)
     t_syn = time.perf_counter() - t1
-    cert = per.periodic_certificate(plant, K)
-    if K_rho is not None:  # the loop with the feet's errors as states, under K and K_rho
-        cert["floquet_radius_with_static_states"] = info["feet_floquet_radius"]
-        cert["feet_lifted_hinf_norm"] = info["feet_lifted_hinf_norm"]
-        cert["lifted_hinf_norm_is"] = "rho -> z with rho exogenous and K_rho off"
-        cert["feet_lifted_hinf_norm_is"] = ("feet-error perturbation -> z with the feet's "
-                                            "errors as states under K and K_rho")
+    cert = per.periodic_certificate(plant, K, gamma_hint=None if args.method == "clqr" else gamma)
     if args.method == "clqr":
         gamma = cert["lifted_hinf_norm"]  # as for CLQR at a pose: gamma is the exact norm
     cert["gamma"] = float(gamma)
     valid = cert["stable"] and (
         cert["lifted_hinf_norm_lower"] <= gamma * (1 + cert["lifted_hinf_norm_rtol"]))
-    if K_rho is not None:
-        valid = bool(info["feet_floquet_radius"] < 1
-                     and info["feet_lifted_hinf_norm_lower"] <= gamma)
     if not cert["stable"]:
         raise CertificateError(
             f"the periodic {args.method} gains do not stabilize the loop (Floquet radius "
@@ -100,11 +76,11 @@ def _run(args) -> int:
     np.savez(
         out / "gains.npz",
         K=_pad([Kk[:, : n[k]] for k, Kk in enumerate(K)], plant.nu, nmax),
-        K_u=np.array([Kk[:, n[k]:] for k, Kk in enumerate(K)]),
+        K_u=np.array([Kk[:, n[k]:n[k] + plant.nu] for k, Kk in enumerate(K)]),
+        K_rho=_pad([Kk[:, n[k] + plant.nu:] for k, Kk in enumerate(K)], plant.nu, mmax),
         N=_pad(lin.N, lin.N[0].shape[0], nmax), M=_pad(lin.M, lin.M[0].shape[0], mmax),
         n_active=n, n_static=lin.n_static, touchdown=lin.touchdown,
         t=g.t, q=g.q, v=g.v, u=g.u, P0=P[0],
-        **({} if K_rho is None else {"K_rho": _pad(K_rho, plant.nu, mmax)}),
     )
     Phi = per.closed_loop_maps(plant, K)
     mono = per.monodromy(Phi)
@@ -125,7 +101,9 @@ def _run(args) -> int:
             n_variables=0, tried=["periodic Riccati sweeps"],
         ),
         model_name=f"{g.robot} {g.gait} (periodic)",
-        options={"Q": per.Q_WEIGHT, "R": per.R_WEIGHT, "gait": str(Path(args.gait))},
+        options={"Q": per.Q_WEIGHT, "R": per.R_WEIGHT, "gait": str(Path(args.gait)),
+                 "static_states": static,
+                 "Q_static": per.Q_STATIC if static == "feedback" else None},
         extra={"linearization_s": t_lin, "synthesis": info,
                "closed_loop_is": "the monodromy over one period, from knot 0"},
     )
@@ -133,7 +111,9 @@ def _run(args) -> int:
     data["periodic"] = {
         "rate_hz": g.rate, "period_s": g.period, "knots": N, "gains": "gains.npz",
         "gait": str(Path(args.gait).resolve()),
-        "law": "u[k+1] = u_ref[k+1] + K_k r[k] + K_u,k (u[k] - u_ref[k]), r = N_k^T dx",
+        "law": "u[k+1] = u_ref[k+1] + K_k r[k] + K_u,k (u[k] - u_ref[k]) (+ K_rho,k rho[k] "
+               "with --static-states feedback), r = N_k^T dx, rho = stance feet's errors",
+        "static_states": static,
     }
     p = write_atomic(out / "controller.json", dumps(data))
     print(

@@ -165,7 +165,8 @@ def _walking(results: dict, quick: bool, skip: tuple[str, ...], say):
     t0 = time.perf_counter()
     work = Path(tempfile.mkdtemp(prefix="hinfwalk-walking-"))
     try:
-        kw = ({"duration": 2.0, "seeds": 1, "methods": ("hinf-feet", "clqr-feet", "feedforward"),
+        kw = ({"duration": 2.0, "seeds": 1, "methods": ("hinf-feedback", "clqr-feedback",
+                                                           "feedforward"),
                "scenarios": ("walk", "terrain")} if quick else {"duration": 10.0, "seeds": 5})
         res = walking.walking_comparison(work, progress=say, **kw)
         walking.floquet(res)

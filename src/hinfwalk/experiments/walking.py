@@ -2,11 +2,13 @@
 
 Methods on the same loop (the gait's rate, one sample of delay, the URDF's torque
 limits): periodic H-infinity and periodic DLQR with the stance feet's errors fed back
-(``hinf-feet``, ``clqr-feet``: ``docs/walking.md``, section *Re-planned footholds*), the
-same two on the active states alone (``hinf``, ``clqr``) and the reference torques
-alone (``feedforward``, the negative control). The robust periodic design (per-knot
-uncertainty) does not exist yet, and Crocoddyl is not installable beside this
-project's example-robot-data (``docs/walking.md``), so neither is compared.
+(``hinf-feedback``, ``clqr-feedback``: ``hinfwalk design --gait --static-states
+feedback``), the same two with the static states exogenous (``hinf``, ``clqr``: the
+engines then shift the reference by the feet's common error, ``docs/walking.md``) and
+the reference torques alone (``feedforward``, the negative control). The robust
+periodic design (per-knot uncertainty) does not exist yet, and Crocoddyl is not
+installable beside this project's example-robot-data (``docs/walking.md``), so neither
+is compared.
 
 Seeds change the push phases and directions and the terrain; ``walk``, ``mismatch`` and
 ``slip`` are deterministic and run once per method and engine.
@@ -22,7 +24,7 @@ import numpy as np
 __all__ = ["METHODS", "SCENARIOS", "walking_comparison", "plot_walking", "claims", "table",
            "floquet", "summary", "write_markdown"]
 
-METHODS = ("hinf-feet", "clqr-feet", "hinf", "clqr", "feedforward")
+METHODS = ("hinf-feedback", "clqr-feedback", "hinf", "clqr", "feedforward")
 SCENARIOS = ("walk", "push", "mismatch", "terrain", "slip")
 SEEDED = ("push", "terrain")
 ENGINES = ("nonlinear", "mujoco")
@@ -42,7 +44,6 @@ def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: flo
     (``_traces``: base forward speed and height over time of seed 0 in ``push`` and
     ``terrain``, and the positions of one run for the strip).
     """
-    from hinfwalk.design import periodic as per
     from hinfwalk.gait import generate_gait, save_gait
     from hinfwalk.gait.linear import linearize_gait
     from hinfwalk.gait.reference import gait_robot
@@ -60,12 +61,11 @@ def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: flo
     laws, ctrl = {}, {}
     say(f"walking: linearizing the trot at {g.knots} knots")
     lin = linearize_gait(g, robot)
-    plant = per.periodic_plant(lin)
     for m in methods:
         if m == "feedforward":
             continue
         say(f"walking: designing {m}")
-        laws[m] = P.design_law(g, m, lin=lin, plant=plant, torque_limit=lim)
+        laws[m] = P.design_law(g, m, lin=lin, torque_limit=lim)
         ctrl[m] = {k: v for k, v in laws[m].certificate["extra"]["periodic"].items()
                    if isinstance(v, float | int | bool)}
     if "feedforward" in methods:
@@ -100,7 +100,7 @@ def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: flo
                          "duration_s": duration, "seeds": seeds, "methods": list(methods),
                          "scenarios": list(scenarios), "engines": list(engines),
                          "wall_s": time.perf_counter() - t0},
-            "_traces": traces, "_laws": laws, "_robot": robot, "_plant": plant}
+            "_traces": traces, "_laws": laws, "_robot": robot, "_lin": lin}
 
 
 def _mean(rows, key):
@@ -137,7 +137,7 @@ def claims(res: dict) -> list[dict]:
 
     out = []
     for eng in res["settings"]["engines"]:
-        for a, b in (("hinf-feet", "clqr-feet"), ("hinf", "clqr")):
+        for a, b in (("hinf-feedback", "clqr-feedback"), ("hinf", "clqr")):
             falls_a = sum(cell(sc, eng, a)["falls"] for sc in res["settings"]["scenarios"]
                           if cell(sc, eng, a))
             falls_b = sum(cell(sc, eng, b)["falls"] for sc in res["settings"]["scenarios"]
@@ -230,12 +230,11 @@ def plot_walking(res: dict, folder: Path) -> dict[str, str]:
 
 
 def floquet(res: dict) -> None:
-    """The multipliers of each designed loop with the feet's errors as states."""
+    """The multipliers of each designed loop with the feet's errors as states (the plant
+    of ``--static-states feedback``; zero gains on them for the exogenous designs)."""
     from hinfwalk.design import periodic as per
-    from hinfwalk.design.periodic_feet import foothold_plant
 
-    plant = res["_plant"]
-    ap = foothold_plant(plant)
+    plant = per.periodic_plant(res["_lin"], static="feedback")
     out = {}
     for m, law in res["_laws"].items():
         if m == "feedforward":
@@ -243,10 +242,10 @@ def floquet(res: dict) -> None:
         K = []
         for k in range(law.knots):
             n = int(law.n_active[k])
-            ms = ap.F[k].shape[1] - n - plant.nu
-            Kr = (law.K_rho[k][:, :ms] if law.K_rho is not None else np.zeros((plant.nu, ms)))
+            ms = plant.F[k].shape[1] - n - plant.nu
+            Kr = law.K_rho[k][:, :ms] if law.K_rho is not None else np.zeros((plant.nu, ms))
             K.append(np.hstack([law.K[k][:, :n], law.K_u[k], Kr]))
-        mono = per.monodromy(per.closed_loop_maps(ap, K))
+        mono = per.monodromy(per.closed_loop_maps(plant, K))
         out[m] = {"floquet": np.linalg.eigvals(mono)}
     res["_laws_mono"] = out
 

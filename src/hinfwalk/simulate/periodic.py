@@ -174,7 +174,7 @@ class _Clock:
     def __init__(self, law: PeriodicLaw, robot, replan: bool = True) -> None:
         self.law, self.robot, self.model = law, robot, robot.model
         self.u_held = law.clip(law.u[0].copy())
-        self.feet_law = law.K_rho is not None
+        self.feet_law = law.K_rho is not None and bool(np.any(law.K_rho))
         self.replan = replan and not self.feet_law  # a law on rho corrects the feet itself
         self.ref_feet = np.array([robot.contact_positions(qk) for qk in law.q]) \
             if (self.replan or self.feet_law) else None
@@ -251,60 +251,53 @@ def load_periodic(controller: str | Path, *, torque_limit=None) -> tuple[Periodi
         rate=float(per["rate_hz"]), torque_limit=torque_limit,
         method=f"periodic {data.get('method', '')}".strip(),
         certificate=data.get("certificate", {}),
-        K_rho=z["K_rho"] if "K_rho" in z.files else None,
+        K_rho=z["K_rho"] if "K_rho" in z.files and np.any(z["K_rho"]) else None,
     )
     return law, g
 
 
-def design_law(g, method: str, *, lin=None, plant=None, torque_limit=None) -> PeriodicLaw:
+def design_law(g, method: str, *, lin=None, torque_limit=None) -> PeriodicLaw:
     """The :class:`PeriodicLaw` of a periodic design along gait ``g`` in memory (what
     ``hinfwalk design --gait`` writes, without the files): ``method`` one of ``clqr``,
-    ``hinf``, ``clqr-feet``, ``hinf-feet``. ``lin`` / ``plant``: the gait's linearization
-    and periodic plant, when already computed. ``certificate['extra']['periodic']`` holds
-    the Floquet radii and lifted norms."""
+    ``hinf`` (the static states exogenous) or ``clqr-feedback``, ``hinf-feedback``
+    (``--static-states feedback``: the stance feet's errors fed back). ``lin``: the gait's
+    linearization when already computed. ``certificate['extra']['periodic']`` holds the
+    Floquet radii and the lifted norm."""
     from hinfwalk.design import periodic as per
-    from hinfwalk.design import periodic_feet as pf
     from hinfwalk.gait.linear import linearize_gait
 
+    base, _, static = method.partition("-")
+    static = static or "exogenous"
+    if base not in ("clqr", "hinf") or static not in ("exogenous", "feedback"):
+        raise InputError(f"unknown periodic method {method!r} (clqr, hinf, clqr-feedback, "
+                         "hinf-feedback)")
     if lin is None:
         lin = linearize_gait(g)
-    plant = per.periodic_plant(lin) if plant is None else plant
-    K_rho = None
-    if method == "clqr":
+    plant = per.periodic_plant(lin, static=static)
+    if base == "clqr":
         _, K, _ = per.periodic_dlqr(plant)
-    elif method == "hinf":
-        _, K, _, _ = per.periodic_hinf(plant)
-    elif method in ("clqr-feet", "hinf-feet"):
-        Ka = (pf.periodic_dlqr_feet(plant)[1] if method == "clqr-feet"
-              else pf.periodic_hinf_feet(plant)[1])
-        K = [Kk[:, : plant.dim(k)] for k, Kk in enumerate(Ka)]
-        K_rho = [Kk[:, plant.dim(k):] for k, Kk in enumerate(Ka)]
+        gamma = None
     else:
-        raise InputError(f"unknown periodic method {method!r}")
-    cert = per.periodic_certificate(plant, K)
-    if K_rho is not None:
-        cert["floquet_radius_with_static_states"] = pf.feet_floquet_radius(plant, Ka)
-        cert["feet_lifted_hinf_norm"] = pf.feet_lifted_norm(plant, Ka)[0]
+        gamma, K, _, _ = per.periodic_hinf(plant)
+    cert = per.periodic_certificate(plant, K, gamma_hint=gamma)
+    cert["gamma"] = float(cert["lifted_hinf_norm"] if gamma is None else gamma)
     n = lin.n_active
-    nmax = int(n.max())
+    nu = plant.nu
     N_ = len(K)
-    Kp = np.zeros((N_, plant.nu, nmax))
+    nmax, mmax = int(n.max()), int(lin.n_static.max())
+    Kp, Kr = np.zeros((N_, nu, nmax)), np.zeros((N_, nu, mmax))
     Np = np.zeros((N_, lin.N[0].shape[0], nmax))
     for k in range(N_):
         Kp[k, :, : n[k]] = K[k][:, : n[k]]
+        rest = K[k][:, n[k] + nu:]
+        Kr[k, :, : rest.shape[1]] = rest
         Np[k, :, : n[k]] = lin.N[k]
-    Kr = None
-    if K_rho is not None:
-        mmax = max(x.shape[1] for x in K_rho)
-        Kr = np.zeros((N_, plant.nu, mmax))
-        for k, x in enumerate(K_rho):
-            Kr[k, :, : x.shape[1]] = x
     return PeriodicLaw(
-        K=Kp, K_u=np.array([K[k][:, n[k]:] for k in range(N_)]), N=Np, n_active=n,
-        q=g.q, v=g.v, u=g.u, contact=g.contact,
+        K=Kp, K_u=np.array([K[k][:, n[k]: n[k] + nu] for k in range(N_)]), N=Np,
+        n_active=n, q=g.q, v=g.v, u=g.u, contact=g.contact,
         shift=np.asarray(g.q_end[:3] - g.q[0][:3], dtype=float), rate=float(g.rate),
         torque_limit=torque_limit, method=f"periodic {method}",
-        certificate={"extra": {"periodic": cert}}, K_rho=Kr,
+        certificate={"extra": {"periodic": cert}}, K_rho=Kr if static == "feedback" else None,
     )
 
 
