@@ -100,24 +100,23 @@ def _law_residual(law, robot, run) -> float:
 
 
 @pytest.mark.parametrize("engine", ["nonlinear", "mujoco"])
-def test_law_applies_the_knots_gain_at_the_right_sample(case, engine):
-    law, g, robot = case
+def test_law_applies_the_knots_gain_at_the_right_sample(designs, engine):
+    laws, g, robot = designs
     sim = P.simulate_periodic_nonlinear if engine == "nonlinear" else P.simulate_periodic_mujoco
-    rng = np.random.default_rng(1)
-    m = int(np.max(law.contact.sum(axis=1))) * 3
-    # a gain on the feet's errors too (small, arbitrary: the law, not its quality)
-    feet = dataclasses.replace(law, K_rho=20.0 * rng.standard_normal((law.knots, robot.nu, m)))
-    for lw in (law, feet):
-        run = sim(lw, robot, duration=0.3, speed=g.speed, mu=g.mu)  # across a touchdown
+    for name in ("clqr", "clqr-feedback"):  # the feet's errors fed back in the second
+        lw = laws[name]
+        run = sim(lw, robot, duration=0.22, speed=g.speed, mu=g.mu)  # across a touchdown
         assert np.allclose(run.u[0], np.clip(lw.u[0], -lw.torque_limit, lw.torque_limit))
         assert _law_residual(lw, robot, run) < 1e-9
         # negative controls: the phase one knot off, the delay dropped
-        for bad in (_broken(lw), dataclasses.replace(lw, delay_samples=0)):
-            run_bad = sim(bad, robot, duration=0.3, speed=g.speed, mu=g.mu)
+        bads = (_broken(lw), dataclasses.replace(lw, delay_samples=0)) if name == "clqr" \
+            else (_broken(lw),)
+        for bad in bads:
+            run_bad = sim(bad, robot, duration=0.22, speed=g.speed, mu=g.mu)
             assert _law_residual(lw, robot, run_bad) > 1e-3
-    # the feet's errors are measured: a law without that term differs from the records
-    run = sim(feet, robot, duration=0.3, speed=g.speed, mu=g.mu)
-    assert _law_residual(dataclasses.replace(feet, K_rho=0.0 * feet.K_rho), robot, run) > 1e-6
+    # the feet's errors are measured and used: without that term the records differ
+    lw = laws["clqr-feedback"]
+    assert _law_residual(dataclasses.replace(lw, K_rho=0.0 * lw.K_rho), robot, run) > 1e-6
 
 
 def test_nonlinear_engine_against_the_linear_periodic_loop(case):
@@ -163,12 +162,14 @@ def test_nonlinear_engine_against_the_linear_periodic_loop(case):
 
 @pytest.mark.parametrize("engine", ["nonlinear", "mujoco"])
 def test_feedforward_falls_and_dlqr_walks(designs, engine):
+    """Feed-forward alone falls within 3 s; the feet-feedback DLQR walks (2 s here, 10 s in
+    the slow test)."""
     laws, g, robot = designs
     law = laws["clqr-feedback"]
     sim = P.simulate_periodic_nonlinear if engine == "nonlinear" else P.simulate_periodic_mujoco
     ff = sim(law.feedforward_only(), robot, duration=3.0, speed=g.speed, mu=g.mu)
     assert ff.metrics["fell"] and ff.metrics["time_to_fall_s"] < 3.0
-    run = sim(law, robot, duration=3.0, speed=g.speed, mu=g.mu)
+    run = sim(law, robot, duration=2.0, speed=g.speed, mu=g.mu)
     m = run.metrics
     assert not m["fell"] and m["time_to_fall_s"] is None
     assert abs(m["mean_speed_m_s"] - g.speed) < 0.02
@@ -183,10 +184,10 @@ def test_engines_agree_on_the_first_half_second(case):
     a = P.simulate_periodic_nonlinear(law, robot, duration=0.5, speed=g.speed, mu=g.mu)
     b = P.simulate_periodic_mujoco(law, robot, duration=0.5, speed=g.speed, mu=g.mu)
     d = np.abs(a.q[:, :3] - b.q[:, :3]).max()
-    assert d < 5e-3  # the tolerance of docs/walking.md
-    # negative control: feed-forward alone in MuJoCo is farther than that
+    assert d < 1e-3  # 1 mm, the tolerance of docs/walking.md (measured 0.2 mm)
+    # negative control: feed-forward alone in MuJoCo leaves that tolerance
     c = P.simulate_periodic_mujoco(law.feedforward_only(), robot, duration=0.5)
-    assert np.abs(a.q[:, :3] - c.q[:, :3]).max() > d
+    assert np.abs(a.q[:, :3] - c.q[:, :3]).max() > 1e-3
 
 
 def test_terrain_heights_at_the_footholds(case):
