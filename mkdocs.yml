@@ -63,6 +63,7 @@ nav:
       - Sampled-data design: tutorials/sampled-data.md
       - Gain schedules and Dask: tutorials/schedules.md
   - Claims of the paper: claims.md
+  - Architecture: architecture.md
   - Derivations:
       - The constrained linear model: model.md
       - Design, LMIs and bounds: design.md
@@ -77,6 +78,7 @@ nav:
       - Tests and their independent routes: testing.md
   - API reference:
       - Overview: reference/index.md
+      - hinfwalk.lti: reference/lti.md
       - hinfwalk.model: reference/model.md
       - hinfwalk.design: reference/design.md
       - hinfwalk.analysis: reference/analysis.md

@@ -16,7 +16,10 @@ python-control's :class:`control.StateSpace` is what the rest of the field uses 
   the discrete loop with ``dt = 1 / rate_hz`` (see :func:`sampled_loop`).
 
 ``Controller.to_control()`` and ``ConstrainedLinearModel.to_control()`` are thin
-methods over these functions. python-control is imported only when a function runs.
+methods over these functions. The two converters of the open-loop model are stated
+beside the model (:mod:`hinfwalk.model.linear`) and re-exported here, so that this
+module sits above the model and below the designs. python-control is imported only
+when a function runs.
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ from typing import Any
 import numpy as np
 
 from hinfwalk.errors import InputError
-from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
+from hinfwalk.lti.statespace import python_control
+from hinfwalk.model.linear import ConstrainedLinearModel, from_control, model_to_control
 
 __all__ = [
     "controller_to_control",
@@ -41,160 +45,6 @@ __all__ = [
 
 def _labels(prefix: str, n: int) -> list[str]:
     return [f"{prefix}[{i}]" for i in range(n)]
-
-
-def _control():
-    try:
-        import control
-    except ImportError:  # pragma: no cover - control is a dependency
-        raise InputError(
-            "python-control is not installed: pip install control (it is a dependency of "
-            "hinfwalk; the installation looks incomplete)"
-        ) from None
-    return control
-
-
-def model_to_control(model: ConstrainedLinearModel):
-    """The open loop of model (9) as a python-control ``StateSpace``.
-
-    Parameters
-    ----------
-    model : ConstrainedLinearModel
-        ``r' = A_r r + B u + A_rho rho``, ``z = C r``.
-
-    Returns
-    -------
-    control.StateSpace
-        Continuous (``dt = 0``); ``A = A_r``, ``B = [B, A_rho]``, ``C = C``, ``D = 0``;
-        inputs ``u[0..m-1]`` then ``rho[0..s-1]``, outputs ``z[0..p-1]``, states
-        ``r[0..n-1]``; named after the model.
-
-    Examples
-    --------
-    >>> from hinfwalk.model.flat_quadruped import flat_quadruped_model
-    >>> sys = flat_quadruped_model().to_control()
-    >>> sys.ninputs, sys.noutputs, sys.nstates
-    (12, 6, 6)
-    """
-    control = _control()
-    if not isinstance(model, ConstrainedLinearModel):
-        raise InputError(
-            f"model_to_control needs a ConstrainedLinearModel; got {type(model).__name__}"
-        )
-    m, s, p, n = model.n_input, model.n_static, model.n_output, model.n_active
-    return control.ss(
-        np.array(model.A_r),
-        np.hstack([model.B, model.A_rho]),
-        np.array(model.C),
-        np.zeros((p, m + s)),
-        inputs=_labels("u", m) + _labels("rho", s),
-        outputs=_labels("z", p),
-        states=_labels("r", n),
-        name=model.name or "model",
-    )
-
-
-def _infer_n_input(labels: list[str]) -> int | None:
-    """``m`` if the labels are ``u[..]`` then ``rho[..]`` (as :func:`model_to_control` writes)."""
-    m = 0
-    while m < len(labels) and labels[m].startswith("u["):
-        m += 1
-    if 0 < m < len(labels) and all(lab.startswith("rho[") for lab in labels[m:]):
-        return m
-    return None
-
-
-def from_control(
-    sys: Any,
-    n_input: int | None = None,
-    *,
-    name: str | None = None,
-    uncertainty: Uncertainty | None = None,
-) -> ConstrainedLinearModel:
-    """A minimal model (9) from a continuous python-control ``StateSpace``.
-
-    The system's inputs are ``[u; rho]``: the first ``n_input`` columns of its ``B`` are
-    the model's ``B``, the others its ``A_rho``; its ``A`` is ``A_r`` and its ``C`` is ``C``.
-
-    Parameters
-    ----------
-    sys : control.StateSpace
-        Continuous-time (``dt = 0`` or unspecified) with ``D = 0`` (the model's output
-        ``z = C r`` has no feed-through).
-    n_input : int, optional
-        Number of actuated inputs ``m`` (``1 <= m < sys.ninputs``). May be left out when
-        the input names are ``u[..]`` followed by ``rho[..]``, as
-        :func:`model_to_control` writes them.
-    name : str, optional
-        Model name (default: the system's name).
-    uncertainty : Uncertainty, optional
-        Blocks ``M_i, N_i`` of (10) to attach.
-
-    Returns
-    -------
-    ConstrainedLinearModel
-        With only ``A_r``, ``B``, ``A_rho``, ``C`` (and ``uncertainty``): the minimal
-        ``model.json``. ``N``, ``N_perp``, ``x0``, ``u0`` are unknown to python-control.
-
-    Raises
-    ------
-    InputError
-        If ``sys`` is not a state-space system, is discrete-time, has ``D != 0``, or
-        ``n_input`` is missing or out of range.
-
-    Examples
-    --------
-    >>> import control
-    >>> from hinfwalk.model import from_control
-    >>> sys = control.ss([[0.0, 1.0], [-2.0, -0.1]], [[0.0, 0.0], [1.0, 0.5]],
-    ...                  [[1.0, 0.0], [0.0, 1.0]], 0)
-    >>> model = from_control(sys, n_input=1)
-    >>> model.dims
-    {'n_active': 2, 'n_input': 1, 'n_static': 1, 'n_output': 2}
-    """
-    control = _control()
-    if not isinstance(sys, control.StateSpace):
-        raise InputError(
-            f"from_control needs a control.StateSpace; got {type(sys).__name__} (convert a "
-            "transfer function with control.ss(sys) first, knowing that its states are then "
-            "a realization of python-control's choosing)"
-        )
-    if sys.dt not in (0, None):
-        raise InputError(
-            f"from_control needs a continuous-time system (dt = 0); this one has dt = {sys.dt}. "
-            "Model (9) is continuous: convert it with control.d2c or build it in continuous time"
-        )
-    A, B, C, D = (np.array(getattr(sys, k), dtype=float) for k in ("A", "B", "C", "D"))
-    if A.shape[0] == 0:
-        raise InputError("from_control: the system has no states; model (9) needs A_r (n x n)")
-    total = B.shape[1]
-    if n_input is None:
-        n_input = _infer_n_input(list(sys.input_labels))
-        if n_input is None:
-            raise InputError(
-                f"from_control: give n_input, the number of actuated inputs u among the "
-                f"system's {total} inputs [u; rho] (its input names are not u[..] then rho[..])"
-            )
-    if isinstance(n_input, bool) or int(n_input) != n_input or not 1 <= n_input < total:
-        raise InputError(
-            f"from_control: n_input must be an integer with 1 <= n_input < {total} (the inputs "
-            f"are [u; rho] and both parts are needed); got {n_input!r}"
-        )
-    n_input = int(n_input)
-    if np.any(D != 0):
-        raise InputError(
-            f"from_control: the system has a feed-through D (max |D| = {np.max(np.abs(D)):.3g}); "
-            "model (9) has z = C r with D = 0"
-        )
-    return ConstrainedLinearModel(
-        name=name if name is not None else (sys.name or "from-control"),
-        A_r=A,
-        B=B[:, :n_input],
-        A_rho=B[:, n_input:],
-        C=C,
-        uncertainty=uncertainty,
-        parameters={"source": "python-control"},
-    )
 
 
 def sampling_of(controller: Any) -> dict | None:
@@ -223,7 +73,7 @@ def sampled_loop(
     """The discrete closed loop ``rho -> z`` of a sampled-data law.
 
     Rate ``f = rate_hz``, period ``T = 1/f``; the plant and ``rho`` are discretized with a
-    zero-order hold (:func:`hinfwalk.analysis.sampled.discretize_zoh`). With one sample of
+    zero-order hold (:func:`hinfwalk.lti.sampled.discretize_zoh`). With one sample of
     delay the state is ``xi[k] = [r[k]; u[k]; q[k]]``, ``u[k]`` the torque held on
     ``[t_k, t_{k+1})``::
 
@@ -233,7 +83,8 @@ def sampled_loop(
         z[k]   = C r[k]
 
     Without ``K_u`` and integral action any whole number of delay samples is accepted
-    (:func:`hinfwalk.analysis.sampled.sampled_closed_loop`).
+    (:func:`hinfwalk.lti.sampled.sampled_closed_loop`, which assembles every sampled
+    loop through :func:`hinfwalk.lti.sampled.build_sampled_loop`).
 
     Parameters
     ----------
@@ -253,7 +104,7 @@ def sampled_loop(
         A missing or malformed entry (named), or ``K_u`` / integral action with a delay
         other than one sample.
     """
-    from hinfwalk.analysis.sampled import sampled_closed_loop
+    from hinfwalk.lti.sampled import sampled_closed_loop
 
     if "rate_hz" not in sampling:
         raise InputError("the 'sampling' entry needs 'rate_hz' (the control rate in Hz)")
@@ -273,16 +124,15 @@ def sampled_loop(
     if K_u.shape != (m, m):
         raise InputError(f"sampling.K_u has shape {K_u.shape}; expected ({m}, {m})")
     integral = sampling.get("integral")
-    Ad, Bd, Cd, Dd = sampled_closed_loop(model.A_r, model.B, model.A_rho, model.C, K, rate, d)
     if not np.any(K_u) and not integral:
-        return Ad, Bd, Cd, Dd
+        return sampled_closed_loop(model.A_r, model.B, model.A_rho, model.C, K, rate, d)
     if d != 1:
         raise InputError(
             f"sampling.delay_samples = {d}: a law with K_u or integral action is defined for "
             "one sample of delay (u[k+1] = K r[k] + K_u u[k] + ...)"
         )
-    Ad = Ad.copy()
-    Ad[n:n + m, n:n + m] = K_u  # u[k+1] = K r[k] + K_u u[k]
+    rows: list[int] = []
+    K_i = None
     if integral:
         if not isinstance(integral, Mapping) or "K_i" not in integral or "rows" not in integral:
             raise InputError("sampling.integral must be null or an object with 'K_i' and 'rows'")
@@ -293,16 +143,8 @@ def sampled_loop(
         K_i = np.asarray(integral["K_i"], dtype=float)
         if K_i.shape != (m, ni):
             raise InputError(f"sampling.integral.K_i has shape {K_i.shape}; expected ({m}, {ni})")
-        N0 = Ad.shape[0]
-        A2 = np.zeros((N0 + ni, N0 + ni))
-        A2[:N0, :N0] = Ad
-        A2[n:n + m, N0:] = K_i  # ... + K_i q[k]
-        A2[N0:, N0:] = np.eye(ni)  # q[k+1] = q[k] + T r[k][rows]
-        A2[N0 + np.arange(ni), rows] = 1.0 / rate
-        Bd = np.vstack([Bd, np.zeros((ni, Bd.shape[1]))])
-        Cd = np.hstack([Cd, np.zeros((Cd.shape[0], ni))])
-        Ad = A2
-    return Ad, Bd, Cd, Dd
+    return sampled_closed_loop(model.A_r, model.B, model.A_rho, model.C, K, rate, d, K_u=K_u,
+                               K_i=K_i, rows=rows)
 
 
 def controller_to_control(controller: Any, model: ConstrainedLinearModel | None = None):
@@ -333,7 +175,7 @@ def controller_to_control(controller: Any, model: ConstrainedLinearModel | None 
         A sampled-data controller without a stored loop and no ``model``, or one that
         does not fit the model.
     """
-    control = _control()
+    control = python_control()
     samp = sampling_of(controller)
     name = f"{getattr(controller, 'method', 'controller')}-closed-loop"
     if samp is None:

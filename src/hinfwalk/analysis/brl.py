@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
-from hinfwalk.analysis.norms import _balance_states, hinf_norm, is_hurwitz, validate_system
 from hinfwalk.errors import InaccurateSolutionError, InputError, SolverError
+from hinfwalk.lti.norms import balance_states, hinf_norm, is_hurwitz, validate_system
 
 __all__ = ["BrlResult", "brl_bound", "brl_lmi", "brl_margin"]
 
@@ -254,7 +254,7 @@ def brl_bound(
         T = np.eye(n)
         As, Bs, Cs, Ds, g0 = A, B, C, D, 1.0
     else:
-        t = _balance_states(A, B, C)
+        t = balance_states(A, B, C)
         A1 = A * (t[None, :] / t[:, None])
         r = math.sqrt(exact)
         B1 = (B / t[:, None]) / r

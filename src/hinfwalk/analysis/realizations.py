@@ -25,9 +25,9 @@ from typing import Any
 import numpy as np
 
 from hinfwalk.analysis.brl import brl_bound
-from hinfwalk.analysis.norms import _as_real_matrix, hinf_norm, max_real_eig
 from hinfwalk.design.types import StateSpace
 from hinfwalk.errors import HinfwalkError, InputError
+from hinfwalk.lti.norms import as_real_matrix, hinf_norm, max_real_eig
 from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
 
 __all__ = [
@@ -144,9 +144,9 @@ def perturbed_matrices(
     if unc is None:
         raise InputError("the model has no uncertainty blocks (M1..N3)")
     (r1, c1), (r2, c2), (r3, c3) = _f_shapes(unc)
-    F1 = _as_real_matrix(F1, "F1", (r1, c1))
-    F2 = _as_real_matrix(F2, "F2", (r2, c2))
-    F3 = _as_real_matrix(F3, "F3", (r3, c3))
+    F1 = as_real_matrix(F1, "F1", (r1, c1))
+    F2 = as_real_matrix(F2, "F2", (r2, c2))
+    F3 = as_real_matrix(F3, "F3", (r3, c3))
     return (
         model.A_r + unc.M1 @ F1 @ unc.N1,
         model.B + unc.M2 @ F2 @ unc.N2,
@@ -156,14 +156,14 @@ def perturbed_matrices(
 
 def closed_loop(A_r, B, A_rho, C, K) -> StateSpace:
     """The closed loop ``r' = (A_r + B K) r + A_rho rho``, ``z = C r`` as a StateSpace."""
-    A_r = _as_real_matrix(A_r, "A_r", (None, None))
+    A_r = as_real_matrix(A_r, "A_r", (None, None))
     n = A_r.shape[0]
     if A_r.shape[1] != n:
         raise InputError(f"argument 'A_r' must be square (n x n); got {A_r.shape}")
-    B = _as_real_matrix(B, "B", (n, None))
-    A_rho = _as_real_matrix(A_rho, "A_rho", (n, None))
-    C = _as_real_matrix(C, "C", (None, n))
-    K = _as_real_matrix(K, "K", (B.shape[1], n))
+    B = as_real_matrix(B, "B", (n, None))
+    A_rho = as_real_matrix(A_rho, "A_rho", (n, None))
+    C = as_real_matrix(C, "C", (None, n))
+    K = as_real_matrix(K, "K", (B.shape[1], n))
     return StateSpace(A_r + B @ K, A_rho.copy(), C.copy(), np.zeros((C.shape[0], A_rho.shape[1])))
 
 
@@ -226,7 +226,7 @@ def realization_study(
         ``hinf_norm_stats`` and ``gamma_brl_stats`` (min/max/mean/std/count over the
         finite values), ``n_unstable``, ``brl_failures`` (messages).
     """
-    K = _as_real_matrix(K, "K", (model.n_input, model.n_active))
+    K = as_real_matrix(K, "K", (model.n_input, model.n_active))
     reals = sample_realizations(
         model.uncertainty, kappa, count, seed, on_boundary=on_boundary, radial=radial
     )

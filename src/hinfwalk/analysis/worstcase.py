@@ -42,10 +42,10 @@ from typing import Any
 import numpy as np
 import scipy.optimize as sopt
 
-from hinfwalk.analysis.norms import _as_real_matrix, hinf_norm_batch, hinf_norm_peak
 from hinfwalk.analysis.realizations import sample_F
-from hinfwalk.analysis.sampled import discrete_hinf_norm_peak
 from hinfwalk.errors import InputError
+from hinfwalk.lti.norms import as_real_matrix, hinf_norm_batch, hinf_norm_peak
+from hinfwalk.lti.sampled import discrete_hinf_norm_peak
 
 __all__ = [
     "UncertainLoop",
@@ -142,7 +142,7 @@ def uncertain_loop(model, K) -> UncertainLoop:
     if unc is None:
         raise InputError("the model has no uncertainty blocks (M1..N3): nothing to analyse; "
                          "give a model.json with an 'uncertainty' entry")
-    K = _as_real_matrix(K, "K", (model.n_input, model.n_active))
+    K = as_real_matrix(K, "K", (model.n_input, model.n_active))
     n, s = model.n_active, model.A_rho.shape[1]
     k1, k2, k3 = unc.N1.shape[0], unc.N2.shape[0], unc.N3.shape[0]
     Cq = np.vstack([unc.N1, unc.N2 @ K, np.zeros((k3, n))])
@@ -170,16 +170,16 @@ def discrete_uncertain_loop(A, Bw, Bp, Cq, Cz, w_sizes: Sequence[int], q_sizes: 
     ``w`` channels held like the inputs, an approximation to first order in ``dt``);
     every analysis of this module then runs on the unit circle.
     """
-    A = _as_real_matrix(A, "A", (None, None))
+    A = as_real_matrix(A, "A", (None, None))
     n = A.shape[0]
-    Bw = _as_real_matrix(Bw, "Bw", (n, None))
-    Bp = _as_real_matrix(Bp, "Bp", (n, None))
-    Cq = _as_real_matrix(Cq, "Cq", (None, n))
-    Cz = _as_real_matrix(Cz, "Cz", (None, n))
+    Bw = as_real_matrix(Bw, "Bw", (n, None))
+    Bp = as_real_matrix(Bp, "Bp", (n, None))
+    Cq = as_real_matrix(Cq, "Cq", (None, n))
+    Cz = as_real_matrix(Cz, "Cz", (None, n))
     nw, np_, nq, nz = Bw.shape[1], Bp.shape[1], Cq.shape[0], Cz.shape[0]
 
     def z(X, r, c, name):
-        return np.zeros((r, c)) if X is None else _as_real_matrix(X, name, (r, c))
+        return np.zeros((r, c)) if X is None else as_real_matrix(X, name, (r, c))
 
     return _check_loop(UncertainLoop(
         A, Bw, Bp, Cq, Cz, z(Dqw, nq, nw, "Dqw"), z(Dqp, nq, np_, "Dqp"),
@@ -200,7 +200,7 @@ def _split(L: UncertainLoop, D: np.ndarray) -> list[np.ndarray]:
 
 def realization(L: UncertainLoop, Fs: Sequence[np.ndarray]):
     """``(A_F, B_F, C_F, D_F)`` of the loop closed by ``w = F q`` (rho -> z)."""
-    Fs = [_as_real_matrix(F, f"F{i + 1}", (a, b))
+    Fs = [as_real_matrix(F, f"F{i + 1}", (a, b))
           for i, (F, a, b) in enumerate(zip(Fs, L.w_sizes, L.q_sizes, strict=True))]
     Dl = _delta(L, Fs)
     Lf = np.linalg.solve(np.eye(Dl.shape[0]) - Dl @ L.Dqw, Dl)  # (I - F Dqw)^-1 F
@@ -359,9 +359,9 @@ def _young_lmi(L: UncertainLoop, kappa: float, P, gamma, eps, *, performance: bo
 
 def _state_scaling(L: UncertainLoop) -> np.ndarray:
     """A state similarity ``T`` making the nominal loop's Lyapunov/BRL variable ~ I."""
-    from hinfwalk.analysis.norms import _balance_states
+    from hinfwalk.lti.norms import balance_states
 
-    t = _balance_states(L.A, np.hstack([L.Bw, L.Bp]), np.vstack([L.Cq, L.Cz]))
+    t = balance_states(L.A, np.hstack([L.Bw, L.Bp]), np.vstack([L.Cq, L.Cz]))
     return np.diag(t)
 
 

@@ -18,8 +18,10 @@ from typing import Any
 import numpy as np
 
 from hinfwalk.design import certificate as cert_mod
+from hinfwalk.design.checks import check_stabilizable
+from hinfwalk.design.checks import positive as _positive
 from hinfwalk.design.types import Controller
-from hinfwalk.errors import InfeasibleError, InputError, NotStabilizableError
+from hinfwalk.errors import InfeasibleError, InputError
 from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
 
 __all__ = [
@@ -47,47 +49,6 @@ DEFAULT_DISCRETE_MAX_GAIN = 500.0
 #: Default bound on cond(P) of the hinf / robust designs (``max_cond=None`` removes it);
 #: see docs/design.md ("Numerics").
 DEFAULT_MAX_COND = 1e3
-
-
-def _positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        need = "non-negative" if allow_zero else "positive"
-        raise InputError(f"{name} must be a {need} finite number, got {value!r}")
-    return v
-
-
-def check_stabilizable(A: np.ndarray, B: np.ndarray, *, tol: float = 1e-9) -> None:
-    """PBH test on the modes with ``Re(lambda) >= 0``.
-
-    ``(A, B)`` is stabilizable iff ``rank [A - lambda I, B] = n`` for every eigenvalue
-    with non-negative real part. The rank is decided on the smallest singular value
-    relative to ``max(||A||, ||B||, 1)``.
-
-    Raises
-    ------
-    NotStabilizableError
-        Naming the unreachable mode.
-    """
-    A = np.asarray(A, dtype=float)
-    B = np.asarray(B, dtype=float)
-    n = A.shape[0]
-    scale = max(np.linalg.norm(A, 2), np.linalg.norm(B, 2) if B.size else 0.0, 1.0)
-    for lam in np.linalg.eigvals(A):
-        if lam.real < -1e-9 * scale:
-            continue
-        Mpbh = np.hstack([A - lam * np.eye(n), B.astype(complex)])
-        smin = np.linalg.svd(Mpbh, compute_uv=False)[-1]
-        if smin <= tol * scale:
-            raise NotStabilizableError(
-                f"(A_r, B) is not stabilizable: the mode lambda = {lam.real:.6g}"
-                f"{lam.imag:+.6g}j (Re >= 0) cannot be reached from the input (PBH: smallest "
-                f"singular value of [A_r - lambda I, B] is {smin:.3g}). No state feedback can "
-                "stabilize it: check B (actuated joints) and the pose of the model"
-            )
 
 
 def _as_model(model: Any) -> ConstrainedLinearModel:

@@ -5,7 +5,7 @@ closed loop built from the returned K,
 
 * ``max_real_eig``: the largest real part of its eigenvalues (must be < 0);
 * ``hinf_norm``: its exact H-infinity norm rho -> z (the quadratically convergent
-  level-set iteration of :mod:`hinfwalk.analysis.norms`);
+  level-set iteration of :mod:`hinfwalk.lti.norms`);
 * ``lmi_margin``: the largest eigenvalue of the synthesis LMI at the returned
   variables (informative: < 0 up to the solver's tolerance);
 * ``cond_P``: the condition number of the Lyapunov matrix;
@@ -44,36 +44,21 @@ DEFAULT_RTOL = 1e-5
 
 
 def max_real_eig(A: np.ndarray) -> float:
-    """Largest real part of the eigenvalues of ``A``."""
-    try:
-        from hinfwalk.analysis.norms import max_real_eig as _mre
+    """Largest real part of the eigenvalues of ``A`` (:func:`hinfwalk.lti.norms.max_real_eig`)."""
+    from hinfwalk.lti.norms import max_real_eig as _mre
 
-        return float(_mre(A))
-    except ImportError:
-        A = np.asarray(A, dtype=float)
-        return float(np.max(np.linalg.eigvals(A).real)) if A.size else -math.inf
+    return float(_mre(A))
 
 
 def hinf_norm(A, B, C, D=None, *, rtol: float = 1e-8) -> float:
     """Exact H-infinity norm of ``(A, B, C, D)``; ``inf`` when ``A`` is not Hurwitz.
 
-    Uses :func:`hinfwalk.analysis.norms.hinf_norm` (level-set iteration of Boyd &
-    Balakrishnan / Bruinsma & Steinbuch); falls back on python-control's ``linfnorm``
-    (Slycot) when that module is absent.
+    Uses :func:`hinfwalk.lti.norms.hinf_norm` (level-set iteration of Boyd &
+    Balakrishnan / Bruinsma & Steinbuch).
     """
-    try:
-        from hinfwalk.analysis.norms import hinf_norm as _hn
-    except ImportError:
-        _hn = None
-    if _hn is not None:
-        return float(_hn(A, B, C, D, rtol=rtol))
-    import control
+    from hinfwalk.lti.norms import hinf_norm as _hn
 
-    A = np.asarray(A, dtype=float)
-    if max_real_eig(A) >= 0:
-        return math.inf
-    D = np.zeros((np.shape(C)[0], np.shape(B)[1])) if D is None else D
-    return float(control.linfnorm(control.ss(A, B, C, D), tol=rtol)[0])
+    return float(_hn(A, B, C, D, rtol=rtol))
 
 
 def certify(
@@ -202,7 +187,7 @@ def robust_samples(
     Half the samples use rank-one ``F_i = kappa u v^T / ||u v^T||`` (extreme points of the
     ball), half scaled Gaussian matrices. Vectorized: the draws, the closed loops
     ``A_r + M1 F1 N1 + (B + M2 F2 N2) K`` and ``A_rho + M3 F3 N3`` are stacks, and their
-    norms come from one :func:`hinfwalk.analysis.norms.hinf_norm_batch` call.
+    norms come from one :func:`hinfwalk.lti.norms.hinf_norm_batch` call.
 
     Returns
     -------
@@ -210,7 +195,7 @@ def robust_samples(
         ``n``, ``kappa``, ``all_stable``, ``max_hinf_norm``, ``min_hinf_norm``
         (``inf`` when a sample is unstable; NaN for ``n = 0``).
     """
-    from hinfwalk.analysis.norms import hinf_norm_batch
+    from hinfwalk.lti.norms import hinf_norm_batch
 
     A_r, B, A_rho, C, K = (np.asarray(x, dtype=float) for x in (A_r, B, A_rho, C, K))
     if n <= 0:
@@ -236,16 +221,14 @@ def robust_samples(
 
 
 def sampled_check(A_r, B, A_rho, C, K, rate: float | None) -> dict[str, Any] | None:
-    """The sampled-data check of :mod:`hinfwalk.analysis.sampled` at ``rate`` Hz.
+    """The sampled-data check of :mod:`hinfwalk.lti.sampled` at ``rate`` Hz.
 
-    ``None`` when ``rate`` is ``None`` or that module is not available.
+    ``None`` when ``rate`` is ``None``.
     """
     if rate is None:
         return None
-    try:
-        from hinfwalk.analysis.sampled import sampled_certificate
-    except ImportError:
-        return None
+    from hinfwalk.lti.sampled import sampled_certificate
+
     try:
         return dict(sampled_certificate(A_r, B, A_rho, C, K, rate))
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:

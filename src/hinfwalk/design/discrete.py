@@ -36,7 +36,7 @@ evaluate the same description with numbers or CVXPY expressions, like
 
 The certificate is computed on the returned gain and the exactly discretized loop:
 Schur stability, the exact discrete H-infinity norm rho -> z
-(:func:`hinfwalk.analysis.sampled.discrete_hinf_norm`) and the LMI's margin; for the
+(:func:`hinfwalk.lti.sampled.discrete_hinf_norm`) and the LMI's margin; for the
 robust design also realizations of the uncertainty discretized exactly.
 """
 
@@ -51,13 +51,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
 
 from hinfwalk.design.problem import Lmi, Problem, torque_bound_specs
 from hinfwalk.design.scaling import Scaling
 from hinfwalk.design.sdp import SdpOutcome, solve_problem
 from hinfwalk.design.types import Certificate, Controller, SolverInfo, StateSpace
 from hinfwalk.errors import CertificateError, DesignError, InputError
+from hinfwalk.lti.sampled import build_sampled_loop, discrete_hinf_norm, phi1, spectral_radius
 
 __all__ = [
     "DEFAULT_RATE",
@@ -100,18 +100,6 @@ BOUND_SAFETY = 1e-5
 
 
 # ----------------------------------------------------------------------------- plant
-def phi1(A: np.ndarray, T: float) -> np.ndarray:
-    """``Phi_1(A T) = sum_k (A T)^k / (k+1)!``, so that ``e^{A T} = I + T Phi_1(A T) A``.
-
-    From one exponential: ``expm([[A, I], [0, 0]] T) = [[e^{AT}, T Phi_1(AT)], [0, I]]``.
-    """
-    n = A.shape[0]
-    M = np.zeros((2 * n, 2 * n))
-    M[:n, :n] = A * T
-    M[:n, n:] = np.eye(n) * T
-    return sla.expm(M)[:n, n:] / T
-
-
 @dataclass(frozen=True)
 class AugmentedPlant:
     """The sampled plant (D1) and its augmented, delta-form loop (D4)-(D5).
@@ -249,13 +237,20 @@ def integral_rows(model) -> tuple[int, ...]:
 
 
 def law_closed_loop(plant: AugmentedPlant, Kxi: np.ndarray) -> StateSpace:
-    """The sampled loop (D4) under ``v = Kxi xi``: ``(A + B Kxi, E, C_xi, 0)`` (discrete)."""
+    """The sampled loop (D4) under ``v = Kxi xi``: ``(A + B Kxi, E, C_xi, 0)`` (discrete).
+
+    Assembled by :func:`hinfwalk.lti.sampled.build_sampled_loop` from the plant's ZOH
+    ``(Ad, Bd, Ed)`` and the law ``[K, K_u, K_i]``.
+    """
     Kxi = np.asarray(Kxi, dtype=float)
     if Kxi.shape != (plant.m, plant.nx):
         raise InputError(f"the gain [K, K_u, K_i] must be {plant.m} x {plant.nx}; got "
                          f"{Kxi.shape}")
-    return StateSpace(plant.A + plant.B @ Kxi, plant.E.copy(), plant.C.copy(),
-                      np.zeros((plant.C.shape[0], plant.s)))
+    n, m = plant.n, plant.m
+    K_i = Kxi[:, n + m:] if plant.rows else None
+    return StateSpace(*build_sampled_loop(plant.Ad, plant.Bd, plant.Ed, plant.C[:, :n],
+                                          Kxi[:, :n], plant.T, delay_samples=1,
+                                          K_u=Kxi[:, n:n + m], K_i=K_i, rows=plant.rows))
 
 
 # ----------------------------------------------------------------------------- uncertainty
@@ -792,14 +787,10 @@ def _balance_from(res) -> np.ndarray | None:
 
 # ----------------------------------------------------------------------------- certificate
 def _spectral_radius(A: np.ndarray) -> float:
-    from hinfwalk.analysis.sampled import spectral_radius
-
     return spectral_radius(A)
 
 
 def _dnorm(cl: StateSpace) -> float:
-    from hinfwalk.analysis.sampled import discrete_hinf_norm
-
     return float(discrete_hinf_norm(cl.A, cl.B, cl.C, cl.D))
 
 

@@ -18,10 +18,12 @@ functions here evaluate that description with numbers or CVXPY expressions.
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 import numpy as np
+
+from hinfwalk.design.problem import Lmi, bmat, he, lmi13_spec, lmi15_spec, torque_bound_specs
+from hinfwalk.design.scaling import Scaling
 
 __all__ = [
     "Scaling",
@@ -34,26 +36,6 @@ __all__ = [
     "torque_bound_lmis",
     "young_relaxed15",
 ]
-
-
-def _is_expr(x: Any) -> bool:
-    # (without CVXPY imported nothing can be one of its expressions: no import here)
-    cp = sys.modules.get("cvxpy")
-    return cp is not None and isinstance(x, cp.Expression)
-
-
-def bmat(blocks: list[list[Any]]) -> Any:
-    """``numpy.block`` for numbers, ``cvxpy.bmat`` as soon as one block is an expression."""
-    if any(_is_expr(b) for row in blocks for b in row):
-        import cvxpy as cp
-
-        return cp.bmat(blocks)
-    return np.block([[np.asarray(b, dtype=float) for b in row] for row in blocks])
-
-
-def he(X: Any) -> Any:
-    """Hermitian part ``X + X^T`` (the paper's ``(.)^T + (.)``)."""
-    return X + X.T
 
 
 def _eye(k: int) -> np.ndarray:
@@ -71,8 +53,6 @@ def lmi13(A_r, B, A_rho, C, P, U, gamma) -> Any:
     of size ``n + s + p``: :func:`hinfwalk.design.problem.lmi13_spec` evaluated at
     ``(P, U, gamma)`` (numbers or CVXPY expressions).
     """
-    from hinfwalk.design.problem import lmi13_spec
-
     return lmi13_spec(A_r, B, A_rho, C).value({"P": P, "U": U, "gamma": gamma})
 
 
@@ -91,8 +71,6 @@ def lmi15(A_r, B, A_rho, C, unc, P, U, gamma, eps1, eps2, eps3) -> Any:
     -------
     ndarray or cvxpy expression of size ``n + s + p + k1 + k2 + k3``.
     """
-    from hinfwalk.design.problem import lmi15_spec
-
     return lmi15_spec(A_r, B, A_rho, C, unc).value(
         {"P": P, "U": U, "gamma": gamma, "eps1": eps1, "eps2": eps2, "eps3": eps3})
 
@@ -139,8 +117,6 @@ def gain_bound_lmi(U, eta, k_max: float) -> Any:
     With ``P >= eta I`` this gives ``||K||_2 = ||U P^-1||_2 <= ||U||_2 / eta <= k_max``.
     The numeric form of the gain bound (B1) of :func:`hinfwalk.design.problem.brl_problem`.
     """
-    from hinfwalk.design.problem import Lmi
-
     m, n = U.shape
     lm = (Lmi("gain bound", [m, n], ">>").scalar(0, 0, "g", np.eye(m))
           .scalar(1, 1, "g", np.eye(n)).mat(0, 1, "U", np.eye(m), np.eye(n)))
@@ -155,10 +131,7 @@ def torque_bound_lmis(U, P, u_max) -> list[Any]:
     ``max_{r^T P^-1 r <= 1} |K_i r| = sqrt(K_i P K_i^T) <= u_i``. The numeric form of
     the torque bound (B2) of :func:`hinfwalk.design.problem.brl_problem`.
     """
-    from hinfwalk.design.problem import torque_bound_specs
-
     m, n = U.shape
     return [lm.value({"U": U, "P": P}) for lm in torque_bound_specs(np.eye(m), u_max, n)]
 
 
-from hinfwalk.design.scaling import Scaling  # noqa: E402  (re-exported; moved there)

@@ -57,7 +57,8 @@ from typing import Any
 import numpy as np
 
 from hinfwalk.design import certificate as cert_mod
-from hinfwalk.design.api import _positive, check_stabilizable
+from hinfwalk.design.checks import check_stabilizable
+from hinfwalk.design.checks import positive as _positive
 from hinfwalk.design.lmi import Scaling
 from hinfwalk.design.problem import Lmi, Problem
 from hinfwalk.design.sdp import CVXPY_DEFAULT, DEFAULT_SOLVER, solve_problem, solver_list

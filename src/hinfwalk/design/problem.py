@@ -40,7 +40,9 @@ __all__ = [
     "Problem",
     "Term",
     "Variable",
+    "bmat",
     "brl_problem",
+    "he",
     "lmi13_spec",
     "lmi15_spec",
     "torque_bound_specs",
@@ -179,8 +181,6 @@ class Lmi:
 
     def value(self, values: Mapping[str, Any]) -> Any:
         """``F`` at ``values``: an array for numbers, a CVXPY expression otherwise."""
-        from hinfwalk.design.lmi import bmat
-
         b = self.blocks(values)
         if len(b) == 1:
             v = b[0][0]
@@ -198,6 +198,20 @@ def _is_expr(x: Any) -> bool:
     # (without CVXPY imported nothing can be one of its expressions: no import here)
     cp = sys.modules.get("cvxpy")
     return cp is not None and isinstance(x, cp.Expression)
+
+
+def bmat(blocks: list[list[Any]]) -> Any:
+    """``numpy.block`` for numbers, ``cvxpy.bmat`` as soon as one block is an expression."""
+    if any(_is_expr(b) for row in blocks for b in row):
+        import cvxpy as cp
+
+        return cp.bmat(blocks)
+    return np.block([[np.asarray(b, dtype=float) for b in row] for row in blocks])
+
+
+def he(X: Any) -> Any:
+    """Hermitian part ``X + X^T`` (the paper's ``(.)^T + (.)``)."""
+    return X + X.T
 
 
 @dataclass

@@ -23,6 +23,7 @@ import numpy as np
 
 from hinfwalk._io import dumps, write_atomic
 from hinfwalk.errors import ModelFormatError
+from hinfwalk.lti.statespace import StateSpace
 
 
 def _clean(value: Any) -> Any:
@@ -44,23 +45,6 @@ def _num(value: Any) -> float:
     if isinstance(value, str):
         return float(value)
     return float(value)
-
-
-@dataclass(frozen=True)
-class StateSpace:
-    """Continuous state space ``x' = A x + B w``, ``z = C x + D w``."""
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-
-    def to_dict(self) -> dict[str, list]:
-        return {k: np.asarray(getattr(self, k)).tolist() for k in ("A", "B", "C", "D")}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> StateSpace:
-        return cls(*(np.asarray(d[k], dtype=float) for k in ("A", "B", "C", "D")))
 
 
 @dataclass(frozen=True)

@@ -574,7 +574,7 @@ def table2(designs: dict, resp: dict, comparison: dict | None = None) -> dict[st
 
 def rms_gains(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
     """Section 2 / 5.2: measured ``||z||_M / ||w||_M`` beside the H-infinity norm and gamma."""
-    from hinfwalk.analysis.sweeps import rms_gain_study
+    from hinfwalk.simulate.rms_study import rms_gain_study
 
     out: dict[str, Any] = {}
     names = ("proposed", "proposed_conditioned", "proposed_rate", "clqr", "observer")

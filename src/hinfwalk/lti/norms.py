@@ -44,6 +44,9 @@ import scipy.linalg as sla
 from hinfwalk.errors import InputError
 
 __all__ = [
+    "NEAR_PEAK",
+    "as_real_matrix",
+    "balance_states",
     "hinf_norm",
     "hinf_norm_peak",
     "hinf_norm_bisection",
@@ -58,7 +61,7 @@ __all__ = [
 _EPS = np.finfo(float).eps
 
 
-def _as_real_matrix(value, name: str, shape: tuple[int | None, int | None]) -> np.ndarray:
+def as_real_matrix(value, name: str, shape: tuple[int | None, int | None]) -> np.ndarray:
     """Convert to a finite 2-D float array of the given shape or raise InputError."""
     want = "(" + " x ".join("any" if s is None else str(s) for s in shape) + ")"
     try:
@@ -111,17 +114,17 @@ def validate_system(A, B, C, D=None) -> tuple[np.ndarray, np.ndarray, np.ndarray
     InputError
         Naming the argument and the expected shape, or a NaN/Inf entry.
     """
-    A = _as_real_matrix(A, "A", (None, None))
+    A = as_real_matrix(A, "A", (None, None))
     n = A.shape[0]
     if A.shape[1] != n or n == 0:
         raise InputError(f"argument 'A' must be a non-empty square matrix (n x n); got {A.shape}")
-    B = _as_real_matrix(B, "B", (n, None))
-    C = _as_real_matrix(C, "C", (None, n))
+    B = as_real_matrix(B, "B", (n, None))
+    C = as_real_matrix(C, "C", (None, n))
     m, p = B.shape[1], C.shape[0]
     if D is None:
         D = np.zeros((p, m))
     else:
-        D = _as_real_matrix(D, "D", (p, m))
+        D = as_real_matrix(D, "D", (p, m))
     return A, B, C, D
 
 
@@ -136,7 +139,7 @@ def max_real_eig(A) -> float:
     -------
     float
     """
-    A = _as_real_matrix(A, "A", (None, None))
+    A = as_real_matrix(A, "A", (None, None))
     if A.shape[0] != A.shape[1] or A.shape[0] == 0:
         raise InputError(f"argument 'A' must be a non-empty square matrix (n x n); got {A.shape}")
     # balancing improves the accuracy of the eigenvalues of badly scaled matrices
@@ -155,12 +158,12 @@ def is_hurwitz(A) -> bool:
 
     ``tiny = 100 eps max(1, ||A||_1)`` (about ``2.2e-14 ||A||_1``, computed after balancing).
     """
-    A = _as_real_matrix(A, "A", (None, None))
+    A = as_real_matrix(A, "A", (None, None))
     Ab, _ = sla.matrix_balance(A, permute=True, separate=False)
     return max_real_eig(Ab) < -_stability_threshold(Ab)
 
 
-def _balance_states(A: np.ndarray, B: np.ndarray, C: np.ndarray, iters: int = 40) -> np.ndarray:
+def balance_states(A: np.ndarray, B: np.ndarray, C: np.ndarray, iters: int = 40) -> np.ndarray:
     """Diagonal state scaling ``t`` (powers of 2) balancing ``[[A, B], [C, 0]]``.
 
     With ``T = diag(t)`` the balanced realization is ``(T^-1 A T, T^-1 B, C T)``:
@@ -217,12 +220,12 @@ def balance_system(A, B, C, D=None) -> tuple[np.ndarray, np.ndarray, np.ndarray,
         s.B,
         s.C,
         s.D,
-        {"T": _balance_states(A, B, C), "time_scale": s.time_scale, "gain": s.gain},
+        {"T": balance_states(A, B, C), "time_scale": s.time_scale, "gain": s.gain},
     )
 
 
 def _scale(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> _Scaled:
-    t = _balance_states(A, B, C)
+    t = balance_states(A, B, C)
     A1 = A * (t[None, :] / t[:, None])
     B1 = B / t[:, None]
     C1 = C * t[None, :]
@@ -593,7 +596,9 @@ def hinf_norm(A, B, C, D=None, *, rtol: float = 1e-8) -> float:
 
 
 #: Relative offsets around a candidate crossing where the oracles verify it.
-_NEAR = np.concatenate([[0.0], np.geomspace(1e-12, 1e-6, 7), -np.geomspace(1e-12, 1e-6, 7)])
+NEAR_PEAK = np.concatenate(
+    [[0.0], np.geomspace(1e-12, 1e-6, 7), -np.geomspace(1e-12, 1e-6, 7)]
+)
 
 
 def hinf_norm_bisection(A, B, C, D=None, *, rtol: float = 1e-8, max_iter: int = 200) -> float:
@@ -636,7 +641,7 @@ def hinf_norm_bisection(A, B, C, D=None, *, rtol: float = 1e-8, max_iter: int = 
         ws = _pencil_crossings(s, level, 1e-4)  # generous: every candidate is verified
         if ws.size == 0:
             return False
-        pts = (ws[:, None] * (1.0 + _NEAR[None, :])).ravel()
+        pts = (ws[:, None] * (1.0 + NEAR_PEAK[None, :])).ravel()
         return bool(np.max(_sigma_many(s.A, s.B, s.C, s.D, pts)) >= level * (1.0 - 1e-9))
 
     hi = 2.0 * lo
@@ -716,7 +721,7 @@ def hinf_norm_batch(A, B, C, D=None, *, rtol: float = 1e-8,
     if k == 0:
         return norms, omegas
     # one diagonal state balancing for the stack (a similarity: exact for each system)
-    t = _balance_states(np.abs(A).max(axis=0), np.abs(B).max(axis=0), np.abs(C).max(axis=0))
+    t = balance_states(np.abs(A).max(axis=0), np.abs(B).max(axis=0), np.abs(C).max(axis=0))
     Ab = A * (t[None, :] / t[:, None])
     Bb = B / t[:, None]
     Cb = C * t[None, :]

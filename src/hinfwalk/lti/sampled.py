@@ -1,5 +1,13 @@
-"""The controller at its sampling rate: ZOH discretization, one sample of delay,
-discrete H-infinity norm, and the delay margin of the continuous design.
+"""The controller at its sampling rate: ZOH discretization, the sampled closed loop,
+the discrete H-infinity norm, and the delay margin of the continuous design.
+
+One ZOH and one sampled loop serve the whole package: :func:`discretize_zoh` (shift
+form ``Ad, Bd``) and :func:`phi1` (the delta form ``(Ad - I)/T = Phi_1(A T) A`` without
+the cancellation of ``Ad - I``) are the two faces of the ZOH; :func:`build_sampled_loop`
+closes any law ``v = K r`` (with ``d`` samples of delay, a feedback ``K_u`` of the held
+input and integral action) around a ZOH-sampled plant, and every stage that needs the
+sampled loop (the sampled design, the certificates, the python-control export, the
+simulations) takes it from there.
 
 Sampled loop (rate ``f``, period ``h = 1/f``): the plant
 ``r' = A_r r + B u + A_rho rho`` sees inputs held constant over each period
@@ -24,17 +32,19 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from hinfwalk.analysis.norms import (
-    _NEAR,
-    _as_real_matrix,
+from hinfwalk.errors import InputError
+from hinfwalk.lti.norms import (
+    NEAR_PEAK,
+    as_real_matrix,
     hinf_norm,
     hinf_norm_peak,
     validate_system,
 )
-from hinfwalk.errors import InputError
 
 __all__ = [
+    "build_sampled_loop",
     "discretize_zoh",
+    "phi1",
     "sampled_closed_loop",
     "spectral_radius",
     "discrete_hinf_norm",
@@ -47,7 +57,7 @@ __all__ = [
 
 
 def _square(A, name: str) -> np.ndarray:
-    A = _as_real_matrix(A, name, (None, None))
+    A = as_real_matrix(A, name, (None, None))
     if A.shape[0] != A.shape[1] or A.shape[0] == 0:
         raise InputError(
             f"argument '{name}' must be a non-empty square matrix (n x n); got {A.shape}"
@@ -86,7 +96,7 @@ def discretize_zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """
     A = _square(A, "A")
     n = A.shape[0]
-    B = _as_real_matrix(B, "B", (n, None))
+    B = as_real_matrix(B, "B", (n, None))
     dt = _positive(dt, "dt")
     m = B.shape[1]
     M = np.zeros((n + m, n + m))
@@ -96,10 +106,105 @@ def discretize_zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return E[:n, :n].copy(), E[:n, n:].copy()
 
 
+def phi1(A: np.ndarray, T: float) -> np.ndarray:
+    """``Phi_1(A T) = sum_k (A T)^k / (k+1)!``, so that ``e^{A T} = I + T Phi_1(A T) A``.
+
+    From one exponential: ``expm([[A, I], [0, 0]] T) = [[e^{AT}, T Phi_1(AT)], [0, I]]``.
+    The delta form of the ZOH, ``(Ad - I)/T = Phi_1 A`` and ``Bd / T = Phi_1 B``, is then
+    exact without subtracting ``I`` from ``Ad`` (the sampled design's (D5)).
+    """
+    n = A.shape[0]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = A * T
+    M[:n, n:] = np.eye(n) * T
+    return sla.expm(M)[:n, n:] / T
+
+
+def build_sampled_loop(
+    Ad, Bu, Ed, C, K, period: float, *, delay_samples: int = 1, K_u=None, K_i=None,
+    rows=(),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The discrete closed loop of a ZOH-sampled plant under a sampled law.
+
+    The plant ``r[k+1] = Ad r[k] + Bu v_1[k] + Ed rho[k]``, ``z = C r`` (already
+    discretized, in shift form) and the law, with ``d = delay_samples``::
+
+        v_i[k+1] = v_{i+1}[k]                                (i < d)
+        v_d[k+1] = K r[k] + K_u v_d[k] + K_i q[k]            (K_u, K_i: only with d = 1)
+        q[k+1]   = q[k] + T r[k][rows]                        (integral action)
+
+    on the state ``[r; v_1; ...; v_d; q]`` (``v_1`` the input applied now); with
+    ``d = 0`` the loop is ``Ad + Bu K``. This is the loop (D4) of ``docs/sampled.md``
+    under ``[K, K_u, K_i]``.
+
+    Parameters
+    ----------
+    Ad, Bu, Ed : ndarray, shapes (n, n), (n, m), (n, s)
+    C : ndarray, shape (p, n)
+    K : ndarray, shape (m, n)
+    period : float
+        Sampling period ``T`` [s] (enters only the integrator).
+    delay_samples : int
+        Whole samples between measuring ``r[k]`` and applying ``K r[k]``.
+    K_u : ndarray, shape (m, m), optional
+        Feedback of the held input (one sample of delay only).
+    K_i : ndarray, shape (m, len(rows)), optional
+        Integral gain on ``q`` (one sample of delay only).
+    rows : sequence of int
+        Rows of ``r`` integrated into ``q``.
+
+    Returns
+    -------
+    Acl, Bcl, Ccl, Dcl : ndarray
+        Input ``rho``, output ``z = C r``.
+
+    Raises
+    ------
+    InputError
+        ``K_u`` or integral action with a delay other than one sample.
+    """
+    n, m = Bu.shape
+    s, p = Ed.shape[1], C.shape[0]
+    d = int(delay_samples)
+    rows = [int(i) for i in rows]
+    ni = len(rows)
+    if (K_u is not None or ni) and d != 1:
+        raise InputError(
+            f"delay_samples = {d}: a law with K_u or integral action is defined for one "
+            "sample of delay (u[k+1] = K r[k] + K_u u[k] + ...)"
+        )
+    if d == 0:
+        return Ad + Bu @ K, Ed, C.copy(), np.zeros((p, s))
+    N = n + d * m + ni
+    Acl = np.zeros((N, N))
+    Acl[:n, :n] = Ad
+    Acl[:n, n:n + m] = Bu  # r[k+1] = Ad r + Bu v_1 + Ed rho
+    for i in range(d - 1):  # v_i[k+1] = v_{i+1}[k]
+        Acl[n + i * m:n + (i + 1) * m, n + (i + 1) * m:n + (i + 2) * m] = np.eye(m)
+    last = slice(n + (d - 1) * m, n + d * m)
+    Acl[last, :n] = K  # v_d[k+1] = K r[k] + ...
+    if K_u is not None:
+        Acl[last, last] = K_u  # ... + K_u v_d[k]
+    if ni:
+        N0 = n + d * m
+        Acl[last, N0:] = K_i  # ... + K_i q[k]
+        Acl[N0:, N0:] = np.eye(ni)  # q[k+1] = q[k] + T r[k][rows]
+        Acl[N0 + np.arange(ni), rows] = period
+    Bcl = np.zeros((N, s))
+    Bcl[:n] = Ed
+    Ccl = np.zeros((p, N))
+    Ccl[:, :n] = C
+    return Acl, Bcl, Ccl, np.zeros((p, s))
+
+
 def sampled_closed_loop(
-    A_r, B, A_rho, C, K, rate: float = 1000.0, delay_samples: int = 1
+    A_r, B, A_rho, C, K, rate: float = 1000.0, delay_samples: int = 1, *, K_u=None, K_i=None,
+    rows=(),
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Discrete closed loop of a gain sampled at ``rate`` Hz with ZOH and a delay.
+
+    The plant and ``rho`` are discretized with :func:`discretize_zoh`; the loop is
+    :func:`build_sampled_loop`.
 
     Parameters
     ----------
@@ -115,40 +220,31 @@ def sampled_closed_loop(
     delay_samples : int
         Whole samples between measuring ``r[k]`` and applying ``K r[k]``
         (``0``: instantaneous; ``1``: the control computed at ``k`` acts from ``k+1``).
+    K_u, K_i, rows : optional
+        Feedback of the held input and integral action (one sample of delay), as in
+        :func:`build_sampled_loop`.
 
     Returns
     -------
     Ad, Bd, Cd, Dd : ndarray
-        State ``[r; v_1; ...; v_d]`` (``v_1`` the input now applied), input ``rho``,
-        output ``z = C r``.
+        State ``[r; v_1; ...; v_d (; q)]`` (``v_1`` the input now applied), input
+        ``rho``, output ``z = C r``.
     """
     A_r = _square(A_r, "A_r")
     n = A_r.shape[0]
-    B = _as_real_matrix(B, "B", (n, None))
-    A_rho = _as_real_matrix(A_rho, "A_rho", (n, None))
-    C = _as_real_matrix(C, "C", (None, n))
-    m, s, p = B.shape[1], A_rho.shape[1], C.shape[0]
-    K = _as_real_matrix(K, "K", (m, n))
+    B = as_real_matrix(B, "B", (n, None))
+    A_rho = as_real_matrix(A_rho, "A_rho", (n, None))
+    C = as_real_matrix(C, "C", (None, n))
+    m = B.shape[1]
+    K = as_real_matrix(K, "K", (m, n))
     rate = _positive(rate, "rate")
     if int(delay_samples) != delay_samples or delay_samples < 0:
         raise InputError(f"argument 'delay_samples' must be an integer >= 0; got {delay_samples}")
     d = int(delay_samples)
     Ad, G = discretize_zoh(A_r, np.hstack([B, A_rho]), 1.0 / rate)
     Bu, Ed = G[:, :m], G[:, m:]
-    if d == 0:
-        return Ad + Bu @ K, Ed, C.copy(), np.zeros((p, s))
-    N = n + d * m
-    Acl = np.zeros((N, N))
-    Acl[:n, :n] = Ad
-    Acl[:n, n:n + m] = Bu  # r[k+1] = Ad r + Bu v_1 + Ed rho
-    for i in range(d - 1):  # v_i[k+1] = v_{i+1}[k]
-        Acl[n + i * m:n + (i + 1) * m, n + (i + 1) * m:n + (i + 2) * m] = np.eye(m)
-    Acl[n + (d - 1) * m:, :n] = K  # v_d[k+1] = K r[k]
-    Bcl = np.zeros((N, s))
-    Bcl[:n] = Ed
-    Ccl = np.zeros((p, N))
-    Ccl[:, :n] = C
-    return Acl, Bcl, Ccl, np.zeros((p, s))
+    return build_sampled_loop(Ad, Bu, Ed, C, K, 1.0 / rate, delay_samples=d, K_u=K_u, K_i=K_i,
+                              rows=rows)
 
 
 def spectral_radius(A) -> float:
@@ -255,7 +351,7 @@ def _unit_circle_crossings(Ad, Bd, Cd, Dd, gamma: float, tol: float = 1e-4) -> b
     # sharp peak sit within the tolerance of the circle)
     # (evaluated a little around each angle: on the flank of a sharp peak sigma_max moves
     # by ~1e-8 relative for the error of the eigenvalue; it never exceeds the peak)
-    th = (np.angle(on)[:, None] * (1.0 + _NEAR[None, :])).ravel()
+    th = (np.angle(on)[:, None] * (1.0 + NEAR_PEAK[None, :])).ravel()
     n = Ad.shape[0]
     Z = np.exp(1j * th)[:, None, None] * np.eye(n) - Ad
     G = Cd @ np.linalg.solve(Z, np.broadcast_to(Bd.astype(complex), (th.size,) + Bd.shape)) + Dd
@@ -318,7 +414,7 @@ def delay_crossings(A0, A1, *, tol: float = 1e-6) -> list[tuple[float, float]]:
     """
     A0 = _square(A0, "A0")
     n = A0.shape[0]
-    A1 = _as_real_matrix(A1, "A1", (n, n))
+    A1 = as_real_matrix(A1, "A1", (n, n))
     I = np.eye(n)
     Q2 = np.kron(A1, I)
     Q1 = np.kron(A0, I) + np.kron(I, A0)
@@ -376,8 +472,8 @@ def delay_margin(A_r, B, K) -> float:
     """
     A_r = _square(A_r, "A_r")
     n = A_r.shape[0]
-    B = _as_real_matrix(B, "B", (n, None))
-    K = _as_real_matrix(K, "K", (B.shape[1], n))
+    B = as_real_matrix(B, "B", (n, None))
+    K = as_real_matrix(K, "K", (B.shape[1], n))
     A1 = B @ K
     if np.max(np.linalg.eigvals(A_r + A1).real) >= 0:
         return 0.0
@@ -387,8 +483,7 @@ def delay_margin(A_r, B, K) -> float:
 
 #: Largest number of active states for which :func:`sampled_certificate` computes the
 #: exact delay margin: :func:`delay_crossings` solves a generalized eigenvalue problem of
-#: size ``2 n^2`` (measured on this 2-core machine: n = 12 0.08 s, 16 0.7 s, 20 1.4 s;
-#: n = 52, the full humanoid, over 10 min and 1.8 GB).
+#: size ``2 n^2``, whose time grows steeply with ``n`` (timings in ``docs/analysis.md``).
 DELAY_MARGIN_MAX_STATES = 24
 
 

@@ -1,9 +1,9 @@
 """Mechanics to linear model: robots, contacts, linearization, uncertainty."""
 
-from hinfwalk.interop import from_control
 from hinfwalk.model.linear import (
     ConstrainedLinearModel,
     Uncertainty,
+    from_control,
     load_model,
     model_from_dict,
     model_to_dict,

@@ -10,7 +10,8 @@ with the optional norm-bounded multiplicative uncertainty of (10)::
     dA_r = M1 F1 N1,   dB = M2 F2 N2,   dA_rho = M3 F3 N3,   Fi^T Fi <= I.
 
 It is also the exchange format ``model.json`` (see :func:`save_model`,
-:func:`load_model`).
+:func:`load_model`), and converts to and from python-control
+(:func:`model_to_control`, :func:`from_control`; re-exported by :mod:`hinfwalk.interop`).
 """
 
 from __future__ import annotations
@@ -24,12 +25,15 @@ from typing import Any
 import numpy as np
 
 from hinfwalk._io import dumps, write_atomic
-from hinfwalk.errors import ModelFormatError
+from hinfwalk.errors import InputError, ModelFormatError
+from hinfwalk.lti.statespace import python_control
 
 __all__ = [
     "Uncertainty",
     "ConstrainedLinearModel",
     "as_matrix",
+    "from_control",
+    "model_to_control",
     "model_to_dict",
     "model_from_dict",
     "save_model",
@@ -263,8 +267,6 @@ class ConstrainedLinearModel:
         See :func:`hinfwalk.interop.model_to_control`; the reverse is
         :func:`hinfwalk.model.from_control`.
         """
-        from hinfwalk.interop import model_to_control
-
         return model_to_control(self)
 
     def with_uncertainty(self, uncertainty: Uncertainty | None) -> ConstrainedLinearModel:
@@ -429,3 +431,151 @@ def load_model(path: str | Path) -> ConstrainedLinearModel:
             f"{path} is not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
         ) from None
     return model_from_dict(data, source=str(path))
+
+
+# ----------------------------------------------------------------------------- python-control
+def _labels(prefix: str, n: int) -> list[str]:
+    return [f"{prefix}[{i}]" for i in range(n)]
+
+
+def model_to_control(model: ConstrainedLinearModel):
+    """The open loop of model (9) as a python-control ``StateSpace``.
+
+    Parameters
+    ----------
+    model : ConstrainedLinearModel
+        ``r' = A_r r + B u + A_rho rho``, ``z = C r``.
+
+    Returns
+    -------
+    control.StateSpace
+        Continuous (``dt = 0``); ``A = A_r``, ``B = [B, A_rho]``, ``C = C``, ``D = 0``;
+        inputs ``u[0..m-1]`` then ``rho[0..s-1]``, outputs ``z[0..p-1]``, states
+        ``r[0..n-1]``; named after the model.
+
+    Examples
+    --------
+    >>> from hinfwalk.model.flat_quadruped import flat_quadruped_model
+    >>> sys = flat_quadruped_model().to_control()
+    >>> sys.ninputs, sys.noutputs, sys.nstates
+    (12, 6, 6)
+    """
+    control = python_control()
+    if not isinstance(model, ConstrainedLinearModel):
+        raise InputError(
+            f"model_to_control needs a ConstrainedLinearModel; got {type(model).__name__}"
+        )
+    m, s, p, n = model.n_input, model.n_static, model.n_output, model.n_active
+    return control.ss(
+        np.array(model.A_r),
+        np.hstack([model.B, model.A_rho]),
+        np.array(model.C),
+        np.zeros((p, m + s)),
+        inputs=_labels("u", m) + _labels("rho", s),
+        outputs=_labels("z", p),
+        states=_labels("r", n),
+        name=model.name or "model",
+    )
+
+
+def _infer_n_input(labels: list[str]) -> int | None:
+    """``m`` if the labels are ``u[..]`` then ``rho[..]`` (as :func:`model_to_control` writes)."""
+    m = 0
+    while m < len(labels) and labels[m].startswith("u["):
+        m += 1
+    if 0 < m < len(labels) and all(lab.startswith("rho[") for lab in labels[m:]):
+        return m
+    return None
+
+
+def from_control(
+    sys: Any,
+    n_input: int | None = None,
+    *,
+    name: str | None = None,
+    uncertainty: Uncertainty | None = None,
+) -> ConstrainedLinearModel:
+    """A minimal model (9) from a continuous python-control ``StateSpace``.
+
+    The system's inputs are ``[u; rho]``: the first ``n_input`` columns of its ``B`` are
+    the model's ``B``, the others its ``A_rho``; its ``A`` is ``A_r`` and its ``C`` is ``C``.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Continuous-time (``dt = 0`` or unspecified) with ``D = 0`` (the model's output
+        ``z = C r`` has no feed-through).
+    n_input : int, optional
+        Number of actuated inputs ``m`` (``1 <= m < sys.ninputs``). May be left out when
+        the input names are ``u[..]`` followed by ``rho[..]``, as
+        :func:`model_to_control` writes them.
+    name : str, optional
+        Model name (default: the system's name).
+    uncertainty : Uncertainty, optional
+        Blocks ``M_i, N_i`` of (10) to attach.
+
+    Returns
+    -------
+    ConstrainedLinearModel
+        With only ``A_r``, ``B``, ``A_rho``, ``C`` (and ``uncertainty``): the minimal
+        ``model.json``. ``N``, ``N_perp``, ``x0``, ``u0`` are unknown to python-control.
+
+    Raises
+    ------
+    InputError
+        If ``sys`` is not a state-space system, is discrete-time, has ``D != 0``, or
+        ``n_input`` is missing or out of range.
+
+    Examples
+    --------
+    >>> import control
+    >>> from hinfwalk.model import from_control
+    >>> sys = control.ss([[0.0, 1.0], [-2.0, -0.1]], [[0.0, 0.0], [1.0, 0.5]],
+    ...                  [[1.0, 0.0], [0.0, 1.0]], 0)
+    >>> model = from_control(sys, n_input=1)
+    >>> model.dims
+    {'n_active': 2, 'n_input': 1, 'n_static': 1, 'n_output': 2}
+    """
+    control = python_control()
+    if not isinstance(sys, control.StateSpace):
+        raise InputError(
+            f"from_control needs a control.StateSpace; got {type(sys).__name__} (convert a "
+            "transfer function with control.ss(sys) first, knowing that its states are then "
+            "a realization of python-control's choosing)"
+        )
+    if sys.dt not in (0, None):
+        raise InputError(
+            f"from_control needs a continuous-time system (dt = 0); this one has dt = {sys.dt}. "
+            "Model (9) is continuous: convert it with control.d2c or build it in continuous time"
+        )
+    A, B, C, D = (np.array(getattr(sys, k), dtype=float) for k in ("A", "B", "C", "D"))
+    if A.shape[0] == 0:
+        raise InputError("from_control: the system has no states; model (9) needs A_r (n x n)")
+    total = B.shape[1]
+    if n_input is None:
+        n_input = _infer_n_input(list(sys.input_labels))
+        if n_input is None:
+            raise InputError(
+                f"from_control: give n_input, the number of actuated inputs u among the "
+                f"system's {total} inputs [u; rho] (its input names are not u[..] then rho[..])"
+            )
+    if isinstance(n_input, bool) or int(n_input) != n_input or not 1 <= n_input < total:
+        raise InputError(
+            f"from_control: n_input must be an integer with 1 <= n_input < {total} (the inputs "
+            f"are [u; rho] and both parts are needed); got {n_input!r}"
+        )
+    n_input = int(n_input)
+    if np.any(D != 0):
+        raise InputError(
+            f"from_control: the system has a feed-through D (max |D| = {np.max(np.abs(D)):.3g}); "
+            "model (9) has z = C r with D = 0"
+        )
+    return ConstrainedLinearModel(
+        name=name if name is not None else (sys.name or "from-control"),
+        A_r=A,
+        B=B[:, :n_input],
+        A_rho=B[:, n_input:],
+        C=C,
+        uncertainty=uncertainty,
+        parameters={"source": "python-control"},
+    )

@@ -408,8 +408,8 @@ def check_law(model: ConstrainedLinearModel, law: PhysicalLaw, *, rate: float | 
         sampled loop (``None`` without ``rate``), ``static_leak`` (``||Kx N_perp||_2``),
         ``bias_torque`` (``||b||``) and ``equilibrium_shift``.
     """
-    from hinfwalk.analysis.norms import hinf_norm, max_real_eig
-    from hinfwalk.analysis.sampled import (
+    from hinfwalk.lti.norms import hinf_norm, max_real_eig
+    from hinfwalk.lti.sampled import (
         discrete_hinf_norm,
         sampled_closed_loop,
         spectral_radius,
@@ -459,8 +459,8 @@ def check_law(model: ConstrainedLinearModel, law: PhysicalLaw, *, rate: float | 
 def _check_sampled(model, law: PhysicalLaw, out: dict[str, Any], leak, ref: PhysicalLaw,
                    d0: np.ndarray, rate: float | None, delay_samples: int) -> dict[str, Any]:
     """:func:`check_law` of a sampled-data law: its own loop (D4) at its rate."""
-    from hinfwalk.analysis.sampled import discrete_hinf_norm, spectral_radius
     from hinfwalk.design.discrete import augmented_plant, law_closed_loop
+    from hinfwalk.lti.sampled import discrete_hinf_norm, spectral_radius
 
     if rate is not None and abs(float(rate) - law.rate_hz) > 1e-9 * law.rate_hz:
         raise InputError(f"the law is sampled at {law.rate_hz:g} Hz; check it at that rate "
