@@ -27,7 +27,7 @@ import control
 import numpy as np
 import pytest
 
-from hinfwalk.analysis.norms import (
+from hinfwalk.lti.norms import (
     _initial_lower_bound,
     _prepare,
     hinf_norm,
@@ -36,7 +36,7 @@ from hinfwalk.analysis.norms import (
     hinf_norm_peak,
     sigma_max_at,
 )
-from hinfwalk.analysis.sampled import (
+from hinfwalk.lti.sampled import (
     discrete_hinf_norm,
     discrete_hinf_norm_bisection,
     discrete_hinf_norm_peak,

@@ -20,6 +20,7 @@ import numpy as np
 from hinfwalk.design import certificate as cert_mod
 from hinfwalk.design.checks import check_stabilizable
 from hinfwalk.design.checks import positive as _positive
+from hinfwalk.design.spec import Bounds, DesignSpec, option_names
 from hinfwalk.design.types import Controller
 from hinfwalk.errors import InfeasibleError, InputError
 from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
@@ -62,21 +63,6 @@ def _as_model(model: Any) -> ConstrainedLinearModel:
         f"model must be a ConstrainedLinearModel (see hinfwalk.load_model), got "
         f"{type(model).__name__}"
     )
-
-
-def _torque(max_torque: Any, m: int) -> np.ndarray | None:
-    if max_torque is None:
-        return None
-    arr = np.atleast_1d(np.asarray(max_torque, dtype=float))
-    if arr.size == 1:
-        arr = np.full(m, float(arr[0]))
-    if arr.shape != (m,):
-        raise InputError(
-            f"max_torque must be one value or one per joint ({m}); got {arr.size} values"
-        )
-    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise InputError(f"max_torque must be positive and finite, got {arr.tolist()}")
-    return arr
 
 
 def design(
@@ -160,8 +146,10 @@ def design(
         ``objective`` (``"paper"`` or ``"gamma"``), ``margin`` (strict-inequality
         margin, default 1e-8 in scaled coordinates), ``scale`` (default True),
         ``rtol`` (certificate tolerance, default 1e-5), ``robust_samples`` (sampled
-        realizations checked for ``"robust"``, default 16); for ``"observer"`` the
-        options of :func:`hinfwalk.design.observer.design_observer`.
+        realizations checked for ``"robust"``, default 16), ``min_decay`` (the sampled
+        design's decay rate [1/s], LMI (D8); 0.5 with integral action); for
+        ``"observer"`` the options of :func:`hinfwalk.design.observer.design_observer`.
+        The names are the fields of :mod:`hinfwalk.design.spec`.
 
     Returns
     -------
@@ -213,7 +201,8 @@ def design(
     if method in ("clqr", "observer"):
         bad = [k for k, v in (("max_gain", max_gain), ("max_torque", max_torque)) if v is not None]
         if method == "clqr":
-            bad += [k for k in ("max_cond", "p_max", "ellipsoid_points", "max_pole", "eta_min")
+            bad += [k for k in sorted(option_names("continuous", keyword=False)
+                                      & {f.name for f in dataclasses.fields(Bounds)})
                     if k in options]
         if bad:
             raise InputError(
@@ -266,48 +255,27 @@ def design(
     else:
         if Q is not None or R is not None:
             raise InputError("Q and R are weights of method 'clqr'")
-        a = DEFAULT_ALPHA if alpha is None else _positive(alpha, "alpha")
-        b = DEFAULT_BETA if beta is None else _positive(beta, "beta", allow_zero=True)
-        known = {"max_cond", "p_max", "ellipsoid_points", "max_pole", "eta_min", "objective",
-                 "margin", "scale", "rtol", "robust_samples"}
+        known = option_names("continuous", keyword=False)
         unknown = set(options) - known
         if unknown:
             raise InputError(
                 f"unknown option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known))}"
             )
-        kw = dict(options)
-        if max_gain is not None:
-            kw["max_gain"] = _positive(max_gain, "max_gain")
-        kw["max_torque"] = _torque(max_torque, model.n_input)
-        kw["max_cond"] = kw.get("max_cond", DEFAULT_MAX_COND)
-        if kw.get("max_pole") is not None:
-            kw["max_pole"] = _positive(kw["max_pole"], "max_pole")
-        if kw.get("max_cond") is not None:
-            kw["max_cond"] = _positive(kw["max_cond"], "max_cond")
-            if kw["max_cond"] < 1:
-                raise InputError(f"max_cond must be >= 1, got {kw['max_cond']}")
-        if kw.get("p_max") is not None:
-            kw["p_max"] = _positive(kw["p_max"], "p_max")
-        if kw.get("ellipsoid_points") is not None:
-            pts = np.atleast_2d(np.asarray(kw["ellipsoid_points"], dtype=float))
-            if pts.shape[1] != model.n_active or not np.all(np.isfinite(pts)):
-                raise InputError(
-                    f"ellipsoid_points must be finite rows of length {model.n_active}; got "
-                    f"shape {pts.shape}"
-                )
-            kw["ellipsoid_points"] = pts
-        for key in ("margin", "eta_min"):
-            if key in kw:
-                kw[key] = _positive(kw[key], key, allow_zero=True)
+        spec = DesignSpec.from_options(
+            robust=method == "robust", alpha=DEFAULT_ALPHA if alpha is None else alpha,
+            beta=DEFAULT_BETA if beta is None else beta, solver=solver, tol=tol, warm=warm,
+            max_gain=max_gain, max_torque=max_torque,
+            **{"max_cond": DEFAULT_MAX_COND, **options})
+        spec = dataclasses.replace(spec, bounds=spec.bounds.for_model(model.n_active,
+                                                                      model.n_input))
         if method == "hinf":
             from hinfwalk.design.hinf import design_hinf
 
-            ctrl = design_hinf(model, alpha=a, beta=b, solver=solver, tol=tol, warm=warm, **kw)
+            ctrl = design_hinf(model, spec)
         else:
             from hinfwalk.design.robust import design_robust
 
-            ctrl = design_robust(model, alpha=a, beta=b, solver=solver, tol=tol, warm=warm,
-                                 **kw)
+            ctrl = design_robust(model, spec)
 
     if method != "observer" and rate is not None:
         sampled = cert_mod.sampled_check(model.A_r, model.B, model.A_rho, model.C, ctrl.K, rate)
@@ -358,29 +326,22 @@ def _design_discrete(model, method: str, *, rate, alpha, beta, solver, tol, max_
         return design_dlqr(model, rate=rate, Q=Q, R=R, integral=integral, **options)
     if Q is not None or R is not None:
         raise InputError("Q and R are weights of method 'clqr'")
-    known = {"max_cond", "margin", "objective", "rtol", "robust_samples", "min_decay"}
+    known = option_names("sampled", keyword=False)
     unknown = set(options) - known
     if unknown:
         raise InputError(
             f"unknown option(s) {', '.join(sorted(unknown))} for the sampled design; known: "
             f"{', '.join(sorted(known))}"
         )
-    a = DEFAULT_ALPHA if alpha is None else _positive(alpha, "alpha")
-    b = DEFAULT_BETA if beta is None else _positive(beta, "beta", allow_zero=True)
-    kw = dict(options)
-    kw["max_cond"] = kw.get("max_cond", DEFAULT_MAX_COND)
-    if kw["max_cond"] is not None:
-        kw["max_cond"] = _positive(kw["max_cond"], "max_cond")
-        if kw["max_cond"] < 1:
-            raise InputError(f"max_cond must be >= 1, got {kw['max_cond']}")
-    if kw.get("min_decay") is not None:
-        kw["min_decay"] = _positive(kw["min_decay"], "min_decay")
+    spec = DesignSpec.from_options(
+        sampled=True, robust=method == "robust", rate=rate, integral=integral,
+        alpha=DEFAULT_ALPHA if alpha is None else alpha,
+        beta=DEFAULT_BETA if beta is None else beta, solver=solver, tol=tol,
+        max_gain=max_gain, max_torque=max_torque, **{"max_cond": DEFAULT_MAX_COND, **options})
+    spec = dataclasses.replace(spec, bounds=spec.bounds.for_model(model.n_active, model.n_input))
     from hinfwalk.design.discrete import design_discrete
 
-    return design_discrete(model, method, rate=rate, integral=integral, alpha=a, beta=b,
-                           solver=solver, tol=tol, max_torque=_torque(max_torque, model.n_input),
-                           max_gain=None if max_gain is None else _positive(max_gain, "max_gain"),
-                           **kw)
+    return design_discrete(model, method, spec)
 
 
 def _steady_state(A_cl: np.ndarray, A_rho: np.ndarray, rho: np.ndarray) -> float:

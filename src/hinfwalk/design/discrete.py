@@ -55,6 +55,7 @@ import numpy as np
 from hinfwalk.design.problem import Lmi, Problem, torque_bound_specs
 from hinfwalk.design.scaling import Scaling
 from hinfwalk.design.sdp import SdpOutcome, solve_problem
+from hinfwalk.design.spec import DEFAULT_RATE, Bounds, DesignSpec, Weights
 from hinfwalk.design.types import Certificate, Controller, SolverInfo, StateSpace
 from hinfwalk.errors import CertificateError, DesignError, InputError
 from hinfwalk.lti.sampled import build_sampled_loop, discrete_hinf_norm, phi1, spectral_radius
@@ -84,15 +85,11 @@ __all__ = [
     "solve_discrete",
 ]
 
-#: Default control rate of the sampled designs [Hz].
-DEFAULT_RATE = 1000.0
 #: Solver order of the sampled-loop SDPs when none is given (docs/sampled.md, "Solvers"):
 #: every one reads the same :func:`sampled_problem`. Clarabel solves the flat quadruped's
 #: problems (the native solver stalls on the nominal ones at a relative gap ~3e-5); the
 #: native solver is the first fallback, CVXOPT the last.
 DISCRETE_SOLVERS = ("CLARABEL", "NATIVE", "CVXOPT")
-#: Strict-inequality margin in scaled coordinates (as :data:`hinfwalk.design.hinf.DEFAULT_MARGIN`).
-DEFAULT_MARGIN = 1e-8
 #: Decay rate [1/s] asked of the loop with integral action when none is given (D8).
 DEFAULT_INTEGRAL_DECAY = 0.5
 #: Relative tightening of the gain / torque / conditioning bounds (as in the continuous design).
@@ -523,19 +520,24 @@ def _scaled(plant: AugmentedPlant, A_r, B, A_rho, C, unc, robust: bool, u_scale:
 
 
 def sampled_problem(plant: AugmentedPlant, sc: Scaling, D, Sv, Ads, Bds, Eds, Cs, Ts: float,
-                    chans: Sequence[DeltaChannel], *, robust: bool = False, alpha: float = 1.0,
-                    beta: float = 1e-3, max_gain: float | None = None,
-                    max_torque: np.ndarray | None = None, max_cond: float | None = None,
-                    margin: float = DEFAULT_MARGIN, objective: str = "paper",
-                    min_decay: float | None = None) -> tuple[Problem, dict[str, Any]]:
+                    chans: Sequence[DeltaChannel], *, spec: DesignSpec | None = None,
+                    **options: Any) -> tuple[Problem, dict[str, Any]]:
     """The sampled-loop SDP as a :class:`~hinfwalk.design.problem.Problem` (any backend).
 
     The data are those of :func:`_scaled`; the variables are the scaled ``P~`` (``P``),
     ``Y~`` (``Y``), ``gamma~``, ``eta~``, ``eps~_i`` and the gain ball ``e~``, with
     ``P = kappa D P~ D``, ``Y = kappa S_v Y~ D``, ``gamma = (c / a) gamma~``,
     ``eta = kappa eta~``. The first LMI is (D6) or (D7). Returns the problem and the
-    bounds it states (for the controller's options).
+    bounds it states (for the controller's options). The options are ``spec``
+    (:class:`~hinfwalk.design.spec.DesignSpec`) or keywords by field name (``robust``,
+    ``alpha``, ``beta``, ``objective``, ``max_gain``, ``max_torque``, ``max_cond``,
+    ``min_decay``, ``margin``).
     """
+    spec = DesignSpec.of(spec, options, sampled=True)
+    robust, bd, margin = spec.robust, spec.bounds, spec.solve.margin
+    alpha, beta, objective = spec.weights.alpha, spec.weights.beta, spec.weights.objective
+    max_gain, max_torque = bd.max_gain, bd.max_torque
+    max_cond, min_decay = bd.max_cond, bd.min_decay
     nx, m, n = plant.nx, plant.m, plant.n
     kap = sc.kappa
     D = np.asarray(D, dtype=float)
@@ -597,7 +599,7 @@ def sampled_problem(plant: AugmentedPlant, sc: Scaling, D, Sv, Ads, Bds, Eds, Cs
             pb.quadratic = [("Y", float(beta) * kap**2, Sm, Dm @ Er)]
     elif objective == "gamma":
         pb.linear = {"gamma": 1.0}
-    else:
+    else:  # pragma: no cover - Weights admits no other objective
         raise InputError(f"objective must be 'paper' or 'gamma', got {objective!r}")
     return pb, bounds
 
@@ -605,35 +607,23 @@ def sampled_problem(plant: AugmentedPlant, sc: Scaling, D, Sv, Ads, Bds, Eds, Cs
 def _solve_once(
     plant: AugmentedPlant,
     A_r, B, A_rho, C,
-    unc=None,
+    unc,
+    spec: DesignSpec,
     *,
-    robust: bool = False,
-    alpha: float = 1.0,
-    beta: float = 1e-3,
-    solver: str | Sequence[str] | None = None,
-    tol: float | None = None,
-    max_gain: float | None = None,
-    max_torque: np.ndarray | None = None,
-    max_cond: float | None = None,
-    margin: float = DEFAULT_MARGIN,
-    objective: str = "paper",
     u_scale: float = 1.0,
     tau_factor: float = 1.0,
-    min_decay: float | None = None,
     balance: np.ndarray | None = None,
 ) -> DiscreteSolution:
     """One solve of the sampled-loop SDP in one set of scaled coordinates."""
+    robust, so = spec.robust, spec.solve
     sc, D, Sv, Ads, Bds, Eds, Cs, Ts, chans = _scaled(plant, A_r, B, A_rho, C, unc, robust,
                                                       u_scale, tau_factor, balance)
     kap = sc.kappa
-    pb, bounds = sampled_problem(plant, sc, D, Sv, Ads, Bds, Eds, Cs, Ts, chans, robust=robust,
-                                 alpha=alpha, beta=beta, max_gain=max_gain,
-                                 max_torque=max_torque, max_cond=max_cond, margin=margin,
-                                 objective=objective, min_decay=min_decay)
+    pb, bounds = sampled_problem(plant, sc, D, Sv, Ads, Bds, Eds, Cs, Ts, chans, spec=spec)
     what = ("the robust sampled-loop design (LMI (D7))" if robust
             else "the sampled-loop H-infinity design (LMI (D6))")
-    outcome, vals = solve_problem(pb, list(DISCRETE_SOLVERS) if solver is None else solver,
-                                  tol=tol, what=what, default_tol={"CLARABEL": 1e-8})
+    outcome, vals = solve_problem(pb, list(DISCRETE_SOLVERS) if so.solver is None else so.solver,
+                                  tol=so.tol, what=what, default_tol={"CLARABEL": 1e-8})
     Pv = np.asarray(vals["P"], dtype=float)
     Pv = (Pv + Pv.T) / 2
     Yv = np.asarray(vals["Y"], dtype=float)
@@ -668,17 +658,8 @@ def solve_discrete(
     A_r, B, A_rho, C,
     unc=None,
     *,
-    robust: bool = False,
-    alpha: float = 1.0,
-    beta: float = 1e-3,
-    solver: str | Sequence[str] | None = None,
-    tol: float | None = None,
-    max_gain: float | None = None,
-    max_torque: np.ndarray | None = None,
-    max_cond: float | None = None,
-    margin: float = DEFAULT_MARGIN,
-    objective: str = "paper",
-    min_decay: float | None = None,
+    spec: DesignSpec | None = None,
+    **options: Any,
 ) -> DiscreteSolution:
     """Solve the sampled-loop design: minimise ``alpha gamma + beta tr(Y_r^T Y_r) - eta``
     subject to (D6) (or (D7) with ``robust``), ``P_r > eta I`` and the bounds.
@@ -697,6 +678,11 @@ def solve_discrete(
         :func:`augmented_plant` of the model.
     A_r, B, A_rho, C, unc
         The continuous model and its uncertainty (the robust design needs ``unc``).
+    spec
+        The options as a :class:`~hinfwalk.design.spec.DesignSpec` (its ``sampling``
+        part); the keywords below (``**options``, by field name) build one or change it.
+    robust
+        (D7) instead of (D6).
     alpha, beta
         The paper's weights; ``Y_r`` (the columns of ``r`` of ``Y = Kxi P``) plays ``U``
         and ``eta`` bounds the block of ``r`` of ``P`` from below.
@@ -718,15 +704,17 @@ def solve_discrete(
     SolverError, InaccurateSolutionError, InfeasibleError
         When every time scale fails (the last failure).
     """
-    if robust and unc is None:
+    spec = DesignSpec.of(spec, options, sampled=True)
+    if spec.robust and unc is None:
         raise InputError("the robust sampled design needs the model's uncertainty blocks")
     msgs: list[str] = []
-    kw = dict(alpha=alpha, beta=beta, solver=solver, tol=tol, margin=margin)
+    # the nominal problem without bounds, the paper's objective, the same weights and solve
+    pre_spec = DesignSpec(weights=Weights(spec.weights.alpha, spec.weights.beta, "paper"),
+                          bounds=Bounds(), solve=spec.solve, sampling=spec.sampling)
     u_scale = 1.0
     for tf in TAU_FACTORS:  # balance the torque block from the unbounded nominal problem
         try:
-            pre = _solve_once(plant, A_r, B, A_rho, C, None, objective="paper", tau_factor=tf,
-                              **kw)
+            pre = _solve_once(plant, A_r, B, A_rho, C, None, pre_spec, tau_factor=tf)
         except DesignError:
             continue
         Dp = np.asarray(pre.scaling["D"])
@@ -739,10 +727,8 @@ def solve_discrete(
     last: Exception | None = None
     for tf in TAU_FACTORS:
         try:
-            sol = _solve_once(plant, A_r, B, A_rho, C, unc, robust=robust, max_gain=max_gain,
-                              max_torque=max_torque,
-                              max_cond=max_cond, objective=objective, u_scale=u_scale,
-                              tau_factor=tf, min_decay=min_decay, **kw)
+            sol = _solve_once(plant, A_r, B, A_rho, C, unc, spec, u_scale=u_scale,
+                              tau_factor=tf)
         except DesignError as exc:
             if type(exc) is DesignError:  # unbounded: no rescaling helps
                 raise
@@ -754,10 +740,8 @@ def solve_discrete(
             # re-solve with each coordinate of xi rescaled so that the failed iterate's
             # diag(P~) becomes O(1) (an exact change of coordinates, docs/sampled.md)
             try:
-                sol = _solve_once(plant, A_r, B, A_rho, C, unc, robust=robust, max_gain=max_gain,
-                                  max_torque=max_torque, max_cond=max_cond, objective=objective,
-                                  u_scale=u_scale, tau_factor=tf, min_decay=min_decay,
-                                  balance=bal, **kw)
+                sol = _solve_once(plant, A_r, B, A_rho, C, unc, spec, u_scale=u_scale,
+                                  tau_factor=tf, balance=bal)
             except DesignError as exc2:
                 if type(exc2) is DesignError:
                     raise
@@ -865,35 +849,30 @@ def sampling_dict(plant: AugmentedPlant, Kxi: np.ndarray) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- design
-def design_discrete(model, method: str, *, rate: float = DEFAULT_RATE, integral: bool = False,
-                    alpha: float = 1.0, beta: float = 1e-3, solver=None, tol=None,
-                    max_gain=None, max_torque=None, max_cond=None,
-                    margin: float = DEFAULT_MARGIN,
-                    objective: str = "paper", rtol: float = 1e-5, robust_samples: int = 16,
-                    min_decay: float | None = None, **unknown: Any) -> Controller:
+def design_discrete(model, method: str, spec: DesignSpec | None = None,
+                    **options: Any) -> Controller:
     """Sampled-loop ``hinf`` / ``robust`` design (D6) / (D7), certified on the returned law.
 
-    See :func:`hinfwalk.design.design` (``discrete=True``) for the parameters.
+    ``spec`` (:class:`~hinfwalk.design.spec.DesignSpec` with a ``sampling`` part) or the
+    options by field name: see :func:`hinfwalk.design.design` (``discrete=True``).
     """
-    if unknown:
-        raise InputError(f"option(s) {', '.join(sorted(unknown))} are not options of the sampled "
-                         "(discrete) design; known: max_gain, max_torque, max_cond, margin, "
-                         "objective, rtol, robust_samples, integral")
+    spec = DesignSpec.of(spec, options, sampled=True)
     if method not in ("hinf", "robust"):
         raise InputError(f"design_discrete handles 'hinf' and 'robust', not {method!r}")
     t0 = time.perf_counter()
     robust = method == "robust"
     if robust and model.uncertainty is None:
         raise InputError("method 'robust' needs the model's uncertainty blocks (M1..N3)")
+    spec = dataclasses.replace(spec, robust=robust)
+    rate, integral = spec.sampling.rate, spec.sampling.integral
+    if integral and spec.bounds.min_decay is None:
+        spec = spec.replace(min_decay=DEFAULT_INTEGRAL_DECAY)
+    max_gain, max_torque = spec.bounds.max_gain, spec.bounds.max_torque
+    rtol, robust_samples = spec.certificate.rtol, spec.certificate.robust_samples
     rows = integral_rows(model) if integral else ()
     plant = augmented_plant(model.A_r, model.B, model.A_rho, model.C, rate, rows)
     unc = model.uncertainty if robust else None
-    sol = solve_discrete(plant, model.A_r, model.B, model.A_rho, model.C, unc, robust=robust,
-                         alpha=alpha, beta=beta, solver=solver, tol=tol, max_gain=max_gain,
-                         max_torque=max_torque,
-                         max_cond=max_cond, margin=margin, objective=objective,
-                         min_decay=(DEFAULT_INTEGRAL_DECAY if integral and min_decay is None
-                                    else min_decay))
+    sol = solve_discrete(plant, model.A_r, model.B, model.A_rho, model.C, unc, spec=spec)
     from hinfwalk.design import certificate as cert_mod
 
     n = plant.n
@@ -939,13 +918,15 @@ def design_discrete(model, method: str, *, rate: float = DEFAULT_RATE, integral:
                       wall_time_s=time.perf_counter() - t0, iterations=o.iterations,
                       n_variables=o.n_variables, tried=o.tried, messages=o.messages)
     options = {"discrete": True, "rate": float(rate), "integral": bool(integral),
-               "objective": objective, "margin": margin, "tol": tol, **sol.bounds}
+               "objective": spec.weights.objective, "margin": spec.solve.margin,
+               "tol": spec.solve.tol, **sol.bounds}
     ex = {"P": sol.P, "Y": sol.Y, "eta": sol.eta, "scaling": sol.scaling,
           "objective_value": o.value,
           "lmi": "delta-form BRL (D6)" + (" with Young's relation (D7)" if robust else "")}
     if cert.cond_P > 1e12:
         warnings.warn(f"sampled {method} design: cond(P) = {cert.cond_P:.2e}", stacklevel=3)
-    return Controller(method=method, K=sol.Kxi[:, :n].copy(), gamma=sol.gamma, alpha=float(alpha),
-                      beta=float(beta), closed_loop=cl, certificate=cert, solver=info,
+    return Controller(method=method, K=sol.Kxi[:, :n].copy(), gamma=sol.gamma,
+                      alpha=float(spec.weights.alpha), beta=float(spec.weights.beta),
+                      closed_loop=cl, certificate=cert, solver=info,
                       model_name=model.name, options=options, extra=ex,
                       sampling=sampling_dict(plant, sol.Kxi))

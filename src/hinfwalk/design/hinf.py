@@ -15,7 +15,6 @@ import dataclasses
 import math
 import time
 import warnings
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,6 +24,7 @@ from hinfwalk.design import certificate as cert_mod
 from hinfwalk.design.lmi import Scaling, lmi13, lmi15
 from hinfwalk.design.problem import brl_problem
 from hinfwalk.design.sdp import DESIGN_TOL, SdpOutcome, solve_problem
+from hinfwalk.design.spec import DEFAULT_MARGIN, Bounds, DesignSpec
 from hinfwalk.design.types import Controller, SolverInfo, StateSpace
 from hinfwalk.errors import (
     DesignError,
@@ -35,10 +35,6 @@ from hinfwalk.errors import (
 
 __all__ = ["BrlSolution", "DEFAULT_MARGIN", "design_hinf", "solve_brl"]
 
-#: Margin that turns the strict inequalities into non-strict ones, in the scaled
-#: coordinates (where the data have unit norm): ``LMI <= -margin I``,
-#: ``gamma >= margin``, ``eta >= margin``, ``eps_i >= margin``.
-DEFAULT_MARGIN = 1e-8
 #: cond(P~) above which a warning says K = U P^-1 was computed from a nearly singular P.
 COND_WARN = 1e10
 #: Solver tolerances of (14) / (21) when ``tol`` is not given: asked for 1e-9, CLARABEL
@@ -76,24 +72,10 @@ def solve_brl(
     C: np.ndarray,
     unc=None,
     *,
-    robust: bool = False,
-    alpha: float = 1.0,
-    beta: float = 1e-3,
-    solver: str | Sequence[str] | None = None,
-    tol: float | None = None,
-    max_gain: float | None = None,
-    max_torque: np.ndarray | None = None,
-    max_cond: float | None = None,
-    p_max: float | None = None,
-    ellipsoid_points: np.ndarray | None = None,
-    max_pole: float | None = None,
-    eta_min: float = 0.0,
-    margin: float = DEFAULT_MARGIN,
-    scale: bool = True,
-    objective: str = "paper",
-    warm: Any = None,
+    spec: DesignSpec | None = None,
     _diagnose: bool = True,
     _rescale: float = 1.0,
+    **options: Any,
 ) -> BrlSolution:
     """Solve problem (14) (or (21) with ``robust=True``) with optional bounds.
 
@@ -103,6 +85,9 @@ def solve_brl(
         Model matrices (validated by the caller).
     unc
         Uncertainty blocks (attributes ``M1..N3``); required when ``robust``.
+    spec
+        The options as a :class:`~hinfwalk.design.spec.DesignSpec`; the keywords below
+        (``**options``, by field name) build one or change the given one.
     robust
         Use LMI (15) with the Young scalars ``eps_1..eps_3`` as decision variables.
     alpha, beta
@@ -142,40 +127,25 @@ def solve_brl(
     InfeasibleError
         Naming the bound to loosen when the problem is feasible without it.
     """
+    spec = DesignSpec.of(spec, options)
+    robust, bd, so = spec.robust, spec.bounds, spec.solve
     n, m = B.shape
-    sc = Scaling.for_model(A_r, B, A_rho, C, unc) if scale else Scaling.identity(n, m)
+    sc = Scaling.for_model(A_r, B, A_rho, C, unc) if so.scale else Scaling.identity(n, m)
     if _rescale != 1.0:  # retry: P~ -> rescale^2 P~ (a, c both times rescale; gamma~ kept)
         sc = dataclasses.replace(sc, a=sc.a * _rescale, c=sc.c * _rescale)
     As, Bs, Rs, Cs, us = sc.scale_data(A_r, B, A_rho, C, unc)
     kap = sc.kappa
-    pb = brl_problem(
-        As, Bs, Rs, Cs, us, sc, robust=robust, alpha=alpha, beta=beta, max_gain=max_gain,
-        max_torque=max_torque, max_cond=max_cond, p_max=p_max,
-        ellipsoid_points=ellipsoid_points, max_pole=max_pole, eta_min=eta_min, margin=margin,
-        objective=objective,
-    )
-    bounds: dict[str, Any] = {}
-    if max_gain is not None:
-        bounds["max_gain"] = float(max_gain)
-    if max_torque is not None:
-        bounds["max_torque"] = np.broadcast_to(np.asarray(max_torque, dtype=float), (m,)).tolist()
-    if max_cond is not None:
-        bounds["max_cond"] = float(max_cond)
-    if p_max is not None:
-        bounds["p_max"] = float(p_max)
-    if ellipsoid_points is not None:
-        bounds["ellipsoid_points"] = np.atleast_2d(ellipsoid_points).shape[0]
-    if max_pole is not None:
-        bounds["max_pole"] = float(max_pole)
+    pb = brl_problem(As, Bs, Rs, Cs, us, sc, spec=spec)
+    bounds = bd.stated(m)
     name = pb.name
     vals: dict[str, Any] = {}
     try:
-        outcome, vals = solve_problem(pb, solver, tol=tol, what=name, default_tol=BRL_TOL,
-                                      warm=warm)
+        outcome, vals = solve_problem(pb, so.solver, tol=so.tol, what=name,
+                                      default_tol=BRL_TOL, warm=so.warm)
     except (InfeasibleError, SolverError, DesignError) as exc:
         if type(exc) is DesignError:
             raise
-        if isinstance(exc, SolverError) and _rescale == 1.0 and scale:
+        if isinstance(exc, SolverError) and _rescale == 1.0 and so.scale:
             # numerical failure: retry once with P~ brought to unit size (an exact change
             # of coordinates, see Scaling); the size comes from the failed iterate if any
             f = 8.0
@@ -186,13 +156,8 @@ def solve_brl(
                     f = float(np.clip(2.0 ** np.round(np.log2(pmag ** -0.5)), 2.0**-10, 2.0**10))
             if f != 1.0:
                 try:
-                    sol = solve_brl(
-                        A_r, B, A_rho, C, unc, robust=robust, alpha=alpha, beta=beta,
-                        solver=solver, tol=tol, max_gain=max_gain, max_torque=max_torque,
-                        max_cond=max_cond, p_max=p_max, ellipsoid_points=ellipsoid_points,
-                        max_pole=max_pole, eta_min=eta_min, margin=margin, scale=scale,
-                        objective=objective, _diagnose=False, _rescale=f,
-                    )
+                    sol = solve_brl(A_r, B, A_rho, C, unc, spec=_cold(spec), _diagnose=False,
+                                    _rescale=f)
                 except DesignError:
                     pass
                 else:
@@ -203,12 +168,7 @@ def solve_brl(
         if not _diagnose:
             raise
         if bounds:
-            err = _diagnose_bounds(
-                exc, A_r, B, A_rho, C, unc, robust=robust, alpha=alpha, beta=beta,
-                solver=solver, tol=tol, bounds=bounds, margin=margin, scale=scale,
-                objective=objective, max_torque=max_torque, ellipsoid_points=ellipsoid_points,
-                eta_min=eta_min,
-            )
+            err = _diagnose_bounds(exc, A_r, B, A_rho, C, unc, spec=spec, bounds=bounds)
             if isinstance(err, BrlSolution):
                 # the optimum without the failing bounds meets them: it is the optimum with them
                 err.bounds = dict(bounds)
@@ -221,10 +181,7 @@ def solve_brl(
             if err is not None:
                 raise err from None
         if robust:
-            raise _diagnose_uncertainty(
-                exc, A_r, B, A_rho, C, unc, solver=solver, tol=tol, margin=margin, scale=scale,
-                eta_min=eta_min,
-            ) from None
+            raise _diagnose_uncertainty(exc, A_r, B, A_rho, C, unc, spec=spec) from None
         raise
 
     Pv = np.asarray(vals["P"], dtype=float)
@@ -261,17 +218,28 @@ def _status_of(exc: Exception) -> str:
     )
 
 
-def _diagnose_uncertainty(exc, A_r, B, A_rho, C, unc, **kw) -> Exception:
-    """Error path only: find the largest uncertainty scale for which (15) is solvable."""
+def _cold(spec: DesignSpec) -> DesignSpec:
+    """``spec`` without its warm start (a retry or a diagnosis solves from cold)."""
+    return dataclasses.replace(spec, solve=dataclasses.replace(spec.solve, warm=None))
+
+
+def _diagnose_uncertainty(exc, A_r, B, A_rho, C, unc, *, spec: DesignSpec) -> Exception:
+    """Error path only: find the largest uncertainty scale for which (15) is solvable.
+
+    The probes keep the solve options and ``eta_min`` of ``spec`` and use the default
+    weights and no other bound.
+    """
+    probe = DesignSpec(solve=_cold(spec).solve, bounds=Bounds(eta_min=spec.bounds.eta_min))
     try:
-        solve_brl(A_r, B, A_rho, C, None, robust=False, _diagnose=False, **kw)
+        solve_brl(A_r, B, A_rho, C, None, spec=probe, _diagnose=False)
     except Exception:  # noqa: BLE001 - the nominal problem fails as well: report the original
         return exc
     lo, hi = 0.0, 1.0
     for _ in range(6):  # resolution 1/64
         mid = 0.5 * (lo + hi)
         try:
-            solve_brl(A_r, B, A_rho, C, unc.scaled(mid), robust=True, _diagnose=False, **kw)
+            solve_brl(A_r, B, A_rho, C, unc.scaled(mid), _diagnose=False,
+                      spec=dataclasses.replace(probe, robust=True))
             lo = mid
         except Exception:  # noqa: BLE001
             hi = mid
@@ -309,42 +277,43 @@ def _meets(sol: BrlSolution, A_r, B, bounds, max_torque, ellipsoid_points) -> bo
     return True
 
 
-def _diagnose_bounds(exc, A_r, B, A_rho, C, unc, *, bounds, max_torque, ellipsoid_points,
-                     **kw) -> Exception | None:
+def _diagnose_bounds(exc, A_r, B, A_rho, C, unc, *, spec: DesignSpec,
+                     bounds: dict[str, Any]) -> Exception | BrlSolution | None:
     """Error path only: re-solve without each bound to name the one(s) to loosen.
 
-    ``None`` when the problem fails without the bounds as well.
+    ``None`` when the problem fails without the bounds as well; the solution without
+    the bounds when it meets them.
     """
+    bd = spec.bounds
+    max_torque, ellipsoid_points = bd.max_torque, bd.ellipsoid_points
     # max_cond is a default numerical guard: kept in the reference problem unless it is
     # the culprit itself
-    base = dict(max_gain=None, max_torque=None, max_cond=bounds.get("max_cond"), p_max=None,
-                ellipsoid_points=None, max_pole=None)
+    cold = _cold(spec)
+    base = dataclasses.replace(bd, max_gain=None, max_torque=None, p_max=None,
+                               ellipsoid_points=None, max_pole=None)
     culprits = []
     try:
-        free = solve_brl(A_r, B, A_rho, C, unc, _diagnose=False, **base, **kw)
+        free = solve_brl(A_r, B, A_rho, C, unc, _diagnose=False,
+                         spec=dataclasses.replace(cold, bounds=base))
         if _meets(free, A_r, B, bounds, max_torque, ellipsoid_points):
             return free
     except Exception:  # noqa: BLE001 - fails with max_cond alone (or even without it)
-        if base["max_cond"] is None:
+        if base.max_cond is None:
             return None
-        base["max_cond"] = None
+        base = dataclasses.replace(base, max_cond=None)
         try:
-            free = solve_brl(A_r, B, A_rho, C, unc, _diagnose=False, **base, **kw)
+            free = solve_brl(A_r, B, A_rho, C, unc, _diagnose=False,
+                             spec=dataclasses.replace(cold, bounds=base))
         except Exception:  # noqa: BLE001 - the unbounded problem fails as well
             return None
         culprits.append("max_cond")
     for key in bounds:
         if key == "max_cond":
             continue
-        one = dict(base)
-        if key == "max_torque":
-            one["max_torque"] = max_torque
-        elif key == "ellipsoid_points":
-            one["ellipsoid_points"] = ellipsoid_points
-        else:
-            one[key] = bounds[key]
+        one = dataclasses.replace(base, **{key: getattr(bd, key)})
         try:
-            solve_brl(A_r, B, A_rho, C, unc, _diagnose=False, **one, **kw)
+            solve_brl(A_r, B, A_rho, C, unc, _diagnose=False,
+                      spec=dataclasses.replace(cold, bounds=one))
         except (InfeasibleError, SolverError):
             culprits.append(key)
     free_info = (f"without bounds the design has ||K||_2 = {np.linalg.norm(free.K, 2):.4g}, "
@@ -417,32 +386,21 @@ def certify_brl(sol: BrlSolution, A_r, B, A_rho, C, unc=None, *, robust: bool,
     return cl, cert
 
 
-def brl_controller(model, *, robust: bool, alpha: float, beta: float, solver=None, tol=None,
-                   max_gain=None, max_torque=None, max_cond=None, p_max=None,
-                   ellipsoid_points=None, max_pole=None, eta_min: float = 0.0,
-                   margin: float = DEFAULT_MARGIN,
-                   scale: bool = True, objective: str = "paper",
-                   rtol: float = cert_mod.DEFAULT_RTOL, robust_samples: int = 16,
-                   warm: Any = None) -> Controller:
+def brl_controller(model, spec: DesignSpec) -> Controller:
     """Solve, certify and package (14) / (21) for a validated model.
 
-    ``warm``: a native solution of an earlier solve (``Controller.native_solution``) to
-    warm-start the native solver with.
+    ``spec.solve.warm``: a native solution of an earlier solve
+    (``Controller.native_solution``) to warm-start the native solver with.
     """
     t0 = time.perf_counter()
+    robust = spec.robust
     unc = model.uncertainty if robust else None
-    sol = solve_brl(
-        model.A_r, model.B, model.A_rho, model.C, unc, robust=robust, alpha=alpha, beta=beta,
-        solver=solver, tol=tol, max_gain=max_gain, max_torque=max_torque, max_cond=max_cond,
-        p_max=p_max, ellipsoid_points=ellipsoid_points, max_pole=max_pole, eta_min=eta_min,
-        margin=margin,
-        scale=scale,
-        objective=objective,
-        warm=warm,
-    )
+    sol = solve_brl(model.A_r, model.B, model.A_rho, model.C, unc, spec=spec)
+    max_torque = spec.bounds.max_torque
     method = "robust" if robust else "hinf"
     cl, cert = certify_brl(sol, model.A_r, model.B, model.A_rho, model.C, unc, robust=robust,
-                           rtol=rtol, robust_samples=robust_samples, max_torque=max_torque)
+                           rtol=spec.certificate.rtol,
+                           robust_samples=spec.certificate.robust_samples, max_torque=max_torque)
     cert_mod.require_valid(cert, method)
     if sol.cond_P_scaled > COND_WARN:
         warnings.warn(
@@ -457,9 +415,10 @@ def brl_controller(model, *, robust: bool, alpha: float, beta: float, solver=Non
         wall_time_s=time.perf_counter() - t0, iterations=o.iterations,
         n_variables=o.n_variables, tried=o.tried, messages=o.messages, n_solves=sol.n_solves,
     )
+    so = spec.solve
     options = {
-        "objective": objective, "margin": margin, "scale": scale, "tol": tol,
-        "eta_min": eta_min,
+        "objective": spec.weights.objective, "margin": so.margin, "scale": so.scale,
+        "tol": so.tol, "eta_min": spec.bounds.eta_min,
         **{k: v for k, v in sol.bounds.items()},
     }
     extra = {
@@ -469,12 +428,17 @@ def brl_controller(model, *, robust: bool, alpha: float, beta: float, solver=Non
     if sol.eps is not None:
         extra["eps"] = list(sol.eps)
     return Controller(
-        method=method, K=sol.K, gamma=sol.gamma, alpha=float(alpha), beta=float(beta),
+        method=method, K=sol.K, gamma=sol.gamma, alpha=float(spec.weights.alpha),
+        beta=float(spec.weights.beta),
         closed_loop=cl, certificate=cert, solver=info, model_name=model.name,
         options=options, extra=extra, native_solution=getattr(o, "native", None),
     )
 
 
-def design_hinf(model, *, alpha: float, beta: float, **options: Any) -> Controller:
-    """Nominal H-infinity design: problem (14) with LMI (13). See :func:`hinfwalk.design.design`."""
-    return brl_controller(model, robust=False, alpha=alpha, beta=beta, **options)
+def design_hinf(model, spec: DesignSpec | None = None, **options: Any) -> Controller:
+    """Nominal H-infinity design: problem (14) with LMI (13). See :func:`hinfwalk.design.design`.
+
+    ``spec`` or the options by name (:class:`~hinfwalk.design.spec.DesignSpec`).
+    """
+    spec = DesignSpec.of(spec, options)
+    return brl_controller(model, dataclasses.replace(spec, robust=False))

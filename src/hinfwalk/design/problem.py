@@ -33,6 +33,8 @@ from typing import Any
 import numpy as np
 
 from hinfwalk.design.scaling import Scaling
+from hinfwalk.design.spec import DesignSpec
+from hinfwalk.errors import InputError
 
 __all__ = [
     "BOUND_SAFETY",
@@ -376,19 +378,23 @@ BRL_START_SCALE = 100.0
 
 
 def brl_problem(
-    As, Bs, Rs, Cs, us, sc: Scaling, *, robust: bool, alpha: float, beta: float,
-    max_gain: float | None = None, max_torque: np.ndarray | None = None,
-    max_cond: float | None = None, p_max: float | None = None,
-    ellipsoid_points: np.ndarray | None = None, max_pole: float | None = None,
-    eta_min: float = 0.0, margin: float = 1e-8, objective: str = "paper",
+    As, Bs, Rs, Cs, us, sc: Scaling, *, spec: DesignSpec | None = None, **options: Any,
 ) -> Problem:
     """Problem (14) (or (21) with ``robust``) with the optional bounds, in scaled data.
 
     The data ``As .. us`` are those of ``sc.scale_data``; the variables are the scaled
     ``P~, U~, gamma~, eta~ (= eta / kappa), eps~`` of :class:`Scaling`, and each bound
     is stated on the original ``P = kappa T P~ T``, ``U = kappa S U~ T`` (the derivation
-    of each bound is in ``docs/design.md``, B1-B5).
+    of each bound is in ``docs/design.md``, B1-B5). The options are ``spec``
+    (:class:`~hinfwalk.design.spec.DesignSpec`) or keywords by field name (``robust``,
+    ``alpha``, ``beta``, ``objective``, the bounds, ``margin``).
     """
+    spec = DesignSpec.of(spec, options)
+    robust, bd = spec.robust, spec.bounds
+    alpha, beta, objective = spec.weights.alpha, spec.weights.beta, spec.weights.objective
+    margin = spec.solve.margin
+    max_gain, max_torque, max_cond, p_max = bd.max_gain, bd.max_torque, bd.max_cond, bd.p_max
+    ellipsoid_points, max_pole, eta_min = bd.ellipsoid_points, bd.max_pole, bd.eta_min
     n = As.shape[0]
     m = Bs.shape[1]
     kap = sc.kappa
@@ -464,8 +470,6 @@ def brl_problem(
             pb.quadratic = [("U", float(beta) * kap**2, Sm, Tm)]
     elif objective == "gamma":
         pb.linear = {"gamma": 1.0}
-    else:
-        from hinfwalk.errors import InputError
-
+    else:  # pragma: no cover - Weights admits no other objective
         raise InputError(f"objective must be 'paper' or 'gamma', got {objective!r}")
     return pb

@@ -8,17 +8,21 @@ certificate additionally evaluates the exact norm on sampled realizations
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 from hinfwalk.design.hinf import brl_controller
+from hinfwalk.design.spec import DesignSpec
 from hinfwalk.design.types import Controller
 from hinfwalk.errors import InputError
 
 __all__ = ["design_robust"]
 
 
-def design_robust(model, *, alpha: float, beta: float, **options: Any) -> Controller:
+def design_robust(model, spec: DesignSpec | None = None, **options: Any) -> Controller:
     """Robust design, problem (21). See :func:`hinfwalk.design.design`.
+
+    ``spec`` or the options by name (:class:`~hinfwalk.design.spec.DesignSpec`).
 
     Raises
     ------
@@ -30,4 +34,5 @@ def design_robust(model, *, alpha: float, beta: float, **options: Any) -> Contro
             f"model '{model.name}' has no uncertainty blocks (M1..N3); the robust design "
             "needs them: add 'uncertainty' to model.json or use method='hinf'"
         )
-    return brl_controller(model, robust=True, alpha=alpha, beta=beta, **options)
+    spec = DesignSpec.of(spec, options)
+    return brl_controller(model, dataclasses.replace(spec, robust=True))
