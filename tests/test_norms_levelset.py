@@ -27,6 +27,8 @@ import control
 import numpy as np
 import pytest
 
+from hinfwalk.design.certificate import _draw_F, robust_samples
+from hinfwalk.errors import InputError
 from hinfwalk.lti.norms import (
     _initial_lower_bound,
     _prepare,
@@ -42,8 +44,6 @@ from hinfwalk.lti.sampled import (
     discrete_hinf_norm_peak,
     spectral_radius,
 )
-from hinfwalk.design.certificate import _draw_F, robust_samples
-from hinfwalk.errors import InputError
 
 ORACLE_RTOL = 1e-7
 DISCRETE_ORACLE_RTOL = 2e-6
