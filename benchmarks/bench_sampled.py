@@ -15,11 +15,11 @@ import json
 import time
 import warnings
 
-from hinfwalk.design import discrete
 from hinfwalk.design.api import design
+from hinfwalk.design.sampled import solve as sampled_solve
 from hinfwalk.model.flat_quadruped import flat_quadruped_model
 
-ORDERS = {"default": discrete.DISCRETE_SOLVERS, "native": ("NATIVE",),
+ORDERS = {"default": sampled_solve.SAMPLED_SOLVERS, "native": ("NATIVE",),
           "clarabel": ("CLARABEL",)}
 CASES = [("hinf", False), ("robust", False), ("robust", True), ("hinf", True)]
 
@@ -31,10 +31,10 @@ def main() -> None:
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
     model = flat_quadruped_model()
-    default = discrete.DISCRETE_SOLVERS
+    default = sampled_solve.SAMPLED_SOLVERS
     for method, integral in CASES:
         for order in args.orders:
-            discrete.DISCRETE_SOLVERS = ORDERS[order]
+            sampled_solve.SAMPLED_SOLVERS = ORDERS[order]
             row = {"design": method + (" integral" if integral else ""), "order": order}
             t0 = time.perf_counter()
             try:
@@ -51,7 +51,7 @@ def main() -> None:
                            tau_factor=sc["tau_factor"], balanced=sc["balance"] is not None,
                            failed_attempts=len(c.solver.messages))
             finally:
-                discrete.DISCRETE_SOLVERS = default
+                sampled_solve.SAMPLED_SOLVERS = default
             print(json.dumps(row), flush=True)
 
 

@@ -23,7 +23,8 @@ import pytest
 from hinfwalk.design.api import design, random_model
 from hinfwalk.design.backends import native
 from hinfwalk.design.backends.cvxpy_backend import to_cvxpy
-from hinfwalk.design.problem import Lmi, Problem, brl_problem
+from hinfwalk.design.continuous.problem import brl_problem
+from hinfwalk.design.problem import Lmi, Problem
 from hinfwalk.design.scaling import Scaling
 from hinfwalk.errors import InfeasibleError, NotStabilizableError
 
@@ -634,7 +635,7 @@ def _fq_problem(robust: bool, **kw) -> Problem:
 def test_cold_start_scale_of_the_problem(monkeypatch):
     """Problems (14) / (21) start from ``z = BRL_START_SCALE I``; a problem without a
     scale from ``z = I`` when small and from ``Z0_LARGE I`` when large."""
-    from hinfwalk.design import problem as problem_mod
+    from hinfwalk.design.continuous import problem as problem_mod
 
     pb = _fq_problem(False)
     assert pb.start_scale == problem_mod.BRL_START_SCALE == 100.0

@@ -16,6 +16,7 @@ from hinfwalk.design.api import random_model
 from hinfwalk.design.backends import native
 from hinfwalk.design.backends.cvxpy_backend import to_cvxpy, values
 from hinfwalk.design.lmi import schur_complement
+from hinfwalk.design.sampled import solve as sampled_solve
 from hinfwalk.model.flat_quadruped import flat_quadruped_model
 
 RATE = 1000.0
@@ -64,13 +65,13 @@ def test_d7_is_the_schur_form_of_young_relaxed_d6():
 def _design_problem(model, method, monkeypatch):
     """The last description the sampled design solves (after its balancing and retries)."""
     seen = []
-    orig = d.solve_problem
+    orig = sampled_solve.solve_problem
 
     def spy(pb, *a, **k):
         seen.append(pb)
         return orig(pb, *a, **k)
 
-    monkeypatch.setattr(d, "solve_problem", spy)
+    monkeypatch.setattr(sampled_solve, "solve_problem", spy)
     ctrl = d.design_discrete(model, method, rate=RATE, max_gain=500.0, solver="CLARABEL")
     monkeypatch.undo()
     return ctrl, seen[-1]
@@ -155,13 +156,13 @@ def test_flat_quadruped_hinf_native_after_balancing(monkeypatch):
     # description reaches the same optimum
     model = flat_quadruped_model()
     seen = []
-    orig = d.solve_problem
+    orig = sampled_solve.solve_problem
 
     def spy(pb, *a, **k):
         seen.append(pb)
         return orig(pb, *a, **k)
 
-    monkeypatch.setattr(d, "solve_problem", spy)
+    monkeypatch.setattr(sampled_solve, "solve_problem", spy)
     ctrl = d.design_discrete(model, "hinf", rate=RATE, max_gain=500.0, max_cond=1e3,
                              solver="native")
     monkeypatch.undo()

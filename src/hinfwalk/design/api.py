@@ -269,11 +269,11 @@ def design(
         spec = dataclasses.replace(spec, bounds=spec.bounds.for_model(model.n_active,
                                                                       model.n_input))
         if method == "hinf":
-            from hinfwalk.design.hinf import design_hinf
+            from hinfwalk.design.continuous.design import design_hinf
 
             ctrl = design_hinf(model, spec)
         else:
-            from hinfwalk.design.robust import design_robust
+            from hinfwalk.design.continuous.design import design_robust
 
             ctrl = design_robust(model, spec)
 
@@ -339,9 +339,9 @@ def _design_discrete(model, method: str, *, rate, alpha, beta, solver, tol, max_
         beta=DEFAULT_BETA if beta is None else beta, solver=solver, tol=tol,
         max_gain=max_gain, max_torque=max_torque, **{"max_cond": DEFAULT_MAX_COND, **options})
     spec = dataclasses.replace(spec, bounds=spec.bounds.for_model(model.n_active, model.n_input))
-    from hinfwalk.design.discrete import design_discrete
+    from hinfwalk.design.sampled.design import design_sampled
 
-    return design_discrete(model, method, spec)
+    return design_sampled(model, method, spec)
 
 
 def _steady_state(A_cl: np.ndarray, A_rho: np.ndarray, rho: np.ndarray) -> float:

@@ -142,12 +142,9 @@ def design_dlqr(model, *, rate: float, Q=None, R=None, integral: bool = False,
     ``u[k+1] = K r[k] + K_u u[k] (+ K_i zeta[k])``; the certificate is that of the
     sampled designs (spectral radius, exact discrete norm; no LMI: ``lmi_margin`` NaN).
     """
-    from hinfwalk.design.discrete import (
-        augmented_plant,
-        discrete_certificate,
-        integral_rows,
-        sampling_dict,
-    )
+    from hinfwalk.design.sampled.certificate import law_certificate
+    from hinfwalk.design.sampled.design import sampling_dict
+    from hinfwalk.design.sampled.plant import augmented_plant, integral_rows
 
     t0 = time.perf_counter()
     n, m = model.B.shape
@@ -166,9 +163,9 @@ def design_dlqr(model, *, rate: float, Q=None, R=None, integral: bool = False,
     extra = cert_mod.gain_checks(Kxi[:, :n])
     extra["riccati_residual"] = float(np.linalg.norm(res) / max(np.linalg.norm(Qa), 1e-300))
     extra["gamma_is_exact_norm"] = True
-    cl, cert0 = discrete_certificate(plant, Kxi, np.inf, P=X, rtol=rtol, extra=dict(extra))
+    cl, cert0 = law_certificate(plant, Kxi, np.inf, P=X, rtol=rtol, extra=dict(extra))
     norm = cert0.hinf_norm
-    cl, cert = discrete_certificate(plant, Kxi, norm, P=X, rtol=rtol, extra=extra)
+    cl, cert = law_certificate(plant, Kxi, norm, P=X, rtol=rtol, extra=extra)
     cert_mod.require_valid(cert, "dlqr", hint="The discrete Riccati solution did not stabilize "
                            "the sampled loop.")
     info = SolverInfo(

@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from hinfwalk.design.problem import Lmi, bmat, he, lmi13_spec, lmi15_spec, torque_bound_specs
+from hinfwalk.design.continuous.problem import lmi13_spec, lmi15_spec
+from hinfwalk.design.problem import Lmi, bmat, he, torque_bound_specs
 from hinfwalk.design.scaling import Scaling
 
 __all__ = [

@@ -459,7 +459,7 @@ def check_law(model: ConstrainedLinearModel, law: PhysicalLaw, *, rate: float | 
 def _check_sampled(model, law: PhysicalLaw, out: dict[str, Any], leak, ref: PhysicalLaw,
                    d0: np.ndarray, rate: float | None, delay_samples: int) -> dict[str, Any]:
     """:func:`check_law` of a sampled-data law: its own loop (D4) at its rate."""
-    from hinfwalk.design.discrete import augmented_plant, law_closed_loop
+    from hinfwalk.design.sampled.plant import augmented_plant, law_closed_loop
     from hinfwalk.lti.sampled import discrete_hinf_norm, spectral_radius
 
     if rate is not None and abs(float(rate) - law.rate_hz) > 1e-9 * law.rate_hz:

@@ -1,31 +1,28 @@
-"""The nominal H-infinity design (problem (14), LMI (13)) and the shared SDP core.
+"""Solving problem (14) (``robust=False``) or (21) (``robust=True``, LMI (15)).
 
-:func:`solve_brl` builds and solves problem (14) (``robust=False``) or problem (21)
-(``robust=True``, LMI (15)) with the optional gain, torque, conditioning and pole
-bounds, in the scaled coordinates of :class:`~hinfwalk.design.lmi.Scaling`, and returns
-the variables mapped back to the original coordinates. :func:`design_hinf` and
-:func:`hinfwalk.design.robust.design_robust` wrap it into a certified
-:class:`~hinfwalk.design.types.Controller`. The formulation and the derivation of
-each bound are in ``docs/design.md``.
+:func:`solve_brl` builds the problem with the optional gain, torque, conditioning and
+pole bounds (:func:`hinfwalk.design.continuous.problem.brl_problem`), solves it in the
+scaled coordinates of :class:`~hinfwalk.design.scaling.Scaling` (once more with ``P~``
+rescaled after a numerical failure), maps the variables back to the original
+coordinates, and on failure names the bound to loosen or the uncertainty scale that is
+solvable. The mirror of :mod:`hinfwalk.design.sampled.solve`; the formulation and the
+derivation of each bound are in ``docs/design.md``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
-import time
-import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from hinfwalk.design import certificate as cert_mod
-from hinfwalk.design.lmi import Scaling, lmi13, lmi15
-from hinfwalk.design.problem import brl_problem
+from hinfwalk.design.continuous.problem import brl_problem
+from hinfwalk.design.lmi import lmi13, lmi15
+from hinfwalk.design.scaling import Scaling
 from hinfwalk.design.sdp import DESIGN_TOL, SdpOutcome, solve_problem
 from hinfwalk.design.spec import DEFAULT_MARGIN, Bounds, DesignSpec
-from hinfwalk.design.types import Controller, SolverInfo, StateSpace
 from hinfwalk.errors import (
     DesignError,
     InaccurateSolutionError,
@@ -33,7 +30,13 @@ from hinfwalk.errors import (
     SolverError,
 )
 
-__all__ = ["BrlSolution", "DEFAULT_MARGIN", "design_hinf", "solve_brl"]
+__all__ = [
+    "BRL_TOL",
+    "BrlSolution",
+    "COND_WARN",
+    "DEFAULT_MARGIN",
+    "solve_brl",
+]
 
 #: cond(P~) above which a warning says K = U P^-1 was computed from a nearly singular P.
 COND_WARN = 1e10
@@ -334,111 +337,3 @@ def _diagnose_bounds(exc, A_r, B, A_rho, C, unc, *, spec: DesignSpec,
         f"with all of them the SDP is {_status_of(exc)}): loosen one of {', '.join(bounds)}, "
         f"or try another solver, e.g. solver=['CLARABEL', 'SCS'] ({free_info})"
     )
-
-
-def certify_brl(sol: BrlSolution, A_r, B, A_rho, C, unc=None, *, robust: bool,
-                rtol: float = cert_mod.DEFAULT_RTOL, robust_samples: int = 16,
-                max_torque=None) -> tuple[StateSpace, Any]:
-    """Closed loop and certificate of a :class:`BrlSolution` (checks bounds too)."""
-    Acl = A_r + B @ sol.K
-    cl = StateSpace(Acl, np.array(A_rho, dtype=float), np.array(C, dtype=float),
-                    np.zeros((C.shape[0], A_rho.shape[1])))
-    extra: dict[str, Any] = cert_mod.gain_checks(sol.K, sol.P, max_torque)
-    failed: list[str] = []
-    btol = 1e-6  # the SDP used the bounds tightened by BOUND_SAFETY = 1e-5
-    if "max_gain" in sol.bounds:
-        kb = sol.bounds["max_gain"]
-        extra["max_gain"] = kb
-        if extra["gain_norm_2"] > kb * (1 + btol):
-            failed.append(f"||K||_2 = {extra['gain_norm_2']:.6g} exceeds max_gain = {kb:.6g}")
-    if max_torque is not None:
-        for i, (w, u) in enumerate(zip(extra["worst_torque"], extra["torque_bound"], strict=True)):
-            if w > u * (1 + btol):
-                failed.append(f"worst torque of joint {i} over the ellipsoid {w:.6g} > {u:.6g}")
-    if "max_cond" in sol.bounds:
-        # a numerical guard, not a property of the gain: reported, not a failed check
-        extra["max_cond_met"] = bool(np.linalg.cond(sol.P) <= sol.bounds["max_cond"] * 1.001)
-    extra["max_abs_pole"] = float(np.max(np.abs(np.linalg.eigvals(Acl))))
-    if "max_pole" in sol.bounds and extra["max_abs_pole"] > sol.bounds["max_pole"] * (1 + btol):
-        failed.append(f"a closed-loop pole has |lambda| = {extra['max_abs_pole']:.6g} > max_pole")
-    extra["eta"] = sol.eta
-    extra["lmi_margin_scaled"] = float(np.max(np.linalg.eigvalsh(
-        (sol.lmi_value_scaled + sol.lmi_value_scaled.T) / 2)))
-    extra["cond_P_scaled"] = sol.cond_P_scaled
-    # informative: the LMI holds at the returned variables (scaled coordinates, where the
-    # data have unit norm); validity is decided on the exact norm and stability
-    extra["lmi_satisfied"] = bool(extra["lmi_margin_scaled"] < 0)
-    if sol.eps is not None:
-        extra["eps"] = list(sol.eps)
-    # the nominal loop's stability and exact norm, once (certify() below reuses the norm)
-    mre0 = cert_mod.max_real_eig(Acl)
-    hn0 = cert_mod.hinf_norm(Acl, cl.B, cl.C, cl.D) if mre0 < 0 else math.inf
-    if robust and unc is not None and robust_samples > 0 and mre0 < 0:
-        rs = cert_mod.robust_samples(A_r, B, A_rho, C, unc, sol.K, sol.gamma, n=robust_samples)
-        extra["robust_samples"] = rs
-        if not rs["all_stable"]:
-            failed.append("an uncertain realization (||F_i|| = 1) is unstable")
-        elif rs["max_hinf_norm"] > sol.gamma * (1 + rtol):
-            failed.append(f"an uncertain realization has norm {rs['max_hinf_norm']:.6g} > gamma")
-    extra["checks_failed"] = failed  # certify() appends its own (stability, norm)
-    cert = cert_mod.certify(cl, sol.gamma, lmi_value=sol.lmi_value, P=sol.P, rtol=rtol,
-                            extra=extra, norm=hn0)
-    return cl, cert
-
-
-def brl_controller(model, spec: DesignSpec) -> Controller:
-    """Solve, certify and package (14) / (21) for a validated model.
-
-    ``spec.solve.warm``: a native solution of an earlier solve
-    (``Controller.native_solution``) to warm-start the native solver with.
-    """
-    t0 = time.perf_counter()
-    robust = spec.robust
-    unc = model.uncertainty if robust else None
-    sol = solve_brl(model.A_r, model.B, model.A_rho, model.C, unc, spec=spec)
-    max_torque = spec.bounds.max_torque
-    method = "robust" if robust else "hinf"
-    cl, cert = certify_brl(sol, model.A_r, model.B, model.A_rho, model.C, unc, robust=robust,
-                           rtol=spec.certificate.rtol,
-                           robust_samples=spec.certificate.robust_samples, max_torque=max_torque)
-    cert_mod.require_valid(cert, method)
-    if sol.cond_P_scaled > COND_WARN:
-        warnings.warn(
-            f"{method} design: cond(P) = {sol.cond_P_scaled:.2e} in scaled coordinates; "
-            f"K = U P^-1 is large (||K||_2 = {np.linalg.norm(sol.K, 2):.3g}). The certificate "
-            "holds, but consider max_gain or max_cond for a gain a robot can use.",
-            stacklevel=3,
-        )
-    o = sol.outcome
-    info = SolverInfo(
-        name=o.name, status=o.status, solve_time_s=o.solve_time_s,
-        wall_time_s=time.perf_counter() - t0, iterations=o.iterations,
-        n_variables=o.n_variables, tried=o.tried, messages=o.messages, n_solves=sol.n_solves,
-    )
-    so = spec.solve
-    options = {
-        "objective": spec.weights.objective, "margin": so.margin, "scale": so.scale,
-        "tol": so.tol, "eta_min": spec.bounds.eta_min,
-        **{k: v for k, v in sol.bounds.items()},
-    }
-    extra = {
-        "P": sol.P, "U": sol.U, "eta": sol.eta, "scaling": sol.scaling.to_dict(),
-        "objective_value": o.value,
-    }
-    if sol.eps is not None:
-        extra["eps"] = list(sol.eps)
-    return Controller(
-        method=method, K=sol.K, gamma=sol.gamma, alpha=float(spec.weights.alpha),
-        beta=float(spec.weights.beta),
-        closed_loop=cl, certificate=cert, solver=info, model_name=model.name,
-        options=options, extra=extra, native_solution=getattr(o, "native", None),
-    )
-
-
-def design_hinf(model, spec: DesignSpec | None = None, **options: Any) -> Controller:
-    """Nominal H-infinity design: problem (14) with LMI (13). See :func:`hinfwalk.design.design`.
-
-    ``spec`` or the options by name (:class:`~hinfwalk.design.spec.DesignSpec`).
-    """
-    spec = DesignSpec.of(spec, options)
-    return brl_controller(model, dataclasses.replace(spec, robust=False))
