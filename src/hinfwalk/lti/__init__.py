@@ -15,7 +15,9 @@ import importlib
 from typing import Any
 
 _OFFERS = {
-    "statespace": ("StateSpace", "python_control", "settling_time", "steady_state"),
+    "statespace": (
+        "StateSpace", "check_system", "python_control", "settling_time", "steady_state",
+    ),
     "norms": (
         "balance_system", "hinf_norm", "hinf_norm_batch", "hinf_norm_bisection",
         "hinf_norm_peak", "is_hurwitz", "max_real_eig", "sigma_max_at", "validate_system",

@@ -16,7 +16,7 @@ import numpy as np
 
 from hinfwalk.errors import InputError
 
-__all__ = ["StateSpace", "python_control", "settling_time", "steady_state"]
+__all__ = ["StateSpace", "check_system", "python_control", "settling_time", "steady_state"]
 
 
 @dataclass(frozen=True)
@@ -36,7 +36,14 @@ class StateSpace:
         return cls(*(np.asarray(d[k], dtype=float) for k in ("A", "B", "C", "D")))
 
 
-def _check_system(sys: StateSpace) -> tuple[np.ndarray, ...]:
+def check_system(sys: StateSpace) -> tuple[np.ndarray, ...]:
+    """``(A, B, C, D)`` of ``sys`` as float arrays, their shapes checked against each other.
+
+    Raises
+    ------
+    InputError
+        Naming the four shapes when they do not fit.
+    """
     A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
     nx = A.shape[0]
     if A.shape != (nx, nx) or B.shape[0] != nx or C.shape[1] != nx or D.shape != (
@@ -56,7 +63,7 @@ def steady_state(sys: StateSpace, w: np.ndarray) -> tuple[np.ndarray, np.ndarray
     InputError
         If ``A`` is singular (no unique steady state).
     """
-    A, B, C, D = _check_system(sys)
+    A, B, C, D = check_system(sys)
     w = np.asarray(w, dtype=float).ravel()
     try:
         x = -np.linalg.solve(A, B @ w)

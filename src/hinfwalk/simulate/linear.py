@@ -40,6 +40,7 @@ import scipy.linalg as sla
 
 from hinfwalk.design.types import StateSpace
 from hinfwalk.errors import InputError
+from hinfwalk.lti.statespace import check_system, settling_time, steady_state
 from hinfwalk.model.linear import ConstrainedLinearModel
 from hinfwalk.simulate.signals import Disturbance, disturbance_direction, get_disturbance, rms_norm
 
@@ -117,18 +118,6 @@ def closed_loop_of(controller, model: ConstrainedLinearModel) -> StateSpace:
     return closed_loop(model, controller.K)
 
 
-def _check_system(sys: StateSpace) -> tuple[np.ndarray, ...]:
-    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
-    nx = A.shape[0]
-    if A.shape != (nx, nx) or B.shape[0] != nx or C.shape[1] != nx or D.shape != (
-        C.shape[0], B.shape[1]
-    ):
-        raise InputError(
-            f"inconsistent state space: A {A.shape}, B {B.shape}, C {C.shape}, D {D.shape}"
-        )
-    return A, B, C, D
-
-
 def discretize(
     A: np.ndarray, B: np.ndarray, h: float, hold: str = "foh"
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -190,7 +179,7 @@ def simulate_lti(
     x : array (T, nx)
     z : array (T, nz)
     """
-    A, B, C, D = _check_system(sys)
+    A, B, C, D = check_system(sys)
     t = np.asarray(t, dtype=float).ravel()
     w = np.asarray(w, dtype=float)
     if w.ndim == 1:
@@ -219,32 +208,6 @@ def simulate_lti(
         x[k + 1] = xk
     z = x @ C.T + w @ D.T
     return x, z
-
-
-def steady_state(sys: StateSpace, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Equilibrium of ``x' = A x + B w`` for constant ``w``: ``x = -A^{-1} B w``, ``z = C x + D w``.
-
-    Raises
-    ------
-    InputError
-        If ``A`` is singular (no unique steady state).
-    """
-    A, B, C, D = _check_system(sys)
-    w = np.asarray(w, dtype=float).ravel()
-    try:
-        x = -np.linalg.solve(A, B @ w)
-    except np.linalg.LinAlgError:
-        raise InputError("closed-loop A is singular: no unique steady state") from None
-    return x, C @ x + D @ w
-
-
-def settling_time(sys: StateSpace, tol: float = 1e-6) -> float:
-    """Time for the slowest mode ``e^{Re(lambda_max) t}`` to decay by ``tol`` (inf if unstable)."""
-    A = np.asarray(sys.A, dtype=float)
-    slow = float(np.max(np.linalg.eigvals(A).real))
-    if slow >= 0:
-        return math.inf
-    return math.log(1.0 / tol) / -slow
 
 
 def static_state(
@@ -410,7 +373,7 @@ def simulate(
     -------
     LinearResponse
     """
-    A, B, C, D = _check_system(system)
+    A, B, C, D = check_system(system)
     nx, s = B.shape
     rho = np.asarray(rho, dtype=float).ravel()
     if rho.shape != (s,):
@@ -535,11 +498,11 @@ def rms_gain(
 def law_loop(controller, model: ConstrainedLinearModel):
     """The sampled loop (D4) of a controller designed for it (``controller.sampling``).
 
-    Returns ``(plant, Kxi, system)``: :func:`hinfwalk.design.discrete.augmented_plant`,
+    Returns ``(plant, Kxi, system)``: :func:`hinfwalk.design.sampled.plant.augmented_plant`,
     the law ``[K, K_u, K_i]`` and the discrete closed loop on ``xi = [r; u; zeta]``
     (input ``rho``, output ``z = C r``).
     """
-    from hinfwalk.design.discrete import augmented_plant, law_closed_loop
+    from hinfwalk.design.sampled.plant import augmented_plant, law_closed_loop
 
     samp = getattr(controller, "sampling", None)
     if not samp:
