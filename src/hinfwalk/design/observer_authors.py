@@ -381,7 +381,7 @@ def certify_point(st: AuthorsSetting, K_r: np.ndarray, L: np.ndarray,
     Returns ``hinf_norm``, ``max_real_eig``, ``stable``, ``gamma`` and ``valid``
     (stable and ``hinf_norm <= gamma (1 + rtol)``).
     """
-    from hinfwalk.analysis.norms import hinf_norm, max_real_eig
+    from hinfwalk.lti.norms import hinf_norm, max_real_eig
 
     cl = authors_closed_loop(st, K_r, L)
     mre = float(max_real_eig(cl.A))

@@ -14,9 +14,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 from matplotlib.ticker import NullFormatter
+
+from hinfwalk.experiments.plotting import figure as _figure
+from hinfwalk.experiments.plotting import save as _save
 
 __all__ = [
     "FIGURES",
@@ -55,19 +56,6 @@ FIGURES = {
 _STATE_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
                  "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"]
 _R_UNITS = "active-state error $r_i$ [mixed: m, rad, m/s, rad/s]"
-
-
-def _figure(w: float = 8.0, h: float = 4.5) -> Figure:
-    fig = Figure(figsize=(w, h), dpi=110, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig: Figure, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    return path
 
 
 def _fmt(v: Any, digits: int = 3) -> str:

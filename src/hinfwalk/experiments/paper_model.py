@@ -666,7 +666,8 @@ def plot_paper_model(sec: dict[str, Any], path) -> Any:
     """Two panels: gamma(eps) of the authors' observer LMI (the notebook's printed grid,
     our re-solves in its basis and in the other basis order, the l = 8 search), and each
     design's range of ||r(inf)|| over the directions of rho beside the paper's values."""
-    from hinfwalk.experiments.figures import _figure, _save
+    from hinfwalk.experiments.plotting import figure as _figure
+    from hinfwalk.experiments.plotting import save as _save
 
     fig = _figure(11.0, 4.5)
     ax1, ax2 = fig.subplots(1, 2)
