@@ -10,6 +10,7 @@ added cycle are both caught, and a top-level module the table does not place is 
 from __future__ import annotations
 
 import ast
+import functools
 import re
 import shutil
 from pathlib import Path
@@ -156,8 +157,13 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 
 # ----------------------------------------------------------------------------- the plan
+@functools.lru_cache(maxsize=1)
+def _package_graph() -> dict[str, frozenset[str]]:
+    return {k: frozenset(v) for k, v in import_graph(PKG).items()}
+
+
 def test_the_layer_table_places_every_top_level_module():
-    graph = import_graph(PKG)
+    graph = _package_graph()
     table = layers()
     assert {"lti", "model", "design", "analysis", "simulate", "hinfwalk"} <= set(table)
     assert table["lti"] < table["model"] < table["interop"] < table["design"]
@@ -168,13 +174,13 @@ def test_the_layer_table_places_every_top_level_module():
 
 
 def test_no_import_runs_up_the_layers():
-    bad = upward(import_graph(PKG), layers())
+    bad = upward(_package_graph(), layers())
     assert not bad, "imports up the layer order of docs/architecture.md:\n" + "\n".join(
         f"  {a} -> {b}" for a, b in bad)
 
 
 def test_no_import_cycle():
-    found = cycles(import_graph(PKG))
+    found = cycles(_package_graph())
     assert not found, "import cycles (module-level or inside functions):\n" + "\n".join(
         "  " + " <-> ".join(c) for c in found)
 
@@ -193,7 +199,7 @@ def _append(path: Path, text: str) -> None:
 
 def test_an_added_upward_import_is_caught(pkg_copy):
     table = layers()
-    before = set(upward(import_graph(pkg_copy), table))
+    before = set(upward(_package_graph(), table))  # the copy, before the edit
     # a function-level relative import from the bottom layer into the designs
     _append(pkg_copy / "lti" / "statespace.py", "\n\ndef _up():\n    from ..design import api\n")
     # and an absolute one from the model into the analysis
@@ -205,7 +211,7 @@ def test_an_added_upward_import_is_caught(pkg_copy):
 
 
 def test_an_added_cycle_is_caught(pkg_copy):
-    before = cycles(import_graph(pkg_copy))
+    before = cycles(_package_graph())  # the copy, before the edit
     # _io imports errors at module level; errors importing _io inside a function closes it
     _append(pkg_copy / "errors.py", "\n\ndef _cycle():\n    from hinfwalk import _io\n")
     # importlib with a literal name counts too
@@ -218,14 +224,14 @@ def test_an_added_cycle_is_caught(pkg_copy):
     assert ["hinfwalk.lti.norms", "hinfwalk.lti.sampled"] in new
 
 
-def test_an_unplaced_top_level_module_is_named(pkg_copy):
-    (pkg_copy / "newthing.py").write_text("import hinfwalk.errors\n")
-    assert unplaced(import_graph(pkg_copy), layers()) == ["hinfwalk.newthing"]
+def test_an_unplaced_top_level_module_is_named():
+    graph = {**_package_graph(), "hinfwalk.newthing": frozenset({"hinfwalk.errors"})}
+    assert unplaced(graph, layers()) == ["hinfwalk.newthing"]
 
 
 def test_the_reader_sees_what_grep_would_miss():
     """Independent route: the known function-level and relative imports are in the graph."""
-    graph = import_graph(PKG)
+    graph = _package_graph()
     # function-level (inside Controller.to_control)
     assert "hinfwalk.interop" in graph["hinfwalk.design.types"]
     # from-import of a module (`from hinfwalk.design import certificate as cert_mod`)
