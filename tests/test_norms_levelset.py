@@ -27,7 +27,9 @@ import control
 import numpy as np
 import pytest
 
-from hinfwalk.analysis.norms import (
+from hinfwalk.design.certificate import _draw_F, robust_samples
+from hinfwalk.errors import InputError
+from hinfwalk.lti.norms import (
     _initial_lower_bound,
     _prepare,
     hinf_norm,
@@ -36,14 +38,12 @@ from hinfwalk.analysis.norms import (
     hinf_norm_peak,
     sigma_max_at,
 )
-from hinfwalk.analysis.sampled import (
+from hinfwalk.lti.sampled import (
     discrete_hinf_norm,
     discrete_hinf_norm_bisection,
     discrete_hinf_norm_peak,
     spectral_radius,
 )
-from hinfwalk.design.certificate import _draw_F, robust_samples
-from hinfwalk.errors import InputError
 
 ORACLE_RTOL = 1e-7
 DISCRETE_ORACLE_RTOL = 2e-6
