@@ -56,6 +56,8 @@ FALL_HEIGHT = 0.5
 FALL_TILT = 0.6  # rad
 #: A scheduled touchdown whose foot is higher than this above the ground is late [m].
 TOUCHDOWN_TOL = 0.005
+#: A swing foot this far below the ground has met it (nonlinear engine) [m].
+EARLY_DEPTH = 1e-4
 
 
 @dataclass
@@ -532,6 +534,8 @@ def simulate_periodic_nonlinear(
     feet = _feet(plant, q)
     targets = [np.array([f[0], f[1], ground.height(f[0], f[1])]) for f in feet]
     legs = law.contact[0].copy()
+    landed_early = -np.ones(nleg)  # time a swing foot met the ground, -1: it has not
+    end_reason = None
     rk = _stance_robot(plant, legs, targets)
     kkt = KKTDynamics(rk)
     q, v, _, _ = project_state(rk, q, v, kkt=kkt)
@@ -553,6 +557,7 @@ def simulate_periodic_nonlinear(
             a1, lam = kkt.dynamics(q, v, u, baumgarte, ext)
         except np.linalg.LinAlgError:
             fall_time = tj
+            end_reason = "singular contact dynamics"
             break
         F = np.zeros((nleg, 3))
         F[np.flatnonzero(legs)] = lam.reshape(-1, 3)
@@ -573,6 +578,7 @@ def simulate_periodic_nonlinear(
         rows["c"].append(legs.copy())
         if fell(q, z_nom, 0.0):
             fall_time = tj
+            end_reason = "fell"
             if stop_on_fall:
                 break
         if j == n_steps:
@@ -588,36 +594,61 @@ def simulate_periodic_nonlinear(
 
                 q, v = rk4_step(rk, fdyn, q, v, u, ts, h, a1)
                 q, v, _, _ = project_state(rk, q, v, kkt=kkt)
-            # the schedule of sample j + 1
+            # a swing foot that reached the ground lands now (an early touchdown); it
+            # stays a contact until the schedule lifts it
+            fe = _feet(plant, q)
             nxt = law.contact[law.knot(j + 1)]
-            if not np.array_equal(nxt, legs):
-                fe = _feet(plant, q)
-                new = nxt & ~legs
-                for i in np.flatnonzero(new):
-                    gz = ground.height(fe[i, 0], fe[i, 1])
+            early = np.zeros_like(legs)
+            for i in np.flatnonzero(~legs & ~nxt):
+                gz = ground.height(fe[i, 0], fe[i, 1])
+                if fe[i, 2] < gz - EARLY_DEPTH:
+                    early[i] = True
                     targets[i] = np.array([fe[i, 0], fe[i, 1], gz])
-                    hgt = float(fe[i, 2] - gz)
-                    vz = float(np.linalg.norm(v[:3])) + 1e-9
-                    td = {"leg": robot.contacts[i].frame, "scheduled": (j + 1) / law.rate,
-                          "height_m": hgt}
-                    # a foot above the ground lands late (by height / its descent speed),
-                    # one below it has met the ground early
-                    td["measured"] = td["scheduled"] + (hgt / vz if hgt > 0 else hgt / vz)
-                    if abs(hgt) > TOUCHDOWN_TOL:
-                        events.append({"kind": "late touchdown" if hgt > 0 else
-                                       "early touchdown", "leg": td["leg"],
-                                       "time": td["scheduled"], "height_m": hgt})
-                    touchdowns.append(td)
-                    footholds.append({"leg": td["leg"], "x": float(fe[i, 0]),
+                    landed_early[i] = (j + 1) / law.rate
+                    events.append({"kind": "early touchdown", "leg": robot.contacts[i].frame,
+                                   "time": (j + 1) / law.rate})
+                    footholds.append({"leg": robot.contacts[i].frame, "x": float(fe[i, 0]),
                                       "y": float(fe[i, 1]), "z": gz})
-                legs = nxt.copy()
+            want = nxt | early | (legs & ~nxt & (landed_early >= 0))
+            if not np.array_equal(want, legs):
+                new = want & ~legs
+                for i in np.flatnonzero(nxt & ~law.contact[law.knot(j)]):
+                    # a scheduled touchdown: measured early, or now (late if in the air)
+                    sched_t = (j + 1) / law.rate
+                    if landed_early[i] >= 0 and not new[i]:
+                        td = {"leg": robot.contacts[i].frame, "scheduled": sched_t,
+                              "measured": float(landed_early[i]), "height_m": 0.0}
+                    else:
+                        gz = ground.height(fe[i, 0], fe[i, 1])
+                        targets[i] = np.array([fe[i, 0], fe[i, 1], gz])
+                        hgt = float(fe[i, 2] - gz)
+                        # late by the foot's height over the base's speed (an estimate)
+                        vb = float(np.linalg.norm(v[:3])) + 1e-9
+                        td = {"leg": robot.contacts[i].frame, "scheduled": sched_t,
+                              "measured": sched_t + max(hgt, 0.0) / vb, "height_m": hgt}
+                        if hgt > TOUCHDOWN_TOL:
+                            events.append({"kind": "late touchdown", "leg": td["leg"],
+                                           "time": sched_t, "height_m": hgt})
+                        footholds.append({"leg": td["leg"], "x": float(fe[i, 0]),
+                                          "y": float(fe[i, 1]), "z": gz})
+                    touchdowns.append(td)
+                    landed_early[i] = -1.0
+                landed_early[~want] = -1.0
+                legs = want.copy()
                 rk = _stance_robot(plant, legs, targets)
                 kkt = KKTDynamics(rk)
                 q, v, _, _ = project_state(rk, q, v, kkt=kkt)
                 if new.any():
                     v = _impact(rk, kkt, q, v)
+            else:
+                for i in np.flatnonzero(nxt & ~law.contact[law.knot(j)]):
+                    touchdowns.append({"leg": robot.contacts[i].frame,
+                                       "scheduled": (j + 1) / law.rate,
+                                       "measured": float(landed_early[i]), "height_m": 0.0})
+                    landed_early[i] = -1.0
         except np.linalg.LinAlgError:
             fall_time = tj
+            end_reason = "singular contact dynamics"
             break
         if progress is not None and j % int(law.rate) == 0:
             progress(tj)
@@ -628,6 +659,7 @@ def simulate_periodic_nonlinear(
     run.offset = np.array(rows["off"])
     run.metrics = walk_metrics(run, law, speed=speed, z_nominal=z_nom, fall_time=fall_time,
                                duration=duration)
+    run.metrics["end_reason"] = end_reason
     run.metrics["settings"] = {"integrator": "RK4 fixed step, ZOH control",
                                "substeps": substeps, "baumgarte": list(baumgarte or []),
                                "contacts": "switched on the gait's schedule",
@@ -819,6 +851,7 @@ def simulate_periodic_mujoco(
     run.offset = np.array(rows["off"])
     run.metrics = walk_metrics(run, law, speed=speed, z_nominal=z_nom, fall_time=fall_time,
                                duration=duration)
+    run.metrics["end_reason"] = None if fall_time is None else "fell"
     run.metrics["settings"] = {"timestep_s": timestep, "mjcf": "generated from the "
                                "Pinocchio model", "friction": mu}
     run.extra["mjcf"] = xml
