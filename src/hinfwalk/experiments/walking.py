@@ -93,8 +93,10 @@ def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: flo
                         dt = np.diff(run.t)
                         vx = np.diff(run.q[:, 0]) / np.where(dt > 0, dt, 1)
                         traces[(sc, eng, m)] = (run.t[1:], vx, run.q[1:, 2])
-                    if sc == "walk" and eng == "mujoco" and m == methods[0]:
-                        traces["strip"] = run.q[:: max(1, int(law.rate * 0.1))].copy()
+                    if (sc == "walk" and eng == "mujoco" and "strip" not in traces
+                            and not row["fell"]):  # the first method that walks
+                        traces["strip"] = run.q[:: max(1, int(law.rate * 0.5))].copy()
+                        traces["strip_method"] = m
     return {"runs": runs, "controllers": ctrl,
             "settings": {"robot": "go2", "gait": "trot", "rate_hz": rate,
                          "duration_s": duration, "seeds": seeds, "methods": list(methods),
@@ -210,17 +212,21 @@ def plot_walking(res: dict, folder: Path) -> dict[str, str]:
         model = robot.model
         data = model.createData()
         fig, ax = plt.subplots(figsize=(12, 2.6))
+        feet_joint = [model.frames[f].parentJoint for f in robot.frame_ids]
         for q in tr["strip"]:
             pin.forwardKinematics(model, data, q)
             for j in range(2, model.njoints):
                 a = data.oMi[model.parents[j]].translation
                 b = data.oMi[j].translation
                 ax.plot([a[0], b[0]], [a[2], b[2]], "-", color="0.3", lw=0.8)
-            for p in robot.contact_positions(q):
+            for jf, p in zip(feet_joint, robot.contact_positions(q), strict=True):
+                a = data.oMi[jf].translation
+                ax.plot([a[0], p[0]], [a[2], p[2]], "-", color="0.3", lw=0.8)
                 ax.plot(p[0], p[2], "o", color="tab:red", ms=2)
         ax.axhline(0, color="k", lw=0.5)
         ax.set_aspect("equal")
-        ax.set_title("go2 trot in MuJoCo, every 0.1 s (links from the simulated positions)")
+        ax.set_title(f"go2 trot in MuJoCo, {tr.get('strip_method', '')}, every 0.5 s "
+                     "(links from the simulated positions)")
         ax.set_xlabel("x [m]")
         fig.tight_layout()
         fig.savefig(folder / FIGURE_STRIP, dpi=110)
