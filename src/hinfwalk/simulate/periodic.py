@@ -465,6 +465,24 @@ def _stance_robot(robot, legs_in: np.ndarray, targets: list):
     return robot.with_contacts(cs)
 
 
+def _second_half_of_swing(contact: np.ndarray) -> np.ndarray:
+    """Per knot and leg: in swing, and nearer its touchdown than its liftoff (a foot that
+    has just lifted is not landing)."""
+    N, nleg = contact.shape
+    out = np.zeros_like(contact)
+    for i in range(nleg):
+        c = contact[:, i]
+        if c.all() or not c.any():
+            continue
+        for k in range(N):
+            if c[k]:
+                continue
+            since = next(d for d in range(1, N + 1) if c[(k - d) % N])
+            until = next(d for d in range(1, N + 1) if c[(k + d) % N])
+            out[k, i] = until < since
+    return out
+
+
 def _impact(robot, kkt, q, v):
     """Plastic impact of every contact of ``robot`` at ``q`` (velocity after)."""
     _, J = kkt.constraints(q)
@@ -535,6 +553,7 @@ def simulate_periodic_nonlinear(
     targets = [np.array([f[0], f[1], ground.height(f[0], f[1])]) for f in feet]
     legs = law.contact[0].copy()
     landed_early = -np.ones(nleg)  # time a swing foot met the ground, -1: it has not
+    descending = _second_half_of_swing(law.contact)
     end_reason = None
     rk = _stance_robot(plant, legs, targets)
     kkt = KKTDynamics(rk)
@@ -599,7 +618,7 @@ def simulate_periodic_nonlinear(
             fe = _feet(plant, q)
             nxt = law.contact[law.knot(j + 1)]
             early = np.zeros_like(legs)
-            for i in np.flatnonzero(~legs & ~nxt):
+            for i in np.flatnonzero(~legs & ~nxt & descending[law.knot(j + 1)]):
                 gz = ground.height(fe[i, 0], fe[i, 1])
                 if fe[i, 2] < gz - EARLY_DEPTH:
                     early[i] = True
