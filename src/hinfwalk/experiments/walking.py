@@ -140,6 +140,8 @@ def claims(res: dict) -> list[dict]:
     out = []
     for eng in res["settings"]["engines"]:
         for a, b in (("hinf-feedback", "clqr-feedback"), ("hinf", "clqr")):
+            if a not in res["settings"]["methods"] or b not in res["settings"]["methods"]:
+                continue
             falls_a = sum(cell(sc, eng, a)["falls"] for sc in res["settings"]["scenarios"]
                           if cell(sc, eng, a))
             falls_b = sum(cell(sc, eng, b)["falls"] for sc in res["settings"]["scenarios"]
