@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import os
 import sys
 from pathlib import Path
@@ -9,6 +10,7 @@ from pathlib import Path
 import cloudpickle
 import pytest
 
+from hinfwalk import _progress
 from hinfwalk.distributed import Executor, check_address, run_tasks
 from hinfwalk.errors import InputError
 
@@ -30,15 +32,34 @@ def _die_once(marker: str, x: int) -> int:
     return x * x
 
 
-def test_serial_failures_are_results_and_progress_is_shown(capsys):
+class _Tty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_serial_failures_are_results_and_progress_is_shown(monkeypatch, capsys):
+    tty = _Tty()
+    monkeypatch.setattr(sys, "stderr", tty)
     res = run_tasks(_square_or_fail, [(i, (i,)) for i in range(5)], progress="points")
     assert [r.key for r in res] == list(range(5))
     assert [r.value for r in res if r.ok] == [0, 1, 4, 16]
     bad = res[3]
     assert not bad.ok and bad.error == "ValueError: three is not allowed"
     assert bad.kind == "task" and bad.worker == "local"
-    err = capsys.readouterr().err
+    err = tty.getvalue()
     assert "points" in err and "failed=1" in err and "5/5" in err and "task/s" in err
+    # a stderr that is not a terminal, or --quiet on a terminal: no bar, same results
+    monkeypatch.undo()
+    again = run_tasks(_square_or_fail, [(i, (i,)) for i in range(5)], progress="points")
+    assert [(r.value, r.error) for r in again] == [(r.value, r.error) for r in res]
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr(sys, "stderr", tty := _Tty())
+    _progress.set_quiet(True)
+    try:
+        assert [r.value for r in run_tasks(_square_or_fail, [(1, (1,))], progress="p")] == [1]
+    finally:
+        _progress.set_quiet(False)
+    assert tty.getvalue() == ""
 
 
 def test_lost_worker_is_rescheduled_and_fails_when_no_failure_is_allowed(tmp_path):

@@ -21,7 +21,7 @@ reschedules its tasks on the other workers (up to Dask's
 ``distributed.scheduler.allowed-failures``, 3 by default); a task that still cannot
 finish comes back as a failed :class:`TaskResult` with ``kind = "execution"``.
 Results are yielded in completion order with a progress bar on stderr (tasks done,
-failed, rate).
+failed, rate) where stderr is a terminal and ``--quiet`` is off.
 
 Examples
 --------
@@ -138,17 +138,25 @@ def check_address(address: str) -> str:
 
 
 class _Progress:
-    """tqdm on stderr: tasks done, failed, rate; ``None`` label: silent."""
+    """tqdm on stderr: tasks done, failed, rate; ``None`` label, ``--quiet`` or a stderr
+    that is not a terminal: silent (:func:`hinfwalk._progress.bar_enabled`)."""
 
     def __init__(self, total: int, label: str | None) -> None:
+        from hinfwalk._progress import bar_enabled
+
         self.failed = 0
         self.bar = None
-        if label is not None and total > 0:
+        if label is not None and total > 0 and bar_enabled(sys.stderr):
+            import shutil
+
             from tqdm import tqdm
 
+            # the terminal's size, or 80 x 24 where it reports none (a pty without a size,
+            # where tqdm would draw a zero-width bar)
+            size = shutil.get_terminal_size((80, 24))
             self.bar = tqdm(total=total, desc=label, unit="task", file=sys.stderr,
-                            dynamic_ncols=True, mininterval=0.5, smoothing=0.1,
-                            postfix={"failed": 0})
+                            ncols=size.columns or 80, nrows=size.lines or 24,
+                            mininterval=0.5, smoothing=0.1, postfix={"failed": 0})
 
     def update(self, res: TaskResult) -> None:
         if not res.ok:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -65,6 +64,7 @@ def histogram_figure(result, path: Path) -> Path:
 
 
 def run(args) -> int:
+    from hinfwalk._progress import say
     from hinfwalk.analysis.worstcase import worst_case
     from hinfwalk.commands.design import load
     from hinfwalk.design.types import load_controller
@@ -80,7 +80,7 @@ def run(args) -> int:
     res = worst_case(model, ctrl, args.kappa, samples=args.samples, seed=args.seed,
                      workers=getattr(args, "workers", None),
                      scheduler=getattr(args, "scheduler", None),
-                     progress=lambda m: print(f"hinfwalk analyze: {m}", file=sys.stderr))
+                     progress=lambda m: say(f"hinfwalk analyze: {m}"))
     out = Path(args.out)
     doc = res.to_dict()
     # strict JSON: non-finite numbers as the strings "inf" / "nan" (as controller.json)

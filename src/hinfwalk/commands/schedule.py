@@ -15,7 +15,6 @@ written and says which); 2 for bad input or an unreachable scheduler.
 from __future__ import annotations
 
 import json
-import sys
 
 from hinfwalk.errors import InputError
 
@@ -53,6 +52,7 @@ def design_options(args) -> dict:
 
 
 def run(args) -> int:
+    from hinfwalk._progress import say
     from hinfwalk.schedule.build import build_schedule
     from hinfwalk.schedule.grid import parse_grid
 
@@ -65,7 +65,7 @@ def run(args) -> int:
     data = build_schedule(
         args.out, args.model, axes, args.method, design_options(args),
         model_options=model_options, workers=args.workers, scheduler=args.scheduler,
-        resume=args.resume, say=lambda m: print(f"hinfwalk schedule: {m}", file=sys.stderr),
+        resume=args.resume, say=lambda m: say(f"hinfwalk schedule: {m}"),
     )
     pts = data["points"]
     ok = [p for p in pts if p["status"] == "ok"]

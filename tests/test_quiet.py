@@ -1,0 +1,151 @@
+"""``--quiet`` and a stderr that is not a terminal silence the progress bars of every verb.
+
+Each verb runs in this process (small runs) three times, its stderr on
+
+* a pseudo-terminal (:func:`pty.openpty`) with ``-q``: no bar, no progress line;
+* a file (not a terminal) without ``-q``: no bar (progress lines may stay);
+* a pseudo-terminal without ``-q`` (the negative control): the verbs that report progress
+  draw their bar there, so the check above would see one if it were drawn (and the
+  progress lines that ``-q`` silences are in the file run).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import pty
+import re
+import sys
+import tempfile
+import threading
+
+import pytest
+
+from hinfwalk import _progress
+from hinfwalk.cli import main
+
+#: A tqdm bar: "desc:  50%|#####     | 1/2 [00:00<00:00, 3.1it/s]" (or its start "0/2 [").
+BAR = re.compile(r"\d+/\d+ \[|\d+%\|")
+#: A progress line of a verb: "[   0.1 s] [stage] ...", "hinfwalk analyze: sampling ...".
+LINE = re.compile(r"^\[\s*\d+\.\d s\]|^hinfwalk (analyze|schedule): (?!warning|error)|compiling",
+                  re.M)
+
+
+def _on_pty(argv: list[str]) -> tuple[int, str]:
+    """``main(argv)`` with ``sys.stderr`` a pseudo-terminal; returns (status, what it got)."""
+    master, slave = pty.openpty()
+    chunks: list[bytes] = []
+
+    def read() -> None:
+        while True:
+            try:
+                data = os.read(master, 4096)
+            except OSError:  # EIO once the slave side is closed
+                return
+            if not data:
+                return
+            chunks.append(data)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    stream = open(slave, "w", buffering=1, closefd=True)  # noqa: SIM115 - closed below
+    assert stream.isatty()
+    old = sys.stderr
+    sys.stderr = stream
+    try:
+        rc = main(argv)
+    finally:
+        sys.stderr = old
+        stream.close()
+        reader.join(5)
+        os.close(master)
+    # (the terminal turns each "\n" into "\r\n": undone, so that a bar's "\r" shows)
+    return rc, b"".join(chunks).decode(errors="replace").replace("\r\n", "\n")
+
+
+def _on_file(argv: list[str]) -> tuple[int, str]:
+    """``main(argv)`` with ``sys.stderr`` a file (not a terminal)."""
+    with tempfile.TemporaryFile("w+") as stream:
+        assert not stream.isatty()
+        old = sys.stderr
+        sys.stderr = stream
+        try:
+            rc = main(argv)
+        finally:
+            sys.stderr = old
+        stream.seek(0)
+        return rc, stream.read()
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    root = tmp_path_factory.mktemp("quiet")
+    assert main(["model", "flat-quadruped", "--out", str(root / "m"), "-q"]) == 0
+    assert main(["design", "--model", str(root / "m"), "--method", "hinf",
+                 "--out", str(root / "c"), "-q"]) == 0
+    return root
+
+
+def _small_analysis(monkeypatch):
+    """The analysis with its progress lines, its searches and frequency grid kept short."""
+    from hinfwalk.analysis import worstcase
+
+    monkeypatch.setattr(worstcase, "worst_case",
+                        functools.partial(worstcase.worst_case, restarts=0, margin=False))
+    monkeypatch.setattr(worstcase, "mu_upper_bound",
+                        functools.partial(worstcase.mu_upper_bound, points=2, refine=0))
+    monkeypatch.setattr(worstcase, "fixed_k_lmi_bound",
+                        functools.partial(worstcase.fixed_k_lmi_bound, bisection_rtol=0.5))
+
+
+def _failing_model_stage(monkeypatch):
+    """A reproduce whose first stage fails at once: its stage bar and lines, its report."""
+    from hinfwalk.experiments import paper
+
+    def fail(settings, model=None):
+        raise RuntimeError("stage left out by the test")
+
+    monkeypatch.setattr(paper, "setup", fail)
+
+
+#: verb -> (arguments after the verb, with {root} and {out}; draws a bar on a terminal;
+#: preparation)
+VERBS = {
+    "model": (["flat-quadruped"], False, None),
+    "design": (["--model", "{root}/m", "--method", "hinf"], False, None),
+    "simulate": (["--controller", "{root}/c/controller.json", "--duration", "0.05"],
+                 False, None),
+    "analyze": (["--model", "{root}/m", "--controller", "{root}/c", "--samples", "3"],
+                False, _small_analysis),  # (a bar only with --workers)
+    "schedule": (["--model", "flat-quadruped", "--grid", "height=0.40:0.42:2", "--method",
+                  "hinf", "--no-uncertainty"], True, None),
+    "reproduce": (["--quick", "--skip", "robot", "spatial", "robot-urdf"], True,
+                  _failing_model_stage),
+}
+
+
+@pytest.mark.parametrize("verb", list(VERBS))
+def test_quiet_and_redirected_stderr_draw_no_bar(verb, files, monkeypatch):
+    args, draws_bar, prepare = VERBS[verb]
+    if prepare is not None:
+        prepare(monkeypatch)
+    runs = {}
+    modes = [("quiet-pty", _on_pty, True), ("file", _on_file, False)]
+    if draws_bar:
+        modes.append(("pty", _on_pty, False))
+    for mode, runner, quiet in modes:
+        argv = [verb] + [a.format(root=files) for a in args] + [
+            "--out", str(files / f"{verb}-{mode}")] + (["-q"] if quiet else [])
+        rc, err = runner(argv)
+        assert rc in (0, 1), (mode, err)  # 1: schedule's unstable midpoint, the failed stage
+        runs[mode] = err
+        assert not _progress.is_quiet()
+    assert not BAR.search(runs["quiet-pty"]), runs["quiet-pty"]
+    assert not LINE.search(runs["quiet-pty"]), runs["quiet-pty"]
+    assert "\r" not in runs["quiet-pty"]
+    assert not BAR.search(runs["file"]), runs["file"]
+    assert "\r" not in runs["file"]
+    if draws_bar:  # the negative control: the same run on a terminal shows its bar
+        assert BAR.search(runs["pty"]), runs["pty"]
+    if verb in ("analyze", "reproduce"):  # and without -q the progress lines are written
+        assert LINE.search(runs["file"]), runs["file"]
