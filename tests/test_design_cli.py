@@ -99,3 +99,28 @@ def test_rate_warning_on_stderr(tmp_path, capsys):
     d = json.loads((tmp_path / "w" / "controller.json").read_text())
     if not d["certificate"]["sampled"]["stable"]:
         assert "NOT stable" in cap.err
+
+
+def test_no_method_is_the_library_default(tmp_path, capsys):
+    """``hinfwalk design`` without --method gives what ``hinfwalk.design(model)`` gives: the
+    robust design of the sampled loop at 1 kHz, its gain bounded by 500; a named method
+    alone (the negative control) gives the continuous design, which has no sampled law."""
+    import hinfwalk
+
+    model = random_model(1, n_dof=2, m=2, s=3)
+    save_model(model, tmp_path / "m" / "model.json")
+    assert main(["design", "--model", str(tmp_path / "m"), "--out", str(tmp_path / "c")]) == 0
+    cli = load_controller(tmp_path / "c" / "controller.json")
+    lib = hinfwalk.design(model)
+    assert cli.method == lib.method == "robust"
+    assert cli.sampling is not None and cli.sampling["rate_hz"] == lib.sampling["rate_hz"] == 1e3
+    np.testing.assert_allclose(cli.K, lib.K, rtol=1e-8, atol=1e-10 * np.abs(lib.K).max())
+    np.testing.assert_allclose(cli.sampling["K_u"], lib.sampling["K_u"], rtol=1e-8,
+                               atol=1e-10 * np.abs(lib.sampling["K_u"]).max() + 1e-300)
+    assert np.linalg.norm(cli.K, 2) <= 500 * (1 + 1e-6)  # the sampled designs' gain bound
+    assert "sampled law at 1000 Hz" in capsys.readouterr().out
+    assert main(["design", "--model", str(tmp_path / "m"), "--method", "robust",
+                 "--out", str(tmp_path / "r")]) == 0
+    cont = load_controller(tmp_path / "r" / "controller.json")
+    assert cont.sampling is None and cont.method == "robust"
+    assert not np.allclose(cont.K, cli.K, rtol=1e-3)

@@ -60,14 +60,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("design", help="synthesize a controller (controller.json)")
     d.add_argument("--model", required=True, help="model.json (or built-in robot name)")
-    d.add_argument("--method", default="robust", choices=["hinf", "robust", "clqr", "observer"])
+    d.add_argument("--method", default=None, choices=["hinf", "robust", "clqr", "observer"],
+                   help="the design (default, as hinfwalk.design(model): robust for the "
+                   "sampled loop at --rate; a named method gives its continuous design "
+                   "unless --discrete)")
     d.add_argument("--alpha", type=float)
     d.add_argument("--beta", type=float)
     d.add_argument("--solver", default=None,
                    help="native (default, CLARABEL as fallback), CLARABEL, SCS, "
                    "CVXOPT, MOSEK, or a comma-separated fallback list")
     d.add_argument("--max-gain", type=float,
-                   help="bound on ||K||_2 (default: none; 500 for --discrete)")
+                   help="bound on ||K||_2 (default: none for a named method's continuous design; "
+                   "500 for the sampled ones)")
     d.add_argument("--no-max-gain", action="store_true",
                    help="no bound on ||K||_2 (also for --discrete)")
     d.add_argument(
@@ -169,6 +173,9 @@ def _schedule_parser(sub, design_parser: argparse.ArgumentParser) -> None:
     g.add_argument("--model", required=True, help="built-in robot (flat-quadruped, go2, ...)")
     g.add_argument("--grid", required=True, nargs="+", metavar="AXIS=START:STOP:COUNT",
                    help="pose axes, e.g. height=0.38:0.48:6 pitch=-0.15:0.15:7")
+    g.add_argument("--method", default="robust", choices=["hinf", "robust", "clqr", "observer"],
+                   help="the design of every point (default robust, continuous unless "
+                   "--discrete)")
     g.add_argument("--design-option", action="append", default=[], metavar="KEY=VALUE",
                    help="another keyword of hinfwalk.design (VALUE read as JSON)")
     g.add_argument("--no-uncertainty", action="store_true",

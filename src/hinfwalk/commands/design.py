@@ -1,4 +1,9 @@
-"""``hinfwalk design --model M --method METHOD [...] --out DIR``: write DIR/controller.json.
+"""``hinfwalk design --model M [--method METHOD] [...] --out DIR``: write DIR/controller.json.
+
+Without ``--method`` (and without ``--discrete``) the design is the library's default,
+``hinfwalk.design(model)``: the robust design for the sampled loop at ``--rate``
+(1 kHz by default), a law that stands at its own rate. A named method gives the paper's
+continuous design of that method unless ``--discrete`` is given.
 
 ``--model`` is a ``model.json`` (or a folder holding one) or the built-in name
 ``flat-quadruped``. Warnings of the design (e.g. not stable at ``--rate``) go to
@@ -63,6 +68,10 @@ def run(args) -> int:
         kw["max_gain"] = args.max_gain
     elif getattr(args, "no_max_gain", False):
         kw["max_gain"] = None
+    # no --method and no --discrete: the library's default (hinfwalk.design(model)), the
+    # robust design for the sampled loop; a named method alone: its continuous design
+    discrete = True if getattr(args, "discrete", False) else (None if args.method is None
+                                                               else False)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         ctrl = design(
@@ -73,7 +82,7 @@ def run(args) -> int:
             solver=args.solver,
             max_torque=torque,
             rate=args.rate,
-            discrete=bool(getattr(args, "discrete", False)),
+            discrete=discrete,
             integral=bool(getattr(args, "integral", False)),
             **kw,
         )
