@@ -318,3 +318,32 @@ def test_interrupted_run_leaves_the_old_report(monkeypatch, tmp_path):
         reproduce(out, quick=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
     assert (out / "report.json").read_text() == "{}"
+
+
+def test_first_line_names_the_solvers_the_results_report(quick_report):
+    """The report's first line lists the solvers read from the results: the continuous
+    designs' (each design's own summary), the sampled designs' and the cross-check's."""
+    from hinfwalk.experiments.report import solvers_used
+
+    root, out, rc, data = quick_report
+    first = (out / "report.md").read_text().splitlines()[2]
+    used = {e["summary"]["solver"]["name"] for e in data["designs"].values()
+            if e["ok"] and e["method"] in ("hinf", "robust", "observer")}
+    cross = {sv["solver"] for row in data["table2"]["rows"].values()
+             for sv in (row.get("solvers") or {}).values() if isinstance(sv, dict)} - used
+    assert used and cross  # the run solved its designs and cross-checked them
+    listed = first.split("continuous SDP designs ", 1)[1].split(";")[0].split(" / ")
+    assert set(listed) == used
+    assert all(f"{n} (CVXPY)" in first for n in cross) and "Clarabel)" not in first
+    assert "sampled-loop" not in first  # the robot section (its sampled designs) skipped
+    # negative control: other solvers in the results give another line
+    fake = json.loads(json.dumps(data))
+    for e in fake["designs"].values():
+        if e["ok"] and e["method"] in ("hinf", "robust"):
+            e["summary"]["solver"]["name"] = "SCS"
+    fake["robot"] = {"sampled_designs": {"robust_sampled": {"ok": True, "summary": {
+        "method": "robust", "solver": {"name": "CVXOPT"}}}, "dlqr": {"ok": True, "summary": {
+            "method": "clqr", "solver": {"name": "scipy.solve_discrete_are"}}}}}
+    line = solvers_used(fake)
+    assert line.startswith("solvers: continuous SDP designs SCS") and line != solvers_used(data)
+    assert "sampled-loop designs CVXOPT;" in line and "scipy" not in line

@@ -19,7 +19,8 @@ import numpy as np
 
 from hinfwalk.design.types import _clean
 
-__all__ = ["REPORT_KEYS", "to_json", "write_json", "render_markdown", "write_markdown"]
+__all__ = ["REPORT_KEYS", "to_json", "write_json", "render_markdown", "write_markdown",
+           "solvers_used"]
 
 #: Top-level keys of report.json (a contract: tests check them).
 REPORT_KEYS = (
@@ -119,6 +120,51 @@ def _generic_section(data: Any, depth: int = 0) -> list[str]:
     return out
 
 
+def _solver_names(entries: Any) -> list[str]:
+    """The distinct ``summary["solver"]["name"]`` of the successful SDP design entries
+    (hinf, robust, observer; not the Riccati equations of CLQR / DLQR)."""
+    out: list[str] = []
+    for e in entries:
+        if not isinstance(e, dict) or not e.get("ok"):
+            continue
+        summary = e.get("summary") or {}
+        if (e.get("method") or summary.get("method")) not in ("hinf", "robust", "observer"):
+            continue
+        name = (summary.get("solver") or {}).get("name")
+        if name and name not in out:
+            out.append(str(name))
+    return out
+
+
+def solvers_used(data: dict[str, Any]) -> str:
+    """The SDP solvers the run's results report, for the report's first line.
+
+    Read from the results, not from the settings: the solvers that answered the
+    continuous SDP designs (``designs``), the designs for the sampled loop
+    (``robot.sampled_designs``) and the second solver of Table 2's cross-check
+    (``table2.rows[*].solvers``), each list in order of first use.
+    """
+    s = data.get("settings") or {}
+    cont = _solver_names((data.get("designs") or {}).values())
+    sampled = _solver_names(((data.get("robot") or {}).get("sampled_designs") or {}).values())
+    cross: list[str] = []
+    for row in ((data.get("table2") or {}).get("rows") or {}).values():
+        for sv in ((row or {}).get("solvers") or {}).values():
+            name = sv.get("solver") if isinstance(sv, dict) else None
+            if name and name not in cont and name not in cross:
+                cross.append(str(name))
+    parts = []
+    if cont:
+        parts.append(f"continuous SDP designs {' / '.join(cont)}")
+    if sampled:
+        parts.append(f"sampled-loop designs {' / '.join(sampled)}")
+    if cross:
+        parts.append("Table 2 cross-check " + " / ".join(
+            n if n == "NATIVE" else f"{n} (CVXPY)" for n in cross))
+    asked = f" (asked: {s['solver']})" if s.get("solver") else ""
+    return ("solvers: " + "; ".join(parts) + asked) if parts else f"no SDP solved{asked}"
+
+
 def render_markdown(data: dict[str, Any]) -> str:
     """report.md from the JSON-ready report (:func:`to_json`)."""
     s = data.get("settings") or {}
@@ -126,8 +172,8 @@ def render_markdown(data: dict[str, Any]) -> str:
     model = data.get("model") or {}
     L: list[str] = []
     L += ["# hinfwalk reproduce: Aldaher & Savin, H-inf control for walking robots", ""]
-    L += [f"Run with seed {s.get('seed')}, {'quick' if s.get('quick') else 'full'} mode, solver "
-          f"{s.get('solver') or 'default (Clarabel)'}; total {_f(meta.get('total_time_s'))} s. "
+    L += [f"Run with seed {s.get('seed')}, {'quick' if s.get('quick') else 'full'} mode, "
+          f"{solvers_used(data)}; total {_f(meta.get('total_time_s'))} s. "
           "Every number below was computed by this run; the paper's numbers are quoted "
           "from its text (NOTES.md). Our robot's pose and model differ from the paper's "
           "(Appendix A lost its signs), so the **shape** of each claim is what is tested, "
