@@ -12,6 +12,8 @@ compared here (measured on 80 random problems: 5 such, every decisive one agrees
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 from test_native import CASES, FAMILIES, _check_certificate, _fq_problem, _kkt, _random_problem
@@ -109,13 +111,14 @@ def test_engine_selection(monkeypatch):
     pb = _random_problem("hinf", 0)
     cp_ = native.compile_problem(pb)
     called = []
-    real = native_jit.solve
+    real = native._solve_compiled
 
     def spy(*a, **k):
         called.append(1)
         return real(*a, **k)
 
-    monkeypatch.setattr(native_jit, "solve", spy)
+    monkeypatch.setattr(native, "_solve_compiled", spy)
+    monkeypatch.setattr(native_jit, "ready", lambda **k: True)  # loaded or cached on disk
     assert native_jit.prefer(cp_)
     native.solve(cp_)
     assert called == [1]  # auto: compiled on a small problem
@@ -161,13 +164,13 @@ def test_warm_up_loads_the_kernel_every_solve_runs():
     timed solve, e.g. if the warm-up problem were packed with other array types); a
     second ``warm_up`` has nothing to do. Run alone (``-k warm_up``), a no-op
     ``warm_up`` fails the first assertion (checked once by hand)."""
-    native_jit.warm_up()
+    native.warm_up()
     sigs = len(native_jit._kernel.signatures)
     assert sigs >= 1
     r = native.solve(native.compile_problem(_fq_problem(True)), engine="compiled")
     assert r.engine == "compiled" and r.status == "optimal"
     assert len(native_jit._kernel.signatures) == sigs
-    assert native_jit.warm_up() == 0.0  # already loaded: nothing to do
+    assert native.warm_up() == 0.0  # already loaded: nothing to do
 
 
 # --------------------------------------------------------------- the kernel's pieces
@@ -234,3 +237,65 @@ def test_schur_from_scaled_factors_equals_numpy_loop(family):
         np.testing.assert_allclose(np.tril(M), np.tril(Mr), rtol=0,
                                    atol=1e-13 * np.abs(Mr).max())
 
+
+
+_FRESH = """
+import json, os, time
+from hinfwalk.design.backends import native, native_jit as j
+
+def refuse(*args, **kwargs):
+    raise RuntimeError("foreground compile")
+
+j._kernel.compile = refuse  # any compile (or cache load) of the kernel in this process
+from hinfwalk.design.api import design
+from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+model = flat_quadruped_model()
+t0 = time.perf_counter()
+ctrl = design(model, "robust", rate=None)
+seconds = time.perf_counter() - t0
+out = {"seconds": seconds, "engine": ctrl.native_solution.engine, "solver": ctrl.solver.name,
+       "valid": bool(ctrl.certificate.valid), "signatures": len(j._kernel.signatures),
+       "cached": j.cached_on_disk(), "pid": j._BACKGROUND,
+       "lock": os.path.exists(str(j._lock_path()))}
+print("-- designed --", file=__import__("sys").stderr, flush=True)
+try:  # negative control: the compiled engine asked for reaches the compile
+    native.warm_up()
+    out["forced"] = "no compile"
+except RuntimeError as exc:
+    out["forced"] = str(exc)
+print(json.dumps(out))
+"""
+
+
+def test_a_fresh_install_designs_without_compiling_in_the_foreground(tmp_path):
+    """A fresh interpreter with an empty numba cache (``NUMBA_CACHE_DIR`` an empty folder)
+    designs the flat quadruped's robust gain through the numpy loop, with numba's compile
+    of the kernel refused in that process, and leaves the compile to the background
+    process it started (its lock in the cache folder; ended here, by its pid).
+    Negative control: in the same process the compiled engine asked for explicitly
+    (``warm_up``) reaches the refused compile."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    env.pop("HINFWALK_NATIVE_ENGINE", None)
+    env.pop(native_jit.BACKGROUND_ENV, None)
+    r = subprocess.run([sys.executable, "-c", _FRESH], env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    pid = out["pid"]
+    if pid:  # the background compile: started, then ended by the test (tens of seconds)
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGTERM)
+    assert out["engine"] == "python" and out["solver"] == "NATIVE" and out["valid"]
+    assert out["signatures"] == 0 and not out["cached"]
+    assert pid and out["lock"]
+    assert out["forced"] == "foreground compile"
+    before, after = r.stderr.split("-- designed --")
+    assert "compiling" not in before  # the design announced no compile ...
+    assert "compiling" in after  # ... which the forced compile does

@@ -1,4 +1,4 @@
-"""Command-line interface: ``hinfwalk model|design|simulate|analyze|schedule|reproduce``.
+"""Command-line interface: ``hinfwalk model|design|simulate|analyze|schedule|reproduce|warmup``.
 
 Thin: parses arguments, calls the library (``hinfwalk.commands.<verb>.run``),
 turns a :class:`~hinfwalk.errors.HinfwalkError` into a one-line message and exit
@@ -157,6 +157,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--torque-limit", type=float, default=None,
                    help="motor saturation [N m] of every design in the robot section "
                         "(default 50; 0 for none)")
+    sub.add_parser("warmup", help="compile the native solver's iteration now (numba, "
+                   "cached on disk; a design never waits for it: until it is cached the "
+                   "numpy iteration answers and a background process compiles it)")
     for verb_parser in [p, *sub.choices.values()]:  # every verb, also ones added later
         verb_parser.add_argument(
             "-q", "--quiet", action="store_true",

@@ -330,11 +330,12 @@ def run_designs(setup_: Setup, settings: Settings,
         the message.
     """
     from hinfwalk.design import design
-    from hinfwalk.design.backends import native_jit
+    from hinfwalk.design.backends import native, native_jit
 
     # load the native solver's compiled iteration before the first timed design (the
-    # first solve of a process would otherwise carry its 0.25-0.6 s load, or a compile)
-    t_load = native_jit.warm_up()
+    # first solve of a process would otherwise carry its 0.25-0.6 s load); where it is
+    # not compiled yet, a background process compiles it and the numpy loop answers
+    t_load = native.warm_up() if native_jit.ready() else 0.0
     if progress and t_load > 1.0:
         progress(f"native solver's compiled iteration loaded in {t_load:.1f} s")
     out: dict[str, dict[str, Any]] = {}
@@ -480,6 +481,13 @@ def solver_comparison(designs: dict, progress: Callable[[str], None] | None = No
         failed on the problem.
     """
     from hinfwalk.design import design
+    from hinfwalk.design.backends import native, native_jit
+
+    # the native times are the compiled iteration's: a compile started in the background
+    # by the designs stage is waited for (the numpy loop answered the designs meanwhile)
+    if native_jit.AVAILABLE:
+        native_jit.wait_for_background()
+        native.warm_up()
 
     out: dict[str, dict[str, Any]] = {}
     for name, entry in designs.items():

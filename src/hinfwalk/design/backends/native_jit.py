@@ -8,33 +8,39 @@ Mehrotra's predictor-corrector, the Schur complement from the Kronecker structur
 terms ``He(L X R)`` and ``x G`` (explicit loops, never the svec^2 matrix), its Cholesky
 factorization after Jacobi equilibration with the same shifts, the same iterative
 refinement rule, step rule, stall, acceptance and infeasibility tests, with the
-constants of :mod:`~hinfwalk.design.backends.native` — as one ``numba.njit`` function,
-so that both paths agree to rounding (docs/solver.md, "The compiled iteration": where
-rounding decides, e.g. near a stall, the iteration counts may differ by a few).
+constants of :mod:`~hinfwalk.design.backends.native` (passed in ``prm``) — as one
+``numba.njit`` function, so that both paths agree to rounding (docs/solver.md, "The
+compiled iteration": where rounding decides, e.g. near a stall, the iteration counts may
+differ by a few).
 
-* :func:`pack` turns a :class:`~hinfwalk.design.backends.native.Compiled` problem into
-  flat arrays (once per problem; cached on it).
-* :func:`solve` runs the compiled kernel and returns the same
-  :class:`~hinfwalk.design.backends.native.NativeResult`. Where the Python path would
-  fall back to a QR factorization of the scaled operator (the Cholesky factorization
-  of the Schur complement fails even with the shifts), the kernel stops with a code and
-  :func:`solve` reruns the problem in the Python path (same result as that path alone).
+* :func:`pack` turns a compiled problem (:class:`~hinfwalk.design.backends.native.Compiled`)
+  into flat arrays (once per problem; cached on it).
+* :func:`run` runs the compiled kernel on them; :func:`unflat` cuts its flat cone
+  buffers back into matrices. :mod:`~hinfwalk.design.backends.native` builds its
+  :class:`~hinfwalk.design.backends.native.NativeResult` from them (this module does
+  not import that one: the dependency goes one way).
+* :func:`ready` says whether the kernel runs without compiling in this process (loaded,
+  or in numba's on-disk cache for this source and machine); where it does not, it
+  starts :func:`compile_in_background` once, so that the compile (half a minute) is
+  done out of the user's way while the numpy iteration answers.
 
 The kernels are compiled on first use and cached on disk (``cache=True``): a later
 process loads them instead of compiling. ``native.solve(engine="python")`` or the
-environment variable ``HINFWALK_NATIVE_ENGINE=python`` force the Python iteration.
+environment variable ``HINFWALK_NATIVE_ENGINE=python`` force the Python iteration;
+``HINFWALK_NATIVE_BACKGROUND=0`` keeps :func:`ready` from starting the background compile.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from hinfwalk.design.backends import native as _nat
 
 try:  # numba is a dependency, but the Python path must work without it
     import numba
@@ -47,7 +53,8 @@ except ImportError:  # pragma: no cover - exercised only without numba
     def _njit(f):
         return f
 
-__all__ = ["AVAILABLE", "pack", "prefer", "solve", "warm_up"]
+__all__ = ["AVAILABLE", "STATUS", "QR_CODE", "cached_on_disk", "compile_in_background", "flat",
+           "message", "pack", "prefer", "ready", "run", "unflat", "wait_for_background"]
 
 if AVAILABLE:
     # LAPACK routines numba does not wrap (in-place Cholesky, its triangular solves, one
@@ -81,23 +88,167 @@ if AVAILABLE:
 AUTO_MAX_N = 999
 AUTO_MAX_ENTRIES = 40_000
 
-# messages (kernel codes)
-_MSG = {0: "iteration limit", 1: "", 2: f"no progress in {_nat.STALL} iterations",
+# messages of the kernel's stop codes ({stall}: the stall count of the numpy loop)
+_MSG = {0: "iteration limit", 1: "", 2: "no progress in {stall} iterations",
         3: "primal infeasible (dual certificate)", 4: "dual infeasible (primal ray)",
         5: "tau vanished without a certificate within TOL_INFEAS",
         6: "lost positive definiteness", 7: "Schur complement not positive definite",
         8: "step too short"}
-_STATUS = {1: "optimal", 3: "infeasible", 4: "unbounded"}
-_QR = 9  # the Python path would factor the scaled operator by QR here
+#: The statuses of the kernel's stop codes (any other code: ``"failed"``).
+STATUS = {1: "optimal", 3: "infeasible", 4: "unbounded"}
+#: The stop code where the Python path would factor the scaled operator by QR.
+QR_CODE = 9
+#: Environment variable: ``0`` keeps :func:`ready` from compiling in the background.
+BACKGROUND_ENV = "HINFWALK_NATIVE_BACKGROUND"
+#: A background compile's lock older than this [s] is taken for a dead one's.
+LOCK_STALE_S = 900.0
 
 
-def prefer(cp_: _nat.Compiled) -> bool:
-    """Whether ``engine="auto"`` runs ``cp_`` through the compiled path."""
+def message(code: int, stall: int) -> str:
+    """The message of the kernel's stop ``code`` (``stall``: the stall count)."""
+    return _MSG.get(int(code), f"stop code {int(code)}").format(stall=stall)
+
+
+def prefer(cp_: Any) -> bool:
+    """Whether ``engine="auto"`` runs ``cp_`` through the compiled path (size rule)."""
     return AVAILABLE and cp_.N <= AUTO_MAX_N and sum(
         cn.d * cn.d for cn in cp_.cones) <= AUTO_MAX_ENTRIES
 
 
-def pack(cp_: _nat.Compiled) -> tuple:
+def cached_on_disk() -> bool:
+    """Whether this process can run the kernel without compiling it: loaded already, or
+    an entry of numba's on-disk cache for this source file (its index is dropped by numba
+    when the file changes) and this machine (numba's magic tuple: CPU and features).
+
+    Reads numba's cache index (a private API): any failure reads as "not cached".
+    """
+    if not AVAILABLE:
+        return False
+    if _kernel.signatures:
+        return True
+    try:
+        index = _kernel._cache._cache_file._load_index()
+        magic = _kernel.targetctx.codegen().magic_tuple()
+        return any(isinstance(k, tuple) and len(k) > 1 and k[1] == magic for k in index)
+    except Exception:  # noqa: BLE001 - a private numba API
+        return False
+
+
+_BACKGROUND: int | None = None  # pid of the background compile this process started
+_STARTED = False  # one background compile per process at most
+
+
+def _lock_path() -> Path | None:
+    try:
+        return Path(_kernel._cache._cache_path) / "hinfwalk-native-compile.lock"
+    except Exception:  # noqa: BLE001 - a private numba API
+        return None
+
+
+def compile_in_background() -> int | None:
+    """Start a process (low priority, its own session, output discarded) that compiles
+    the kernel into numba's on-disk cache, unless one runs already (its lock file in the
+    cache folder) or this process started one; returns its pid (``None`` where none was
+    started).
+
+    The process runs :func:`hinfwalk.design.backends.native.warm_up` and exits; the next
+    solve of any process finds the kernel in the cache (:func:`cached_on_disk`).
+    """
+    global _BACKGROUND, _STARTED
+    if not AVAILABLE or _STARTED or not hasattr(os, "posix_spawn"):
+        return None
+    lock = _lock_path()
+    if lock is None:
+        return None
+    try:
+        lock.parent.mkdir(parents=True, exist_ok=True)
+        if _lock_is_stale(lock):
+            lock.unlink(missing_ok=True)
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except OSError:  # another process compiles, or the cache folder is not writable
+        return None
+    os.close(fd)
+    _STARTED = True
+    code = "\n".join([
+        "import contextlib, os, sys",
+        "from pathlib import Path",
+        "with contextlib.suppress(OSError):",
+        "    os.nice(10)",
+        "try:",
+        "    from hinfwalk.design.backends.native import warm_up",
+        "    warm_up()",
+        "finally:",
+        "    Path(sys.argv[1]).unlink(missing_ok=True)",
+    ])
+    env = dict(os.environ, **{BACKGROUND_ENV: "0"})
+    null = [(os.POSIX_SPAWN_OPEN, k, os.devnull, os.O_RDWR, 0) for k in (0, 1, 2)]
+    try:  # (a pid, not a Popen: nothing to warn about when this process ends first)
+        _BACKGROUND = os.posix_spawn(sys.executable, [sys.executable, "-c", code, str(lock)],
+                                     env, file_actions=null, setsid=True)
+    except OSError:
+        lock.unlink(missing_ok=True)
+        return None
+    with contextlib.suppress(OSError):
+        lock.write_text(str(_BACKGROUND))
+    return _BACKGROUND
+
+
+def _lock_is_stale(lock: Path) -> bool:
+    """Whether a lock file is left by a compile that is gone (its pid is not running, e.g.
+    killed before it could remove the lock) or older than :data:`LOCK_STALE_S`."""
+    try:
+        if time.time() - lock.stat().st_mtime > LOCK_STALE_S:
+            return True
+        text = lock.read_text().strip()
+    except OSError:
+        return False
+    if not text.isdigit():
+        return False  # being written by the process that holds it
+    try:
+        os.kill(int(text), 0)
+    except ProcessLookupError:
+        return True
+    except OSError:
+        return False
+    return False
+
+
+def wait_for_background(timeout: float | None = None) -> bool:
+    """Wait for the background compile this process started (if any) to end, at most
+    ``timeout`` seconds; returns :func:`cached_on_disk`."""
+    global _BACKGROUND
+    end = None if timeout is None else time.monotonic() + timeout
+    while _BACKGROUND is not None:
+        try:
+            pid, _ = os.waitpid(_BACKGROUND, os.WNOHANG)
+        except ChildProcessError:
+            pid = _BACKGROUND
+        if pid:
+            _BACKGROUND = None  # ended and reaped
+            break
+        if end is not None and time.monotonic() >= end:
+            break
+        time.sleep(0.05)
+    return cached_on_disk()
+
+
+def ready(*, background: bool | None = None) -> bool:
+    """Whether the compiled kernel runs now without compiling (:func:`cached_on_disk`).
+
+    Where it does not, the kernel is compiled out of the way: :func:`compile_in_background`
+    is started (``background``; default: unless ``HINFWALK_NATIVE_BACKGROUND=0``) and
+    ``False`` returned, so that the caller runs the numpy iteration meanwhile.
+    """
+    if cached_on_disk():
+        return True
+    if background is None:
+        background = os.environ.get(BACKGROUND_ENV, "1") != "0"
+    if background:
+        compile_in_background()
+    return False
+
+
+def pack(cp_: Any) -> tuple:
     """The arrays the kernel reads (cached on ``cp_``).
 
     ``vinfo[v] = (off, size, kind, r, c)`` (kind 0 symmetric, 1 full, 2 scalar);
@@ -174,97 +325,49 @@ def pack(cp_: _nat.Compiled) -> tuple:
 
 
 def _announce_compile() -> None:
-    """One line on stderr when this process is about to compile the kernel (no usable
-    on-disk cache: first use after an install or an update), so that a first design
-    that takes half a minute says why. Reads numba's cache index; any change of numba's
-    internals only silences the line."""
+    """One progress line on stderr when this process is about to compile the kernel in
+    the foreground (no usable on-disk cache: first use after an install or an update,
+    with the compiled engine asked for), so that a solve that takes half a minute says
+    why. Silent with ``--quiet``."""
     global _ANNOUNCED
     if _ANNOUNCED:
         return
     _ANNOUNCED = True
-    try:
-        if _kernel.signatures or _kernel._cache._cache_file._load_index():
-            return
-    except Exception:  # noqa: BLE001 - a private numba API: say nothing
+    if cached_on_disk():
         return
-    sys.stderr.write("hinfwalk: compiling the native solver's iteration with numba "
-                     "(once after an install or an update, about 30 s; cached on disk "
-                     "afterwards)\n")
-    sys.stderr.flush()
+    from hinfwalk._progress import say
+
+    say("hinfwalk: compiling the native solver's iteration with numba (once after an "
+        "install or an update, about 30 s; cached on disk afterwards; 'hinfwalk warmup' "
+        "does it ahead)")
 
 
 _ANNOUNCED = False
 
 
-def warm_up() -> float:
-    """Load the compiled kernel now (from the on-disk cache, or compile it), so that a
-    solve that is timed afterwards does not pay for it; returns the seconds it took (0
-    without numba, or when this process has already loaded it).
-
-    A 2 x 2 LMI and a scalar bound: the same argument types as every problem, so the
-    kernel it loads is the one every later solve runs.
-    """
-    if not AVAILABLE or _kernel.signatures:
-        return 0.0
-    from hinfwalk.design.problem import Lmi, Problem
-
-    t0 = time.perf_counter()
-    pb = Problem("warm-up")
-    pb.var("g")
-    pb.var("P", (2, 2), "symmetric")
-    pb.add(Lmi("P >= I", [2], ">>").mat(0, 0, "P", np.eye(2), np.eye(2))
-           .const(0, 0, -np.eye(2)))
-    pb.scalar_ge({"g": 1.0}, 1.0, name="g >= 1")
-    pb.linear = {"g": 1.0, "P": np.eye(2)}
-    _nat.solve(pb, engine="compiled")
-    return time.perf_counter() - t0
+def run(P: tuple, x: np.ndarray, s: np.ndarray, z: np.ndarray, tau: float, kap: float,
+        prm: np.ndarray) -> tuple:
+    """The compiled kernel on the packed problem ``P`` (:func:`pack`) from the start
+    ``x, s, z, tau, kap`` (``s, z`` flat, :func:`flat`), with the parameters ``prm``;
+    returns its raw tuple (stop code, iterations, final and best iterates, residuals).
+    Compiles (or loads) the kernel on first use."""
+    if not AVAILABLE:
+        raise ImportError("the compiled native engine needs numba (pip install numba)")
+    _announce_compile()
+    return _kernel(P, x, s, z, tau, kap, prm)
 
 
-def _flat(mats: list[np.ndarray]) -> np.ndarray:
+def flat(mats: list[np.ndarray]) -> np.ndarray:
+    """The matrices one after the other, row-major (the kernel's cone buffers)."""
     return np.concatenate([np.ascontiguousarray(X, float).ravel() for X in mats])
 
 
-def _unflat(buf: np.ndarray, cp_: _nat.Compiled) -> list[np.ndarray]:
+def unflat(buf: np.ndarray, cp_: Any) -> list[np.ndarray]:
+    """A flat cone buffer of the kernel cut back into the matrices of ``cp_``'s cones."""
     out, o = [], 0
     for cn in cp_.cones:
         out.append(buf[o:o + cn.d * cn.d].reshape(cn.d, cn.d).copy())
         o += cn.d * cn.d
-    return out
-
-
-def solve(cp_: _nat.Compiled, *, tol: float, tol_feas: float, max_iter: int,
-          warm: _nat.NativeResult | None, qr_size: int, t0: float,
-          z0: float | None = None) -> _nat.NativeResult:
-    """:func:`native.solve <hinfwalk.design.backends.native.solve>` through the
-    compiled kernel (called by it; same arguments, same result; ``z0`` the cold start's
-    multiplier scale, default ``native.cold_scale``).
-
-    Where the kernel reaches the point at which the Python path factors the scaled
-    operator by QR, the problem is solved again from the start by the Python path.
-    """
-    if not AVAILABLE:
-        raise ImportError("the compiled native engine needs numba (pip install numba)")
-    P = pack(cp_)
-    x, s, z, tau, kap = _nat._start(cp_, warm, z0)
-    fits = cp_.N * sum(cn.d**2 for cn in cp_.cones) <= qr_size
-    prm = np.array([tol, tol_feas, float(max_iter), _nat.TOL_INFEAS, float(_nat.STALL),
-                    _nat.STEP, float(_nat.REFINE), _nat.REFINE_BELOW, 1.0 if fits else 0.0])
-    _announce_compile()
-    with _nat.one_blas_thread():  # (LAPACK on these sizes: threads cost more than they save)
-        out = _kernel(P, np.array(x, float), _flat(s), _flat(z), float(tau), float(kap), prm)
-    (code, it, x, s, z, tau, kap, res, bscore, bx, bs, bz, bres, bit) = out
-    if code == _QR:
-        return _nat._solve_from(cp_, z0=_nat.cold_scale(cp_) if z0 is None else z0,
-                                tol=tol, tol_feas=tol_feas, max_iter=max_iter, warm=warm,
-                                verbose=False, qr_size=qr_size, engine="python", t0=t0)
-    names = ("primal", "dual", "gap", "gap_rel", "pobj", "dobj")
-    best = (bscore, bx, _unflat(bs, cp_), _unflat(bz, cp_),
-            dict(zip(names, map(float, bres), strict=True)), int(bit))
-    resd: dict[str, Any] = dict(zip(names, map(float, res), strict=True))
-    out = _nat._result(cp_, _STATUS.get(int(code), "failed"), _MSG[int(code)], int(it), x,
-                       _unflat(s, cp_), _unflat(z, cp_), float(tau), float(kap), best, resd,
-                       time.perf_counter() - t0)
-    out.engine = "compiled"
     return out
 
 
