@@ -151,6 +151,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="leave out the nonlinear/MuJoCo (robot), spatial-quadruped or URDF robots "
              "(robot-urdf: go2 and g1 on both robot engines) section",
     )
+    r.add_argument("--jobs", type=int, default=None,
+                   help="local worker processes for the independent stages (URDF robots, "
+                   "spatial, robot section, realization studies); default one per core, at "
+                   "most 4; 1: one stage after the other (same numbers)")
     rw = r.add_mutually_exclusive_group()
     rw.add_argument("--workers", type=int, help="alpha / kappa sweeps on a local Dask cluster")
     rw.add_argument("--scheduler", help="alpha / kappa sweeps on a running Dask scheduler")

@@ -124,23 +124,25 @@ def swap_into_place(new: Path, out: Path) -> Path | None:
     return old
 
 
-def _robot_urdf(results: dict, quick: bool, skip: tuple[str, ...], say):
-    """The URDF robots' section (go2, g1 on both robot engines) into ``results``."""
+def _robot_urdf(results: dict, task, skip: tuple[str, ...], say):
+    """The URDF robots' section (go2, g1 on both robot engines) into ``results``, from
+    its ``task`` (:meth:`hinfwalk.experiments.lanes.Lanes.submit`)."""
     if "robot-urdf" in skip:
         results["robot_urdf"] = {"available": False, "reason": "section skipped"}
         return None
     from hinfwalk.experiments import robot_urdf
+    from hinfwalk.experiments.lanes import collect
 
-    t0 = time.perf_counter()
+    say("[robot-urdf] ...")
     try:
-        sec = robot_urdf.robot_urdf_section(quick=quick, progress=say)
+        sec, seconds = collect(task, say)
     except Exception as exc:  # noqa: BLE001 - one section's failure is reported, not fatal
         results["robot_urdf"] = {"available": False, "reason": f"stage failed: {exc}"}
         results.setdefault("errors", {})["robot_urdf"] = str(exc)
         return None
     results["robot_urdf"] = {k: v for k, v in sec.items() if not k.startswith("_")}
-    (results.get("meta") or {}).setdefault("stage_times_s", {})["robot_urdf"] = (
-        time.perf_counter() - t0)
+    (results.get("meta") or {}).setdefault("stage_times_s", {})["robot_urdf"] = seconds
+    say(f"[robot-urdf] done in {seconds:.1f} s")
 
     def draw(folder: Path):
         try:
@@ -152,10 +154,34 @@ def _robot_urdf(results: dict, quick: bool, skip: tuple[str, ...], say):
     return draw
 
 
+def _figures(figs, results: dict, folder: Path, say, lanes) -> tuple[dict, dict]:
+    """Every figure into ``folder``; with worker processes, every other one drawn in a
+    worker while this process draws the rest (matplotlib's drawing is the cost)."""
+    if not lanes.parallel:
+        return figs.make_figures(results, folder, say)
+    keys = list(figs.FIGURES)
+    there = lanes.submit("figures", figs.make_figures, results, folder, progress=True,
+                         only=keys[1::2])
+    written, skipped = figs.make_figures(results, folder, say, only=keys[0::2])
+    from hinfwalk.experiments.lanes import collect
+
+    (w2, s2), _ = collect(there, say)
+    order = {k: i for i, k in enumerate(keys)}
+    written = dict(sorted({**written, **w2}.items(), key=lambda kv: order.get(kv[0], 99)))
+    skipped = dict(sorted({**skipped, **s2}.items(), key=lambda kv: order.get(kv[0], 99)))
+    return written, skipped
+
+
 def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: str | None = None,
               skip: tuple[str, ...] = (), progress=None, workers: int | None = None,
-              scheduler: str | None = None, torque_limit: float | None = None) -> dict:
+              scheduler: str | None = None, torque_limit: float | None = None,
+              jobs: int | None = None) -> dict:
     """Run the experiments and write the report into ``out`` (atomically).
+
+    ``jobs``: local worker processes for the independent stages (the URDF robots, the
+    spatial quadruped, the robot section, the realization studies;
+    :class:`hinfwalk.experiments.lanes.Lanes`); default one per core (at most 4), 1: every
+    stage in this process, one after the other. The numbers do not depend on it.
 
     Returns
     -------
@@ -163,11 +189,14 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
         The JSON report that was written.
     """
     from hinfwalk.experiments import figures as figs
-    from hinfwalk.experiments import paper, report
+    from hinfwalk.experiments import paper, report, robot_urdf
+    from hinfwalk.experiments.lanes import Lanes
 
     out = Path(out).resolve()
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} exists and is not a folder")
+    if jobs is not None and (int(jobs) != jobs or jobs < 1):
+        raise InputError(f"--jobs must be a positive integer, got {jobs!r}")
     out.parent.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda m: None)
     sections = tuple(s for s in ("robot", "spatial") if s not in skip)
@@ -197,11 +226,17 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
     tmp.mkdir()
     previous = _terminate_as_exit()
     try:
-        results = paper.run_all(settings, say)
-        urdf_fig = _robot_urdf(results, quick, skip, say)
-        say("[figures] ...")
-        t0 = time.perf_counter()
-        written, skipped = figs.make_figures(results, tmp, say)
+        with Lanes(jobs) as lanes:
+            if lanes.parallel:
+                say(f"independent stages on {lanes.jobs} worker processes")
+            urdf_task = (None if "robot-urdf" in skip else lanes.submit(
+                "robot_urdf", robot_urdf.robot_urdf_section, quick=quick, progress=True))
+            results = paper.run_all(settings, say, lanes=lanes if lanes.parallel else None)
+            urdf_fig = _robot_urdf(results, urdf_task, skip, say)
+            results.setdefault("meta", {})["jobs"] = lanes.jobs
+            say("[figures] ...")
+            t0 = time.perf_counter()
+            written, skipped = _figures(figs, results, tmp, say, lanes)
         if urdf_fig is not None:
             why = urdf_fig(tmp)
             if why is None:
@@ -237,7 +272,8 @@ def run(args: argparse.Namespace) -> int:
     data = reproduce(args.out, seed=args.seed, quick=args.quick, solver=args.solver, skip=skip,
                      progress=say, workers=getattr(args, "workers", None),
                      scheduler=getattr(args, "scheduler", None),
-                     torque_limit=getattr(args, "torque_limit", None))
+                     torque_limit=getattr(args, "torque_limit", None),
+                     jobs=getattr(args, "jobs", None))
     claims = data.get("claims") or []
     ok = sum(1 for c in claims if c.get("reproduced") is True)
     no = sum(1 for c in claims if c.get("reproduced") is False)

@@ -1254,7 +1254,7 @@ def _versions() -> dict[str, str]:
 
 
 def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
-            model: ConstrainedLinearModel | None = None) -> dict[str, Any]:
+            model: ConstrainedLinearModel | None = None, lanes: Any = None) -> dict[str, Any]:
     """Run every experiment; return all results as plain data.
 
     Each stage is timed; a stage that raises an unexpected exception is recorded
@@ -1270,6 +1270,11 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
         ``pareto``, ``robot``, ``spatial``, ``claims``, ``errors``, and under
         ``_arrays`` the time series and the Controller objects for the figures
         (not written to report.json).
+
+    ``lanes`` (a :class:`hinfwalk.experiments.lanes.Lanes`): the spatial section, the
+    realization studies and the robot section are computed in its worker processes
+    while the other stages run here; each is collected at its place (same keys, same
+    order, same numbers; its time in ``stage_times_s`` is its compute time there).
     """
     say = progress or (lambda msg: None)
     t_start = time.perf_counter()
@@ -1294,9 +1299,27 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
             results["errors"][name] = f"{type(exc).__name__}: {exc} ({where})"
             value = default
             say(f"[{name}] FAILED: {type(exc).__name__}: {exc}")
-        timings[name] = time.perf_counter() - t0
+        timings[name] = lane_times.pop(name, time.perf_counter() - t0)
         say(f"[{name}] done in {timings[name]:.1f} s")
         return value
+
+    lane_times: dict[str, float] = {}
+    tasks: dict[str, Any] = {}
+
+    def laned(name: str, fn: Callable[[], Any]) -> Callable[[], Any]:
+        """The stage's value from its lane (where it was handed out), else ``fn()``."""
+        if name not in tasks:
+            return fn
+
+        def take() -> Any:
+            from hinfwalk.experiments.lanes import collect
+
+            value, lane_times[name] = collect(tasks.pop(name), say)
+            return value
+        return take
+
+    if lanes is not None and "spatial" in settings.sections:
+        tasks["spatial"] = lanes.submit("spatial", spatial_section, settings)
 
     su = stage("model", lambda: setup(settings, model))
     if su is None:
@@ -1308,6 +1331,12 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
     arrays["setup"] = su
     designs = stage("designs", lambda: run_designs(su, settings, say), {}) or {}
     arrays["designs"] = designs
+    if lanes is not None:
+        for name, fn, wants in (("robot", robot_section, True), ("realizations", realizations,
+                                                                   False),
+                                ("kappa_sweep", kappa_sweep, False)):
+            if name != "robot" or "robot" in settings.sections:
+                tasks[name] = lanes.submit(name, fn, su, designs, settings, progress=wants)
     results["designs"] = {
         n: {"label": e["label"], "method": e["method"], "ok": e["ok"], "error": e["error"],
             "warnings": e.get("warnings", []), "wall_time_s": e["wall_time_s"],
@@ -1323,20 +1352,23 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
     results["table2"] = table2(designs, resp, comp)
     results["rms_gain"] = stage("rms_gain", lambda: rms_gains(su, designs, settings), {})
     results["brl_vs_exact"] = stage("brl_vs_exact", lambda: brl_vs_exact(designs, settings), {})
-    results["realizations"] = stage("realizations", lambda: realizations(su, designs, settings),
-                                    {"available": False, "reason": "stage failed"})
-    results["kappa_sweep"] = stage("kappa_sweep", lambda: kappa_sweep(su, designs, settings),
-                                   {"available": False, "reason": "stage failed"})
+    results["realizations"] = stage("realizations", laned(
+        "realizations", lambda: realizations(su, designs, settings)),
+        {"available": False, "reason": "stage failed"})
+    results["kappa_sweep"] = stage("kappa_sweep", laned(
+        "kappa_sweep", lambda: kappa_sweep(su, designs, settings)),
+        {"available": False, "reason": "stage failed"})
     results["alpha_sweeps"] = stage("alpha_sweeps", lambda: alpha_sweeps(su, settings, say), [])
     results["pareto"] = stage("pareto", lambda: pareto(su, designs, settings),
                               {"method": "hinf", "rows": [], "error": "stage failed"})
     if "robot" in settings.sections:
-        results["robot"] = stage("robot", lambda: robot_section(su, designs, settings, say),
-                                 {"available": False, "reason": "stage failed"})
+        results["robot"] = stage("robot", laned(
+            "robot", lambda: robot_section(su, designs, settings, say)),
+            {"available": False, "reason": "stage failed"})
     else:
         results["robot"] = {"available": False, "reason": "section skipped (--skip robot)"}
     if "spatial" in settings.sections:
-        results["spatial"] = stage("spatial", lambda: spatial_section(settings),
+        results["spatial"] = stage("spatial", laned("spatial", lambda: spatial_section(settings)),
                                    {"available": False, "reason": "stage failed"})
     else:
         results["spatial"] = {"available": False, "reason": "section skipped (--skip spatial)"}

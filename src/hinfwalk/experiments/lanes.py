@@ -1,0 +1,130 @@
+"""Run the report's independent stages on the machine's other cores.
+
+``hinfwalk reproduce`` runs its stages in one order (:func:`hinfwalk.experiments.paper.run_all`).
+The expensive ones that depend only on the model and the designs (the realization
+studies, the robot section, the spatial quadruped, the URDF robots) are handed to a
+:class:`Lanes` pool of local worker processes as soon as their inputs exist, and the run
+goes on with the cheap stages; each stage's result is collected where the serial run
+would have computed it, so the report holds the same keys in the same order and the same
+numbers (each stage is the same function of the same inputs, in a forked copy of this
+process).
+
+A task's progress lines are collected in the worker and printed when its result is
+collected (a worker draws no bar); its time in the report's timings table is its own
+compute time in the worker, as in the serial run.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
+from typing import Any
+
+__all__ = ["Lanes", "collect", "default_jobs"]
+
+#: At most this many worker processes by default (the stages handed out are few).
+MAX_DEFAULT_JOBS = 4
+
+
+def default_jobs() -> int:
+    """Worker processes of a run: the cores this process may use, at most
+    :data:`MAX_DEFAULT_JOBS`; 1 (no pool: every stage in this process) on one core."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return max(1, min(MAX_DEFAULT_JOBS, cores))
+
+
+def _run_task(fn: Callable[..., Any], args: tuple, kwargs: dict,
+              wants_progress: bool) -> tuple[Any, float, list[str]]:
+    """In the worker: ``fn(*args, **kwargs)``, its compute time and its progress lines."""
+    from hinfwalk import _progress
+
+    _progress.set_quiet(True)  # no bar of a worker across the main process's lines
+    lines: list[str] = []
+    if wants_progress:
+        kwargs = {**kwargs, "progress": lines.append}
+    t0 = time.perf_counter()
+    value = fn(*args, **kwargs)
+    return value, time.perf_counter() - t0, lines
+
+
+class _Later:
+    """A stage kept for this process (no pool): run where it is collected, its progress
+    lines said as they come (as in a run without lanes)."""
+
+    def __init__(self, fn: Callable[..., Any], args: tuple, kwargs: dict,
+                 wants_progress: bool) -> None:
+        self.fn, self.args, self.kwargs, self.wants_progress = fn, args, kwargs, wants_progress
+
+    def run(self, say: Callable[[str], None] | None) -> tuple[Any, float]:
+        kwargs = dict(self.kwargs)
+        if self.wants_progress:
+            kwargs["progress"] = say
+        t0 = time.perf_counter()
+        value = self.fn(*self.args, **kwargs)
+        return value, time.perf_counter() - t0
+
+
+class Lanes:
+    """A pool of ``jobs`` local worker processes for whole stages (``jobs = 1``: none;
+    :meth:`submit` then runs the stage at once, in this process).
+
+    Use as a context manager. The workers are forked from this process where the
+    platform allows it (no import cost; the models and designs already built are
+    shared), spawned elsewhere.
+    """
+
+    def __init__(self, jobs: int | None = None) -> None:
+        self.jobs = default_jobs() if jobs is None else max(1, int(jobs))
+        self._pool: ProcessPoolExecutor | None = None
+        self.submitted: list[str] = []
+
+    def __enter__(self) -> Lanes:
+        if self.jobs > 1:
+            methods = multiprocessing.get_all_start_methods()
+            ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+            self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
+        return self
+
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        if self._pool is None:
+            return
+        if exc_type is not None:  # interrupted or failed: the running stages are not awaited
+            for proc in list(getattr(self._pool, "_processes", {}).values()):
+                proc.terminate()
+        self._pool.shutdown(wait=exc_type is None, cancel_futures=True)
+        self._pool = None
+
+    @property
+    def parallel(self) -> bool:
+        """Whether stages run in worker processes."""
+        return self._pool is not None
+
+    def submit(self, name: str, fn: Callable[..., Any], *args: Any,
+               progress: bool = False, **kwargs: Any) -> Future | _Later:
+        """Start stage ``name`` = ``fn(*args, **kwargs)`` in a worker (``progress``: ``fn``
+        takes a ``progress`` callback, whose lines come back with the result); without a
+        pool the stage runs when :func:`collect` asks for it."""
+        self.submitted.append(name)
+        if self._pool is None:
+            return _Later(fn, args, kwargs, progress)
+        return self._pool.submit(_run_task, fn, args, kwargs, progress)
+
+
+def collect(task: Future | _Later, say: Callable[[str], None] | None = None
+            ) -> tuple[Any, float]:
+    """The value and compute time of a submitted stage; its progress lines said.
+
+    Raises what the stage raised."""
+    if isinstance(task, _Later):
+        return task.run(say)
+    value, seconds, lines = task.result()
+    for line in lines:
+        if say is not None:
+            say(line)
+    return value, seconds
