@@ -12,7 +12,7 @@ import pytest
 import hinfwalk._io as hio
 import hinfwalk.commands.reproduce as rep
 from hinfwalk.experiments import figures as figs
-from hinfwalk.experiments import paper, report
+from hinfwalk.experiments import lanes, paper, report
 
 
 class Boom(Exception):
@@ -81,6 +81,7 @@ def fake_pipeline(monkeypatch):
         return {"fig": "fig.png"}, {}
 
     monkeypatch.setattr(paper, "run_all", run_all)
+    monkeypatch.setattr(lanes, "default_jobs", lambda: 1)  # no worker processes: no stage
     # the URDF robots' section runs beside run_all: replaced too (nothing drawn)
     monkeypatch.setattr(rep, "_robot_urdf", lambda results, quick, skip, say: None)
     monkeypatch.setattr(figs, "make_figures", make_figures)

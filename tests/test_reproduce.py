@@ -310,7 +310,7 @@ def test_interrupted_run_leaves_the_old_report(monkeypatch, tmp_path):
     stale = tmp_path / ".rep.tmp-999999999"  # a killed run's leftover (no such process)
     stale.mkdir()
 
-    def boom(settings, progress=None, model=None):
+    def boom(settings, progress=None, model=None, lanes=None):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(paper, "run_all", boom)

@@ -231,7 +231,8 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
                 say(f"independent stages on {lanes.jobs} worker processes")
             urdf_task = (None if "robot-urdf" in skip else lanes.submit(
                 "robot_urdf", robot_urdf.robot_urdf_section, quick=quick, progress=True))
-            results = paper.run_all(settings, say, lanes=lanes if lanes.parallel else None)
+            results = paper.run_all(settings, say, **({"lanes": lanes} if lanes.parallel
+                                                       else {}))
             urdf_fig = _robot_urdf(results, urdf_task, skip, say)
             results.setdefault("meta", {})["jobs"] = lanes.jobs
             say("[figures] ...")
