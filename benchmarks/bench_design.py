@@ -272,6 +272,12 @@ def _cell(row: str, solver: str, runs: int, budget: float) -> dict:
             return res
 
         native.solve = spy
+    from hinfwalk.design.backends import native as _native
+
+    # the compiled iteration loaded (or compiled) in the foreground: a design never waits
+    # for the compile, it runs the numpy loop until the kernel is cached, which would mix
+    # the two engines in one cell's timings
+    _native.warm_up()
     calib.append(_calibrate())  # (before the cell's designs and after them, not between)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
