@@ -154,24 +154,6 @@ def _robot_urdf(results: dict, task, skip: tuple[str, ...], say):
     return draw
 
 
-def _figures(figs, results: dict, folder: Path, say, lanes) -> tuple[dict, dict]:
-    """Every figure into ``folder``; with worker processes, every other one drawn in a
-    worker while this process draws the rest (matplotlib's drawing is the cost)."""
-    if not lanes.parallel:
-        return figs.make_figures(results, folder, say)
-    keys = list(figs.FIGURES)
-    there = lanes.submit("figures", figs.make_figures, results, folder, progress=True,
-                         only=keys[1::2])
-    written, skipped = figs.make_figures(results, folder, say, only=keys[0::2])
-    from hinfwalk.experiments.lanes import collect
-
-    (w2, s2), _ = collect(there, say)
-    order = {k: i for i, k in enumerate(keys)}
-    written = dict(sorted({**written, **w2}.items(), key=lambda kv: order.get(kv[0], 99)))
-    skipped = dict(sorted({**skipped, **s2}.items(), key=lambda kv: order.get(kv[0], 99)))
-    return written, skipped
-
-
 def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: str | None = None,
               skip: tuple[str, ...] = (), progress=None, workers: int | None = None,
               scheduler: str | None = None, torque_limit: float | None = None,
@@ -237,7 +219,7 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
             results.setdefault("meta", {})["jobs"] = lanes.jobs
             say("[figures] ...")
             t0 = time.perf_counter()
-            written, skipped = _figures(figs, results, tmp, say, lanes)
+            written, skipped = figs.make_figures(results, tmp, say)
         if urdf_fig is not None:
             why = urdf_fig(tmp)
             if why is None:

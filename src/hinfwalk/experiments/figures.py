@@ -9,7 +9,7 @@ change), so the module is safe to import in scripts, notebooks and tests.
 from __future__ import annotations
 
 import math
-from collections.abc import Collection, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -563,8 +563,8 @@ def plot_robot_responses(robot: dict, path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def make_figures(results: dict, out: str | Path, progress=None,
-                 only: Collection[str] | None = None) -> tuple[dict[str, str], dict[str, str]]:
+def make_figures(results: dict, out: str | Path,
+                 progress=None) -> tuple[dict[str, str], dict[str, str]]:
     """Write every figure that the results allow into ``out``.
 
     Parameters
@@ -573,9 +573,6 @@ def make_figures(results: dict, out: str | Path, progress=None,
         :func:`hinfwalk.experiments.paper.run_all`'s output (with ``_arrays``).
     out : path
     progress : callable, optional
-    only : collection of figure keys, optional
-        Draw only these (keys of :data:`FIGURES`; the others are neither written nor
-        listed as skipped): the figures split between processes.
 
     Returns
     -------
@@ -591,8 +588,6 @@ def make_figures(results: dict, out: str | Path, progress=None,
     skipped: dict[str, str] = {}
 
     def draw(key: str, fn, *args, **kw) -> None:
-        if only is not None and key not in only:
-            return
         try:
             fn(*args, out / FIGURES[key], **kw)
             written[key] = FIGURES[key]
@@ -661,6 +656,4 @@ def make_figures(results: dict, out: str | Path, progress=None,
     else:
         skipped["robot_ss"] = skipped["robot_responses"] = rob.get(
             "reason", "robot section not available")
-    if only is not None:
-        skipped = {k: v for k, v in skipped.items() if k in only}
     return written, skipped
