@@ -55,3 +55,59 @@ def test_without_a_pool_the_stage_runs_here_when_collected():
     assert value["draw"] == np.random.default_rng(7).normal(size=3).tolist()
     assert seconds >= 0.05 and said == ["stage 7: half way", "stage 7: done"]
     assert 1 <= default_jobs() <= 4
+
+
+_TERM = """
+import signal, sys, time
+from hinfwalk.experiments.lanes import Lanes, collect
+
+def handler(signum, frame):  # as hinfwalk reproduce: SIGTERM -> SystemExit (clean-up)
+    raise SystemExit(128 + signum)
+
+signal.signal(signal.SIGTERM, handler)
+
+def slow(progress=None):
+    time.sleep(120)
+
+with Lanes(2) as lanes:
+    tasks = [lanes.submit(f"slow {i}", slow) for i in range(4)]  # two running, two queued
+    time.sleep(1.0)
+    print(" ".join(str(p) for p in lanes._pool._processes), flush=True)
+    collect(tasks[0])
+"""
+
+
+def _running(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] not in ("Z", "X")
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc")
+def test_sigterm_ends_the_run_and_its_workers():
+    """SIGTERM to a run's process group (its workers too, as ``kill`` of a job or a
+    terminal's hang-up) with stages running and queued ends the run at once and its
+    workers with it. A worker forked with the run's SIGTERM -> SystemExit handler would
+    catch it as the stage's exception and take the next queued stage, and the run
+    would wait for it at exit: checked by hand with the workers' initializer left out
+    and ``terminate`` for ``kill``, the run outlived the 20 s wait."""
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", _TERM], stdout=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        workers = [int(p) for p in proc.stdout.readline().split()]
+        assert workers and all(_running(p) for p in workers)
+        os.killpg(proc.pid, signal.SIGTERM)
+        assert proc.wait(timeout=20) != 0
+        deadline = time.monotonic() + 10
+        while any(_running(p) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(_running(p) for p in workers)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)

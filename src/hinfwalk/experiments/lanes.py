@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import time
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -37,6 +38,14 @@ def default_jobs() -> int:
     except (AttributeError, OSError):
         cores = os.cpu_count() or 1
     return max(1, min(MAX_DEFAULT_JOBS, cores))
+
+
+def _worker_init() -> None:
+    """A worker ends on SIGTERM and leaves Ctrl-C to the main process (a forked worker
+    would otherwise inherit the main process's handlers, e.g. reproduce's SIGTERM ->
+    SystemExit, which a pool worker catches and outlives)."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run_task(fn: Callable[..., Any], args: tuple, kwargs: dict,
@@ -88,15 +97,16 @@ class Lanes:
         if self.jobs > 1:
             methods = multiprocessing.get_all_start_methods()
             ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-            self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
+            self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx,
+                                             initializer=_worker_init)
         return self
 
     def __exit__(self, exc_type: object, *exc: object) -> None:
         if self._pool is None:
             return
         if exc_type is not None:  # interrupted or failed: the running stages are not awaited
-            for proc in list(getattr(self._pool, "_processes", {}).values()):
-                proc.terminate()
+            for proc in list((getattr(self._pool, "_processes", None) or {}).values()):
+                proc.kill()
         self._pool.shutdown(wait=exc_type is None, cancel_futures=True)
         self._pool = None
 
