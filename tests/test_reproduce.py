@@ -347,3 +347,21 @@ def test_first_line_names_the_solvers_the_results_report(quick_report):
     line = solvers_used(fake)
     assert line.startswith("solvers: continuous SDP designs SCS") and line != solvers_used(data)
     assert "sampled-loop designs CVXOPT;" in line and "scipy" not in line
+
+
+def test_independent_stages_ran_in_workers_and_say_so(quick_report):
+    """A default run on a machine with several cores hands the realization studies to
+    worker processes (their numbers: test_deterministic_for_a_seed recomputes them here)
+    and the timings table says which stages ran there."""
+    from hinfwalk.experiments.lanes import default_jobs
+
+    _, out, _, data = quick_report
+    meta = data["meta"]
+    assert meta["jobs"] == default_jobs()
+    if meta["jobs"] > 1:
+        assert {"realizations", "kappa_sweep"} <= set(meta["stages_in_workers"])
+        assert "robot" not in meta["stages_in_workers"]  # skipped in this run
+        assert all(meta["stage_times_s"][s] > 0 for s in ("realizations", "kappa_sweep"))
+        assert "worker processes beside the other stages" in (out / "report.md").read_text()
+    else:
+        assert meta["stages_in_workers"] == []

@@ -216,7 +216,9 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
             results = paper.run_all(settings, say, **({"lanes": lanes} if lanes.parallel
                                                        else {}))
             urdf_fig = _robot_urdf(results, urdf_task, skip, say)
-            results.setdefault("meta", {})["jobs"] = lanes.jobs
+            meta = results.setdefault("meta", {})
+            meta["jobs"] = lanes.jobs
+            meta["stages_in_workers"] = list(lanes.submitted) if lanes.parallel else []
             say("[figures] ...")
             t0 = time.perf_counter()
             written, skipped = figs.make_figures(results, tmp, say)

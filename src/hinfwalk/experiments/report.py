@@ -369,6 +369,12 @@ def render_markdown(data: dict[str, Any]) -> str:
     if st:
         L += ["## Timings", "", _table(["stage", "time [s]"], [[k, v] for k, v in st.items()]),
               ""]
+        laned = meta.get("stages_in_workers") or []
+        if laned:
+            L += [f"Computed in {meta.get('jobs')} worker processes beside the other stages "
+                  f"(each time is its own compute time there): {', '.join(laned)}; the paper's "
+                  f"stages took {_f(meta.get('total_time_s'))} s wall from the first to the "
+                  "last.", ""]
     L += ["## Versions", "", ", ".join(f"{k} {v}" for k, v in (meta.get("versions") or {}).items()),
           ""]
     return "\n".join(L)
