@@ -7,7 +7,9 @@ studies, the robot section, the spatial quadruped, the URDF robots) are handed t
 goes on with the cheap stages; each stage's result is collected where the serial run
 would have computed it, so the report holds the same keys in the same order and the same
 numbers (each stage is the same function of the same inputs, in a forked copy of this
-process).
+process, with the same BLAS threads: one BLAS thread per worker changed the rounding of
+the ill-conditioned sampled design with integral action enough to change its gain and
+its robot runs, checked on ``reproduce --quick --seed 0``).
 
 A task's progress lines are collected in the worker and printed when its result is
 collected (a worker draws no bar); its time in the report's timings table is its own
