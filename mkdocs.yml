@@ -63,6 +63,7 @@ nav:
       - Sampled-data design: tutorials/sampled-data.md
       - Gain schedules and Dask: tutorials/schedules.md
   - Claims of the paper: claims.md
+  - Architecture: architecture.md
   - Derivations:
       - The constrained linear model: model.md
       - Design, LMIs and bounds: design.md
@@ -73,15 +74,18 @@ nav:
       - Simulation: simulation.md
       - URDF robots: urdf.md
       - Gain schedules and Dask: schedule.md
+      - "Walking: gaits and periodic gains": walking.md
       - Experiments and report: experiments.md
       - Tests and their independent routes: testing.md
   - API reference:
       - Overview: reference/index.md
+      - hinfwalk.lti: reference/lti.md
       - hinfwalk.model: reference/model.md
       - hinfwalk.design: reference/design.md
       - hinfwalk.analysis: reference/analysis.md
       - hinfwalk.simulate: reference/simulate.md
       - hinfwalk.experiments: reference/experiments.md
       - hinfwalk.schedule, hinfwalk.distributed: reference/schedule.md
+      - hinfwalk.gait, periodic design: reference/gait.md
       - hinfwalk.interop: reference/interop.md
       - Errors: reference/errors.md

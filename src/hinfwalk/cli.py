@@ -1,4 +1,5 @@
-"""Command-line interface: ``hinfwalk model|design|simulate|analyze|schedule|reproduce|warmup``.
+"""Command-line interface: ``hinfwalk model|design|simulate|analyze|schedule|gait|reproduce``
+and ``hinfwalk warmup``.
 
 Thin: parses arguments, calls the library (``hinfwalk.commands.<verb>.run``),
 turns a :class:`~hinfwalk.errors.HinfwalkError` into a one-line message and exit
@@ -28,7 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
     m = sub.add_parser("model", help="build a constrained linear model (model.json)")
     m.add_argument(
         "robot",
-        help="built-in robot name (flat-quadruped, go2, solo12, anymal, talos, ...) or 'urdf'",
+        help="built-in robot name (flat-quadruped, flat-quadruped-paper: the authors' matrices, "
+        "go2, solo12, anymal, talos, ...) or 'urdf'",
     )
     m.add_argument("path", nargs="?", help="URDF file (with robot 'urdf')")
     m.add_argument("--contacts", nargs="+", metavar="FRAME", help="contact frames (URDF)")
@@ -59,7 +61,12 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--out", required=True, help="output folder")
 
     d = sub.add_parser("design", help="synthesize a controller (controller.json)")
-    d.add_argument("--model", required=True, help="model.json (or built-in robot name)")
+    d.add_argument("--model", help="model.json (or built-in robot name); or --gait")
+    d.add_argument("--gait", help="a gait folder written by 'hinfwalk gait': periodic gains "
+                   "along it (--method clqr or hinf), written with gains.npz")
+    d.add_argument("--static-states", choices=["exogenous", "feedback"], default="exogenous",
+                   help="with --gait: the stance feet's errors as a disturbance (the paper's "
+                   "split), or measured, fed back, with terrain at touchdown as disturbance")
     d.add_argument("--method", default=None, choices=["hinf", "robust", "clqr", "observer"],
                    help="the design (default, as hinfwalk.design(model): robust for the "
                    "sampled loop at --rate; a named method gives its continuous design "
@@ -135,6 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--out", required=True, help="output folder")
 
     _schedule_parser(sub, d)
+    _gait_parser(sub)
 
     r = sub.add_parser("reproduce", help="run every experiment of the paper and write a report")
     r.add_argument("--out", required=True)
@@ -197,10 +205,24 @@ def _schedule_parser(sub, design_parser: argparse.ArgumentParser) -> None:
     shared = []
     for action in design_parser._actions:  # every design option, also those added later
         own = any(o in g._option_string_actions for o in action.option_strings)
-        if action.dest not in ("help", "model", "out") and not own:
+        if action.dest not in ("help", "model", "out", "gait", "static_states") and not own:
             g._add_action(action)
             shared.append(action.dest)
     g.set_defaults(design_options=shared)
+
+
+def _gait_parser(sub) -> None:
+    """``hinfwalk gait``: a periodic reference gait (gait.json, trajectory.npz)."""
+    g = sub.add_parser("gait", help="a periodic reference gait (gait.json, trajectory.npz)")
+    g.add_argument("robot", help="built-in quadruped on point feet (go2, solo12, anymal, ...)")
+    g.add_argument("--gait", default="trot", choices=["trot", "crawl"])
+    g.add_argument("--speed", type=float, help="forward speed [m/s] (trot 0.3, crawl 0.1)")
+    g.add_argument("--period", type=float, help="gait period [s] (trot 0.5, crawl 1.6)")
+    g.add_argument("--duty", type=float, help="duty factor (trot 0.6, crawl 0.85)")
+    g.add_argument("--step-height", type=float, default=0.06, help="swing height [m]")
+    g.add_argument("--rate", type=float, default=1000.0, help="knots per second (default 1000)")
+    g.add_argument("--mu", type=float, default=0.8, help="friction coefficient (default 0.8)")
+    g.add_argument("--out", required=True, help="output folder")
 
 
 def main(argv: list[str] | None = None) -> int:

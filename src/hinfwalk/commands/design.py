@@ -5,9 +5,9 @@ Without ``--method`` (and without ``--discrete``) the design is the library's de
 (1 kHz by default), a law that stands at its own rate. A named method gives the paper's
 continuous design of that method unless ``--discrete`` is given.
 
-``--model`` is a ``model.json`` (or a folder holding one) or the built-in name
-``flat-quadruped``. Warnings of the design (e.g. not stable at ``--rate``) go to
-stderr; a short summary goes to stdout.
+``--model`` is a ``model.json`` (or a folder holding one) or a built-in name,
+``flat-quadruped`` or ``flat-quadruped-paper``. Warnings of the design (e.g. not
+stable at ``--rate``) go to stderr; a short summary goes to stdout.
 """
 
 from __future__ import annotations
@@ -21,11 +21,15 @@ from hinfwalk.design.types import save_controller
 from hinfwalk.errors import InputError
 from hinfwalk.model.linear import ConstrainedLinearModel, load_model
 
-BUILTIN = ("flat-quadruped",)
+BUILTIN = ("flat-quadruped", "flat-quadruped-paper")
 
 
 def load(model_arg: str) -> ConstrainedLinearModel:
     """A model from a path or a built-in name."""
+    if model_arg == "flat-quadruped-paper":
+        from hinfwalk.model.paper import paper_model
+
+        return paper_model()
     if model_arg in BUILTIN:
         from hinfwalk.model.flat_quadruped import flat_quadruped_model
 
@@ -46,6 +50,12 @@ def _fmt(x: float) -> str:
 def run(args) -> int:
     from hinfwalk.design.api import design
 
+    if getattr(args, "gait", None):
+        from hinfwalk.commands.design_periodic import run_periodic
+
+        return run_periodic(args)
+    if args.model is None:
+        raise InputError("give --model (a model.json or a built-in name) or --gait (a gait folder)")
     model = load(args.model)
     scale = getattr(args, "uncertainty_scale", None)
     if scale is not None:

@@ -70,7 +70,7 @@ def model_from_args(args) -> ConstrainedLinearModel:
         )
     if args.robot not in robots.ROBOTS:
         raise InputError(
-            f"unknown robot {args.robot!r}: built-in are flat-quadruped, "
+            f"unknown robot {args.robot!r}: built-in are flat-quadruped, flat-quadruped-paper, "
             f"{', '.join(robots.ROBOTS)}; or 'urdf PATH --contacts FRAME ...'"
         )
     if args.path:
@@ -87,6 +87,17 @@ def model_from_args(args) -> ConstrainedLinearModel:
 def build(args):
     """The model named by the parsed arguments."""
     robot = args.robot
+    if robot == "flat-quadruped-paper":
+        from hinfwalk.model.paper import paper_model
+
+        for opt in ("height", "pitch", "feet"):
+            if getattr(args, opt, None) is not None:
+                raise InputError(
+                    f"--{opt} does not apply to flat-quadruped-paper: its matrices are the "
+                    "authors' (one fixed pose); use flat-quadruped for other poses"
+                )
+        unc = _user_uncertainty(args.uncertainty) if args.uncertainty else "printed"
+        return paper_model(unc)
     if robot == "flat-quadruped":
         from hinfwalk.model.flat_quadruped import Pose, flat_quadruped_model
 

@@ -14,9 +14,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 from matplotlib.ticker import NullFormatter
+
+from hinfwalk.experiments.plotting import figure as _figure
+from hinfwalk.experiments.plotting import save as _save
 
 __all__ = [
     "FIGURES",
@@ -49,24 +50,12 @@ FIGURES = {
     "pareto": "fig13_pareto.png",
     "robot_ss": "fig14_robot_error_torque.png",
     "robot_responses": "fig15_sampled_responses.png",
+    "paper_model": "fig16_paper_model.png",
 }
 
 _STATE_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
                  "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"]
 _R_UNITS = "active-state error $r_i$ [mixed: m, rad, m/s, rad/s]"
-
-
-def _figure(w: float = 8.0, h: float = 4.5) -> Figure:
-    fig = Figure(figsize=(w, h), dpi=110, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig: Figure, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    return path
 
 
 def _fmt(v: Any, digits: int = 3) -> str:
@@ -649,6 +638,13 @@ def make_figures(results: dict, out: str | Path,
         draw("pareto", plot_pareto, par, alpha_sweep=sweeps[0] if sweeps else None)
     else:
         skipped["pareto"] = par.get("error", "Pareto sweep not available")
+    pm = results.get("paper_model") or {}
+    if pm.get("available"):
+        from hinfwalk.experiments.paper_model import plot_paper_model
+
+        draw("paper_model", plot_paper_model, pm)
+    else:
+        skipped["paper_model"] = pm.get("reason", "paper's-model section not available")
     rob = results.get("robot") or {}
     if rob.get("available") and rob.get("rows"):
         draw("robot_ss", plot_robot_summary, rob)

@@ -1,14 +1,15 @@
 """Mechanics to linear model: robots, contacts, linearization, uncertainty."""
 
-from hinfwalk.interop import from_control
 from hinfwalk.model.linear import (
     ConstrainedLinearModel,
     Uncertainty,
+    from_control,
     load_model,
     model_from_dict,
     model_to_dict,
     save_model,
 )
+from hinfwalk.model.paper import paper_model
 
 __all__ = [
     "ConstrainedLinearModel",
@@ -17,5 +18,6 @@ __all__ = [
     "load_model",
     "model_from_dict",
     "model_to_dict",
+    "paper_model",
     "save_model",
 ]
