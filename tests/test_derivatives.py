@@ -21,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import scipy.linalg as sla
+from test_urdf import needs_erd
 
 from hinfwalk.errors import InputError
 from hinfwalk.model import derivatives as dmod
@@ -42,12 +43,6 @@ from hinfwalk.model.linearize import (
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
-try:
-    robots.robots_dir()
-    HAVE_ERD = True
-except InputError:
-    HAVE_ERD = False
-needs_erd = pytest.mark.skipif(not HAVE_ERD, reason="example-robot-data is not installed")
 
 _ROBOTS: dict = {}
 

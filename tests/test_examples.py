@@ -9,15 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from hinfwalk.errors import InputError
-from hinfwalk.model import robots
-
-try:
-    robots.robots_dir()
-    HAVE_ERD = True
-except InputError:
-    HAVE_ERD = False
+from test_urdf import HAVE_ERD
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
