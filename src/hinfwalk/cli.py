@@ -62,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("design", help="synthesize a controller (controller.json)")
     d.add_argument("--model", help="model.json (or built-in robot name); or --gait")
     d.add_argument("--gait", help="a gait folder written by 'hinfwalk gait': periodic gains "
-                   "along it (--method clqr or hinf), written with gains.npz")
+                   "along it (--method robust, hinf or clqr), written with gains.npz")
     d.add_argument("--static-states", choices=["exogenous", "feedback"], default="exogenous",
                    help="with --gait: the stance feet's errors as a disturbance (the paper's "
                    "split), or measured, fed back, with terrain at touchdown as disturbance")
@@ -100,6 +100,12 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument(
         "--uncertainty-scale", type=float, help="multiply the model's M blocks by this factor"
     )
+    d.add_argument("--uncertainty-samples", type=int,
+                   help="with --gait --method robust: perturbed robots the per-knot "
+                   "uncertainty is fitted to (default 8)")
+    d.add_argument("--realizations", type=int,
+                   help="with --gait --method robust: realizations of the uncertainty the "
+                   "gains are checked on (default 100)")
     d.add_argument("--out", required=True, help="output folder")
 
     s = sub.add_parser("simulate", help="simulate a closed loop")
@@ -190,7 +196,8 @@ def _schedule_parser(sub, design_parser: argparse.ArgumentParser) -> None:
     shared = []
     for action in design_parser._actions:  # every design option, also those added later
         own = any(o in g._option_string_actions for o in action.option_strings)
-        if action.dest not in ("help", "model", "out", "gait", "static_states") and not own:
+        if action.dest not in ("help", "model", "out", "gait", "static_states",
+                               "uncertainty_samples", "realizations") and not own:
             g._add_action(action)
             shared.append(action.dest)
     g.set_defaults(design_options=shared)

@@ -1,4 +1,4 @@
-"""``hinfwalk design --gait G --method clqr|hinf --out DIR``: periodic gains along a gait.
+"""``hinfwalk design --gait G --method robust|hinf|clqr --out DIR``: periodic gains along a gait.
 
 Writes ``DIR/controller.json`` (the usual keys, with ``K`` and the closed loop of the
 first knot's phase, plus ``"periodic"`` and ``certificate.periodic``) and ``DIR/gains.npz``
@@ -6,6 +6,10 @@ first knot's phase, plus ``"periodic"`` and ``certificate.periodic``) and ``DIR/
 static states (zero unless ``--static-states feedback``), the bases ``N``/``M``
 of ``dx = N r + M rho``, and the reference ``t, q, v, u``). The law, one sample late:
 ``u[k+1] = u_ref[k+1] + K_k r[k] + K_u,k (u[k] - u_ref[k])``.
+
+``--method robust`` (:mod:`hinfwalk.design.periodic_robust`) fits the per-knot uncertainty
+to perturbed robots, solves the scaled periodic H-infinity problem and checks the gains on
+realizations of the uncertainty (``certificate.periodic.realizations``).
 """
 
 from __future__ import annotations
@@ -19,8 +23,9 @@ import numpy as np
 from hinfwalk import _progress
 from hinfwalk._io import dumps, write_atomic
 from hinfwalk.design import periodic as per
+from hinfwalk.design import periodic_robust as per_rob
 from hinfwalk.design.types import Certificate, Controller, SolverInfo, StateSpace
-from hinfwalk.errors import CertificateError
+from hinfwalk.errors import CertificateError, InputError
 from hinfwalk.gait.linear import linearize_gait
 from hinfwalk.gait.reference import load_gait
 
@@ -36,7 +41,11 @@ def run_periodic(args) -> int:
     """Periodic gains along the gait ``args.gait`` (one BLAS thread: the matrices are small)."""
     from threadpoolctl import threadpool_limits
 
-    per.check_method(args.method)
+    if args.method != "robust":
+        per.check_method(args.method)
+    elif (getattr(args, "static_states", None) or "exogenous") != "exogenous":
+        raise InputError("--method robust along a gait takes --static-states exogenous (the "
+                         "per-knot uncertainty acts on the active states and rho)")
     with threadpool_limits(limits=1, user_api="blas"):
         return _run(args)
 
@@ -50,7 +59,10 @@ def _run(args) -> int:
     static = getattr(args, "static_states", None) or "exogenous"
     plant = per.periodic_plant(lin, static=static)
     t1 = time.perf_counter()
-    if args.method == "clqr":
+    robust = None
+    if args.method == "robust":
+        gamma, K, P, info, robust = _robust(args, g, lin, plant)
+    elif args.method == "clqr":
         P, K, sweeps = per.periodic_dlqr(plant)
         info = {"sweeps": sweeps}
         gamma = math.nan
@@ -63,6 +75,13 @@ def _run(args) -> int:
     cert["gamma"] = float(gamma)
     valid = cert["stable"] and (
         cert["lifted_hinf_norm_lower"] <= gamma * (1 + cert["lifted_hinf_norm_rtol"]))
+    if robust is not None:
+        _progress.say(f"design: checking {robust['count']} realizations of the uncertainty")
+        cert["realizations"] = per_rob.check_realizations(plant, robust.pop("unc"), K, gamma,
+                                                         count=robust["count"])
+        cert["uncertainty"] = robust["info"]
+        valid = valid and cert["realizations"]["all_stable"] and \
+            cert["realizations"]["all_below_gamma"]
     if not cert["stable"]:
         raise CertificateError(
             f"the periodic {args.method} gains do not stabilize the loop (Floquet radius "
@@ -102,6 +121,10 @@ def _run(args) -> int:
         ),
         model_name=f"{g.robot} {g.gait} (periodic)",
         options={"Q": per.Q_WEIGHT, "R": per.R_WEIGHT, "gait": str(Path(args.gait)),
+                 **({"uncertainty_samples": cert["uncertainty"]["samples"],
+                     "mass_rel": cert["uncertainty"]["mass_rel"],
+                     "uncertainty_scale": cert["uncertainty"].get("scale", 1.0),
+                     "realizations": cert["realizations"]["count"]} if robust else {}),
                  "static_states": static,
                  "Q_static": per.Q_STATIC if static == "feedback" else None},
         extra={"linearization_s": t_lin, "synthesis": info,
@@ -123,4 +146,36 @@ def _run(args) -> int:
         f"{cert['floquet_radius_with_static_states']:.4f}); linearization {t_lin:.2f} s, "
         f"synthesis {t_syn:.2f} s, certificate {cert['certificate_time_s']:.2f} s -> {p}"
     )
+    if robust is not None:
+        rz = cert["realizations"]
+        print(f"  robust: {rz['count']} realizations of the per-knot uncertainty, Floquet "
+              f"radius <= {rz['floquet_radius_max']:.4f}, lifted norm below gamma on "
+              f"{rz['count'] - rz['exceeding']} ({rz['time_s']:.1f} s); nominal periodic "
+              f"H-inf gamma {info['gamma_nominal']:.5g}, Young's scalar {info['eps']:.4g}")
+    if robust is not None and not valid:
+        raise CertificateError(f"the periodic {args.method} certificate does not hold: see "
+                               f"{p} (certificate.periodic)")
     return 0
+
+
+def _robust(args, g, lin, plant):
+    """The robust periodic design: fit, scaled synthesis; the check is done by the caller."""
+    samples = getattr(args, "uncertainty_samples", None) or per_rob.SAMPLES
+    count = getattr(args, "realizations", None)
+    count = 100 if count is None else count
+    if samples < 2 or count < 1:
+        raise InputError(f"--uncertainty-samples must be >= 2 and --realizations >= 1 (got "
+                         f"{samples}, {count})")
+    _progress.say("design: nominal periodic H-infinity (the robust gamma's lower bound)")
+    gn, _, _, ninfo = per.periodic_hinf(plant, progress=_progress.say)
+    _progress.say(f"design: fitting the per-knot uncertainty to {samples} perturbed robots")
+    unc = per_rob.fit_gait_uncertainty(g, lin, count=samples, progress=_progress.say)
+    scale = getattr(args, "uncertainty_scale", None)
+    if scale is not None:
+        if not (math.isfinite(scale) and scale >= 0):
+            raise InputError(f"--uncertainty-scale must be >= 0, got {scale}")
+        unc = unc.scaled(scale)
+    gamma, K, P, info = per_rob.robust_periodic_hinf(
+        plant, unc, nominal=(gn, ninfo["gamma_lower"]), progress=_progress.say)
+    info["nominal_bisection_steps"] = ninfo["bisection_steps"]
+    return gamma, K, P, info, {"unc": unc, "info": unc.info, "count": count}

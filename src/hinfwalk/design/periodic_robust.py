@@ -1,0 +1,494 @@
+"""Robust periodic H-infinity along a gait: Theorem 1 with per-knot uncertainty.
+
+**The per-knot uncertainty** (:func:`fit_gait_uncertainty`). As at a pose
+(:mod:`hinfwalk.model.uncertainty`): the robot is perturbed (every body's mass and
+rotational inertia by ``1 + U(-rel, rel)``, :func:`hinfwalk.gait.linear.perturbed_robot`),
+linearized along the nominal gait in the nominal coordinates, and per knot the changes of
+``[A_r, B, A_rho]`` (one matrix, ``n_{k+1} x (n_k + nu + m_k)``) are fitted by
+:func:`~hinfwalk.model.uncertainty.fit_block` as ``M_k F_k [N_r,k  N_u,k  N_rho,k]`` with
+``||F_k||_2 <= 1`` covering every sample. With the delay the controller's state is
+``xi = [r; u]``, so per knot
+
+    xi_{k+1} = (F_k + Mh_k Delta_k Nx_k) xi_k + G_k w_k + (E_k + Mh_k Delta_k N_rho,k) rho_k,
+
+``Mh_k = [M_k; 0]``, ``Nx_k = [N_r,k  N_u,k]``, and any sequence ``||Delta_k|| <= 1``
+(time-varying, one per knot) is allowed.
+
+**The scaled problem** (:func:`robust_periodic_hinf`). Write the uncertainty as a loop
+``p_k = Delta_k q_k``, ``q_k = Nx_k xi_k + N_rho,k rho_k``, so ``|p_k| <= |q_k|`` at every
+knot. With one Young's scalar ``eps > 0`` held over the period, the dissipation
+inequality
+
+    sum |z_k|^2 + eps |q_k|^2 - gamma^2 |rho_k|^2 - eps |p_k|^2 < 0
+
+for every ``rho, p`` bounds the l2 gain ``rho -> z`` by ``gamma`` for every such
+``Delta`` (add ``eps (|p_k|^2 - |q_k|^2) <= 0``): Theorem 1's S-procedure, per knot. With
+``p = (gamma / sqrt(eps)) pt`` this is an H-infinity problem of level ``gamma`` from
+``[rho; pt]`` to ``[z; sqrt(eps) q]``, whose output has a feedthrough from ``rho``. For
+fixed ``(eps, gamma)`` its state-feedback game is the Riccati recursion with the cross
+term eliminated (``A' = F - B R^-1 S^T``, ``Q' = Q - S R^-1 S^T``, ``G = -B R^-1 B^T``),
+made periodic as for the nominal design (the period's map composed into one DARE,
+:func:`hinfwalk.design.periodic._compose`, then one exact sweep that must return to it
+with every knot's concavity condition ``gamma^2 I - Dd^T Dd - Ed^T P Ed > 0`` and a
+stable loop under the gains). ``gamma`` by bisection, ``eps`` by a golden-section
+search on ``log eps``.
+
+**The check** (:func:`uncertainty_realizations`, :func:`realized_plant`): the bound is a
+sufficient condition; its ground truth is the exact lifted norm
+(:func:`hinfwalk.design.periodic.periodic_certificate`) of each realization of the
+uncertainty (random ``Delta_k`` with ``||Delta_k|| = 1``) under the gains.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hinfwalk.design.periodic import (
+    PeriodicPlant,
+    _compose,
+    closed_loop_maps,
+    monodromy,
+    periodic_certificate,
+)
+from hinfwalk.errors import InfeasibleError, InputError
+from hinfwalk.model.uncertainty import _sign_fixed
+
+__all__ = [
+    "GaitUncertainty",
+    "fit_gait_uncertainty",
+    "realized_plant",
+    "uncertainty_realizations",
+    "robust_periodic_hinf",
+    "scaled_game",
+    "check_realizations",
+    "check_physical",
+    "MASS_REL",
+    "SAMPLES",
+]
+
+#: default relative box on every body's mass and rotational inertia
+MASS_REL = 0.02
+#: default number of perturbed robots the per-knot uncertainty is fitted to
+SAMPLES = 8
+
+
+@dataclass
+class GaitUncertainty:
+    """Per-knot blocks ``[dA_r, dB, dA_rho] = M_k F_k [N_r,k N_u,k N_rho,k]``.
+
+    ``M[k]`` is ``n_{k+1} x f_k``, ``N[k]`` is ``f_k x (n_k + nu + m_k)``; ``nx[k] = n_k + nu``
+    (the columns of ``N[k]`` acting on ``xi``; the rest act on ``rho``).
+    """
+
+    M: list
+    N: list
+    nx: list
+    info: dict = field(default_factory=dict)
+
+    @property
+    def knots(self) -> int:
+        return len(self.M)
+
+    def scaled(self, factor: float) -> GaitUncertainty:
+        """The same set with every ``M_k`` scaled by ``factor``."""
+        return GaitUncertainty([factor * M for M in self.M], self.N, self.nx,
+                               {**self.info, "scale": factor})
+
+
+def _changes(lin, lin2) -> list:
+    """Per knot ``[A_r' - A_r, B' - B, A_rho' - A_rho]`` of two linearizations."""
+    return [np.hstack([lin2.A_r[k] - lin.A_r[k], lin2.B[k] - lin.B[k],
+                       lin2.A_rho[k] - lin.A_rho[k]]) for k in range(lin.knots)]
+
+
+def _fit_knots(D: np.ndarray, rtol: float = 1e-6):
+    """:func:`~hinfwalk.model.uncertainty.fit_block` for a batch of knots of one shape.
+
+    ``D`` is ``(knots, samples, rows, cols)``. The subspaces come from the Gram matrices
+    ``sum_s D_s D_s^T`` and ``sum_s D_s^T D_s`` (one batched ``eigh`` per side instead of
+    two SVDs of the stacked samples per knot), so directions with singular values below
+    ``rtol`` times the largest (the Gram's round-off, ``rtol^2`` on its eigenvalues) are
+    dropped; what they leave out is reported as ``uncovered``. Otherwise as ``fit_block``
+    with ``rank=None, shape="data"``: the same weights, scale and sign convention.
+    Returns lists ``M``, ``N`` and the per-knot ``uncovered``.
+    """
+    K, S, r, c = D.shape
+    Dl = D.transpose(0, 2, 1, 3).reshape(K, r, S * c)
+    Dr = D.reshape(K, S * r, c)
+    lamL, UL = np.linalg.eigh(Dl @ Dl.transpose(0, 2, 1))
+    lamR, VR = np.linalg.eigh(Dr.transpose(0, 2, 1) @ Dr)
+    lamL, UL = lamL[:, ::-1], UL[:, :, ::-1]
+    lamR, VR = lamR[:, ::-1], VR[:, :, ::-1]
+    Ms, Ns, unc = [], [], []
+    for k in range(K):
+        sl = np.sqrt(np.maximum(lamL[k], 0.0))
+        sr = np.sqrt(np.maximum(lamR[k], 0.0))
+        a = max(1, int(np.sum(sl > rtol * max(sl[0], 1e-300))))
+        b = max(1, int(np.sum(sr > rtol * max(sr[0], 1e-300))))
+        U = _sign_fixed(UL[k][:, :a].T).T
+        V = _sign_fixed(VR[k][:, :b].T).T
+        wl = np.sqrt(sl[:a] / max(sl[0], 1e-300))
+        wr = np.sqrt(sr[:b] / max(sr[0], 1e-300))
+        Phi = U.T @ D[k] @ V  # (S, a, b)
+        norms = np.linalg.svd(Phi / wl[None, :, None] / wr[None, None, :], compute_uv=False)
+        top = norms[:, 0]
+        s = float(top.max()) if top.size and top.max() > 0 else 1e-12
+        out = D[k] - U @ Phi @ V.T
+        res = np.sqrt((out**2).sum(axis=(1, 2))) / np.maximum(
+            np.sqrt((D[k] ** 2).sum(axis=(1, 2))), 1e-300)
+        n = max(a, b)
+        M = np.zeros((r, n))
+        M[:, :a] = U * (s * wl)[None, :]
+        N = np.zeros((n, c))
+        N[:b] = (V * wr[None, :]).T
+        Ms.append(M)
+        Ns.append(N)
+        unc.append(float(res.max()))
+    return Ms, Ns, unc
+
+
+def fit_gait_uncertainty(g, lin, robot=None, *, count: int = SAMPLES, mass_rel: float = MASS_REL,
+                         seed: int = 0, progress=None) -> GaitUncertainty:
+    """Fit the per-knot uncertainty of a gait from ``count`` perturbed robots.
+
+    Each sample relinearizes the whole gait (analytical derivatives) with a perturbed robot
+    (:func:`hinfwalk.gait.linear.perturbed_robot`); per knot the samples' changes are
+    fitted as by :func:`~hinfwalk.model.uncertainty.fit_block`, batched over the knots
+    of one shape (:func:`_fit_knots`).
+    """
+    from hinfwalk.gait.linear import linearize_gait, perturbed_robot
+    from hinfwalk.gait.reference import gait_robot
+
+    if count < 2:
+        raise InputError(f"the per-knot uncertainty needs at least 2 samples; got {count}")
+    if not mass_rel > 0:
+        raise InputError(f"mass_rel must be > 0; got {mass_rel}")
+    if robot is None:
+        robot, _ = gait_robot(g.robot)
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    samples = []
+    for j in range(count):
+        if progress:
+            progress(f"per-knot uncertainty: sample {j + 1}/{count}")
+        samples.append(_changes(lin, linearize_gait(g, perturbed_robot(robot, mass_rel, rng))))
+    t_lin = time.perf_counter() - t0
+    nu = lin.B[0].shape[1]
+    Ms, Ns, unc = [None] * lin.knots, [None] * lin.knots, [0.0] * lin.knots
+    groups: dict[tuple, list] = {}  # knots of one shape are fitted in one batch
+    for k in range(lin.knots):
+        groups.setdefault(samples[0][k].shape, []).append(k)
+    for ks in groups.values():
+        D = np.array([[s[k] for s in samples] for k in ks])
+        M, N, u = _fit_knots(D)
+        for i, k in enumerate(ks):
+            Ms[k], Ns[k], unc[k] = M[i], N[i], u[i]
+    nx = [lin.A_r[k].shape[1] + nu for k in range(lin.knots)]
+    ranks = [M.shape[1] for M in Ms]
+    return GaitUncertainty(Ms, Ns, nx, {
+        "source": "fitted per knot to perturbed robots linearized along the nominal gait",
+        "samples": count, "mass_rel": mass_rel, "seed": seed,
+        "rank_max": int(max(ranks)), "uncovered_max": float(max(unc)),
+        "sample_linearization_s": t_lin, "fit_s": time.perf_counter() - t0 - t_lin,
+    })
+
+
+def realized_plant(plant: PeriodicPlant, unc: GaitUncertainty, deltas: list) -> PeriodicPlant:
+    """The plant with ``Delta_k`` put in: ``F + Mh Delta Nx``, ``E + Mh Delta N_rho``."""
+    F, E = [], []
+    for k in range(plant.knots):
+        D = unc.M[k] @ deltas[k] @ unc.N[k]
+        n1 = D.shape[0]
+        Fk, Ek = plant.F[k].copy(), plant.E[k].copy()
+        Fk[:n1] += D[:, : unc.nx[k]]
+        Ek[:n1] += D[:, unc.nx[k]:]
+        F.append(Fk)
+        E.append(Ek)
+    return PeriodicPlant(F, plant.G, E, plant.C, plant.D, plant.S, plant.nu, plant.rate)
+
+
+def uncertainty_realizations(unc: GaitUncertainty, count: int, rng: np.random.Generator):
+    """``count`` realizations: per knot a Gaussian ``Delta_k`` scaled to ``||Delta_k|| = 1``."""
+    out = []
+    for _ in range(count):
+        ds = []
+        for M in unc.M:
+            f = M.shape[1]
+            D = rng.standard_normal((f, f))
+            ds.append(D / max(np.linalg.norm(D, 2), 1e-300))
+        out.append(ds)
+    return out
+
+
+def _knot_data(plant: PeriodicPlant, unc: GaitUncertainty, k: int, eps: float, gamma: float):
+    """Knot ``k`` of the scaled problem: ``F, B = [G, Ed], Ct, Dt, m_d`` (module text)."""
+    F, G, E, C, D = plant.F[k], plant.G[k], plant.E[k], plant.C[k], plant.D[k]
+    n1 = unc.M[k].shape[0]
+    Mh = np.zeros((F.shape[0], unc.M[k].shape[1]))
+    Mh[:n1] = unc.M[k]
+    se = math.sqrt(eps)
+    Nx, Nr = unc.N[k][:, : unc.nx[k]], unc.N[k][:, unc.nx[k]:]
+    m, f, nu = E.shape[1], Mh.shape[1], plant.nu
+    Ed = np.hstack([E, (gamma / se) * Mh])
+    Ct = np.vstack([C, se * Nx])
+    Dt = np.zeros((C.shape[0] + Nx.shape[0], nu + m + f))
+    Dt[: C.shape[0], :nu] = D
+    Dt[C.shape[0]:, nu:nu + m] = se * Nr
+    return F, np.hstack([G, Ed]), Ct, Dt, m + f
+
+
+def _step(F, B, Ct, Dt, md, g2, Pn, nu):
+    """One exact game step; ``(P, K)`` or ``None`` when a knot's condition fails."""
+    Rt = Dt.T @ Dt
+    Rt[nu:, nu:] -= g2 * np.eye(md)
+    H = Rt + B.T @ Pn @ B
+    Hdd = H[nu:, nu:]
+    if md and np.linalg.eigvalsh(-0.5 * (Hdd + Hdd.T)).min() <= 0:
+        return None
+    L = B.T @ Pn @ F + Dt.T @ Ct
+    try:
+        KK = -np.linalg.solve(H, L)
+    except np.linalg.LinAlgError:
+        return None
+    P = Ct.T @ Ct + F.T @ Pn @ F + L.T @ KK
+    P = 0.5 * (P + P.T)
+    if not np.all(np.isfinite(P)):
+        return None
+    return P, KK[:nu]
+
+
+def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: float):
+    """The periodic game of the scaled problem at ``(eps, gamma)``: ``(P, K)``.
+
+    Raises :class:`InfeasibleError` when it has no stabilizing periodic solution.
+    """
+    import scipy.linalg as sla
+
+    g2 = gamma * gamma
+    nu = plant.nu
+    data = [_knot_data(plant, unc, k, eps, gamma) for k in range(plant.knots)]
+    trip = None
+    for k in range(plant.knots - 1, -1, -1):
+        F, B, Ct, Dt, md = data[k]
+        R = Dt.T @ Dt
+        R[nu:, nu:] -= g2 * np.eye(md)
+        S = Ct.T @ Dt
+        try:
+            RiS = np.linalg.solve(R, S.T)
+            RiB = np.linalg.solve(R, B.T)
+        except np.linalg.LinAlgError:
+            raise InfeasibleError(f"gamma = {gamma:.6g}: singular weight") from None
+        Q = Ct.T @ Ct - S @ RiS
+        t = (F - B @ RiS, -B @ RiB, 0.5 * (Q + Q.T))
+        trip = t if trip is None else _compose(t, trip)
+    A, Gp, H = trip
+    lam, V = np.linalg.eigh(0.5 * (Gp + Gp.T))
+    keep = np.abs(lam) > 1e-13 * max(1.0, np.abs(lam).max())
+    Bf = V[:, keep] * np.sqrt(np.abs(lam[keep]))
+    Rf = np.diag(-np.sign(lam[keep]))
+    try:
+        with np.errstate(all="ignore"):
+            X0 = sla.solve_discrete_are(A, Bf, H, Rf)
+    except (np.linalg.LinAlgError, ValueError):
+        raise InfeasibleError(f"gamma = {gamma:.6g}: no stabilizing periodic solution") from None
+    if not np.all(np.isfinite(X0)):
+        raise InfeasibleError(f"gamma = {gamma:.6g}: no finite periodic solution")
+    X0 = 0.5 * (X0 + X0.T)
+    if np.linalg.eigvalsh(X0).min() < -1e-9 * max(1.0, np.abs(X0).max()):
+        raise InfeasibleError(f"gamma = {gamma:.6g}: the periodic solution is not >= 0")
+    P, K = [None] * plant.knots, [None] * plant.knots
+    Pn = X0
+    for k in range(plant.knots - 1, -1, -1):
+        res = _step(*data[k], g2, Pn, nu)
+        if res is None:
+            raise InfeasibleError(f"gamma = {gamma:.6g}: a knot's condition fails")
+        P[k], K[k] = res
+        Pn = P[k]
+    if np.abs(P[0] - X0).max() > 1e-6 * max(1e-300, np.abs(X0).max()):
+        raise InfeasibleError(f"gamma = {gamma:.6g}: the sweep does not return to the solution")
+    if np.abs(np.linalg.eigvals(monodromy(closed_loop_maps(plant, K)))).max() >= 1.0:
+        raise InfeasibleError(f"gamma = {gamma:.6g}: the game's gains do not stabilize")
+    return P, K
+
+
+def _bisect(plant, unc, eps, lo, hi, rtol, hi_max):
+    """Least ``gamma`` of the scaled game at ``eps`` to ``rtol``, in ``(lo, hi]``.
+
+    ``lo`` is known infeasible (e.g. the nominal design's lower bracket); ``hi`` is grown
+    by factors of 2 (up to ``hi_max``) until feasible. Returns ``(gamma, P, K, lo, calls)``
+    or ``None``.
+    """
+    calls = 0
+    best = None
+    while hi <= hi_max:
+        calls += 1
+        try:
+            best = (hi, *scaled_game(plant, unc, eps, hi))
+            break
+        except InfeasibleError:
+            lo, hi = hi, 2.0 * hi
+    if best is None:
+        return None
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        calls += 1
+        try:
+            best = (mid, *scaled_game(plant, unc, eps, mid))
+            hi = mid
+        except InfeasibleError:
+            lo = mid
+    return (*best, lo, calls)
+
+
+def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: float = 1e-3,
+                         nominal: tuple[float, float] | None = None, eps_bounds=None,
+                         golden_steps: int = 5, progress=None):
+    """Robust periodic H-infinity (module text): ``(gamma, K, P, info)``.
+
+    ``eps`` (one Young's scalar over the period) on a grid of 7 points in ``log eps``
+    between ``eps_bounds`` (default ``1e-6 .. 1e1`` times the nominal ``gamma^2``, the
+    scale of ``|z|^2``) with ``gamma`` to 2 %, then ``golden_steps`` of golden-section
+    search around the best point (``gamma`` to 0.5 %), then ``gamma`` to ``rtol`` at the
+    best ``eps``. ``nominal``: the nominal periodic H-infinity ``(gamma, lower bracket)``
+    (computed when not given): the robust ``gamma`` is above it, since ``Delta = 0`` is
+    one realization. Raises :class:`InfeasibleError` when no ``eps`` is feasible.
+    """
+    from hinfwalk.design.periodic import periodic_hinf
+
+    t0 = time.perf_counter()
+    if nominal is None:
+        gn, _, _, ninfo = periodic_hinf(plant, rtol=rtol)
+        nominal = (gn, ninfo["gamma_lower"])
+    gn, lo_n = nominal
+    if eps_bounds is None:
+        eps_bounds = (1e-6 * gn**2, 1e1 * gn**2)
+    if not (0 < eps_bounds[0] < eps_bounds[1]):
+        raise InputError(f"eps_bounds must satisfy 0 < low < high; got {eps_bounds}")
+    hi_max = 20.0 * gn  # a scalar whose gamma is beyond this is of no use
+    cache: dict[float, tuple] = {}  # log eps -> (gamma, P, K, lo)
+    calls = 0
+
+    def value(le, tol):
+        nonlocal calls
+        if le in cache and cache[le][0] - cache[le][3] <= tol * cache[le][0]:
+            return cache[le][0]
+        finite = [v[0] for v in cache.values() if math.isfinite(v[0])]
+        hi = 1.05 * min(finite) if finite else 1.5 * gn
+        lo = lo_n
+        if le in cache and math.isfinite(cache[le][0]):
+            hi, lo = cache[le][0], cache[le][3]
+        r = _bisect(plant, unc, math.exp(le), lo, hi, tol, hi_max)
+        if r is None:
+            cache[le] = (math.inf, None, None, lo)
+        else:
+            gam, P, K, lo2, c = r
+            calls += c
+            cache[le] = (gam, P, K, lo2)
+        if progress:
+            progress(f"robust periodic hinf: eps = {math.exp(le):.4g}, "
+                     f"gamma = {cache[le][0]:.5g}")
+        return cache[le][0]
+
+    a, b = math.log(eps_bounds[0]), math.log(eps_bounds[1])
+    grid = list(np.linspace(a, b, 7))
+    vals = [value(le, 2e-2) for le in grid]
+    i = int(np.argmin(vals))
+    if not math.isfinite(vals[i]):
+        raise InfeasibleError(
+            "the robust periodic H-infinity problem is infeasible for every Young's scalar "
+            f"in [{eps_bounds[0]:.3g}, {eps_bounds[1]:.3g}]: the per-knot uncertainty is too "
+            "large for a periodic state feedback (try a smaller mass box)")
+    lo_e, hi_e = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+    r = (math.sqrt(5) - 1) / 2
+    c, d = hi_e - r * (hi_e - lo_e), lo_e + r * (hi_e - lo_e)
+    for _ in range(golden_steps):
+        if value(c, 5e-3) < value(d, 5e-3):
+            hi_e, d = d, c
+            c = hi_e - r * (hi_e - lo_e)
+        else:
+            lo_e, c = c, d
+            d = lo_e + r * (hi_e - lo_e)
+    le = min(cache, key=lambda x: cache[x][0])
+    value(le, rtol)
+    gamma, P, K, lo = cache[le]
+    return gamma, K, P, {
+        "eps": math.exp(le), "eps_points": len(cache), "game_calls": calls,
+        "gamma_lower_at_eps": lo, "time_s": time.perf_counter() - t0,
+        "gamma_nominal": gn,
+    }
+
+
+def _is_below(plant: PeriodicPlant, K: list, gamma: float) -> tuple[float, bool]:
+    """Floquet radius of the loop and whether its exact lifted norm is below ``gamma``."""
+    from hinfwalk.design.periodic import lifted_gain_below_fast
+
+    radius = float(np.abs(np.linalg.eigvals(monodromy(closed_loop_maps(plant, K)))).max())
+    return radius, bool(radius < 1 and lifted_gain_below_fast(plant, K, gamma) is not None)
+
+
+def check_realizations(plant: PeriodicPlant, unc: GaitUncertainty, K: list, gamma: float, *,
+                       count: int = 100, seed: int = 1, norms: int = 0,
+                       rtol: float = 1e-2) -> dict:
+    """The design's bound against the ground truth on ``count`` realizations of ``Delta``.
+
+    Per realization (:func:`uncertainty_realizations`): the Floquet radius of the loop
+    under ``K`` and whether its exact lifted norm is below ``gamma`` (the periodic
+    bounded-real test at ``gamma``, :func:`hinfwalk.design.periodic.lifted_gain_below_fast`).
+    For the first ``norms`` realizations the lifted norm itself is computed (to ``rtol``).
+    """
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    radii, below, vals = [], [], []
+    for j, ds in enumerate(uncertainty_realizations(unc, count, rng)):
+        pl = realized_plant(plant, unc, ds)
+        r, b = _is_below(pl, K, gamma)
+        radii.append(r)
+        below.append(b)
+        if j < norms:
+            vals.append(periodic_certificate(pl, K, rtol=rtol, gamma_hint=gamma)
+                        ["lifted_hinf_norm"])
+    return _summary(radii, below, vals, gamma, count, time.perf_counter() - t0,
+                    {"kind": "norm-bounded: Delta_k Gaussian with ||Delta_k|| = 1 per knot",
+                     "seed": seed})
+
+
+def check_physical(g, K: list, gamma: float, *, count: int = 4, mass_rel: float = MASS_REL,
+                   seed: int = 101, robot=None, norms: bool = True, rtol: float = 1e-2) -> dict:
+    """As :func:`check_realizations` on fresh perturbed robots (not the fit's samples)."""
+    from hinfwalk.design.periodic import periodic_plant
+    from hinfwalk.gait.linear import linearize_gait, perturbed_robot
+    from hinfwalk.gait.reference import gait_robot
+
+    t0 = time.perf_counter()
+    if robot is None:
+        robot, _ = gait_robot(g.robot)
+    rng = np.random.default_rng(seed)
+    radii, below, vals = [], [], []
+    for _ in range(count):
+        pl = periodic_plant(linearize_gait(g, perturbed_robot(robot, mass_rel, rng)))
+        r, b = _is_below(pl, K, gamma)
+        radii.append(r)
+        below.append(b)
+        if norms:
+            vals.append(periodic_certificate(pl, K, rtol=rtol, gamma_hint=gamma)
+                        ["lifted_hinf_norm"])
+    return _summary(radii, below, vals, gamma, count, time.perf_counter() - t0,
+                    {"kind": "perturbed robots (mass and rotational inertia)",
+                     "mass_rel": mass_rel, "seed": seed})
+
+
+def _summary(radii, below, vals, gamma, count, t, extra) -> dict:
+    vals = [v for v in vals if math.isfinite(v)]
+    return {
+        **extra, "count": count, "gamma": float(gamma),
+        "floquet_radius_max": float(max(radii)),
+        "all_stable": bool(all(r < 1 for r in radii)),
+        "all_below_gamma": bool(all(below)), "exceeding": int(sum(not b for b in below)),
+        "lifted_hinf_norm_max": float(max(vals)) if vals else None,
+        "lifted_hinf_norm_min": float(min(vals)) if vals else None,
+        "norms_computed": len(vals), "time_s": t,
+    }

@@ -1,0 +1,202 @@
+"""Robust periodic H-infinity along a gait: the per-knot fit, the scaled problem and its check."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hinfwalk.errors import InputError
+from hinfwalk.model import robots
+
+try:
+    robots.robots_dir()
+except InputError:
+    pytest.skip('example-robot-data is not installed (pip install "hinfwalk[robots]")',
+                allow_module_level=True)
+
+from hinfwalk.design import periodic as per  # noqa: E402
+from hinfwalk.design import periodic_robust as pr  # noqa: E402
+from hinfwalk.gait import generate_gait, save_gait  # noqa: E402
+from hinfwalk.gait.linear import linearize_gait, perturbed_robot  # noqa: E402
+from hinfwalk.gait.reference import gait_robot  # noqa: E402
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _one_blas_thread():
+    """Small matrices: one BLAS thread is faster, and fair to a shared machine."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - an optional speed-up only
+        yield
+        return
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
+@pytest.fixture(scope="module")
+def case(tmp_path_factory):
+    g = generate_gait("go2", "trot", rate=50.0)  # 25 knots: coarse, for the algebra
+    folder = tmp_path_factory.mktemp("gait")
+    save_gait(g, folder)
+    lin = linearize_gait(g)
+    plant = per.periodic_plant(lin)
+    unc = pr.fit_gait_uncertainty(g, lin, count=8, seed=0)
+    gn, Kn, _, ninfo = per.periodic_hinf(plant)
+    gamma, K, P, info = pr.robust_periodic_hinf(plant, unc, nominal=(gn, ninfo["gamma_lower"]))
+    return {"g": g, "folder": folder, "lin": lin, "plant": plant, "unc": unc, "gn": gn,
+            "Kn": Kn, "gamma": gamma, "K": K, "P": P, "info": info}
+
+
+def test_fit_covers_every_sample_with_a_unit_ball(case):
+    """Each sampled change is ``M F N`` with ``||F|| <= 1``, the largest at 1 (per knot)."""
+    from hinfwalk.model.uncertainty import fit_block
+
+    g, lin, unc = case["g"], case["lin"], case["unc"]
+    robot, _ = gait_robot(g.robot)
+    rng = np.random.default_rng(0)  # the fit's own samples (same seed, same order)
+    samples = [pr._changes(lin, linearize_gait(g, perturbed_robot(robot, pr.MASS_REL, rng)))
+               for _ in range(8)]
+    assert unc.info["uncovered_max"] < 1e-5
+    for k in (0, 7, 12, 24):
+        Mp, Np = np.linalg.pinv(unc.M[k]), np.linalg.pinv(unc.N[k])
+        norms = []
+        for s in samples:
+            F = Mp @ s[k] @ Np
+            assert np.abs(unc.M[k] @ F @ unc.N[k] - s[k]).max() <= 1e-5 * np.abs(s[k]).max()
+            norms.append(np.linalg.norm(F, 2))
+        assert max(norms) == pytest.approx(1.0, rel=1e-6)
+        # the batched Gram route against the pose's fit (SVDs of the stacked samples)
+        M2, N2, _ = fit_block([s[k] for s in samples])
+        assert M2.shape == unc.M[k].shape and N2.shape == unc.N[k].shape
+        for X, Y in ((M2 @ M2.T, unc.M[k] @ unc.M[k].T), (N2.T @ N2, unc.N[k].T @ unc.N[k])):
+            assert np.abs(X - Y).max() <= 1e-3 * np.abs(X).max()  # rotation-invariant
+    # negative control: a change twice the largest sample is outside the ball
+    k = 7
+    Mp, Np = np.linalg.pinv(unc.M[k]), np.linalg.pinv(unc.N[k])
+    big = 2 * max(samples, key=lambda s: np.linalg.norm(Mp @ s[k] @ Np, 2))[k]
+    assert np.linalg.norm(Mp @ big @ Np, 2) > 1.5
+
+
+def _scaled_lifted(plant, unc, K, eps, gamma):
+    """The closed loop of the scaled problem lifted over one period (dense, with feedthrough)."""
+    N = plant.knots
+    blocks = [pr._knot_data(plant, unc, k, eps, gamma) for k in range(N)]
+    nu = plant.nu
+    Phi = per.closed_loop_maps(plant, K)
+    Bd = [b[1][:, nu:] for b in blocks]
+    Cc = [b[2] + b[3][:, :nu] @ Kk for b, Kk in zip(blocks, K, strict=True)]
+    Dd = [b[3][:, nu:] for b in blocks]
+    m = np.concatenate([[0], np.cumsum([B.shape[1] for B in Bd])])
+    p = np.concatenate([[0], np.cumsum([C.shape[0] for C in Cc])])
+    n0 = plant.dim(0)
+    Cl, Dl = np.zeros((p[-1], n0)), np.zeros((p[-1], m[-1]))
+    X, Y = np.eye(n0), np.zeros((n0, m[-1]))
+    for k in range(N):
+        Cl[p[k]:p[k + 1]] = Cc[k] @ X
+        Dl[p[k]:p[k + 1]] = Cc[k] @ Y
+        Dl[p[k]:p[k + 1], m[k]:m[k + 1]] += Dd[k]
+        Y = Phi[k] @ Y
+        Y[:, m[k]:m[k + 1]] += Bd[k]
+        X = Phi[k] @ X
+    return X, Y, Cl, Dl
+
+
+def _sigma(A, B, C, D, t):
+    """``sigma_max`` of the lifted transfer matrix at ``e^{j t}`` (Lanczos on the dense T)."""
+    from scipy.sparse.linalg import svds
+
+    RB = np.linalg.solve(np.exp(1j * t) * np.eye(A.shape[0]) - A, B)
+    T = C @ RB + D
+    if t == 0:
+        T = T.real
+    return float(svds(T, k=1, return_singular_vectors=False, tol=1e-10, random_state=0)[0])
+
+
+def _peak(A, B, C, D, n):
+    return max(_sigma(A, B, C, D, t) for t in np.linspace(0, np.pi, n))
+
+
+def test_scaled_bound_against_the_dense_lifted_scaled_loop(case):
+    """The scaled problem's loop has lifted gain <= gamma, and close to it (gamma is least)."""
+    plant, unc, K, gamma, eps = case["plant"], case["unc"], case["K"], case["gamma"], \
+        case["info"]["eps"]
+    A, B, C, D = _scaled_lifted(plant, unc, K, eps, gamma)
+    assert np.abs(np.linalg.eigvals(A)).max() < 1
+    peak = _peak(A, B, C, D, 6)
+    assert peak <= gamma * (1 + 1e-6)
+    assert peak >= 0.97 * gamma  # the bisection's gamma is tight for its own loop
+    # negative control: the nominal gains do not meet the scaled bound at that gamma
+    assert _peak(*_scaled_lifted(plant, unc, case["Kn"], eps, gamma), 6) > gamma
+
+
+def test_scaled_game_without_uncertainty_is_the_nominal_game(case):
+    """``M = N = 0``: the scaled game's least gamma is the nominal periodic H-inf gamma."""
+    plant, unc, gn = case["plant"], case["unc"], case["gn"]
+    zero = pr.GaitUncertainty([0 * M for M in unc.M], [0 * N for N in unc.N], unc.nx)
+    g0, _, _, _ = pr.robust_periodic_hinf(plant, zero, nominal=(gn, 0.5 * gn), golden_steps=0)
+    assert g0 == pytest.approx(gn, rel=2e-3)
+    assert case["gamma"] > 1.05 * gn  # the uncertainty costs something
+
+
+def test_robust_gains_hold_on_100_realizations_and_the_nominal_do_not(case):
+    plant, unc, K, gamma = case["plant"], case["unc"], case["K"], case["gamma"]
+    rob = pr.check_realizations(plant, unc, K, gamma, count=100, norms=3)
+    assert rob["all_stable"] and rob["floquet_radius_max"] < 1
+    assert rob["all_below_gamma"] and rob["exceeding"] == 0
+    assert rob["lifted_hinf_norm_max"] <= gamma * (1 + 1e-2)
+    # negative control: the nominal design's gains exceed their own gamma on some realization
+    nom = pr.check_realizations(plant, unc, case["Kn"], case["gn"], count=100)
+    assert nom["exceeding"] > 0 and not nom["all_below_gamma"]
+
+
+def test_realization_norm_against_a_sweep_of_its_lifted_loop(case):
+    """The bounded-real test used on each realization against the ground truth (a sweep)."""
+    plant, unc, K, gamma = case["plant"], case["unc"], case["K"], case["gamma"]
+    ds = pr.uncertainty_realizations(unc, 1, np.random.default_rng(5))[0]
+    pl = pr.realized_plant(plant, unc, ds)
+    c = per.periodic_certificate(pl, K, rtol=1e-3, gamma_hint=gamma)
+    A, B, C, D = per.lifted_system(pl, K)
+    th = np.linspace(0, np.pi, 12)
+    s = [_sigma(A, B, C, D, t) for t in th]
+    i = int(np.argmax(s))
+    peak = max([s[i]] + [_sigma(A, B, C, D, t) for t in np.linspace(
+        th[max(i - 1, 0)], th[min(i + 1, len(th) - 1)], 8)])
+    assert c["lifted_hinf_norm_lower"] * (1 - 1e-3) <= peak <= c["lifted_hinf_norm"] * (1 + 1e-6)
+    assert pr._is_below(pl, K, peak * 1.01)[1] and not pr._is_below(pl, K, peak * 0.99)[1]
+    # the realization really moves the plant (else the check would be vacuous)
+    assert abs(c["lifted_hinf_norm"] - per.periodic_certificate(
+        plant, K, gamma_hint=gamma)["lifted_hinf_norm"]) > 1e-4 * gamma
+
+
+def test_physical_realizations_stay_below_gamma(case):
+    """Fresh perturbed robots (not the fit's samples) under the robust gains."""
+    r = pr.check_physical(case["g"], case["K"], case["gamma"], count=2, norms=False)
+    assert r["all_stable"] and r["all_below_gamma"]
+
+
+def test_cli_robust_along_a_gait(case, tmp_path, capsys):
+    from hinfwalk.cli import main
+
+    out = tmp_path / "c"
+    assert main(["design", "--gait", str(case["folder"]), "--method", "robust",
+                 "--realizations", "20", "--out", str(out)]) == 0
+    data = json.loads((out / "controller.json").read_text())
+    cp = data["certificate"]["periodic"]
+    assert data["method"] == "robust" and data["periodic"]["knots"] == 25
+    assert cp["realizations"]["count"] == 20 and cp["realizations"]["all_below_gamma"]
+    assert cp["floquet_radius"] < 1 and cp["lifted_hinf_norm"] <= cp["gamma"] * 1.001
+    assert cp["gamma"] == pytest.approx(case["gamma"], rel=1e-2)
+    assert math.isfinite(cp["uncertainty"]["uncovered_max"])
+    z = np.load(out / "gains.npz")
+    assert z["K"].shape[0] == 25
+    # robust is the default method along a gait too
+    assert main(["design", "--gait", str(case["folder"]), "--realizations", "5",
+                 "--out", str(tmp_path / "d")]) == 0
+    assert json.loads((tmp_path / "d" / "controller.json").read_text())["method"] == "robust"
+    capsys.readouterr()
+    assert main(["design", "--gait", str(case["folder"]), "--method", "robust",
+                 "--static-states", "feedback", "--out", str(tmp_path / "e")]) != 0
+    assert "exogenous" in capsys.readouterr().err
