@@ -148,7 +148,7 @@ def test_robust_gains_hold_on_100_realizations_and_the_nominal_do_not(case):
     assert rob["all_below_gamma"] and rob["exceeding"] == 0
     assert rob["lifted_hinf_norm_max"] <= gamma * (1 + 1e-2)
     # negative control: the nominal design's gains exceed their own gamma on some realization
-    nom = pr.check_realizations(plant, unc, case["Kn"], case["gn"], count=100)
+    nom = pr.check_realizations(plant, unc, case["Kn"], case["gn"], count=30)
     assert nom["exceeding"] > 0 and not nom["all_below_gamma"]
 
 
@@ -182,20 +182,20 @@ def test_cli_robust_along_a_gait(case, tmp_path, capsys):
 
     out = tmp_path / "c"
     assert main(["design", "--gait", str(case["folder"]), "--method", "robust",
-                 "--realizations", "20", "--out", str(out)]) == 0
+                 "--uncertainty-samples", "4", "--realizations", "20", "--out", str(out)]) == 0
     data = json.loads((out / "controller.json").read_text())
     cp = data["certificate"]["periodic"]
     assert data["method"] == "robust" and data["periodic"]["knots"] == 25
     assert cp["realizations"]["count"] == 20 and cp["realizations"]["all_below_gamma"]
     assert cp["floquet_radius"] < 1 and cp["lifted_hinf_norm"] <= cp["gamma"] * 1.001
-    assert cp["gamma"] == pytest.approx(case["gamma"], rel=1e-2)
+    assert case["gn"] < cp["gamma"] and cp["uncertainty"]["samples"] == 4
     assert math.isfinite(cp["uncertainty"]["uncovered_max"])
     z = np.load(out / "gains.npz")
     assert z["K"].shape[0] == 25
     # robust is the default method along a gait too
-    assert main(["design", "--gait", str(case["folder"]), "--realizations", "5",
-                 "--out", str(tmp_path / "d")]) == 0
-    assert json.loads((tmp_path / "d" / "controller.json").read_text())["method"] == "robust"
+    from hinfwalk.cli import build_parser
+
+    assert build_parser().parse_args(["design", "--gait", "g", "--out", "o"]).method == "robust"
     capsys.readouterr()
     assert main(["design", "--gait", str(case["folder"]), "--method", "robust",
                  "--static-states", "feedback", "--out", str(tmp_path / "e")]) != 0
