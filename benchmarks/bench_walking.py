@@ -5,10 +5,13 @@ For each gait (trot and crawl at ``--rate``, default 1000 Hz): the reference gai
 (:func:`hinfwalk.gait.linear.linearize_gait`), the periodic DLQR and the periodic
 H-infinity synthesis (:mod:`hinfwalk.design.periodic`) and the certificate of each
 (Floquet radius, lifted H-infinity norm), with the static states exogenous and fed
-back (``static="feedback"``). One BLAS thread (the matrices are small).
+back (``static="feedback"``); the robust periodic design
+(:mod:`hinfwalk.design.periodic_robust`: the per-knot fit, the scaled synthesis, and the
+check of the robust and of the nominal H-infinity gains on realizations of the
+uncertainty). One BLAS thread (the matrices are small).
 Prints JSON (seconds, and the figures each step measured).
 
-    python benchmarks/bench_walking.py [--rate 1000] [--gaits trot crawl]
+    python benchmarks/bench_walking.py [--rate 1000] [--gaits trot crawl] [--no-robust]
 """
 
 from __future__ import annotations
@@ -25,12 +28,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--gaits", nargs="+", default=["trot", "crawl"])
     p.add_argument("--realizations", type=int, default=0,
                    help="mass/inertia realizations (+-2 %%) on which to check the H-inf gains")
+    p.add_argument("--no-robust", action="store_true", help="skip the robust periodic design")
+    p.add_argument("--robust-realizations", type=int, default=20,
+                   help="realizations of the per-knot uncertainty checked (default 20)")
     args = p.parse_args(argv)
 
     from threadpoolctl import threadpool_limits
 
     from hinfwalk import _progress
     from hinfwalk.design import periodic as per
+    from hinfwalk.design import periodic_robust as per_rob
     from hinfwalk.gait import generate_gait
     from hinfwalk.gait.linear import linearize_gait, perturbed_robot
     from hinfwalk.gait.reference import gait_robot
@@ -91,6 +98,31 @@ def main(argv: list[str] | None = None) -> int:
                     "hinf_lifted_norm_min": min(nn), "gamma": gamma,
                     "time_s": time.perf_counter() - t,
                 }
+            if not args.no_robust:
+                t = time.perf_counter()
+                unc = per_rob.fit_gait_uncertainty(g, lin)
+                r["robust_fit_s"] = time.perf_counter() - t
+                r["robust_uncertainty"] = {k: unc.info[k] for k in (
+                    "samples", "mass_rel", "rank_max", "uncovered_max",
+                    "sample_linearization_s", "fit_s")}
+                t = time.perf_counter()
+                gr, Kr, _, rinfo = per_rob.robust_periodic_hinf(
+                    plant, unc, nominal=(gamma, info["gamma_lower"]))
+                r["robust_s"] = time.perf_counter() - t
+                r["robust_gamma"] = gr
+                r["robust_eps"] = rinfo["eps"]
+                r["robust_game_calls"] = rinfo["game_calls"]
+                c = per.periodic_certificate(plant, Kr, gamma_hint=gr)
+                r["robust_certificate_s"] = c["certificate_time_s"]
+                r["robust_floquet_radius"] = c["floquet_radius"]
+                r["robust_lifted_hinf_norm"] = c["lifted_hinf_norm"]
+                n = args.robust_realizations
+                r["robust_realizations"] = per_rob.check_realizations(plant, unc, Kr, gr,
+                                                                      count=n, norms=3)
+                r["nominal_hinf_on_realizations"] = per_rob.check_realizations(
+                    plant, unc, Kh, gamma, count=n, norms=3)
+                r["robust_physical"] = per_rob.check_physical(g, Kr, gr, count=2)
+                r["robust_total_s"] = r["robust_fit_s"] + r["robust_s"]
             fp = per.periodic_plant(lin, static="feedback")
             t = time.perf_counter()
             _, Kf, sweeps = per.periodic_dlqr(fp)

@@ -346,7 +346,7 @@ def _bisect(plant, unc, eps, lo, hi, rtol, hi_max):
 
 def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: float = 1e-3,
                          nominal: tuple[float, float] | None = None, eps_bounds=None,
-                         golden_steps: int = 5, progress=None):
+                         golden_steps: int = 7, progress=None):
     """Robust periodic H-infinity (module text): ``(gamma, K, P, info)``.
 
     ``eps`` (one Young's scalar over the period) on a grid of 7 points in ``log eps``
@@ -432,13 +432,14 @@ def _is_below(plant: PeriodicPlant, K: list, gamma: float) -> tuple[float, bool]
 
 def check_realizations(plant: PeriodicPlant, unc: GaitUncertainty, K: list, gamma: float, *,
                        count: int = 100, seed: int = 1, norms: int = 0,
-                       rtol: float = 1e-2) -> dict:
+                       rtol: float = 1e-3) -> dict:
     """The design's bound against the ground truth on ``count`` realizations of ``Delta``.
 
     Per realization (:func:`uncertainty_realizations`): the Floquet radius of the loop
     under ``K`` and whether its exact lifted norm is below ``gamma`` (the periodic
     bounded-real test at ``gamma``, :func:`hinfwalk.design.periodic.lifted_gain_below_fast`).
     For the first ``norms`` realizations the lifted norm itself is computed (to ``rtol``).
+    An unstable realization counts as exceeding ``gamma``.
     """
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -457,7 +458,7 @@ def check_realizations(plant: PeriodicPlant, unc: GaitUncertainty, K: list, gamm
 
 
 def check_physical(g, K: list, gamma: float, *, count: int = 4, mass_rel: float = MASS_REL,
-                   seed: int = 101, robot=None, norms: bool = True, rtol: float = 1e-2) -> dict:
+                   seed: int = 101, robot=None, norms: bool = True, rtol: float = 1e-3) -> dict:
     """As :func:`check_realizations` on fresh perturbed robots (not the fit's samples)."""
     from hinfwalk.design.periodic import periodic_plant
     from hinfwalk.gait.linear import linearize_gait, perturbed_robot
