@@ -192,8 +192,8 @@ def test_design_cli_writes_the_periodic_controller(case, tmp_path):
     z = np.load(out / "gains.npz")
     n0 = int(z["n_active"][0])
     assert np.allclose(z["K"][0, :, :n0], K[0][:, :n0]) and z["K_u"].shape == (g.knots, 12, 12)
-    assert main(["design", "--gait", str(folder), "--method", "robust", "--out",
-                 str(tmp_path / "r"), "-q"]) == 2
+    assert main(["design", "--gait", str(folder), "--method", "observer", "--out",
+                 str(tmp_path / "r"), "-q"]) == 2  # robust: tests/test_periodic_robust.py
 
 
 def test_static_states_fed_back_stabilize_the_full_loop(case):

@@ -469,6 +469,5 @@ def check_method(method: str) -> None:
     """Raise :class:`InputError` for a method the periodic design does not offer."""
     if method not in ("clqr", "hinf"):
         raise InputError(
-            f"--gait supports --method clqr or hinf (got {method!r}); the robust periodic "
-            "design (per-knot uncertainty) is not available"
+            f"--gait supports --method robust, hinf or clqr (got {method!r})"
         )
