@@ -9,7 +9,8 @@ back (``static="feedback"``); the robust periodic design
 (:mod:`hinfwalk.design.periodic_robust`: the per-knot fit, the scaled synthesis, and the
 check of the robust and of the nominal H-infinity gains on realizations of the
 uncertainty). One BLAS thread (the matrices are small).
-Prints JSON (seconds, and the figures each step measured).
+Prints JSON (seconds, and the figures each step measured; the robust design's times
+also as process CPU time, ``*_cpu_s``, which a loaded machine inflates less).
 
     python benchmarks/bench_walking.py [--rate 1000] [--gaits trot crawl] [--no-robust]
 """
@@ -99,16 +100,18 @@ def main(argv: list[str] | None = None) -> int:
                     "time_s": time.perf_counter() - t,
                 }
             if not args.no_robust:
-                t = time.perf_counter()
+                t, tc = time.perf_counter(), time.process_time()
                 unc = per_rob.fit_gait_uncertainty(g, lin)
                 r["robust_fit_s"] = time.perf_counter() - t
+                r["robust_fit_cpu_s"] = time.process_time() - tc
                 r["robust_uncertainty"] = {k: unc.info[k] for k in (
                     "samples", "mass_rel", "rank_max", "uncovered_max",
                     "sample_linearization_s", "fit_s")}
-                t = time.perf_counter()
+                t, tc = time.perf_counter(), time.process_time()
                 gr, Kr, _, rinfo = per_rob.robust_periodic_hinf(
                     plant, unc, nominal=(gamma, info["gamma_lower"]))
                 r["robust_s"] = time.perf_counter() - t
+                r["robust_cpu_s"] = time.process_time() - tc
                 r["robust_gamma"] = gr
                 r["robust_eps"] = rinfo["eps"]
                 r["robust_game_calls"] = rinfo["game_calls"]
@@ -123,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
                     plant, unc, Kh, gamma, count=n, norms=3)
                 r["robust_physical"] = per_rob.check_physical(g, Kr, gr, count=2)
                 r["robust_total_s"] = r["robust_fit_s"] + r["robust_s"]
+                r["robust_total_cpu_s"] = r["robust_fit_cpu_s"] + r["robust_cpu_s"]
             fp = per.periodic_plant(lin, static="feedback")
             t = time.perf_counter()
             _, Kf, sweeps = per.periodic_dlqr(fp)
