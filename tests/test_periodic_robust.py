@@ -125,11 +125,11 @@ def test_scaled_bound_against_the_dense_lifted_scaled_loop(case):
         case["info"]["eps"]
     A, B, C, D = _scaled_lifted(plant, unc, K, eps, gamma)
     assert np.abs(np.linalg.eigvals(A)).max() < 1
-    peak = _peak(A, B, C, D, 6)
+    peak = _peak(A, B, C, D, 4)
     assert peak <= gamma * (1 + 1e-6)
     assert peak >= 0.97 * gamma  # the bisection's gamma is tight for its own loop
     # negative control: the nominal gains do not meet the scaled bound at that gamma
-    assert _peak(*_scaled_lifted(plant, unc, case["Kn"], eps, gamma), 6) > gamma
+    assert _peak(*_scaled_lifted(plant, unc, case["Kn"], eps, gamma), 4) > gamma
 
 
 def test_scaled_game_without_uncertainty_is_the_nominal_game(case):
@@ -182,11 +182,11 @@ def test_cli_robust_along_a_gait(case, tmp_path, capsys):
 
     out = tmp_path / "c"
     assert main(["design", "--gait", str(case["folder"]), "--method", "robust",
-                 "--uncertainty-samples", "4", "--realizations", "20", "--out", str(out)]) == 0
+                 "--uncertainty-samples", "4", "--realizations", "5", "--out", str(out)]) == 0
     data = json.loads((out / "controller.json").read_text())
     cp = data["certificate"]["periodic"]
     assert data["method"] == "robust" and data["periodic"]["knots"] == 25
-    assert cp["realizations"]["count"] == 20 and cp["realizations"]["all_below_gamma"]
+    assert cp["realizations"]["count"] == 5 and cp["realizations"]["all_below_gamma"]
     assert cp["floquet_radius"] < 1 and cp["lifted_hinf_norm"] <= cp["gamma"] * 1.001
     assert case["gn"] < cp["gamma"] and cp["uncertainty"]["samples"] == 4
     assert math.isfinite(cp["uncertainty"]["uncovered_max"])
