@@ -177,9 +177,14 @@ def test_physical_realizations_stay_below_gamma(case):
     assert r["all_stable"] and r["all_below_gamma"]
 
 
-def test_cli_robust_along_a_gait(case, tmp_path, capsys):
+def test_cli_robust_along_a_gait(case, tmp_path, capsys, monkeypatch):
+    import functools
+
     from hinfwalk.cli import main
 
+    # the wiring is under test here, not the search: the grid of scalars only
+    monkeypatch.setattr(pr, "robust_periodic_hinf",
+                        functools.partial(pr.robust_periodic_hinf, golden_steps=0))
     out = tmp_path / "c"
     assert main(["design", "--gait", str(case["folder"]), "--method", "robust",
                  "--uncertainty-samples", "4", "--realizations", "5", "--out", str(out)]) == 0
