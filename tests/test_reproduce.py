@@ -310,7 +310,7 @@ def test_interrupted_run_leaves_the_old_report(monkeypatch, tmp_path):
     stale = tmp_path / ".rep.tmp-999999999"  # a killed run's leftover (no such process)
     stale.mkdir()
 
-    def boom(settings, progress=None, model=None):
+    def boom(settings, progress=None, model=None, lanes=None):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(paper, "run_all", boom)
@@ -318,6 +318,53 @@ def test_interrupted_run_leaves_the_old_report(monkeypatch, tmp_path):
         reproduce(out, quick=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
     assert (out / "report.json").read_text() == "{}"
+
+
+def test_first_line_names_the_solvers_the_results_report(quick_report):
+    """The report's first line lists the solvers read from the results: the continuous
+    designs' (each design's own summary), the sampled designs' and the cross-check's."""
+    from hinfwalk.experiments.report import solvers_used
+
+    root, out, rc, data = quick_report
+    first = (out / "report.md").read_text().splitlines()[2]
+    used = {e["summary"]["solver"]["name"] for e in data["designs"].values()
+            if e["ok"] and e["method"] in ("hinf", "robust", "observer")}
+    cross = {sv["solver"] for row in data["table2"]["rows"].values()
+             for sv in (row.get("solvers") or {}).values() if isinstance(sv, dict)} - used
+    assert used and cross  # the run solved its designs and cross-checked them
+    listed = first.split("continuous SDP designs ", 1)[1].split(";")[0].split(" / ")
+    assert set(listed) == used
+    assert all(f"{n} (CVXPY)" in first for n in cross) and "Clarabel)" not in first
+    assert "sampled-loop" not in first  # the robot section (its sampled designs) skipped
+    # negative control: other solvers in the results give another line
+    fake = json.loads(json.dumps(data))
+    for e in fake["designs"].values():
+        if e["ok"] and e["method"] in ("hinf", "robust"):
+            e["summary"]["solver"]["name"] = "SCS"
+    fake["robot"] = {"sampled_designs": {"robust_sampled": {"ok": True, "summary": {
+        "method": "robust", "solver": {"name": "CVXOPT"}}}, "dlqr": {"ok": True, "summary": {
+            "method": "clqr", "solver": {"name": "scipy.solve_discrete_are"}}}}}
+    line = solvers_used(fake)
+    assert line.startswith("solvers: continuous SDP designs SCS") and line != solvers_used(data)
+    assert "sampled-loop designs CVXOPT;" in line and "scipy" not in line
+
+
+def test_independent_stages_ran_in_workers_and_say_so(quick_report):
+    """A default run on a machine with several cores hands the realization studies to
+    worker processes (their numbers: test_deterministic_for_a_seed recomputes them here)
+    and the timings table says which stages ran there."""
+    from hinfwalk.experiments.lanes import default_jobs
+
+    _, out, _, data = quick_report
+    meta = data["meta"]
+    assert meta["jobs"] == default_jobs()
+    if meta["jobs"] > 1:
+        assert {"realizations", "kappa_sweep"} <= set(meta["stages_in_workers"])
+        assert "robot" not in meta["stages_in_workers"]  # skipped in this run
+        assert all(meta["stage_times_s"][s] > 0 for s in ("realizations", "kappa_sweep"))
+        assert "worker processes beside the other stages" in (out / "report.md").read_text()
+    else:
+        assert meta["stages_in_workers"] == []
 
 
 def test_paper_model_section_numbers_against_independent_routes(quick_report):

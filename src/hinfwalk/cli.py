@@ -1,4 +1,5 @@
-"""Command-line interface: ``hinfwalk model|design|simulate|analyze|schedule|gait|reproduce``.
+"""Command-line interface: ``hinfwalk model|design|simulate|analyze|schedule|gait|reproduce``
+and ``hinfwalk warmup``.
 
 Thin: parses arguments, calls the library (``hinfwalk.commands.<verb>.run``),
 turns a :class:`~hinfwalk.errors.HinfwalkError` into a one-line message and exit
@@ -66,14 +67,18 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--static-states", choices=["exogenous", "feedback"], default="exogenous",
                    help="with --gait: the stance feet's errors as a disturbance (the paper's "
                    "split), or measured, fed back, with terrain at touchdown as disturbance")
-    d.add_argument("--method", default="robust", choices=["hinf", "robust", "clqr", "observer"])
+    d.add_argument("--method", default=None, choices=["hinf", "robust", "clqr", "observer"],
+                   help="the design (default, as hinfwalk.design(model): robust for the "
+                   "sampled loop at --rate; a named method gives its continuous design "
+                   "unless --discrete)")
     d.add_argument("--alpha", type=float)
     d.add_argument("--beta", type=float)
     d.add_argument("--solver", default=None,
                    help="native (default, CLARABEL as fallback), CLARABEL, SCS, "
                    "CVXOPT, MOSEK, or a comma-separated fallback list")
     d.add_argument("--max-gain", type=float,
-                   help="bound on ||K||_2 (default: none; 500 for --discrete)")
+                   help="bound on ||K||_2 (default: none for a named method's continuous design; "
+                   "500 for the sampled ones)")
     d.add_argument("--no-max-gain", action="store_true",
                    help="no bound on ||K||_2 (also for --discrete)")
     d.add_argument(
@@ -160,12 +165,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="leave out the nonlinear/MuJoCo (robot), spatial-quadruped or URDF robots "
              "(robot-urdf: go2 and g1 on both robot engines) section",
     )
+    r.add_argument("--jobs", type=int, default=None,
+                   help="local worker processes for the independent stages (URDF robots, "
+                   "spatial, robot section, realization studies); default one per core, at "
+                   "most 4; 1: one stage after the other (same numbers)")
     rw = r.add_mutually_exclusive_group()
     rw.add_argument("--workers", type=int, help="alpha / kappa sweeps on a local Dask cluster")
     rw.add_argument("--scheduler", help="alpha / kappa sweeps on a running Dask scheduler")
     r.add_argument("--torque-limit", type=float, default=None,
                    help="motor saturation [N m] of every design in the robot section "
                         "(default 50; 0 for none)")
+    sub.add_parser("warmup", help="compile the native solver's iteration now (numba, "
+                   "cached on disk; a design never waits for it: until it is cached the "
+                   "numpy iteration answers and a background process compiles it)")
     for verb_parser in [p, *sub.choices.values()]:  # every verb, also ones added later
         verb_parser.add_argument(
             "-q", "--quiet", action="store_true",
@@ -182,6 +194,9 @@ def _schedule_parser(sub, design_parser: argparse.ArgumentParser) -> None:
     g.add_argument("--model", required=True, help="built-in robot (flat-quadruped, go2, ...)")
     g.add_argument("--grid", required=True, nargs="+", metavar="AXIS=START:STOP:COUNT",
                    help="pose axes, e.g. height=0.38:0.48:6 pitch=-0.15:0.15:7")
+    g.add_argument("--method", default="robust", choices=["hinf", "robust", "clqr", "observer"],
+                   help="the design of every point (default robust, continuous unless "
+                   "--discrete)")
     g.add_argument("--design-option", action="append", default=[], metavar="KEY=VALUE",
                    help="another keyword of hinfwalk.design (VALUE read as JSON)")
     g.add_argument("--no-uncertainty", action="store_true",
