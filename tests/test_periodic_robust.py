@@ -199,8 +199,10 @@ def test_cli_robust_along_a_gait(case, tmp_path, capsys, monkeypatch):
     assert z["K"].shape[0] == 25
     # robust is the default method along a gait too
     from hinfwalk.cli import build_parser
+    from hinfwalk.commands.design_periodic import default_method
 
-    assert build_parser().parse_args(["design", "--gait", "g", "--out", "o"]).method == "robust"
+    given = build_parser().parse_args(["design", "--gait", "g", "--out", "o"]).method
+    assert default_method(given) == "robust" and default_method("hinf") == "hinf"
     capsys.readouterr()
     assert main(["design", "--gait", str(case["folder"]), "--method", "robust",
                  "--static-states", "feedback", "--out", str(tmp_path / "e")]) != 0

@@ -37,10 +37,16 @@ def _pad(mats: list, rows: int, cols: int) -> np.ndarray:
     return out
 
 
+def default_method(method: str | None) -> str:
+    """The periodic design's method: ``robust`` when none is given."""
+    return "robust" if method is None else method
+
+
 def run_periodic(args) -> int:
     """Periodic gains along the gait ``args.gait`` (one BLAS thread: the matrices are small)."""
     from threadpoolctl import threadpool_limits
 
+    args.method = default_method(args.method)
     if args.method != "robust":
         per.check_method(args.method)
     elif (getattr(args, "static_states", None) or "exogenous") != "exogenous":
