@@ -6,9 +6,8 @@ limits): periodic H-infinity and periodic DLQR with the stance feet's errors fed
 feedback``), the same two with the static states exogenous (``hinf``, ``clqr``: the
 engines then shift the reference by the feet's common error, ``docs/walking.md``) and
 the reference torques alone (``feedforward``, the negative control). The robust
-periodic design (per-knot uncertainty) does not exist yet, and Crocoddyl is not
-installable beside this project's example-robot-data (``docs/walking.md``), so neither
-is compared.
+periodic design (per-knot uncertainty) is not among them, and Crocoddyl is not
+installable beside this project's example-robot-data (``docs/walking.md``).
 
 Seeds change the push phases and directions and the terrain; ``walk``, ``mismatch`` and
 ``slip`` are deterministic and run once per method and engine.
