@@ -117,8 +117,11 @@ def design(
         Solver tolerance (gap and feasibility).
     max_gain
         ``||K||_2 <= max_gain`` (hinf / robust). ``"auto"`` (default): none for the
-        continuous designs, :data:`DEFAULT_DISCRETE_MAX_GAIN` for the sampled ones;
-        ``None``: none.
+        continuous designs, :data:`DEFAULT_DISCRETE_MAX_GAIN` for the sampled ones (a
+        conditioning guard, not filled); ``None``: none. A number is met: where it binds,
+        ``||K||_2 >= gain_fill max_gain`` (option ``gain_fill``, default 0.9; ``None``
+        keeps the LMI's bound alone), by an outer bisection on the LMI's bound
+        (docs/design.md, "Gain bounds that are met").
     max_torque
         ``|(K r)_i| <= max_torque_i`` over the ellipsoid ``r^T P^-1 r <= 1``; one value or
         one per joint (hinf / robust).
@@ -186,6 +189,8 @@ def design(
             raise InputError(f"max_gain must be a number, None or 'auto'; got {max_gain!r}")
         max_gain = DEFAULT_DISCRETE_MAX_GAIN if (discrete or (method is None and discrete is None)
                                                  ) and method != "clqr" else None
+        if max_gain is not None:  # a conditioning default, not a target to fill
+            options = {"gain_fill": None, **options}
     if method is None:
         method = "robust"
         if discrete is None:

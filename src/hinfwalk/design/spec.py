@@ -43,6 +43,8 @@ __all__ = [
 
 #: Margin of the strict inequalities in scaled coordinates (``LMI <= -margin I``, ...).
 DEFAULT_MARGIN = 1e-8
+#: Where a gain bound binds, the returned ``||K||_2`` reaches this fraction of it.
+DEFAULT_GAIN_FILL = 0.9
 #: Default control rate of the sampled designs [Hz].
 DEFAULT_RATE = 1000.0
 
@@ -86,8 +88,16 @@ class Bounds:
     max_pole: float | None = _opt(None, ("continuous",), doc="|lambda| <= max_pole (B5)")
     eta_min: float = _opt(0.0, ("continuous",), doc="floor on eta (scaled coordinates)")
     min_decay: float | None = _opt(None, ("sampled",), doc="decay rate of the loop (D8)")
+    gain_fill: float | None = _opt(
+        DEFAULT_GAIN_FILL, doc="where max_gain binds, ||K||_2 >= gain_fill max_gain (outer "
+        "bisection on the LMI's bound); None: the LMI's bound alone")
 
     def __post_init__(self) -> None:
+        if self.gain_fill is not None:
+            gf = positive(self.gain_fill, "gain_fill")
+            if gf > 1:
+                raise InputError(f"gain_fill must lie in (0, 1], got {gf}")
+            object.__setattr__(self, "gain_fill", gf)
         for name in ("max_gain", "p_max", "max_pole", "min_decay"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, positive(getattr(self, name), name))

@@ -16,6 +16,7 @@ import numpy as np
 from hinfwalk.design import certificate as cert_mod
 from hinfwalk.design.continuous.certificate import certify_brl
 from hinfwalk.design.continuous.solve import COND_WARN, solve_brl
+from hinfwalk.design.gain_fit import meet_gain_bound
 from hinfwalk.design.spec import DesignSpec
 from hinfwalk.design.types import Controller, SolverInfo
 from hinfwalk.errors import (
@@ -83,7 +84,7 @@ def design_hinf(model, spec: DesignSpec | None = None, **options: Any) -> Contro
     ``spec`` or the options by name (:class:`~hinfwalk.design.spec.DesignSpec`).
     """
     spec = DesignSpec.of(spec, options)
-    return brl_controller(model, dataclasses.replace(spec, robust=False))
+    return _fitted(model, dataclasses.replace(spec, robust=False))
 
 
 def design_robust(model, spec: DesignSpec | None = None, **options: Any) -> Controller:
@@ -102,4 +103,13 @@ def design_robust(model, spec: DesignSpec | None = None, **options: Any) -> Cont
             "needs them: add 'uncertainty' to model.json or use method='hinf'"
         )
     spec = DesignSpec.of(spec, options)
-    return brl_controller(model, dataclasses.replace(spec, robust=True))
+    return _fitted(model, dataclasses.replace(spec, robust=True))
+
+
+def _fitted(model, spec: DesignSpec) -> Controller:
+    """:func:`brl_controller` with the gain bound met (:func:`meet_gain_bound`)."""
+    k = spec.bounds.max_gain
+    if k is None:
+        return brl_controller(model, spec)
+    return meet_gain_bound(lambda kk: brl_controller(model, spec.replace(max_gain=kk)), k,
+                           fill=spec.bounds.gain_fill)

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from hinfwalk.design.gain_fit import meet_gain_bound
 from hinfwalk.design.sampled.certificate import law_certificate, robust_law_samples
 from hinfwalk.design.sampled.plant import (
     AugmentedPlant,
@@ -56,6 +57,16 @@ def design_sampled(model, method: str, spec: DesignSpec | None = None,
     spec = DesignSpec.of(spec, options, sampled=True)
     if method not in ("hinf", "robust"):
         raise InputError(f"design_sampled handles 'hinf' and 'robust', not {method!r}")
+    k = spec.bounds.max_gain
+    if k is None:
+        return _design_sampled_once(model, method, spec)
+    return meet_gain_bound(
+        lambda kk: _design_sampled_once(model, method, spec.replace(max_gain=kk)), k,
+        fill=spec.bounds.gain_fill)
+
+
+def _design_sampled_once(model, method: str, spec: DesignSpec) -> Controller:
+    """One solve and certificate of the sampled design at ``spec``'s bounds."""
     t0 = time.perf_counter()
     robust = method == "robust"
     if robust and model.uncertainty is None:

@@ -1,0 +1,123 @@
+"""A gain bound that is met: the outer bisection on the LMI's own gain bound.
+
+The gain bounds of the SDPs ((B1): ``P >= eta I``, ``||U||_2 <= k eta``; (B1'):
+``P >= e Er Er^T``, ``||Y||_2 <= k sqrt(e)``) imply ``||K||_2 <= k`` but are not equivalent
+to it: at the optimum the returned gain can lie far below the asked bound (the bound
+"binds" in the LMI while ``||K||_2`` does not reach it). :func:`meet_gain_bound` solves the
+design again with the LMI's bound ``k' >= k`` moved until the returned gain lies in
+``[gain_fill k, k]`` (docs/design.md, "Gain bounds that are met"). Every candidate is a
+complete, certified design; the one returned satisfies ``||K||_2 <= k`` exactly on its
+gain, and its ``options`` record both the asked bound and the LMI's bound that gave it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from hinfwalk.design.spec import DEFAULT_GAIN_FILL
+from hinfwalk.design.types import Controller
+from hinfwalk.errors import DesignError
+
+__all__ = ["MAX_FIT_SOLVES", "meet_gain_bound"]
+
+#: Most solves the outer bisection adds to the first one.
+MAX_FIT_SOLVES = 10
+# the largest factor the LMI's bound is moved by in one step of the bracketing
+_MAX_STEP = 8.0
+# the first guess of d log ||K|| / d log k' (the gain grows slower than the LMI's bound)
+_SLOPE0 = 0.5
+
+
+def _gain(ctrl: Controller) -> float:
+    return float(np.linalg.norm(ctrl.K, 2))
+
+
+def meet_gain_bound(solve: Callable[[float], Controller], k: float, *,
+                    fill: float | None = DEFAULT_GAIN_FILL,
+                    max_solves: int = MAX_FIT_SOLVES) -> Controller:
+    """The design at the asked gain bound ``k`` with ``||K||_2`` in ``[fill k, k]`` where
+    the bound binds.
+
+    Parameters
+    ----------
+    solve
+        ``solve(k_lmi)``: the certified design with the LMI's gain bound at ``k_lmi``.
+    k
+        The asked bound on ``||K||_2``.
+    fill
+        The fraction of ``k`` the returned gain must reach where the bound binds
+        (``None``: one solve, the LMI's bound alone).
+    max_solves
+        Most solves added to the first one.
+
+    Returns
+    -------
+    Controller
+        The first design when its gain already reaches ``fill k`` (or the bound does not
+        bind: relaxing the LMI's bound leaves the gain below ``fill k``); otherwise the
+        design of largest ``||K||_2 <= k`` found, with ``options["max_gain"] = k``,
+        ``options["max_gain_lmi"]`` the LMI's bound that gave it and the solves counted
+        in ``solver.n_solves``.
+    """
+    first = solve(k)
+    if fill is None:
+        return first
+    g0 = _gain(first)
+    if g0 >= fill * k:
+        return first
+    best, gbest, kbest = first, g0, k
+    target = 0.5 * (1.0 + fill) * k  # aim at the middle of [fill k, k]
+    lo, glo, hi, ghi = k, g0, math.inf, math.inf
+    g, n = g0, 0
+    kprev: float | None = None
+    gprev = 0.0
+    last_err: str | None = None
+    while n < max_solves:
+        if math.isinf(hi):  # bracket: extrapolate log g against log k' (slope 1/2 at first)
+            slope = _SLOPE0
+            if kprev is not None and glo > gprev > 0:
+                slope = min(max(math.log(glo / gprev) / math.log(lo / kprev), 0.05), 1.0)
+            step = (target / max(glo, 1e-300)) ** (1.0 / slope)
+            kk = lo * min(max(step, 1.25), _MAX_STEP)
+        elif math.isfinite(ghi) and ghi > glo > 0:  # log-log secant, kept inside the bracket
+            t = math.log(target / glo) / math.log(ghi / glo)
+            kk = lo * (hi / lo) ** min(max(t, 0.1), 0.9)
+        else:
+            kk = math.sqrt(lo * hi)
+        n += 1
+        try:
+            c = solve(kk)
+        except DesignError as exc:  # a failed solve above k: search below it
+            last_err = f"{type(exc).__name__}: {str(exc)[:120]}"
+            hi, ghi = kk, math.inf
+            continue
+        g_new = _gain(c)
+        if g_new > k:
+            hi, ghi = kk, g_new
+        else:
+            if g_new > gbest:
+                best, gbest, kbest = c, g_new, kk
+            if g_new >= fill * k:
+                break
+            if math.isinf(hi) and g_new <= g * (1 + 1e-3) and kk >= 4.0 * k:
+                # relaxing the LMI's bound no longer moves the gain: the bound does not bind
+                return first
+            kprev, gprev = lo, glo
+            lo, glo = kk, g_new
+        g = g_new
+    if best is first:
+        return first
+    msg = (f"gain bound met by an outer bisection on the LMI's bound: asked max_gain = {k:.6g}, "
+           f"LMI bound {kbest:.6g} gives ||K||_2 = {gbest:.6g} ({n + 1} solves"
+           + (f"; {last_err}" if last_err else "") + ")")
+    cert = best.certificate
+    cert = dataclasses.replace(cert, extra={**cert.extra, "max_gain": float(k),
+                                            "max_gain_lmi": float(kbest)})
+    info = dataclasses.replace(best.solver, n_solves=best.solver.n_solves + n,
+                               messages=[*best.solver.messages, msg])
+    options = {**best.options, "max_gain": float(k), "max_gain_lmi": float(kbest)}
+    return dataclasses.replace(best, certificate=cert, solver=info, options=options)
