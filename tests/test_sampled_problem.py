@@ -72,7 +72,9 @@ def _design_problem(model, method, monkeypatch):
         return orig(pb, *a, **k)
 
     monkeypatch.setattr(sampled_solve, "solve_problem", spy)
-    ctrl = d.design_discrete(model, method, rate=RATE, max_gain=500.0, solver="CLARABEL")
+    # gain_fill=None: one solve at the LMI's bound, so the last description is the design's
+    ctrl = d.design_discrete(model, method, rate=RATE, max_gain=500.0, solver="CLARABEL",
+                             gain_fill=None)
     monkeypatch.undo()
     return ctrl, seen[-1]
 
@@ -164,7 +166,7 @@ def test_flat_quadruped_hinf_native_after_balancing(monkeypatch):
 
     monkeypatch.setattr(sampled_solve, "solve_problem", spy)
     ctrl = d.design_discrete(model, "hinf", rate=RATE, max_gain=500.0, max_cond=1e3,
-                             solver="native")
+                             solver="native", gain_fill=None)
     monkeypatch.undo()
     sc = ctrl.extra["scaling"]
     assert ctrl.solver.name == "NATIVE" and sc["balance"] is not None

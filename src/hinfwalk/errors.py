@@ -35,6 +35,30 @@ class InfeasibleError(DesignError):
     """The synthesis SDP is infeasible (or a bound is too tight to be met)."""
 
 
+class BoundInfeasibleError(InfeasibleError):
+    """No design meets a bound as asked; a bisection on the bound found where one does.
+
+    Attributes
+    ----------
+    bound : str
+        The option's name (``"max_gain"``).
+    asked : float
+        The value asked.
+    feasible_at : float
+        A value of the bound at which the design succeeded (verified by that design).
+    failed_at : float
+        The largest value tried at which it failed (``asked`` or above).
+    """
+
+    def __init__(self, message: str, *, bound: str, asked: float, feasible_at: float,
+                 failed_at: float) -> None:
+        super().__init__(message)
+        self.bound = bound
+        self.asked = float(asked)
+        self.feasible_at = float(feasible_at)
+        self.failed_at = float(failed_at)
+
+
 class SolverError(DesignError):
     """The SDP solver failed, or is not installed."""
 

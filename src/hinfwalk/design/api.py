@@ -457,5 +457,40 @@ def random_model(
     )
 
 
+def random_plant(seed: int = 0, n: int | None = None, m: int | None = None,
+                 s: int | None = None) -> ConstrainedLinearModel:
+    """A random stabilizable plant of any shape (states ``n`` 2..10, inputs ``m`` 1..5,
+    static inputs ``s`` 1..5 drawn from ``seed`` where not given).
+
+    ``A_r`` has normal entries shifted so that one to two eigenvalues are unstable,
+    ``B`` and ``A_rho`` normal entries, ``C = I``; uncertainty blocks of the paper's
+    shapes (M ~ 1e-3, N ~ 0.5). Drawn again (same stream) until ``(A_r, B)`` is
+    stabilizable.
+    """
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 11)) if n is None else int(n)
+    m = int(rng.integers(1, 6)) if m is None else int(m)
+    s = int(rng.integers(1, 6)) if s is None else int(s)
+    for _ in range(100):
+        A = rng.normal(size=(n, n)) / math.sqrt(n)
+        ev = np.sort(np.linalg.eigvals(A).real)
+        A = A - (ev[-min(2, n)] - 0.5) * np.eye(n)  # the top one or two eigenvalues unstable
+        B = rng.normal(size=(n, m))
+        try:
+            check_stabilizable(A, B)
+        except Exception:  # noqa: BLE001 - draw again
+            continue
+        break
+    unc = Uncertainty(
+        M1=1e-3 * rng.normal(size=(n, 3)), N1=0.5 * rng.normal(size=(3, n)),
+        M2=1e-3 * rng.normal(size=(n, 2)), N2=0.5 * rng.normal(size=(2, m)),
+        M3=1e-3 * rng.normal(size=(n, 3)), N3=0.5 * rng.normal(size=(3, s)),
+    )
+    return ConstrainedLinearModel(
+        name=f"random-plant-{seed}", A_r=A, B=B, A_rho=rng.normal(size=(n, s)), C=np.eye(n),
+        uncertainty=unc, parameters={"random_seed": seed},
+    )
+
+
 def _stderr(msg: str) -> None:  # used by the CLI
     print(msg, file=sys.stderr)

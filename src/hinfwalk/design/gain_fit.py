@@ -20,12 +20,14 @@ import numpy as np
 
 from hinfwalk.design.spec import DEFAULT_GAIN_FILL
 from hinfwalk.design.types import Controller
-from hinfwalk.errors import DesignError
+from hinfwalk.errors import BoundInfeasibleError, DesignError
 
-__all__ = ["MAX_FIT_SOLVES", "meet_gain_bound"]
+__all__ = ["MAX_FIT_SOLVES", "MAX_RELAX", "bound_infeasibility", "meet_gain_bound"]
 
 #: Most solves the outer bisection adds to the first one.
 MAX_FIT_SOLVES = 10
+#: The bisection on a bound that fails looks up to this factor above the asked value.
+MAX_RELAX = 1024.0
 # the largest factor the LMI's bound is moved by in one step of the bracketing
 _MAX_STEP = 8.0
 # the first guess of d log ||K|| / d log k' (the gain grows slower than the LMI's bound)
@@ -121,3 +123,40 @@ def meet_gain_bound(solve: Callable[[float], Controller], k: float, *,
                                messages=[*best.solver.messages, msg])
     options = {**best.options, "max_gain": float(k), "max_gain_lmi": float(kbest)}
     return dataclasses.replace(best, certificate=cert, solver=info, options=options)
+
+
+def bound_infeasibility(solve: Callable[[float], Controller], k: float, exc: DesignError, *,
+                        what: str, steps: int = 3) -> BoundInfeasibleError | None:
+    """Where the design fails at ``max_gain = k``: the bisection on the bound that shows
+    where it becomes feasible, as a :class:`~hinfwalk.errors.BoundInfeasibleError`.
+
+    The bound is relaxed by factors of 4 up to :data:`MAX_RELAX` until ``solve``
+    succeeds, then bisected (geometric) ``steps`` times between the last failure and the
+    first success. ``None`` when no relaxed bound succeeds (the failure is not the bound's).
+    """
+    lo, hi, ok = k, None, None
+    f = 4.0
+    while f <= MAX_RELAX:
+        try:
+            ok = solve(k * f)
+            hi = k * f
+            break
+        except DesignError:
+            lo = k * f
+            f *= 4.0
+    if hi is None or ok is None:
+        return None
+    for _ in range(steps):
+        mid = math.sqrt(lo * hi)
+        try:
+            ok = solve(mid)
+            hi = mid
+        except DesignError:
+            lo = mid
+    g = float(np.linalg.norm(ok.K, 2))
+    return BoundInfeasibleError(
+        f"{what}: no design meets max_gain = {k:.6g} ({type(exc).__name__}: "
+        f"{str(exc)[:160]}). A bisection on the bound: it fails at {lo:.6g} and succeeds at "
+        f"{hi:.6g} (||K||_2 = {g:.6g}, gamma = {ok.gamma:.6g}, certified), so the bound must be "
+        f"loosened by a factor between {lo / k:.3g} and {hi / k:.3g}: give max_gain >= {hi:.6g}",
+        bound="max_gain", asked=k, feasible_at=hi, failed_at=lo)

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from hinfwalk.design.gain_fit import meet_gain_bound
+from hinfwalk.design.gain_fit import bound_infeasibility, meet_gain_bound
 from hinfwalk.design.sampled.certificate import law_certificate, robust_law_samples
 from hinfwalk.design.sampled.plant import (
     AugmentedPlant,
@@ -22,7 +22,7 @@ from hinfwalk.design.sampled.plant import (
 from hinfwalk.design.sampled.solve import solve_sampled
 from hinfwalk.design.spec import DesignSpec
 from hinfwalk.design.types import Controller, SolverInfo
-from hinfwalk.errors import CertificateError, InputError
+from hinfwalk.errors import CertificateError, InfeasibleError, InputError, SolverError
 
 __all__ = [
     "DEFAULT_INTEGRAL_DECAY",
@@ -60,9 +60,18 @@ def design_sampled(model, method: str, spec: DesignSpec | None = None,
     k = spec.bounds.max_gain
     if k is None:
         return _design_sampled_once(model, method, spec)
-    return meet_gain_bound(
-        lambda kk: _design_sampled_once(model, method, spec.replace(max_gain=kk)), k,
-        fill=spec.bounds.gain_fill)
+
+    def at(kk: float) -> Controller:
+        return _design_sampled_once(model, method, spec.replace(max_gain=kk))
+
+    try:
+        return meet_gain_bound(at, k, fill=spec.bounds.gain_fill)
+    except (InfeasibleError, SolverError) as exc:  # not "unbounded": no bound causes that
+        why = bound_infeasibility(at, k, exc, what=f"sampled {method} design at "
+                                                    f"{spec.sampling.rate:g} Hz")
+        if why is None:
+            raise
+        raise why from exc
 
 
 def _design_sampled_once(model, method: str, spec: DesignSpec) -> Controller:
