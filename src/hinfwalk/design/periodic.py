@@ -1,0 +1,474 @@
+"""Periodic gains along a gait: periodic DLQR and periodic H-infinity, with their certificates.
+
+The plant is the gait's sampled linearization (:mod:`hinfwalk.gait.linear`) with one
+sample of delay: per knot ``k`` the controller's state ``xi_k = [r_k; u_k]`` (the active
+states in that knot's coordinates and the torque deviation held over the period),
+
+    xi_{k+1} = F_k xi_k + G_k w_k + E_k rho_k,     w_k = u_{k+1} = K_k xi_k,
+    z_k = [sqrt(q) r_k; sqrt(r_w) w_k],
+
+with ``F_k = [[A_r, B], [0, 0]]``, ``G_k = [0; I]``, ``E_k = [A_rho; 0]`` and the static
+states ``rho_k`` (the stance feet's position errors, i.e. unknown terrain and footholds)
+as the disturbance. The dimensions change with the contact set, so the maps are
+rectangular at a switch. The weights are those of the library's DLQR (``Q = 2000 I`` on
+``r``, nothing on the held torque, ``R = 0.5 I`` on the next torque).
+
+* **Periodic DLQR** (:func:`periodic_dlqr`): the backward Riccati recursion swept over the
+  period until ``P_0`` repeats (each sweep costs ``O(N n^3)``; the sweeps converge at the
+  square of the closed loop's Floquet radius per period).
+* **Periodic H-infinity** (:func:`periodic_hinf`): for a fixed ``gamma`` the Riccati
+  recursion of the discrete H-infinity state-feedback game (inputs ``[w; rho]``, weight
+  ``diag(R, -gamma^2 I)``, condition ``gamma^2 I - E^T P E > 0`` at every knot), made
+  periodic (:func:`_game_fast`: the period's map as one DARE, checked by one exact sweep;
+  :func:`_game`, sweeps to periodicity, is the slower route); ``gamma`` by bisection.
+* **Certificate** (:func:`periodic_certificate`): the Floquet radius (spectral radius of
+  the closed loop's monodromy over one period; also of the loop with the static states'
+  own update ``rho_{k+1} = S_r r_k + S_rho rho_k``), and the lifted H-infinity norm
+  ``rho -> z``: the exact l2 gain of the periodic loop, by bisection on the periodic
+  bounded-real lemma (:func:`lifted_gain_below_fast`: the period's Riccati map as one
+  DARE, its solution checked knot by knot; :func:`lifted_gain_below`, the plain
+  recursion from ``X_N = 0``, is the slower independent route).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hinfwalk.errors import InfeasibleError, InputError
+
+__all__ = [
+    "PeriodicPlant",
+    "periodic_plant",
+    "periodic_dlqr",
+    "periodic_hinf",
+    "periodic_certificate",
+    "closed_loop_maps",
+    "monodromy",
+    "lifted_gain_below",
+    "lifted_gain_below_fast",
+    "lifted_system",
+    "Q_WEIGHT",
+    "R_WEIGHT",
+    "Q_STATIC",
+]
+
+Q_WEIGHT = 2000.0
+R_WEIGHT = 0.5
+#: weight of the static states (stance feet's position errors [m]) with static="feedback"
+Q_STATIC = 1e4
+
+
+@dataclass
+class PeriodicPlant:
+    """Per-knot maps of the sampled loop with delay (module text); lists of length ``N``."""
+
+    F: list
+    G: list
+    E: list
+    C: list  #: z_k = C_k xi_k + D_k w_k
+    D: list
+    S: list  #: rho_{k+1} = S_k [xi_k; rho_k] (the static states' own update)
+    nu: int
+    rate: float
+
+    @property
+    def knots(self) -> int:
+        return len(self.F)
+
+    def dim(self, k: int) -> int:
+        """Dimension of ``xi_k``."""
+        return self.F[k % self.knots].shape[1]
+
+
+def periodic_plant(lin, *, q: float = Q_WEIGHT, r: float = R_WEIGHT,
+                   static: str = "exogenous", q_static: float = Q_STATIC) -> PeriodicPlant:
+    """The periodic plant of a :class:`~hinfwalk.gait.linear.GaitLinearization`.
+
+    ``static="exogenous"``: the controller's state is ``xi = [r; u]`` and ``rho`` is the
+    disturbance (the paper's split). ``static="feedback"``: ``xi = [r; u; rho]`` with the
+    static states' own update ``rho_{k+1} = S_r r_k + S_rho rho_k`` in the plant (a
+    landing foot's error comes from the swing foot's), ``rho`` measured and weighted by
+    ``q_static`` in ``z``, and the disturbance the terrain: an offset of each landing
+    foot's contact point, entering the new contacts' rows of ``rho`` at touchdown.
+    """
+    if static not in ("exogenous", "feedback"):
+        raise InputError(f"static must be 'exogenous' or 'feedback'; got {static!r}")
+    F, G, E, C, D, S = [], [], [], [], [], []
+    N = lin.knots
+    for k in range(N):
+        Fk, Gk, Ek = lin.augmented(k)
+        n0 = lin.A_r[k].shape[1]
+        nu = Gk.shape[1]
+        Ck = np.zeros((n0 + nu, n0 + nu))
+        Ck[:n0, :n0] = np.sqrt(q) * np.eye(n0)
+        Dk = np.zeros((n0 + nu, nu))
+        Dk[n0:] = np.sqrt(r) * np.eye(nu)
+        Sk = np.hstack([lin.S_r[k], np.zeros((lin.S_r[k].shape[0], nu)), lin.S_rho[k]])
+        if static == "feedback":
+            m0, m1 = Ek.shape[1], Sk.shape[0]
+            Fk = np.vstack([np.hstack([Fk, Ek]), Sk])
+            Gk = np.vstack([Gk, np.zeros((m1, nu))])
+            c0, c1 = lin.contact[k], lin.contact[(k + 1) % N]
+            new = np.repeat((c1 & ~c0)[c1], 3)  # rows of rho_{k+1} of the landing feet
+            Ek = np.vstack([np.zeros((Fk.shape[0] - m1, int(new.sum()))),
+                            np.eye(m1)[:, new]])
+            Ck = np.block([[Ck, np.zeros((n0 + nu, m0))],
+                           [np.zeros((m0, n0 + nu)), np.sqrt(q_static) * np.eye(m0)]])
+            Dk = np.vstack([Dk, np.zeros((m0, nu))])
+            Sk = None
+        F.append(Fk)
+        G.append(Gk)
+        E.append(Ek)
+        C.append(Ck)
+        D.append(Dk)
+        S.append(Sk)
+    return PeriodicPlant(F, G, E, C, D, S, nu, lin.rate)
+
+
+def _sweeps(plant, P_end, step, tol, max_sweeps, what):
+    """Backward sweeps of a Riccati ``step(k, P_{k+1}) -> (P_k, K_k)`` until ``P_0`` repeats."""
+    N = plant.knots
+    P_next = P_end
+    K = [None] * N
+    P = [None] * N
+    for sweep in range(1, max_sweeps + 1):
+        for k in range(N - 1, -1, -1):
+            P[k], K[k] = step(k, P_next)
+            P_next = P[k]
+        change = np.abs(P[0] - P_end).max() / max(1e-300, np.abs(P[0]).max())
+        if not np.all(np.isfinite(P[0])):
+            raise InfeasibleError(f"the {what} recursion diverged (sweep {sweep})")
+        if change < tol:
+            return P, K, sweep
+        P_end = P[0]
+    raise InfeasibleError(
+        f"the {what} recursion did not become periodic in {max_sweeps} sweeps (last relative "
+        f"change of P_0 {change:.2g}): the loop is not stabilizable along this gait"
+    )
+
+
+def periodic_dlqr(plant: PeriodicPlant, *, tol: float = 1e-10, max_sweeps: int = 400):
+    """Periodic DLQR: gains ``K_k`` (``w_k = K_k xi_k``), cost matrices ``P_k``, sweeps."""
+    QR = [(C.T @ C, D.T @ D, C.T @ D) for C, D in zip(plant.C, plant.D, strict=True)]
+
+    def step(k, Pn):
+        F, G = plant.F[k], plant.G[k]
+        Q, R, Sx = QR[k]
+        H = R + G.T @ Pn @ G
+        L = G.T @ Pn @ F + Sx.T
+        K = -np.linalg.solve(H, L)
+        P = Q + F.T @ Pn @ F + L.T @ K
+        return 0.5 * (P + P.T), K
+
+    n0 = plant.dim(0)
+    return _sweeps(plant, np.zeros((n0, n0)), step, tol, max_sweeps, "periodic DLQR")
+
+
+def _game(plant: PeriodicPlant, gamma: float, P_end, tol, max_sweeps):
+    """Periodic H-infinity game Riccati at ``gamma``: ``(P, K, sweeps)`` or InfeasibleError."""
+    g2 = gamma * gamma
+    nu = plant.nu
+
+    def step(k, Pn):
+        F, G, E, C, D = plant.F[k], plant.G[k], plant.E[k], plant.C[k], plant.D[k]
+        W = E.T @ Pn @ E
+        mr = W.shape[0]
+        if mr and np.linalg.eigvalsh(g2 * np.eye(mr) - W).min() <= 0:
+            raise InfeasibleError(f"gamma = {gamma:.6g}: gamma^2 I - E^T P E is not positive")
+        Bt = np.hstack([G, E])
+        Rt = np.zeros((nu + mr, nu + mr))
+        Rt[:nu, :nu] = D.T @ D
+        Rt[nu:, nu:] = -g2 * np.eye(mr)
+        St = np.hstack([C.T @ D, np.zeros((C.shape[1], mr))])
+        H = Rt + Bt.T @ Pn @ Bt
+        L = Bt.T @ Pn @ F + St.T
+        KK = -np.linalg.solve(H, L)
+        P = C.T @ C + F.T @ Pn @ F + L.T @ KK
+        P = 0.5 * (P + P.T)
+        if not np.all(np.isfinite(P)) or np.abs(P).max() > 1e14:
+            raise InfeasibleError(f"gamma = {gamma:.6g}: the game Riccati diverged")
+        return P, KK[:nu]
+
+    return _sweeps(plant, P_end, step, tol, max_sweeps, "H-infinity game")
+
+
+def _game_fast(plant: PeriodicPlant, gamma: float, P_end=None, tol=None, max_sweeps=None):
+    """:func:`_game` through the Riccati map of the whole period (one DARE), then checked.
+
+    With no cross term (``C_k^T D_k = 0``) each knot's game recursion is
+    ``P_k = C^T C + F^T P (I - G_k P)^-1 F`` with ``G_k = E E^T / gamma^2 - G R^-1 G^T``;
+    the maps compose over the period (:func:`_compose`) and the periodic solution at knot
+    0 is the stabilizing solution of one DARE (scipy, with the indefinite weight of the
+    factors of ``G``). One sweep of the exact recursion from it must return to it with
+    every knot's conditions met, and the loop under the saddle point must be stable.
+    """
+    import scipy.linalg as sla
+
+    g2 = gamma * gamma
+    trip = None
+    for k in range(plant.knots - 1, -1, -1):
+        F, G, E, C, D = plant.F[k], plant.G[k], plant.E[k], plant.C[k], plant.D[k]
+        if np.abs(C.T @ D).max() > 0:
+            return _game(plant, gamma, np.zeros((plant.dim(0),) * 2), 1e-9, 400)
+        Gk = E @ E.T / g2 - G @ np.linalg.solve(D.T @ D, G.T)
+        t = (F, Gk, C.T @ C)
+        trip = t if trip is None else _compose(t, trip)
+    A, Gp, H = trip
+    lam, V = np.linalg.eigh(0.5 * (Gp + Gp.T))
+    keep = np.abs(lam) > 1e-13 * max(1.0, np.abs(lam).max())
+    Bf = V[:, keep] * np.sqrt(np.abs(lam[keep]))
+    Rf = np.diag(-np.sign(lam[keep]))  # G = -B R^-1 B^T
+    try:
+        with np.errstate(all="ignore"):
+            X0 = sla.solve_discrete_are(A, Bf, H, Rf)
+    except (np.linalg.LinAlgError, ValueError):
+        raise InfeasibleError(f"gamma = {gamma:.6g}: no stabilizing periodic solution") from None
+    if not np.all(np.isfinite(X0)) or np.linalg.eigvalsh(0.5 * (X0 + X0.T)).min() < -1e-9 * max(
+            1.0, np.abs(X0).max()):
+        raise InfeasibleError(f"gamma = {gamma:.6g}: the periodic solution is not >= 0")
+    P, K, _ = _game(plant, gamma, 0.5 * (X0 + X0.T), np.inf, 1)  # one checked sweep
+    if np.abs(P[0] - X0).max() > 1e-6 * max(1e-300, np.abs(X0).max()):
+        raise InfeasibleError(f"gamma = {gamma:.6g}: the sweep does not return to the solution")
+    if np.abs(np.linalg.eigvals(monodromy(closed_loop_maps(plant, K)))).max() >= 1.0:
+        raise InfeasibleError(f"gamma = {gamma:.6g}: the game's gains do not stabilize")
+    return P, K, 1
+
+
+def periodic_hinf(plant: PeriodicPlant, *, rtol: float = 1e-3, gamma_max: float | None = None,
+                  progress=None):
+    """Periodic H-infinity state feedback: the least ``gamma`` (to ``rtol``) and its gains.
+
+    Returns ``(gamma, K, P, info)``.
+    """
+    if gamma_max is None:
+        _, Kl, _ = periodic_dlqr(plant)
+        gamma_max = 1.5 * periodic_certificate(plant, Kl, rtol=0.1)["lifted_hinf_norm"]
+    hi, lo = float(gamma_max), 0.0
+    try:
+        best = (hi, *_game_fast(plant, hi))
+    except InfeasibleError:
+        raise InfeasibleError(f"the periodic H-infinity game is infeasible at gamma = {hi:.4g}")\
+            from None
+    tries = 1
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi) if lo > 0 else 0.5 * hi
+        tries += 1
+        try:
+            res = _game_fast(plant, mid)
+            hi, best = mid, (mid, *res)
+        except InfeasibleError:
+            lo = mid
+        if progress:
+            progress(f"periodic hinf: gamma in [{lo:.5g}, {hi:.5g}]")
+    gamma, P, K, sweeps = best
+    return gamma, K, P, {"bisection_steps": tries, "sweeps": sweeps, "gamma_lower": lo}
+
+
+# ---------------------------------------------------------------------------------------
+# the certificate
+
+
+def closed_loop_maps(plant: PeriodicPlant, K: list) -> list:
+    """``Phi_k = F_k + G_k K_k``."""
+    return [F + G @ Kk for F, G, Kk in zip(plant.F, plant.G, K, strict=True)]
+
+
+def monodromy(maps: list) -> np.ndarray:
+    """``Phi_{N-1} ... Phi_0``."""
+    M = np.eye(maps[0].shape[1])
+    for P in maps:
+        M = P @ M
+    return M
+
+
+def lifted_gain_below(plant: PeriodicPlant, K: list, gamma: float, *,
+                      max_sweeps: int = 2000, tol: float = 1e-10, start=None):
+    """Whether the l2 gain ``rho -> z`` of the periodic loop is below ``gamma``.
+
+    The worst-case cost over ``j`` periods from ``X_N = 0`` (bounded-real recursion) is
+    finite and increasing in ``j``; it converges iff ``gamma`` exceeds the gain of the
+    (stable) loop, and fails (``gamma^2 I - E^T X E`` not positive) otherwise. ``start``
+    (a fixed point at a larger ``gamma``, below this one's) warm-starts the recursion.
+    Returns the fixed point ``X_0``, or ``None`` when ``gamma`` is not above the gain.
+    """
+    Phi = closed_loop_maps(plant, K)
+    Cc = [C + D @ Kk for C, D, Kk in zip(plant.C, plant.D, K, strict=True)]
+    g2 = gamma * gamma
+    X = np.zeros((plant.dim(0),) * 2) if start is None else start
+    for _ in range(max_sweeps):
+        X0 = X
+        for k in range(plant.knots - 1, -1, -1):
+            E = plant.E[k]
+            W = g2 * np.eye(E.shape[1]) - E.T @ X @ E
+            if E.shape[1]:
+                try:
+                    cW = np.linalg.cholesky(W)
+                except np.linalg.LinAlgError:
+                    return None
+                L = np.linalg.solve(cW, E.T @ X @ Phi[k])
+                X = Phi[k].T @ X @ Phi[k] + Cc[k].T @ Cc[k] + L.T @ L
+            else:
+                X = Phi[k].T @ X @ Phi[k] + Cc[k].T @ Cc[k]
+            X = 0.5 * (X + X.T)
+            if not np.all(np.isfinite(X)) or np.abs(X).max() > 1e16:
+                return None
+        if np.abs(X - X0).max() <= tol * max(1e-300, np.abs(X).max()):
+            return X
+    return None
+
+
+def _compose(a, b):
+    """The Riccati maps' composition ``a(b(X))`` for ``m(X) = H + A^T X (I - G X)^-1 A``."""
+    A1, G1, H1 = a
+    A2, G2, H2 = b
+    W = np.linalg.solve(np.eye(H2.shape[0]) - G1 @ H2, np.hstack([A1, G1]))
+    WA, WG = W[:, : A1.shape[1]], W[:, A1.shape[1]:]
+    H = H1 + A1.T @ H2 @ WA
+    return A2 @ WA, G2 + A2 @ WG @ A2.T, 0.5 * (H + H.T)
+
+
+def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float):
+    """:func:`lifted_gain_below` through the Riccati map of the whole period.
+
+    The bounded-real recursion of each knot is ``X_k = H_k + Phi_k^T X_{k+1} (I - G_k
+    X_{k+1})^-1 Phi_k`` with ``G_k = E_k E_k^T / gamma^2``; the maps compose into one of
+    the same form over the period (:func:`_compose`), whose stabilizing fixed point is a
+    DARE (scipy, with ``R = -I``). The candidate is then checked knot by knot: one sweep
+    from it must return to it with ``gamma^2 I - E^T X E > 0`` everywhere, and the loop
+    under the worst disturbance ``rho_k = L_k xi_k`` must be stable (a stabilizing
+    solution: the periodic bounded-real lemma). Returns ``X_0`` or ``None``.
+    """
+    import scipy.linalg as sla
+
+    Phi = closed_loop_maps(plant, K)
+    Cc = [C + D @ Kk for C, D, Kk in zip(plant.C, plant.D, K, strict=True)]
+    g2 = gamma * gamma
+    trip = None
+    for k in range(plant.knots - 1, -1, -1):
+        E = plant.E[k]
+        t = (Phi[k], E @ E.T / g2, Cc[k].T @ Cc[k])
+        trip = t if trip is None else _compose(t, trip)
+    A, G, H = trip
+    lam, V = np.linalg.eigh(0.5 * (G + G.T))
+    keep = lam > 1e-14 * max(1.0, lam.max(initial=0.0))
+    Bg = V[:, keep] * np.sqrt(lam[keep])
+    try:
+        with np.errstate(all="ignore"):
+            X0 = sla.solve_discrete_are(A, Bg, H, -np.eye(Bg.shape[1])) if keep.any() else \
+                sla.solve_discrete_lyapunov(A.T, H)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    if not np.all(np.isfinite(X0)):
+        return None
+    X0 = 0.5 * (X0 + X0.T)
+    X = X0
+    worst = []
+    for k in range(plant.knots - 1, -1, -1):
+        E = plant.E[k]
+        if E.shape[1]:
+            W = g2 * np.eye(E.shape[1]) - E.T @ X @ E
+            try:
+                cW = np.linalg.cholesky(W)
+            except np.linalg.LinAlgError:
+                return None
+            Lk = np.linalg.solve(cW.T, np.linalg.solve(cW, E.T @ X @ Phi[k]))
+            worst.append(Phi[k] + E @ Lk)
+            Ls = np.linalg.solve(cW, E.T @ X @ Phi[k])
+            X = Phi[k].T @ X @ Phi[k] + Cc[k].T @ Cc[k] + Ls.T @ Ls
+        else:
+            worst.append(Phi[k])
+            X = Phi[k].T @ X @ Phi[k] + Cc[k].T @ Cc[k]
+        X = 0.5 * (X + X.T)
+    if np.abs(X - X0).max() > 1e-6 * max(1e-300, np.abs(X0).max()):
+        return None
+    if np.abs(np.linalg.eigvals(monodromy(worst[::-1]))).max() >= 1.0:
+        return None
+    return X0
+
+
+def periodic_certificate(plant: PeriodicPlant, K: list, *, rtol: float = 1e-3,
+                         gamma_hint: float | None = None) -> dict:
+    """Floquet radius (active loop and with the static states) and the lifted H-inf norm.
+
+    The norm is bracketed from ``gamma_hint`` (e.g. the design's gamma; else from 1) by
+    factors of 1.1 up or down, then bisected to ``rtol``.
+    """
+    t0 = time.perf_counter()
+    Phi = closed_loop_maps(plant, K)
+    mu = np.linalg.eigvals(monodromy(Phi))
+    radius = float(np.abs(mu).max())
+    if any(S is None for S in plant.S):  # the static states are in xi already
+        radius_full = radius
+    else:
+        full = []
+        for k in range(plant.knots):
+            top = np.hstack([Phi[k], plant.E[k]])
+            full.append(np.vstack([top, plant.S[k]]) if plant.S[k].shape[0] else top)
+        radius_full = float(np.abs(np.linalg.eigvals(monodromy(full))).max())
+    norm, lo = np.nan, np.nan
+    if radius < 1:
+        f = 1.1 if gamma_hint else 4.0
+        hi = float(gamma_hint) * (1 + rtol) if gamma_hint else 1.0
+        if lifted_gain_below_fast(plant, K, hi) is None:
+            lo = hi
+            while lifted_gain_below_fast(plant, K, hi := hi * f) is None and hi < 1e12:
+                lo = hi
+        else:
+            lo = hi / f
+            while lo > 1e-12 and lifted_gain_below_fast(plant, K, lo) is not None:
+                hi, lo = lo, lo / f
+        while hi - lo > rtol * hi:
+            mid = 0.5 * (lo + hi)
+            if lifted_gain_below_fast(plant, K, mid) is not None:
+                hi = mid
+            else:
+                lo = mid
+        norm = hi
+    return {
+        "floquet_radius": radius,
+        "floquet_radius_with_static_states": radius_full,
+        "floquet_multipliers_abs_top": sorted(np.abs(mu).tolist(), reverse=True)[:6],
+        "lifted_hinf_norm": float(norm),
+        "lifted_hinf_norm_lower": float(lo) if radius < 1 else float("nan"),
+        "lifted_hinf_norm_rtol": rtol,
+        "stable": bool(radius < 1),
+        "certificate_time_s": time.perf_counter() - t0,
+    }
+
+
+def lifted_system(plant: PeriodicPlant, K: list):
+    """The loop lifted over one period: ``xi_N = A xi_0 + B rho``, ``Z = C xi_0 + D rho``.
+
+    ``rho`` stacks ``rho_0 .. rho_{N-1}``, ``Z`` stacks ``z_0 .. z_{N-1}`` (dense; for checks
+    on coarse gaits).
+    """
+    Phi = closed_loop_maps(plant, K)
+    Cc = [C + D @ Kk for C, D, Kk in zip(plant.C, plant.D, K, strict=True)]
+    N = plant.knots
+    m = [E.shape[1] for E in plant.E]
+    p = [C.shape[0] for C in Cc]
+    mo, po = np.concatenate([[0], np.cumsum(m)]), np.concatenate([[0], np.cumsum(p)])
+    n0 = plant.dim(0)
+    Cl = np.zeros((po[-1], n0))
+    Dl = np.zeros((po[-1], mo[-1]))
+    X = np.eye(n0)  # xi_k from xi_0
+    Y = np.zeros((n0, mo[-1]))  # xi_k from rho
+    for k in range(N):
+        Cl[po[k]:po[k + 1]] = Cc[k] @ X
+        Dl[po[k]:po[k + 1]] = Cc[k] @ Y
+        Y = Phi[k] @ Y
+        Y[:, mo[k]:mo[k + 1]] += plant.E[k]
+        X = Phi[k] @ X
+    return X, Y, Cl, Dl
+
+
+def check_method(method: str) -> None:
+    """Raise :class:`InputError` for a method the periodic design does not offer."""
+    if method not in ("clqr", "hinf"):
+        raise InputError(
+            f"--gait supports --method clqr or hinf (got {method!r}); the robust periodic "
+            "design (per-knot uncertainty) is not available"
+        )
