@@ -1,0 +1,113 @@
+"""hinfwalk.experiments.lanes: the report's independent stages in worker processes.
+
+A stage handed to a pool of two runs in another process and comes back with the value,
+its own compute time and its progress lines; without a pool (``jobs = 1``) it runs in
+this process, only when collected, its lines said as they come. The values are the
+same either way (the report's numbers do not depend on ``--jobs``; tests/test_reproduce.py
+recomputes the realization study of a default run in this process)."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+import pytest
+
+from hinfwalk.experiments.lanes import Lanes, collect, default_jobs
+
+
+def _stage(seed: int, progress=None) -> dict:
+    if progress is not None:
+        progress(f"stage {seed}: half way")
+        progress(f"stage {seed}: done")
+    time.sleep(0.05)
+    return {"pid": os.getpid(), "draw": np.random.default_rng(seed).normal(size=3).tolist()}
+
+
+def _fails(progress=None) -> None:
+    raise ValueError("this stage fails")
+
+
+def test_a_stage_in_a_worker_comes_back_with_its_lines_and_time():
+    said: list[str] = []
+    with Lanes(2) as lanes:
+        assert lanes.parallel
+        task = lanes.submit("a", _stage, 7, progress=True)
+        bad = lanes.submit("b", _fails, progress=True)
+        value, seconds = collect(task, said.append)
+        with pytest.raises(ValueError, match="this stage fails"):
+            collect(bad, said.append)
+    assert value["pid"] != os.getpid()  # another process
+    assert value["draw"] == np.random.default_rng(7).normal(size=3).tolist()
+    assert seconds >= 0.05 and said == ["stage 7: half way", "stage 7: done"]
+    assert lanes.submitted == ["a", "b"]
+
+
+def test_without_a_pool_the_stage_runs_here_when_collected():
+    said: list[str] = []
+    with Lanes(1) as lanes:
+        assert not lanes.parallel
+        task = lanes.submit("a", _stage, 7, progress=True)
+        assert said == []  # not run yet: it runs where the serial run would run it
+        value, seconds = collect(task, said.append)
+    assert value["pid"] == os.getpid()
+    assert value["draw"] == np.random.default_rng(7).normal(size=3).tolist()
+    assert seconds >= 0.05 and said == ["stage 7: half way", "stage 7: done"]
+    assert 1 <= default_jobs() <= 4
+
+
+_TERM = """
+import signal, sys, time
+from hinfwalk.experiments.lanes import Lanes, collect
+
+def handler(signum, frame):  # as hinfwalk reproduce: SIGTERM -> SystemExit (clean-up)
+    raise SystemExit(128 + signum)
+
+signal.signal(signal.SIGTERM, handler)
+
+def slow(progress=None):
+    time.sleep(120)
+
+with Lanes(2) as lanes:
+    tasks = [lanes.submit(f"slow {i}", slow) for i in range(4)]  # two running, two queued
+    time.sleep(1.0)
+    print(" ".join(str(p) for p in lanes._pool._processes), flush=True)
+    collect(tasks[0])
+"""
+
+
+def _running(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] not in ("Z", "X")
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc")
+def test_sigterm_ends_the_run_and_its_workers():
+    """SIGTERM to a run's process group (its workers too, as ``kill`` of a job or a
+    terminal's hang-up) with stages running and queued ends the run at once and its
+    workers with it. A worker forked with the run's SIGTERM -> SystemExit handler would
+    catch it as the stage's exception and take the next queued stage, and the run
+    would wait for it at exit: checked by hand with the workers' initializer left out
+    and ``terminate`` for ``kill``, the run outlived the 20 s wait."""
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", _TERM], stdout=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        workers = [int(p) for p in proc.stdout.readline().split()]
+        assert workers and all(_running(p) for p in workers)
+        os.killpg(proc.pid, signal.SIGTERM)
+        assert proc.wait(timeout=20) != 0
+        deadline = time.monotonic() + 10
+        while any(_running(p) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(_running(p) for p in workers)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
