@@ -43,9 +43,9 @@ def test_the_option_names_are_the_field_names_and_design_takes_them():
 
 def test_design_rejects_a_name_that_is_no_option_and_lists_the_known_ones():
     m = random_model(0)
-    with pytest.raises(InputError, match="known: ellipsoid_points, eta_min, margin"):
+    with pytest.raises(InputError, match="known: ellipsoid_points, eta_min, gain_fill, margin"):
         design(m, "hinf", rate=None, bogus=1)
-    with pytest.raises(InputError, match="for the sampled design; known: margin, max_cond"):
+    with pytest.raises(InputError, match="for the sampled design; known: gain_fill, margin, max_cond"):
         design(m, "hinf", discrete=True, max_pole=10.0)
     # negative control: a known option passes the check
     assert design(m, "hinf", rate=None, max_pole=1e4).certificate.valid
@@ -58,6 +58,7 @@ def test_design_rejects_a_name_that_is_no_option_and_lists_the_known_ones():
     (Bounds, {"max_cond": 0.5}, "max_cond must be >= 1"),
     (Bounds, {"max_gain": float("nan")}, "max_gain must be a positive"),
     (Bounds, {"eta_min": -1e-3}, "eta_min must be a non-negative"),
+    (Bounds, {"gain_fill": 1.5}, "gain_fill must lie in"),
     (Sampling, {"rate": -5.0}, "rate must be a positive"),
     (SolveOptions, {"margin": "x"}, "margin must be a number"),
     (CertificateOptions, {"robust_samples": 2.5}, "robust_samples must be an integer"),
