@@ -93,7 +93,6 @@ def test_bound_bisection_on_a_closed_form():
     assert bound_infeasibility(never, 5.0, InfeasibleError("no"), what="toy") is None
 
 
-@pytest.mark.skipif(PLANTS < 1, reason="about 40 s: set HINFWALK_SAMPLED_PLANTS >= 1")
 def test_sampled_gain_bound_that_cannot_be_met_is_a_typed_error():
     # a 4-state plant whose sampled hinf design has no law with ||K||_2 <= 5 under (B1');
     # the former answer was a bare SolverError ("every solver failed")
