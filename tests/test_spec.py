@@ -43,9 +43,11 @@ def test_the_option_names_are_the_field_names_and_design_takes_them():
 
 def test_design_rejects_a_name_that_is_no_option_and_lists_the_known_ones():
     m = random_model(0)
-    with pytest.raises(InputError, match="known: ellipsoid_points, eta_min, gain_fill, margin"):
+    with pytest.raises(InputError,
+                       match="known: ellipsoid_points, eta_min, gain_fill, margin"):
         design(m, "hinf", rate=None, bogus=1)
-    with pytest.raises(InputError, match="for the sampled design; known: gain_fill, margin, max_cond"):
+    with pytest.raises(InputError,
+                       match="for the sampled design; known: gain_fill, margin, max_cond"):
         design(m, "hinf", discrete=True, max_pole=10.0)
     # negative control: a known option passes the check
     assert design(m, "hinf", rate=None, max_pole=1e4).certificate.valid
