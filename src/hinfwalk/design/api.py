@@ -117,8 +117,11 @@ def design(
         Solver tolerance (gap and feasibility).
     max_gain
         ``||K||_2 <= max_gain`` (hinf / robust). ``"auto"`` (default): none for the
-        continuous designs, :data:`DEFAULT_DISCRETE_MAX_GAIN` for the sampled ones;
-        ``None``: none.
+        continuous designs, :data:`DEFAULT_DISCRETE_MAX_GAIN` for the sampled ones (a
+        conditioning guard, not filled); ``None``: none. A number is met: where it binds,
+        ``||K||_2 >= gain_fill max_gain`` (option ``gain_fill``, default 0.9; ``None``
+        keeps the LMI's bound alone), by an outer bisection on the LMI's bound
+        (docs/design.md, "Gain bounds that are met").
     max_torque
         ``|(K r)_i| <= max_torque_i`` over the ellipsoid ``r^T P^-1 r <= 1``; one value or
         one per joint (hinf / robust).
@@ -186,6 +189,8 @@ def design(
             raise InputError(f"max_gain must be a number, None or 'auto'; got {max_gain!r}")
         max_gain = DEFAULT_DISCRETE_MAX_GAIN if (discrete or (method is None and discrete is None)
                                                  ) and method != "clqr" else None
+        if max_gain is not None:  # a conditioning default, not a target to fill
+            options = {"gain_fill": None, **options}
     if method is None:
         method = "robust"
         if discrete is None:
@@ -449,6 +454,41 @@ def random_model(
     return ConstrainedLinearModel(
         name=f"random-{seed}", A_r=A_r, B=B, A_rho=A_rho, C=np.eye(n), uncertainty=unc,
         parameters={"random_seed": seed},
+    )
+
+
+def random_plant(seed: int = 0, n: int | None = None, m: int | None = None,
+                 s: int | None = None) -> ConstrainedLinearModel:
+    """A random stabilizable plant of any shape (states ``n`` 2..10, inputs ``m`` 1..5,
+    static inputs ``s`` 1..5 drawn from ``seed`` where not given).
+
+    ``A_r`` has normal entries shifted so that one to two eigenvalues are unstable,
+    ``B`` and ``A_rho`` normal entries, ``C = I``; uncertainty blocks of the paper's
+    shapes (M ~ 1e-3, N ~ 0.5). Drawn again (same stream) until ``(A_r, B)`` is
+    stabilizable.
+    """
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 11)) if n is None else int(n)
+    m = int(rng.integers(1, 6)) if m is None else int(m)
+    s = int(rng.integers(1, 6)) if s is None else int(s)
+    for _ in range(100):
+        A = rng.normal(size=(n, n)) / math.sqrt(n)
+        ev = np.sort(np.linalg.eigvals(A).real)
+        A = A - (ev[-min(2, n)] - 0.5) * np.eye(n)  # the top one or two eigenvalues unstable
+        B = rng.normal(size=(n, m))
+        try:
+            check_stabilizable(A, B)
+        except Exception:  # noqa: BLE001 - draw again
+            continue
+        break
+    unc = Uncertainty(
+        M1=1e-3 * rng.normal(size=(n, 3)), N1=0.5 * rng.normal(size=(3, n)),
+        M2=1e-3 * rng.normal(size=(n, 2)), N2=0.5 * rng.normal(size=(2, m)),
+        M3=1e-3 * rng.normal(size=(n, 3)), N3=0.5 * rng.normal(size=(3, s)),
+    )
+    return ConstrainedLinearModel(
+        name=f"random-plant-{seed}", A_r=A, B=B, A_rho=rng.normal(size=(n, s)), C=np.eye(n),
+        uncertainty=unc, parameters={"random_seed": seed},
     )
 
 
