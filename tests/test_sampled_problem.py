@@ -152,11 +152,19 @@ def _certify_values(pl, pb_scaling, vals):
     return d.discrete_certificate(pl, Kxi, gamma)[1]
 
 
-def test_flat_quadruped_hinf_native_after_balancing(monkeypatch):
+@pytest.mark.parametrize("linearization", [
+    "fd",
+    # on the analytical model (A_r within 1e-8 of the fd one) the balanced problem's native
+    # optimum sits 1.4e-6 relative from Clarabel's (CVXOPT, the referee, fails on it): the
+    # sampled problem's conditioning, not the linearization, is what decides (docs/sampled.md)
+    pytest.param("analytical", marks=pytest.mark.xfail(
+        strict=True, reason="native and Clarabel 1.4e-6 apart on this ill-conditioned problem")),
+])
+def test_flat_quadruped_hinf_native_after_balancing(monkeypatch, linearization):
     # the native solver stalls on the first coordinates (relative gap ~3e-5) and solves
     # once xi is balanced on the failed iterate's diag(P~); Clarabel on the same balanced
     # description reaches the same optimum
-    model = flat_quadruped_model()
+    model = flat_quadruped_model(linearization=linearization)
     seen = []
     orig = sampled_solve.solve_problem
 
