@@ -77,14 +77,11 @@ if AVAILABLE:
     _dsyevr = _lapack("dsyevr", 21)
 
 #: The compiled path is used by ``engine="auto"`` where ``N`` (coordinates) is at most
-#: this and ``sum d_j^2`` (cone entries) at most :data:`AUTO_MAX_ENTRIES`. Measured per
-#: iteration, compiled vs the numpy loop (2 shared cores): flat quadruped hinf
-#: (N = 47) 0.26 vs 1.8 ms, go2 robust (N = 227) 3.2 vs 8 ms (the numpy loop's figures
-#: from an earlier measurement). Large problems stay on
-#: the numpy loop, whose Schur complement may get its own large-problem path
-#: (talos-full hinf, N = 3044: 0.4 s compiled vs 4.3 s per iteration against the
-#: numpy loop of this version, measured with an earlier kernel; re-measure both
-#: before raising this).
+#: this and ``sum d_j^2`` (cone entries) at most :data:`AUTO_MAX_ENTRIES`: there the
+#: compiled iteration is several times faster per iteration than the numpy loop, while
+#: large problems are faster on the numpy loop's own large-problem path (single-precision
+#: factorizations of the Schur complement). The per-iteration timings behind the
+#: thresholds are in docs/solver.md ("The compiled iteration (numba)").
 AUTO_MAX_N = 999
 AUTO_MAX_ENTRIES = 40_000
 
