@@ -72,7 +72,9 @@ def _design_problem(model, method, monkeypatch):
         return orig(pb, *a, **k)
 
     monkeypatch.setattr(sampled_solve, "solve_problem", spy)
-    ctrl = d.design_discrete(model, method, rate=RATE, max_gain=500.0, solver="CLARABEL")
+    # gain_fill=None: one solve at the LMI's bound, so the last description is the design's
+    ctrl = d.design_discrete(model, method, rate=RATE, max_gain=500.0, solver="CLARABEL",
+                             gain_fill=None)
     monkeypatch.undo()
     return ctrl, seen[-1]
 
@@ -150,11 +152,19 @@ def _certify_values(pl, pb_scaling, vals):
     return d.discrete_certificate(pl, Kxi, gamma)[1]
 
 
-def test_flat_quadruped_hinf_native_after_balancing(monkeypatch):
+@pytest.mark.parametrize("linearization", [
+    "fd",
+    # on the analytical model (A_r within 1e-8 of the fd one) the balanced problem's native
+    # optimum sits 1.4e-6 relative from Clarabel's (CVXOPT, the referee, fails on it): the
+    # sampled problem's conditioning, not the linearization, is what decides (docs/sampled.md)
+    pytest.param("analytical", marks=pytest.mark.xfail(
+        strict=True, reason="native and Clarabel 1.4e-6 apart on this ill-conditioned problem")),
+])
+def test_flat_quadruped_hinf_native_after_balancing(monkeypatch, linearization):
     # the native solver stalls on the first coordinates (relative gap ~3e-5) and solves
     # once xi is balanced on the failed iterate's diag(P~); Clarabel on the same balanced
     # description reaches the same optimum
-    model = flat_quadruped_model()
+    model = flat_quadruped_model(linearization=linearization)
     seen = []
     orig = sampled_solve.solve_problem
 
@@ -164,7 +174,7 @@ def test_flat_quadruped_hinf_native_after_balancing(monkeypatch):
 
     monkeypatch.setattr(sampled_solve, "solve_problem", spy)
     ctrl = d.design_discrete(model, "hinf", rate=RATE, max_gain=500.0, max_cond=1e3,
-                             solver="native")
+                             solver="native", gain_fill=None)
     monkeypatch.undo()
     sc = ctrl.extra["scaling"]
     assert ctrl.solver.name == "NATIVE" and sc["balance"] is not None
