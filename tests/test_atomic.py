@@ -84,6 +84,7 @@ def fake_pipeline(monkeypatch):
     monkeypatch.setattr(lanes, "default_jobs", lambda: 1)  # no worker processes: no stage
     # the URDF robots' section runs beside run_all: replaced too (nothing drawn)
     monkeypatch.setattr(rep, "_robot_urdf", lambda results, quick, skip, say: None)
+    monkeypatch.setattr(rep, "_walking", lambda results, quick, skip, say: None)
     monkeypatch.setattr(figs, "make_figures", make_figures)
     monkeypatch.setattr(report, "to_json", lambda results, w, s: {"new": True, **results})
     monkeypatch.setattr(report, "write_markdown",

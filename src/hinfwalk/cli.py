@@ -132,6 +132,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--torque-limit", type=float, nargs="+", default=None,
                    help="motor saturation [N m] of the robot engines: one value or one per "
                         "joint (the law clips its command)")
+    s.add_argument("--seed", type=int, default=0,
+                   help="seed of a walking scenario's push phases and terrain (periodic "
+                        "controllers: scenarios walk, push, mismatch, terrain, slip)")
+    s.add_argument("--feedforward", action="store_true",
+                   help="periodic controllers: the reference torques alone, no feedback")
+    s.add_argument("--no-replan", action="store_true",
+                   help="periodic controllers without static-state feedback: keep the "
+                        "reference's footholds (no shift by the measured feet's common error)")
     s.add_argument("--out", required=True)
 
     a = sub.add_parser("analyze", help="worst-case gain and stability margin (analysis.json)")
@@ -160,10 +168,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--skip",
         nargs="+",
-        choices=["robot", "spatial", "robot-urdf"],
+        choices=["robot", "spatial", "robot-urdf", "walking"],
         default=[],
-        help="leave out the nonlinear/MuJoCo (robot), spatial-quadruped or URDF robots "
-             "(robot-urdf: go2 and g1 on both robot engines) section",
+        help="leave out the nonlinear/MuJoCo (robot), spatial-quadruped, URDF robots "
+             "(robot-urdf: go2 and g1 on both robot engines) or walking (go2 trotting on "
+             "its periodic gains in both robot engines) section",
     )
     r.add_argument("--jobs", type=int, default=None,
                    help="local worker processes for the independent stages (URDF robots, "
