@@ -7,30 +7,14 @@ import json
 import numpy as np
 import pinocchio as pin
 import pytest
+from gait_common import one_blas_thread, require_robots  # noqa: F401 (fixture)
 
 from hinfwalk.errors import InputError
 from hinfwalk.gait import check_gait, generate_gait, load_gait, save_gait
 from hinfwalk.gait.reference import gait_robot
-from hinfwalk.model import robots
 from hinfwalk.model.contact_robot import Contact
 
-try:
-    robots.robots_dir()
-except InputError:
-    pytest.skip('example-robot-data is not installed (pip install "hinfwalk[robots]")',
-                allow_module_level=True)
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _one_blas_thread():
-    """Small matrices: one BLAS thread is faster, and fair to a shared machine."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - an optional speed-up only
-        yield
-        return
-    with threadpool_limits(limits=1, user_api="blas"):
-        yield
+require_robots()
 
 
 @pytest.fixture(scope="module")

@@ -5,33 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from gait_common import one_blas_thread, require_robots  # noqa: F401 (fixture)
 
-from hinfwalk.errors import InputError
-from hinfwalk.model import robots
-
-try:
-    robots.robots_dir()
-except InputError:
-    pytest.skip('example-robot-data is not installed (pip install "hinfwalk[robots]")',
-                allow_module_level=True)
+require_robots()
 
 from hinfwalk.gait import generate_gait  # noqa: E402
 from hinfwalk.gait.linear import knot_robot, linearize_gait  # noqa: E402
 from hinfwalk.gait.reference import gait_robot  # noqa: E402
 
 NV = 18
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _one_blas_thread():
-    """Small matrices: one BLAS thread is faster, and fair to a shared machine."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - an optional speed-up only
-        yield
-        return
-    with threadpool_limits(limits=1, user_api="blas"):
-        yield
 
 
 @pytest.fixture(scope="module")
