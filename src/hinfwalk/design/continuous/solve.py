@@ -91,37 +91,40 @@ def solve_brl(
     spec
         The options as a :class:`~hinfwalk.design.spec.DesignSpec`; the keywords below
         (``**options``, by field name) build one or change the given one.
-    robust
+
+    Other Parameters
+    ----------------
+    robust : bool
         Use LMI (15) with the Young scalars ``eps_1..eps_3`` as decision variables.
-    alpha, beta
+    alpha, beta : float
         Weights of the paper's objective ``alpha gamma + beta tr(U^T U) - eta``.
-    solver, tol
+    solver, tol : str or list of str, float
         See :func:`hinfwalk.design.sdp.solve_sdp`.
-    max_gain
+    max_gain : float or None
         ``||K||_2 <= max_gain`` via ``P >= eta I`` and ``||U||_2 <= max_gain eta``.
-    max_torque
+    max_torque : float or array_like or None
         Per-joint bound (length m) on ``|(K r)_i|`` for r in ``{r^T P^-1 r <= 1}``.
-    max_cond
+    max_cond : float or None
         ``cond(P) <= max_cond`` via ``eta I <= P <= max_cond eta I``.
-    p_max
+    p_max : float or None
         ``P <= p_max I`` (bounds the ``-eta`` term).
-    ellipsoid_points
+    ellipsoid_points : array_like or None
         Array (k, n) of states that must lie in the ellipsoid ``r^T P^-1 r <= 1``.
-    max_pole
+    max_pole : float or None
         Closed-loop eigenvalues in the disk ``|lambda| <= max_pole`` [rad/s]
         (``[[-w P, A P + B U], [(A P + B U)^T, -w P]] < 0``, same P).
-    eta_min
+    eta_min : float
         Floor on ``eta`` in scaled coordinates (``P >= eta_min kappa I``); 0 (default)
         leaves only ``margin``. A floor keeps P from collapsing (K = U P^-1 growing).
-    margin
+    margin : float
         Margin of the strict inequalities (scaled coordinates).
-    scale
+    scale : bool
         Solve in the scaled coordinates of :class:`Scaling` (exact; default) or in
         the original ones.
-    objective
+    objective : str
         ``"paper"``: ``alpha gamma + beta tr(U^T U) - eta`` in the original coordinates;
         ``"gamma"``: minimise gamma alone (needs a bound to be well posed).
-    warm
+    warm : NativeResult or None
         The ``outcome.native`` of an earlier native solve of the same problem shape
         (sweeps, schedules): it starts the interior-point iteration.
 

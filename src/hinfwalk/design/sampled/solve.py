@@ -127,20 +127,23 @@ def solve_sampled(
     spec
         The options as a :class:`~hinfwalk.design.spec.DesignSpec` (its ``sampling``
         part); the keywords below (``**options``, by field name) build one or change it.
-    robust
+
+    Other Parameters
+    ----------------
+    robust : bool
         (D7) instead of (D6).
-    alpha, beta
+    alpha, beta : float
         The paper's weights; ``Y_r`` (the columns of ``r`` of ``Y = Kxi P``) plays ``U``
         and ``eta`` bounds the block of ``r`` of ``P`` from below.
-    max_gain
+    max_gain : float or None
         ``||K||_2 <= max_gain`` on the gain of ``r`` (B1', :func:`gain_bound_lmis_delta`).
-    max_torque
+    max_torque : float or array_like or None
         Per joint ``|u_i[k+1]| <= max_torque_i`` over ``xi^T P^-1 xi <= 1``.
-    max_cond
+    max_cond : float or None
         ``cond(P_r) <= max_cond`` on the block of ``r`` of ``P``.
-    objective
+    objective : str
         ``"paper"`` or ``"gamma"`` (minimise gamma alone).
-    min_decay
+    min_decay : float or None
         Decay rate ``sigma`` [1/s]: every pole of the sampled loop in ``|z| <= 1 - sigma T``
         (D8, same ``P``); the integral action needs it (nothing else makes the integrator
         converge: z = C r does not see it).
