@@ -218,3 +218,23 @@ def test_robust_max_gain_500_is_stable_at_1khz():
     # and the unbounded robust design is unstable at 1 kHz (radius > 1)
     assert _radius_1khz_delay1(m, ctrl.K) < 1
     assert _radius_1khz_delay1(m, design(m, "robust", rate=None).K) > 1
+
+
+def test_bound_failures_name_each_violated_bound():
+    """The certificate's gain and torque checks, on a gain built to violate each bound:
+    ||K||_2 from numpy, the worst torque over {r^T P^-1 r <= 1} in closed form
+    (sqrt(k_i P k_i^T) for row k_i); a bound met with room passes (the control)."""
+    from hinfwalk.design import certificate as cert_mod
+
+    K = np.array([[3.0, 0.0], [0.0, 1.0]])
+    P = np.diag([4.0, 1.0])
+    worst = np.sqrt(np.einsum("ij,jk,ik->i", K, P, K))  # [6, 1]
+    extra = cert_mod.gain_checks(K, P, np.array([7.0, 2.0]))
+    assert extra["gain_norm_2"] == pytest.approx(np.linalg.norm(K, 2))
+    np.testing.assert_allclose(extra["worst_torque"], worst)
+    assert cert_mod.bound_failures(extra, 3.1, np.array([7.0, 2.0])) == []
+    assert extra["max_gain"] == 3.1
+    bad = cert_mod.gain_checks(K, P, np.array([5.0, 2.0]))
+    msgs = cert_mod.bound_failures(bad, 2.9, np.array([5.0, 2.0]))
+    assert len(msgs) == 2
+    assert "exceeds max_gain = 2.9" in msgs[0] and "joint 0" in msgs[1]

@@ -31,6 +31,7 @@ from hinfwalk.errors import CertificateError
 __all__ = [
     "DEFAULT_RTOL",
     "certify",
+    "bound_failures",
     "gain_checks",
     "hinf_norm",
     "max_real_eig",
@@ -138,6 +139,27 @@ def require_valid(cert: Certificate, method: str, hint: str = "") -> Certificate
         + (hint or "Try another solver, a tighter tol, or bound the gain (max_gain) / P's "
            "conditioning (max_cond).")
     )
+
+
+def bound_failures(extra: dict[str, Any], max_gain: float | None, max_torque: Any,
+                   btol: float = 1e-6) -> list[str]:
+    """The gain and torque bounds checked on :func:`gain_checks`' figures.
+
+    Records ``max_gain`` in ``extra`` and returns one message per violated bound:
+    ``||K||_2 > max_gain (1 + btol)``, or a joint's worst torque over the ellipsoid above
+    its bound by more than ``btol`` (relative; the SDPs state the bounds tightened, so a
+    met bound passes with room).
+    """
+    failed: list[str] = []
+    if max_gain is not None:
+        extra["max_gain"] = max_gain
+        if extra["gain_norm_2"] > max_gain * (1 + btol):
+            failed.append(f"||K||_2 = {extra['gain_norm_2']:.6g} exceeds max_gain = {max_gain:.6g}")
+    if max_torque is not None:
+        for i, (w, u) in enumerate(zip(extra["worst_torque"], extra["torque_bound"], strict=True)):
+            if w > u * (1 + btol):
+                failed.append(f"worst torque of joint {i} over the ellipsoid {w:.6g} > {u:.6g}")
+    return failed
 
 
 def gain_checks(K: np.ndarray, P: np.ndarray | None = None, u_max=None) -> dict[str, Any]:

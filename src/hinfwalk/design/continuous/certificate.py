@@ -27,17 +27,8 @@ def certify_brl(sol: BrlSolution, A_r, B, A_rho, C, unc=None, *, robust: bool,
     cl = StateSpace(Acl, np.array(A_rho, dtype=float), np.array(C, dtype=float),
                     np.zeros((C.shape[0], A_rho.shape[1])))
     extra: dict[str, Any] = cert_mod.gain_checks(sol.K, sol.P, max_torque)
-    failed: list[str] = []
     btol = 1e-6  # the SDP used the bounds tightened by BOUND_SAFETY = 1e-5
-    if "max_gain" in sol.bounds:
-        kb = sol.bounds["max_gain"]
-        extra["max_gain"] = kb
-        if extra["gain_norm_2"] > kb * (1 + btol):
-            failed.append(f"||K||_2 = {extra['gain_norm_2']:.6g} exceeds max_gain = {kb:.6g}")
-    if max_torque is not None:
-        for i, (w, u) in enumerate(zip(extra["worst_torque"], extra["torque_bound"], strict=True)):
-            if w > u * (1 + btol):
-                failed.append(f"worst torque of joint {i} over the ellipsoid {w:.6g} > {u:.6g}")
+    failed = cert_mod.bound_failures(extra, sol.bounds.get("max_gain"), max_torque, btol)
     if "max_cond" in sol.bounds:
         # a numerical guard, not a property of the gain: reported, not a failed check
         extra["max_cond_met"] = bool(np.linalg.cond(sol.P) <= sol.bounds["max_cond"] * 1.001)

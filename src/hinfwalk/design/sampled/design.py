@@ -97,16 +97,8 @@ def _design_sampled_once(model, method: str, spec: DesignSpec) -> Controller:
     extra["gain_norm_2"] = float(np.linalg.norm(sol.Kxi[:, :n], 2))  # ||K|| of the r part
     extra["gain_norm_fro"] = float(np.linalg.norm(sol.Kxi[:, :n], "fro"))
     extra["law_gain_norm_2"] = float(np.linalg.norm(sol.Kxi, 2))
-    failed: list[str] = []
-    btol = 1e-6
-    if max_gain is not None:
-        extra["max_gain"] = float(max_gain)
-        if extra["gain_norm_2"] > max_gain * (1 + btol):
-            failed.append(f"||K||_2 = {extra['gain_norm_2']:.6g} exceeds max_gain = {max_gain:.6g}")
-    if max_torque is not None:
-        for i, (w, u) in enumerate(zip(extra["worst_torque"], extra["torque_bound"], strict=True)):
-            if w > u * (1 + btol):
-                failed.append(f"worst torque of joint {i} over the ellipsoid {w:.6g} > {u:.6g}")
+    failed = cert_mod.bound_failures(
+        extra, None if max_gain is None else float(max_gain), max_torque)
     extra["lmi_margin_scaled"] = sol.lmi_margin_scaled
     extra["cond_P_scaled"] = sol.cond_P_scaled
     extra["eta"] = sol.eta
