@@ -160,6 +160,34 @@ def test_periodic_hinf_beats_dlqr_and_meets_its_gamma(case):
     assert np.abs(K1[0] - K2[0]).max() <= 1e-6 * np.abs(K1[0]).max()
 
 
+def _slack(plant, P, gamma):
+    """Least over the knots of ``eig(gamma^2 I - E^T P_{k+1} E) / gamma^2``."""
+    N = plant.knots
+    return min(np.linalg.eigvalsh(gamma**2 * np.eye(plant.E[k].shape[1])
+                                  - plant.E[k].T @ P[(k + 1) % N] @ plant.E[k]).min()
+               for k in range(N) if plant.E[k].shape[1]) / gamma**2
+
+
+def test_gamma_margin_keeps_the_gains_bounded(case):
+    """At the least gamma the game's concavity condition is nearly singular and the
+    saddle-point gains grow; 5 % above it they are the DLQR's size, at a certified norm
+    between the optimum and the design's gamma."""
+    _, _, plant, _, K = case
+    big = max(np.abs(Kk).max() for Kk in K)
+    g0, K0, P0, i0 = per.periodic_hinf(plant)
+    g1, K1, P1, i1 = per.periodic_hinf(plant, margin=0.05)
+    assert i1["gamma_optimal"] == g0 and g1 == pytest.approx(1.05 * g0, rel=1e-12)
+    m0, m1 = (max(np.abs(Kk).max() for Kk in KK) for KK in (K0, K1))
+    assert m0 > 1.4 * big  # measured 120 against the DLQR's 75 (50 Hz trot)
+    assert m1 < 1.1 * big  # 76
+    # the cause: the concavity slack is nearly zero at the optimum, not with the margin
+    s0, s1 = _slack(plant, P0, g0), _slack(plant, P1, g1)
+    assert s0 < 0.05 < s1
+    c = per.periodic_certificate(plant, K1, gamma_hint=g1)
+    assert i1["gamma_lower"] <= c["lifted_hinf_norm_lower"] and c["lifted_hinf_norm"] <= g1
+    assert c["lifted_hinf_norm"] > g0  # above the optimum: the price of the margin
+
+
 def test_design_cli_writes_the_periodic_controller(case, tmp_path):
     from hinfwalk.cli import main
 

@@ -73,12 +73,19 @@ def _run(args) -> int:
         info = {"sweeps": sweeps}
         gamma = math.nan
     else:
-        gamma, K, P, info = per.periodic_hinf(plant, progress=_progress.say)
+        margin = getattr(args, "gamma_margin", None)
+        margin = per.GAMMA_MARGIN if margin is None else float(margin)
+        if not (math.isfinite(margin) and margin >= 0):
+            raise InputError(f"--gamma-margin must be >= 0, got {margin}")
+        gamma, K, P, info = per.periodic_hinf(plant, progress=_progress.say, margin=margin)
     t_syn = time.perf_counter() - t1
     cert = per.periodic_certificate(plant, K, gamma_hint=None if args.method == "clqr" else gamma)
     if args.method == "clqr":
         gamma = cert["lifted_hinf_norm"]  # as for CLQR at a pose: gamma is the exact norm
     cert["gamma"] = float(gamma)
+    if "gamma_optimal" in info:
+        cert["gamma_optimal"] = float(info["gamma_optimal"])
+        cert["gamma_margin"] = float(info["gamma_margin"])
     valid = cert["stable"] and (
         cert["lifted_hinf_norm_lower"] <= gamma * (1 + cert["lifted_hinf_norm_rtol"]))
     if robust is not None:

@@ -53,12 +53,17 @@ __all__ = [
     "Q_WEIGHT",
     "R_WEIGHT",
     "Q_STATIC",
+    "GAMMA_MARGIN",
 ]
 
 Q_WEIGHT = 2000.0
 R_WEIGHT = 0.5
 #: weight of the static states (stance feet's position errors [m]) with static="feedback"
 Q_STATIC = 1e4
+#: the periodic H-infinity gains are taken at ``(1 + GAMMA_MARGIN)`` times the least gamma
+#: (the game's saddle point is singular at the optimum: see ``docs/walking.md``, section
+#: *The design's gamma margin*)
+GAMMA_MARGIN = 0.05
 
 
 @dataclass
@@ -238,10 +243,30 @@ def _game_fast(plant: PeriodicPlant, gamma: float, P_end=None, tol=None, max_swe
 
 
 def periodic_hinf(plant: PeriodicPlant, *, rtol: float = 1e-3, gamma_max: float | None = None,
-                  progress=None):
+                  progress=None, margin: float = 0.0):
     """Periodic H-infinity state feedback: the least ``gamma`` (to ``rtol``) and its gains.
 
-    Returns ``(gamma, K, P, info)``.
+    Parameters
+    ----------
+    plant : PeriodicPlant
+    rtol : float
+        Relative tolerance of the bisection on ``gamma``.
+    gamma_max : float, optional
+        Upper bracket (default: 1.5 times the periodic DLQR gains' lifted norm).
+    progress : callable, optional
+        Called with a line per bisection step.
+    margin : float
+        With ``margin > 0`` the gains are the game's at ``(1 + margin)`` times the least
+        ``gamma`` found, and that ``gamma`` is returned (``info['gamma_optimal']`` keeps
+        the least one). Near the optimum ``gamma^2 I - E^T P E`` becomes singular at the
+        knots where the disturbance enters and the saddle-point gains grow without bound
+        there (a factor 16 on the 500 Hz trot with the feet fed back, at the knot before
+        a touchdown); a few per cent above it they are as large as the DLQR's.
+
+    Returns
+    -------
+    tuple
+        ``(gamma, K, P, info)``.
     """
     if gamma_max is None:
         _, Kl, _ = periodic_dlqr(plant)
@@ -264,7 +289,12 @@ def periodic_hinf(plant: PeriodicPlant, *, rtol: float = 1e-3, gamma_max: float 
         if progress:
             progress(f"periodic hinf: gamma in [{lo:.5g}, {hi:.5g}]")
     gamma, P, K, sweeps = best
-    return gamma, K, P, {"bisection_steps": tries, "sweeps": sweeps, "gamma_lower": lo}
+    info = {"bisection_steps": tries, "sweeps": sweeps, "gamma_lower": lo,
+            "gamma_optimal": gamma, "gamma_margin": float(margin)}
+    if margin > 0:
+        gamma = gamma * (1.0 + float(margin))
+        P, K, sweeps = _game_fast(plant, gamma)
+    return gamma, K, P, info
 
 
 # ---------------------------------------------------------------------------------------

@@ -258,13 +258,16 @@ def load_periodic(controller: str | Path, *, torque_limit=None) -> tuple[Periodi
     return law, g
 
 
-def design_law(g, method: str, *, lin=None, torque_limit=None) -> PeriodicLaw:
+def design_law(g, method: str, *, lin=None, torque_limit=None,
+               gamma_margin: float | None = None) -> PeriodicLaw:
     """The :class:`PeriodicLaw` of a periodic design along gait ``g`` in memory (what
     ``hinfwalk design --gait`` writes, without the files): ``method`` one of ``clqr``,
     ``hinf`` (the static states exogenous) or ``clqr-feedback``, ``hinf-feedback``
     (``--static-states feedback``: the stance feet's errors fed back). ``lin``: the gait's
-    linearization when already computed. ``certificate['extra']['periodic']`` holds the
-    Floquet radii and the lifted norm."""
+    linearization when already computed. ``gamma_margin``: the H-infinity gains at
+    ``(1 + gamma_margin)`` times the least gamma (default
+    :data:`~hinfwalk.design.periodic.GAMMA_MARGIN`, as ``hinfwalk design``).
+    ``certificate['extra']['periodic']`` holds the Floquet radii and the lifted norm."""
     from hinfwalk.design import periodic as per
     from hinfwalk.gait.linear import linearize_gait
 
@@ -280,7 +283,8 @@ def design_law(g, method: str, *, lin=None, torque_limit=None) -> PeriodicLaw:
         _, K, _ = per.periodic_dlqr(plant)
         gamma = None
     else:
-        gamma, K, _, _ = per.periodic_hinf(plant)
+        gamma, K, _, _ = per.periodic_hinf(
+            plant, margin=per.GAMMA_MARGIN if gamma_margin is None else gamma_margin)
     cert = per.periodic_certificate(plant, K, gamma_hint=gamma)
     cert["gamma"] = float(cert["lifted_hinf_norm"] if gamma is None else gamma)
     n = lin.n_active
