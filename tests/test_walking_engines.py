@@ -234,3 +234,21 @@ def test_walks_ten_seconds_in_both_engines(tmp_path, method):
         assert not s["fell"] and s["distance_m"] > 2.9
         assert (out / "trajectory.npz").is_file()
         assert (out / "robot.xml").is_file() == (engine == "mujoco")
+
+
+def test_walk_options_are_one_dataclass_for_both_engines(case):
+    """Both entry points take the same :class:`WalkOptions`; keywords beside it replace its
+    fields and give the same run; a misspelt option is refused."""
+    law, g, robot = case
+    opts = P.WalkOptions(duration=0.04, speed=g.speed, mu=g.mu)
+    for engine in ("nonlinear", "mujoco"):
+        a = P.simulate_walk(law, robot, opts, engine=engine)
+        sim = P.simulate_periodic_nonlinear if engine == "nonlinear" else \
+            P.simulate_periodic_mujoco
+        b = sim(law, robot, duration=0.04, speed=g.speed, mu=g.mu)
+        c = sim(law, robot, dataclasses.replace(opts, duration=1.0), duration=0.04)
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.q, c.q) and a.t.size == 21
+    with pytest.raises(TypeError, match="unknown walking options"):
+        P.simulate_periodic_mujoco(law, robot, duration=0.04, time_step=1e-3)
+    with pytest.raises(P.InputError):
+        P.simulate_walk(law, robot, opts, engine="bullet")

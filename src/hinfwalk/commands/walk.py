@@ -38,11 +38,7 @@ def is_periodic(controller: str | Path) -> bool:
 def run_walk(args) -> int:
     """Run a periodic controller in a robot engine (``hinfwalk simulate``)."""
     from hinfwalk.gait.reference import gait_robot
-    from hinfwalk.simulate.periodic import (
-        load_periodic,
-        simulate_periodic_mujoco,
-        simulate_periodic_nonlinear,
-    )
+    from hinfwalk.simulate.periodic import WalkOptions, load_periodic, simulate_walk
     from hinfwalk.simulate.walk_scenarios import walk_scenario
 
     if args.engine not in ("nonlinear", "mujoco"):
@@ -58,12 +54,12 @@ def run_walk(args) -> int:
     duration = 10.0 if args.duration is None else float(args.duration)
     seed = int(getattr(args, "seed", 0) or 0)
     sc = walk_scenario(args.scenario, robot, law, g, seed, duration)
-    sim = simulate_periodic_nonlinear if args.engine == "nonlinear" else simulate_periodic_mujoco
-    run = sim(law, robot, duration=duration, speed=g.speed,
-              replan=not getattr(args, "no_replan", False),
-              progress=lambda t: _progress.say(f"simulate: {args.engine} {args.scenario} "
-                                               f"t = {t:.1f} s"),
-              **sc["kw"])
+    opts = WalkOptions(duration=duration, speed=g.speed,
+                       replan=not getattr(args, "no_replan", False),
+                       progress=lambda t: _progress.say(f"simulate: {args.engine} "
+                                                        f"{args.scenario} t = {t:.1f} s"),
+                       **sc["kw"])
+    run = simulate_walk(law, robot, opts, engine=args.engine)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     run.save(out / "trajectory.npz")

@@ -46,6 +46,8 @@ __all__ = [
     "design_law",
     "WalkRun",
     "Ground",
+    "WalkOptions",
+    "simulate_walk",
     "simulate_periodic_nonlinear",
     "simulate_periodic_mujoco",
     "walk_metrics",
@@ -458,6 +460,105 @@ def walk_metrics(run: WalkRun, law: PeriodicLaw, *, speed: float, z_nominal: flo
 
 
 # ---------------------------------------------------------------------------------------
+# the run's options
+
+
+@dataclass
+class WalkOptions:
+    """The settings of a walking run, for both engines (:func:`simulate_walk`).
+
+    Attributes
+    ----------
+    duration : float
+        Seconds to run.
+    q0, v0 : ndarray, optional
+        Start state (default the reference of sample 0).
+    ground : Ground, optional
+        The ground (default flat): the landing feet's heights (nonlinear engine), a
+        height field (MuJoCo).
+    mu : float
+        Friction coefficient: MuJoCo's floor, the nonlinear engine's slip report.
+    push : callable, optional
+        ``push(t) -> ndarray (3,)`` or ``None``: a world force on the base [N].
+    true_robot : ContactRobot, optional
+        The plant (for a model mismatch), default the controller's robot.
+    speed : float
+        The gait's speed, for ``speed_error_m_s``.
+    stop_on_fall : bool
+        End the run at a fall.
+    replan : bool
+        Shift the reference by the feet's common error (laws without ``K_rho``).
+    progress : callable, optional
+        Called with the time once per simulated second.
+    substeps : int
+        Nonlinear engine: RK4 steps per control sample.
+    baumgarte : tuple of float, optional
+        Nonlinear engine: the constraint stabilization's gains.
+    timestep : float, optional
+        MuJoCo: the physics step (default :data:`~hinfwalk.simulate.mjcf.TIMESTEP`).
+    visuals : bool
+        MuJoCo: meshes in the MJCF (for rendering).
+    """
+
+    duration: float
+    q0: np.ndarray | None = None
+    v0: np.ndarray | None = None
+    ground: Ground | None = None
+    mu: float = 0.8
+    push: object = None
+    true_robot: object = None
+    speed: float = 0.0
+    stop_on_fall: bool = True
+    replan: bool = True
+    progress: object = None
+    substeps: int = 2
+    baumgarte: tuple[float, float] | None = (400.0, 40.0)
+    timestep: float | None = None
+    visuals: bool = False
+
+
+def _walk_options(options: WalkOptions | None, kwargs: dict) -> WalkOptions:
+    import dataclasses
+
+    names = {f.name for f in dataclasses.fields(WalkOptions)}
+    bad = sorted(set(kwargs) - names)
+    if bad:
+        raise TypeError(f"unknown walking options {bad} (the fields of WalkOptions)")
+    if options is None:
+        if "duration" not in kwargs:
+            raise TypeError("a walking run needs a duration")
+        return WalkOptions(**kwargs)
+    return dataclasses.replace(options, **kwargs)
+
+
+ENGINES = ("nonlinear", "mujoco")
+
+
+def simulate_walk(law: PeriodicLaw, robot, options: WalkOptions, *,
+                  engine: str = "nonlinear") -> WalkRun:
+    """Run the periodic ``law`` on ``robot`` in ``engine`` (``nonlinear`` or ``mujoco``).
+
+    Parameters
+    ----------
+    law : PeriodicLaw
+    robot : ContactRobot
+        The gait's robot (its contacts name the feet, in the gait's leg order).
+    options : WalkOptions
+    engine : {"nonlinear", "mujoco"}
+
+    Returns
+    -------
+    WalkRun
+    """
+    if engine == "nonlinear":
+        return _nonlinear(law, robot, options)
+    if engine == "mujoco":
+        return _mujoco(law, robot, options)
+    raise InputError(f"a periodic controller runs in the engines {', '.join(ENGINES)}; got "
+                     f"{engine!r}")
+
+
+# ---------------------------------------------------------------------------------------
 # the nonlinear engine
 
 
@@ -499,24 +600,8 @@ def _feet(robot, q):
     return np.asarray(robot.contact_positions(q), dtype=float)
 
 
-def simulate_periodic_nonlinear(
-    law: PeriodicLaw,
-    robot,
-    *,
-    duration: float,
-    q0: np.ndarray | None = None,
-    v0: np.ndarray | None = None,
-    ground: Ground | None = None,
-    mu: float = 0.8,
-    push=None,
-    true_robot=None,
-    substeps: int = 2,
-    baumgarte: tuple[float, float] | None = (400.0, 40.0),
-    speed: float = 0.0,
-    stop_on_fall: bool = True,
-    replan: bool = True,
-    progress=None,
-) -> WalkRun:
+def simulate_periodic_nonlinear(law: PeriodicLaw, robot, options: WalkOptions | None = None,
+                                **kwargs) -> WalkRun:
     """The periodic law on the constrained nonlinear dynamics (module text).
 
     Parameters
@@ -524,23 +609,30 @@ def simulate_periodic_nonlinear(
     law : PeriodicLaw
     robot : ContactRobot
         The gait's robot (its contacts name the feet, in the gait's leg order).
-    duration : float
-        Seconds to run.
-    q0, v0 : ndarray, optional
-        Start state (default the reference of sample 0).
-    ground : Ground, optional
-        Heights the landing feet meet (default flat).
-    mu : float
-        Friction coefficient of the slip report.
-    push : callable, optional
-        ``push(t) -> ndarray (3,)``: a world force on the base [N].
-    true_robot : ContactRobot, optional
-        The plant (for a model mismatch), default ``robot``.
-    substeps : int
-        RK4 steps per control sample.
+    options : WalkOptions, optional
+        The run's settings; keywords given beside it replace its fields.
+
+    Other Parameters
+    ----------------
+    **kwargs
+        Any field of :class:`WalkOptions` (``duration`` is required without ``options``).
+
+    Returns
+    -------
+    WalkRun
     """
+    return simulate_walk(law, robot, _walk_options(options, kwargs), engine="nonlinear")
+
+
+def _nonlinear(law: PeriodicLaw, robot, o: WalkOptions) -> WalkRun:
+    """The nonlinear engine's loop (:func:`simulate_periodic_nonlinear`)."""
     from hinfwalk.simulate.constrained import KKTDynamics, project_state
     from hinfwalk.simulate.rk4 import rk4_step
+
+    duration, q0, v0, ground, mu, push, true_robot = (
+        o.duration, o.q0, o.v0, o.ground, o.mu, o.push, o.true_robot)
+    substeps, baumgarte, speed, stop_on_fall, replan, progress = (
+        o.substeps, o.baumgarte, o.speed, o.stop_on_fall, o.replan, o.progress)
 
     plant = robot if true_robot is None else true_robot
     ground = ground or Ground()
@@ -735,34 +827,44 @@ def _terrain_xml(xml: str, ground: Ground) -> str:
     return xml.replace("<worldbody>", asset + "\n  <worldbody>", 1)
 
 
-def simulate_periodic_mujoco(
-    law: PeriodicLaw,
-    robot,
-    *,
-    duration: float,
-    q0: np.ndarray | None = None,
-    v0: np.ndarray | None = None,
-    ground: Ground | None = None,
-    mu: float = 0.8,
-    push=None,
-    true_robot=None,
-    timestep: float | None = None,
-    speed: float = 0.0,
-    stop_on_fall: bool = True,
-    replan: bool = True,
-    visuals: bool = False,
-    progress=None,
-) -> WalkRun:
+def simulate_periodic_mujoco(law: PeriodicLaw, robot, options: WalkOptions | None = None,
+                             **kwargs) -> WalkRun:
     """The periodic law in MuJoCo on the MJCF generated from the robot (module text).
 
-    Same arguments as :func:`simulate_periodic_nonlinear`; ``timestep`` is MuJoCo's step
-    (default :data:`~hinfwalk.simulate.mjcf.TIMESTEP`), a whole number of which make one
-    control period. ``run.extra['mjcf']`` is the MJCF text.
+    ``options.timestep`` is MuJoCo's step (default
+    :data:`~hinfwalk.simulate.mjcf.TIMESTEP`), a whole number of which make one control
+    period. ``run.extra['mjcf']`` is the MJCF text.
+
+    Parameters
+    ----------
+    law : PeriodicLaw
+    robot : ContactRobot
+    options : WalkOptions, optional
+        The run's settings; keywords given beside it replace its fields.
+
+    Other Parameters
+    ----------------
+    **kwargs
+        Any field of :class:`WalkOptions`.
+
+    Returns
+    -------
+    WalkRun
     """
+    return simulate_walk(law, robot, _walk_options(options, kwargs), engine="mujoco")
+
+
+def _mujoco(law: PeriodicLaw, robot, o: WalkOptions) -> WalkRun:
+    """MuJoCo's loop (:func:`simulate_periodic_mujoco`)."""
     import mujoco as mj
 
     from hinfwalk.simulate.mjcf import TIMESTEP, mjcf_map, mjcf_name, robot_mjcf
     from hinfwalk.simulate.mujoco_sim import _contact_wrenches, control_substeps, load_mjmodel
+
+    duration, q0, v0, ground, mu, push, true_robot = (
+        o.duration, o.q0, o.v0, o.ground, o.mu, o.push, o.true_robot)
+    timestep, speed, stop_on_fall, replan, visuals, progress = (
+        o.timestep, o.speed, o.stop_on_fall, o.replan, o.visuals, o.progress)
 
     plant = robot if true_robot is None else true_robot
     ground = ground or Ground()
