@@ -49,12 +49,24 @@ def _broken(law, cls=_OffByOne, **kw):
     return cls(**{**{f.name: getattr(law, f.name) for f in dataclasses.fields(law)}, **kw})
 
 
+def _constrained(robot, legs, q, v):
+    """``v`` after the plastic impact of the feet ``legs`` (the robot's own constraint
+    Jacobian, an independent route to the law's)."""
+    from hinfwalk.model.robot import Contact
+
+    rk = robot.with_contacts([Contact(c.frame, (0, 1, 2), np.zeros(3))
+                              for i, c in enumerate(robot.contacts) if legs[i]])
+    J, H = rk.constraint_jacobian(q), rk.mass_matrix(q)
+    return v - np.linalg.solve(H, J.T @ np.linalg.solve(J @ np.linalg.solve(H, J.T), J @ v))
+
+
 def _law_residual(law, robot, run) -> float:
     """Largest gap between the recorded torques and the law recomputed from the records.
 
     Independent of the engine's clock: knot ``j mod N`` by hand, the reference moved by
     whole strides and (without ``K_rho``) by the mean of the legs' latest stance errors,
-    ``r = N^T [v - v_ref; q - q_ref]``, the stance feet's errors ``rho`` (with ``K_rho``),
+    ``r = N^T [v_c - v_ref; q - q_ref]`` with ``v_c`` the velocity after the scheduled
+    contacts' plastic impact, the stance feet's errors ``rho`` (with ``K_rho``),
     ``u_{j+1}`` from ``r_j``, ``rho_j`` and ``u_j``."""
     Nk = law.knots
     ref_feet = [np.array(robot.contact_positions(qk)) for qk in law.q]
@@ -70,7 +82,8 @@ def _law_residual(law, robot, run) -> float:
         qr[:3] += c * law.shift
         if law.K_rho is None:
             qr[:3] += errors.mean(axis=0)
-        dx = np.concatenate([run.v[j] - law.v[k], pin.difference(robot.model, qr, run.q[j])])
+        vj = _constrained(robot, law.contact[k], run.q[j], run.v[j])
+        dx = np.concatenate([vj - law.v[k], pin.difference(robot.model, qr, run.q[j])])
         n = int(law.n_active[k])
         r = law.N[k][:, :n].T @ dx
         u = law.u[(j + 1) % Nk] + law.K[k][:, :n] @ r + law.K_u[k] @ (run.u[j] - law.u[k])
@@ -100,6 +113,11 @@ def test_law_applies_the_knots_gain_at_the_right_sample(designs, engine):
     # the feet's errors are measured and used: without that term the records differ
     lw = laws["clqr-feedback"]
     assert _law_residual(dataclasses.replace(lw, K_rho=0.0 * lw.K_rho), robot, run) > 1e-6
+    if engine == "mujoco":  # the velocity's projection is applied (MuJoCo's is not on the
+        # constraint; the nonlinear engine's is, and there the projection is the identity)
+        run_bad = sim(dataclasses.replace(lw, project_velocity=False), robot, duration=0.22,
+                      speed=g.speed, mu=g.mu)
+        assert _law_residual(lw, robot, run_bad) > 1e-3
 
 
 def test_nonlinear_engine_against_the_linear_periodic_loop(case):

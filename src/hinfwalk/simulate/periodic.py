@@ -103,6 +103,9 @@ class PeriodicLaw:
     method: str = "periodic"
     certificate: dict = field(default_factory=dict)
     K_rho: np.ndarray | None = None  #: (N, nu, m_max) gains on the stance feet's errors
+    #: measure ``r`` from the velocity projected onto the scheduled contacts' constrained
+    #: motion (their plastic-impact map), as the design's coordinates assume
+    project_velocity: bool = True
 
     @property
     def knots(self) -> int:
@@ -162,7 +165,37 @@ class PeriodicLaw:
         return PeriodicLaw(np.zeros_like(self.K), np.zeros_like(self.K_u), self.N,
                            self.n_active, self.q, self.v, self.u, self.contact, self.shift,
                            self.rate, self.torque_limit, self.delay_samples, "feedforward",
-                           {}, None)
+                           {}, None, self.project_velocity)
+
+    def constrained_velocity(self, robot, j: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``v`` projected onto the motion allowed by the contacts scheduled at sample ``j``:
+        ``(I - H^-1 J^T (J H^-1 J^T)^-1 J) v``, the plastic-impact map of those contacts.
+
+        The design's coordinates ``dx = N_k r + M_k rho`` hold on the constrained motion,
+        and its touchdown map is this impact; a compliant contact (MuJoCo's) spreads the
+        impact over milliseconds, and measured during it ``v`` still has the landing
+        feet's approach speed, which ``N_k^T`` would read as a large active error
+        (``docs/walking.md``, section *The measured velocity*). On a velocity the
+        contacts allow it is the identity."""
+        legs = self.contact[self.knot(j)]
+        if not legs.any():
+            return v
+        J = _stance_jacobian(robot, legs, q)
+        H = robot.mass_matrix(q)
+        HiJt = np.linalg.solve(H, J.T)
+        return v - HiJt @ np.linalg.solve(J @ HiJt, J @ v)
+
+
+def _stance_jacobian(robot, legs: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The world-frame translation Jacobian of the feet ``legs`` (rows stacked per foot)."""
+    model, data = robot.model, robot.data
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    rows = []
+    for i in np.flatnonzero(legs):
+        fid = robot.frame_ids[i]
+        rows.append(pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3])
+    return np.vstack(rows)
 
 
 class _Clock:
@@ -198,6 +231,8 @@ class _Clock:
                 self.errors[legs] = feet[legs] - ref[legs]
                 self.offset = self.errors.mean(axis=0)
         off = self.offset if self.replan else None
+        if law.project_velocity:
+            v = law.constrained_velocity(self.robot, j, q, v)
         r = law.active(self.model, j, q, v, off)
         rho = None
         if self.feet_law:
