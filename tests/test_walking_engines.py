@@ -231,12 +231,7 @@ def test_terrain_heights_at_the_footholds(case):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("method", [
-    "clqr",
-    pytest.param("hinf", marks=pytest.mark.xfail(
-        strict=True, reason="the static-feedback H-infinity gains saturate the torques at "
-        "the first touchdown in MuJoCo and go2 falls at 0.43 s (docs/walking.md)")),
-])
+@pytest.mark.parametrize("method", ["clqr", "hinf"])
 def test_walks_ten_seconds_in_both_engines(tmp_path, method):
     """10 s of walk in both engines through the CLI (about 60 s per method on 2 cores)."""
     from hinfwalk.cli import main
