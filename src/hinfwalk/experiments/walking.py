@@ -5,9 +5,11 @@ limits): periodic H-infinity and periodic DLQR with the stance feet's errors fed
 (``hinf-feedback``, ``clqr-feedback``: ``hinfwalk design --gait --static-states
 feedback``), the same two with the static states exogenous (``hinf``, ``clqr``: the
 engines then shift the reference by the feet's common error, ``docs/walking.md``) and
-the reference torques alone (``feedforward``, the negative control). The robust
-periodic design (per-knot uncertainty) is not among them, and Crocoddyl is not
-installable beside this project's example-robot-data (``docs/walking.md``).
+the reference torques alone (``feedforward``, the negative control), and the robust
+periodic design (``robust``: the per-knot uncertainty, static states exogenous, its
+certificate checked on 100 realizations). Crocoddyl's gains are not among them:
+Crocoddyl is not installable beside this project's example-robot-data
+(``docs/walking.md``).
 
 Seeds change the push phases and directions and the terrain; ``walk``, ``mismatch`` and
 ``slip`` are deterministic and run once per method and engine.
@@ -23,7 +25,7 @@ import numpy as np
 __all__ = ["METHODS", "SCENARIOS", "walking_comparison", "plot_walking", "claims", "table",
            "floquet", "summary", "write_markdown"]
 
-METHODS = ("hinf-feedback", "clqr-feedback", "hinf", "clqr", "feedforward")
+METHODS = ("robust", "hinf-feedback", "clqr-feedback", "hinf", "clqr", "feedforward")
 SCENARIOS = ("walk", "push", "mismatch", "terrain", "slip")
 SEEDED = ("push", "terrain")
 ENGINES = ("nonlinear", "mujoco")
@@ -65,8 +67,11 @@ def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: flo
             continue
         say(f"walking: designing {m}")
         laws[m] = P.design_law(g, m, lin=lin, torque_limit=lim)
-        ctrl[m] = {k: v for k, v in laws[m].certificate["extra"]["periodic"].items()
-                   if isinstance(v, float | int | bool)}
+        cert = laws[m].certificate["extra"]["periodic"]
+        ctrl[m] = {k: v for k, v in cert.items() if isinstance(v, float | int | bool)}
+        if "realizations" in cert:  # the robust design's check
+            ctrl[m]["realizations"] = {k: v for k, v in cert["realizations"].items()
+                                       if isinstance(v, float | int | bool)}
     if "feedforward" in methods:
         base = next(iter(laws.values()))
         laws["feedforward"] = base.feedforward_only()
@@ -138,7 +143,8 @@ def claims(res: dict) -> list[dict]:
 
     out = []
     for eng in res["settings"]["engines"]:
-        for a, b in (("hinf-feedback", "clqr-feedback"), ("hinf", "clqr")):
+        for a, b in (("hinf-feedback", "clqr-feedback"), ("hinf", "clqr"), ("robust", "clqr"),
+                     ("robust", "hinf")):
             if a not in res["settings"]["methods"] or b not in res["settings"]["methods"]:
                 continue
             falls_a = sum(cell(sc, eng, a)["falls"] for sc in res["settings"]["scenarios"]
@@ -287,6 +293,15 @@ def write_markdown(sec: dict, path: Path) -> Path:
               for c in sec["claims"]]
     lines += ["", "Floquet radius with the feet's errors as states: " + ", ".join(
         f"{m} {v:.4f}" for m, v in sec.get("floquet_radius_with_feet", {}).items()), ""]
+    for m, c in sec.get("controllers", {}).items():
+        rz = c.get("realizations")
+        if rz:
+            lines.append(f"Certificate of {m}: gamma {c.get('gamma', float('nan')):.5g}, Floquet "
+                         f"radius {c.get('floquet_radius', float('nan')):.4f}; "
+                         f"{rz['count'] - rz['exceeding']} of {rz['count']} realizations of "
+                         f"the per-knot uncertainty below gamma, Floquet radius up to "
+                         f"{rz['floquet_radius_max']:.4f}.")
+            lines.append("")
     for key, name in sec.get("figures", {}).items():
         lines.append(f"![{key}]({name})")
     path.write_text("\n".join(lines) + "\n")

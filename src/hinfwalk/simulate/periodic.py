@@ -296,11 +296,14 @@ def load_periodic(controller: str | Path, *, torque_limit=None) -> tuple[Periodi
 
 
 def design_law(g, method: str, *, lin=None, torque_limit=None,
-               gamma_margin: float | None = None) -> PeriodicLaw:
+               gamma_margin: float | None = None, realizations: int = 100) -> PeriodicLaw:
     """The :class:`PeriodicLaw` of a periodic design along gait ``g`` in memory (what
     ``hinfwalk design --gait`` writes, without the files): ``method`` one of ``clqr``,
     ``hinf`` (the static states exogenous) or ``clqr-feedback``, ``hinf-feedback``
-    (``--static-states feedback``: the stance feet's errors fed back). ``lin``: the gait's
+    (``--static-states feedback``: the stance feet's errors fed back), or ``robust``
+    (the robust periodic design, static states exogenous, checked on ``realizations``
+    realizations of the per-knot uncertainty: ``certificate['extra']['periodic']
+    ['realizations']``, as ``hinfwalk design --method robust``). ``lin``: the gait's
     linearization when already computed. ``gamma_margin``: the H-infinity gains at
     ``(1 + gamma_margin)`` times the least gamma (default
     :data:`~hinfwalk.design.periodic.GAMMA_MARGIN`, as ``hinfwalk design``).
@@ -310,20 +313,35 @@ def design_law(g, method: str, *, lin=None, torque_limit=None,
 
     base, _, static = method.partition("-")
     static = static or "exogenous"
-    if base not in ("clqr", "hinf") or static not in ("exogenous", "feedback"):
-        raise InputError(f"unknown periodic method {method!r} (clqr, hinf, clqr-feedback, "
-                         "hinf-feedback)")
+    if base not in ("clqr", "hinf", "robust") or static not in ("exogenous", "feedback") or (
+            base == "robust" and static != "exogenous"):
+        raise InputError(f"unknown periodic method {method!r} (clqr, hinf, robust, "
+                         "clqr-feedback, hinf-feedback)")
     if lin is None:
         lin = linearize_gait(g)
     plant = per.periodic_plant(lin, static=static)
+    robust = None
     if base == "clqr":
         _, K, _ = per.periodic_dlqr(plant)
         gamma = None
+    elif base == "robust":
+        from hinfwalk.design import periodic_robust as pr
+
+        gn, _, _, ninfo = per.periodic_hinf(plant)
+        unc = pr.fit_gait_uncertainty(g, lin)
+        gamma, K, _, rinfo = pr.robust_periodic_hinf(plant, unc,
+                                                     nominal=(gn, ninfo["gamma_lower"]))
+        robust = {"realizations": pr.check_realizations(plant, unc, K, gamma,
+                                                        count=realizations),
+                  "uncertainty": unc.info, "gamma_nominal": float(gn),
+                  "eps": float(rinfo["eps"])}
     else:
         gamma, K, _, _ = per.periodic_hinf(
             plant, margin=per.GAMMA_MARGIN if gamma_margin is None else gamma_margin)
     cert = per.periodic_certificate(plant, K, gamma_hint=gamma)
     cert["gamma"] = float(cert["lifted_hinf_norm"] if gamma is None else gamma)
+    if robust is not None:
+        cert.update(robust)
     n = lin.n_active
     nu = plant.nu
     N_ = len(K)
