@@ -265,3 +265,23 @@ def test_walk_options_are_one_dataclass_for_both_engines(case):
         P.simulate_periodic_mujoco(law, robot, duration=0.04, time_step=1e-3)
     with pytest.raises(P.InputError):
         P.simulate_walk(law, robot, opts, engine="bullet")
+
+
+def test_mujoco_survives_the_measured_push_and_terrain(designs):
+    """The feet-feedback DLQR in MuJoCo at the levels ``benchmarks/bench_walking_survival.py``
+    found survived on every seed (a 20 N lateral push for 0.1 s; +-1 cm cells), and falls
+    far above them (150 N; +-5 cm: negative controls)."""
+    laws, g, robot = designs
+    law = laws["clqr-feedback"]
+    opts = P.WalkOptions(duration=2.5, speed=g.speed, mu=g.mu)
+
+    def push(force):
+        return lambda t: np.array([0.0, force, 0.0]) if 1.1 <= t < 1.2 else None
+
+    def fell(**kw):
+        return P.simulate_walk(law, robot, dataclasses.replace(opts, **kw),
+                               engine="mujoco").metrics["fell"]
+
+    assert not fell(push=push(20.0)) and fell(push=push(150.0))
+    assert not fell(ground=P.Ground("terrain", bump=0.01, seed=0)) and \
+        fell(ground=P.Ground("terrain", bump=0.05, seed=0))
