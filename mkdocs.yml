@@ -62,6 +62,7 @@ nav:
       - python-control in and out: tutorials/python-control.md
       - Sampled-data design: tutorials/sampled-data.md
       - Gain schedules and Dask: tutorials/schedules.md
+      - "Walking: gait, periodic gains, MuJoCo": tutorials/walking.md
   - Claims of the paper: claims.md
   - Architecture: architecture.md
   - Derivations:

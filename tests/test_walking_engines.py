@@ -230,14 +230,22 @@ def test_terrain_heights_at_the_footholds(case):
     assert any(abs(other.height(f["x"], f["y"]) - f["z"]) > 1e-3 for f in inside)
 
 
+@pytest.fixture(scope="module")
+def gait_folder(designs, tmp_path_factory):
+    """The module's 500 Hz trot written as a gait folder (one generation for both tests)."""
+    folder = tmp_path_factory.mktemp("walk") / "g"
+    save_gait(designs[1], folder)
+    return folder
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("method", ["clqr", "hinf"])
-def test_walks_ten_seconds_in_both_engines(tmp_path, method):
-    """10 s of walk in both engines through the CLI (about 60 s per method on 2 cores)."""
+def test_walks_ten_seconds_in_both_engines(tmp_path, gait_folder, method):
+    """10 s of walk in both engines through the CLI (about 50 to 60 s per method on 2
+    cores)."""
     from hinfwalk.cli import main
 
-    save_gait(generate_gait("go2", "trot", rate=500.0), tmp_path / "g")
-    assert main(["design", "--gait", str(tmp_path / "g"), "--method", method,
+    assert main(["design", "--gait", str(gait_folder), "--method", method,
                  "--static-states", "feedback", "--out", str(tmp_path / "c")]) == 0
     for engine in ("nonlinear", "mujoco"):
         out = tmp_path / engine
