@@ -10,11 +10,13 @@ sample of delay the torque held over ``[t_j, t_{j+1})`` is ``u_j``, computed at 
 
     u_{j+1} = u_ref[k+1] + K_k r_j + K_u,k (u_j - u_ref[k]),   r_j = N_k^T dx_j,
 
-``dx_j = [v - v_ref; difference(q_ref, q)]`` (Pinocchio's tangent-space difference at the
-knot), clipped to the URDF's effort limits (the clipped value is the one held and fed
-back through ``K_u``). ``K = 0`` is the feed-forward-only law (``u_ref`` alone).
+``dx_j = [v_c - v_ref; difference(q_ref, q)]`` (Pinocchio's tangent-space difference at
+the knot; ``v_c`` the measured velocity after the plastic-impact map of the contacts
+scheduled at the knot, :meth:`PeriodicLaw.constrained_velocity`), clipped to the URDF's
+effort limits (the clipped value is the one held and fed back through ``K_u``). ``K = 0``
+is the feed-forward-only law (``u_ref`` alone).
 
-Two engines run it:
+Two engines run it, with the same :class:`WalkOptions` (:func:`simulate_walk`):
 
 * :func:`simulate_periodic_nonlinear`: the constrained (KKT) dynamics by Lie-group RK4
   (:func:`~hinfwalk.simulate.rk4.rk4_step`) with the contact set switched on the gait's
