@@ -249,3 +249,27 @@ def test_gains_on_mass_realizations(case):
     # control of the machinery: with rel = 0 the realization is the nominal plant
     same = per.periodic_plant(linearize_gait(g, perturbed_robot(robot, 0.0, rng)))
     assert np.abs(same.F[3] - plant.F[3]).max() < 1e-9
+
+
+def test_robust_law_for_the_engines_is_the_cli_design(case, tmp_path):
+    """``design_law(g, "robust")`` (the walking comparison's) gives the gains and the
+    certificate of ``hinfwalk design --method robust`` on the same gait; the robust
+    design with the feet fed back is refused."""
+    from hinfwalk.cli import main
+    from hinfwalk.errors import InputError
+    from hinfwalk.simulate.periodic import design_law, load_periodic
+
+    g, folder, *_ = case
+    law = design_law(g, "robust", realizations=5)
+    assert main(["design", "--gait", str(folder), "--method", "robust", "--realizations", "5",
+                 "--out", str(tmp_path / "c"), "-q"]) == 0
+    cli, _ = load_periodic(tmp_path / "c")
+    assert np.abs(law.K - cli.K).max() <= 1e-9 * np.abs(cli.K).max()
+    assert np.allclose(law.K_u, cli.K_u, rtol=0, atol=1e-9)
+    cert = law.certificate["extra"]["periodic"]
+    d = json.loads((tmp_path / "c" / "controller.json").read_text())["certificate"]["periodic"]
+    assert cert["gamma"] == pytest.approx(d["gamma"], rel=1e-12)
+    assert cert["realizations"]["all_below_gamma"] and cert["realizations"]["count"] == 5
+    assert cert["gamma"] > cert["gamma_nominal"]  # the price of robustness
+    with pytest.raises(InputError):
+        design_law(g, "robust-feedback")
