@@ -1,0 +1,123 @@
+"""The trade-off fronts (:mod:`hinfwalk.experiments.fronts`).
+
+* the closed-form DC response of the sampled loop equals the steady state of the law
+  stepped as the robot runs it on the ZOH plant (1e-9 of ``||rho||``); the negative
+  control: the closed form of the loop without the held-torque feedback ``K_u`` (the
+  continuous formula ``(A_r + B K)^-1``) misses it by orders of magnitude more;
+* the like-for-like claim logic on two synthetic pairs of integral fronts, one where the
+  integral DLQR wins at every matched effort and one where it loses, and a crossing pair;
+* a tiny front of the DLQR families on the flat quadruped (the designs take
+  milliseconds), with the cross-checks of every point and one nonlinear-robot run.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hinfwalk.experiments import fronts as fr
+from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+
+@pytest.fixture(scope="module")
+def fq():
+    return flat_quadruped_model()
+
+
+def _dlqr(model, q, integral=False):
+    return fr.family_design(model, fr.FAMILIES["dlqr_integral" if integral else "dlqr"], q)
+
+
+def test_dc_closed_form_equals_the_simulated_steady_state(fq):
+    ctrl = _dlqr(fq, 2e4)
+    rho = np.linspace(-1.0, 1.0, fq.n_static) * 0.05
+    A, E, Cz, _ = fr.sampled_loop_of(ctrl, fq, 1000.0)
+    z_closed = fr.dc_response(A, E, Cz, rho)
+    rad = float(np.max(np.abs(np.linalg.eigvals(A))))
+    sim = fr.simulate_linear_loop(ctrl, fq, rho, 1000.0, steps=fr._settling_steps(rad))
+    err = abs(sim["ss_error"] - np.linalg.norm(z_closed)) / np.linalg.norm(rho)
+    assert err < 1e-9
+    # negative control: the continuous closed form u = K r (no K_u, no delay) is a
+    # different steady state, far outside the tolerance
+    z_cont = np.linalg.solve(fq.A_r + fq.B @ ctrl.K, -fq.A_rho @ rho)
+    miss = abs(sim["ss_error"] - np.linalg.norm(z_cont)) / np.linalg.norm(rho)
+    assert miss > 1e-3
+
+
+def _front(errs_by_gain):
+    return [{"ok": True, "gain_norm_2": g, "peak_torque": 10.0 * math.sqrt(g),
+             "window_error_linear": e} for g, e in errs_by_gain]
+
+
+def _res(robust_pts, dlqr_pts):
+    return {"available": True, "families": {
+        "robust_integral": {"label": "robust + I", "integral": True, "points": robust_pts},
+        "dlqr_integral": {"label": "DLQR + I", "integral": True, "points": dlqr_pts}}}
+
+
+def test_like_for_like_where_integral_dlqr_wins_and_where_it_loses():
+    gains = [300.0, 450.0, 700.0, 1000.0]
+    robust = _front([(g, 1e-3 * (300 / g)) for g in gains])
+    dlqr_better = _front([(g * 0.9, 0.5e-3 * (300 / g)) for g in gains])  # half the error
+    dlqr_worse = _front([(g * 1.1, 3e-3 * (300 / g)) for g in gains])  # three times
+    win = fr.like_for_like(_res(robust, dlqr_better))["robust_integral_vs_dlqr_integral"]
+    lose = fr.like_for_like(_res(robust, dlqr_worse))["robust_integral_vs_dlqr_integral"]
+    cg = win["linear_gain_norm_2"]
+    assert cg["dominant"] == "dlqr_integral" and cg["b_wins"] == len(cg["matched"])
+    # the matched error is read off the fronts by log-log interpolation: at ||K|| = 500 the
+    # robust front is 1e-3 * 300/500 exactly (a power law is a line in log-log)
+    for m in cg["matched"]:
+        assert m["error_a"] == pytest.approx(0.3 / m["effort"], rel=1e-9)
+        assert m["error_b"] == pytest.approx(0.5e-3 * 300 * 0.9 / m["effort"], rel=1e-9)
+    lo, hi = cg["overlap"]
+    assert lo == pytest.approx(300.0) and hi == pytest.approx(900.0)
+    assert lose["linear_gain_norm_2"]["dominant"] == "robust_integral"
+    rows_win = {r["cid"]: r for r in fr.claim_rows({**_res(robust, dlqr_better),
+                                                    "comparisons": {"x": win}})}
+    rows_lose = {r["cid"]: r for r in fr.claim_rows({**_res(robust, dlqr_worse),
+                                                     "comparisons": {"x": lose}})}
+    assert rows_win["steady_state_x"]["ok"] is False
+    assert rows_lose["steady_state_x"]["ok"] is True
+    # a crossing pair is "mixed" and not counted for the H-inf family
+    cross = _front([(g, 2e-3 * (300 / g) ** 2) for g in gains])
+    c = fr.like_for_like(_res(robust, cross))["robust_integral_vs_dlqr_integral"]
+    assert c["linear_gain_norm_2"]["dominant"] == "mixed"
+    # fronts that do not share an effort range are not compared
+    far = _front([(g * 10, 1e-6) for g in gains])
+    d = fr.like_for_like(_res(robust, far))["robust_integral_vs_dlqr_integral"]
+    assert d["linear_gain_norm_2"]["overlap"] is None
+    assert fr.claim_rows({**_res(robust, far), "comparisons": {"x": d}})[0]["ok"] is None
+
+
+def test_tiny_front_on_the_flat_quadruped(fq):
+    # weights of 2e4 and more: the slowest mode decays within ~30 000 samples
+    st = fr.FrontSettings(points=2, families=("dlqr", "dlqr_integral"), engines=("nonlinear",),
+                          engine_points=1, worst_case_points=0, engine_families=("dlqr",),
+                          ranges={"dlqr": (2e4, 2e6), "dlqr_integral": (2e4, 2e6)})
+    res = fr.fronts(fq, st)
+    for name in st.families:
+        pts = res["families"][name]["points"]
+        assert len(pts) == 2 and all(p["ok"] and p["stable"] for p in pts)
+        for p in pts:
+            assert p["ss_check"] < 1e-9
+            assert p["hinf_norm"] == pytest.approx(p["hinf_norm_control"], rel=1e-6)
+            assert p["peak_torque"] == pytest.approx(p["peak_torque_matrix"], rel=1e-9)
+            assert p["dc_gain"] <= p["hinf_norm"] * (1 + 1e-9)  # DC is one frequency
+        # a larger weight gives a larger gain and less DC error (the front's direction)
+        assert pts[1]["gain_norm_2"] > pts[0]["gain_norm_2"]
+    d = res["families"]["dlqr"]["points"]
+    assert d[1]["dc_gain"] < d[0]["dc_gain"]
+    assert all(p.get("engines") is None for p in res["families"]["dlqr_integral"]["points"])
+    # integral action: no DC error, an error left at the end of the window
+    for p in res["families"]["dlqr_integral"]["points"]:
+        assert p["ss_error_linear"] < 1e-12 < p["window_error_linear"]
+    # the robot's steady error near the linear prediction over the same window (no
+    # integral action; the nonlinear robot differs by its linearization error: measured
+    # 0.0129 against 0.0136 at Q = 2e6 I)
+    eng = d[-1]["engines"]["nonlinear"]
+    assert not eng["diverged"]
+    assert eng["ss_error"] == pytest.approx(d[-1]["window_error_linear"], rel=0.15)
+    assert "robust_vs_dlqr" not in res["comparisons"]
+    assert "| dlqr |" in res["markdown"]
