@@ -85,6 +85,7 @@ def fake_pipeline(monkeypatch):
     # the URDF robots' section runs beside run_all: replaced too (nothing drawn)
     monkeypatch.setattr(rep, "_robot_urdf", lambda results, quick, skip, say: None)
     monkeypatch.setattr(rep, "_walking", lambda results, quick, skip, say: None)
+    monkeypatch.setattr(rep, "_fronts", lambda results, task, skip, say: None)
     monkeypatch.setattr(figs, "make_figures", make_figures)
     monkeypatch.setattr(report, "to_json", lambda results, w, s: {"new": True, **results})
     monkeypatch.setattr(report, "write_markdown",

@@ -121,3 +121,32 @@ def test_tiny_front_on_the_flat_quadruped(fq):
     assert eng["ss_error"] == pytest.approx(d[-1]["window_error_linear"], rel=0.15)
     assert "robust_vs_dlqr" not in res["comparisons"]
     assert "| dlqr |" in res["markdown"]
+
+
+def test_reproduce_collects_the_fronts_recomputes_the_claims_and_draws(tmp_path):
+    """The glue of ``hinfwalk reproduce`` (the stage itself: the tiny front above): the
+    section is collected into the results, the steady-state claim rows are made from its
+    comparisons, its figure is drawn; ``--skip fronts`` leaves a reason."""
+    from hinfwalk.commands import reproduce as rep
+    from hinfwalk.experiments.lanes import Lanes
+
+    gains = [300.0, 450.0, 700.0, 1000.0]
+    sec = _res(_front([(g, 1e-3 * (300 / g)) for g in gains]),
+               _front([(g * 0.9, 0.5e-3 * (300 / g)) for g in gains]))
+    for f in sec["families"].values():
+        for p in f["points"]:
+            p["stable"] = True
+    sec["comparisons"] = fr.like_for_like(sec)
+    results: dict = {"meta": {}, "errors": {}}
+    with Lanes(1) as lanes:
+        task = lanes.submit("fronts", lambda progress=None: sec, progress=True)
+        draw = rep._fronts(results, task, (), lambda m: None)
+    assert results["fronts"] is sec and results["meta"]["stage_times_s"]["fronts"] >= 0
+    rows = {c["id"]: c for c in results["claims"]}
+    row = rows["steady_state_robust_integral_vs_dlqr_integral"]
+    assert row["reproduced"] is False and "dlqr_integral" in row["why"]
+    assert draw(tmp_path) is None
+    assert (tmp_path / fr.FIGURE).read_bytes()[:4] == b"\x89PNG"
+    skipped: dict = {}
+    assert rep._fronts(skipped, None, ("fronts",), lambda m: None) is None
+    assert skipped["fronts"]["available"] is False

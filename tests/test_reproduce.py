@@ -46,7 +46,7 @@ def quick_report(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Figure, "savefig", recording_savefig)
         rc = main(["reproduce", "--out", str(out), "--quick", "--seed", "3", "--skip", "robot",
-                   "spatial", "robot-urdf", "walking"])
+                   "spatial", "robot-urdf", "walking", "fronts"])
     data = json.loads((out / "report.json").read_text())
     return root, out, rc, data
 

@@ -4,7 +4,8 @@ evaluated on real runs of two designs that differ, not on a fabricated ``holds: 
 At 5 kHz (one sample of delay) both the gain-capped robust design (``max_gain=500``) and
 the paper's CLQR stand on the nonlinear robot. Their linear steady-state predictions are
 0.0549 and 0.0130 (rho scaled by the robot experiment's factor): the capped design leaves
-more error, so the claim must come out False with the ratio of the two runs' errors.
+more error, so the claim cannot come out True; it is False where the two gains are of
+matched effort and has no verdict (None) where they are not.
 """
 
 from __future__ import annotations
@@ -47,12 +48,21 @@ def test_claim_on_real_runs_of_different_designs():
     ratio = rows["clqr"]["ss_error"] / rows["robust_500"]["ss_error"]
     assert claim["ratio_clqr_over_hinf"] == pytest.approx(ratio, rel=1e-12)
     assert claim["best_hinf"] == "robust_500" and claim["clqr_design"] == "clqr"
-    assert claim["holds"] is (ratio > 2.0)
+    # a verdict only at matched effort (||K||_2 within MATCHED_EFFORT); else None
+    from hinfwalk.experiments.robot_runs import MATCHED_EFFORT
+
+    effort = (np.linalg.norm(ctrls["robust_500"].K, 2) / np.linalg.norm(ctrls["clqr"].K, 2))
+    assert claim["effort_ratio"] == pytest.approx(effort, rel=1e-12)
+    matched = bool(1 / MATCHED_EFFORT <= effort <= MATCHED_EFFORT)
+    assert claim["matched_effort"] is matched
+    assert claim["holds"] is ((ratio > 2.0) if matched else None)
     # measured 0.51: CLQR leaves less error than the capped design, as the linear model says
-    assert ratio < 1 and claim["holds"] is False
+    assert ratio < 1 and claim["holds"] is not True
     # the report's claim row carries that verdict
     row = {c["id"]: c for c in paper.claims({"robot": {"available": True, **res}})}
-    assert row["steady_state_nonlinear"]["reproduced"] is False
+    assert row["steady_state_nonlinear"]["reproduced"] is claim["holds"]
+    # the integral group has no design here: no verdict
+    assert res["claims"]["nonlinear_integral"]["holds"] is None
 
 
 def test_linear_prediction_of_the_rows_is_the_closed_form():

@@ -154,6 +154,38 @@ def _robot_urdf(results: dict, task, skip: tuple[str, ...], say):
     return draw
 
 
+def _fronts(results: dict, task, skip: tuple[str, ...], say):
+    """The trade-off fronts (:mod:`hinfwalk.experiments.fronts`) into ``results`` from their
+    ``task``; the claim rows are recomputed with them (the steady-state rows compare the
+    families at matched effort). Returns the function that draws their figure."""
+    if "fronts" in skip or task is None:
+        results["fronts"] = {"available": False, "reason": "section skipped"}
+        return None
+    from hinfwalk.experiments import fronts, paper
+    from hinfwalk.experiments.lanes import collect
+
+    say("[fronts] ...")
+    try:
+        sec, seconds = collect(task, say)
+    except Exception as exc:  # noqa: BLE001 - one section's failure is reported, not fatal
+        results["fronts"] = {"available": False, "reason": f"stage failed: {exc}"}
+        results.setdefault("errors", {})["fronts"] = str(exc)
+        return None
+    results["fronts"] = sec
+    results.setdefault("meta", {}).setdefault("stage_times_s", {})["fronts"] = seconds
+    results["claims"] = paper.claims(results)
+    say(f"[fronts] done in {seconds:.1f} s")
+
+    def draw(folder: Path):
+        try:
+            fronts.plot_fronts(sec, folder / fronts.FIGURE)
+            return None
+        except Exception as exc:  # noqa: BLE001
+            return str(exc)[:200]
+
+    return draw
+
+
 def _walking(results: dict, quick: bool, skip: tuple[str, ...], say):
     """The walking section (go2's trot on its periodic gains in both robot engines) into
     ``results``; returns the function that writes its figures and ``walking.md``."""
@@ -200,7 +232,7 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
     """Run the experiments and write the report into ``out`` (atomically).
 
     ``jobs``: local worker processes for the independent stages (the URDF robots, the
-    spatial quadruped, the robot section, the realization studies;
+    trade-off fronts, the spatial quadruped, the robot section, the realization studies;
     :class:`hinfwalk.experiments.lanes.Lanes`); default one per core (at most 4), 1: every
     stage in this process, one after the other. The numbers do not depend on it.
 
@@ -210,7 +242,7 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
         The JSON report that was written.
     """
     from hinfwalk.experiments import figures as figs
-    from hinfwalk.experiments import paper, report, robot_urdf
+    from hinfwalk.experiments import fronts, paper, report, robot_urdf
     from hinfwalk.experiments.lanes import Lanes
 
     out = Path(out).resolve()
@@ -252,9 +284,13 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
                 say(f"independent stages on {lanes.jobs} worker processes")
             urdf_task = (None if "robot-urdf" in skip else lanes.submit(
                 "robot_urdf", robot_urdf.robot_urdf_section, quick=quick, progress=True))
+            fronts_task = (None if "fronts" in skip else lanes.submit(
+                "fronts", fronts.fronts_section, quick=quick, progress=True, solver=solver,
+                torque_limit=settings.robot_torque_limit, seed=seed))
             results = paper.run_all(settings, say, **({"lanes": lanes} if lanes.parallel
                                                        else {}))
             urdf_fig = _robot_urdf(results, urdf_task, skip, say)
+            fronts_fig = _fronts(results, fronts_task, skip, say)
             walking_fig = _walking(results, quick, skip, say)  # in this process
             meta = results.setdefault("meta", {})
             meta["jobs"] = lanes.jobs
@@ -268,6 +304,12 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
                 written["robot_urdf"] = "fig_robot_urdf.png"
             else:
                 skipped["robot_urdf"] = why
+        if fronts_fig is not None:
+            why = fronts_fig(tmp)
+            if why is None:
+                written["fronts"] = fronts.FIGURE
+            else:
+                skipped["fronts"] = why
         if walking_fig is not None:
             why = walking_fig(tmp)
             if why is None:

@@ -97,6 +97,8 @@ SAMPLED_DESIGNS: tuple[tuple[str, str, dict, str], ...] = (
     ("robust_sampled_integral", "robust", {"integral": True},
      "robust H-inf for the sampled loop with integral action, ||K||_2 <= 500"),
     ("dlqr", "clqr", {}, "DLQR on the sampled loop (Q = 2000 I, R = 0.5 I)"),
+    ("dlqr_integral", "clqr", {"integral": True},
+     "DLQR on the sampled loop with integral action (Q = 2000 I, R = 0.5 I)"),
 )
 
 #: The paper's numbers (NOTES.md's table), for the report's comparison. They are the
@@ -1155,23 +1157,14 @@ def claims(results: dict[str, Any]) -> list[dict[str, Any]]:
         add("recommendation", "fix beta = 0.001 and choose alpha for the wanted gamma",
             "beta = 0.001", "n/a", None, "not run")
 
-    rob = _get(results, "robot", default={}) or {}
-    rc = rob.get("claims") if rob.get("available") else None
-    if isinstance(rc, dict) and rc:
-        for engine, c in rc.items():
-            if not isinstance(c, dict):
-                continue
-            hd = c.get("hinf_designs") or {}
-            cl = c.get("clqr") or {}
-            ours = ("H-inf designs " + ", ".join(f"{k} {_f(v)}" for k, v in hd.items())
-                    + "; CLQR " + ", ".join(f"{k} {_f(v)}" for k, v in cl.items()))
-            add(f"steady_state_{engine}", f"{c.get('claim', 'H-inf beats CLQR')} ({engine} "
-                "robot, offset feet)", "linear model only (Table 2)", ours, c.get("holds"),
-                str(c.get("why", "")))
-    else:
-        add("steady_state_robot", "the H-inf design leaves far less steady-state error than CLQR "
-            "on the nonlinear robot and in MuJoCo", "linear model only (Table 2)", "n/a", None,
-            rob.get("reason", "robot section not available"))
+    # steady-state claims like for like: the robot runs at the report's tunings (a verdict
+    # only at matched ||K||_2) and the trade-off fronts (whole sweeps at matched effort)
+    from hinfwalk.experiments import fronts as _fronts
+    from hinfwalk.experiments import robot_runs as _rr
+
+    for row in _rr.claim_rows(_get(results, "robot")) + _fronts.claim_rows(
+            _get(results, "fronts")):
+        add(**row)
 
     sp = _get(results, "spatial", default={}) or {}
     nvs = None

@@ -26,7 +26,7 @@ __all__ = ["REPORT_KEYS", "to_json", "write_json", "render_markdown", "write_mar
 REPORT_KEYS = (
     "format", "format_version", "settings", "meta", "model", "designs", "table2", "responses",
     "rms_gain", "brl_vs_exact", "realizations", "kappa_sweep", "alpha_sweeps", "pareto",
-    "robot", "spatial", "paper_model", "claims", "figures", "errors",
+    "robot", "spatial", "paper_model", "fronts", "claims", "figures", "errors",
 )
 
 
@@ -347,6 +347,8 @@ def render_markdown(data: dict[str, Any]) -> str:
         L += [f"Not available: {par.get('error', 'no rows')}", ""]
 
     for key, title in (("robot", "Nonlinear robot and MuJoCo, every design on one sampled loop"),
+                       ("fronts", "Trade-off fronts of every design family on the robot's "
+                                  "sampled loop"),
                        ("spatial", "Spatial quadruped"),
                        ("robot_urdf", "URDF robots on the robot: go2 and the g1 humanoid")):
         sec = data.get(key) or {}
@@ -354,6 +356,8 @@ def render_markdown(data: dict[str, Any]) -> str:
         if sec.get("available"):
             if isinstance(sec.get("markdown"), str):
                 L += [sec["markdown"], ""]
+            if key == "fronts":  # its markdown holds every point and comparison
+                continue
             rest = {k: v for k, v in sec.items()
                     if k not in ("available", "markdown") and not (k == "rows" and
                                                                   "markdown" in sec)}

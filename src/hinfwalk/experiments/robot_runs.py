@@ -22,8 +22,9 @@
   steady-state error can still be compared;
 * ``claims``: the paper's claim "the H-infinity design leaves far less steady-state
   error than CLQR" evaluated on each engine (offset scenario) among the runs at the
-  control rate (CLQR and the DLQR of the sampled loop against the H-infinity designs),
-  like for like and with the integral designs, whichever way it falls;
+  control rate, like for like (integral designs against integral designs, the others
+  against the others) and only at matched ``||K||_2`` (:func:`_claims`); the matched-effort
+  comparison of whole sweeps is :mod:`hinfwalk.experiments.fronts`;
 * ``responses``: per engine and design, ``||r(t)||`` and the largest torque of the
   ``offset`` run (thinned to about 400 points) for the sampled-loop figure;
 * ``settings``: every choice (rate, delay, offset, scale, durations, friction, contact
@@ -45,8 +46,8 @@ import numpy as np
 
 from hinfwalk.errors import HinfwalkError
 
-__all__ = ["robot_runs", "table_markdown", "GAP_HORIZON", "FALLBACK_RATE", "FULL_SCENARIOS",
-           "QUICK_SCENARIOS"]
+__all__ = ["robot_runs", "table_markdown", "claim_rows", "GAP_HORIZON", "FALLBACK_RATE",
+           "FULL_SCENARIOS", "QUICK_SCENARIOS", "MATCHED_EFFORT"]
 
 FULL_SCENARIOS = ("offset", "sine", "square", "push", "mismatch")
 QUICK_SCENARIOS = ("offset", "push")
@@ -369,50 +370,110 @@ def robot_runs(
     return out
 
 
+#: Two designs count as of matched effort when their ||K||_2 differ by at most this factor.
+MATCHED_EFFORT = 1.25
+
+
 def _claims(rows: list[dict], designs: dict) -> dict[str, Any]:
-    """H-infinity against (D)LQR on each engine, offset scenario, at the same rate.
+    """H-infinity against (D)LQR on each engine, offset scenario, like for like.
 
     Every row compared ran at the control rate with the same delay and torque limit (the
-    fallback runs at another rate are left out). Per engine two comparisons: like for
-    like (no integral action on either side) and with the integral designs included.
+    fallback runs at another rate are left out). Per engine two groups: the designs
+    without integral action (key ``engine``) and those with it (``engine_integral``):
+    integral action removes the constant offset's DC error, so an integral design is
+    compared only with an integral one. In each group the best H-infinity design (least
+    error) is set against the (D)LQR design nearest to it in ``||K||_2``; the verdict
+    ``holds`` (the H-infinity design leaves far less error, ratio above 2) is given only
+    when the two gains are within :data:`MATCHED_EFFORT` of each other, else it is None:
+    a single tuning per method cannot say which method is better at the same effort (the
+    trade-off fronts, :mod:`hinfwalk.experiments.fronts`, compare whole sweeps).
     """
     out: dict[str, Any] = {}
     engines = sorted({r["engine"] for r in rows})
+
+    def gain(r):
+        return (designs.get(r["design"]) or {}).get("gain_norm_2")
+
     for engine in engines:
         offs = [r for r in rows if r["engine"] == engine and r["scenario"] == "offset"]
-        for key, keep in (("", lambda r: not r.get("integral")), ("_integral", lambda r: True)):
-            sel = [r for r in offs if keep(r)]
+        for key, integral in (("", False), ("_integral", True)):
+            sel = [r for r in offs if bool(r.get("integral")) is integral]
             hinf = [r for r in sel if r["method"] in ("hinf", "robust") and not r["diverged"]]
             lqr = [r for r in sel if r["method"] == "clqr"]
             lqr_ok = [r for r in lqr if not r["diverged"]]
             rate = next((r.get("rate_hz") for r in offs), None)
+            group = "with integral action" if integral else "without integral action"
             entry: dict[str, Any] = {
                 "claim": ("the H-infinity design leaves far less steady-state error than "
-                          "(D)LQR on the same loop" + (" (integral designs included)" if key
-                                                       else "")),
+                          f"(D)LQR on the same loop at the same effort ({group})"),
                 "rate_hz": rate,
+                "integral": integral,
                 "hinf_designs": {r["design"]: r["ss_error"] for r in hinf},
                 "clqr": {r["design"]: (None if r["diverged"] else r["ss_error"]) for r in lqr},
+                "gain_norm_2": {r["design"]: gain(r) for r in hinf + lqr},
             }
             if not hinf or not lqr_ok:
-                entry.update(holds=None, why=f"{engine} at {rate} Hz: "
+                entry.update(holds=None, why=f"{engine} at {rate} Hz, {group}: "
                              + ("no H-infinity design stood" if not hinf
                                 else "no LQR design stood") + ": nothing to compare")
-            else:
-                best_h = min(hinf, key=lambda r: r["ss_error"])
-                ref = min(lqr_ok, key=lambda r: r["ss_error"])
-                ratio = ref["ss_error"] / max(best_h["ss_error"], 1e-300)
-                entry.update(
-                    best_hinf=best_h["design"], clqr_design=ref["design"],
-                    ratio_clqr_over_hinf=ratio, holds=bool(ratio > 2.0),
-                    hinf_beats_lqr=bool(ratio > 1.0),
-                    why=(f"{engine} at {rate:g} Hz, one sample late: best LQR "
-                         f"({ref['design']}) ss error {ref['ss_error']:.3g} vs best H-inf "
-                         f"({best_h['design']}) {best_h['ss_error']:.3g}: ratio {ratio:.3g} "
-                         "(counted as 'far less' above 2)"),
-                )
+                out[engine + key] = entry
+                continue
+            best_h = min(hinf, key=lambda r: r["ss_error"])
+            kh = gain(best_h) or math.nan
+            ref = min(lqr_ok, key=lambda r: abs(math.log(max(gain(r) or math.nan, 1e-300)
+                                                         / max(kh, 1e-300)))
+                      if gain(r) and math.isfinite(kh) else math.inf)
+            kq = gain(ref) or math.nan
+            ratio = ref["ss_error"] / max(best_h["ss_error"], 1e-300)
+            effort = kh / kq if kq else math.nan
+            matched = bool(math.isfinite(effort)
+                           and 1 / MATCHED_EFFORT <= effort <= MATCHED_EFFORT)
+            entry.update(
+                best_hinf=best_h["design"], clqr_design=ref["design"],
+                ratio_clqr_over_hinf=ratio, effort_ratio=effort, matched_effort=matched,
+                holds=bool(ratio > 2.0) if matched else None,
+                hinf_beats_lqr=bool(ratio > 1.0),
+                why=(f"{engine} at {rate:g} Hz, one sample late, {group}: {ref['design']} "
+                     f"(||K||_2 {kq:.3g}) ss error {ref['ss_error']:.3g} vs "
+                     f"{best_h['design']} (||K||_2 {kh:.3g}) {best_h['ss_error']:.3g}: ratio "
+                     f"{ratio:.3g} (counted as 'far less' above 2)"
+                     + ("" if matched else
+                        f"; the gains differ {effort:.3g}x: not the same effort, so no verdict "
+                        "(the trade-off fronts compare at matched effort)")),
+            )
             out[engine + key] = entry
     return out
+
+
+def claim_rows(robot: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """The report's claim rows of :func:`robot_runs`' ``claims`` (keyword arguments of the
+    report's ``add(cid, claim, paper, ours, ok, why)``)."""
+    rob = robot or {}
+    rc = rob.get("claims") if rob.get("available") else None
+    if not isinstance(rc, dict) or not rc:
+        return [{"cid": "steady_state_robot", "claim": "the H-inf design leaves far less "
+                 "steady-state error than CLQR on the nonlinear robot and in MuJoCo",
+                 "paper": "linear model only (Table 2)", "ours": "n/a", "ok": None,
+                 "why": rob.get("reason", "robot section not available")}]
+    rows = []
+    for engine, c in rc.items():
+        if not isinstance(c, dict):
+            continue
+        hd = c.get("hinf_designs") or {}
+        cl = c.get("clqr") or {}
+        kn = c.get("gain_norm_2") or {}
+
+        def item(k, v, kn=kn):
+            g = kn.get(k)
+            return f"{k} {_fmt(v)}" + (f" (||K||_2 {_fmt(g)})" if g is not None else "")
+
+        ours = ("H-inf designs " + ", ".join(item(k, v) for k, v in hd.items())
+                + "; (D)LQR " + ", ".join(item(k, v) for k, v in cl.items()))
+        rows.append({"cid": f"steady_state_{engine}",
+                     "claim": f"{c.get('claim', 'H-inf beats CLQR')} ({engine} robot, offset "
+                     "feet)", "paper": "linear model only (Table 2)", "ours": ours,
+                     "ok": c.get("holds"), "why": str(c.get("why", ""))})
+    return rows
 
 
 def _fmt(x: Any) -> str:
