@@ -71,8 +71,19 @@ def test_like_for_like_where_integral_dlqr_wins_and_where_it_loses():
     for m in cg["matched"]:
         assert m["error_a"] == pytest.approx(0.3 / m["effort"], rel=1e-9)
         assert m["error_b"] == pytest.approx(0.5e-3 * 300 * 0.9 / m["effort"], rel=1e-9)
+        assert m["held"] == []
     lo, hi = cg["overlap"]
     assert lo == pytest.approx(300.0) and hi == pytest.approx(900.0)
+    # fronts with no common range: read as budgets, the one that ends first held at its
+    # last error (here the DLQR front, all of it below the robust one's least gain)
+    low = _front([(g / 10, 0.5e-3) for g in gains])
+    b = fr.like_for_like(_res(robust, low))["robust_integral_vs_dlqr_integral"]
+    cb = b["linear_gain_norm_2"]
+    assert cb["overlap"] == pytest.approx([300.0, 1000.0])
+    assert all(m["held"] == ["dlqr_integral"] and m["error_b"] == pytest.approx(0.5e-3)
+               for m in cb["matched"])
+    # robust 1e-3 at 300 .. 3e-4 at 1000 against DLQR's 5e-4 from 100: crossing at 600
+    assert cb["dominant"] == "mixed"
     assert lose["linear_gain_norm_2"]["dominant"] == "robust_integral"
     rows_win = {r["cid"]: r for r in fr.claim_rows({**_res(robust, dlqr_better),
                                                     "comparisons": {"x": win}})}
@@ -84,11 +95,10 @@ def test_like_for_like_where_integral_dlqr_wins_and_where_it_loses():
     cross = _front([(g, 2e-3 * (300 / g) ** 2) for g in gains])
     c = fr.like_for_like(_res(robust, cross))["robust_integral_vs_dlqr_integral"]
     assert c["linear_gain_norm_2"]["dominant"] == "mixed"
-    # fronts that do not share an effort range are not compared
-    far = _front([(g * 10, 1e-6) for g in gains])
-    d = fr.like_for_like(_res(robust, far))["robust_integral_vs_dlqr_integral"]
+    # a front with no point is not compared
+    d = fr.like_for_like(_res(robust, []))["robust_integral_vs_dlqr_integral"]
     assert d["linear_gain_norm_2"]["overlap"] is None
-    assert fr.claim_rows({**_res(robust, far), "comparisons": {"x": d}})[0]["ok"] is None
+    assert fr.claim_rows({**_res(robust, []), "comparisons": {"x": d}})[0]["ok"] is None
 
 
 def test_tiny_front_on_the_flat_quadruped(fq):
@@ -150,3 +160,11 @@ def test_reproduce_collects_the_fronts_recomputes_the_claims_and_draws(tmp_path)
     skipped: dict = {}
     assert rep._fronts(skipped, None, ("fronts",), lambda m: None) is None
     assert skipped["fronts"]["available"] is False
+
+
+def test_a_dominated_point_is_not_on_the_front():
+    """More effort and more error: off the Pareto front (so a knob that is not monotone in
+    the effort still gives a decreasing front)."""
+    pts = [{"e": 1.0, "y": 3.0}, {"e": 2.0, "y": 1.0}, {"e": 1.5, "y": 4.0}, {"e": 3.0, "y": 2.0}]
+    xs, ys = fr._curve(pts, "e", "y")
+    assert xs.tolist() == [1.0, 2.0] and ys.tolist() == [3.0, 1.0]

@@ -157,7 +157,8 @@ class FrontSettings:
         Robot engines run on :attr:`engine_points` points per family.
     engine_points : int
         Points per family run on the engines (the lowest and highest effort first, then
-        spread between); 0: none.
+        spread between); 0: none. The engine fronts are compared at matched effort only
+        with :data:`MIN_ENGINE_POINTS` or more.
     worst_case_points : int
         Points per family whose worst case over the uncertainty set is bracketed.
     quick : bool
@@ -177,7 +178,7 @@ class FrontSettings:
     rate: float = 1000.0
     torque_limit: float | None = 50.0
     engines: tuple[str, ...] = ("nonlinear", "mujoco")
-    engine_points: int = 2
+    engine_points: int = 3
     worst_case_points: int = 2
     quick: bool = False
     solver: str | None = None
@@ -195,11 +196,13 @@ class FrontSettings:
 
     @classmethod
     def make(cls, *, quick: bool = False, **kw: Any) -> FrontSettings:
-        """The defaults of a full or a ``quick`` run (2 points per family, engines on one
-        point, worst case on one point), overridden by ``kw``."""
+        """The defaults of a full or a ``quick`` run (2 points per family in the feasible
+        part of each range, engines on one point, no worst case), overridden by ``kw``."""
         base: dict[str, Any] = {"quick": quick}
         if quick:
-            base.update(points=2, engine_points=1, worst_case_points=1)
+            base.update(points=2, engine_points=1, worst_case_points=0,
+                        ranges={"hinf": (250.0, 1000.0), "robust": (500.0, 1000.0),
+                                "robust_integral": (500.0, 1000.0)})
         base.update(kw)
         return cls(**base)
 
@@ -667,15 +670,23 @@ def _engine_runs(ctrl, model, scen, st: FrontSettings) -> dict[str, dict[str, An
 
 # ------------------------------------------------------------------------------ compare
 def _curve(points: Sequence[dict], effort: str, error: str) -> tuple[np.ndarray, np.ndarray]:
-    """``(effort, error)`` of the points that have both (positive, finite), by effort; at
-    equal effort the smaller error is kept."""
+    """The Pareto front of the points that have both keys (positive, finite): by
+    increasing effort, each point that leaves less error than every point of less effort.
+
+    A knob need not be monotone in every effort (a DLQR weight raises ``||K||_2`` but
+    first lowers, then raises the peak torque); a point that another beats on both is
+    not on the front, so the front is a decreasing function of effort.
+    """
     xy = sorted((float(p[effort]), float(p[error])) for p in points
                 if p.get(effort) is not None and p.get(error) is not None
                 and np.isfinite(p[effort]) and np.isfinite(p[error]) and p[effort] > 0)
-    xs, ys = [], []
+    xs: list[float] = []
+    ys: list[float] = []
     for x, y in xy:
+        if xs and y >= ys[-1]:
+            continue  # dominated: as much effort or more, no less error
         if xs and abs(x - xs[-1]) <= 1e-12 * x:
-            ys[-1] = min(ys[-1], y)
+            ys[-1] = y
             continue
         xs.append(x)
         ys.append(y)
@@ -693,9 +704,13 @@ def compare(a: Sequence[dict], b: Sequence[dict], *, effort: str = "gain_norm_2"
             names: tuple[str, str] = ("a", "b")) -> dict[str, Any]:
     """Two fronts at matched effort: which leaves less error where.
 
-    Both fronts are read at ``grid`` efforts spread geometrically over their common
-    effort range (interpolating ``log error`` against ``log effort`` between each front's
-    own points; no extrapolation).
+    Both fronts (their Pareto-efficient points, :func:`_curve`) are read at ``grid``
+    efforts spread geometrically over their common effort range, interpolating
+    ``log error`` against ``log effort`` between each front's own points. Fronts with no
+    common range are read as effort budgets, from the least effort both reach to the
+    largest either reaches: beyond its largest effort the front that ends first keeps its
+    last error (that design is within any larger budget; the matched points list it
+    under ``held``). Below a front's least effort nothing is read.
 
     Parameters
     ----------
@@ -713,7 +728,8 @@ def compare(a: Sequence[dict], b: Sequence[dict], *, effort: str = "gain_norm_2"
     Returns
     -------
     dict
-        ``overlap`` (the common effort range or None), ``matched`` (``effort``,
+        ``overlap`` (the compared effort range, None when a front has no point),
+        ``matched`` (``effort``,
         ``error_a``, ``error_b``, ``ratio_b_over_a`` per matched effort), ``a_wins`` /
         ``b_wins`` / ``ties`` (counts), ``dominant`` (``names[0]``, ``names[1]``,
         ``"mixed"``, ``"tie"`` or None without overlap) and ``text``.
@@ -726,12 +742,12 @@ def compare(a: Sequence[dict], b: Sequence[dict], *, effort: str = "gain_norm_2"
         out.update(overlap=None, matched=[], dominant=None,
                    text=f"{na if xa.size == 0 else nb}: no point with {effort} and {error}")
         return out
+    # where both fronts have points; where they have no common range, from the least
+    # effort both reach to the largest either reaches, the front that ends first keeping
+    # its last error (an effort budget: a larger budget can always use that design)
     lo, hi = max(xa[0], xb[0]), min(xa[-1], xb[-1])
-    if lo > hi * (1 + 1e-12):
-        out.update(overlap=None, matched=[], dominant=None,
-                   text=(f"no common {effort} range: {na} spans {xa[0]:.3g}..{xa[-1]:.3g}, "
-                         f"{nb} {xb[0]:.3g}..{xb[-1]:.3g}"))
-        return out
+    if hi < lo * (1 - 1e-12):
+        hi = max(xa[-1], xb[-1])
     xs = np.array([lo]) if hi <= lo * (1 + 1e-12) else np.geomspace(lo, hi, max(2, grid))
     ea, eb = _interp(xs, xa, ya), _interp(xs, xb, yb)
     matched = []
@@ -748,7 +764,9 @@ def compare(a: Sequence[dict], b: Sequence[dict], *, effort: str = "gain_norm_2"
             bw += 1
             better = nb
         matched.append({"effort": float(x), "error_a": float(e1), "error_b": float(e2),
-                        "ratio_b_over_a": ratio, "better": better})
+                        "ratio_b_over_a": ratio, "better": better,
+                        "held": [side for side, xl in ((na, xa[-1]), (nb, xb[-1]))
+                                 if x > xl * (1 + 1e-12)]})
     if aw and not bw:
         dominant = na
     elif bw and not aw:
@@ -763,24 +781,37 @@ def compare(a: Sequence[dict], b: Sequence[dict], *, effort: str = "gain_norm_2"
         if xs_s:
             where.append(f"{side} below {effort} {min(xs_s):.3g}..{max(xs_s):.3g}")
     mid = matched[len(matched) // 2]
+    held = [f"{side} held at its largest {effort} {xl:.3g} beyond it"
+            for side, xl in ((na, xa[-1]), (nb, xb[-1])) if xl < hi * (1 - 1e-12)]
     text = (f"{effort} {lo:.3g}..{hi:.3g}: " + ("; ".join(where) if where else "within "
                                                   f"{tie:.0%} everywhere")
-            + f" (at {mid['effort']:.3g}: {na} {mid['error_a']:.3g}, {nb} {mid['error_b']:.3g})")
+            + f" (at {mid['effort']:.3g}: {na} {mid['error_a']:.3g}, {nb} {mid['error_b']:.3g})"
+            + (f" [{'; '.join(held)}]" if held else ""))
     out.update(overlap=[float(lo), float(hi)], matched=matched, a_wins=aw, b_wins=bw,
                ties=ties, dominant=dominant, text=text)
     return out
 
 
-#: The comparisons of the report: (key, H-infinity family, (D)LQR family, error key of the
-#: linear front). Integral against integral, no integral against no integral; with
-#: integral action the DC error is zero, so the linear comparison reads the error left
-#: over the offset scenario's final window.
-COMPARISONS: tuple[tuple[str, str, str, str], ...] = (
-    ("hinf_vs_dlqr", "hinf", "dlqr", "ss_error_linear"),
-    ("robust_vs_dlqr", "robust", "dlqr", "ss_error_linear"),
+#: The comparisons of the report: (key, H-infinity family, the other family, error key of
+#: the linear front, the paper's counterpart). Integral against integral (the observer's
+#: estimate of rho acts as one), no integral against no integral; with integral action the
+#: DC error is zero, so the linear comparison reads the error left over the offset
+#: scenario's final window.
+COMPARISONS: tuple[tuple[str, str, str, str, str], ...] = (
+    ("hinf_vs_dlqr", "hinf", "dlqr", "ss_error_linear",
+     "H-inf far below CLQR (Table 2: 0.0036 vs 0.2094, linear model, one tuning each)"),
+    ("robust_vs_dlqr", "robust", "dlqr", "ss_error_linear",
+     "H-inf far below CLQR (Table 2: 0.0036 vs 0.2094, linear model, one tuning each)"),
     ("robust_integral_vs_dlqr_integral", "robust_integral", "dlqr_integral",
-     "window_error_linear"),
+     "window_error_linear", "not in the paper (no integral action there)"),
+    ("robust_integral_vs_observer", "robust_integral", "observer", "window_error_linear",
+     "the observer-based design below the proposed one (Table 2: 0.0007 vs 0.0036)"),
 )
+
+
+#: Engine points each family needs before its engine front is interpolated (between two
+#: far-apart points a log-log line misses the front's bend).
+MIN_ENGINE_POINTS = 3
 
 
 def _engine_points(points: Sequence[dict], engine: str) -> list[dict]:
@@ -799,18 +830,27 @@ def like_for_like(res: dict[str, Any]) -> dict[str, Any]:
     the engines."""
     fams = res.get("families") or {}
     out: dict[str, Any] = {}
-    for key, h, q, err in COMPARISONS:
+    for key, h, q, err, paper in COMPARISONS:
         if h not in fams or q not in fams:
             continue
         pa = [p for p in fams[h]["points"] if p.get("ok")]
         pb = [p for p in fams[q]["points"] if p.get("ok")]
-        entry: dict[str, Any] = {"hinf_family": h, "lqr_family": q, "error": err}
+        entry: dict[str, Any] = {"hinf_family": h, "lqr_family": q, "error": err,
+                                 "paper": paper}
         for effort in ("gain_norm_2", "peak_torque"):
             entry[f"linear_{effort}"] = compare(pa, pb, effort=effort, error=err,
                                                 names=(h, q))
         engines = sorted({e for p in pa + pb for e in (p.get("engines") or {})})
         for engine in engines:
             ea, eb = _engine_points(pa, engine), _engine_points(pb, engine)
+            if min(len(ea), len(eb)) < MIN_ENGINE_POINTS:
+                entry[f"{engine}_gain_norm_2"] = {
+                    "effort": "gain_norm_2", "error": "ss_error", "overlap": None,
+                    "matched": [], "dominant": None,
+                    "text": (f"{len(ea)} / {len(eb)} engine points: too few to read the "
+                             f"engine fronts at matched effort (at least "
+                             f"{MIN_ENGINE_POINTS} each)")}
+                continue
             entry[f"{engine}_gain_norm_2"] = compare(ea, eb, effort="gain_norm_2",
                                                      error="ss_error", names=(h, q))
         out[key] = entry
@@ -851,7 +891,7 @@ def claim_rows(fr: dict[str, Any] | None) -> list[dict[str, Any]]:
         rows.append({"cid": f"steady_state_{key}",
                      "claim": (f"{lab[h]} leaves less steady-state error than {lab[q]} at "
                                "the same effort (the same sampled loop, like for like)"),
-                     "paper": "H-inf far below CLQR (Table 2, linear model, one tuning each)",
+                     "paper": c.get("paper", "-"),
                      "ours": ours, "ok": ok, "why": why})
     return rows
 
