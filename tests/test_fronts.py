@@ -123,12 +123,14 @@ def test_tiny_front_on_the_flat_quadruped(fq):
     # integral action: no DC error, an error left at the end of the window
     for p in res["families"]["dlqr_integral"]["points"]:
         assert p["ss_error_linear"] < 1e-12 < p["window_error_linear"]
-    # the robot's steady error near the linear prediction over the same window (no
-    # integral action; the nonlinear robot differs by its linearization error: measured
-    # 0.0129 against 0.0136 at Q = 2e6 I)
+    # the robot's steady error near the linear prediction over the same window, from the
+    # same measured start (no integral action; the nonlinear robot differs by its
+    # linearization error: measured 0.0129 against 0.0140 at Q = 2e6 I), and its peak
+    # torque near the linear run's (37.5 against 39.6 N m)
     eng = d[-1]["engines"]["nonlinear"]
     assert not eng["diverged"]
     assert eng["ss_error"] == pytest.approx(d[-1]["window_error_linear"], rel=0.15)
+    assert eng["peak_torque"] == pytest.approx(d[-1]["peak_torque"], rel=0.1)
     assert "robust_vs_dlqr" not in res["comparisons"]
     assert "| dlqr |" in res["markdown"]
 

@@ -30,8 +30,8 @@ For each point (:func:`evaluate_point`):
   (:class:`hinfwalk.simulate.feedback.Feedback`) on the ZOH plant until the transient has
   decayed (``ss_error_simulated``, ``ss_check``);
 * ``peak_torque`` [N m]: the largest ``|u_j - u0_j|`` of that run (``r(0)`` the offset
-  scenario's initial body error, :func:`initial_error`; ``rho`` the offset's from ``t = 0``;
-  no torque limit), cross-checked by iterating the loop's
+  scenario's start as the engines measure it, :func:`initial_error`; ``rho`` the
+  offset's from ``t = 0``; no torque limit), cross-checked by iterating the loop's
   matrices over the same horizon;
 * ``window_error_linear``: mean ``||r||`` of that run over the offset scenario's final
   window (what the engines report as the steady error; with integral action the DC
@@ -425,16 +425,23 @@ def _control_norm(A, E, Cz, T: float) -> float | None:
 
 
 def initial_error(model, scenario) -> np.ndarray:
-    """The active state ``r(0) = N^T [0; dq]`` of the scenario's initial body error
-    (``dq`` = the body error, the joints at the pose); zero for a model without ``N``."""
+    """The active state ``r(0)`` the robot engines measure at a scenario's start.
+
+    ``N^T [v; q - q0]`` (the robot's own difference) of the start of
+    :func:`hinfwalk.simulate.constrained.scenario_start`: the modelled equilibrium moved
+    by the body error and placed on the displaced feet. Zero for a model without ``N`` or
+    a scenario the engines cannot start.
+    """
     if getattr(model, "N", None) is None or scenario is None:
         return np.zeros(model.n_active)
+    from hinfwalk.simulate.constrained import scenario_start
+
+    try:
+        robot, q0, q, v = scenario_start(model, scenario)
+    except (HinfwalkError, ValueError, np.linalg.LinAlgError):
+        return np.zeros(model.n_active)
     N = np.asarray(model.N, float)
-    nq = N.shape[0] // 2
-    dq = np.zeros(nq)
-    be = np.asarray(scenario.body_error, float).ravel()
-    dq[:min(be.size, nq)] = be[:nq]
-    return N.T @ np.concatenate([np.zeros(nq), dq])
+    return N.T @ np.concatenate([np.asarray(v, float), robot.difference(q0, q)])
 
 
 def evaluate_point(ctrl, model, rho: np.ndarray, *, rate: float = 1000.0,
@@ -954,9 +961,11 @@ def plot_fronts(res: dict[str, Any], path) -> Any:
         pts = [p for p in f["points"] if p.get("ok") and p.get("stable")]
         err = "window_error_linear" if f.get("integral") else "ss_error_linear"
         for ax, effort in zip(axes, ("gain_norm_2", "peak_torque"), strict=True):
-            xs, ys = _curve(pts, effort, err)
-            if xs.size:
-                ax.plot(xs, np.maximum(ys, 1e-12), "-", marker=".", color=col,
+            xy = [(p[effort], p[err]) for p in pts  # the sweep in knob order
+                  if p.get(effort) is not None and p.get(err) is not None]
+            if xy:
+                ax.plot([a for a, _ in xy], [max(b, 1e-12) for _, b in xy], "-", marker=".",
+                        color=col,
                         label=f"{f['label']} ({'window' if f.get('integral') else 'DC'})")
             for engine, mk in (("nonlinear", "o"), ("mujoco", "s")):
                 ep = _engine_points(pts, engine)
@@ -964,9 +973,12 @@ def plot_fronts(res: dict[str, Any], path) -> Any:
                       for p in ep]
                 ax.scatter(ex, [max(p["ss_error"], 1e-12) for p in ep], marker=mk,
                            facecolors="none", edgecolors=col, s=40)
+    from matplotlib.ticker import NullFormatter
+
     for ax, lab in zip(axes, ("$\\|K\\|_2$", "peak feedback torque [N m]"), strict=True):
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel(lab)
         ax.set_ylabel("steady error $\\|r\\|$")
         ax.grid(True, which="both", alpha=0.3)
