@@ -71,9 +71,15 @@ def test_kappa_and_alpha_sweeps_on_the_cluster_equal_serial(plant, cluster):
     assert len({round(g, 6) for g in got["gamma"]}) == 3
 
 
-def test_reproduce_sweeps_on_a_scheduler_equal_serial(cluster):
-    """The report's alpha and kappa stages with ``Settings.scheduler`` (reproduce --scheduler)."""
+def test_reproduce_sweeps_on_a_scheduler_equal_serial(cluster, monkeypatch):
+    """The report's alpha and kappa stages with ``Settings.scheduler`` (reproduce --scheduler).
+
+    The kappa stage's worst-case bracket runs in the main process on both routes, so it is
+    left out here (it costs ~15 s of CPU per route; ``tests/test_worstcase.py`` tests it).
+    """
     from hinfwalk.experiments import paper
+
+    monkeypatch.setattr(paper, "_worst_case_bracket", lambda *a, **k: {"left_out": True})
 
     kw = {"quick": True, "alphas": (0.1, 10.0), "betas": (1e-3,), "kappas": (0.5, 1.0),
           "count_per_kappa": 3, "sections": ()}

@@ -119,7 +119,7 @@ VERBS = {
                 False, _small_analysis),  # (a bar only with --workers)
     "schedule": (["--model", "flat-quadruped", "--grid", "height=0.40:0.42:2", "--method",
                   "hinf", "--no-uncertainty"], True, None),
-    "reproduce": (["--quick", "--skip", "robot", "spatial", "robot-urdf"], True,
+    "reproduce": (["--quick", "--skip", "robot", "spatial", "robot-urdf", "walking"], True,
                   _failing_model_stage),
 }
 
