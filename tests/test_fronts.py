@@ -159,9 +159,11 @@ def test_reproduce_collects_the_fronts_recomputes_the_claims_and_draws(tmp_path)
     assert row["reproduced"] is False and "dlqr_integral" in row["why"]
     assert draw(tmp_path) is None
     assert (tmp_path / fr.FIGURE).read_bytes()[:4] == b"\x89PNG"
-    skipped: dict = {}
+    skipped: dict = {"claims": []}
     assert rep._fronts(skipped, None, ("fronts",), lambda m: None) is None
     assert skipped["fronts"]["available"] is False
+    row = {c["id"]: c for c in skipped["claims"]}["steady_state_fronts"]
+    assert row["reproduced"] is None and "--skip fronts" in row["why"]
 
 
 def test_a_dominated_point_is_not_on_the_front():

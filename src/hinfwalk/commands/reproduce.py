@@ -158,11 +158,14 @@ def _fronts(results: dict, task, skip: tuple[str, ...], say):
     """The trade-off fronts (:mod:`hinfwalk.experiments.fronts`) into ``results`` from their
     ``task``; the claim rows are recomputed with them (the steady-state rows compare the
     families at matched effort). Returns the function that draws their figure."""
-    if "fronts" in skip or task is None:
-        results["fronts"] = {"available": False, "reason": "section skipped"}
-        return None
     from hinfwalk.experiments import fronts, paper
     from hinfwalk.experiments.lanes import collect
+
+    if "fronts" in skip or task is None:
+        results["fronts"] = {"available": False, "reason": "section skipped (--skip fronts)"}
+        if isinstance(results.get("claims"), list):
+            results["claims"] = paper.claims(results)  # the row says why it has no verdict
+        return None
 
     say("[fronts] ...")
     try:
@@ -170,6 +173,8 @@ def _fronts(results: dict, task, skip: tuple[str, ...], say):
     except Exception as exc:  # noqa: BLE001 - one section's failure is reported, not fatal
         results["fronts"] = {"available": False, "reason": f"stage failed: {exc}"}
         results.setdefault("errors", {})["fronts"] = str(exc)
+        if isinstance(results.get("claims"), list):
+            results["claims"] = paper.claims(results)
         return None
     results["fronts"] = sec
     results.setdefault("meta", {}).setdefault("stage_times_s", {})["fronts"] = seconds
