@@ -84,7 +84,7 @@ def _model_builder(name):
     from hinfwalk.model.flat_quadruped import Pose, flat_quadruped_model
     from hinfwalk.model.linearize import linearization
     from hinfwalk.model.robots import ROBOTS as SPECS
-    from hinfwalk.model.robots import _load_kw
+    from hinfwalk.model.robots import load_arguments
     from hinfwalk.model.urdf import urdf_model
 
     if name == "flat-quadruped":
@@ -93,7 +93,7 @@ def _model_builder(name):
             return flat_quadruped_model(Pose(height=0.45 + 1e-6 * (i + 1)), linearization=method)
 
         return build
-    urdf, kw = _load_kw(name)
+    urdf, kw = load_arguments(name)
     spec = SPECS[name]
 
     def build(method, i):

@@ -21,6 +21,7 @@ sign convention of the paper: ``J^T lam`` is the contact force on the robot).
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -104,11 +105,11 @@ class ContactRobot:
             )
         self.actuated = actuated
         self.S = np.eye(model.nv)[:, actuated]
-        frames = [f.name for f in model.frames]
         self.contacts = list(contacts)
         self.frame_ids = []
         for c in self.contacts:
             if not model.existFrame(c.frame):
+                frames = [f.name for f in model.frames]
                 near = ", ".join(f for f in frames if f and not f.startswith("universe"))[:400]
                 raise RobotError(f"contact frame '{c.frame}' is not in the model; frames: {near}")
             self.frame_ids.append(model.getFrameId(c.frame))
@@ -130,6 +131,54 @@ class ContactRobot:
     def with_contacts(self, contacts: list[Contact]) -> ContactRobot:
         """Same robot, other contact targets."""
         return ContactRobot(self.model, contacts, self.actuated, self.name, self.parameters)
+
+    def with_model(
+        self, model: pin.Model, q: np.ndarray | None = None, parameters: dict | None = None
+    ) -> ContactRobot:
+        """The same robot (actuation, contact frames and rows, name) on another ``model``.
+
+        For a Pinocchio model of the same kinematic tree with other lengths or inertias
+        (an uncertainty sample): cheaper than a new :class:`ContactRobot`, which looks
+        the frames up again.
+
+        Parameters
+        ----------
+        model : pinocchio.Model
+            Same joints and frames as ``self.model``.
+        q : ndarray, optional
+            A configuration: the contact targets (and flat feet's orientations) become
+            the contact frames' placements at ``q``. Default: the targets are kept.
+        parameters : dict, optional
+            The new robot's parameters (default: a copy of this robot's).
+
+        Raises
+        ------
+        RobotError
+            If ``model`` has other sizes or frames.
+        """
+        old = self.model
+        if (model.nq, model.nv, model.njoints, model.nframes) != (
+            old.nq, old.nv, old.njoints, old.nframes
+        ):
+            raise RobotError(
+                f"with_model: the model has nq={model.nq}, nv={model.nv}, "
+                f"{model.njoints} joints, {model.nframes} frames; this robot's has nq={old.nq}, "
+                f"nv={old.nv}, {old.njoints} joints, {old.nframes} frames"
+            )
+        new = copy.copy(self)
+        new.__dict__.pop("_derivatives_data", None)
+        new.__dict__.pop("_derivatives_model", None)
+        new.model, new.data = model, model.createData()
+        new.parameters = dict(self.parameters if parameters is None else parameters)
+        if q is not None:
+            pin.framesForwardKinematics(model, new.data, q)
+            oMf = new.data.oMf
+            new.contacts = [
+                Contact(c.frame, c.rows, oMf[fid].translation.copy(),
+                        oMf[fid].rotation.copy() if c.kind == "flat" else c.target_rotation)
+                for c, fid in zip(self.contacts, self.frame_ids, strict=True)
+            ]
+        return new
 
     # kinematics -------------------------------------------------------------
     def frame_placements(self, q: np.ndarray) -> list[pin.SE3]:

@@ -50,7 +50,13 @@ import scipy.linalg.lapack as sla_lapack
 
 from hinfwalk.model.contact_robot import ContactRobot
 
-__all__ = ["KKTDerivatives", "contact_rate_derivatives", "constrained_dynamics_derivatives"]
+__all__ = [
+    "KKTDerivatives",
+    "contact_rate_derivatives",
+    "contact_layout",
+    "contact_wrench_terms",
+    "constrained_dynamics_derivatives",
+]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _LOCAL = pin.ReferenceFrame.LOCAL
@@ -106,8 +112,33 @@ def _frame_rows(c) -> tuple[list[int], list[int]]:
     return [r for r in c.rows if r < 3], [r - 3 for r in c.rows if r >= 3]
 
 
+@dataclass(frozen=True)
+class _ContactRows:
+    """What the derivative routines need of one contact, worked out once per robot."""
+
+    fid: int  # its frame
+    rows: list[int]  # the fixed rows of [linear; angular]
+    span: slice  # its rows among the constraints
+    lin: list[int]  # the linear rows (0..2)
+    ang: list[int]  # the angular rows (0..2)
+    flat: bool
+
+
+def contact_layout(robot: ContactRobot) -> list[_ContactRows]:
+    """The contacts' frames and rows as :func:`contact_rate_derivatives` and
+    :func:`contact_wrench_terms` use them (robots of one structure share one layout)."""
+    out, i = [], 0
+    for c, fid in zip(robot.contacts, robot.frame_ids, strict=True):
+        lin, ang = _frame_rows(c)
+        k = len(c.rows)
+        out.append(_ContactRows(fid, list(c.rows), slice(i, i + k), lin, ang, c.kind == "flat"))
+        i += k
+    return out
+
+
 def contact_rate_derivatives(
-    robot: ContactRobot, q: np.ndarray, v: np.ndarray, a: np.ndarray, data=None
+    robot: ContactRobot, q: np.ndarray, v: np.ndarray, a: np.ndarray, data=None, *,
+    layout: list[_ContactRows] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Derivatives of the constrained rows of the contacts' velocity and classical acceleration.
 
@@ -118,6 +149,8 @@ def contact_rate_derivatives(
         Configuration, velocity and acceleration.
     data : pinocchio.Data, optional
         Work space (a fresh one by default; ``robot.data`` is not touched).
+    layout : list, optional
+        :func:`contact_layout` of ``robot`` (computed when not given).
 
     Returns
     -------
@@ -128,40 +161,86 @@ def contact_rate_derivatives(
         ``constraint_jacobian`` give), ``a`` fixed.
     """
     model = robot.model
+    nv = model.nv
     data = model.createData() if data is None else data
+    layout = contact_layout(robot) if layout is None else layout
     pin.computeForwardKinematicsDerivatives(model, data, q, v, a)
-    need_local = any(r >= 3 for c in robot.contacts for r in c.rows)
-    if need_local:
+    if any(c.ang for c in layout):
         pin.updateFramePlacements(model, data)
-    out_v, out_q, out_dv = [], [], []
-    for c, fid in zip(robot.contacts, robot.frame_ids, strict=True):
-        lin, ang = _frame_rows(c)
-        fr = model.frames[fid]
-        vq = np.zeros((6, model.nv))
-        aq = np.zeros((6, model.nv))
-        av = np.zeros((6, model.nv))
-        if lin:
+    k = robot.n_constraints
+    out_v, out_q, out_dv = np.zeros((k, nv)), np.zeros((k, nv)), np.zeros((k, nv))
+    frames = model.frames
+    for c in layout:
+        fr = frames[c.fid]
+        if not c.ang:  # a point contact: the point's derivatives, its rows in order
+            vpq, apq, apv, _ = pin.getPointClassicAccelerationDerivatives(
+                model, data, fr.parentJoint, fr.placement, _LWA
+            )
+            out_v[c.span], out_q[c.span], out_dv[c.span] = vpq[c.lin], apq[c.lin], apv[c.lin]
+            continue
+        vq = np.zeros((6, nv))
+        aq = np.zeros((6, nv))
+        av = np.zeros((6, nv))
+        if c.lin:
             vpq, apq, apv, _ = pin.getPointClassicAccelerationDerivatives(
                 model, data, fr.parentJoint, fr.placement, _LWA
             )
             vq[:3], aq[:3], av[:3] = vpq, apq, apv
-        if ang:
-            lvq, laq, lav, JL = pin.getFrameAccelerationDerivatives(model, data, fid, _LOCAL)
-            R = data.oMf[fid].rotation
-            Jw = JL[3:]
-            w_loc = Jw @ v
-            alpha_loc = pin.getFrameAcceleration(model, data, fid, _LOCAL).angular
-            vq[3:] = R @ (lvq[3:] - pin.skew(w_loc) @ Jw)
-            aq[3:] = R @ (laq[3:] - pin.skew(alpha_loc) @ Jw)
-            av[3:] = R @ lav[3:]
-        rows = list(c.rows)
-        out_v.append(vq[rows])
-        out_q.append(aq[rows])
-        out_dv.append(av[rows])
-    if not out_v:
-        z = np.zeros((0, model.nv))
-        return z, z, z
-    return np.vstack(out_v), np.vstack(out_q), np.vstack(out_dv)
+        lvq, laq, lav, JL = pin.getFrameAccelerationDerivatives(model, data, c.fid, _LOCAL)
+        R = data.oMf[c.fid].rotation
+        Jw = JL[3:]
+        w_loc = Jw @ v
+        alpha_loc = pin.getFrameAcceleration(model, data, c.fid, _LOCAL).angular
+        vq[3:] = R @ (lvq[3:] - pin.skew(w_loc) @ Jw)
+        aq[3:] = R @ (laq[3:] - pin.skew(alpha_loc) @ Jw)
+        av[3:] = R @ lav[3:]
+        out_v[c.span], out_q[c.span], out_dv[c.span] = vq[c.rows], aq[c.rows], av[c.rows]
+    return out_v, out_q, out_dv
+
+
+def contact_wrench_terms(
+    robot: ContactRobot, data, lam: np.ndarray, *, layout: list[_ContactRows] | None = None
+) -> tuple[list, np.ndarray]:
+    """The contact wrenches as Pinocchio external forces, and their world-axes correction.
+
+    Parameters
+    ----------
+    robot : ContactRobot
+    data : pinocchio.Data
+        Holds the joint Jacobians and frame placements of the configuration
+        (:meth:`ContactRobot.constraint_jacobian` leaves them in ``robot.data``).
+    lam : ndarray, shape (n_constraints,)
+        Contact multipliers (world axes, at the frame origins).
+    layout : list, optional
+        :func:`contact_layout` of ``robot`` (computed when not given).
+
+    Returns
+    -------
+    fext : list of pinocchio.Force
+        Per joint, the wrenches in the joint frames (what ``computeRNEADerivatives``
+        takes: forces *fixed in the body*).
+    corr : ndarray, shape (nv, nv)
+        ``sum J_f^T [[f_F]x; [t_F]x] J_f,ang``: the part of ``d(J^T lam)/dq`` that comes
+        from ``lam`` being held in world axes (subtracted from ``dID/dq``).
+    """
+    model = robot.model
+    layout = contact_layout(robot) if layout is None else layout
+    fext = [pin.Force.Zero() for _ in range(model.njoints)]
+    corr = np.zeros((model.nv, model.nv))
+    frames = model.frames
+    for c in layout:
+        w = np.zeros(6)
+        w[c.rows] = lam[c.span]
+        fr = frames[c.fid]
+        Rt = data.oMf[c.fid].rotation.T
+        f_loc, t_loc = Rt @ w[:3], Rt @ w[3:]
+        fext[fr.parentJoint] += fr.placement.act(pin.Force(f_loc, t_loc))
+        JL = pin.getFrameJacobian(model, data, c.fid, _LOCAL)
+        Jw = JL[3:]
+        corr += JL[:3].T @ (pin.skew(f_loc) @ Jw)
+        if c.flat:
+            corr += Jw.T @ (pin.skew(t_loc) @ Jw)
+    return fext, corr
 
 
 def _residual_h_jacobian(robot: ContactRobot, q: np.ndarray, J: np.ndarray, data) -> np.ndarray:
@@ -210,23 +289,7 @@ def constrained_dynamics_derivatives(
     k = J.shape[0]
     data = _workspace(robot)
 
-    # the contact wrenches, world axes at the frame origins, as body-fixed external forces
-    fext = [pin.Force.Zero() for _ in range(model.njoints)]
-    corr = np.zeros((nv, nv))
-    i = 0
-    for c, fid in zip(robot.contacts, robot.frame_ids, strict=True):
-        w = np.zeros(6)
-        w[list(c.rows)] = lam[i : i + len(c.rows)]
-        i += len(c.rows)
-        fr = model.frames[fid]
-        R = robot.data.oMf[fid].rotation
-        f_loc, t_loc = R.T @ w[:3], R.T @ w[3:]
-        fext[fr.parentJoint] += fr.placement.act(pin.Force(f_loc, t_loc))
-        JL = pin.getFrameJacobian(model, robot.data, fid, _LOCAL)
-        Jw = JL[3:]
-        corr += JL[:3].T @ (pin.skew(f_loc) @ Jw)
-        if c.kind == "flat":
-            corr += Jw.T @ (pin.skew(t_loc) @ Jw)
+    fext, corr = contact_wrench_terms(robot, robot.data, lam)
     dtau_dq, dtau_dv, _ = pin.computeRNEADerivatives(model, data, q, v, qdd, fext)
 
     dJv_dq, dac_dq, dac_dv = contact_rate_derivatives(robot, q, v, qdd, data)

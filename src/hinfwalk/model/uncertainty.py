@@ -87,9 +87,11 @@ def fit_block(
         ``||F_k||_2``, 1 by construction), ``rank_left``, ``rank_right``.
     """
     D = np.array(samples)
-    rows, cols = D.shape[1:]
-    Ul, sl, _ = np.linalg.svd(np.hstack(list(D)), full_matrices=False)
-    _, sr, Vr = np.linalg.svd(np.vstack(list(D)), full_matrices=False)
+    count, rows, cols = D.shape
+    # the samples side by side (rows x count*cols) and stacked (count*rows x cols)
+    Ul, sl, _ = np.linalg.svd(D.transpose(1, 0, 2).reshape(rows, count * cols),
+                              full_matrices=False)
+    _, sr, Vr = np.linalg.svd(D.reshape(count * rows, cols), full_matrices=False)
     Ul, Vr = _sign_fixed(Ul.T).T, _sign_fixed(Vr)
     if rank is None:
         a = max(1, int(np.sum(sl > rtol * max(sl[0], 1e-300))))
@@ -101,11 +103,11 @@ def fit_block(
     # uncertainty (an isotropic M = s U would grant every direction the largest change)
     wl = np.sqrt(sl[:a] / sl[0]) if shape == "data" else np.ones(a)
     wr = np.sqrt(sr[:b] / sr[0]) if shape == "data" else np.ones(b)
-    Phi = np.einsum("ir,kij,jc->krc", U, D, V)
+    Phi = U.T @ D @ V  # per sample U^T dX_k V
     Fs = Phi / wl[None, :, None] / wr[None, None, :]
     norms = np.linalg.svd(Fs, compute_uv=False)[:, 0]  # ||F_k||_2, all samples at once
     s = float(norms.max()) if norms.size and norms.max() > 0 else 1e-12
-    outside = D - np.einsum("ir,krc,jc->kij", U, Phi, V)
+    outside = D - U @ Phi @ V.T
     resid = np.sqrt((outside**2).sum(axis=(1, 2))) / np.maximum(
         np.sqrt((D**2).sum(axis=(1, 2))), 1e-300
     )
@@ -163,12 +165,13 @@ def project_changes(
     """
     A, Bx = nominal
     A_r, B, A_rho = N.T @ A @ N, N.T @ Bx, N.T @ A @ N_perp
-    dAr, dB, dArho = [], [], []
-    for A2, Bx2 in perturbed:
-        dAr.append(N.T @ A2 @ N - A_r)
-        dB.append(N.T @ Bx2 - B)
-        dArho.append(N.T @ A2 @ N_perp - A_rho)
-    return dAr, dB, dArho
+    if not perturbed:
+        return [], [], []
+    # all samples in one product each: the same per-sample products, stacked
+    A2 = np.array([a for a, _ in perturbed])
+    Bx2 = np.array([b for _, b in perturbed])
+    NtA2 = N.T @ A2
+    return list(NtA2 @ N - A_r), list(N.T @ Bx2 - B), list(NtA2 @ N_perp - A_rho)
 
 
 def pin_scaled(inertia, factor: float):
