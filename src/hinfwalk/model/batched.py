@@ -215,7 +215,9 @@ def rest_linearizations(
         H[i] = pin.crba(r.model, r.data, q)
         J[i] = r.constraint_jacobian(q)
     iu = np.triu_indices(nv, 1)
-    H[:, iu[1], iu[0]] = H[:, iu[0], iu[1]]  # crba fills the upper triangle
+    # as ContactRobot.mass_matrix: the upper triangle mirrored (Pinocchio's C++ crba
+    # fills only that one; its Python binding returns it mirrored already)
+    H[:, iu[1], iu[0]] = H[:, iu[0], iu[1]]
     # 2. stacked: the statics, then the KKT solve at u0 (v = 0: the bias is g, no drift)
     try:
         u0, lam = _statics(J, g, r0.actuated)
