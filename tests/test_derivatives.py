@@ -427,3 +427,38 @@ def test_model_caches_keep_the_methods_apart():
     assert robots.builtin_model("solo12", samples=2, seed=5) is an
     np.testing.assert_allclose(an.A_r, fd.A_r, atol=10 * fd.parameters["linearization"][
         "error_estimate"])
+
+
+def test_cli_linearization_flag(tmp_path, capsys):
+    """``hinfwalk model --linearization fd|analytical``: the route is the one recorded in
+    model.json, and the two models agree to the finite differences' error."""
+    import json
+
+    from hinfwalk.cli import main
+    from hinfwalk.model.linear import load_model
+
+    out = {}
+    for method in ("analytical", "fd"):
+        d = tmp_path / method
+        argv = ["model", "flat-quadruped", "--height", "0.44", "--pitch", "-0.02",
+                "--linearization", method, "--out", str(d)]
+        assert main(argv) == 0
+        raw = json.loads((d / "model.json").read_text())
+        assert raw["parameters"]["linearization"]["kind"] == method
+        out[method] = load_model(d / "model.json")
+    an, fd = out["analytical"], out["fd"]
+    err = fd.parameters["linearization"]["error_estimate"]
+    assert 1e-10 < err < 1e-7  # a Richardson estimate: the flag reached the linearization
+    assert an.parameters["linearization"]["error_estimate"] < 1e-10
+    diff = np.abs(an.A_r - fd.A_r).max()
+    assert 0 < diff <= 10 * err  # two routes (not one model twice), the same matrices
+    # without the flag: the analytical default, as before
+    assert main(["model", "flat-quadruped", "--height", "0.44", "--pitch", "-0.02",
+                 "--out", str(tmp_path / "default")]) == 0
+    default = load_model(tmp_path / "default" / "model.json")
+    np.testing.assert_array_equal(default.A_r, an.A_r)
+    capsys.readouterr()
+    # the authors' printed matrices are not linearized here: the flag is refused
+    assert main(["model", "flat-quadruped-paper", "--linearization", "fd",
+                 "--out", str(tmp_path / "p")]) == 2
+    assert "--linearization does not apply" in capsys.readouterr().err

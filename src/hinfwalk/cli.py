@@ -58,6 +58,12 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument(
         "--no-uncertainty", action="store_true", help="no uncertainty blocks (URDF robots)"
     )
+    m.add_argument(
+        "--linearization", choices=["analytical", "fd"], default=None,
+        help="how the model and its uncertainty samples are linearized: Pinocchio's "
+        "analytical derivatives (default) or central finite differences (the cross-check); "
+        "recorded in model.json under parameters.linearization",
+    )
     m.add_argument("--out", required=True, help="output folder")
 
     d = sub.add_parser("design", help="synthesize a controller (controller.json)")

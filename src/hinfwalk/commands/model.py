@@ -13,6 +13,7 @@ from hinfwalk.model.linear import (
     model_from_dict,
     save_model,
 )
+from hinfwalk.model.linearize import linearization
 from hinfwalk.model.urdf import load_urdf, read_configuration, urdf_model
 
 
@@ -85,16 +86,26 @@ def model_from_args(args) -> ConstrainedLinearModel:
 
 
 def build(args):
-    """The model named by the parsed arguments."""
+    """The model named by the parsed arguments (``--linearization``: the method of every
+    linearization inside, see :func:`hinfwalk.model.linearize.linearization`)."""
+    method = getattr(args, "linearization", None)
+    if method is None or args.robot == "flat-quadruped-paper":
+        return _build(args)
+    with linearization(method):
+        return _build(args)
+
+
+def _build(args):
     robot = args.robot
     if robot == "flat-quadruped-paper":
         from hinfwalk.model.paper import paper_model
 
-        for opt in ("height", "pitch", "feet"):
+        for opt in ("height", "pitch", "feet", "linearization"):
             if getattr(args, opt, None) is not None:
                 raise InputError(
                     f"--{opt} does not apply to flat-quadruped-paper: its matrices are the "
-                    "authors' (one fixed pose); use flat-quadruped for other poses"
+                    "authors' (one fixed pose, printed, not linearized here); use "
+                    "flat-quadruped for other poses"
                 )
         unc = _user_uncertainty(args.uncertainty) if args.uncertainty else "printed"
         return paper_model(unc)
