@@ -26,9 +26,10 @@ from hinfwalk.cli import main
 
 #: A tqdm bar: "desc:  50%|#####     | 1/2 [00:00<00:00, 3.1it/s]" (or its start "0/2 [").
 BAR = re.compile(r"\d+/\d+ \[|\d+%\|")
-#: A progress line of a verb: "[   0.1 s] [stage] ...", "hinfwalk analyze: sampling ...".
-LINE = re.compile(r"^\[\s*\d+\.\d s\]|^hinfwalk (analyze|schedule): (?!warning|error)|compiling",
-                  re.M)
+#: A progress line of a verb: "[   0.1 s] [stage] ...", "hinfwalk analyze: sampling ...",
+#: "gait trot: balance iteration 0, ...", "hinfwalk: compiling the native solver's ...".
+LINE = re.compile(r"^\[\s*\d+\.\d s\]|^hinfwalk (analyze|schedule): (?!warning|error)|compiling"
+                  r"|^gait \w+: balance iteration", re.M)
 
 
 def _on_pty(argv: list[str]) -> tuple[int, str]:
@@ -98,6 +99,24 @@ def _small_analysis(monkeypatch):
                         functools.partial(worstcase.fixed_k_lmi_bound, bisection_rtol=0.5))
 
 
+def _compile_announced(monkeypatch):
+    """``hinfwalk warmup`` as after an install: the kernel not cached, so the verb
+    announces its compile on stderr. The compile itself (about 30 s) is left out: the
+    warm-up makes the announcement the real one makes before compiling, and returns."""
+    from hinfwalk.design.backends import native, native_jit
+
+    if not native_jit.AVAILABLE:
+        pytest.skip("numba is not installed: warmup has nothing to compile or announce")
+
+    def announce_only() -> float:
+        native_jit._ANNOUNCED = False  # once per process: again for every run here
+        native_jit._announce_compile()
+        return 0.0
+
+    monkeypatch.setattr(native_jit, "cached_on_disk", lambda: False)
+    monkeypatch.setattr(native, "warm_up", announce_only)
+
+
 def _failing_model_stage(monkeypatch):
     """A reproduce whose first stage fails at once: its stage bar and lines, its report."""
     from hinfwalk.experiments import paper
@@ -110,7 +129,7 @@ def _failing_model_stage(monkeypatch):
 
 #: verb -> (arguments after the verb, with {root} and {out}; draws a bar on a terminal;
 #: preparation)
-VERBS = {
+VERBS: dict[str, tuple] = {
     "model": (["flat-quadruped"], False, None),
     "design": (["--model", "{root}/m", "--method", "hinf"], False, None),
     "simulate": (["--controller", "{root}/c/controller.json", "--duration", "0.05"],
@@ -121,25 +140,45 @@ VERBS = {
                   "hinf", "--no-uncertainty"], True, None),
     "reproduce": (["--quick", "--skip", "robot", "spatial", "robot-urdf"], True,
                   _failing_model_stage),
+    "warmup": ([], False, _compile_announced),
+    "gait": (["go2", "--rate", "100"], False, None),  # 50 knots
 }
+#: verbs without --out
+NO_OUT = {"warmup"}
+#: verbs that write progress lines (not bars) without -q: run on a terminal too, where
+#: the lines must show (the negative control of the quiet run's check)
+LINES_ON_PTY = {"warmup", "gait"}
+#: verbs that need example-robot-data
+NEEDS_ERD = {"gait"}
 
 
-@pytest.mark.parametrize("verb", list(VERBS))
-def test_quiet_and_redirected_stderr_draw_no_bar(verb, files, monkeypatch):
+def _params():
+    from test_urdf import needs_erd
+
+    return [pytest.param(v, marks=needs_erd) if v in NEEDS_ERD else v for v in VERBS]
+
+
+@pytest.mark.parametrize("verb", _params())
+def test_quiet_and_redirected_stderr_draw_no_bar(verb, files, monkeypatch, capsys):
     args, draws_bar, prepare = VERBS[verb]
     if prepare is not None:
         prepare(monkeypatch)
-    runs = {}
+    runs, outs = {}, {}
     modes = [("quiet-pty", _on_pty, True), ("file", _on_file, False)]
-    if draws_bar:
+    if draws_bar or verb in LINES_ON_PTY:
         modes.append(("pty", _on_pty, False))
     for mode, runner, quiet in modes:
-        argv = [verb] + [a.format(root=files) for a in args] + [
-            "--out", str(files / f"{verb}-{mode}")] + (["-q"] if quiet else [])
+        out = [] if verb in NO_OUT else ["--out", str(files / f"{verb}-{mode}")]
+        argv = [verb] + [a.format(root=files) for a in args] + out + (["-q"] if quiet else [])
+        capsys.readouterr()
         rc, err = runner(argv)
         assert rc in (0, 1), (mode, err)  # 1: schedule's unstable midpoint, the failed stage
-        runs[mode] = err
+        runs[mode], outs[mode] = err, capsys.readouterr().out
         assert not _progress.is_quiet()
+    # -q: no summary on stdout either; without it the summary is there (the control)
+    assert outs["quiet-pty"] == "", outs["quiet-pty"]
+    if verb != "reproduce":  # (its first stage fails on purpose here: no summary)
+        assert outs["file"].strip(), f"{verb} printed no summary without -q"
     assert not BAR.search(runs["quiet-pty"]), runs["quiet-pty"]
     assert not LINE.search(runs["quiet-pty"]), runs["quiet-pty"]
     assert "\r" not in runs["quiet-pty"]
@@ -147,5 +186,7 @@ def test_quiet_and_redirected_stderr_draw_no_bar(verb, files, monkeypatch):
     assert "\r" not in runs["file"]
     if draws_bar:  # the negative control: the same run on a terminal shows its bar
         assert BAR.search(runs["pty"]), runs["pty"]
-    if verb in ("analyze", "reproduce"):  # and without -q the progress lines are written
+    if verb in LINES_ON_PTY:  # a verb of lines only: on a terminal, without -q, they show
+        assert LINE.search(runs["pty"]), runs["pty"]
+    if verb in ("analyze", "reproduce", *LINES_ON_PTY):  # without -q the lines are written
         assert LINE.search(runs["file"]), runs["file"]
