@@ -235,6 +235,23 @@ def main() -> None:
     if a.out:
         with open(a.out, "w") as f:
             f.write(text + "\n")
+    _print_ratios(rows, doc["targets"])
+
+
+def _print_ratios(rows: list[dict], targets: list[dict]) -> None:
+    """The ratios of this run on stderr: fd over analytical, a schedule point over its design."""
+    _log("\nratios (this run):")
+    _log(f"{'robot':15s} {'lin fd/an':>10s} {'model fd/an':>12s} {'model an ms (CPU)':>18s} "
+         f"{'point/design wall':>18s} {'(CPU)':>7s}")
+    for r in rows:
+        lin, mod, pt = r["linearize"], r["model"], r["schedule_point"]["analytical"]
+        model_ratio = f"{mod['speedup']:.1f}" if "speedup" in mod else "-"
+        _log(f"{r['robot']:15s} {lin['speedup']:10.0f} {model_ratio:>12s} "
+             f"{mod['analytical_s'] * 1e3:9.0f} ({mod['analytical_cpu_s'] * 1e3:5.0f}) "
+             f"{pt['point_over_design']:18.2f} {pt['point_over_design_cpu']:7.2f}")
+    for t in targets:
+        wall, cpu = ("met" if t[k] else "NOT met" for k in ("met_wall", "met_cpu"))
+        _log(f"target {t['target']}: wall {t['wall']:.4g} ({wall}), CPU {t['cpu']:.4g} ({cpu})")
 
 
 if __name__ == "__main__":

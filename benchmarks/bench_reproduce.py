@@ -1,0 +1,88 @@
+"""Where the time of ``hinfwalk reproduce`` goes: each stage's wall and CPU time.
+
+Runs :func:`hinfwalk.commands.reproduce.reproduce` in this process with ``jobs=1``
+(every stage here, one after the other, so that this process's CPU time is the
+stages' CPU time) and reads the clocks at every stage line of its progress
+(``[stage] ...`` / ``[stage] done``). Prints JSON: per stage its wall time, its CPU
+time (``process_time``, which a loaded machine inflates less) and its share of the
+run's CPU, the import time of the package, and the total. ``--cprofile FILE`` also
+writes a cProfile of the run (``python -m pstats FILE``).
+
+    python benchmarks/bench_reproduce.py [--full] [--skip SECTION ...] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+import tempfile
+import time
+
+_T0 = (time.perf_counter(), time.process_time())
+
+from hinfwalk.commands.reproduce import reproduce  # noqa: E402 - timed as the import
+
+_IMPORT = (time.perf_counter() - _T0[0], time.process_time() - _T0[1])
+STAGE = re.compile(r"^\[([\w-]+)\] (\.\.\.|done|FAILED)")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--full", action="store_true", help="the full report (default --quick)")
+    p.add_argument("--skip", nargs="*", default=[], help="sections left out")
+    p.add_argument("--cprofile", help="write a cProfile of the run here")
+    p.add_argument("--out", help="also write the JSON here")
+    a = p.parse_args()
+    open_: dict[str, tuple[float, float]] = {}
+    stages: dict[str, dict[str, float]] = {}
+
+    def say(msg: str) -> None:
+        m = STAGE.match(msg)
+        now = (time.perf_counter(), time.process_time())
+        if m is None:
+            return
+        name, what = m.groups()
+        if what == "...":
+            open_[name] = now
+        elif name in open_:
+            w0, c0 = open_.pop(name)
+            stages[name] = {"wall_s": now[0] - w0, "cpu_s": now[1] - c0}
+        print(msg, file=sys.stderr, flush=True)
+
+    prof = None
+    if a.cprofile:
+        import cProfile
+
+        prof = cProfile.Profile()
+        prof.enable()
+    w0, c0 = time.perf_counter(), time.process_time()
+    with tempfile.TemporaryDirectory() as tmp:
+        reproduce(os.path.join(tmp, "r"), quick=not a.full, skip=tuple(a.skip), progress=say,
+                  jobs=1)
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    if prof is not None:
+        prof.disable()
+        prof.dump_stats(a.cprofile)
+    for s in stages.values():
+        s["cpu_share"] = s["cpu_s"] / cpu
+    doc = {
+        "benchmark": "bench_reproduce",
+        "quick": not a.full,
+        "skip": a.skip,
+        "machine": {"cpu_count": os.cpu_count(), "load_average": os.getloadavg()},
+        "import_s": {"wall": _IMPORT[0], "cpu": _IMPORT[1]},
+        "total_s": {"wall": wall, "cpu": cpu},
+        "stages": dict(sorted(stages.items(), key=lambda kv: -kv[1]["cpu_s"])),
+    }
+    text = json.dumps(doc, indent=1)
+    print(text)
+    if a.out:
+        with open(a.out, "w") as f:
+            f.write(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
