@@ -138,7 +138,7 @@ VERBS: dict[str, tuple] = {
                 False, _small_analysis),  # (a bar only with --workers)
     "schedule": (["--model", "flat-quadruped", "--grid", "height=0.40:0.42:2", "--method",
                   "hinf", "--no-uncertainty"], True, None),
-    "reproduce": (["--quick", "--skip", "robot", "spatial", "robot-urdf"], True,
+    "reproduce": (["--quick", "--skip", "robot", "spatial", "robot-urdf", "walking"], True,
                   _failing_model_stage),
     "warmup": ([], False, _compile_announced),
     "gait": (["go2", "--rate", "100"], False, None),  # 50 knots

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from hinfwalk.errors import InputError
 
-__all__ = ["run", "reproduce", "swap_into_place"]
+__all__ = ["run", "reproduce", "swap_into_place", "walking_stage"]
 
 
 def _progress(t0: float):
@@ -154,33 +154,44 @@ def _robot_urdf(results: dict, task, skip: tuple[str, ...], say):
     return draw
 
 
-def _walking(results: dict, quick: bool, skip: tuple[str, ...], say):
-    """The walking section (go2's trot on its periodic gains in both robot engines) into
-    ``results``; returns the function that writes its figures and ``walking.md``."""
-    if "walking" in skip:
-        results["walking"] = {"available": False, "reason": "section skipped"}
-        return None
+def walking_stage(quick: bool, progress=None) -> dict:
+    """The walking comparison (go2's trot on its periodic gains in both robot engines) and
+    its Floquet analysis, in a folder of its own that is removed afterwards (a stage of
+    :class:`~hinfwalk.experiments.lanes.Lanes`: plain arguments, its result returned)."""
     import tempfile
 
     from hinfwalk.experiments import walking
 
-    t0 = time.perf_counter()
     work = Path(tempfile.mkdtemp(prefix="hinfwalk-walking-"))
     try:
         kw = ({"duration": 2.0, "seeds": 1, "methods": ("hinf-feedback", "clqr-feedback",
                                                            "feedforward"),
                "scenarios": ("walk", "terrain")} if quick else {"duration": 10.0, "seeds": 5})
-        res = walking.walking_comparison(work, progress=say, **kw)
+        res = walking.walking_comparison(work, progress=progress, **kw)
         walking.floquet(res)
+        return res
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _walking(results: dict, task, skip: tuple[str, ...], say):
+    """The walking section into ``results``, from its ``task``
+    (:meth:`hinfwalk.experiments.lanes.Lanes.submit` of :func:`walking_stage`); returns the
+    function that writes its figures and ``walking.md``."""
+    if "walking" in skip:
+        results["walking"] = {"available": False, "reason": "section skipped"}
+        return None
+    from hinfwalk.experiments import walking
+    from hinfwalk.experiments.lanes import collect
+
+    try:
+        res, seconds = collect(task, say)
     except Exception as exc:  # noqa: BLE001 - one section's failure is reported, not fatal
         results["walking"] = {"available": False, "reason": f"stage failed: {exc}"}
         results.setdefault("errors", {})["walking"] = str(exc)
-        shutil.rmtree(work, ignore_errors=True)
         return None
-    shutil.rmtree(work, ignore_errors=True)
     results["walking"] = walking.summary(res)
-    (results.get("meta") or {}).setdefault("stage_times_s", {})["walking"] = (
-        time.perf_counter() - t0)
+    (results.get("meta") or {}).setdefault("stage_times_s", {})["walking"] = seconds
 
     def draw(folder: Path):
         try:
@@ -252,16 +263,20 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
                 say(f"independent stages on {lanes.jobs} worker processes")
             urdf_task = (None if "robot-urdf" in skip else lanes.submit(
                 "robot_urdf", robot_urdf.robot_urdf_section, quick=quick, progress=True))
+            # the walking section depends on nothing the other stages compute: handed out
+            # at once (without lanes it runs where it is collected, as before)
+            walking_task = (None if "walking" in skip else lanes.submit(
+                "walking", walking_stage, quick, progress=True))
             results = paper.run_all(settings, say, **({"lanes": lanes} if lanes.parallel
                                                        else {}))
             urdf_fig = _robot_urdf(results, urdf_task, skip, say)
-            walking_fig = _walking(results, quick, skip, say)  # in this process
+            walking_fig = _walking(results, walking_task, skip, say)
             meta = results.setdefault("meta", {})
             meta["jobs"] = lanes.jobs
             meta["stages_in_workers"] = list(lanes.submitted) if lanes.parallel else []
             say("[figures] ...")
             t0 = time.perf_counter()
-            written, skipped = figs.make_figures(results, tmp, say)
+            written, skipped = figs.make_figures(results, tmp, say, lanes=lanes)
         if urdf_fig is not None:
             why = urdf_fig(tmp)
             if why is None:
