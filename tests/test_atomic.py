@@ -76,7 +76,7 @@ def fake_pipeline(monkeypatch):
     def run_all(settings, progress=None, model=None):
         return {"seed": settings.seed}
 
-    def make_figures(results, out, say=None, **kw):  # (kw: lanes)
+    def make_figures(results, out, say=None):
         (out / "fig.png").write_bytes(b"png")
         return {"fig": "fig.png"}, {}
 
@@ -151,7 +151,7 @@ def test_failure_before_or_at_the_swap_leaves_the_old_report(tmp_path, monkeypat
     elif stage == "figures":
         real = figs.make_figures
 
-        def half(results, folder, say=None, **kw):
+        def half(results, folder, say=None):
             real(results, folder, say)  # one figure written, then the failure
             raise Boom
 

@@ -276,7 +276,7 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
             meta["stages_in_workers"] = list(lanes.submitted) if lanes.parallel else []
             say("[figures] ...")
             t0 = time.perf_counter()
-            written, skipped = figs.make_figures(results, tmp, say, lanes=lanes)
+            written, skipped = figs.make_figures(results, tmp, say)
         if urdf_fig is not None:
             why = urdf_fig(tmp)
             if why is None:

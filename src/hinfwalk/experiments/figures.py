@@ -552,13 +552,8 @@ def plot_robot_responses(robot: dict, path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def _draw(fn, args: tuple, path: Path, kw: dict) -> None:
-    """One figure (in this process or a worker of :class:`~hinfwalk.experiments.lanes.Lanes`)."""
-    fn(*args, path, **kw)
-
-
-def make_figures(results: dict, out: str | Path, progress=None, *,
-                 lanes=None) -> tuple[dict[str, str], dict[str, str]]:
+def make_figures(results: dict, out: str | Path,
+                 progress=None) -> tuple[dict[str, str], dict[str, str]]:
     """Write every figure that the results allow into ``out``.
 
     Parameters
@@ -567,10 +562,6 @@ def make_figures(results: dict, out: str | Path, progress=None, *,
         :func:`hinfwalk.experiments.paper.run_all`'s output (with ``_arrays``).
     out : path
     progress : callable, optional
-    lanes : Lanes, optional
-        Draw the figures in its worker processes, each figure one task (the same
-        function on the same data, the same file; the figures are independent);
-        without it (or with one lane) one after the other here.
 
     Returns
     -------
@@ -579,32 +570,20 @@ def make_figures(results: dict, out: str | Path, progress=None, *,
     skipped : dict
         figure key -> why it was not drawn.
     """
-    from hinfwalk.experiments.lanes import collect
-
     out = Path(out)
     arrays = results.get("_arrays", {})
     resp = arrays.get("responses", {})
     written: dict[str, str] = {}
     skipped: dict[str, str] = {}
-    pending: list[tuple[str, object]] = []
-    pool = lanes if lanes is not None and lanes.parallel else None
 
-    def done(key: str, finish) -> None:
+    def draw(key: str, fn, *args, **kw) -> None:
         try:
-            finish()
+            fn(*args, out / FIGURES[key], **kw)
             written[key] = FIGURES[key]
             if progress:
                 progress(f"figure {FIGURES[key]}")
         except Exception as exc:  # noqa: BLE001 - one figure's failure is reported, not fatal
             skipped[key] = f"{type(exc).__name__}: {exc}"
-
-    def draw(key: str, fn, *args, **kw) -> None:
-        path = out / FIGURES[key]
-        if pool is None:
-            done(key, lambda: _draw(fn, args, path, kw))
-        else:
-            task = pool.submit(f"figure {key}", _draw, fn, args, path, kw)
-            pending.append((key, lambda: collect(task)))
 
     model = results.get("model") or {}
     if model.get("pose"):
@@ -673,6 +652,4 @@ def make_figures(results: dict, out: str | Path, progress=None, *,
     else:
         skipped["robot_ss"] = skipped["robot_responses"] = rob.get(
             "reason", "robot section not available")
-    for key, finish in pending:  # in the order they were handed out
-        done(key, finish)
     return written, skipped
