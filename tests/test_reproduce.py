@@ -206,8 +206,12 @@ def test_solver_comparison_under_another_run_solver():
     assert row["gamma_rel_diff"] <= paper.GAMMA_AGREE_RTOL and row["both_valid"]
 
 
-def test_deterministic_for_a_seed(quick_report):
+def test_deterministic_for_a_seed(quick_report, monkeypatch):
     _, _, _, data = quick_report
+    # the realizations again; their worst-case bracket and stability margin are searches
+    # without sampling (tested in test_worstcase), so they are left out of the repeats
+    monkeypatch.setattr(paper, "_worst_case_bracket", lambda *a, **k: {})
+    monkeypatch.setattr(paper, "_stability_margin", lambda *a, **k: {})
     # the random part (realizations) again, with the same seed and the report's gain
     from types import SimpleNamespace
 
