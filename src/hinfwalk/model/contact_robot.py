@@ -21,7 +21,6 @@ sign convention of the paper: ``J^T lam`` is the contact force on the robot).
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -165,11 +164,14 @@ class ContactRobot:
                 f"{model.njoints} joints, {model.nframes} frames; this robot's has nq={old.nq}, "
                 f"nv={old.nv}, {old.njoints} joints, {old.nframes} frames"
             )
-        new = copy.copy(self)
-        new.__dict__.pop("_derivatives_data", None)
-        new.__dict__.pop("_derivatives_model", None)
+        # this robot's attributes (the frames not looked up again), without its cached
+        # derivative work space, on the new model with a work space of its own
+        new = object.__new__(type(self))
+        new.__dict__.update((k, v) for k, v in self.__dict__.items()
+                            if not k.startswith("_derivatives"))
         new.model, new.data = model, model.createData()
         new.parameters = dict(self.parameters if parameters is None else parameters)
+        new.contacts, new.frame_ids = list(self.contacts), list(self.frame_ids)
         if q is not None:
             pin.framesForwardKinematics(model, new.data, q)
             oMf = new.data.oMf
