@@ -182,8 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--jobs", type=int, default=None,
                    help="local worker processes for the independent stages (URDF robots, "
-                   "spatial, robot section, realization studies); default one per core, at "
-                   "most 4; 1: one stage after the other (same numbers)")
+                   "walking, spatial, robot section, realization studies); default one per "
+                   "core, at most 4; 1: one stage after the other (same numbers)")
     rw = r.add_mutually_exclusive_group()
     rw.add_argument("--workers", type=int, help="alpha / kappa sweeps on a local Dask cluster")
     rw.add_argument("--scheduler", help="alpha / kappa sweeps on a running Dask scheduler")

@@ -211,7 +211,7 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
     """Run the experiments and write the report into ``out`` (atomically).
 
     ``jobs``: local worker processes for the independent stages (the URDF robots, the
-    spatial quadruped, the robot section, the realization studies;
+    walking section, the spatial quadruped, the robot section, the realization studies;
     :class:`hinfwalk.experiments.lanes.Lanes`); default one per core (at most 4), 1: every
     stage in this process, one after the other. The numbers do not depend on it.
 

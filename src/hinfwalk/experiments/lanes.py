@@ -2,14 +2,14 @@
 
 ``hinfwalk reproduce`` runs its stages in one order (:func:`hinfwalk.experiments.paper.run_all`).
 The expensive ones that depend only on the model and the designs (the realization
-studies, the robot section, the spatial quadruped, the URDF robots) are handed to a
-:class:`Lanes` pool of local worker processes as soon as their inputs exist, and the run
-goes on with the cheap stages; each stage's result is collected where the serial run
-would have computed it, so the report holds the same keys in the same order and the same
-numbers (each stage is the same function of the same inputs, in a forked copy of this
-process, with the same BLAS threads: one BLAS thread per worker changed the rounding of
-the ill-conditioned sampled design with integral action enough to change its gain and
-its robot runs, checked on ``reproduce --quick --seed 0``).
+studies, the robot section, the spatial quadruped, the URDF robots, the walking section)
+are handed to a :class:`Lanes` pool of local worker processes as soon as their inputs
+exist, and the run goes on with the cheap stages; each stage's result is collected where
+the serial run would have computed it, so the report holds the same keys in the same
+order and the same numbers (each stage is the same function of the same inputs, in a
+forked copy of this process, with the same BLAS threads: one BLAS thread per worker
+changed the rounding of the ill-conditioned sampled design with integral action enough
+to change its gain and its robot runs, checked on ``reproduce --quick --seed 0``).
 
 A task's progress lines are collected in the worker and printed when its result is
 collected (a worker draws no bar); its time in the report's timings table is its own
