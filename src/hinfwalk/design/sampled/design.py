@@ -84,14 +84,62 @@ def _design_sampled_once(model, method: str, spec: DesignSpec) -> Controller:
     rate, integral = spec.sampling.rate, spec.sampling.integral
     if integral and spec.bounds.min_decay is None:
         spec = spec.replace(min_decay=DEFAULT_INTEGRAL_DECAY)
-    max_gain, max_torque = spec.bounds.max_gain, spec.bounds.max_torque
-    rtol, robust_samples = spec.certificate.rtol, spec.certificate.robust_samples
     rows = integral_rows(model) if integral else ()
     plant = augmented_plant(model.A_r, model.B, model.A_rho, model.C, rate, rows)
     unc = model.uncertainty if robust else None
     sol = solve_sampled(plant, model.A_r, model.B, model.A_rho, model.C, unc, spec=spec)
+    cl, cert = _certify(model, plant, sol, spec, robust, rows)
+    if not cert.valid and sol.outcome.status.startswith("optimal_inaccurate"):
+        # the native solver's stalled iterate passed the nominal checks but not the whole
+        # certificate (the robust realizations): the next solvers of the order decide
+        from hinfwalk.design.sampled.solve import SAMPLED_SOLVERS
+        from hinfwalk.design.sdp import solver_list
+
+        order = (list(SAMPLED_SOLVERS) if spec.solve.solver is None
+                 else solver_list(spec.solve.solver))
+        rest = [s for s in order if s != "NATIVE"]
+        if rest:
+            first = "; ".join(cert.extra["checks_failed"])
+            sol = solve_sampled(plant, model.A_r, model.B, model.A_rho, model.C, unc,
+                                spec=spec, solvers=rest)
+            sol.outcome.messages.insert(0, "NATIVE's stalled iterate failed the certificate ("
+                                        + first + ")")
+            sol.outcome.tried = ["NATIVE", *sol.outcome.tried]
+            cl, cert = _certify(model, plant, sol, spec, robust, rows)
+    if not cert.valid:
+        raise CertificateError(
+            f"sampled {method} design at {rate:g} Hz: the returned law fails its certificate ("
+            + "; ".join(cert.extra["checks_failed"])
+            + f"; lmi_margin {sol.lmi_margin_scaled:.3e}). Try another solver (CVXOPT), a "
+            "conditioning bound (max_cond) or a lower rate"
+        )
+    n = plant.n
+    o = sol.outcome
+    info = SolverInfo(name=o.name, status=o.status, solve_time_s=o.solve_time_s,
+                      wall_time_s=time.perf_counter() - t0, iterations=o.iterations,
+                      n_variables=o.n_variables, tried=o.tried, messages=o.messages)
+    options = {"discrete": True, "rate": float(rate), "integral": bool(integral),
+               "objective": spec.weights.objective, "margin": spec.solve.margin,
+               "tol": spec.solve.tol, **sol.bounds}
+    ex = {"P": sol.P, "Y": sol.Y, "eta": sol.eta, "scaling": sol.scaling,
+          "objective_value": o.value,
+          "lmi": "delta-form BRL (D6)" + (" with Young's relation (D7)" if robust else "")}
+    if cert.cond_P > 1e12:
+        warnings.warn(f"sampled {method} design: cond(P) = {cert.cond_P:.2e}", stacklevel=3)
+    return Controller(method=method, K=sol.Kxi[:, :n].copy(), gamma=sol.gamma,
+                      alpha=float(spec.weights.alpha), beta=float(spec.weights.beta),
+                      closed_loop=cl, certificate=cert, solver=info,
+                      model_name=model.name, options=options, extra=ex,
+                      sampling=sampling_dict(plant, sol.Kxi))
+
+
+def _certify(model, plant: AugmentedPlant, sol, spec: DesignSpec, robust: bool, rows):
+    """The certificate of the solved law: bounds, robust realizations, exact loop."""
     from hinfwalk.design import certificate as cert_mod
 
+    max_gain, max_torque = spec.bounds.max_gain, spec.bounds.max_torque
+    rtol, robust_samples = spec.certificate.rtol, spec.certificate.robust_samples
+    rate = spec.sampling.rate
     n = plant.n
     extra: dict[str, Any] = cert_mod.gain_checks(sol.Kxi, sol.P, max_torque)
     extra["gain_norm_2"] = float(np.linalg.norm(sol.Kxi[:, :n], 2))  # ||K|| of the r part
@@ -113,29 +161,5 @@ def _design_sampled_once(model, method: str, spec: DesignSpec) -> Controller:
         elif rs["max_hinf_norm"] > sol.gamma * (1 + rtol):
             failed.append(f"an uncertain realization has norm {rs['max_hinf_norm']:.6g} > gamma")
     extra["checks_failed"] = failed
-    cl, cert = law_certificate(plant, sol.Kxi, sol.gamma, lmi_margin=sol.lmi_margin_scaled,
-                                    P=sol.P, rtol=rtol, extra=extra)
-    if not cert.valid:
-        raise CertificateError(
-            f"sampled {method} design at {rate:g} Hz: the returned law fails its certificate ("
-            + "; ".join(cert.extra["checks_failed"])
-            + f"; lmi_margin {sol.lmi_margin_scaled:.3e}). Try another solver (CVXOPT), a "
-            "conditioning bound (max_cond) or a lower rate"
-        )
-    o = sol.outcome
-    info = SolverInfo(name=o.name, status=o.status, solve_time_s=o.solve_time_s,
-                      wall_time_s=time.perf_counter() - t0, iterations=o.iterations,
-                      n_variables=o.n_variables, tried=o.tried, messages=o.messages)
-    options = {"discrete": True, "rate": float(rate), "integral": bool(integral),
-               "objective": spec.weights.objective, "margin": spec.solve.margin,
-               "tol": spec.solve.tol, **sol.bounds}
-    ex = {"P": sol.P, "Y": sol.Y, "eta": sol.eta, "scaling": sol.scaling,
-          "objective_value": o.value,
-          "lmi": "delta-form BRL (D6)" + (" with Young's relation (D7)" if robust else "")}
-    if cert.cond_P > 1e12:
-        warnings.warn(f"sampled {method} design: cond(P) = {cert.cond_P:.2e}", stacklevel=3)
-    return Controller(method=method, K=sol.Kxi[:, :n].copy(), gamma=sol.gamma,
-                      alpha=float(spec.weights.alpha), beta=float(spec.weights.beta),
-                      closed_loop=cl, certificate=cert, solver=info,
-                      model_name=model.name, options=options, extra=ex,
-                      sampling=sampling_dict(plant, sol.Kxi))
+    return law_certificate(plant, sol.Kxi, sol.gamma, lmi_margin=sol.lmi_margin_scaled,
+                           P=sol.P, rtol=rtol, extra=extra)

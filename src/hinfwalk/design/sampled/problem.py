@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from hinfwalk.design.problem import BOUND_SAFETY, Lmi, Problem, torque_bound_specs
 from hinfwalk.design.sampled.plant import (
@@ -26,6 +27,8 @@ from hinfwalk.design.spec import DesignSpec
 from hinfwalk.errors import InputError
 
 __all__ = [
+    "ETA_MAX_SCALED",
+    "REFERENCE_EPS",
     "gain_bound_delta_specs",
     "gain_bound_lmis_delta",
     "lmi_decay",
@@ -34,9 +37,18 @@ __all__ = [
     "lmi_delta_robust",
     "lmi_delta_robust_spec",
     "lmi_delta_spec",
+    "reference_balance",
     "sampled_problem",
     "scaled_data",
 ]
+
+#: The floor of the reference Riccati weight on every coordinate of ``xi``, relative to
+#: the largest weight (:func:`reference_balance`; docs/sampled.md, "Coordinates").
+REFERENCE_EPS = 1e-4
+#: The cap on the ``-eta`` reward in the scaled coordinates, ``eta~ <= ETA_MAX_SCALED``:
+#: it makes the objective bounded below by ``-kappa ETA_MAX_SCALED`` (docs/sampled.md,
+#: "A bounded objective"); the optima measured lie at ``eta~ ~ 1e-3..1e-1``.
+ETA_MAX_SCALED = 1e3
 
 # ----------------------------------------------------------------------------- LMIs
 # Each LMI is stated once, as data (:class:`hinfwalk.design.problem.Lmi`), by the
@@ -190,6 +202,52 @@ def lmi_delta_robust(Ad, Bd, Ed, C, T: float, channels: Sequence[DeltaChannel], 
 
 
 
+def reference_balance(plant: AugmentedPlant, A_r, B, A_rho, C, unc, robust: bool,
+                      *, eps: float = REFERENCE_EPS) -> np.ndarray:
+    """Powers of two ``b`` (one per coordinate of ``xi``) that make every block of ``P~``
+    O(1), in closed form from a Riccati solution of the nominal sampled loop.
+
+    The matrix ``P`` of (D6)/(D7) behaves like the inverse of a cost-to-go matrix of the
+    loop (D4): in the state-feedback H-infinity problem ``P = gamma X^-1``. ``X`` here is
+    the stabilizing solution of the discrete Riccati equation of (D4) in the coordinates
+    of :class:`~hinfwalk.design.scaling.Scaling` (``xi = D0 xi~``), with the weight
+    ``Q = C^T C (+ sum_i H_i^T H_i / ||H_i||^2`` for the robust design, ``H_i`` the
+    uncertainty channels' outputs :attr:`DeltaChannel.Hx`) ``+ eps ||Q|| I`` and
+    ``R = I``. ``b = sqrt(diag(X^-1))``, normalized to 1 on the smallest coordinate of
+    ``r`` and rounded to powers of two (an exact change of coordinates). The held torque
+    costs little in ``X`` (it acts for one sample, and ``r`` can compensate it), so its
+    entries of ``X^-1`` are ~1e6 times those of ``r`` on the flat quadruped: the same
+    ratio as in the optimal ``P`` (docs/sampled.md, "Coordinates").
+
+    Returns ones when the Riccati equation has no stabilizing solution here.
+    """
+    sc = Scaling.for_model(A_r, B, A_rho, C, unc if robust else None)
+    n = plant.n
+    D0 = np.concatenate([sc.T, sc.S, sc.tau * sc.T[list(plant.rows)]])
+    A = plant.A / D0[:, None] * D0[None, :]
+    Bs = plant.B / D0[:, None] * sc.S[None, :]
+    Cs = plant.C * D0[None, :]
+    Q = Cs.T @ Cs
+    Q = Q / max(np.linalg.norm(Q, 2), 1e-300)
+    if robust and unc is not None:
+        for ch in delta_uncertainty(plant, A_r, B, A_rho, unc):
+            H = ch.Hx * D0[None, :]
+            nh = np.linalg.norm(H, 2)
+            if nh > 0:
+                Q = Q + H.T @ H / nh**2
+    Q = (Q + Q.T) / 2 + eps * np.linalg.norm(Q, 2) * np.eye(plant.nx)
+    try:
+        X = scipy.linalg.solve_discrete_are(A, Bs, Q, np.eye(plant.m))
+        d = np.diag(np.linalg.inv((X + X.T) / 2))
+    except (np.linalg.LinAlgError, ValueError):
+        return np.ones(plant.nx)
+    if not (np.all(np.isfinite(d)) and np.all(d > 0)):
+        return np.ones(plant.nx)
+    b = np.sqrt(d)
+    b = b / b[:n].min()
+    return 2.0 ** np.round(np.log2(b))
+
+
 def scaled_data(plant: AugmentedPlant, A_r, B, A_rho, C, unc, robust: bool, u_scale: float = 1.0,
             tau_factor: float = 1.0, balance: np.ndarray | None = None):
     """Scaled delta data (exact change of coordinates, see docs/sampled.md).
@@ -198,7 +256,8 @@ def scaled_data(plant: AugmentedPlant, A_r, B, A_rho, C, unc, robust: bool, u_sc
     :class:`~hinfwalk.design.lmi.Scaling`), ``v = S v~``, ``rho = a rho~``, ``z = c z~``, time
     ``t = tau t~``. ``u_scale`` balances the held torque's block of ``P`` against r's;
     ``tau_factor`` (a power of two) multiplies the time scale of :class:`Scaling`;
-    ``balance`` (powers of two, one per coordinate of ``xi``) multiplies ``D``.
+    ``balance`` (powers of two, one per coordinate of ``xi``) multiplies ``D``
+    (:func:`reference_balance` gives the design's).
     """
     sc = Scaling.for_model(A_r, B, A_rho, C, unc if robust else None)
     sc = dataclasses.replace(sc, tau=sc.tau * float(tau_factor))
@@ -269,6 +328,8 @@ def sampled_problem(plant: AugmentedPlant, sc: Scaling, D, Sv, Ads, Bds, Eds, Cs
            .mat(0, 0, "P", 0.5 * Er.T, Er, he=True)
            .scalar(0, 0, "eta", -np.diag(1.0 / D[:n] ** 2)))
     pb.scalar_ge({"eta": 1.0}, margin, name="eta > 0")
+    # the cap on the -eta reward: the objective is bounded below (docs/sampled.md)
+    pb.scalar_ge({"eta": -1.0}, -ETA_MAX_SCALED, name="eta <= eta_max", group="eta_max")
     pb.scalar_ge({"gamma": 1.0}, margin, name="gamma > 0")
     if robust:
         for i in range(len(chans)):

@@ -1,4 +1,4 @@
-"""Solving the sampled-loop SDP: time scales, the torque block's balance, retries.
+"""Solving the sampled-loop SDP: one solve in closed-form balanced coordinates.
 
 The mirror of :mod:`hinfwalk.design.continuous.solve`.
 """
@@ -6,31 +6,46 @@ The mirror of :mod:`hinfwalk.design.continuous.solve`.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from hinfwalk.design.sampled.certificate import law_certificate
 from hinfwalk.design.sampled.plant import (
     AugmentedPlant,
 )
-from hinfwalk.design.sampled.problem import sampled_problem, scaled_data
-from hinfwalk.design.sdp import SdpOutcome, solve_problem
-from hinfwalk.design.spec import Bounds, DesignSpec, Weights
-from hinfwalk.errors import DesignError, InputError
+from hinfwalk.design.sampled.problem import (
+    ETA_MAX_SCALED,
+    reference_balance,
+    sampled_problem,
+    scaled_data,
+)
+from hinfwalk.design.sdp import SdpOutcome, solve_problem, solver_list
+from hinfwalk.design.spec import DesignSpec
+from hinfwalk.errors import InaccurateSolutionError, InputError, SolverError
 
 __all__ = [
     "SAMPLED_SOLVERS",
     "SampledSolution",
+    "TAU_FACTOR",
     "TAU_FACTORS",
     "solve_sampled",
 ]
 
 #: Solver order of the sampled-loop SDPs when none is given: every one reads the same
-#: :func:`sampled_problem`; Clarabel first, where the native solver stalls on these
-#: problems, the native solver as the first fallback, CVXOPT the last (the measurements
-#: behind the order are in ``docs/sampled.md``, "Solvers").
-SAMPLED_SOLVERS = ("CLARABEL", "NATIVE", "CVXOPT")
+#: :func:`sampled_problem`; the native solver first, Clarabel (the cross-check backend)
+#: where the native solver ends without an answer that passes the certificate, CVXOPT
+#: the last (docs/sampled.md, "Solvers").
+SAMPLED_SOLVERS = ("NATIVE", "CLARABEL", "CVXOPT")
+
+#: The time scale of the scaled coordinates: ``tau = TAU_FACTOR / ||A_r||`` (rounded
+#: to a power of two by :class:`~hinfwalk.design.scaling.Scaling`), one value for
+#: every design (docs/sampled.md, "Coordinates").
+TAU_FACTOR = 8.0
+#: The time scales tried, kept as a tuple for the published name: one.
+TAU_FACTORS = (TAU_FACTOR,)
 
 
 @dataclass
@@ -50,26 +65,11 @@ class SampledSolution:
     scaling: dict[str, Any] = field(default_factory=dict)
 
 
-def _solve_once(
-    plant: AugmentedPlant,
-    A_r, B, A_rho, C,
-    unc,
-    spec: DesignSpec,
-    *,
-    u_scale: float = 1.0,
-    tau_factor: float = 1.0,
-    balance: np.ndarray | None = None,
-) -> SampledSolution:
-    """One solve of the sampled-loop SDP in one set of scaled coordinates."""
-    robust, so = spec.robust, spec.solve
-    sc, D, Sv, Ads, Bds, Eds, Cs, Ts, chans = scaled_data(plant, A_r, B, A_rho, C, unc, robust,
-                                                      u_scale, tau_factor, balance)
+def _solution(plant: AugmentedPlant, pb, data, vals: dict[str, Any], outcome: SdpOutcome,
+              bounds: dict[str, Any], scaling: dict[str, Any], robust: bool) -> SampledSolution:
+    """The solution in original coordinates from the scaled variables ``vals``."""
+    sc, D, Sv, chans = data[0], data[1], data[2], data[8]
     kap = sc.kappa
-    pb, bounds = sampled_problem(plant, sc, D, Sv, Ads, Bds, Eds, Cs, Ts, chans, spec=spec)
-    what = ("the robust sampled-loop design (LMI (D7))" if robust
-            else "the sampled-loop H-infinity design (LMI (D6))")
-    outcome, vals = solve_problem(pb, list(SAMPLED_SOLVERS) if so.solver is None else so.solver,
-                                  tol=so.tol, what=what, default_tol={"CLARABEL": 1e-8})
     Pv = np.asarray(vals["P"], dtype=float)
     Pv = (Pv + Pv.T) / 2
     Yv = np.asarray(vals["Y"], dtype=float)
@@ -78,25 +78,108 @@ def _solve_once(
     Dm, Sm = np.diag(D), np.diag(Sv)
     P = kap * (Dm @ Pv @ Dm)
     Y = kap * (Sm @ Yv @ Dm)
-    gs = float(vals["gamma"])
-    gamma = float(sc.c / sc.a * gs)
+    gamma = float(sc.c / sc.a * float(vals["gamma"]))
     ev = [float(vals[f"eps{i + 1}"]) for i in range(len(chans))] if robust else None
     # the LMI margin: the very description the solver solved, evaluated with numbers
     Ls = np.asarray(pb.lmis[0].value(vals), dtype=float)
     lm = float(np.max(np.linalg.eigvalsh((Ls + Ls.T) / 2)))
+    eta_s = float(vals["eta"])
+    if eta_s >= ETA_MAX_SCALED * (1 - 1e-3):
+        outcome.messages.append(
+            f"the cap on the -eta reward binds (eta~ = {eta_s:.4g}, cap {ETA_MAX_SCALED:g}): "
+            "the paper's objective alone has no minimum here")
     return SampledSolution(
-        Kxi=Kxi, P=(P + P.T) / 2, Y=Y, gamma=gamma, eta=float(kap * float(vals["eta"])), eps=ev,
+        Kxi=Kxi, P=(P + P.T) / 2, Y=Y, gamma=gamma, eta=float(kap * eta_s), eps=ev,
         lmi_margin_scaled=lm, cond_P_scaled=float(np.linalg.cond(Pv)), outcome=outcome,
-        bounds=bounds, scaling={**sc.to_dict(), "D": D.tolist(), "T_scaled": Ts,
-                                "u_scale": u_scale, "tau_factor": tau_factor,
-                                "balance": (None if balance is None
-                                            else [float(b) for b in balance])},
-    )
+        bounds=bounds, scaling=scaling)
 
 
-#: Time-scale factors tried in turn (each an exact change of coordinates); the first is
-#: the one that solved the most of the flat quadruped's problems (docs/sampled.md).
-TAU_FACTORS = (8.0, 4.0, 16.0, 1.0)
+def _passes(plant: AugmentedPlant, sol: SampledSolution, spec: DesignSpec) -> list[str]:
+    """The nominal checks of the design's certificate on ``sol`` (empty: it passes)."""
+    from hinfwalk.design import certificate as cert_mod
+
+    n = plant.n
+    if not np.all(np.isfinite(sol.Kxi)):
+        return ["the gain is not finite"]
+    extra = cert_mod.gain_checks(sol.Kxi, sol.P, spec.bounds.max_torque)
+    extra["gain_norm_2"] = float(np.linalg.norm(sol.Kxi[:, :n], 2))
+    mg = spec.bounds.max_gain
+    failed = cert_mod.bound_failures(extra, None if mg is None else float(mg),
+                                     spec.bounds.max_torque)
+    _, cert = law_certificate(plant, sol.Kxi, sol.gamma, rtol=spec.certificate.rtol,
+                              extra={"checks_failed": failed})
+    return list(cert.extra["checks_failed"])
+
+
+def _solve_once(
+    plant: AugmentedPlant,
+    A_r, B, A_rho, C,
+    unc,
+    spec: DesignSpec,
+    *,
+    u_scale: float = 1.0,
+    tau_factor: float = TAU_FACTOR,
+    balance: np.ndarray | str | None = "reference",
+    solvers: list[str] | None = None,
+) -> SampledSolution:
+    """One solve of the sampled-loop SDP in one set of scaled coordinates.
+
+    ``balance="reference"``: :func:`reference_balance`. With the native solver first, a
+    native iterate that stalls short of ``optimal`` is returned where its gain passes
+    the nominal certificate (status ``"optimal_inaccurate, certified"``); otherwise the
+    next solver of the order solves the same description.
+    """
+    robust, so = spec.robust, spec.solve
+    if isinstance(balance, str):
+        balance = reference_balance(plant, A_r, B, A_rho, C, unc, robust)
+    data = scaled_data(plant, A_r, B, A_rho, C, unc, robust, u_scale, tau_factor, balance)
+    sc, D = data[0], data[1]
+    pb, bounds = sampled_problem(plant, *data, spec=spec)
+    scaling = {**sc.to_dict(), "D": D.tolist(), "T_scaled": data[7], "u_scale": u_scale,
+               "tau_factor": tau_factor,
+               "balance": None if balance is None else [float(b) for b in balance],
+               "eta_max": float(sc.kappa * ETA_MAX_SCALED)}
+    what = ("the robust sampled-loop design (LMI (D7))" if robust
+            else "the sampled-loop H-infinity design (LMI (D6))")
+    names = solvers or (list(SAMPLED_SOLVERS) if so.solver is None else solver_list(so.solver))
+    kw = dict(tol=so.tol, what=what, default_tol={"CLARABEL": 1e-8})
+    msgs: list[str] = []
+    if names[0] == "NATIVE" and len(names) > 1:
+        t0 = time.perf_counter()
+        try:
+            outcome, vals = solve_problem(pb, ["NATIVE"], **kw)
+        except (InaccurateSolutionError, SolverError) as exc:
+            res = getattr(exc, "native", None)
+            msgs.extend(exc.args[0:1])
+            if res is not None and res.values is not None and res.status == "optimal_inaccurate":
+                out = SdpOutcome(name="NATIVE", status="optimal_inaccurate, certified",
+                                 value=float(res.objective), solve_time_s=res.solve_time_s,
+                                 wall_time_s=time.perf_counter() - t0,
+                                 iterations=res.iterations, n_variables=pb.n_scalar(),
+                                 tried=["NATIVE"], messages=[])
+                try:
+                    sol = _solution(plant, pb, data, res.values, out, bounds, scaling, robust)
+                    failed = _passes(plant, sol, spec)
+                except (np.linalg.LinAlgError, ValueError) as exc2:
+                    failed = [f"{type(exc2).__name__}: {exc2}"]
+                if not failed:
+                    out.messages.append(
+                        f"NATIVE stalled at {res.status} (relative gap "
+                        f"{res.residuals.get('gap_rel', math.nan):.1e}, residuals "
+                        f"{res.residuals.get('primal', math.nan):.1e} / "
+                        f"{res.residuals.get('dual', math.nan):.1e}); its gain passes the "
+                        "certificate (exact discrete norm <= gamma, Schur stable, bounds)")
+                    return sol
+                msgs.append("NATIVE's stalled iterate fails the certificate: "
+                            + "; ".join(failed))
+        else:
+            return _solution(plant, pb, data, vals, outcome, bounds, scaling, robust)
+        names = names[1:]
+    outcome, vals = solve_problem(pb, names, **kw)
+    outcome.messages = msgs + outcome.messages
+    if msgs:
+        outcome.tried = ["NATIVE", *outcome.tried]
+    return _solution(plant, pb, data, vals, outcome, bounds, scaling, robust)
 
 
 def solve_sampled(
@@ -105,18 +188,16 @@ def solve_sampled(
     unc=None,
     *,
     spec: DesignSpec | None = None,
+    solvers: list[str] | None = None,
     **options: Any,
 ) -> SampledSolution:
     """Solve the sampled-loop design: minimise ``alpha gamma + beta tr(Y_r^T Y_r) - eta``
-    subject to (D6) (or (D7) with ``robust``), ``P_r > eta I`` and the bounds.
+    subject to (D6) (or (D7) with ``robust``), ``P_r > eta I``, ``eta <= eta_max`` and
+    the bounds.
 
-    The SDP is solved in scaled coordinates (:func:`scaled_data`): the held torque's block is
-    balanced against r's from a first solve of the nominal problem without bounds, and
-    the time scale is tried from :data:`TAU_FACTORS` until a solver answers ``optimal``;
-    where every solver fails at a time scale, the problem is solved once more with each
-    coordinate of ``xi`` rescaled so that the failed native iterate's ``diag(P~)`` becomes
-    O(1) (each is an exact change of coordinates; the certificate is computed on the
-    returned gain in the original ones).
+    One solve, in coordinates balanced in closed form (:func:`reference_balance`, an
+    exact change of coordinates: the certificate is computed on the returned gain in the
+    original ones), by the solvers of :data:`SAMPLED_SOLVERS` in turn (docs/sampled.md).
 
     Parameters
     ----------
@@ -127,6 +208,8 @@ def solve_sampled(
     spec
         The options as a :class:`~hinfwalk.design.spec.DesignSpec` (its ``sampling``
         part); the keywords below (``**options``, by field name) build one or change it.
+    solvers
+        The solver order (default: the spec's ``solver``, else :data:`SAMPLED_SOLVERS`).
 
     Other Parameters
     ----------------
@@ -151,68 +234,9 @@ def solve_sampled(
     Raises
     ------
     SolverError, InaccurateSolutionError, InfeasibleError
-        When every time scale fails (the last failure).
+        When no solver of the order answers.
     """
     spec = DesignSpec.of(spec, options, sampled=True)
     if spec.robust and unc is None:
         raise InputError("the robust sampled design needs the model's uncertainty blocks")
-    msgs: list[str] = []
-    # the nominal problem without bounds, the paper's objective, the same weights and solve
-    pre_spec = DesignSpec(weights=Weights(spec.weights.alpha, spec.weights.beta, "paper"),
-                          bounds=Bounds(), solve=spec.solve, sampling=spec.sampling)
-    u_scale = 1.0
-    for tf in TAU_FACTORS:  # balance the torque block from the unbounded nominal problem
-        try:
-            pre = _solve_once(plant, A_r, B, A_rho, C, None, pre_spec, tau_factor=tf)
-        except DesignError:
-            continue
-        Dp = np.asarray(pre.scaling["D"])
-        Pt = pre.P / np.outer(Dp, Dp)
-        n, m = plant.n, plant.m
-        ratio = np.linalg.eigvalsh(Pt[n:n + m, n:n + m]).max() / max(
-            np.linalg.eigvalsh(Pt[:n, :n]).max(), 1e-300)
-        u_scale = float(2.0 ** np.round(np.log2(math.sqrt(ratio))))
-        break
-    last: Exception | None = None
-    for tf in TAU_FACTORS:
-        try:
-            sol = _solve_once(plant, A_r, B, A_rho, C, unc, spec, u_scale=u_scale,
-                              tau_factor=tf)
-        except DesignError as exc:
-            if type(exc) is DesignError:  # unbounded: no rescaling helps
-                raise
-            msgs.append(f"time scale x{tf:g}: {exc}")
-            last = exc
-            bal = _balance_from(getattr(exc, "native", None))
-            if bal is None:
-                continue
-            # re-solve with each coordinate of xi rescaled so that the failed iterate's
-            # diag(P~) becomes O(1) (an exact change of coordinates, docs/sampled.md)
-            try:
-                sol = _solve_once(plant, A_r, B, A_rho, C, unc, spec, u_scale=u_scale,
-                                  tau_factor=tf, balance=bal)
-            except DesignError as exc2:
-                if type(exc2) is DesignError:
-                    raise
-                msgs.append(f"time scale x{tf:g}, balanced on diag(P~): {exc2}")
-                last = exc2
-                continue
-            msgs.append(f"time scale x{tf:g}: re-solved with xi balanced on diag(P~) of the "
-                        "failed iterate")
-        sol.outcome.messages = msgs + sol.outcome.messages
-        return sol
-    assert last is not None
-    raise type(last)(f"{last} (tried the time scales x{', x'.join(f'{t:g}' for t in TAU_FACTORS)}"
-                     " of the scaled coordinates)") from None
-
-
-def _balance_from(res) -> np.ndarray | None:
-    """Powers of two ``b`` with ``diag(P~) / b^2 = O(1)`` from a failed native iterate
-    (``None`` when there is none, it is not positive, or it is balanced already)."""
-    if res is None or res.values is None or "P" not in res.values:
-        return None
-    d = np.diag(np.asarray(res.values["P"], dtype=float))
-    if not (np.all(np.isfinite(d)) and np.all(d > 0)):
-        return None
-    b = 2.0 ** np.round(np.log2(np.sqrt(d)))
-    return None if np.all(b == 1.0) else b
+    return _solve_once(plant, A_r, B, A_rho, C, unc, spec, solvers=solvers)
