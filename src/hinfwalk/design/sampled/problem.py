@@ -267,7 +267,7 @@ def scaled_data(plant: AugmentedPlant, A_r, B, A_rho, C, unc, robust: bool, u_sc
     Di = 1.0 / D
     tau, a, c = sc.tau, sc.a, sc.c
     Ads = tau * Di[:, None] * plant.Ad_aug * D[None, :]
-    Sv = u_scale * sc.S  # v = u[k+1]: scaled like the held torque
+    Sv = D[plant.n:plant.n + plant.m].copy()  # v = u[k+1]: scaled like the held torque
     Bds = tau * Di[:, None] * plant.Bd_aug * Sv[None, :]
     Eds = tau * a * Di[:, None] * plant.Ed_aug
     Cs = plant.C * D[None, :] / c
@@ -329,7 +329,8 @@ def sampled_problem(plant: AugmentedPlant, sc: Scaling, D, Sv, Ads, Bds, Eds, Cs
            .scalar(0, 0, "eta", -np.diag(1.0 / D[:n] ** 2)))
     pb.scalar_ge({"eta": 1.0}, margin, name="eta > 0")
     # the cap on the -eta reward: the objective is bounded below (docs/sampled.md)
-    pb.scalar_ge({"eta": -1.0}, -ETA_MAX_SCALED, name="eta <= eta_max", group="eta_max")
+    # (as 1 - eta~ / eta_max >= 0: a row of O(1) entries)
+    pb.scalar_ge({"eta": -1.0 / ETA_MAX_SCALED}, -1.0, name="eta <= eta_max", group="eta_max")
     pb.scalar_ge({"gamma": 1.0}, margin, name="gamma > 0")
     if robust:
         for i in range(len(chans)):
