@@ -126,16 +126,17 @@ def meet_gain_bound(solve: Callable[[float], Controller], k: float, *,
 
 
 def bound_infeasibility(solve: Callable[[float], Controller], k: float, exc: DesignError, *,
-                        what: str, steps: int = 3) -> BoundInfeasibleError | None:
-    """Where the design fails at ``max_gain = k``: the bisection on the bound that shows
+                        what: str, steps: int = 3, bound: str = "max_gain",
+                        factor: float = 4.0) -> BoundInfeasibleError | None:
+    """Where the design fails at ``bound = k``: the bisection on the bound that shows
     where it becomes feasible, as a :class:`~hinfwalk.errors.BoundInfeasibleError`.
 
-    The bound is relaxed by factors of 4 up to :data:`MAX_RELAX` until ``solve``
+    The bound is relaxed by powers of ``factor`` up to :data:`MAX_RELAX` until ``solve``
     succeeds, then bisected (geometric) ``steps`` times between the last failure and the
     first success. ``None`` when no relaxed bound succeeds (the failure is not the bound's).
     """
     lo, hi, ok = k, None, None
-    f = 4.0
+    f = factor
     while f <= MAX_RELAX:
         try:
             ok = solve(k * f)
@@ -143,7 +144,7 @@ def bound_infeasibility(solve: Callable[[float], Controller], k: float, exc: Des
             break
         except DesignError:
             lo = k * f
-            f *= 4.0
+            f *= factor
     if hi is None or ok is None:
         return None
     for _ in range(steps):
@@ -155,8 +156,8 @@ def bound_infeasibility(solve: Callable[[float], Controller], k: float, exc: Des
             lo = mid
     g = float(np.linalg.norm(ok.K, 2))
     return BoundInfeasibleError(
-        f"{what}: no design meets max_gain = {k:.6g} ({type(exc).__name__}: "
+        f"{what}: no design meets {bound} = {k:.6g} ({type(exc).__name__}: "
         f"{str(exc)[:160]}). A bisection on the bound: it fails at {lo:.6g} and succeeds at "
         f"{hi:.6g} (||K||_2 = {g:.6g}, gamma = {ok.gamma:.6g}, certified), so the bound must be "
-        f"loosened by a factor between {lo / k:.3g} and {hi / k:.3g}: give max_gain >= {hi:.6g}",
-        bound="max_gain", asked=k, feasible_at=hi, failed_at=lo)
+        f"loosened by a factor between {lo / k:.3g} and {hi / k:.3g}: give {bound} >= {hi:.6g}",
+        bound=bound, asked=k, feasible_at=hi, failed_at=lo)

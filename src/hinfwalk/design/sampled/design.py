@@ -58,17 +58,26 @@ def design_sampled(model, method: str, spec: DesignSpec | None = None,
     if method not in ("hinf", "robust"):
         raise InputError(f"design_sampled handles 'hinf' and 'robust', not {method!r}")
     k = spec.bounds.max_gain
-    if k is None:
-        return _design_sampled_once(model, method, spec)
+    what = f"sampled {method} design at {spec.sampling.rate:g} Hz"
 
     def at(kk: float) -> Controller:
         return _design_sampled_once(model, method, spec.replace(max_gain=kk))
 
     try:
+        if k is None:
+            return _design_sampled_once(model, method, spec)
         return meet_gain_bound(at, k, fill=spec.bounds.gain_fill)
     except (InfeasibleError, SolverError) as exc:  # not "unbounded": no bound causes that
-        why = bound_infeasibility(at, k, exc, what=f"sampled {method} design at "
-                                                    f"{spec.sampling.rate:g} Hz")
+        # which bound makes it fail: the gain bound relaxed alone, then the conditioning
+        # bound alone, each verified by a certified design where it becomes feasible
+        why = None if k is None else bound_infeasibility(at, k, exc, what=what)
+        c = spec.bounds.max_cond
+        if why is None and c is not None:
+            def at_cond(cc: float) -> Controller:
+                return _design_sampled_once(model, method, spec.replace(max_cond=cc))
+
+            why = bound_infeasibility(at_cond, c, exc, what=what, bound="max_cond",
+                                      factor=10.0)
         if why is None:
             raise
         raise why from exc
