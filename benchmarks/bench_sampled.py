@@ -1,58 +1,166 @@
-"""Sampled-loop designs (docs/sampled.md): each solver order on the flat quadruped at 1 kHz.
+"""Sampled-loop designs (docs/sampled.md): speed and conditioning on the flat quadruped at 1 kHz.
 
-    python benchmarks/bench_sampled.py [--orders default native clarabel] [--rate 1000]
+    python benchmarks/bench_sampled.py [--repeat 5] [--rate 1000] [--robots go2 g1]
 
-One JSON line per (design, order): wall time of ``hinfwalk.design`` end to end (balancing
-pre-solve, retries and certificate included), the successful solver and its own time, the
-objective, gamma, the exact discrete norm, the time scale and whether the coordinates were
-re-balanced. Ratios are meaningful only within one run (shared machine).
+For every sampled design (hinf, robust, each with and without integral action) and the
+continuous design of the same method, in one process: the median CPU time
+(``time.process_time``) and wall time of ``hinfwalk.design`` end to end (the closed-form
+balancing, the solve and the certificate), the ratio sampled / continuous, where the time
+of a sampled design goes (reference balance, problem build, solve, certificate), the
+solver and its status, and ``cond`` of the scaled ``P~`` at the returned solution in the
+coordinates of the design against the plain coordinates of :class:`Scaling` (no torque
+balance, no time-scale factor). Then ``hinfwalk.design(model)`` (the default) after its
+first call, and the robots' robust sampled designs where example-robot-data is installed.
+Prints one JSON line per row and a table. Ratios are meaningful only within one run.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import time
 import warnings
+from typing import Any
+
+import numpy as np
 
 from hinfwalk.design.api import design
+from hinfwalk.design.backends import native
+from hinfwalk.design.sampled import design as sampled_design
+from hinfwalk.design.sampled import problem as sampled_problem
 from hinfwalk.design.sampled import solve as sampled_solve
+from hinfwalk.design.scaling import Scaling
 from hinfwalk.model.flat_quadruped import flat_quadruped_model
 
-ORDERS = {"default": sampled_solve.SAMPLED_SOLVERS, "native": ("NATIVE",),
-          "clarabel": ("CLARABEL",)}
-CASES = [("hinf", False), ("robust", False), ("robust", True), ("hinf", True)]
+CASES = [("hinf", False), ("hinf", True), ("robust", False), ("robust", True)]
+
+
+class _Phases:
+    """CPU seconds spent in the phases of a sampled design (patched wrappers)."""
+
+    def __init__(self) -> None:
+        self.t: dict[str, float] = {}
+        self._undo: list[tuple[Any, str, Any]] = []
+
+    def wrap(self, mod: Any, name: str, label: str) -> None:
+        orig = getattr(mod, name)
+
+        def timed(*a, **k):
+            t0 = time.process_time()
+            try:
+                return orig(*a, **k)
+            finally:
+                self.t[label] = self.t.get(label, 0.0) + time.process_time() - t0
+
+        setattr(mod, name, timed)
+        self._undo.append((mod, name, orig))
+
+    def undo(self) -> None:
+        for mod, name, orig in reversed(self._undo):
+            setattr(mod, name, orig)
+
+
+def _timed(fn, repeat: int) -> tuple[Any, float, float]:
+    cpu, wall, out = [], [], None
+    for _ in range(repeat):
+        c0, w0 = time.process_time(), time.perf_counter()
+        out = fn()
+        cpu.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - w0)
+    return out, statistics.median(cpu), statistics.median(wall)
+
+
+def _cond_plain(model, ctrl, integral: bool) -> float:
+    """cond of the returned P in the plain scaled coordinates (D = [T, S, tau T_rows],
+    the time scale of :class:`Scaling` alone): the conditioning before the balance."""
+    robust = ctrl.method == "robust"
+    sc = Scaling.for_model(model.A_r, model.B, model.A_rho, model.C,
+                           model.uncertainty if robust else None)
+    rows = ctrl.sampling["integral"]["rows"] if ctrl.sampling["integral"] else []
+    D = np.concatenate([sc.T, sc.S, sc.tau * sc.T[rows]])
+    P = np.asarray(ctrl.extra["P"])
+    return float(np.linalg.cond(P / np.outer(D, D)))
+
+
+def sampled_row(model, method: str, integral: bool, rate: float, repeat: int) -> dict[str, Any]:
+    kw = dict(discrete=True, rate=rate, integral=integral)
+    ph = _Phases()
+    ph.wrap(sampled_solve, "reference_balance", "balance")
+    ph.wrap(sampled_solve, "sampled_problem", "build")
+    ph.wrap(sampled_solve, "solve_problem", "solve")
+    ph.wrap(sampled_design, "robust_law_samples", "robust_samples")
+    ph.wrap(sampled_design, "law_certificate", "exact_loop_certificate")
+    try:
+        c, cpu, wall = _timed(lambda: design(model, method, **kw), repeat)
+    finally:
+        ph.undo()
+    phases = {k: round(v / repeat, 4) for k, v in ph.t.items()}
+    return {"design": f"sampled {method}" + (" integral" if integral else ""),
+            "cpu_s": round(cpu, 4), "wall_s": round(wall, 4), "phases_cpu_s": phases,
+            "solver": c.solver.name, "status": c.solver.status,
+            "iterations": c.solver.iterations, "tried": c.solver.tried,
+            "objective": c.extra["objective_value"], "gamma": c.gamma,
+            "hinf_norm": c.certificate.hinf_norm, "gain_norm_2": float(np.linalg.norm(c.K, 2)),
+            "valid": c.certificate.valid, "cond_P": c.certificate.cond_P,
+            "cond_P_scaled": c.certificate.extra["cond_P_scaled"],
+            "cond_P_scaled_plain": _cond_plain(model, c, integral)}
+
+
+def continuous_row(model, method: str, repeat: int) -> dict[str, Any]:
+    c, cpu, wall = _timed(lambda: design(model, method), repeat)
+    return {"design": f"continuous {method}", "cpu_s": round(cpu, 4), "wall_s": round(wall, 4),
+            "solver": c.solver.name, "status": c.solver.status, "gamma": c.gamma,
+            "valid": c.certificate.valid}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--orders", nargs="+", default=list(ORDERS), choices=list(ORDERS))
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--rate", type=float, default=1000.0)
+    ap.add_argument("--robots", nargs="*", default=["go2", "g1"])
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
+    native.warm_up()
     model = flat_quadruped_model()
-    default = sampled_solve.SAMPLED_SOLVERS
+    c0 = time.process_time()
+    design(model)  # the first call (imports, caches)
+    first = time.process_time() - c0
+    rows = []
+    cont = {m: continuous_row(model, m, args.repeat) for m in ("hinf", "robust")}
     for method, integral in CASES:
-        for order in args.orders:
-            sampled_solve.SAMPLED_SOLVERS = ORDERS[order]
-            row = {"design": method + (" integral" if integral else ""), "order": order}
-            t0 = time.perf_counter()
-            try:
-                c = design(model, method, discrete=True, rate=args.rate, integral=integral)
-            except Exception as exc:  # noqa: BLE001 - a failure is a result here
-                row.update(wall_s=round(time.perf_counter() - t0, 3),
-                           error=f"{type(exc).__name__}: {str(exc)[:200]}")
-            else:
-                sc = c.extra["scaling"]
-                row.update(wall_s=round(time.perf_counter() - t0, 3), solver=c.solver.name,
-                           solver_s=round(c.solver.solve_time_s, 3),
-                           objective=c.extra["objective_value"], gamma=c.gamma,
-                           hinf_norm=c.certificate.hinf_norm, valid=c.certificate.valid,
-                           tau_factor=sc["tau_factor"], balanced=sc["balance"] is not None,
-                           failed_attempts=len(c.solver.messages))
-            finally:
-                sampled_solve.SAMPLED_SOLVERS = default
-            print(json.dumps(row), flush=True)
+        r = sampled_row(model, method, integral, args.rate, args.repeat)
+        r["ratio_to_continuous_cpu"] = round(r["cpu_s"] / cont[method]["cpu_s"], 2)
+        rows.append(r)
+        print(json.dumps(r, default=float), flush=True)
+    for r in cont.values():
+        print(json.dumps(r, default=float), flush=True)
+    _, cpu, wall = _timed(lambda: design(model), args.repeat)
+    dflt = {"design": "hinfwalk.design(model) (default: robust sampled, 1 kHz)",
+            "first_call_cpu_s": round(first, 4), "cpu_s": round(cpu, 4), "wall_s": round(wall, 4)}
+    print(json.dumps(dflt), flush=True)
+    for name in args.robots:
+        try:
+            from hinfwalk.model.robots import builtin_model
+
+            rm = builtin_model(name)
+        except Exception as exc:  # noqa: BLE001 - a missing robot is a result here
+            print(json.dumps({"design": f"{name} robust sampled",
+                              "skipped": f"{type(exc).__name__}: {str(exc)[:120]}"}))
+            continue
+        r = sampled_row(rm, "robust", False, args.rate, 1)
+        r["design"] = f"{name} robust sampled"
+        print(json.dumps(r, default=float), flush=True)
+    print(f"\n{'design':<28}{'cpu ms':>8}{'wall ms':>9}{'x cont':>8}  {'status':<32}"
+          f"{'cond P~ (plain -> balanced)':>30}")
+    for r in rows:
+        print(f"{r['design']:<28}{1e3 * r['cpu_s']:>8.1f}{1e3 * r['wall_s']:>9.1f}"
+              f"{r['ratio_to_continuous_cpu']:>8.2f}  {r['status']:<32}"
+              f"{r['cond_P_scaled_plain']:>14.2e} -> {r['cond_P_scaled']:.2e}")
+    for r in cont.values():
+        print(f"{r['design']:<28}{1e3 * r['cpu_s']:>8.1f}{1e3 * r['wall_s']:>9.1f}")
+    print(f"{'design(model), 2nd call on':<28}{1e3 * dflt['cpu_s']:>8.1f}{1e3 * dflt['wall_s']:>9.1f}"
+          f"   (first call {1e3 * first:.0f} ms cpu)")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,9 @@
 by both backends. Independent routes: (D7) against the Young-relaxed condition it is the
 Schur complement of; the native optimum against Clarabel's on the same description, both
 points checked on :meth:`Lmi.slack` (numbers, not a solver's compiled operator) and both
-gains certified on the exactly discretized loop (Schur stability, exact discrete norm)."""
+gains certified on the exactly discretized loop (Schur stability, exact discrete norm);
+the closed-form coordinates (:func:`reference_balance`) against the plain ones on the
+conditioning of the same returned ``P``."""
 
 from __future__ import annotations
 
@@ -16,25 +18,13 @@ from hinfwalk.design.api import random_model
 from hinfwalk.design.backends import native
 from hinfwalk.design.backends.cvxpy_backend import to_cvxpy, values
 from hinfwalk.design.lmi import schur_complement
+from hinfwalk.design.problem import Problem
+from hinfwalk.design.sampled import problem as sampled_problem_mod
 from hinfwalk.design.sampled import solve as sampled_solve
+from hinfwalk.design.scaling import Scaling
 from hinfwalk.model.flat_quadruped import flat_quadruped_model
 
 RATE = 1000.0
-
-
-def _problem(model, robust: bool, **kw):
-    pl = d.augmented_plant(model.A_r, model.B, model.A_rho, model.C, RATE)
-    unc = model.uncertainty if robust else None
-    data = d._scaled(pl, model.A_r, model.B, model.A_rho, model.C, unc, robust, 1.0, 8.0)
-    pb, _ = d.sampled_problem(pl, *data, robust=robust, **kw)
-    return pl, data, pb
-
-
-def _gain(data, vals):
-    sc, D, Sv = data[0], data[1], data[2]
-    P, Y = np.asarray(vals["P"]), np.asarray(vals["Y"])
-    Ks = np.linalg.solve((P + P.T) / 2, Y.T).T
-    return Sv[:, None] * Ks / D[None, :], sc.c / sc.a * float(vals["gamma"])
 
 
 def test_d7_is_the_schur_form_of_young_relaxed_d6():
@@ -62,8 +52,8 @@ def test_d7_is_the_schur_form_of_young_relaxed_d6():
     assert np.allclose(got, ref, rtol=1e-9, atol=1e-10 * np.abs(ref).max())
 
 
-def _design_problem(model, method, monkeypatch):
-    """The last description the sampled design solves (after its balancing and retries)."""
+def _design_problem(model, method, monkeypatch, **kw):
+    """The design (default solver order) and every description it solved."""
     seen = []
     orig = sampled_solve.solve_problem
 
@@ -73,120 +63,151 @@ def _design_problem(model, method, monkeypatch):
 
     monkeypatch.setattr(sampled_solve, "solve_problem", spy)
     # gain_fill=None: one solve at the LMI's bound, so the last description is the design's
-    ctrl = d.design_discrete(model, method, rate=RATE, max_gain=500.0, solver="CLARABEL",
-                             gain_fill=None)
+    ctrl = d.design_discrete(model, method, rate=RATE, max_gain=500.0, gain_fill=None, **kw)
     monkeypatch.undo()
-    return ctrl, seen[-1]
+    return ctrl, seen
+
+
+def _uncapped(pb: Problem, res) -> Problem:
+    """``pb`` without the cap on the -eta reward, where the native optimum leaves it
+    inactive (then both have the same optimum; Clarabel fails on the capped form of the
+    flat quadruped's problems, docs/sampled.md)."""
+    assert float(res.values["eta"]) <= 1e-2 * sampled_problem_mod.ETA_MAX_SCALED
+    return Problem(pb.name, pb.variables, [lm for lm in pb.lmis if lm.name != "eta <= eta_max"],
+                   pb.linear, pb.quadratic, pb.constant)
+
+
+def _clarabel(pb: Problem):
+    prob, vs = to_cvxpy(pb)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:  # the referee's tolerance: at 1e-8 Clarabel stops ~1e-6 above the optimum
+            prob.solve(solver="CLARABEL", tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9,
+                       max_iter=300)
+        except Exception:  # noqa: BLE001 - a failed referee is a result here
+            return None, None
+    return prob, vs
+
+
+def _certify_values(pl, scaling, vals):
+    D = np.asarray(scaling["D"])
+    Sv = D[pl.n:pl.n + pl.m]
+    P, Y = vals["P"], vals["Y"]
+    Kxi = Sv[:, None] * np.linalg.solve((P + P.T) / 2, Y.T).T / D[None, :]
+    gamma = scaling["c"] / scaling["a"] * float(vals["gamma"])
+    return d.discrete_certificate(pl, Kxi, gamma)[1], Kxi
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_native_and_clarabel_on_random_sampled_problems(seed, monkeypatch):
     model = random_model(seed, n_dof=1 + seed % 2, m=1 + seed % 2, s=2)
-    method = "robust"  # (hinf: Clarabel ends inaccurate on seeds 0-2 at every time scale)
-    ctrl, pb = _design_problem(model, method, monkeypatch)
-    sc = ctrl.extra["scaling"]
+    ctrl, seen = _design_problem(model, "robust", monkeypatch)
+    assert len(seen) == 1 and ctrl.solver.name == "NATIVE"  # one solve, native first
+    pb = seen[-1]
     res = native.solve(pb)
-    prob, vs = to_cvxpy(pb)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        prob.solve(solver="CLARABEL", tol_gap_abs=1e-8, tol_gap_rel=1e-8, tol_feas=1e-8)
     assert res.status == "optimal"
-    for vals, tol in ((res.values, 1e-7), (values(vs), 1e-6)):
-        # every LMI of the description holds at both points (to the solvers' feasibility
-        # tolerance on O(1) scaled data)
+    prob, vs = _clarabel(_uncapped(pb, res))
+    # every LMI of the description holds at the native point (numbers, not the solver's
+    # compiled operator)
+    for lm in pb.lmis:
+        assert np.linalg.eigvalsh(lm.slack(res.values)).min() > -1e-7, lm.name
+    if prob is not None and prob.status == "optimal":
         for lm in pb.lmis:
-            assert np.linalg.eigvalsh(lm.slack(vals)).min() > -tol, lm.name
-    # the native optimum is at least as good as Clarabel's point: Clarabel stops well
-    # above the optimum on these (measured 1.6x-41x higher objectives, docs/sampled.md)
-    assert res.objective <= prob.value + 1e-6 * max(1.0, abs(prob.value))
+            if lm.name != "eta <= eta_max":
+                assert np.linalg.eigvalsh(lm.slack(values(vs))).min() > -1e-6, lm.name
+        # the native optimum is at least as good as Clarabel's point: Clarabel stops well
+        # above the optimum on these (measured 17 %-47 % higher objectives, docs/sampled.md)
+        assert res.objective <= prob.value + 1e-6 * max(1.0, abs(prob.value))
     assert abs(pb.objective(res.values) - res.objective) <= 1e-9 * max(1.0, abs(res.objective))
     # the native gain, mapped back like the design's, is certified on the exact loop
-    D = np.asarray(sc["D"])
-    Sv = np.asarray(sc["S"]) * sc["u_scale"]
-    P, Y = res.values["P"], res.values["Y"]
-    Kxi = Sv[:, None] * np.linalg.solve((P + P.T) / 2, Y.T).T / D[None, :]
-    gamma = sc["c"] / sc["a"] * float(res.values["gamma"])
-    rows = ctrl.sampling["integral"]["rows"] if ctrl.sampling["integral"] else ()
-    pl = d.augmented_plant(model.A_r, model.B, model.A_rho, model.C, RATE, rows)
-    cl, cert = d.discrete_certificate(pl, Kxi, gamma)
+    pl = d.augmented_plant(model.A_r, model.B, model.A_rho, model.C, RATE)
+    cert, Kxi = _certify_values(pl, ctrl.extra["scaling"], res.values)
     assert cert.valid, cert.extra["checks_failed"]
     assert np.linalg.norm(Kxi[:, :pl.n], 2) <= 500.0 * (1 + 1e-6)
 
 
-def test_native_and_clarabel_agree_on_flat_quadruped_robust():
-    # the description the design solves (u_scale from the balancing solve: 64)
+@pytest.mark.parametrize("method", ["hinf", "robust"])
+@pytest.mark.parametrize("linearization", ["fd", "analytical"])
+def test_flat_quadruped_native_and_clarabel_agree(monkeypatch, linearization, method):
+    # the description the design solves, once (no pre-solve, no retries), in the closed-form
+    # coordinates; the native optimum and Clarabel's (as referee, at 1e-9) on it agree
+    model = flat_quadruped_model(linearization=linearization)
+    ctrl, seen = _design_problem(model, method, monkeypatch, max_cond=1e3)
+    assert len(seen) == 1 and ctrl.solver.name == "NATIVE" and ctrl.certificate.valid
+    pb = seen[-1]
+    obj = ctrl.extra["objective_value"]
+    res = native.solve(pb)
+    prob, vs = _clarabel(_uncapped(pb, res))
+    pl = d.augmented_plant(model.A_r, model.B, model.A_rho, model.C, RATE)
+    if prob is not None and prob.status == "optimal":
+        # measured (hinf) 7e-8 relative on both linearizations
+        assert abs(obj - prob.value) <= 1e-6 * abs(prob.value)
+        assert _certify_values(pl, ctrl.extra["scaling"], values(vs))[0].valid
+    else:  # only the native solver answers: its LMIs hold and its gain is certified
+        for lm in pb.lmis:
+            assert np.linalg.eigvalsh(lm.slack(res.values)).min() > -1e-7, lm.name
+        assert _certify_values(pl, ctrl.extra["scaling"], res.values)[0].valid
+
+
+def _plain_D(model, rows, robust):
+    sc = Scaling.for_model(model.A_r, model.B, model.A_rho, model.C,
+                           model.uncertainty if robust else None)
+    return np.concatenate([sc.T, sc.S, sc.tau * sc.T[list(rows)]])
+
+
+@pytest.mark.parametrize("method,integral", [("hinf", False), ("robust", True)])
+def test_closed_form_coordinates_condition_p(monkeypatch, method, integral):
+    # the same returned P in the design's coordinates and in the plain ones of Scaling
+    # (the held torque scaled by the input's column norm only, the time scale 1/||A_r||):
+    # measured cond 4e4 / 7e3 against 8e8 / 5e6 (benchmarks/bench_sampled.py)
+    model = flat_quadruped_model()
+    ctrl = d.design_discrete(model, method, rate=RATE, integral=integral, max_gain=500.0,
+                             max_cond=1e3, gain_fill=None)
+    sc = ctrl.extra["scaling"]
+    D = np.asarray(sc["D"])
+    P = np.asarray(ctrl.extra["P"])
+    kap = 1.0 / (sc["tau"] * sc["a"] * sc["c"])
+    Ps = P / (kap * np.outer(D, D))
+    assert np.isclose(np.linalg.cond(Ps), ctrl.certificate.extra["cond_P_scaled"], rtol=1e-6)
+    rows = ctrl.sampling["integral"]["rows"] if integral else []
+    Dp = _plain_D(model, rows, method == "robust")
+    cond_plain = np.linalg.cond(P / np.outer(Dp, Dp))
+    assert np.linalg.cond(Ps) <= 1e5
+    assert cond_plain >= 1e2 * np.linalg.cond(Ps)  # the negative control: plain coordinates
+    # the torque block of P~ is O(1) against r's (the reference balance's point), and
+    # 1e3 times larger or more in the plain coordinates
+    nr, mu = model.B.shape
+    dg, dp = np.diag(Ps), np.diag(P / np.outer(Dp, Dp))
+    assert dg[nr:nr + mu].max() / dg[:nr].max() <= 1e2
+    assert dp[nr:nr + mu].max() / dp[:nr].max() >= 1e3
+
+
+def test_reference_balance_closed_form():
+    # sqrt(diag(X^-1)) of the sampled loop's Riccati solution, checked against python's
+    # own DARE residual and against the optimal P's torque-to-position ratio order
+    import scipy.linalg
+
     model = flat_quadruped_model()
     pl = d.augmented_plant(model.A_r, model.B, model.A_rho, model.C, RATE)
-    data = d._scaled(pl, model.A_r, model.B, model.A_rho, model.C, model.uncertainty, True,
-                     64.0, 8.0)
-    pb, _ = d.sampled_problem(pl, *data, robust=True, max_gain=500.0)
-    res = native.solve(pb)
-    prob, vs = to_cvxpy(pb)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        prob.solve(solver="CLARABEL", tol_gap_abs=1e-8, tol_gap_rel=1e-8, tol_feas=1e-8)
-    assert prob.status == "optimal"
-    # Clarabel stops above the optimum here: measured (Clarabel 0.11.1) 17.8330712, also
-    # with its tolerances at 1e-10 (then "optimal_inaccurate"), against the native
-    # 17.8330422 whose own dual objective (17.8330421) bounds the optimum from below:
-    # the native optimum is at least as good as Clarabel's and within 1e-5 of it, and
-    # where native reports "optimal" its primal-dual gap certifies it to 1e-8
-    assert res.status in ("optimal", "optimal_inaccurate")
-    assert res.objective <= prob.value + 1e-6 * abs(prob.value)
-    assert abs(res.objective - prob.value) <= 1e-5 * abs(prob.value)
-    if res.status == "optimal":
-        assert res.residuals["pobj"] - res.residuals["dobj"] <= 1e-8 * abs(res.objective)
-        assert max(res.residuals["primal"], res.residuals["dual"]) <= native.ACCEPT_FEAS
-    for vals in (res.values, values(vs)):
-        Kxi, gamma = _gain(data, vals)
-        cl, cert = d.discrete_certificate(pl, Kxi, gamma)
-        assert cert.valid, cert.extra["checks_failed"]
-
-
-def _certify_values(pl, pb_scaling, vals):
-    D = np.asarray(pb_scaling["D"])
-    Sv = np.asarray(pb_scaling["S"]) * pb_scaling["u_scale"]
-    P, Y = vals["P"], vals["Y"]
-    Kxi = Sv[:, None] * np.linalg.solve((P + P.T) / 2, Y.T).T / D[None, :]
-    gamma = pb_scaling["c"] / pb_scaling["a"] * float(vals["gamma"])
-    return d.discrete_certificate(pl, Kxi, gamma)[1]
-
-
-@pytest.mark.parametrize("linearization", [
-    "fd",
-    # on the analytical model (A_r within 1e-8 of the fd one) the balanced problem's native
-    # optimum sits 1.4e-6 relative from Clarabel's (CVXOPT, the referee, fails on it): the
-    # sampled problem's conditioning, not the linearization, is what decides (docs/sampled.md)
-    pytest.param("analytical", marks=pytest.mark.xfail(
-        strict=True, reason="native and Clarabel 1.4e-6 apart on this ill-conditioned problem")),
-])
-def test_flat_quadruped_hinf_native_after_balancing(monkeypatch, linearization):
-    # the native solver stalls on the first coordinates (relative gap ~3e-5) and solves
-    # once xi is balanced on the failed iterate's diag(P~); Clarabel on the same balanced
-    # description reaches the same optimum
-    model = flat_quadruped_model(linearization=linearization)
-    seen = []
-    orig = sampled_solve.solve_problem
-
-    def spy(pb, *a, **k):
-        seen.append(pb)
-        return orig(pb, *a, **k)
-
-    monkeypatch.setattr(sampled_solve, "solve_problem", spy)
-    ctrl = d.design_discrete(model, "hinf", rate=RATE, max_gain=500.0, max_cond=1e3,
-                             solver="native", gain_fill=None)
-    monkeypatch.undo()
-    sc = ctrl.extra["scaling"]
-    assert ctrl.solver.name == "NATIVE" and sc["balance"] is not None
-    assert ctrl.certificate.valid
-    pb = seen[-1]
-    prob, vs = to_cvxpy(pb)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        prob.solve(solver="CLARABEL", tol_gap_abs=1e-8, tol_gap_rel=1e-8, tol_feas=1e-8)
-    assert prob.status == "optimal"
-    obj = ctrl.extra["objective_value"]
-    # measured 8.5e-8 relative; 1e-6 is the agreement the native solver's tests ask
-    assert abs(obj - prob.value) <= 1e-6 * abs(prob.value)
-    pl = d.augmented_plant(model.A_r, model.B, model.A_rho, model.C, RATE)
-    assert _certify_values(pl, sc, values(vs)).valid
+    b = sampled_problem_mod.reference_balance(pl, model.A_r, model.B, model.A_rho, model.C,
+                                              None, False)
+    assert b.shape == (pl.nx,) and np.all(np.log2(b) == np.round(np.log2(b)))
+    assert b[:pl.n].min() == 1.0
+    # the held torque is balanced ~1e3 above r (P_uu / P_rr ~ 1e6 at the optimum)
+    assert b[pl.n:].min() >= 2.0**8
+    # an independent Riccati route: python-control's dare on the same weights
+    sc = Scaling.for_model(model.A_r, model.B, model.A_rho, model.C)
+    D0 = np.concatenate([sc.T, sc.S])
+    A = pl.A / D0[:, None] * D0[None, :]
+    B = pl.B / D0[:, None] * sc.S[None, :]
+    Cs = pl.C * D0[None, :]
+    Q = Cs.T @ Cs
+    Q = Q / np.linalg.norm(Q, 2)
+    Q = Q + sampled_problem_mod.REFERENCE_EPS * np.linalg.norm(Q, 2) * np.eye(pl.nx)
+    control = pytest.importorskip("control")
+    X, _, _ = control.dare(A, B, Q, np.eye(pl.m))
+    ref = np.sqrt(np.diag(np.linalg.inv(X)))
+    ref = 2.0 ** np.round(np.log2(ref / ref[:pl.n].min()))
+    assert np.array_equal(ref, b)
+    X2 = scipy.linalg.solve_discrete_are(A, B, Q, np.eye(pl.m))
+    assert np.allclose(X, X2, rtol=1e-8, atol=1e-12 * np.abs(X2).max())

@@ -134,6 +134,7 @@ def bound_infeasibility(solve: Callable[[float], Controller], k: float, exc: Des
     The bound is relaxed by powers of ``factor`` up to :data:`MAX_RELAX` until ``solve``
     succeeds, then bisected (geometric) ``steps`` times between the last failure and the
     first success. ``None`` when no relaxed bound succeeds (the failure is not the bound's).
+    The error's ``design`` attribute is the certified design at ``feasible_at``.
     """
     lo, hi, ok = k, None, None
     f = factor
@@ -155,9 +156,11 @@ def bound_infeasibility(solve: Callable[[float], Controller], k: float, exc: Des
         except DesignError:
             lo = mid
     g = float(np.linalg.norm(ok.K, 2))
-    return BoundInfeasibleError(
+    err = BoundInfeasibleError(
         f"{what}: no design meets {bound} = {k:.6g} ({type(exc).__name__}: "
         f"{str(exc)[:160]}). A bisection on the bound: it fails at {lo:.6g} and succeeds at "
         f"{hi:.6g} (||K||_2 = {g:.6g}, gamma = {ok.gamma:.6g}, certified), so the bound must be "
         f"loosened by a factor between {lo / k:.3g} and {hi / k:.3g}: give {bound} >= {hi:.6g}",
         bound=bound, asked=k, feasible_at=hi, failed_at=lo)
+    err.design = ok  # type: ignore[attr-defined]  # the certified design at feasible_at
+    return err

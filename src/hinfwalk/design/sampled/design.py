@@ -71,6 +71,16 @@ def design_sampled(model, method: str, spec: DesignSpec | None = None,
         # which bound makes it fail: the gain bound relaxed alone, then the conditioning
         # bound alone, each verified by a certified design where it becomes feasible
         why = None if k is None else bound_infeasibility(at, k, exc, what=what)
+        ok = getattr(why, "design", None)
+        if ok is not None and float(np.linalg.norm(ok.K, 2)) <= k:
+            # the solve failed at the asked bound, but a relaxed LMI bound gives a law that
+            # meets the asked one: that is the answer (the failure was not the bound's)
+            info = dataclasses.replace(ok.solver, messages=[
+                *ok.solver.messages, f"at the LMI's gain bound {k:.6g}: {str(exc)[:200]}; "
+                f"the LMI's bound {why.feasible_at:.6g} gives ||K||_2 = "
+                f"{float(np.linalg.norm(ok.K, 2)):.6g} <= {k:.6g}"])
+            return dataclasses.replace(ok, solver=info, options={
+                **ok.options, "max_gain": float(k), "max_gain_lmi": float(why.feasible_at)})
         c = spec.bounds.max_cond
         if why is None and c is not None:
             def at_cond(cc: float) -> Controller:
@@ -98,7 +108,7 @@ def _design_sampled_once(model, method: str, spec: DesignSpec) -> Controller:
     unc = model.uncertainty if robust else None
     sol = solve_sampled(plant, model.A_r, model.B, model.A_rho, model.C, unc, spec=spec)
     cl, cert = _certify(model, plant, sol, spec, robust, rows)
-    if not cert.valid and sol.outcome.status.startswith("optimal_inaccurate"):
+    if not cert.valid and sol.outcome.status.endswith(", certified"):
         # the native solver's stalled iterate passed the nominal checks but not the whole
         # certificate (the robust realizations): the next solvers of the order decide
         from hinfwalk.design.sampled.solve import SAMPLED_SOLVERS

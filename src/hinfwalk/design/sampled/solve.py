@@ -28,6 +28,7 @@ from hinfwalk.errors import InaccurateSolutionError, InputError, SolverError
 
 __all__ = [
     "SAMPLED_SOLVERS",
+    "STALL_ACCEPT_PRIMAL",
     "SampledSolution",
     "TAU_FACTOR",
     "TAU_FACTORS",
@@ -39,6 +40,12 @@ __all__ = [
 #: where the native solver ends without an answer that passes the certificate, CVXOPT
 #: the last (docs/sampled.md, "Solvers").
 SAMPLED_SOLVERS = ("NATIVE", "CLARABEL", "CVXOPT")
+
+#: A native iterate that stalls (``optimal_inaccurate``, or no progress with a dual
+#: residual above the solver's reduced tolerance) is a candidate answer where its primal
+#: residual is at most this: its gain is then returned only if it passes the certificate
+#: (the exact discrete norm at most gamma, Schur stability, the bounds on the gain).
+STALL_ACCEPT_PRIMAL = 1e-6
 
 #: The time scale of the scaled coordinates: ``tau = TAU_FACTOR / ||A_r||`` (rounded
 #: to a power of two by :class:`~hinfwalk.design.scaling.Scaling`), one value for
@@ -121,13 +128,15 @@ def _solve_once(
     tau_factor: float = TAU_FACTOR,
     balance: np.ndarray | str | None = "reference",
     solvers: list[str] | None = None,
+    rebalance: bool = True,
 ) -> SampledSolution:
     """One solve of the sampled-loop SDP in one set of scaled coordinates.
 
     ``balance="reference"``: :func:`reference_balance`. With the native solver first, a
     native iterate that stalls short of ``optimal`` is returned where its gain passes
     the nominal certificate (status ``"optimal_inaccurate, certified"``); otherwise the
-    next solver of the order solves the same description.
+    next solver of the order solves the same description. Where every solver fails,
+    ``rebalance`` solves once more in coordinates rebalanced on the native iterate.
     """
     robust, so = spec.robust, spec.solve
     if isinstance(balance, str):
@@ -142,6 +151,42 @@ def _solve_once(
     what = ("the robust sampled-loop design (LMI (D7))" if robust
             else "the sampled-loop H-infinity design (LMI (D6))")
     names = solvers or (list(SAMPLED_SOLVERS) if so.solver is None else solver_list(so.solver))
+    try:
+        return _solve_in(plant, pb, data, bounds, scaling, spec, names, what)
+    except (InaccurateSolutionError, SolverError) as exc:
+        # the optimum lies far from the reference law (e.g. a gain bound far below the
+        # Riccati gain): once more, with xi rebalanced on the failed native iterate's
+        # diag(P~) (an exact change of coordinates)
+        res = getattr(exc, "native", None)
+        b2 = _balance_from(res)
+        if not rebalance or b2 is None:
+            raise
+        nb = b2 * (np.ones(plant.nx) if balance is None else np.asarray(balance))
+        sol = _solve_once(plant, A_r, B, A_rho, C, unc, spec, u_scale=u_scale,
+                          tau_factor=tau_factor, balance=nb, solvers=solvers,
+                          rebalance=False)
+        sol.outcome.messages.insert(0, f"{exc.args[0][:300]}; solved again with xi rebalanced "
+                                       "on the failed native iterate's diag(P~)")
+        return sol
+
+
+def _balance_from(res) -> np.ndarray | None:
+    """Powers of two ``b`` with ``diag(P~) / b^2 = O(1)`` from a failed native iterate
+    (``None`` when there is none, it is not positive, or it is balanced already)."""
+    if res is None or res.values is None or "P" not in res.values:
+        return None
+    d = np.diag(np.asarray(res.values["P"], dtype=float))
+    if not (np.all(np.isfinite(d)) and np.all(d > 0)):
+        return None
+    b = 2.0 ** np.round(np.log2(np.sqrt(d / np.median(d))))
+    return None if np.all(b == 1.0) else b
+
+
+def _solve_in(plant: AugmentedPlant, pb, data, bounds: dict[str, Any], scaling: dict[str, Any],
+              spec: DesignSpec, names: list[str], what: str) -> SampledSolution:
+    """Solve the description ``pb`` with the solvers ``names`` in turn (native first:
+    a stalled native iterate whose gain passes the certificate is the answer)."""
+    robust, so = spec.robust, spec.solve
     kw = dict(tol=so.tol, what=what, default_tol={"CLARABEL": 1e-8})
     msgs: list[str] = []
     if names[0] == "NATIVE" and len(names) > 1:
@@ -151,8 +196,11 @@ def _solve_once(
         except (InaccurateSolutionError, SolverError) as exc:
             res = getattr(exc, "native", None)
             msgs.extend(exc.args[0:1])
-            if res is not None and res.values is not None and res.status == "optimal_inaccurate":
-                out = SdpOutcome(name="NATIVE", status="optimal_inaccurate, certified",
+            if res is not None and res.values is not None and res.residuals.get(
+                    "primal", math.inf) <= STALL_ACCEPT_PRIMAL:
+                label = ("optimal_inaccurate" if res.status == "optimal_inaccurate"
+                         else "stalled")
+                out = SdpOutcome(name="NATIVE", status=f"{label}, certified",
                                  value=float(res.objective), solve_time_s=res.solve_time_s,
                                  wall_time_s=time.perf_counter() - t0,
                                  iterations=res.iterations, n_variables=pb.n_scalar(),
@@ -164,7 +212,7 @@ def _solve_once(
                     failed = [f"{type(exc2).__name__}: {exc2}"]
                 if not failed:
                     out.messages.append(
-                        f"NATIVE stalled at {res.status} (relative gap "
+                        f"NATIVE stalled ({res.status}: relative gap "
                         f"{res.residuals.get('gap_rel', math.nan):.1e}, residuals "
                         f"{res.residuals.get('primal', math.nan):.1e} / "
                         f"{res.residuals.get('dual', math.nan):.1e}); its gain passes the "
