@@ -5,7 +5,7 @@ static inputs 1..5) the sampled ``hinf`` and ``robust`` designs at 1 kHz with th
 options, and the continuous ones as the control, are classified as ``certified`` (a
 design, whose certificate ``design()`` checks), ``bound`` (a
 :class:`~hinfwalk.errors.BoundInfeasibleError` whose stated bound is verified: the design
-at ``feasible_at`` succeeds) or the name of any other error. Prints one JSON object.
+at its ``feasible_options`` succeeds) or the name of any other error. Prints one JSON object.
 
 Run: ``python benchmarks/bench_sampled_answers.py [N_PLANTS] [FIRST_SEED]``.
 """
@@ -36,11 +36,12 @@ def classify(model, method: str, discrete: bool) -> dict[str, Any]:
             c = design(model, method, **kw)
         out: dict[str, Any] = {"outcome": "certified", "gamma": c.gamma}
     except BoundInfeasibleError as exc:
-        out = {"outcome": "bound", "asked": exc.asked, "feasible_at": exc.feasible_at}
+        out = {"outcome": "bound", "bound": exc.bound, "asked": exc.asked,
+               "feasible_at": exc.feasible_at, "feasible_options": exc.feasible_options}
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                design(model, method, max_gain=exc.feasible_at, **kw)
+                design(model, method, **exc.feasible_options, **kw)
             out["verified"] = True
         except HinfwalkError as exc2:
             out["verified"] = False

@@ -48,15 +48,20 @@ class BoundInfeasibleError(InfeasibleError):
         A value of the bound at which the design succeeded (verified by that design).
     failed_at : float
         The largest value tried at which it failed (``asked`` or above).
+    feasible_options : dict
+        The design options at which it succeeded (``{bound: feasible_at}`` for one bound;
+        several where bounds were relaxed together, ``bound`` then names the factor).
     """
 
     def __init__(self, message: str, *, bound: str, asked: float, feasible_at: float,
-                 failed_at: float) -> None:
+                 failed_at: float, feasible_options: dict | None = None) -> None:
         super().__init__(message)
         self.bound = bound
         self.asked = float(asked)
         self.feasible_at = float(feasible_at)
         self.failed_at = float(failed_at)
+        self.feasible_options = (dict(feasible_options) if feasible_options is not None
+                                 else {bound: float(feasible_at)})
 
 
 class SolverError(DesignError):

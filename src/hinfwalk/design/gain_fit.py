@@ -127,7 +127,9 @@ def meet_gain_bound(solve: Callable[[float], Controller], k: float, *,
 
 def bound_infeasibility(solve: Callable[[float], Controller], k: float, exc: DesignError, *,
                         what: str, steps: int = 3, bound: str = "max_gain",
-                        factor: float = 4.0) -> BoundInfeasibleError | None:
+                        factor: float = 4.0,
+                        options_at: Callable[[float], dict[str, float]] | None = None
+                        ) -> BoundInfeasibleError | None:
     """Where the design fails at ``bound = k``: the bisection on the bound that shows
     where it becomes feasible, as a :class:`~hinfwalk.errors.BoundInfeasibleError`.
 
@@ -135,6 +137,8 @@ def bound_infeasibility(solve: Callable[[float], Controller], k: float, exc: Des
     succeeds, then bisected (geometric) ``steps`` times between the last failure and the
     first success. ``None`` when no relaxed bound succeeds (the failure is not the bound's).
     The error's ``design`` attribute is the certified design at ``feasible_at``.
+    ``options_at(v)`` gives the design options at the bound's value ``v`` where ``bound``
+    stands for several (the error's ``feasible_options``; default ``{bound: v}``).
     """
     lo, hi, ok = k, None, None
     f = factor
@@ -156,11 +160,13 @@ def bound_infeasibility(solve: Callable[[float], Controller], k: float, exc: Des
         except DesignError:
             lo = mid
     g = float(np.linalg.norm(ok.K, 2))
+    opts = options_at(hi) if options_at is not None else {bound: hi}
+    give = ", ".join(f"{name} >= {v:.6g}" for name, v in opts.items())
     err = BoundInfeasibleError(
         f"{what}: no design meets {bound} = {k:.6g} ({type(exc).__name__}: "
         f"{str(exc)[:160]}). A bisection on the bound: it fails at {lo:.6g} and succeeds at "
         f"{hi:.6g} (||K||_2 = {g:.6g}, gamma = {ok.gamma:.6g}, certified), so the bound must be "
-        f"loosened by a factor between {lo / k:.3g} and {hi / k:.3g}: give {bound} >= {hi:.6g}",
-        bound=bound, asked=k, feasible_at=hi, failed_at=lo)
+        f"loosened by a factor between {lo / k:.3g} and {hi / k:.3g}: give {give}",
+        bound=bound, asked=k, feasible_at=hi, failed_at=lo, feasible_options=opts)
     err.design = ok  # type: ignore[attr-defined]  # the certified design at feasible_at
     return err

@@ -88,6 +88,16 @@ def design_sampled(model, method: str, spec: DesignSpec | None = None,
 
             why = bound_infeasibility(at_cond, c, exc, what=what, bound="max_cond",
                                       factor=10.0)
+        if why is None and k is not None and c is not None:
+            # neither alone: both relaxed by one factor f
+            def at_both(f: float) -> Controller:
+                return _design_sampled_once(model, method,
+                                            spec.replace(max_gain=k * f, max_cond=c * f))
+
+            why = bound_infeasibility(
+                at_both, 1.0, exc, what=what, factor=10.0,
+                bound="the factor on max_gain and max_cond together",
+                options_at=lambda f: {"max_gain": k * f, "max_cond": c * f})
         if why is None:
             raise
         raise why from exc
