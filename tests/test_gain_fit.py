@@ -108,6 +108,19 @@ def test_sampled_gain_bound_is_met_on_a_random_plant():
     assert ctrl.gamma < alone.gamma
 
 
+@pytest.mark.parametrize("method,k", [("hinf", 200.0), ("hinf", 500.0), ("hinf", 1000.0),
+                                      ("robust", 1000.0)])
+def test_sampled_flat_quadruped_gain_bound_is_met(fq, method, k):
+    # the minimum-gamma sampled designs in the closed-form coordinates (one native solve
+    # per LMI bound): ||K||_2 in [0.9 k, k], the loop rebuilt outside the library
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ctrl = design(fq, method, max_gain=k, objective="gamma", discrete=True, rate=RATE)
+    ok, g = _met(ctrl, k)
+    assert ok, g
+    _sampled_holds(ctrl, fq)
+
+
 def test_sampled_flat_quadruped_old_bound_fails_the_check(fq):
     # negative control of the test above on the flat quadruped: the minimum-gamma sampled
     # hinf design under the LMI's bound alone at k = 1000 returns ||K||_2 ~ 396
