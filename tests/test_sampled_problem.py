@@ -211,3 +211,27 @@ def test_reference_balance_closed_form():
     assert np.array_equal(ref, b)
     X2 = scipy.linalg.solve_discrete_are(A, B, Q, np.eye(pl.m))
     assert np.allclose(X, X2, rtol=1e-8, atol=1e-12 * np.abs(X2).max())
+
+
+def test_the_eta_cap_bounds_an_objective_that_has_no_minimum(monkeypatch):
+    # a 2-state plant with 4 inputs: the paper's -eta reward alone has no minimum on its
+    # sampled problem (the former "unbounded"); with the cap the design answers, certified,
+    # at eta~ = cap, and raising the cap lowers the objective by about kappa * (the rise)
+    from hinfwalk.design.api import random_plant
+
+    model = random_plant(0, 2, 4)
+    ctrl, seen = _design_problem(model, "hinf", monkeypatch)
+    assert ctrl.certificate.valid
+    assert any("cap on the -eta reward binds" in msg for msg in ctrl.solver.messages)
+    cap = sampled_problem_mod.ETA_MAX_SCALED
+    kap = ctrl.extra["scaling"]["eta_max"] / cap
+    assert ctrl.extra["eta"] == pytest.approx(kap * cap, rel=1e-5)
+    pb = seen[-1]
+    uncapped = Problem(pb.name, pb.variables,
+                       [lm for lm in pb.lmis if lm.name != "eta <= eta_max"],
+                       pb.linear, pb.quadratic, pb.constant)
+    assert native.solve(uncapped).status != "optimal"  # negative control: no minimum
+    monkeypatch.setattr(sampled_problem_mod, "ETA_MAX_SCALED", 2 * cap)
+    higher = d.design_discrete(model, "hinf", rate=RATE, max_gain=500.0, gain_fill=None)
+    drop = ctrl.extra["objective_value"] - higher.extra["objective_value"]
+    assert drop == pytest.approx(kap * cap, rel=0.05)
