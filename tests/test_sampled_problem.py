@@ -19,6 +19,7 @@ from hinfwalk.design.backends import native
 from hinfwalk.design.backends.cvxpy_backend import to_cvxpy, values
 from hinfwalk.design.lmi import schur_complement
 from hinfwalk.design.problem import Problem
+from hinfwalk.design.sampled import design as sampled_design_mod
 from hinfwalk.design.sampled import problem as sampled_problem_mod
 from hinfwalk.design.sampled import solve as sampled_solve
 from hinfwalk.design.scaling import Scaling
@@ -235,3 +236,28 @@ def test_the_eta_cap_bounds_an_objective_that_has_no_minimum(monkeypatch):
     higher = d.design_discrete(model, "hinf", rate=RATE, max_gain=500.0, gain_fill=None)
     drop = ctrl.extra["objective_value"] - higher.extra["objective_value"]
     assert drop == pytest.approx(kap * cap, rel=0.05)
+
+
+def test_a_stalled_native_iterate_is_returned_only_with_its_certificate(monkeypatch):
+    # the robust design with integral action: the native solver stalls at a relative gap
+    # ~1e-6 (measured), and its gain passes the certificate; with the certificate forced
+    # to fail, the stalled iterate is not returned (the next solver decides, or a typed
+    # error), the gate the status "..., certified" stands for
+    from hinfwalk.errors import DesignError
+
+    model = flat_quadruped_model()
+    kw = dict(rate=RATE, integral=True, max_gain=500.0, max_cond=1e3, gain_fill=None)
+    ctrl = d.design_discrete(model, "robust", **kw)
+    assert ctrl.certificate.valid and ctrl.solver.name == "NATIVE"
+    assert ctrl.solver.status == "optimal_inaccurate, certified"
+    assert any("passes the certificate" in m for m in ctrl.solver.messages)
+    monkeypatch.setattr(sampled_solve, "_passes", lambda *a, **k: ["forced to fail"])
+    # (no search over relaxed bounds where the other solvers fail too: seconds of solves)
+    monkeypatch.setattr(sampled_design_mod, "bound_infeasibility", lambda *a, **k: None)
+    monkeypatch.setattr(sampled_solve, "SAMPLED_SOLVERS", ("NATIVE", "CLARABEL"))
+    try:
+        other = d.design_discrete(model, "robust", **kw)
+    except DesignError:
+        return
+    assert not other.solver.status.endswith("certified") and other.solver.name != "NATIVE"
+    assert other.certificate.valid
