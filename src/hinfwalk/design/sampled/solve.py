@@ -45,7 +45,7 @@ SAMPLED_SOLVERS = ("NATIVE", "CLARABEL", "CVXOPT")
 #: residual above the solver's reduced tolerance) is a candidate answer where its primal
 #: residual is at most this: its gain is then returned only if it passes the certificate
 #: (the exact discrete norm at most gamma, Schur stability, the bounds on the gain).
-STALL_ACCEPT_PRIMAL = 1e-6
+STALL_ACCEPT_PRIMAL = 1e-5
 
 #: The time scale of the scaled coordinates: ``tau = TAU_FACTOR / ||A_r||`` (rounded
 #: to a power of two by :class:`~hinfwalk.design.scaling.Scaling`), one value for
