@@ -28,7 +28,6 @@ import numpy as np
 from hinfwalk.design.api import design
 from hinfwalk.design.backends import native
 from hinfwalk.design.sampled import design as sampled_design
-from hinfwalk.design.sampled import problem as sampled_problem
 from hinfwalk.design.sampled import solve as sampled_solve
 from hinfwalk.design.scaling import Scaling
 from hinfwalk.model.flat_quadruped import flat_quadruped_model
@@ -159,8 +158,8 @@ def main() -> None:
               f"{r['cond_P_scaled_plain']:>14.2e} -> {r['cond_P_scaled']:.2e}")
     for r in cont.values():
         print(f"{r['design']:<28}{1e3 * r['cpu_s']:>8.1f}{1e3 * r['wall_s']:>9.1f}")
-    print(f"{'design(model), 2nd call on':<28}{1e3 * dflt['cpu_s']:>8.1f}{1e3 * dflt['wall_s']:>9.1f}"
-          f"   (first call {1e3 * first:.0f} ms cpu)")
+    print(f"{'design(model), 2nd call on':<28}{1e3 * dflt['cpu_s']:>8.1f}"
+          f"{1e3 * dflt['wall_s']:>9.1f}   (first call {1e3 * first:.0f} ms cpu)")
 
 
 if __name__ == "__main__":

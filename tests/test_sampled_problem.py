@@ -132,22 +132,24 @@ def test_native_and_clarabel_on_random_sampled_problems(seed, monkeypatch):
 def test_flat_quadruped_native_and_clarabel_agree(monkeypatch, linearization, method):
     # the description the design solves, once (no pre-solve, no retries), in the closed-form
     # coordinates; the native optimum and Clarabel's (as referee, at 1e-9) on it agree
+    # where Clarabel answers (hinf, measured 7e-8 relative on both linearizations; the
+    # analytical case was 1.4e-6 apart in the former coordinates); on the robust problem
+    # Clarabel does not answer, and the native point's LMIs and certificate are checked
     model = flat_quadruped_model(linearization=linearization)
-    ctrl, seen = _design_problem(model, method, monkeypatch, max_cond=1e3)
+    ctrl, seen = _design_problem(model, method, monkeypatch)
     assert len(seen) == 1 and ctrl.solver.name == "NATIVE" and ctrl.certificate.valid
     pb = seen[-1]
     obj = ctrl.extra["objective_value"]
     res = native.solve(pb)
     prob, vs = _clarabel(_uncapped(pb, res))
     pl = d.augmented_plant(model.A_r, model.B, model.A_rho, model.C, RATE)
-    if prob is not None and prob.status == "optimal":
-        # measured (hinf) 7e-8 relative on both linearizations
+    if method == "hinf":
+        assert prob is not None and prob.status == "optimal"
         assert abs(obj - prob.value) <= 1e-6 * abs(prob.value)
         assert _certify_values(pl, ctrl.extra["scaling"], values(vs))[0].valid
-    else:  # only the native solver answers: its LMIs hold and its gain is certified
-        for lm in pb.lmis:
-            assert np.linalg.eigvalsh(lm.slack(res.values)).min() > -1e-7, lm.name
-        assert _certify_values(pl, ctrl.extra["scaling"], res.values)[0].valid
+    for lm in pb.lmis:
+        assert np.linalg.eigvalsh(lm.slack(res.values)).min() > -1e-7, lm.name
+    assert _certify_values(pl, ctrl.extra["scaling"], res.values)[0].valid
 
 
 def _plain_D(model, rows, robust):
