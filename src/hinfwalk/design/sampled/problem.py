@@ -216,8 +216,9 @@ def reference_balance(plant: AugmentedPlant, A_r, B, A_rho, C, unc, robust: bool
     ``R = I``. ``b = sqrt(diag(X^-1))``, normalized to 1 on the smallest coordinate of
     ``r`` and rounded to powers of two (an exact change of coordinates). The held torque
     costs little in ``X`` (it acts for one sample, and ``r`` can compensate it), so its
-    entries of ``X^-1`` are ~1e6 times those of ``r`` on the flat quadruped: the same
-    ratio as in the optimal ``P`` (docs/sampled.md, "Coordinates").
+    entries of ``X^-1`` are, in original units, ~1e9 times those of the velocities of ``r``
+    on the flat quadruped, as in the optimal ``P`` (docs/sampled.md, "Coordinates and
+    solvers").
 
     Returns ones when the Riccati equation has no stabilizing solution here.
     """
