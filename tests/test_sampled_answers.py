@@ -27,6 +27,9 @@ PLANTS = int(os.environ.get("HINFWALK_SAMPLED_PLANTS", "2"))
 # (seed, shape) of each plant: the random shape from the seed; seed 85 (8 states, one
 # input) answers with a verified bound error on max_cond
 CASES = [(s, None) for s in range(PLANTS)] + ([(85, None)] if PLANTS <= 85 else [])
+# plants whose sampled designs must end in a verified bound error naming this bound (the
+# bound search, not only the certificate of infeasibility at the asked bounds)
+EXPECT_BOUND = {85: "max_cond"}
 
 
 def _bench():
@@ -58,6 +61,8 @@ def test_every_sampled_design_answers(seed, shape):
     model = random_plant(seed) if shape is None else random_plant(seed, *shape)
     for method in ("hinf", "robust"):
         out = bench.classify(model, method, True)
+        if seed in EXPECT_BOUND:
+            assert out["outcome"] == "bound" and out["bound"] == EXPECT_BOUND[seed], out
         if out["outcome"] == "bound":
             assert out["verified"], out
         elif out["outcome"] == "InfeasibleError":
