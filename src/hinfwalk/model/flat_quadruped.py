@@ -323,6 +323,13 @@ def sampled_flat_quadrupeds(
 ) -> list[tuple[ContactRobot, np.ndarray]]:
     """The perturbed robots of :func:`default_flat_quadruped_uncertainty`, each re-posed.
 
+    Parameters
+    ----------
+    pose, params
+        The nominal robot's pose and parameters.
+    count, mass_rel, length_rel, foot_dx, seed
+        The box and the draw, as :func:`default_flat_quadruped_uncertainty`.
+
     Returns
     -------
     list of (ContactRobot, ndarray)
