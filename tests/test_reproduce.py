@@ -46,7 +46,7 @@ def quick_report(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Figure, "savefig", recording_savefig)
         rc = main(["reproduce", "--out", str(out), "--quick", "--seed", "3", "--skip", "robot",
-                   "spatial", "robot-urdf", "walking"])
+                   "spatial", "robot-urdf", "walking", "fronts"])
     data = json.loads((out / "report.json").read_text())
     return root, out, rc, data
 
@@ -206,8 +206,12 @@ def test_solver_comparison_under_another_run_solver():
     assert row["gamma_rel_diff"] <= paper.GAMMA_AGREE_RTOL and row["both_valid"]
 
 
-def test_deterministic_for_a_seed(quick_report):
+def test_deterministic_for_a_seed(quick_report, monkeypatch):
     _, _, _, data = quick_report
+    # the realizations again; their worst-case bracket and stability margin are searches
+    # without sampling (tested in test_worstcase), so they are left out of the repeats
+    monkeypatch.setattr(paper, "_worst_case_bracket", lambda *a, **k: {})
+    monkeypatch.setattr(paper, "_stability_margin", lambda *a, **k: {})
     # the random part (realizations) again, with the same seed and the report's gain
     from types import SimpleNamespace
 
