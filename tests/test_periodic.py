@@ -253,8 +253,7 @@ def test_gains_on_mass_realizations(case):
 
 def test_robust_law_for_the_engines_is_the_cli_design(case, tmp_path):
     """``design_law(g, "robust")`` (the walking comparison's) gives the gains and the
-    certificate of ``hinfwalk design --method robust`` on the same gait; the robust
-    design with the feet fed back is refused."""
+    certificate of ``hinfwalk design --method robust`` on the same gait."""
     from hinfwalk.cli import main
     from hinfwalk.errors import InputError
     from hinfwalk.simulate.periodic import design_law, load_periodic
@@ -272,4 +271,22 @@ def test_robust_law_for_the_engines_is_the_cli_design(case, tmp_path):
     assert cert["realizations"]["all_below_gamma"] and cert["realizations"]["count"] == 5
     assert cert["gamma"] > cert["gamma_nominal"]  # the price of robustness
     with pytest.raises(InputError):
-        design_law(g, "robust-feedback")
+        design_law(g, "robust-open")
+
+
+def test_robust_design_with_the_feet_fed_back(case):
+    """The per-knot uncertainty moved onto the plant of ``static="feedback"`` (the columns
+    on rho act on the state): the robust gains stay below their gamma on 10 realizations,
+    the nominal H-infinity gains of that plant exceed theirs (negative control)."""
+    from hinfwalk.design import periodic_robust as pr
+
+    g, *_ = case
+    lin = linearize_gait(g)
+    fp = per.periodic_plant(lin, static="feedback")
+    gn, Kn, _, ni = per.periodic_hinf(fp)
+    unc = pr.feedback_uncertainty(pr.fit_gait_uncertainty(g, lin), fp)
+    assert all(N.shape[1] == fp.F[k].shape[1] + fp.E[k].shape[1] for k, N in enumerate(unc.N))
+    gamma, K, _, _ = pr.robust_periodic_hinf(fp, unc, nominal=(gn, ni["gamma_lower"]))
+    rz = pr.check_realizations(fp, unc, K, gamma, count=10)
+    assert rz["all_stable"] and rz["all_below_gamma"] and gamma > gn
+    assert pr.check_realizations(fp, unc, Kn, gn, count=10)["exceeding"] > 0

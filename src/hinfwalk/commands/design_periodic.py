@@ -49,9 +49,6 @@ def run_periodic(args) -> int:
     args.method = default_method(args.method)
     if args.method != "robust":
         per.check_method(args.method)
-    elif (getattr(args, "static_states", None) or "exogenous") != "exogenous":
-        raise InputError("--method robust along a gait takes --static-states exogenous (the "
-                         "per-knot uncertainty acts on the active states and rho)")
     with threadpool_limits(limits=1, user_api="blas"):
         return _run(args)
 
@@ -183,6 +180,8 @@ def _robust(args, g, lin, plant):
     gn, _, _, ninfo = per.periodic_hinf(plant, progress=_progress.say)
     _progress.say(f"design: fitting the per-knot uncertainty to {samples} perturbed robots")
     unc = per_rob.fit_gait_uncertainty(g, lin, count=samples, progress=_progress.say)
+    if any(S is None for S in plant.S):  # --static-states feedback: rho is a state
+        unc = per_rob.feedback_uncertainty(unc, plant)
     scale = getattr(args, "uncertainty_scale", None)
     if scale is not None:
         if not (math.isfinite(scale) and scale >= 0):

@@ -64,6 +64,7 @@ __all__ = [
     "uncertainty_realizations",
     "robust_periodic_hinf",
     "scaled_game",
+    "feedback_uncertainty",
     "check_realizations",
     "check_physical",
     "MASS_REL",
@@ -195,6 +196,22 @@ def fit_gait_uncertainty(g, lin, robot=None, *, count: int = SAMPLES, mass_rel: 
         "rank_max": int(max(ranks)), "uncovered_max": float(max(unc)),
         "sample_linearization_s": t_lin, "fit_s": time.perf_counter() - t0 - t_lin,
     })
+
+
+def feedback_uncertainty(unc: GaitUncertainty, plant: PeriodicPlant) -> GaitUncertainty:
+    """The per-knot uncertainty on the plant of ``static="feedback"``.
+
+    There ``xi = [r; u; rho]``: the columns of ``N_k`` that acted on ``rho`` act on the
+    state, and the disturbance (the terrain at touchdown, ``plant.E[k]``) has no
+    uncertain part; ``M_k`` acts on the ``r_{k+1}`` rows, the first of ``xi_{k+1}``.
+    """
+    N = [np.hstack([Nk, np.zeros((Nk.shape[0], plant.E[k].shape[1]))])
+         for k, Nk in enumerate(unc.N)]
+    for k, Nk in enumerate(unc.N):
+        if Nk.shape[1] != plant.F[k].shape[1]:
+            raise InputError("the uncertainty does not match the feedback plant's states")
+    return GaitUncertainty(unc.M, N, [Nk.shape[1] for Nk in unc.N],
+                           {**unc.info, "static_states": "feedback"})
 
 
 def realized_plant(plant: PeriodicPlant, unc: GaitUncertainty, deltas: list) -> PeriodicPlant:

@@ -6,8 +6,9 @@ limits): periodic H-infinity and periodic DLQR with the stance feet's errors fed
 feedback``), the same two with the static states exogenous (``hinf``, ``clqr``: the
 engines then shift the reference by the feet's common error, ``docs/walking.md``) and
 the reference torques alone (``feedforward``, the negative control), and the robust
-periodic design (``robust``: the per-knot uncertainty, static states exogenous, its
-certificate checked on 100 realizations). Crocoddyl's gains are not among them:
+periodic design (``robust``, static states exogenous, and ``robust-feedback``, the feet's
+errors fed back: the per-knot uncertainty, the certificate checked on 100
+realizations). Crocoddyl's gains are not among them:
 Crocoddyl is not installable beside this project's example-robot-data
 (``docs/walking.md``).
 
@@ -25,7 +26,8 @@ import numpy as np
 __all__ = ["METHODS", "SCENARIOS", "walking_comparison", "plot_walking", "claims", "table",
            "floquet", "summary", "write_markdown"]
 
-METHODS = ("robust", "hinf-feedback", "clqr-feedback", "hinf", "clqr", "feedforward")
+METHODS = ("robust-feedback", "robust", "hinf-feedback", "clqr-feedback", "hinf", "clqr",
+           "feedforward")
 SCENARIOS = ("walk", "push", "mismatch", "terrain", "slip")
 SEEDED = ("push", "terrain")
 ENGINES = ("nonlinear", "mujoco")
@@ -144,7 +146,8 @@ def claims(res: dict) -> list[dict]:
     out = []
     for eng in res["settings"]["engines"]:
         for a, b in (("hinf-feedback", "clqr-feedback"), ("hinf", "clqr"), ("robust", "clqr"),
-                     ("robust", "hinf")):
+                     ("robust", "hinf"), ("robust-feedback", "clqr-feedback"),
+                     ("robust-feedback", "hinf-feedback")):
             if a not in res["settings"]["methods"] or b not in res["settings"]["methods"]:
                 continue
             falls_a = sum(cell(sc, eng, a)["falls"] for sc in res["settings"]["scenarios"]

@@ -302,8 +302,8 @@ def design_law(g, method: str, *, lin=None, torque_limit=None,
     """The :class:`PeriodicLaw` of a periodic design along gait ``g`` in memory (what
     ``hinfwalk design --gait`` writes, without the files): ``method`` one of ``clqr``,
     ``hinf`` (the static states exogenous) or ``clqr-feedback``, ``hinf-feedback``
-    (``--static-states feedback``: the stance feet's errors fed back), or ``robust``
-    (the robust periodic design, static states exogenous, checked on ``realizations``
+    (``--static-states feedback``: the stance feet's errors fed back), or ``robust``,
+    ``robust-feedback`` (the robust periodic design, checked on ``realizations``
     realizations of the per-knot uncertainty: ``certificate['extra']['periodic']
     ['realizations']``, as ``hinfwalk design --method robust``). ``lin``: the gait's
     linearization when already computed. ``gamma_margin``: the H-infinity gains at
@@ -315,10 +315,9 @@ def design_law(g, method: str, *, lin=None, torque_limit=None,
 
     base, _, static = method.partition("-")
     static = static or "exogenous"
-    if base not in ("clqr", "hinf", "robust") or static not in ("exogenous", "feedback") or (
-            base == "robust" and static != "exogenous"):
+    if base not in ("clqr", "hinf", "robust") or static not in ("exogenous", "feedback"):
         raise InputError(f"unknown periodic method {method!r} (clqr, hinf, robust, "
-                         "clqr-feedback, hinf-feedback)")
+                         "clqr-feedback, hinf-feedback, robust-feedback)")
     if lin is None:
         lin = linearize_gait(g)
     plant = per.periodic_plant(lin, static=static)
@@ -331,6 +330,8 @@ def design_law(g, method: str, *, lin=None, torque_limit=None,
 
         gn, _, _, ninfo = per.periodic_hinf(plant)
         unc = pr.fit_gait_uncertainty(g, lin)
+        if static == "feedback":
+            unc = pr.feedback_uncertainty(unc, plant)
         gamma, K, _, rinfo = pr.robust_periodic_hinf(plant, unc,
                                                      nominal=(gn, ninfo["gamma_lower"]))
         robust = {"realizations": pr.check_realizations(plant, unc, K, gamma,
