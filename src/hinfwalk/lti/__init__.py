@@ -24,7 +24,8 @@ _OFFERS = {
     ),
     "sampled": (
         "build_sampled_loop", "delay_crossings", "delay_margin", "discrete_hinf_norm",
-        "discrete_hinf_norm_bisection", "discrete_hinf_norm_peak", "discretize_zoh", "phi1",
+        "discrete_hinf_norm_batch", "discrete_hinf_norm_bisection", "discrete_hinf_norm_peak",
+        "discretize_zoh", "phi1",
         "sampled_certificate", "sampled_closed_loop", "spectral_radius",
     ),
 }

@@ -37,6 +37,7 @@ from hinfwalk.lti.norms import (
     NEAR_PEAK,
     as_real_matrix,
     hinf_norm,
+    hinf_norm_batch,
     hinf_norm_peak,
     validate_system,
 )
@@ -49,6 +50,7 @@ __all__ = [
     "spectral_radius",
     "discrete_hinf_norm",
     "discrete_hinf_norm_peak",
+    "discrete_hinf_norm_batch",
     "discrete_hinf_norm_bisection",
     "delay_margin",
     "delay_crossings",
@@ -307,6 +309,90 @@ def discrete_hinf_norm(Ad, Bd, Cd, Dd=None, *, rtol: float = 1e-8) -> float:
     """H-infinity norm of the discrete system ``(Ad, Bd, Cd, Dd)`` (see
     :func:`discrete_hinf_norm_peak`); ``inf`` if it is not Schur stable."""
     return discrete_hinf_norm_peak(Ad, Bd, Cd, Dd, rtol=rtol)[0]
+
+
+def _stack(X, name: str, shape: tuple[int | None, ...]) -> np.ndarray:
+    """A finite float stack ``(k, a, b)`` of the given shape (``None``: any) or InputError."""
+    X = np.array(X, dtype=float)
+    if X.ndim != 3 or any(e is not None and g != e for g, e in zip(X.shape, shape, strict=True)):
+        want = "(" + ", ".join("any" if e is None else str(e) for e in shape) + ")"
+        raise InputError(f"argument '{name}' must be a stack of shape {want}; got {X.shape}")
+    if not np.all(np.isfinite(X)):
+        raise InputError(f"argument '{name}' contains NaN or Inf")
+    return X
+
+
+def discrete_hinf_norm_batch(Ad, Bd, Cd, Dd=None, *, rtol: float = 1e-8,
+                             max_iter: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """Exact H-infinity norms of a stack of discrete systems of equal shapes (vectorized).
+
+    The route of :func:`discrete_hinf_norm_peak` (the bilinear map to a continuous
+    equivalent, the ``G(-z)`` realization where ``I + Ad_i`` is ill-conditioned) on all
+    systems at once: one batched eigenvalue call for the Schur test, one batched inverse
+    for the map and :func:`hinfwalk.lti.norms.hinf_norm_batch` (the level-set iteration,
+    one batched Hamiltonian eigenvalue call per step) for each of the two groups (mapped
+    directly and through ``G(-z)``). Meant for many perturbations of one loop (the
+    exactly discretized realizations of the uncertainty (10)), where it replaces a loop
+    of single norms.
+
+    Parameters
+    ----------
+    Ad : array_like, shape (k, n, n)
+    Bd : array_like, shape (k, n, m)
+    Cd : array_like, shape (k, p, n)
+    Dd : array_like, shape (k, p, m), optional
+        Zero when omitted.
+    rtol : float
+        Relative accuracy, as in :func:`discrete_hinf_norm_peak`.
+    max_iter : int
+        Level-set steps.
+
+    Returns
+    -------
+    norms : ndarray, shape (k,)
+        ``inf`` where the spectral radius of ``Ad_i`` is ``>= 1 - 1e-13``.
+    thetas : ndarray, shape (k,)
+        Angles (rad/sample) of the peaks (``nan`` where the norm is infinite).
+
+    Raises
+    ------
+    InputError
+        On stacks of inconsistent shapes or NaN/Inf entries.
+    """
+    if not rtol > 0:
+        raise InputError(f"argument 'rtol' must be positive; got {rtol}")
+    Ad = _stack(Ad, "Ad", (None, None, None))
+    k, n = Ad.shape[0], Ad.shape[1]
+    if Ad.shape[2] != n or n == 0:
+        raise InputError(f"argument 'Ad' must be a stack of square matrices (k, n, n); got "
+                         f"shape {Ad.shape}")
+    Bd = _stack(Bd, "Bd", (k, n, None))
+    Cd = _stack(Cd, "Cd", (k, None, n))
+    m, p = Bd.shape[2], Cd.shape[1]
+    Dd = np.zeros((k, p, m)) if Dd is None else _stack(Dd, "Dd", (k, p, m))
+    norms = np.full(k, math.inf)
+    thetas = np.full(k, math.nan)
+    if k == 0:
+        return norms, thetas
+    stable = np.abs(np.linalg.eigvals(Ad)).max(axis=1) < 1.0 - 1e-13
+    I = np.eye(n)
+    cp = np.linalg.cond(I + Ad)
+    cm = np.linalg.cond(I - Ad)
+    flip = (cp > 1e4) & (cm < cp)  # the test of discrete_hinf_norm_peak, per system
+    r2 = math.sqrt(2.0)
+    for group, sign in ((stable & ~flip, 1.0), (stable & flip, -1.0)):
+        ids = np.flatnonzero(group)
+        if ids.size == 0:
+            continue
+        A, B, C, D = sign * Ad[ids], sign * Bd[ids], Cd[ids], Dd[ids]
+        W = np.linalg.inv(I + A)
+        CW = C @ W
+        g, w = hinf_norm_batch(W @ (A - I), r2 * (W @ B), r2 * CW, D - CW @ B,
+                               rtol=rtol, max_iter=max_iter)
+        th = np.where(np.isinf(w), math.pi, 2.0 * np.arctan(w))
+        norms[ids] = g
+        thetas[ids] = np.where(np.isfinite(g), math.pi - th if sign < 0 else th, math.nan)
+    return norms, thetas
 
 
 def _discrete_sigma(Ad, Bd, Cd, Dd, theta: float) -> float:

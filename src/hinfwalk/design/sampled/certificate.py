@@ -18,7 +18,7 @@ from hinfwalk.design.sampled.plant import (
     law_closed_loop,
 )
 from hinfwalk.design.types import Certificate, StateSpace
-from hinfwalk.lti.sampled import discrete_hinf_norm, spectral_radius
+from hinfwalk.lti.sampled import discrete_hinf_norm, discrete_hinf_norm_batch, spectral_radius
 
 __all__ = [
     "law_certificate",
@@ -43,22 +43,33 @@ def _draw_F(rng, k: int, l: int, i: int, kappa: float = 1.0) -> np.ndarray:
 def robust_law_samples(model, Kxi, gamma: float, rate: float, rows=(), *, n: int = 16,
                             seed: int = 0, kappa: float = 1.0) -> dict[str, Any]:
     """Realizations ``||F_i|| = kappa`` of (10), each discretized exactly at ``rate``:
-    Schur stability and exact discrete norms of the sampled loop under ``Kxi``."""
+    Schur stability and exact discrete norms of the sampled loop under ``Kxi``.
+
+    Each realization is sampled by its own ZOH; the spectral radii come from one batched
+    eigenvalue call and the norms from one
+    :func:`hinfwalk.lti.sampled.discrete_hinf_norm_batch` call on the stack of loops
+    (``inf`` where a loop is not Schur stable).
+    """
     rng = np.random.default_rng(seed)
     unc = model.uncertainty
-    norms, radii = [], []
+    loops = []
     for i in range(n):
         F1 = _draw_F(rng, unc.M1.shape[1], unc.N1.shape[0], i, kappa)
         F2 = _draw_F(rng, unc.M2.shape[1], unc.N2.shape[0], i, kappa)
         F3 = _draw_F(rng, unc.M3.shape[1], unc.N3.shape[0], i, kappa)
         Ai, Bi, Ri = exact_realization(model.A_r, model.B, model.A_rho, unc, F1, F2, F3)
-        cl = law_closed_loop(augmented_plant(Ai, Bi, Ri, model.C, rate, rows), Kxi)
-        rad = _spectral_radius(cl.A)
-        radii.append(rad)
-        norms.append(_dnorm(cl) if rad < 1 else math.inf)
-    return {"n": n, "kappa": kappa, "all_stable": bool(max(radii) < 1),
-            "max_spectral_radius": float(max(radii)), "max_hinf_norm": float(max(norms)),
-            "min_hinf_norm": float(min(norms)), "discretized": "exactly (ZOH of each realization)"}
+        loops.append(law_closed_loop(augmented_plant(Ai, Bi, Ri, model.C, rate, rows), Kxi))
+    A = np.stack([cl.A for cl in loops])
+    radii = np.abs(np.linalg.eigvals(A)).max(axis=1)
+    norms = np.full(n, math.inf)
+    ok = np.flatnonzero(radii < 1.0)
+    if ok.size:
+        norms[ok] = discrete_hinf_norm_batch(A[ok], np.stack([loops[i].B for i in ok]),
+                                             np.stack([loops[i].C for i in ok]),
+                                             np.stack([loops[i].D for i in ok]))[0]
+    return {"n": n, "kappa": kappa, "all_stable": bool(radii.max() < 1),
+            "max_spectral_radius": float(radii.max()), "max_hinf_norm": float(norms.max()),
+            "min_hinf_norm": float(norms.min()), "discretized": "exactly (ZOH of each realization)"}
 
 
 def law_certificate(plant: AugmentedPlant, Kxi, gamma: float, *, lmi_margin: float = math.nan,
