@@ -10,7 +10,9 @@ of a sampled design goes (reference balance, problem build, solve, certificate),
 solver and its status, and ``cond`` of the scaled ``P~`` at the returned solution in the
 coordinates of the design against the plain coordinates of :class:`Scaling` (no torque
 balance, no time-scale factor). Then ``hinfwalk.design(model)`` (the default) after its
-first call, and the robots' robust sampled designs where example-robot-data is installed.
+first call, the robust certificate's 16 exactly discretized realizations (their exact
+discrete norms in one batched call against a loop of single norms), and the robots' robust
+sampled designs where example-robot-data is installed.
 Prints one JSON line per row and a table. Ratios are meaningful only within one run.
 """
 
@@ -113,6 +115,45 @@ def continuous_row(model, method: str, repeat: int) -> dict[str, Any]:
             "valid": c.certificate.valid}
 
 
+def realizations_row(model, rate: float, repeat: int) -> dict[str, Any]:
+    """The robust certificate's exactly discretized realizations under the default law: the
+    closed loops, then their exact discrete norms as one batched call against a loop of
+    single norms (the same numbers; CPU ms and the ratio, in one run)."""
+    from hinfwalk.design.sampled.certificate import _draw_F
+    from hinfwalk.design.sampled.plant import (
+        augmented_plant,
+        exact_realization,
+        law_closed_loop,
+    )
+    from hinfwalk.lti.sampled import discrete_hinf_norm_batch, discrete_hinf_norm_peak
+
+    c = design(model, "robust", discrete=True, rate=rate)
+    Kxi = np.hstack([c.K, np.asarray(c.sampling["K_u"])])
+    unc = model.uncertainty
+
+    def loops():
+        rng = np.random.default_rng(0)
+        out = []
+        for i in range(16):
+            F = [_draw_F(rng, M.shape[1], N.shape[0], i)
+                 for M, N in ((unc.M1, unc.N1), (unc.M2, unc.N2), (unc.M3, unc.N3))]
+            out.append(law_closed_loop(augmented_plant(
+                *exact_realization(model.A_r, model.B, model.A_rho, unc, *F), model.C, rate),
+                Kxi))
+        return out
+
+    cls, cpu_build, _ = _timed(loops, repeat)
+    st = [np.stack([getattr(cl, x) for cl in cls]) for x in "ABCD"]
+    (nb, _), cpu_batch, _ = _timed(lambda: discrete_hinf_norm_batch(*st), repeat)
+    ns, cpu_loop, _ = _timed(
+        lambda: [discrete_hinf_norm_peak(cl.A, cl.B, cl.C, cl.D)[0] for cl in cls], repeat)
+    return {"design": "robust realizations (16, exact ZOH): norms batched vs loop",
+            "cpu_build_s": round(cpu_build, 4), "cpu_norms_batched_s": round(cpu_batch, 4),
+            "cpu_norms_loop_s": round(cpu_loop, 4),
+            "ratio_loop_to_batched": round(cpu_loop / cpu_batch, 2),
+            "max_rel_difference": float(np.max(np.abs(nb / np.array(ns) - 1.0)))}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -138,6 +179,8 @@ def main() -> None:
     dflt = {"design": "hinfwalk.design(model) (default: robust sampled, 1 kHz)",
             "first_call_cpu_s": round(first, 4), "cpu_s": round(cpu, 4), "wall_s": round(wall, 4)}
     print(json.dumps(dflt), flush=True)
+    real = realizations_row(model, args.rate, args.repeat)
+    print(json.dumps(real), flush=True)
     for name in args.robots:
         try:
             from hinfwalk.model.robots import builtin_model
@@ -160,6 +203,10 @@ def main() -> None:
         print(f"{r['design']:<28}{1e3 * r['cpu_s']:>8.1f}{1e3 * r['wall_s']:>9.1f}")
     print(f"{'design(model), 2nd call on':<28}{1e3 * dflt['cpu_s']:>8.1f}"
           f"{1e3 * dflt['wall_s']:>9.1f}   (first call {1e3 * first:.0f} ms cpu)")
+    print(f"robust realizations' norms: batched {1e3 * real['cpu_norms_batched_s']:.1f} ms, "
+          f"loop {1e3 * real['cpu_norms_loop_s']:.1f} ms (x{real['ratio_loop_to_batched']}), "
+          f"closed loops {1e3 * real['cpu_build_s']:.1f} ms cpu; max rel. difference "
+          f"{real['max_rel_difference']:.1e}")
 
 
 if __name__ == "__main__":
