@@ -292,3 +292,39 @@ def test_robust_samples_vectorized_equals_a_loop():
     # an unstable realization is reported
     bad = robust_samples(A_r + 2.9 * np.eye(n), B, A_rho, C, unc.scaled(30.0), K, 1.0, n=12)
     assert not bad["all_stable"] and bad["max_hinf_norm"] == math.inf
+
+
+def _starting_levels():
+    out = []
+    for _, (A, B, C, D) in CASES:
+        s, _, _, poles = _prepare(A, B, C, D)
+        g0, _ = _initial_lower_bound(s.A[None], s.B[None], s.C[None], s.D[None], poles[None])
+        out.append(float(g0[0]))
+    return np.array(out)
+
+
+def test_the_modal_ranking_picks_the_exact_best_start_and_cannot_change_a_norm(monkeypatch):
+    """The starting level evaluates exactly only the best-ranked candidates (residue norms
+    of the poles, ``_modal_rank``): against evaluating every candidate exactly (ranking
+    off), it starts from the same level on nearly all cases (measured 233 of 240); with
+    the ranking reversed (a wrong ranking, the negative control) it starts lower on many
+    (measured 56), and the norms are still right, since every start is attained."""
+    import hinfwalk.lti.norms as norms_mod
+
+    ranked = _starting_levels()
+    good = norms_mod._modal_rank
+    monkeypatch.setattr(norms_mod, "_modal_rank", lambda *a: None)
+    every = _starting_levels()
+    assert np.all(ranked <= every * (1 + 1e-12))  # both attained: never above
+    assert np.sum(ranked >= every * (1 - 1e-12)) >= 225
+
+    def reversed_rank(*a):
+        r = good(*a)
+        return None if r is None else np.where(np.isfinite(r), -r, r)
+
+    monkeypatch.setattr(norms_mod, "_modal_rank", reversed_rank)
+    wrong = _starting_levels()
+    assert np.sum(wrong < every * (1 - 1e-6)) >= 30
+    for _, (A, B, C, D) in CASES[::8]:
+        assert hinf_norm(A, B, C, D) == pytest.approx(hinf_norm_bisection(A, B, C, D),
+                                                      rel=ORACLE_RTOL)

@@ -420,21 +420,68 @@ def _prepare(A, B, C, D) -> tuple[_Scaled | None, float, float, np.ndarray]:
     return s, math.nan, math.nan, lam / s.time_scale
 
 
+#: Pole candidates per system whose ``sigma_max`` is evaluated exactly after the modal
+#: ranking (besides ``w = 0`` and ``w = inf``).
+_EXACT_CANDIDATES = 3
+
+
+def _modal_rank(A: np.ndarray, B: np.ndarray, C: np.ndarray, ws: np.ndarray,
+                new: np.ndarray) -> np.ndarray | None:
+    """Ranking scores of the pole candidates ``ws[:, 1:]`` of a stack (``w = 0`` first).
+
+    From one eigendecomposition ``A_i = V diag(l) V^-1`` per system, the residue of pole
+    ``l_j`` at the frequency ``|l_j|`` is the rank-one term ``(C v_j)(w_j^T B) / (j|l_j| -
+    l_j)``; its norm ``||C v_j|| ||w_j^T B|| / |j|l_j| - l_j|`` ranks the candidates
+    (largest first; a complex pair adds its two terms). ``O(n (p + m))`` per pole, no solve
+    per frequency: it only ranks (the chosen candidates are evaluated exactly), so its
+    error (which grows with ``cond(V)``) cannot change a result, only the number of
+    level-set steps. ``None`` where the decomposition fails."""
+    try:
+        lam, V = np.linalg.eig(A)
+        WB = np.linalg.solve(V, B.astype(complex))  # rows w_j^T B
+    except np.linalg.LinAlgError:
+        return None
+    res = np.linalg.norm(C @ V, axis=1) * np.linalg.norm(WB, axis=2)  # (k, n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mag = np.abs(lam)
+        score = res / np.abs(1j * mag - lam)
+    score = np.where(np.isfinite(score), score, math.inf)
+    # the same candidate frequencies as ws[:, 1:] (sorted |l|): sum the terms of a pair
+    order = np.argsort(mag, axis=1, kind="stable")
+    sc = np.take_along_axis(score, order, axis=1)
+    out = np.empty(ws.shape)
+    out[:, 0] = math.inf  # w = 0 is always evaluated exactly
+    out[:, 1:] = sc
+    out[:, 1:-1] += np.where(~new[:, 2:], sc[:, 1:], 0.0)  # a pair: the next one's term
+    return out
+
+
 def _initial_lower_bound(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
                          poles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Starting levels of a stack: ``max sigma_max`` over ``w = 0``, ``w = inf`` and the
-    poles' ``|l|`` (one batched evaluation). Bruinsma & Steinbuch take ``0``, ``inf`` and
-    the most resonant pole; every pole costs one small solve here and saves level-set
-    steps later."""
+    poles' ``|l|``. Bruinsma & Steinbuch take ``0``, ``inf`` and the most resonant pole;
+    here the poles are ranked by the norm of their residue at ``|l|`` (:func:`_modal_rank`)
+    and the best :data:`_EXACT_CANDIDATES` of each system are evaluated exactly with
+    ``w = 0`` (one batched solve): the starting level is always an exactly evaluated,
+    attained ``sigma_max``, whatever the accuracy of the ranking."""
     k, n = poles.shape
     mags = np.sort(np.abs(poles), axis=1)
     ws = np.concatenate([np.zeros((k, 1)), mags], axis=1)  # (k, n + 1)
     # a complex pair has one |l|: each distinct frequency is evaluated once
     new = np.ones((k, n + 1), dtype=bool)
     new[:, 2:] = mags[:, 1:] != mags[:, :-1]
-    idx = np.repeat(np.arange(k), n + 1).reshape(k, n + 1)[new]
+    rank = _modal_rank(A, B, C, ws, new) if n + 1 > _EXACT_CANDIDATES + 1 else None
+    if rank is None:  # evaluate every candidate exactly
+        pick = new
+    else:
+        rank = np.where(new, rank, -math.inf)
+        top = np.argsort(-rank, axis=1, kind="stable")[:, :_EXACT_CANDIDATES + 1]
+        pick = np.zeros((k, n + 1), dtype=bool)
+        np.put_along_axis(pick, top, True, axis=1)
+        pick &= new
+    idx = np.repeat(np.arange(k), n + 1).reshape(k, n + 1)[pick]
     vals = np.full((k, n + 1), -math.inf)
-    vals[new] = _sigma_stack(A, B, C, D, idx, ws[new])
+    vals[pick] = _sigma_stack(A, B, C, D, idx, ws[pick])
     j = np.argmax(vals, axis=1)
     best = vals[np.arange(k), j]
     wbest = ws[np.arange(k), j]
