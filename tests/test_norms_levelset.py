@@ -328,3 +328,35 @@ def test_the_modal_ranking_picks_the_exact_best_start_and_cannot_change_a_norm(m
     for _, (A, B, C, D) in CASES[::8]:
         assert hinf_norm(A, B, C, D) == pytest.approx(hinf_norm_bisection(A, B, C, D),
                                                       rel=ORACLE_RTOL)
+
+
+@pytest.mark.parametrize("kind", ["jordan", "repeated", "clustered", "near_jordan"])
+def test_defective_and_repeated_poles(kind):
+    """Where the modal ranking's eigenvectors are ill-conditioned or arbitrary (a Jordan
+    block, ``-I``, clustered roots of a companion matrix, a Jordan block perturbed by
+    1e-12), continuous and discrete norms still agree with the bisection oracles (the
+    ranking only chooses which candidates are evaluated exactly)."""
+    rng = np.random.default_rng(["jordan", "repeated", "clustered", "near_jordan"].index(kind))
+    for trial in range(6):
+        n = int(rng.integers(4, 12))
+        if kind == "repeated":
+            A = -np.eye(n)
+        elif kind == "clustered":
+            r = -np.abs(-1.0 + 1e-3 * rng.standard_normal(n))
+            A = np.zeros((n, n))
+            A[:-1, 1:] = np.eye(n - 1)
+            A[-1, :] = -np.poly(r)[1:][::-1]
+        else:
+            A = -0.5 * np.eye(n) + np.diag(np.ones(n - 1), 1)
+            if kind == "near_jordan":
+                A[-1, 0] = 1e-12
+        T = np.eye(n) + 0.3 * rng.standard_normal((n, n))
+        A = np.linalg.solve(T, A @ T)
+        B = rng.standard_normal((n, 2))
+        C = rng.standard_normal((2, n))
+        D = rng.standard_normal((2, 2)) * (trial % 2)
+        assert hinf_norm(A, B, C, D) == pytest.approx(hinf_norm_bisection(A, B, C, D),
+                                                      rel=ORACLE_RTOL)
+        Ad = np.eye(n) + 0.01 * A
+        assert discrete_hinf_norm(Ad, B, C, D) == pytest.approx(
+            discrete_hinf_norm_bisection(Ad, B, C, D), rel=DISCRETE_ORACLE_RTOL)
