@@ -5,7 +5,8 @@ computed with the quadratically convergent level-set (two-step) iteration of Boy
 Balakrishnan and Bruinsma & Steinbuch (:func:`hinf_norm_peak`):
 
 1. a lower bound ``gamma_lb`` from ``sigma_max`` at ``w = 0``, ``w = inf`` (``D``) and
-   at the frequencies of the poles (one batched evaluation);
+   at the frequencies of the poles whose residues rank highest (:func:`_modal_rank`; one
+   batched exact evaluation);
 2. ``gamma = (1 + 2 rtol) gamma_lb``; the frequencies where ``gamma`` is a singular
    value of ``G(jw)`` are the imaginary-axis eigenvalues of a ``2n`` Hamiltonian
    matrix (:func:`_hamiltonian`); if there are none, ``gamma_lb <= ||G|| <= gamma``
