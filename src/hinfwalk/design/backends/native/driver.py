@@ -14,8 +14,10 @@ from hinfwalk.design.backends.native.loop import _solve_loop
 from hinfwalk.design.backends.native.result import NativeResult, _result, _start, cold_scale
 from hinfwalk.design.backends.native.settings import (
     BATCHED_N,
+    DEFAULT_MAX_ITER,
     DEFAULT_TOL,
     DEFAULT_TOL_FEAS,
+    ENGINES,
     QR_SIZE,
     REFINE,
     REFINE_BELOW,
@@ -23,6 +25,7 @@ from hinfwalk.design.backends.native.settings import (
     STEP,
     TOL_INFEAS,
     Z0_LARGE_N,
+    Settings,
 )
 from hinfwalk.design.backends.native.threads import _BlasThreads, one_blas_thread
 from hinfwalk.design.problem import Problem
@@ -32,13 +35,16 @@ _VERDICTS = ("optimal", "infeasible", "unbounded")
 
 
 def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
-          tol_feas: float = DEFAULT_TOL_FEAS, max_iter: int = 100,
+          tol_feas: float = DEFAULT_TOL_FEAS, max_iter: int = DEFAULT_MAX_ITER,
           warm: NativeResult | None = None, verbose: bool = False,
-          qr_size: int | None = None, engine: str | None = None) -> NativeResult:
+          qr_size: int | None = None, engine: str | None = None,
+          settings: Settings | None = None) -> NativeResult:
     """Solve a :class:`~hinfwalk.design.problem.Problem` (or its compiled form).
 
     Parameters
     ----------
+    pb
+        The problem, or its :func:`compile_problem` (compiled once, solved many times).
     tol
         Relative (or absolute) gap at which to stop.
     tol_feas
@@ -62,11 +68,35 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
         ``"python"``: this function's numpy loop; ``"auto"`` (default, or the
         environment variable ``HINFWALK_NATIVE_ENGINE``): the compiled one where numba
         is importable and the problem is within its size rule, unless ``verbose``.
+    verbose
+        Print one line per iteration (the numpy iteration).
+    settings
+        The options above as one :class:`~hinfwalk.design.backends.native.settings.Settings`
+        (instead of the keywords, which must then keep their defaults).
+
+    Returns
+    -------
+    NativeResult
+        The answer, its status and its residuals.
+
+    Raises
+    ------
+    ValueError
+        An option out of its range (:class:`Settings` names it), or options given both
+        as keywords and as ``settings``.
     """
     t0 = time.perf_counter()
+    given = Settings(tol=tol, tol_feas=tol_feas, max_iter=max_iter, qr_size=qr_size,
+                     engine=engine, verbose=verbose)
+    if settings is None:
+        settings = given
+    elif given != Settings():
+        raise ValueError("pass the solve's options either as keywords or as settings, not both")
+    tol, tol_feas, max_iter = settings.tol, settings.tol_feas, settings.max_iter
+    qr_size, verbose = settings.qr_size, settings.verbose
     cp_ = pb if isinstance(pb, Compiled) else compile_problem(pb)
-    engine = engine or os.environ.get("HINFWALK_NATIVE_ENGINE", "auto")
-    if engine not in ("auto", "python", "compiled"):
+    engine = settings.engine or os.environ.get("HINFWALK_NATIVE_ENGINE", "auto")
+    if engine not in ENGINES:
         raise ValueError(f"engine must be 'auto', 'python' or 'compiled', got {engine!r}")
     z0 = cold_scale(cp_)
     kw = dict(tol=tol, tol_feas=tol_feas, max_iter=max_iter, warm=warm, verbose=verbose,
@@ -74,10 +104,9 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
     res = _solve_from(cp_, z0=z0, **kw)
     if warm is None and z0 != 1.0 and cp_.N < Z0_LARGE_N and res.status not in _VERDICTS:
         # a cold start from the problem's larger multiplier scale that ended without a
-        # verdict: once more from z = I. Measured on 1600 random problems (14) / (21)
-        # with bounds, 200 per family, where Clarabel has an answer: z0 = 100 alone
-        # ended inaccurate on 19, z = I alone on 13, the two in turn on 11 (a small
-        # problem's second solve costs milliseconds)
+        # verdict: once more from z = I (on random problems the two starts fail on
+        # different instances, docs/solver.md "The cold start's multiplier scale"; a
+        # small problem's second solve costs milliseconds)
         again = _solve_from(cp_, z0=1.0, **kw)
         if again.status in _VERDICTS:
             again.iterations += res.iterations

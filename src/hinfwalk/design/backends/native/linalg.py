@@ -48,8 +48,7 @@ def _chol_solve(L: np.ndarray, v: np.ndarray) -> np.ndarray:
     order), column by column with two triangular solves (trsv).
 
     LAPACK's potrs goes through trsm, which OpenBLAS runs slowly on one or two
-    right-hand sides: measured at order 3047, 8.2 ms per solve against 2.8 ms for the
-    two trsv (1.1 ms in single precision).
+    right-hand sides (docs/solver.md, "Large problems").
     """
     trsv = _TRSV[L.dtype]
 
@@ -78,9 +77,6 @@ def _upper_residual(Mu: np.ndarray, y: np.ndarray, b: np.ndarray,
         worst = max(worst, nr / nb if nb > 0 else nr)
     return worst
 
-
-#: Order of the factorization timed at the start of each large solve, with one thread
-#: and with the configured ones (:class:`_BlasThreads`; ~50 ms in all). Measured on the
 
 def _h_half(cp_: Compiled) -> np.ndarray | None:
     """``H^1/2`` (rows spanning the range of H) for the QR path, or None."""
@@ -131,8 +127,8 @@ _SYEVR = scipy.linalg.lapack.get_lapack_funcs("syevr", dtype=np.float64)
 
 def _min_eig(X: np.ndarray) -> float:
     """Smallest eigenvalue of the symmetric ``X`` (its lower triangle, as ``eigvalsh``
-    reads it), by LAPACK ``syevr`` for that one eigenvalue: measured 1.7 against 2.7 ms
-    for all of them at order 211, 0.12 against 0.19 ms at 52."""
+    reads it), by LAPACK ``syevr`` for that one eigenvalue (cheaper than the whole
+    spectrum)."""
     w, _, _, _, info = _SYEVR(X.T, compute_v=0, range="I", il=1, iu=1, lower=0)
     if info != 0:  # (not seen; the full decomposition as the fallback)
         return float(np.linalg.eigvalsh(X)[0])
@@ -142,7 +138,7 @@ def _min_eig(X: np.ndarray) -> float:
 def _max_step(lam: np.ndarray, dtil: np.ndarray, one: bool = False) -> float:
     """Largest ``a`` with ``diag(lam) + a dtil >= 0`` (``one``: from the smallest
     eigenvalue alone, :func:`_min_eig`, as the large problems do; else from ``eigvalsh``,
-    the rounding the small problems' tests and compiled kernel were measured with)."""
+    the rounding of the small problems' tests and of the compiled kernel)."""
     isq = 1.0 / np.sqrt(lam)
     X = isq[:, None] * dtil * isq[None, :]
     e = _min_eig(X) if one else float(np.linalg.eigvalsh(X)[0])

@@ -1,11 +1,20 @@
-"""The native solver's settings: its tolerances, limits and the switches of its
-large-problem paths (docs/solver.md gives the measurements behind each value)."""
+"""The native solver's settings: the options of one solve, validated once
+(:class:`Settings`), and the constants of the iteration (tolerances, limits, the switches
+of its large-problem paths). docs/solver.md ("The native solver", "Large problems")
+gives the measurements behind each value."""
 
 from __future__ import annotations
 
+import math
+import numbers
+from dataclasses import dataclass
+
 __all__ = [
+    "Settings",
     "DEFAULT_TOL",
     "DEFAULT_TOL_FEAS",
+    "DEFAULT_MAX_ITER",
+    "ENGINES",
     "ACCEPT_GAP",
     "ACCEPT_FEAS",
     "REDUCED_TOL",
@@ -35,10 +44,14 @@ __all__ = [
 DEFAULT_TOL = 1e-8
 #: Target of the relative primal and dual residuals.
 DEFAULT_TOL_FEAS = 1e-7
-#: When the iteration stalls before the targets (about 1 random problem in 20: the
-#: dual residual stops near 1e-7), the best iterate is still "optimal" if its gap is
-#: within ACCEPT_GAP and its residuals within ACCEPT_FEAS (measured agreement with
-#: Clarabel then ~1e-7 relative).
+#: Iteration limit.
+DEFAULT_MAX_ITER = 100
+#: The iterations :func:`~hinfwalk.design.backends.native.solve` can run (``"auto"``: the
+#: compiled one where it is loaded and the problem within its size rule).
+ENGINES = ("auto", "python", "compiled")
+#: When the iteration stalls before the targets (the dual residual stops near 1e-7),
+#: the best iterate is still "optimal" if its gap is within ACCEPT_GAP and its
+#: residuals within ACCEPT_FEAS.
 ACCEPT_GAP = 1e-7
 ACCEPT_FEAS = 1e-6
 #: An iterate that stalls within this is reported ``"optimal_inaccurate"``.
@@ -53,21 +66,20 @@ QR_SIZE = 4_000_000
 #: Cold start ``x = 0, s_j = I, z_j = z0 I, tau = kappa = 1`` (:func:`cold_scale`):
 #: ``z0`` the problem's ``start_scale`` where it has one (problems (14) / (21): 100, see
 #: :data:`~hinfwalk.design.problem.BRL_START_SCALE`), else ``Z0_LARGE`` for problems of
-#: at least ``Z0_LARGE_N`` coordinates, else 1. In the normalized units of the designs
+#: at least ``Z0_LARGE_N`` coordinates, else 1: in the normalized units of the designs
 #: (:class:`~hinfwalk.design.scaling.Scaling`) the optimal multipliers of the LMIs are
-#: large (from ``z = I`` the iterates' ``tau`` falls to ~1e-4 on talos-full): ``z0 =
-#: 100`` measured 40 -> 27 iterations on talos-full hinf and 47 -> 33 on robust (same
-#: optimum to 1e-9). The sampled-loop and observer problems, small, keep ``z0 = 1``.
+#: large, and a start near them saves iterations. The sampled-loop and observer
+#: problems, small, keep ``z0 = 1``.
 Z0_LARGE = 100.0
 Z0_LARGE_N = 1000
 #: From this many coordinates on, the Schur complement is formed by
 #: :meth:`Compiled.schur_batched` into one reused buffer (upper triangle only) and
 #: factored in place (LAPACK ``potrf``); below, :meth:`Compiled.schur` and
-#: ``cho_factor`` (both give M to rounding; the small problems keep the rounding their
-#: tests and the compiled kernel of the small-problem path were measured with).
+#: ``cho_factor`` (both give M to rounding; the small problems keep the rounding of
+#: their tests and of the compiled kernel).
 BATCHED_N = 1000
-#: Rows of a Schur block computed at once (the ``rows x r c`` intermediate of
-#: :func:`_group_block` stays in cache: 64 x 52^2 doubles = 1.4 MB for talos-full).
+#: Rows of a Schur block computed at once (so that the ``rows x r c`` intermediate of
+#: :func:`_group_block` stays in cache).
 SCHUR_ROWS = 64
 #: Iterations without a better iterate after which the solve stops.
 STALL = 4
@@ -83,11 +95,8 @@ REFINE_BELOW = 1e-5
 #: with the factored Schur complement, a few percent of its factorization). A corrector
 #: aims the trial point ``alpha~ = min(1, CORR_TRIAL alpha + CORR_ADD)`` at eigenvalues
 #: in ``[CORR_LO, CORR_HI] sigma mu`` and is kept if it lengthens the step by the factor
-#: CORR_GAIN. Measured on talos-full, robust (from 33 iterations without): the band
-#: [0.1, 10] 26 iterations, [0.3, 3] 23, [0.5, 2] 22-23, [0.7, 1.5] 21-26; hinf (from
-#: 27): 19-20 for each band from [0.5, 2] on; 5 correctors instead of 3: one fewer
-#: iteration on robust. The small problems, whose factorization is not the main cost of
-#: an iteration, do not use them (their compiled iteration has none).
+#: CORR_GAIN. The small problems, whose factorization is not the main cost of an
+#: iteration, do not use them (their compiled iteration has none).
 CORRECTORS = 5
 CORR_LO, CORR_HI = 0.5, 2.0
 CORR_TRIAL, CORR_ADD = 1.3, 0.1
@@ -99,10 +108,8 @@ CORR_GAIN = 1.01
 #: still computed in double precision; only the Newton direction comes from the single
 #: factor, and the first solve of every such iteration is checked against the double
 #: matrix: where its relative residual exceeds MIXED_RTOL (or spotrf fails), the
-#: iteration is refactored in double and every later one stays there. Measured on
-#: talos-full (robust / hinf): the first 13 / 11 iterations in single precision, the
-#: same iteration counts (23 / 19) and objectives to 2e-11 / 2e-9 relative as in
-#: double, 0.6 s less each. ``MIXED_ABOVE = 0`` disables it.
+#: iteration is refactored in double and every later one stays there.
+#: ``MIXED_ABOVE = 0`` disables it.
 MIXED_ABOVE = 1e-3
 MIXED_RTOL = 1e-4
 #: A single-precision direction whose step is shorter than this is not taken: the
@@ -113,7 +120,59 @@ MIXED_MIN_STEP = 0.1
 #: that fall is due, else the later iterations are in double precision (None: no such
 #: test). It ends the single-precision phase where the iterate heads for a certificate of
 #: infeasibility (the residuals normalized by tau stay large there, and single precision
-#: stalls ||A^* z||): on 320 random problems forced through this path, iterations to
-#: the same answer were +11..+70 on 18 of them without it, +5 and +17 on two with it.
+#: stalls ||A^* z||).
 MIXED_FALL: float | None = 0.5
 
+
+def _positive(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) \
+            or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a finite positive number, got {value!r}")
+
+
+def _count(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+        raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The options of one solve of :func:`~hinfwalk.design.backends.native.solve`,
+    checked when made (a bad value raises :class:`ValueError` naming it).
+
+    Attributes
+    ----------
+    tol : float
+        Relative (or absolute) gap at which to stop.
+    tol_feas : float
+        Relative primal and dual residuals at which to stop.
+    max_iter : int
+        Iteration limit.
+    qr_size : int or None
+        Largest ``N * sum d_j^2`` solved through a QR factorization of the scaled
+        operator where the Cholesky factorization of the Schur complement fails (None:
+        :data:`QR_SIZE`; 0 disables it).
+    engine : str or None
+        ``"auto"``, ``"python"`` or ``"compiled"`` (None: the environment variable
+        ``HINFWALK_NATIVE_ENGINE``, else ``"auto"``).
+    verbose : bool
+        Print one line per iteration (the numpy iteration).
+    """
+
+    tol: float = DEFAULT_TOL
+    tol_feas: float = DEFAULT_TOL_FEAS
+    max_iter: int = DEFAULT_MAX_ITER
+    qr_size: int | None = None
+    engine: str | None = None
+    verbose: bool = False
+
+    def __post_init__(self) -> None:
+        _positive("tol", self.tol)
+        _positive("tol_feas", self.tol_feas)
+        _count("max_iter", self.max_iter)
+        if self.qr_size is not None:
+            _count("qr_size", self.qr_size)
+        if self.engine is not None and self.engine not in ENGINES:
+            raise ValueError(f"engine must be 'auto', 'python' or 'compiled', got {self.engine!r}")
+        if not isinstance(self.verbose, bool):
+            raise ValueError(f"verbose must be True or False, got {self.verbose!r}")

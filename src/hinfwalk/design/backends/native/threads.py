@@ -12,12 +12,13 @@ import numpy as np
 
 from hinfwalk.design.backends.native.linalg import _potrf
 
-#: start-up dominates), 0.69x at 1200, 0.64x at 1600, 0.74x at 3044 (talos-full).
+#: Order of the factorization timed at the start of each large solve, with one thread
+#: and with the configured ones (:class:`_BlasThreads`): large enough that the threads'
+#: start-up does not decide, small enough to cost little.
 PROBE_N = 1200
 #: The configured threads factor the Schur complement only where they took at most this
 #: fraction of one thread's time on the probe: on a loaded machine OpenBLAS's threads
-#: wait on each other (talos-full hinf measured 64.9 s with two threads instead of
-#: 6.2 s with one while another job held the second core).
+#: wait on each other.
 PROBE_GAIN = 0.85
 
 
@@ -37,10 +38,9 @@ def _blas_libs() -> list:
 
 @contextlib.contextmanager
 def one_blas_thread():
-    """One BLAS thread inside, the configured numbers restored after. The small
-    problems' products and factorizations lose to the threads' start-up: measured on
-    the idle 2-core machine with the default two threads against one, go2 robust
-    176 / 81 ms and the go2 observer design 4.32 / 2.71 s (the compiled iteration)."""
+    """One BLAS thread inside, the configured numbers restored after (the small
+    problems' products and factorizations lose to the threads' start-up; docs/solver.md,
+    "The compiled iteration")."""
     libs = _blas_libs()
     configured = [lib.num_threads for lib in libs]
     try:
@@ -60,8 +60,8 @@ def _set_blas_threads(libs: list, configured: list[int], n: int | None) -> None:
 
 class _BlasThreads:
     """The BLAS threads of a large solve: one for the many small products of an
-    iteration (the threads' start-up costs more than they save there: talos-full ran
-    7 % slower with two threads everywhere); for the factorization of the Schur
+    iteration (the threads' start-up costs more than they save there); for the
+    factorization of the Schur
     complement the number configured at entry (the environment's ``OMP_NUM_THREADS`` /
     ``OPENBLAS_NUM_THREADS``, else one per core) where a probe factorization
     (:data:`PROBE_N`) shows they pay now (:data:`PROBE_GAIN`), else one. Without
@@ -78,8 +78,8 @@ class _BlasThreads:
         self.factor_threads = 1
         if self.big > 1:
             try:
-                for _ in range(2):  # (a second probe where the first says no: measured
-                    # one false "no" in six on the idle machine)
+                for _ in range(2):  # (a second probe where the first says no: a
+                    # timing is noisy)
                     self.probe = _probe_factor_times(self)
                     if self.probe[1] <= PROBE_GAIN * self.probe[0]:
                         self.factor_threads = self.big
