@@ -1,5 +1,14 @@
 """Theorem 1 with ``K`` fixed: the upper bound of the worst case by LMI (15) written on
-the loop's matrices, and the robust quadratic stability test (its stability part)."""
+the loop's matrices, and the robust quadratic stability test (its stability part).
+
+The LMI is stated once, as data (:func:`fixed_k_lmi`, a
+:class:`~hinfwalk.design.problem.Lmi`), and its problems as
+:class:`~hinfwalk.design.problem.Problem` (:func:`fixed_k_problem`,
+:func:`fixed_k_feasibility_problem`, :func:`quadratic_stability_problem`): every
+backend of :func:`hinfwalk.design.sdp.solve_problem` solves them (CVXPY's solvers through
+:func:`~hinfwalk.design.backends.cvxpy_backend.to_cvxpy`, and the native solver), and
+the a-posteriori check evaluates the same statement with numbers (:meth:`Lmi.value`).
+"""
 
 from __future__ import annotations
 
@@ -13,15 +22,30 @@ from hinfwalk.analysis.lft import (
     UncertainLoop,
     _scaled_loop,
 )
+from hinfwalk.design.problem import Lmi, Problem
 from hinfwalk.lti.norms import hinf_norm_peak
+
+__all__ = ["eps_name", "fixed_k_feasibility_problem", "fixed_k_lmi", "fixed_k_lmi_bound",
+           "fixed_k_problem", "quadratic_stability_problem"]
+
+#: The group of the fixed-K problems' LMIs (the name an infeasibility message gives).
+GROUP = "fixed_k"
+
+
+def eps_name(i: int) -> str:
+    """The name of the Young scalar ``eps_i`` of block ``i`` in the problems below."""
+    return f"eps{i}"
+
 
 # ----------------------------------------------------------------------------------------
 # Upper bound 1: Theorem 1 with K fixed (an SDP)
 # ----------------------------------------------------------------------------------------
 
 
-def _young_lmi(L: UncertainLoop, kappa: float, P, gamma, eps, *, performance: bool = True):
-    """LMI (15) with ``U = K P`` written on the loop's matrices (must be ``< 0``).
+def fixed_k_lmi(L: UncertainLoop, kappa: float, *, performance: bool = True,
+                gamma: float | None = None, slack: str | None = None,
+                margin: float = 0.0) -> Lmi:
+    """LMI (15) with ``U = K P`` written on the loop's matrices (``F < 0``).
 
     Rows/columns: ``x``, ``rho``, ``z``, then one group ``q_i`` per block::
 
@@ -33,58 +57,160 @@ def _young_lmi(L: UncertainLoop, kappa: float, P, gamma, eps, *, performance: bo
     For (10) ``Cq_1 = N1``, ``Cq_2 = N2 K``, ``Dqp_3 = N3``: exactly (15) with ``U = K P``
     and the blocks ``N_i`` scaled by ``kappa``. With ``performance=False`` only the ``x`` and
     the ``q_i`` with ``Cq_i != 0`` rows remain (robust quadratic stability).
-    """
-    from hinfwalk.design.lmi import bmat
 
+    Parameters
+    ----------
+    L
+        The loop (continuous).
+    kappa
+        The uncertainty level ``||F_i|| <= kappa``.
+    performance
+        Keep the ``rho`` and ``z`` rows (the bound on the norm) or not (stability).
+    gamma
+        A fixed level instead of the variable ``"gamma"``.
+    slack
+        A scalar variable ``t`` added as ``t I`` (feasibility of largest margin).
+    margin
+        The margin of the strict inequality (``F <= -margin I``).
+
+    Returns
+    -------
+    Lmi
+        Over the variables ``"P"`` (symmetric), ``"gamma"`` (unless fixed) and
+        ``eps_name(i)`` per block.
+    """
     n = L.A.shape[0]
-    rows = []
-    Pi = L.A @ P + P @ L.A.T
-    for (ws, _), e in zip(L.blocks(), eps, strict=True):
-        Bi = L.Bw[:, ws]
-        if Bi.size:
-            Pi = Pi + e * (Bi @ Bi.T)
-    blocks_q = [(qs, e) for (_, qs), e in zip(L.blocks(), eps, strict=True)
+    eye = np.eye(n)
+    blocks = list(L.blocks())
+    blocks_q = [(qs, i) for i, (_, qs) in enumerate(blocks)
                 if qs.stop > qs.start and (performance or np.any(L.Cq[qs]))]
+    sizes_q = [qs.stop - qs.start for qs, _ in blocks_q]
     if performance:
         s, p = L.Bp.shape[1], L.Cz.shape[0]
-        head = [[Pi, L.Bp, P @ L.Cz.T], [L.Bp.T, -gamma * np.eye(s), np.zeros((s, p))],
-                [L.Cz @ P, np.zeros((p, s)), -gamma * np.eye(p)]]
-        for qs, _ in blocks_q:
-            head[0].append(P @ L.Cq[qs].T)
-            head[1].append(L.Dqp[qs].T)
-            head[2].append(np.zeros((p, qs.stop - qs.start)))
-        rows = head
-        for j, (qs, e) in enumerate(blocks_q):
-            k = qs.stop - qs.start
-            row = [L.Cq[qs] @ P, L.Dqp[qs], np.zeros((k, p))]
-            for jj, (qs2, _) in enumerate(blocks_q):
-                kk = qs2.stop - qs2.start
-                row.append(-(e / kappa**2) * np.eye(k) if jj == j else np.zeros((k, kk)))
-            rows.append(row)
+        sizes, first = [n, s, p] + sizes_q, 3
     else:
-        rows = [[Pi] + [P @ L.Cq[qs].T for qs, _ in blocks_q]]
-        for j, (qs, e) in enumerate(blocks_q):
-            k = qs.stop - qs.start
-            row = [L.Cq[qs] @ P]
-            for jj, (qs2, _) in enumerate(blocks_q):
-                kk = qs2.stop - qs2.start
-                row.append(-(e / kappa**2) * np.eye(k) if jj == j else np.zeros((k, kk)))
-            rows.append(row)
-    del n
-    return bmat(rows)
+        sizes, first = [n] + sizes_q, 1
+    lm = Lmi("(15) with U = K P", sizes, "<<", margin, GROUP)
+    lm.mat(0, 0, "P", L.A, eye, he=True)
+    for i, (ws, _) in enumerate(blocks):
+        Bi = L.Bw[:, ws]
+        if Bi.size:
+            lm.scalar(0, 0, eps_name(i), Bi @ Bi.T)
+    if performance:
+        lm.const(0, 1, L.Bp)
+        lm.mat(0, 2, "P", eye, L.Cz.T)
+        for b, k in ((1, s), (2, p)):
+            if gamma is None:
+                lm.scalar(b, b, "gamma", -np.eye(k))
+            else:
+                lm.const(b, b, -float(gamma) * np.eye(k))
+    for j, (qs, i) in enumerate(blocks_q):
+        r, k = first + j, qs.stop - qs.start
+        lm.mat(0, r, "P", eye, L.Cq[qs].T)
+        if performance:
+            lm.const(1, r, L.Dqp[qs].T)
+        lm.scalar(r, r, eps_name(i), -np.eye(k) / kappa**2)
+    if slack is not None:
+        for b, k in enumerate(sizes):
+            lm.scalar(b, b, slack, np.eye(k))
+    return lm
+
+
+def _variables(pb: Problem, L: UncertainLoop, *, gamma: bool) -> None:
+    n = L.A.shape[0]
+    pb.var("P", (n, n), "symmetric")
+    if gamma:
+        pb.var("gamma")
+    for i in range(len(L.w_sizes)):
+        pb.var(eps_name(i))
+
+
+def _trace_at_most(n: int, bound: float) -> Lmi:
+    """``tr P <= bound`` as a 1 x 1 LMI."""
+    lm = Lmi(f"tr P <= {bound:g}", [1], ">>", 0.0, GROUP).const(0, 0, [[float(bound)]])
+    eye = np.eye(n)
+    for i in range(n):
+        lm.mat(0, 0, "P", -eye[i:i + 1], eye[:, i:i + 1])
+    return lm
+
+
+def fixed_k_problem(L: UncertainLoop, kappa: float, *, margin: float = 1e-9) -> Problem:
+    """``min gamma`` s.t. :func:`fixed_k_lmi` ``<= -margin I``, ``P >= margin I``,
+    ``eps_i >= margin``."""
+    n = L.A.shape[0]
+    pb = Problem("the fixed-K robust LMI (15)")
+    _variables(pb, L, gamma=True)
+    pb.add(fixed_k_lmi(L, kappa, margin=margin))
+    pb.add(Lmi("P > 0", [n], ">>", margin, GROUP).mat(0, 0, "P", np.eye(n), np.eye(n)))
+    for i in range(len(L.w_sizes)):
+        pb.scalar_ge({eps_name(i): 1.0}, margin, name=f"{eps_name(i)} > 0", group=GROUP)
+    pb.linear = {"gamma": 1.0}
+    return pb
+
+
+def fixed_k_feasibility_problem(L: UncertainLoop, kappa: float,
+                                gamma: float | None = None) -> Problem:
+    """At the level ``gamma``: ``max t`` s.t. :func:`fixed_k_lmi` ``+ t I <= 0``,
+    ``P >= t I``, ``tr P <= n``, ``t <= 1``, ``eps_i >= 0`` (``t > 0``: ``gamma`` is
+    feasible, with margin ``t``). ``gamma=None`` keeps the variable ``"gamma"`` (a
+    caller that fixes it otherwise)."""
+    n = L.A.shape[0]
+    at = "" if gamma is None else f" at gamma = {gamma:g}"
+    pb = Problem(f"the fixed-K robust LMI (15){at}")
+    _variables(pb, L, gamma=gamma is None)
+    pb.var("t")
+    pb.add(fixed_k_lmi(L, kappa, gamma=gamma, slack="t"))
+    pb.add(Lmi("P >= t I", [n], ">>", 0.0, GROUP).mat(0, 0, "P", np.eye(n), np.eye(n))
+           .scalar(0, 0, "t", -np.eye(n)))
+    pb.add(_trace_at_most(n, n))
+    pb.scalar_ge({"t": -1.0}, -1.0, name="t <= 1", group=GROUP)
+    for i in range(len(L.w_sizes)):
+        pb.scalar_ge({eps_name(i): 1.0}, 0.0, name=f"{eps_name(i)} >= 0", group=GROUP)
+    pb.linear = {"t": -1.0}
+    return pb
+
+
+def quadratic_stability_problem(L: UncertainLoop, kappa: float, *,
+                                margin: float = 1e-7) -> Problem:
+    """Feasibility of the stability part of :func:`fixed_k_lmi` (``performance=False``)
+    ``<= -margin I`` with ``P >= margin I``, ``tr P <= 1e3 n``, ``eps_i >= 0``."""
+    n = L.A.shape[0]
+    pb = Problem("the robust stability LMI")
+    _variables(pb, L, gamma=False)
+    pb.add(fixed_k_lmi(L, kappa, performance=False, margin=margin))
+    pb.add(Lmi("P > 0", [n], ">>", margin, GROUP).mat(0, 0, "P", np.eye(n), np.eye(n)))
+    pb.add(_trace_at_most(n, 1e3 * n))
+    for i in range(len(L.w_sizes)):
+        pb.scalar_ge({eps_name(i): 1.0}, 0.0, name=f"{eps_name(i)} >= 0", group=GROUP)
+    return pb
+
+
+def _lmi_at(lm: Lmi, values: dict[str, Any], n_eps: int, gamma: float | None = None
+            ) -> tuple[bool, float, float, list[float]]:
+    """The a-posteriori check of a point: ``(ok, gamma, largest eigenvalue of F, eps)``,
+    ``ok`` where ``F < 0``, ``P > 0`` and every ``eps_i > 0``."""
+    Pv = np.array(values["P"], dtype=float)
+    ev = [float(values[eps_name(i)]) for i in range(n_eps)]
+    gv = float(values["gamma"]) if gamma is None else float(gamma)
+    at = {"P": Pv, "gamma": gv, **{eps_name(i): e for i, e in enumerate(ev)}}
+    Mv = lm.value(at)
+    top = float(np.max(np.linalg.eigvalsh((Mv + Mv.T) / 2)))
+    ok = top < 0 and float(np.min(np.linalg.eigvalsh(Pv))) > 0 and min(ev, default=1.0) > 0
+    return ok, gv, top, ev
 
 
 def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
                       margin: float = 1e-9, bisection_rtol: float = 1e-4) -> dict[str, Any]:
-    """Upper bound of Theorem 1 with ``K`` fixed: ``min gamma`` s.t. the LMI of
-    :func:`_young_lmi` ``< 0``, ``P > 0``, ``eps_i > 0`` (CVXPY, through
-    :func:`hinfwalk.design.sdp.solve_sdp`).
+    """Upper bound of Theorem 1 with ``K`` fixed: :func:`fixed_k_problem` solved through
+    :func:`hinfwalk.design.sdp.solve_problem` (default Clarabel, then CVXOPT; any name it
+    takes, ``"native"`` included).
 
     The state is balanced and time-scaled first (a similarity and ``s -> a s``, which
     leave every ``||G_F||_inf`` unchanged). The answer is checked a posteriori: the
-    returned LMI value must be negative definite (its largest eigenvalue is reported). When
-    no solver's minimum passes that check, ``gamma`` is found by bisection (to
-    ``bisection_rtol``) on feasibility problems of largest margin, each verified.
+    LMI (:func:`fixed_k_lmi`) evaluated at the returned point must be negative definite
+    (its largest eigenvalue is reported). When no solver's minimum passes that check,
+    ``gamma`` is found by bisection (to ``bisection_rtol``) on
+    :func:`fixed_k_feasibility_problem`, each answer verified.
 
     Returns
     -------
@@ -92,9 +218,9 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
         ``gamma`` (``inf`` if the LMI is infeasible or the solver fails), ``status``,
         ``solver``, ``lmi_margin``, ``eps``, ``message``.
     """
-    import cvxpy as cp
-
-    from hinfwalk.design.sdp import solve_sdp
+    from hinfwalk.design.backends.cvxpy_backend import to_cvxpy
+    from hinfwalk.design.backends.cvxpy_backend import values as cp_values
+    from hinfwalk.design.sdp import solve_problem
     from hinfwalk.errors import HinfwalkError
 
     if L.discrete:
@@ -104,30 +230,14 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
         return {"gamma": math.nan, "status": "not applicable (Dqw or Dzw nonzero)",
                 "solver": None, "lmi_margin": math.nan, "eps": [], "message": ""}
     S, _ = _scaled_loop(L)
-    n = S.A.shape[0]
-    P = cp.Variable((n, n), symmetric=True)
-    g = cp.Variable()
-    eps = [cp.Variable() for _ in S.w_sizes]
-    M = _young_lmi(S, kappa, P, g, eps)
-    k = M.shape[0]
-    cons = [(M + M.T) / 2 << -margin * np.eye(k), P >> margin * np.eye(n)]
-    cons += [e >= margin for e in eps]
-    prob = cp.Problem(cp.Minimize(g), cons)
-
-    def check():
-        Pv = np.array(P.value)
-        ev = [float(e.value) for e in eps]
-        gv = float(g.value)
-        Mv = _young_lmi(S, kappa, Pv, gv, ev)
-        lm = float(np.max(np.linalg.eigvalsh((Mv + Mv.T) / 2)))
-        ok = lm < 0 and float(np.min(np.linalg.eigvalsh(Pv))) > 0 and min(ev) > 0
-        return ok, gv, lm, ev
+    ne = len(S.w_sizes)
+    pb = fixed_k_problem(S, kappa, margin=margin)
+    lmi = pb.lmis[0]
 
     messages = []
     try:
-        out = solve_sdp(prob, solver or ["CLARABEL", "CVXOPT"],
-                        what="the fixed-K robust LMI (15)")
-        ok, gv, lm, ev = check()
+        out, vals = solve_problem(pb, solver or ["CLARABEL", "CVXOPT"], what=pb.name)
+        ok, gv, lm, ev = _lmi_at(lmi, vals, ne)
         if ok:
             return {"gamma": gv, "status": out.status, "solver": out.name, "lmi_margin": lm,
                     "eps": ev, "message": ""}
@@ -136,10 +246,13 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
         messages.append(str(exc))
     # the bound needs no solver status, only a verified point: retry with each solver's
     # own defaults and keep the best answer that passes the a-posteriori check
+    prob, vs = to_cvxpy(pb)
     best = None
     estimates: list[float] = []
     for name in (solver if isinstance(solver, (list, tuple)) else
                  [solver] if solver else ["CVXOPT", "CLARABEL"]):
+        if str(name).upper() == "NATIVE":
+            continue  # (answered above with its own status policy)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # the answer is verified below instead
@@ -147,10 +260,10 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
         except Exception as exc:  # noqa: BLE001 - any solver failure is only a message
             messages.append(f"{name}: {type(exc).__name__}")
             continue
-        if P.value is None or g.value is None:
+        if vs["P"].value is None or vs["gamma"].value is None:
             messages.append(f"{name}: {prob.status}")
             continue
-        ok, gv, lm, ev = check()
+        ok, gv, lm, ev = _lmi_at(lmi, cp_values(vs), ne)
         if ok and (best is None or gv < best["gamma"]):
             best = {"gamma": gv, "status": f"{prob.status} (verified a posteriori)",
                     "solver": name, "lmi_margin": lm, "eps": ev, "message": "; ".join(messages)}
@@ -160,28 +273,23 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
     if best is not None:
         return best
     # near the optimum the feasible set is thin and the solvers' estimates are unreliable
-    # (Clarabel reported 0.048 where the attained lower bound is 0.297): bisection on gamma
+    # (a reported gamma can lie below the attained lower bound): bisection on gamma
     # with the feasibility problem of largest margin t, each answer verified. The nominal
     # norm (F = 0 is admissible) is a level no feasible gamma is below.
-    t = cp.Variable()
-    gpar = cp.Parameter(nonneg=True)
-    Mg = _young_lmi(S, kappa, P, gpar, eps)
-    feas = cp.Problem(cp.Maximize(t), [(Mg + Mg.T) / 2 << -t * np.eye(k), P >> t * np.eye(n),
-                                       cp.trace(P) <= n, t <= 1.0] + [e >= 0 for e in eps])
 
     def feasible(level: float):
-        gpar.value = level
+        fprob, fvs = to_cvxpy(fixed_k_feasibility_problem(S, kappa, level))
         for name in ("CLARABEL", "CVXOPT"):
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    feas.solve(solver=name)
+                    fprob.solve(solver=name)
             except Exception:  # noqa: BLE001 - try the next solver
                 continue
-            if P.value is None or t.value is None or not t.value > 0:
+            t = fvs["t"].value
+            if fvs["P"].value is None or t is None or not t > 0:
                 continue
-            g.value = level
-            ok, gv, lm, ev = check()
+            ok, gv, lm, ev = _lmi_at(lmi, cp_values(fvs), ne, gamma=level)
             if ok:
                 return {"gamma": gv, "solver": name, "lmi_margin": lm, "eps": ev}
         return None
@@ -207,29 +315,19 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
             "eps": [], "message": "; ".join(messages)}
 
 
-
 def _quadratically_stable(S: UncertainLoop, kappa: float, solver=None) -> bool:
-    import cvxpy as cp
-
-    from hinfwalk.design.sdp import solve_sdp
+    """Whether :func:`quadratic_stability_problem` has a point that passes the
+    a-posteriori check (``F < 0``, ``P > 0`` evaluated with numbers)."""
+    from hinfwalk.design.sdp import solve_problem
     from hinfwalk.errors import HinfwalkError
 
-    n = S.A.shape[0]
-    P = cp.Variable((n, n), symmetric=True)
-    eps = [cp.Variable() for _ in S.w_sizes]
-    M = _young_lmi(S, kappa, P, None, eps, performance=False)
-    k = M.shape[0]
-    tau = 1e-7
-    cons = [(M + M.T) / 2 << -tau * np.eye(k), P >> tau * np.eye(n),
-            cp.trace(P) <= 1e3 * n] + [e >= 0 for e in eps]
-    prob = cp.Problem(cp.Minimize(0), cons)
+    pb = quadratic_stability_problem(S, kappa)
     try:
-        solve_sdp(prob, solver or ["CLARABEL", "CVXOPT"], what="the robust stability LMI")
+        _, vals = solve_problem(pb, solver or ["CLARABEL", "CVXOPT"], what=pb.name)
     except HinfwalkError:
         return False
-    Mv = _young_lmi(S, kappa, np.array(P.value), None, [float(e.value) for e in eps],
-                    performance=False)
+    at = {"P": np.array(vals["P"], dtype=float),
+          **{eps_name(i): float(vals[eps_name(i)]) for i in range(len(S.w_sizes))}}
+    Mv = pb.lmis[0].value(at)
     return bool(np.max(np.linalg.eigvalsh((Mv + Mv.T) / 2)) < 0
-                and np.min(np.linalg.eigvalsh(np.array(P.value))) > 0)
-
-
+                and np.min(np.linalg.eigvalsh(at["P"])) > 0)
