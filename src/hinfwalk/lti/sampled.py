@@ -109,15 +109,23 @@ def discretize_zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
 def phi1(A: np.ndarray, T: float) -> np.ndarray:
     """``Phi_1(A T) = sum_k (A T)^k / (k+1)!``, so that ``e^{A T} = I + T Phi_1(A T) A``.
 
-    From one exponential: ``expm([[A, I], [0, 0]] T) = [[e^{AT}, T Phi_1(AT)], [0, I]]``.
-    The delta form of the ZOH, ``(Ad - I)/T = Phi_1 A`` and ``Bd / T = Phi_1 B``, is then
+    It is the ZOH of the input matrix ``I`` (:func:`discretize_zoh`, the one ZOH
+    computation): ``expm([[A, I], [0, 0]] T) = [[e^{AT}, T Phi_1(AT)], [0, I]]``. The
+    delta form of the ZOH, ``(Ad - I)/T = Phi_1 A`` and ``Bd / T = Phi_1 B``, is then
     exact without subtracting ``I`` from ``Ad`` (the sampled design's (D5)).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    T : float
+        Sampling period in seconds (positive).
+
+    Returns
+    -------
+    ndarray, shape (n, n)
     """
-    n = A.shape[0]
-    M = np.zeros((2 * n, 2 * n))
-    M[:n, :n] = A * T
-    M[:n, n:] = np.eye(n) * T
-    return sla.expm(M)[:n, n:] / T
+    A = _square(A, "A")
+    return discretize_zoh(A, np.eye(A.shape[0]), T)[1] / T
 
 
 def build_sampled_loop(
