@@ -20,7 +20,7 @@ import numpy as np
 from hinfwalk.design import certificate as cert_mod
 from hinfwalk.design.checks import check_stabilizable
 from hinfwalk.design.checks import positive as _positive
-from hinfwalk.design.spec import Bounds, DesignSpec, option_names
+from hinfwalk.design.spec import Bounds, ClqrOptions, DesignSpec, option_names
 from hinfwalk.design.types import Controller
 from hinfwalk.errors import InfeasibleError, InputError
 from hinfwalk.model.linear import ConstrainedLinearModel, Uncertainty
@@ -237,12 +237,9 @@ def design(
         return dataclasses.replace(ctrl, solver=solver_info)
 
     if method == "clqr":
-        unknown = set(options) - {"rtol"}
-        if unknown:
-            raise InputError(f"unknown option(s) for clqr: {', '.join(sorted(unknown))}")
         from hinfwalk.design.clqr import design_clqr
 
-        ctrl = design_clqr(model, Q=Q, R=R, **options)
+        ctrl = design_clqr(model, Q=Q, R=R, **ClqrOptions.from_options(**options).keywords())
     elif method == "observer":
         try:
             from hinfwalk.design.observer import design_observer
@@ -323,12 +320,11 @@ def _design_discrete(model, method: str, *, rate, alpha, beta, solver, tol, max_
     if max_gain is not None and method == "clqr":
         raise InputError("max_gain is an option of the 'hinf' and 'robust' designs, not of 'clqr'")
     if method == "clqr":
-        unknown = set(options) - {"rtol", "q_integral"}
-        if unknown:
-            raise InputError(f"unknown option(s) for clqr: {', '.join(sorted(unknown))}")
         from hinfwalk.design.clqr import design_dlqr
 
-        return design_dlqr(model, rate=rate, Q=Q, R=R, integral=integral, **options)
+        opts = ClqrOptions.from_options(sampled=True, **options)
+        return design_dlqr(model, rate=rate, Q=Q, R=R, integral=integral,
+                           **opts.keywords(sampled=True))
     if Q is not None or R is not None:
         raise InputError("Q and R are weights of method 'clqr'")
     known = option_names("sampled", keyword=False)

@@ -62,6 +62,7 @@ from hinfwalk.design.checks import positive as _positive
 from hinfwalk.design.lmi import Scaling
 from hinfwalk.design.problem import Lmi, Problem
 from hinfwalk.design.sdp import CVXPY_DEFAULT, DEFAULT_SOLVER, solve_problem, solver_list
+from hinfwalk.design.spec import OBSERVER_MARGIN, ObserverOptions
 from hinfwalk.design.types import Controller, SolverInfo, StateSpace
 from hinfwalk.errors import (
     DesignError,
@@ -89,8 +90,9 @@ __all__ = [
 
 #: Default Young-scalar grid (scaled coordinates): 13 points, log-spaced over 10^-0.5..10^2.5.
 DEFAULT_EPS_GRID: tuple[float, ...] = tuple(float(x) for x in np.logspace(-0.5, 2.5, 13))
-#: Margin of the strict inequalities, in scaled coordinates.
-DEFAULT_MARGIN = 1e-7
+#: Margin of the strict inequalities, in scaled coordinates (one value with the options'
+#: default, :data:`hinfwalk.design.spec.OBSERVER_MARGIN`).
+DEFAULT_MARGIN = OBSERVER_MARGIN
 #: Relative rank tolerance for ``rank A_rho``.
 RANK_RTOL = 1e-9
 
@@ -511,8 +513,8 @@ def _eps_grid(eps_grid: Any) -> list[float]:
     return [float(x) for x in arr]
 
 
-_KNOWN_OPTIONS = {"tol", "decay_rate", "max_cond", "compensation", "margin", "rtol", "scale",
-                  "feedback", "balance", "grid_warm_start", "grid_workers"}
+#: The option names of the design (the fields of :class:`~hinfwalk.design.spec.ObserverOptions`).
+_KNOWN_OPTIONS = set(ObserverOptions.names())
 
 
 def _grid_workers(value: Any, n_points: int, solver: Sequence[str]) -> int:
@@ -617,34 +619,14 @@ def design_observer(
             f"model must be a ConstrainedLinearModel (see hinfwalk.load_model), got "
             f"{type(model).__name__}"
         )
-    unknown = set(options) - _KNOWN_OPTIONS
-    if unknown:
-        raise InputError(
-            f"unknown option(s) {', '.join(sorted(unknown))} for method 'observer'; known: "
-            f"{', '.join(sorted(_KNOWN_OPTIONS))}"
-        )
+    opts = ObserverOptions.from_options(**options)  # (every value checked there)
     a_w = 1.0 if alpha is None else _positive(alpha, "alpha")
     b_w = 1e-3 if beta is None else _positive(beta, "beta", allow_zero=True)
     grid = _eps_grid(eps_grid)
-    tol = options.get("tol")
-    decay = _positive(options.get("decay_rate", 1.0), "decay_rate", allow_zero=True)
-    max_cond = options.get("max_cond", 1e4)
-    if max_cond is not None:
-        max_cond = _positive(max_cond, "max_cond")
-        if max_cond < 1:
-            raise InputError(f"max_cond must be >= 1, got {max_cond}")
-    compensation = options.get("compensation", "pinv")
-    if compensation not in ("pinv", "design"):
-        raise InputError(f"compensation must be 'pinv' or 'design', got {compensation!r}")
-    margin = _positive(options.get("margin", DEFAULT_MARGIN), "margin")
-    rtol = _positive(options.get("rtol", cert_mod.DEFAULT_RTOL), "rtol")
-    scale = bool(options.get("scale", True))
-    feedback = options.get("feedback", "estimate")
-    if feedback not in ("estimate", "measured"):
-        raise InputError(f"feedback must be 'estimate' or 'measured', got {feedback!r}")
-    balance = bool(options.get("balance", False))
-    warm_start = bool(options.get("grid_warm_start", True))
-    workers_opt = options.get("grid_workers", "auto")
+    tol, decay, max_cond = opts.tol, opts.decay_rate, opts.max_cond
+    compensation, margin, rtol, scale = opts.compensation, opts.margin, opts.rtol, opts.scale
+    feedback, balance = opts.feedback, opts.balance
+    warm_start, workers_opt = opts.grid_warm_start, opts.grid_workers
     # validates the name(s) early; default: the native solver, Clarabel as fallback
     # (through the same problem description, hinfwalk.design.sdp.solve_problem)
     names = (solver_list(solver) if solver is not None

@@ -10,6 +10,12 @@ plant and a :class:`DesignSpec`:
 * :class:`SolveOptions`: ``solver``, ``tol``, ``margin``, ``scale``, ``warm``;
 * :class:`CertificateOptions`: ``rtol``, ``robust_samples``.
 
+The two other methods have theirs: :class:`ObserverOptions` (the observer-based
+baseline, :func:`hinfwalk.design.observer.design_observer`) and :class:`ClqrOptions`
+(CLQR and DLQR); each also checks its values when made, and its field names are the
+names of the options that method takes (:meth:`ObserverOptions.from_options`,
+:meth:`ClqrOptions.names`).
+
 Each part checks its values once, when it is made (``__post_init__``), with the messages
 of :func:`hinfwalk.design.checks.positive`. The field names are the option names:
 ``design(model, max_gain=500.0, margin=1e-8)`` puts each keyword into the part that has
@@ -27,13 +33,16 @@ from typing import Any
 
 import numpy as np
 
+from hinfwalk.design.certificate import DEFAULT_RTOL
 from hinfwalk.design.checks import positive
 from hinfwalk.errors import InputError
 
 __all__ = [
     "Bounds",
     "CertificateOptions",
+    "ClqrOptions",
     "DesignSpec",
+    "ObserverOptions",
     "PARTS",
     "Sampling",
     "SolveOptions",
@@ -47,6 +56,8 @@ DEFAULT_MARGIN = 1e-8
 DEFAULT_GAIN_FILL = 0.9
 #: Default control rate of the sampled designs [Hz].
 DEFAULT_RATE = 1000.0
+#: Margin of the observer-based design's strict inequalities (scaled coordinates).
+OBSERVER_MARGIN = 1e-7
 
 _BOTH = ("continuous", "sampled")
 
@@ -295,3 +306,128 @@ class DesignSpec:
         if rest:
             raise InputError(f"unknown option(s) {', '.join(sorted(rest))}")
         return out
+
+
+def _unknown(options: Any, known: Sequence[str], what: str) -> None:
+    unknown = set(options) - set(known)
+    if unknown:
+        raise InputError(
+            f"unknown option(s) {', '.join(sorted(unknown))} for {what}; known: "
+            f"{', '.join(sorted(known))}"
+        )
+
+
+@dataclass(frozen=True)
+class ObserverOptions:
+    """The options of the observer-based design (:func:`hinfwalk.design.observer.design_observer`,
+    its ``**options``; docs/observer.md).
+
+    Attributes
+    ----------
+    tol : float or None
+        Solver tolerance.
+    decay_rate : float
+        Guaranteed decay rate of the closed loop with the observer [rad/s] (0: none).
+    max_cond : float or None
+        ``cond(P), cond(X) <= max_cond`` (None: none).
+    compensation : str
+        ``"pinv"`` (``K_w = -B^+ A_w``) or ``"design"`` (``K_w`` a decision variable).
+    margin : float
+        Margin of the strict inequalities (scaled).
+    rtol : float
+        Certificate tolerance.
+    scale : bool
+        Solve in the scaled coordinates.
+    feedback : str
+        ``"estimate"`` (``u = K r_hat + K_rho rho_hat``) or ``"measured"`` (``u = K y +
+        K_rho rho_hat``, LMI (O5)).
+    balance : bool
+        Balance ``A_r`` in the scaling.
+    grid_warm_start : bool
+        Warm-start each grid point's native solve from the previous point's.
+    grid_workers : int or str
+        ``1``, ``2`` or ``"auto"``: warm-start chains run in parallel.
+    """
+
+    tol: float | None = None
+    decay_rate: float = 1.0
+    max_cond: float | None = 1e4
+    compensation: str = "pinv"
+    margin: float = OBSERVER_MARGIN
+    rtol: float = DEFAULT_RTOL
+    scale: bool = True
+    feedback: str = "estimate"
+    balance: bool = False
+    grid_warm_start: bool = True
+    grid_workers: Any = "auto"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "decay_rate",
+                           positive(self.decay_rate, "decay_rate", allow_zero=True))
+        if self.max_cond is not None:
+            mc = positive(self.max_cond, "max_cond")
+            if mc < 1:
+                raise InputError(f"max_cond must be >= 1, got {mc}")
+            object.__setattr__(self, "max_cond", mc)
+        if self.compensation not in ("pinv", "design"):
+            raise InputError(
+                f"compensation must be 'pinv' or 'design', got {self.compensation!r}")
+        object.__setattr__(self, "margin", positive(self.margin, "margin"))
+        object.__setattr__(self, "rtol", positive(self.rtol, "rtol"))
+        if self.feedback not in ("estimate", "measured"):
+            raise InputError(f"feedback must be 'estimate' or 'measured', got {self.feedback!r}")
+        for name in ("scale", "balance", "grid_warm_start"):
+            object.__setattr__(self, name, bool(getattr(self, name)))
+        w = self.grid_workers
+        if w != "auto" and (isinstance(w, bool) or w not in (1, 2)):
+            raise InputError(f"grid_workers must be 1, 2 or 'auto', got {w!r}")
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """The option names of the observer-based design."""
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def from_options(cls, **options: Any) -> ObserverOptions:
+        """The options from flat keywords (an unknown name raises :class:`InputError`)."""
+        _unknown(options, cls.names(), "method 'observer'")
+        return cls(**options)
+
+
+@dataclass(frozen=True)
+class ClqrOptions:
+    """The options of CLQR and DLQR (:func:`hinfwalk.design.clqr.design_clqr`,
+    :func:`~hinfwalk.design.clqr.design_dlqr`) besides their weights ``Q``, ``R``.
+
+    Attributes
+    ----------
+    rtol : float
+        Certificate tolerance.
+    q_integral : float or None
+        Weight of the integral states (DLQR with integral action; None: ``Q``'s largest
+        entry).
+    """
+
+    rtol: float = DEFAULT_RTOL
+    q_integral: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "rtol", positive(self.rtol, "rtol", allow_zero=True))
+        if self.q_integral is not None:
+            object.__setattr__(self, "q_integral",
+                               positive(self.q_integral, "q_integral", allow_zero=True))
+
+    @classmethod
+    def names(cls, sampled: bool = False) -> tuple[str, ...]:
+        """The option names of CLQR (``sampled``: of DLQR, with ``q_integral``)."""
+        return ("rtol", "q_integral") if sampled else ("rtol",)
+
+    @classmethod
+    def from_options(cls, *, sampled: bool = False, **options: Any) -> ClqrOptions:
+        """The options from flat keywords (an unknown name raises :class:`InputError`)."""
+        _unknown(options, cls.names(sampled), "clqr")
+        return cls(**options)
+
+    def keywords(self, sampled: bool = False) -> dict[str, Any]:
+        """The keywords of ``design_clqr`` (``sampled``: ``design_dlqr``)."""
+        return {k: getattr(self, k) for k in self.names(sampled)}
