@@ -22,7 +22,7 @@ from hinfwalk.analysis.fixed_k import (
     fixed_k_problem,
     quadratic_stability_problem,
 )
-from hinfwalk.analysis.lft import _scaled_loop
+from hinfwalk.analysis.lft import scaled_loop
 from hinfwalk.analysis.worstcase import UncertainLoop, uncertain_loop
 from hinfwalk.design.sdp import solve_problem
 from hinfwalk.errors import HinfwalkError, InfeasibleError
@@ -88,7 +88,7 @@ def test_first_order_bound_closed_form_both_backends(kappa):
 def test_native_and_cvxpy_agree_on_random_loops():
     for seed in (0, 50, 75):
         m, K = _random_model(seed)
-        S, _ = _scaled_loop(uncertain_loop(m, K))
+        S, _ = scaled_loop(uncertain_loop(m, K))
         pb = fixed_k_problem(S, 0.5)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -100,7 +100,7 @@ def test_native_and_cvxpy_agree_on_random_loops():
     # solver answers either (the library's bound there is infinite)
     m, K = _random_model(25)
     L = uncertain_loop(m, K)
-    S, _ = _scaled_loop(L)
+    S, _ = scaled_loop(L)
     with pytest.raises(InfeasibleError):
         solve_problem(fixed_k_problem(S, 0.5), "native")
     with warnings.catch_warnings(), pytest.raises(HinfwalkError):
@@ -110,14 +110,14 @@ def test_native_and_cvxpy_agree_on_random_loops():
 
 def test_beyond_the_stability_margin_both_backends_fail():
     # margin a / |m n| = 2.667: at kappa = 3 no P exists, for either backend
-    S, _ = _scaled_loop(_first_order())
+    S, _ = scaled_loop(_first_order())
     with pytest.raises(InfeasibleError, match="certificate"):
         solve_problem(fixed_k_problem(S, 3.0), "native")
     with warnings.catch_warnings(), pytest.raises(HinfwalkError):
         warnings.simplefilter("ignore")
         solve_problem(fixed_k_problem(S, 3.0), "CLARABEL")
-    from hinfwalk.analysis.fixed_k import _quadratically_stable
+    from hinfwalk.analysis.fixed_k import quadratically_stable
 
-    assert _quadratically_stable(S, 2.5, solver="native")
-    assert not _quadratically_stable(S, 3.0, solver="native")
+    assert quadratically_stable(S, 2.5, solver="native")
+    assert not quadratically_stable(S, 3.0, solver="native")
     assert quadratic_stability_problem(S, 2.5).lmis[0].dim == 2  # x and q rows only

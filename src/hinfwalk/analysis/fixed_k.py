@@ -20,7 +20,7 @@ import numpy as np
 
 from hinfwalk.analysis.lft import (
     UncertainLoop,
-    _scaled_loop,
+    scaled_loop,
 )
 from hinfwalk.design.problem import Lmi, Problem
 from hinfwalk.lti.norms import hinf_norm_peak
@@ -229,7 +229,7 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
     if np.any(L.Dqw) or np.any(L.Dzw):
         return {"gamma": math.nan, "status": "not applicable (Dqw or Dzw nonzero)",
                 "solver": None, "lmi_margin": math.nan, "eps": [], "message": ""}
-    S, _ = _scaled_loop(L)
+    S, _ = scaled_loop(L)
     ne = len(S.w_sizes)
     pb = fixed_k_problem(S, kappa, margin=margin)
     lmi = pb.lmis[0]
@@ -315,7 +315,7 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
             "eps": [], "message": "; ".join(messages)}
 
 
-def _quadratically_stable(S: UncertainLoop, kappa: float, solver=None) -> bool:
+def quadratically_stable(S: UncertainLoop, kappa: float, solver=None) -> bool:
     """Whether :func:`quadratic_stability_problem` has a point that passes the
     a-posteriori check (``F < 0``, ``P > 0`` evaluated with numbers)."""
     from hinfwalk.design.sdp import solve_problem

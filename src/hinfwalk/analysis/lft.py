@@ -60,7 +60,8 @@ class UncertainLoop:
         return out
 
 
-def _check_loop(L: UncertainLoop) -> UncertainLoop:
+def check_loop(L: UncertainLoop) -> UncertainLoop:
+    """``L`` with its matrices' shapes checked against its block sizes (InputError)."""
     n = L.A.shape[0]
     nw, nq = sum(L.w_sizes), sum(L.q_sizes)
     np_, nz = L.Bp.shape[1], L.Cz.shape[0]
@@ -96,7 +97,7 @@ def uncertain_loop(model, K) -> UncertainLoop:
     Dqp = np.vstack([np.zeros((k1 + k2, s)), unc.N3])
     nw = unc.M1.shape[1] + unc.M2.shape[1] + unc.M3.shape[1]
     p = model.C.shape[0]
-    return _check_loop(UncertainLoop(
+    return check_loop(UncertainLoop(
         A=model.A_r + model.B @ K,
         Bw=np.hstack([unc.M1, unc.M2, unc.M3]),
         Bp=np.array(model.A_rho, dtype=float),
@@ -128,20 +129,22 @@ def discrete_uncertain_loop(A, Bw, Bp, Cq, Cz, w_sizes: Sequence[int], q_sizes: 
     def z(X, r, c, name):
         return np.zeros((r, c)) if X is None else as_real_matrix(X, name, (r, c))
 
-    return _check_loop(UncertainLoop(
+    return check_loop(UncertainLoop(
         A, Bw, Bp, Cq, Cz, z(Dqw, nq, nw, "Dqw"), z(Dqp, nq, np_, "Dqp"),
         z(Dzw, nz, nw, "Dzw"), z(Dzp, nz, np_, "Dzp"),
         tuple(int(x) for x in w_sizes), tuple(int(x) for x in q_sizes), float(dt)))
 
 
-def _delta(L: UncertainLoop, Fs: Sequence[np.ndarray]) -> np.ndarray:
+def delta_matrix(L: UncertainLoop, Fs: Sequence[np.ndarray]) -> np.ndarray:
+    """``F = diag(F_1, F_2, F_3)`` of the blocks ``Fs`` (from ``q`` to ``w``)."""
     D = np.zeros((sum(L.w_sizes), sum(L.q_sizes)))
     for (ws, qs), F in zip(L.blocks(), Fs, strict=True):
         D[ws, qs] = F
     return D
 
 
-def _split(L: UncertainLoop, D: np.ndarray) -> list[np.ndarray]:
+def split_blocks(L: UncertainLoop, D: np.ndarray) -> list[np.ndarray]:
+    """The diagonal blocks ``F_i`` of ``D`` (inverse of :func:`delta_matrix`)."""
     return [np.array(D[ws, qs]) for ws, qs in L.blocks()]
 
 
@@ -149,13 +152,13 @@ def realization(L: UncertainLoop, Fs: Sequence[np.ndarray]):
     """``(A_F, B_F, C_F, D_F)`` of the loop closed by ``w = F q`` (rho -> z)."""
     Fs = [as_real_matrix(F, f"F{i + 1}", (a, b))
           for i, (F, a, b) in enumerate(zip(Fs, L.w_sizes, L.q_sizes, strict=True))]
-    Dl = _delta(L, Fs)
+    Dl = delta_matrix(L, Fs)
     Lf = np.linalg.solve(np.eye(Dl.shape[0]) - Dl @ L.Dqw, Dl)  # (I - F Dqw)^-1 F
     return (L.A + L.Bw @ Lf @ L.Cq, L.Bp + L.Bw @ Lf @ L.Dqp,
             L.Cz + L.Dzw @ Lf @ L.Cq, L.Dzp + L.Dzw @ Lf @ L.Dqp)
 
 
-def _abscissa(L: UncertainLoop, A: np.ndarray) -> float:
+def spectral_abscissa(L: UncertainLoop, A: np.ndarray) -> float:
     """Stability measure: max Re eig (continuous) or spectral radius - 1 (discrete)."""
     lam = np.linalg.eigvals(A)
     return float(np.max(np.abs(lam)) - 1.0) if L.discrete else float(np.max(lam.real))
@@ -170,7 +173,7 @@ def realization_norm(L: UncertainLoop, Fs: Sequence[np.ndarray]) -> tuple[float,
     return hinf_norm_peak(A, B, C, D)
 
 
-def _response(L: UncertainLoop, w: float) -> np.ndarray:
+def loop_response(L: UncertainLoop, w: float) -> np.ndarray:
     """``M(jw)`` (or ``M(e^{jw dt})``): ``[q; z] = M [w; rho]``."""
     n = L.A.shape[0]
     s = np.exp(1j * w * L.dt) if L.discrete else 1j * w
@@ -178,7 +181,7 @@ def _response(L: UncertainLoop, w: float) -> np.ndarray:
     return np.vstack([L.Cq, L.Cz]) @ X + np.block([[L.Dqw, L.Dqp], [L.Dzw, L.Dzp]])
 
 
-def _state_scaling(L: UncertainLoop) -> np.ndarray:
+def state_scaling(L: UncertainLoop) -> np.ndarray:
     """A state similarity ``T`` making the nominal loop's Lyapunov/BRL variable ~ I."""
     from hinfwalk.lti.norms import balance_states
 
@@ -186,10 +189,10 @@ def _state_scaling(L: UncertainLoop) -> np.ndarray:
     return np.diag(t)
 
 
-def _scaled_loop(L: UncertainLoop) -> tuple[UncertainLoop, float]:
+def scaled_loop(L: UncertainLoop) -> tuple[UncertainLoop, float]:
     """Diagonal state balancing and a unit time scale (``A / a``, ``B / a``; the bounds are
     unchanged: ``G_a(s) = G(a s)`` has the same norm)."""
-    T = _state_scaling(L)
+    T = state_scaling(L)
     Ti = np.diag(1.0 / np.diag(T))
     A = Ti @ L.A @ T
     a = float(np.linalg.norm(A, 2)) or 1.0

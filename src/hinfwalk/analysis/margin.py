@@ -8,17 +8,17 @@ from typing import Any
 
 import numpy as np
 
-from hinfwalk.analysis.fixed_k import _quadratically_stable
+from hinfwalk.analysis.fixed_k import quadratically_stable
 from hinfwalk.analysis.lft import (
     UncertainLoop,
-    _abscissa,
-    _delta,
-    _scaled_loop,
-    _split,
+    delta_matrix,
     realization,
+    scaled_loop,
+    spectral_abscissa,
+    split_blocks,
 )
 from hinfwalk.analysis.realizations import sample_F
-from hinfwalk.analysis.worst_f import _polar, _project
+from hinfwalk.analysis.worst_f import polar_factor, project_to_ball
 
 # ----------------------------------------------------------------------------------------
 # Robust stability margin
@@ -54,7 +54,7 @@ def _destabilize(L: UncertainLoop, kappa: float, rng: np.random.Generator, resta
     """Search ``||F_i|| <= kappa`` for an unstable realization (gradient ascent on the
     spectral abscissa); ``None`` if none was found."""
     shapes = list(zip(L.w_sizes, L.q_sizes, strict=True))
-    mask = _delta(L, [np.ones(s) for s in shapes])
+    mask = delta_matrix(L, [np.ones(s) for s in shapes])
     for r in range(restarts + 1):
         Fs = ([np.zeros(s) for s in shapes] if r == 0 else
               [sample_F(a, b, kappa, rng, on_boundary=True) for a, b in shapes])
@@ -66,11 +66,12 @@ def _destabilize(L: UncertainLoop, kappa: float, rng: np.random.Generator, resta
             gn = float(np.linalg.norm(gb))
             if gn == 0:
                 break
-            D = _delta(L, Fs)
-            cands = [[kappa * _polar(G) for G in _split(L, gb)]]
+            D = delta_matrix(L, Fs)
+            cands = [[kappa * polar_factor(G) for G in split_blocks(L, gb)]]
             t = kappa
             for _ in range(10):
-                cands.append([_project(F, kappa) for F in _split(L, D + (t / gn) * gb)])
+                cands.append([project_to_ball(F, kappa)
+                              for F in split_blocks(L, D + (t / gn) * gb)])
                 t *= 0.5
             for c in cands:
                 v2, g2 = _abscissa_grad(L, c)
@@ -92,7 +93,7 @@ def _boundary_along(L: UncertainLoop, Fs: list[np.ndarray]) -> tuple[float, list
     hit = 1.0
     for t in ts:
         A, _, _, _ = realization(L, [t * F for F in Fs])
-        if _abscissa(L, A) >= 0:
+        if spectral_abscissa(L, A) >= 0:
             hit = float(t)
             break
         prev = float(t)
@@ -100,7 +101,7 @@ def _boundary_along(L: UncertainLoop, Fs: list[np.ndarray]) -> tuple[float, list
     for _ in range(60):
         mid = 0.5 * (lo + hi)
         A, _, _, _ = realization(L, [mid * F for F in Fs])
-        if _abscissa(L, A) >= 0:
+        if spectral_abscissa(L, A) >= 0:
             hi = mid
         else:
             lo = mid
@@ -122,7 +123,7 @@ def stability_margin(L: UncertainLoop, *, kappa_max: float = 1e6, seed: int = 0,
       stability boundary; ``F`` is that realization (``inf`` / ``None`` if no
       ``kappa <= kappa_max`` was destabilized).
     """
-    if L.A.size and _abscissa(L, L.A) >= 0:
+    if L.A.size and spectral_abscissa(L, L.A) >= 0:
         z = [np.zeros((a, b)) for a, b in zip(L.w_sizes, L.q_sizes, strict=True)]
         return {"lower": 0.0, "upper": 0.0, "F": z, "lower_method": "nominal unstable"}
     rng = np.random.default_rng(seed)
@@ -130,18 +131,18 @@ def stability_margin(L: UncertainLoop, *, kappa_max: float = 1e6, seed: int = 0,
     lower = 0.0
     method = "quadratic stability LMI"
     if not L.discrete and not np.any(L.Dqw):
-        S, _ = _scaled_loop(L)
+        S, _ = scaled_loop(L)
         lo, hi = 0.0, 1.0
-        while _quadratically_stable(S, hi, solver) and hi < kappa_max:
+        while quadratically_stable(S, hi, solver) and hi < kappa_max:
             lo, hi = hi, hi * 4.0
-        if hi >= kappa_max and lo == hi / 4.0 and _quadratically_stable(S, hi, solver):
+        if hi >= kappa_max and lo == hi / 4.0 and quadratically_stable(S, hi, solver):
             lo = hi
         else:
             while hi - lo > rtol * hi:
                 mid = 0.5 * (lo + hi) if lo > 0 else hi / 4.0
                 if mid < 1e-12:
                     break
-                if _quadratically_stable(S, mid, solver):
+                if quadratically_stable(S, mid, solver):
                     lo = mid
                 else:
                     hi = mid

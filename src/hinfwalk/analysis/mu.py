@@ -10,8 +10,8 @@ import scipy.optimize as sopt
 
 from hinfwalk.analysis.lft import (
     UncertainLoop,
-    _response,
-    _scaled_loop,
+    loop_response,
+    scaled_loop,
 )
 
 # ----------------------------------------------------------------------------------------
@@ -67,7 +67,7 @@ def _mu_at(L: UncertainLoop, w: float, kappa: float, x0: np.ndarray) -> tuple[fl
     room; from a barely feasible start the simplex crawls); the better result is kept. Any
     ``x`` gives a valid bound: the optimizer only decides how tight it is.
     """
-    M = _response(L, w)
+    M = loop_response(L, w)
 
     def f(lx):
         return _mu_gamma(L, M, kappa, lx)
@@ -109,7 +109,7 @@ def mu_upper_bound(L: UncertainLoop, kappa: float = 1.0, *, points: int = 40,
         stability), ``frequency_rad_s``, ``scalings`` (the ``d_i^2`` there),
         ``grid_points``.
     """
-    S, a = _scaled_loop(L) if not L.discrete else (L, 1.0)
+    S, a = scaled_loop(L) if not L.discrete else (L, 1.0)
     lam = np.linalg.eigvals(S.A)
     if L.discrete:
         ws = np.concatenate([[0.0], np.linspace(0, math.pi / L.dt, points),

@@ -11,10 +11,10 @@ import numpy as np
 
 from hinfwalk.analysis.lft import (
     UncertainLoop,
-    _delta,
-    _response,
-    _split,
+    delta_matrix,
+    loop_response,
     realization_norm,
+    split_blocks,
 )
 from hinfwalk.analysis.realizations import sample_F
 
@@ -23,7 +23,7 @@ from hinfwalk.analysis.realizations import sample_F
 # ----------------------------------------------------------------------------------------
 
 
-def _project(F: np.ndarray, kappa: float) -> np.ndarray:
+def project_to_ball(F: np.ndarray, kappa: float) -> np.ndarray:
     """Nearest matrix of spectral norm <= kappa (clip the singular values)."""
     if F.size == 0:
         return F
@@ -53,9 +53,9 @@ def _sigma_and_grad(L: UncertainLoop, M: np.ndarray, Dl: np.ndarray) -> tuple[fl
 def _ascent_at(L: UncertainLoop, w: float, kappa: float, Fs: list[np.ndarray],
                iters: int) -> list[np.ndarray]:
     """Projected gradient ascent of ``sigma_max(G_F(jw))`` over admissible real ``F``."""
-    M = _response(L, w)
-    Dl = _delta(L, Fs)
-    mask = _delta(L, [np.ones((a, b)) for a, b in zip(L.w_sizes, L.q_sizes, strict=True)])
+    M = loop_response(L, w)
+    Dl = delta_matrix(L, Fs)
+    mask = delta_matrix(L, [np.ones((a, b)) for a, b in zip(L.w_sizes, L.q_sizes, strict=True)])
     val, grad = _sigma_and_grad(L, M, Dl)
     step = kappa
     for _ in range(iters):
@@ -65,11 +65,11 @@ def _ascent_at(L: UncertainLoop, w: float, kappa: float, Fs: list[np.ndarray],
             break
         improved = False
         # the linearized maximizer (polar factor per block: a power-iteration step) first
-        cands = [_delta(L, [kappa * _polar(G) for G in _split(L, gb)])]
+        cands = [delta_matrix(L, [kappa * polar_factor(G) for G in split_blocks(L, gb)])]
         t = step
         for _ in range(12):
-            cands.append(_delta(L, [_project(F, kappa) for F in
-                                    _split(L, Dl + (t / gn) * gb)]))
+            cands.append(delta_matrix(L, [project_to_ball(F, kappa) for F in
+                                    split_blocks(L, Dl + (t / gn) * gb)]))
             t *= 0.5
         for c in cands:
             try:
@@ -82,10 +82,10 @@ def _ascent_at(L: UncertainLoop, w: float, kappa: float, Fs: list[np.ndarray],
         if not improved:
             break
         step = min(2 * step, 4 * kappa)
-    return _split(L, Dl)
+    return split_blocks(L, Dl)
 
 
-def _polar(G: np.ndarray) -> np.ndarray:
+def polar_factor(G: np.ndarray) -> np.ndarray:
     if G.size == 0:
         return G
     U, s, Vt = np.linalg.svd(G, full_matrices=False)

@@ -42,7 +42,7 @@ import numpy as np
 from hinfwalk.analysis.fixed_k import fixed_k_lmi_bound
 from hinfwalk.analysis.lft import (
     UncertainLoop,
-    _check_loop,
+    check_loop,
     discrete_uncertain_loop,
     realization,
     realization_norm,
@@ -224,7 +224,7 @@ def worst_case_loop(L: UncertainLoop, kappa: float = 1.0, *, design_gamma: float
     kappa = _positive_kappa(kappa)
     if int(samples) != samples or samples < 0:
         raise InputError(f"samples must be an integer >= 0; got {samples}")
-    _check_loop(L)
+    check_loop(L)
 
     def say(msg):
         if progress is not None:
