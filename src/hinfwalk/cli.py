@@ -58,6 +58,12 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument(
         "--no-uncertainty", action="store_true", help="no uncertainty blocks (URDF robots)"
     )
+    m.add_argument(
+        "--linearization", choices=["analytical", "fd"], default=None,
+        help="how the model and its uncertainty samples are linearized: Pinocchio's "
+        "analytical derivatives (default) or central finite differences (the cross-check); "
+        "recorded in model.json under parameters.linearization",
+    )
     m.add_argument("--out", required=True, help="output folder")
 
     d = sub.add_parser("design", help="synthesize a controller (controller.json)")
@@ -168,16 +174,17 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--skip",
         nargs="+",
-        choices=["robot", "spatial", "robot-urdf", "walking"],
+        choices=["robot", "spatial", "robot-urdf", "walking", "fronts"],
         default=[],
         help="leave out the nonlinear/MuJoCo (robot), spatial-quadruped, URDF robots "
-             "(robot-urdf: go2 and g1 on both robot engines) or walking (go2 trotting on "
-             "its periodic gains in both robot engines) section",
+             "(robot-urdf: go2 and g1 on both robot engines), walking (go2 trotting on "
+             "its periodic gains in both robot engines) or trade-off fronts (fronts: every "
+             "design family swept along its knob on the robot's sampled loop) section",
     )
     r.add_argument("--jobs", type=int, default=None,
                    help="local worker processes for the independent stages (URDF robots, "
-                   "spatial, robot section, realization studies); default one per core, at "
-                   "most 4; 1: one stage after the other (same numbers)")
+                   "walking, spatial, robot section, realization studies); default one per "
+                   "core, at most 4; 1: one stage after the other (same numbers)")
     rw = r.add_mutually_exclusive_group()
     rw.add_argument("--workers", type=int, help="alpha / kappa sweeps on a local Dask cluster")
     rw.add_argument("--scheduler", help="alpha / kappa sweeps on a running Dask scheduler")
