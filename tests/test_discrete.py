@@ -377,7 +377,9 @@ def test_errors(model):
 
 
 def test_robot_claims_compare_at_the_same_rate():
-    from hinfwalk.experiments.robot_runs import _claims
+    """Like for like: integral against integral, at matched effort (||K||_2 within
+    ``MATCHED_EFFORT``), else no verdict."""
+    from hinfwalk.experiments.robot_runs import MATCHED_EFFORT, _claims
 
     def row(design, method, ss, integral=False, diverged=False):
         return {"engine": "nonlinear", "scenario": "offset", "design": design, "method": method,
@@ -386,16 +388,27 @@ def test_robot_claims_compare_at_the_same_rate():
 
     rows = [row("hinf_sampled", "hinf", 0.022), row("robust_sampled_integral", "robust", 1e-3,
                                                     integral=True),
-            row("clqr", "clqr", None, diverged=True), row("dlqr", "clqr", 0.020)]
-    c = _claims(rows, {})
+            row("clqr", "clqr", None, diverged=True), row("dlqr", "clqr", 0.020),
+            row("dlqr_integral", "clqr", 5e-3, integral=True)]
+    gains = {"hinf_sampled": 300.0, "dlqr": 287.0, "robust_sampled_integral": 500.0,
+             "dlqr_integral": 450.0}
+    designs = {k: {"gain_norm_2": v} for k, v in gains.items()}
+    c = _claims(rows, designs)
     like = c["nonlinear"]
     assert like["clqr_design"] == "dlqr" and like["best_hinf"] == "hinf_sampled"
     assert like["ratio_clqr_over_hinf"] == pytest.approx(0.020 / 0.022)
+    assert like["matched_effort"] and like["effort_ratio"] == pytest.approx(300 / 287)
     assert like["holds"] is False and like["hinf_beats_lqr"] is False
-    withi = c["nonlinear_integral"]
-    assert withi["best_hinf"] == "robust_sampled_integral" and withi["holds"] is True
+    withi = c["nonlinear_integral"]  # the integral H-inf design against the integral DLQR
+    assert withi["best_hinf"] == "robust_sampled_integral"
+    assert withi["clqr_design"] == "dlqr_integral" and withi["holds"] is True
+    assert withi["ratio_clqr_over_hinf"] == pytest.approx(5.0)
+    # the negative control: the same errors at unmatched effort give no verdict
+    far = {**designs, "dlqr_integral": {"gain_norm_2": 500.0 * MATCHED_EFFORT * 1.01}}
+    unmatched = _claims(rows, far)["nonlinear_integral"]
+    assert unmatched["matched_effort"] is False and unmatched["holds"] is None
     # no LQR design stood: nothing to compare (not a win for H-infinity)
-    c2 = _claims([r for r in rows if r["design"] != "dlqr"], {})
+    c2 = _claims([r for r in rows if r["design"] != "dlqr"], designs)
     assert c2["nonlinear"]["holds"] is None
 
 
