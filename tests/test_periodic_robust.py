@@ -186,6 +186,8 @@ def test_cli_robust_along_a_gait(case, tmp_path, capsys, monkeypatch):
     given = build_parser().parse_args(["design", "--gait", "g", "--out", "o"]).method
     assert default_method(given) == "robust" and default_method("hinf") == "hinf"
     capsys.readouterr()
+    # with the feet fed back the robust design runs (tests/test_periodic.py); a check on
+    # no realization is refused
     assert main(["design", "--gait", str(case["folder"]), "--method", "robust",
-                 "--static-states", "feedback", "--out", str(tmp_path / "e")]) != 0
-    assert "exogenous" in capsys.readouterr().err
+                 "--realizations", "0", "--out", str(tmp_path / "e")]) != 0
+    assert "--realizations" in capsys.readouterr().err
