@@ -160,6 +160,34 @@ def test_periodic_hinf_beats_dlqr_and_meets_its_gamma(case):
     assert np.abs(K1[0] - K2[0]).max() <= 1e-6 * np.abs(K1[0]).max()
 
 
+def _slack(plant, P, gamma):
+    """Least over the knots of ``eig(gamma^2 I - E^T P_{k+1} E) / gamma^2``."""
+    N = plant.knots
+    return min(np.linalg.eigvalsh(gamma**2 * np.eye(plant.E[k].shape[1])
+                                  - plant.E[k].T @ P[(k + 1) % N] @ plant.E[k]).min()
+               for k in range(N) if plant.E[k].shape[1]) / gamma**2
+
+
+def test_gamma_margin_keeps_the_gains_bounded(case):
+    """At the least gamma the game's concavity condition is nearly singular and the
+    saddle-point gains grow; 5 % above it they are the DLQR's size, at a certified norm
+    between the optimum and the design's gamma."""
+    _, _, plant, _, K = case
+    big = max(np.abs(Kk).max() for Kk in K)
+    g0, K0, P0, i0 = per.periodic_hinf(plant)
+    g1, K1, P1, i1 = per.periodic_hinf(plant, margin=0.05)
+    assert i1["gamma_optimal"] == g0 and g1 == pytest.approx(1.05 * g0, rel=1e-12)
+    m0, m1 = (max(np.abs(Kk).max() for Kk in KK) for KK in (K0, K1))
+    assert m0 > 1.4 * big  # measured 120 against the DLQR's 75 (50 Hz trot)
+    assert m1 < 1.1 * big  # 76
+    # the cause: the concavity slack is nearly zero at the optimum, not with the margin
+    s0, s1 = _slack(plant, P0, g0), _slack(plant, P1, g1)
+    assert s0 < 0.05 < s1
+    c = per.periodic_certificate(plant, K1, gamma_hint=g1)
+    assert i1["gamma_lower"] <= c["lifted_hinf_norm_lower"] and c["lifted_hinf_norm"] <= g1
+    assert c["lifted_hinf_norm"] > g0  # above the optimum: the price of the margin
+
+
 def test_design_cli_writes_the_periodic_controller(case, tmp_path):
     from hinfwalk.cli import main
 
@@ -221,3 +249,44 @@ def test_gains_on_mass_realizations(case):
     # control of the machinery: with rel = 0 the realization is the nominal plant
     same = per.periodic_plant(linearize_gait(g, perturbed_robot(robot, 0.0, rng)))
     assert np.abs(same.F[3] - plant.F[3]).max() < 1e-9
+
+
+def test_robust_law_for_the_engines_is_the_cli_design(case, tmp_path):
+    """``design_law(g, "robust")`` (the walking comparison's) gives the gains and the
+    certificate of ``hinfwalk design --method robust`` on the same gait."""
+    from hinfwalk.cli import main
+    from hinfwalk.errors import InputError
+    from hinfwalk.simulate.periodic import design_law, load_periodic
+
+    g, folder, *_ = case
+    law = design_law(g, "robust", realizations=5)
+    assert main(["design", "--gait", str(folder), "--method", "robust", "--realizations", "5",
+                 "--out", str(tmp_path / "c"), "-q"]) == 0
+    cli, _ = load_periodic(tmp_path / "c")
+    assert np.abs(law.K - cli.K).max() <= 1e-9 * np.abs(cli.K).max()
+    assert np.allclose(law.K_u, cli.K_u, rtol=0, atol=1e-9)
+    cert = law.certificate["extra"]["periodic"]
+    d = json.loads((tmp_path / "c" / "controller.json").read_text())["certificate"]["periodic"]
+    assert cert["gamma"] == pytest.approx(d["gamma"], rel=1e-12)
+    assert cert["realizations"]["all_below_gamma"] and cert["realizations"]["count"] == 5
+    assert cert["gamma"] > cert["gamma_nominal"]  # the price of robustness
+    with pytest.raises(InputError):
+        design_law(g, "robust-open")
+
+
+def test_robust_design_with_the_feet_fed_back(case):
+    """The per-knot uncertainty moved onto the plant of ``static="feedback"`` (the columns
+    on rho act on the state): the robust gains stay below their gamma on 10 realizations,
+    the nominal H-infinity gains of that plant exceed theirs (negative control)."""
+    from hinfwalk.design import periodic_robust as pr
+
+    g, *_ = case
+    lin = linearize_gait(g)
+    fp = per.periodic_plant(lin, static="feedback")
+    gn, Kn, _, ni = per.periodic_hinf(fp)
+    unc = pr.feedback_uncertainty(pr.fit_gait_uncertainty(g, lin), fp)
+    assert all(N.shape[1] == fp.F[k].shape[1] + fp.E[k].shape[1] for k, N in enumerate(unc.N))
+    gamma, K, _, _ = pr.robust_periodic_hinf(fp, unc, nominal=(gn, ni["gamma_lower"]))
+    rz = pr.check_realizations(fp, unc, K, gamma, count=10)
+    assert rz["all_stable"] and rz["all_below_gamma"] and gamma > gn
+    assert pr.check_realizations(fp, unc, Kn, gn, count=10)["exceeding"] > 0

@@ -49,12 +49,24 @@ def _broken(law, cls=_OffByOne, **kw):
     return cls(**{**{f.name: getattr(law, f.name) for f in dataclasses.fields(law)}, **kw})
 
 
+def _constrained(robot, legs, q, v):
+    """``v`` after the plastic impact of the feet ``legs`` (the robot's own constraint
+    Jacobian, an independent route to the law's)."""
+    from hinfwalk.model.robot import Contact
+
+    rk = robot.with_contacts([Contact(c.frame, (0, 1, 2), np.zeros(3))
+                              for i, c in enumerate(robot.contacts) if legs[i]])
+    J, H = rk.constraint_jacobian(q), rk.mass_matrix(q)
+    return v - np.linalg.solve(H, J.T @ np.linalg.solve(J @ np.linalg.solve(H, J.T), J @ v))
+
+
 def _law_residual(law, robot, run) -> float:
     """Largest gap between the recorded torques and the law recomputed from the records.
 
     Independent of the engine's clock: knot ``j mod N`` by hand, the reference moved by
     whole strides and (without ``K_rho``) by the mean of the legs' latest stance errors,
-    ``r = N^T [v - v_ref; q - q_ref]``, the stance feet's errors ``rho`` (with ``K_rho``),
+    ``r = N^T [v_c - v_ref; q - q_ref]`` with ``v_c`` the velocity after the scheduled
+    contacts' plastic impact, the stance feet's errors ``rho`` (with ``K_rho``),
     ``u_{j+1}`` from ``r_j``, ``rho_j`` and ``u_j``."""
     Nk = law.knots
     ref_feet = [np.array(robot.contact_positions(qk)) for qk in law.q]
@@ -70,7 +82,8 @@ def _law_residual(law, robot, run) -> float:
         qr[:3] += c * law.shift
         if law.K_rho is None:
             qr[:3] += errors.mean(axis=0)
-        dx = np.concatenate([run.v[j] - law.v[k], pin.difference(robot.model, qr, run.q[j])])
+        vj = _constrained(robot, law.contact[k], run.q[j], run.v[j])
+        dx = np.concatenate([vj - law.v[k], pin.difference(robot.model, qr, run.q[j])])
         n = int(law.n_active[k])
         r = law.N[k][:, :n].T @ dx
         u = law.u[(j + 1) % Nk] + law.K[k][:, :n] @ r + law.K_u[k] @ (run.u[j] - law.u[k])
@@ -100,6 +113,11 @@ def test_law_applies_the_knots_gain_at_the_right_sample(designs, engine):
     # the feet's errors are measured and used: without that term the records differ
     lw = laws["clqr-feedback"]
     assert _law_residual(dataclasses.replace(lw, K_rho=0.0 * lw.K_rho), robot, run) > 1e-6
+    if engine == "mujoco":  # the velocity's projection is applied (MuJoCo's is not on the
+        # constraint; the nonlinear engine's is, and there the projection is the identity)
+        run_bad = sim(dataclasses.replace(lw, project_velocity=False), robot, duration=0.22,
+                      speed=g.speed, mu=g.mu)
+        assert _law_residual(lw, robot, run_bad) > 1e-3
 
 
 def test_nonlinear_engine_against_the_linear_periodic_loop(case):
@@ -212,19 +230,22 @@ def test_terrain_heights_at_the_footholds(case):
     assert any(abs(other.height(f["x"], f["y"]) - f["z"]) > 1e-3 for f in inside)
 
 
+@pytest.fixture(scope="module")
+def gait_folder(designs, tmp_path_factory):
+    """The module's 500 Hz trot written as a gait folder (one generation for both tests)."""
+    folder = tmp_path_factory.mktemp("walk") / "g"
+    save_gait(designs[1], folder)
+    return folder
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("method", [
-    "clqr",
-    pytest.param("hinf", marks=pytest.mark.xfail(
-        strict=True, reason="the static-feedback H-infinity gains saturate the torques at "
-        "the first touchdown in MuJoCo and go2 falls at 0.43 s (docs/walking.md)")),
-])
-def test_walks_ten_seconds_in_both_engines(tmp_path, method):
-    """10 s of walk in both engines through the CLI (about 60 s per method on 2 cores)."""
+@pytest.mark.parametrize("method", ["clqr", "hinf"])
+def test_walks_ten_seconds_in_both_engines(tmp_path, gait_folder, method):
+    """10 s of walk in both engines through the CLI (about 50 to 60 s per method on 2
+    cores)."""
     from hinfwalk.cli import main
 
-    save_gait(generate_gait("go2", "trot", rate=500.0), tmp_path / "g")
-    assert main(["design", "--gait", str(tmp_path / "g"), "--method", method,
+    assert main(["design", "--gait", str(gait_folder), "--method", method,
                  "--static-states", "feedback", "--out", str(tmp_path / "c")]) == 0
     for engine in ("nonlinear", "mujoco"):
         out = tmp_path / engine
@@ -234,3 +255,41 @@ def test_walks_ten_seconds_in_both_engines(tmp_path, method):
         assert not s["fell"] and s["distance_m"] > 2.9
         assert (out / "trajectory.npz").is_file()
         assert (out / "robot.xml").is_file() == (engine == "mujoco")
+
+
+def test_walk_options_are_one_dataclass_for_both_engines(case):
+    """Both entry points take the same :class:`WalkOptions`; keywords beside it replace its
+    fields and give the same run; a misspelt option is refused."""
+    law, g, robot = case
+    opts = P.WalkOptions(duration=0.04, speed=g.speed, mu=g.mu)
+    for engine in ("nonlinear", "mujoco"):
+        a = P.simulate_walk(law, robot, opts, engine=engine)
+        sim = P.simulate_periodic_nonlinear if engine == "nonlinear" else \
+            P.simulate_periodic_mujoco
+        b = sim(law, robot, duration=0.04, speed=g.speed, mu=g.mu)
+        c = sim(law, robot, dataclasses.replace(opts, duration=1.0), duration=0.04)
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.q, c.q) and a.t.size == 21
+    with pytest.raises(TypeError, match="unknown walking options"):
+        P.simulate_periodic_mujoco(law, robot, duration=0.04, time_step=1e-3)
+    with pytest.raises(P.InputError):
+        P.simulate_walk(law, robot, opts, engine="bullet")
+
+
+def test_mujoco_survives_the_measured_push_and_terrain(designs):
+    """The feet-feedback DLQR in MuJoCo at the levels ``benchmarks/bench_walking_survival.py``
+    found survived on every seed (a 20 N lateral push for 0.1 s; +-1 cm cells), and falls
+    far above them (150 N; +-5 cm: negative controls)."""
+    laws, g, robot = designs
+    law = laws["clqr-feedback"]
+    opts = P.WalkOptions(duration=2.5, speed=g.speed, mu=g.mu)
+
+    def push(force):
+        return lambda t: np.array([0.0, force, 0.0]) if 1.1 <= t < 1.2 else None
+
+    def fell(**kw):
+        return P.simulate_walk(law, robot, dataclasses.replace(opts, **kw),
+                               engine="mujoco").metrics["fell"]
+
+    assert not fell(push=push(20.0)) and fell(push=push(150.0))
+    assert not fell(ground=P.Ground("terrain", bump=0.01, seed=0)) and \
+        fell(ground=P.Ground("terrain", bump=0.05, seed=0))

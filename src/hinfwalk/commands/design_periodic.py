@@ -49,9 +49,6 @@ def run_periodic(args) -> int:
     args.method = default_method(args.method)
     if args.method != "robust":
         per.check_method(args.method)
-    elif (getattr(args, "static_states", None) or "exogenous") != "exogenous":
-        raise InputError("--method robust along a gait takes --static-states exogenous (the "
-                         "per-knot uncertainty acts on the active states and rho)")
     with threadpool_limits(limits=1, user_api="blas"):
         return _run(args)
 
@@ -73,12 +70,19 @@ def _run(args) -> int:
         info = {"sweeps": sweeps}
         gamma = math.nan
     else:
-        gamma, K, P, info = per.periodic_hinf(plant, progress=_progress.say)
+        margin = getattr(args, "gamma_margin", None)
+        margin = per.GAMMA_MARGIN if margin is None else float(margin)
+        if not (math.isfinite(margin) and margin >= 0):
+            raise InputError(f"--gamma-margin must be >= 0, got {margin}")
+        gamma, K, P, info = per.periodic_hinf(plant, progress=_progress.say, margin=margin)
     t_syn = time.perf_counter() - t1
     cert = per.periodic_certificate(plant, K, gamma_hint=None if args.method == "clqr" else gamma)
     if args.method == "clqr":
         gamma = cert["lifted_hinf_norm"]  # as for CLQR at a pose: gamma is the exact norm
     cert["gamma"] = float(gamma)
+    if "gamma_optimal" in info:
+        cert["gamma_optimal"] = float(info["gamma_optimal"])
+        cert["gamma_margin"] = float(info["gamma_margin"])
     valid = cert["stable"] and (
         cert["lifted_hinf_norm_lower"] <= gamma * (1 + cert["lifted_hinf_norm_rtol"]))
     if robust is not None:
@@ -176,6 +180,8 @@ def _robust(args, g, lin, plant):
     gn, _, _, ninfo = per.periodic_hinf(plant, progress=_progress.say)
     _progress.say(f"design: fitting the per-knot uncertainty to {samples} perturbed robots")
     unc = per_rob.fit_gait_uncertainty(g, lin, count=samples, progress=_progress.say)
+    if any(S is None for S in plant.S):  # --static-states feedback: rho is a state
+        unc = per_rob.feedback_uncertainty(unc, plant)
     scale = getattr(args, "uncertainty_scale", None)
     if scale is not None:
         if not (math.isfinite(scale) and scale >= 0):

@@ -10,11 +10,13 @@ sample of delay the torque held over ``[t_j, t_{j+1})`` is ``u_j``, computed at 
 
     u_{j+1} = u_ref[k+1] + K_k r_j + K_u,k (u_j - u_ref[k]),   r_j = N_k^T dx_j,
 
-``dx_j = [v - v_ref; difference(q_ref, q)]`` (Pinocchio's tangent-space difference at the
-knot), clipped to the URDF's effort limits (the clipped value is the one held and fed
-back through ``K_u``). ``K = 0`` is the feed-forward-only law (``u_ref`` alone).
+``dx_j = [v_c - v_ref; difference(q_ref, q)]`` (Pinocchio's tangent-space difference at
+the knot; ``v_c`` the measured velocity after the plastic-impact map of the contacts
+scheduled at the knot, :meth:`PeriodicLaw.constrained_velocity`), clipped to the URDF's
+effort limits (the clipped value is the one held and fed back through ``K_u``). ``K = 0``
+is the feed-forward-only law (``u_ref`` alone).
 
-Two engines run it:
+Two engines run it, with the same :class:`WalkOptions` (:func:`simulate_walk`):
 
 * :func:`simulate_periodic_nonlinear`: the constrained (KKT) dynamics by Lie-group RK4
   (:func:`~hinfwalk.simulate.rk4.rk4_step`) with the contact set switched on the gait's
@@ -46,6 +48,8 @@ __all__ = [
     "design_law",
     "WalkRun",
     "Ground",
+    "WalkOptions",
+    "simulate_walk",
     "simulate_periodic_nonlinear",
     "simulate_periodic_mujoco",
     "walk_metrics",
@@ -101,6 +105,9 @@ class PeriodicLaw:
     method: str = "periodic"
     certificate: dict = field(default_factory=dict)
     K_rho: np.ndarray | None = None  #: (N, nu, m_max) gains on the stance feet's errors
+    #: measure ``r`` from the velocity projected onto the scheduled contacts' constrained
+    #: motion (their plastic-impact map), as the design's coordinates assume
+    project_velocity: bool = True
 
     @property
     def knots(self) -> int:
@@ -160,7 +167,37 @@ class PeriodicLaw:
         return PeriodicLaw(np.zeros_like(self.K), np.zeros_like(self.K_u), self.N,
                            self.n_active, self.q, self.v, self.u, self.contact, self.shift,
                            self.rate, self.torque_limit, self.delay_samples, "feedforward",
-                           {}, None)
+                           {}, None, self.project_velocity)
+
+    def constrained_velocity(self, robot, j: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``v`` projected onto the motion allowed by the contacts scheduled at sample ``j``:
+        ``(I - H^-1 J^T (J H^-1 J^T)^-1 J) v``, the plastic-impact map of those contacts.
+
+        The design's coordinates ``dx = N_k r + M_k rho`` hold on the constrained motion,
+        and its touchdown map is this impact; a compliant contact (MuJoCo's) spreads the
+        impact over milliseconds, and measured during it ``v`` still has the landing
+        feet's approach speed, which ``N_k^T`` would read as a large active error
+        (``docs/walking.md``, section *The measured velocity*). On a velocity the
+        contacts allow it is the identity."""
+        legs = self.contact[self.knot(j)]
+        if not legs.any():
+            return v
+        J = _stance_jacobian(robot, legs, q)
+        H = robot.mass_matrix(q)
+        HiJt = np.linalg.solve(H, J.T)
+        return v - HiJt @ np.linalg.solve(J @ HiJt, J @ v)
+
+
+def _stance_jacobian(robot, legs: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The world-frame translation Jacobian of the feet ``legs`` (rows stacked per foot)."""
+    model, data = robot.model, robot.data
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    rows = []
+    for i in np.flatnonzero(legs):
+        fid = robot.frame_ids[i]
+        rows.append(pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3])
+    return np.vstack(rows)
 
 
 class _Clock:
@@ -196,6 +233,8 @@ class _Clock:
                 self.errors[legs] = feet[legs] - ref[legs]
                 self.offset = self.errors.mean(axis=0)
         off = self.offset if self.replan else None
+        if law.project_velocity:
+            v = law.constrained_velocity(self.robot, j, q, v)
         r = law.active(self.model, j, q, v, off)
         rho = None
         if self.feet_law:
@@ -258,31 +297,54 @@ def load_periodic(controller: str | Path, *, torque_limit=None) -> tuple[Periodi
     return law, g
 
 
-def design_law(g, method: str, *, lin=None, torque_limit=None) -> PeriodicLaw:
+def design_law(g, method: str, *, lin=None, torque_limit=None,
+               gamma_margin: float | None = None, realizations: int = 100) -> PeriodicLaw:
     """The :class:`PeriodicLaw` of a periodic design along gait ``g`` in memory (what
     ``hinfwalk design --gait`` writes, without the files): ``method`` one of ``clqr``,
     ``hinf`` (the static states exogenous) or ``clqr-feedback``, ``hinf-feedback``
-    (``--static-states feedback``: the stance feet's errors fed back). ``lin``: the gait's
-    linearization when already computed. ``certificate['extra']['periodic']`` holds the
-    Floquet radii and the lifted norm."""
+    (``--static-states feedback``: the stance feet's errors fed back), or ``robust``,
+    ``robust-feedback`` (the robust periodic design, checked on ``realizations``
+    realizations of the per-knot uncertainty: ``certificate['extra']['periodic']
+    ['realizations']``, as ``hinfwalk design --method robust``). ``lin``: the gait's
+    linearization when already computed. ``gamma_margin``: the H-infinity gains at
+    ``(1 + gamma_margin)`` times the least gamma (default
+    :data:`~hinfwalk.design.periodic.GAMMA_MARGIN`, as ``hinfwalk design``).
+    ``certificate['extra']['periodic']`` holds the Floquet radii and the lifted norm."""
     from hinfwalk.design import periodic as per
     from hinfwalk.gait.linear import linearize_gait
 
     base, _, static = method.partition("-")
     static = static or "exogenous"
-    if base not in ("clqr", "hinf") or static not in ("exogenous", "feedback"):
-        raise InputError(f"unknown periodic method {method!r} (clqr, hinf, clqr-feedback, "
-                         "hinf-feedback)")
+    if base not in ("clqr", "hinf", "robust") or static not in ("exogenous", "feedback"):
+        raise InputError(f"unknown periodic method {method!r} (clqr, hinf, robust, "
+                         "clqr-feedback, hinf-feedback, robust-feedback)")
     if lin is None:
         lin = linearize_gait(g)
     plant = per.periodic_plant(lin, static=static)
+    robust = None
     if base == "clqr":
         _, K, _ = per.periodic_dlqr(plant)
         gamma = None
+    elif base == "robust":
+        from hinfwalk.design import periodic_robust as pr
+
+        gn, _, _, ninfo = per.periodic_hinf(plant)
+        unc = pr.fit_gait_uncertainty(g, lin)
+        if static == "feedback":
+            unc = pr.feedback_uncertainty(unc, plant)
+        gamma, K, _, rinfo = pr.robust_periodic_hinf(plant, unc,
+                                                     nominal=(gn, ninfo["gamma_lower"]))
+        robust = {"realizations": pr.check_realizations(plant, unc, K, gamma,
+                                                        count=realizations),
+                  "uncertainty": unc.info, "gamma_nominal": float(gn),
+                  "eps": float(rinfo["eps"])}
     else:
-        gamma, K, _, _ = per.periodic_hinf(plant)
+        gamma, K, _, _ = per.periodic_hinf(
+            plant, margin=per.GAMMA_MARGIN if gamma_margin is None else gamma_margin)
     cert = per.periodic_certificate(plant, K, gamma_hint=gamma)
     cert["gamma"] = float(cert["lifted_hinf_norm"] if gamma is None else gamma)
+    if robust is not None:
+        cert.update(robust)
     n = lin.n_active
     nu = plant.nu
     N_ = len(K)
@@ -454,6 +516,105 @@ def walk_metrics(run: WalkRun, law: PeriodicLaw, *, speed: float, z_nominal: flo
 
 
 # ---------------------------------------------------------------------------------------
+# the run's options
+
+
+@dataclass
+class WalkOptions:
+    """The settings of a walking run, for both engines (:func:`simulate_walk`).
+
+    Attributes
+    ----------
+    duration : float
+        Seconds to run.
+    q0, v0 : ndarray, optional
+        Start state (default the reference of sample 0).
+    ground : Ground, optional
+        The ground (default flat): the landing feet's heights (nonlinear engine), a
+        height field (MuJoCo).
+    mu : float
+        Friction coefficient: MuJoCo's floor, the nonlinear engine's slip report.
+    push : callable, optional
+        ``push(t) -> ndarray (3,)`` or ``None``: a world force on the base [N].
+    true_robot : ContactRobot, optional
+        The plant (for a model mismatch), default the controller's robot.
+    speed : float
+        The gait's speed, for ``speed_error_m_s``.
+    stop_on_fall : bool
+        End the run at a fall.
+    replan : bool
+        Shift the reference by the feet's common error (laws without ``K_rho``).
+    progress : callable, optional
+        Called with the time once per simulated second.
+    substeps : int
+        Nonlinear engine: RK4 steps per control sample.
+    baumgarte : tuple of float, optional
+        Nonlinear engine: the constraint stabilization's gains.
+    timestep : float, optional
+        MuJoCo: the physics step (default :data:`~hinfwalk.simulate.mjcf.TIMESTEP`).
+    visuals : bool
+        MuJoCo: meshes in the MJCF (for rendering).
+    """
+
+    duration: float
+    q0: np.ndarray | None = None
+    v0: np.ndarray | None = None
+    ground: Ground | None = None
+    mu: float = 0.8
+    push: object = None
+    true_robot: object = None
+    speed: float = 0.0
+    stop_on_fall: bool = True
+    replan: bool = True
+    progress: object = None
+    substeps: int = 2
+    baumgarte: tuple[float, float] | None = (400.0, 40.0)
+    timestep: float | None = None
+    visuals: bool = False
+
+
+def _walk_options(options: WalkOptions | None, kwargs: dict) -> WalkOptions:
+    import dataclasses
+
+    names = {f.name for f in dataclasses.fields(WalkOptions)}
+    bad = sorted(set(kwargs) - names)
+    if bad:
+        raise TypeError(f"unknown walking options {bad} (the fields of WalkOptions)")
+    if options is None:
+        if "duration" not in kwargs:
+            raise TypeError("a walking run needs a duration")
+        return WalkOptions(**kwargs)
+    return dataclasses.replace(options, **kwargs)
+
+
+ENGINES = ("nonlinear", "mujoco")
+
+
+def simulate_walk(law: PeriodicLaw, robot, options: WalkOptions, *,
+                  engine: str = "nonlinear") -> WalkRun:
+    """Run the periodic ``law`` on ``robot`` in ``engine`` (``nonlinear`` or ``mujoco``).
+
+    Parameters
+    ----------
+    law : PeriodicLaw
+    robot : ContactRobot
+        The gait's robot (its contacts name the feet, in the gait's leg order).
+    options : WalkOptions
+    engine : {"nonlinear", "mujoco"}
+
+    Returns
+    -------
+    WalkRun
+    """
+    if engine == "nonlinear":
+        return _nonlinear(law, robot, options)
+    if engine == "mujoco":
+        return _mujoco(law, robot, options)
+    raise InputError(f"a periodic controller runs in the engines {', '.join(ENGINES)}; got "
+                     f"{engine!r}")
+
+
+# ---------------------------------------------------------------------------------------
 # the nonlinear engine
 
 
@@ -495,24 +656,8 @@ def _feet(robot, q):
     return np.asarray(robot.contact_positions(q), dtype=float)
 
 
-def simulate_periodic_nonlinear(
-    law: PeriodicLaw,
-    robot,
-    *,
-    duration: float,
-    q0: np.ndarray | None = None,
-    v0: np.ndarray | None = None,
-    ground: Ground | None = None,
-    mu: float = 0.8,
-    push=None,
-    true_robot=None,
-    substeps: int = 2,
-    baumgarte: tuple[float, float] | None = (400.0, 40.0),
-    speed: float = 0.0,
-    stop_on_fall: bool = True,
-    replan: bool = True,
-    progress=None,
-) -> WalkRun:
+def simulate_periodic_nonlinear(law: PeriodicLaw, robot, options: WalkOptions | None = None,
+                                **kwargs) -> WalkRun:
     """The periodic law on the constrained nonlinear dynamics (module text).
 
     Parameters
@@ -520,23 +665,30 @@ def simulate_periodic_nonlinear(
     law : PeriodicLaw
     robot : ContactRobot
         The gait's robot (its contacts name the feet, in the gait's leg order).
-    duration : float
-        Seconds to run.
-    q0, v0 : ndarray, optional
-        Start state (default the reference of sample 0).
-    ground : Ground, optional
-        Heights the landing feet meet (default flat).
-    mu : float
-        Friction coefficient of the slip report.
-    push : callable, optional
-        ``push(t) -> ndarray (3,)``: a world force on the base [N].
-    true_robot : ContactRobot, optional
-        The plant (for a model mismatch), default ``robot``.
-    substeps : int
-        RK4 steps per control sample.
+    options : WalkOptions, optional
+        The run's settings; keywords given beside it replace its fields.
+
+    Other Parameters
+    ----------------
+    **kwargs
+        Any field of :class:`WalkOptions` (``duration`` is required without ``options``).
+
+    Returns
+    -------
+    WalkRun
     """
+    return simulate_walk(law, robot, _walk_options(options, kwargs), engine="nonlinear")
+
+
+def _nonlinear(law: PeriodicLaw, robot, o: WalkOptions) -> WalkRun:
+    """The nonlinear engine's loop (:func:`simulate_periodic_nonlinear`)."""
     from hinfwalk.simulate.constrained import KKTDynamics, project_state
     from hinfwalk.simulate.rk4 import rk4_step
+
+    duration, q0, v0, ground, mu, push, true_robot = (
+        o.duration, o.q0, o.v0, o.ground, o.mu, o.push, o.true_robot)
+    substeps, baumgarte, speed, stop_on_fall, replan, progress = (
+        o.substeps, o.baumgarte, o.speed, o.stop_on_fall, o.replan, o.progress)
 
     plant = robot if true_robot is None else true_robot
     ground = ground or Ground()
@@ -731,34 +883,44 @@ def _terrain_xml(xml: str, ground: Ground) -> str:
     return xml.replace("<worldbody>", asset + "\n  <worldbody>", 1)
 
 
-def simulate_periodic_mujoco(
-    law: PeriodicLaw,
-    robot,
-    *,
-    duration: float,
-    q0: np.ndarray | None = None,
-    v0: np.ndarray | None = None,
-    ground: Ground | None = None,
-    mu: float = 0.8,
-    push=None,
-    true_robot=None,
-    timestep: float | None = None,
-    speed: float = 0.0,
-    stop_on_fall: bool = True,
-    replan: bool = True,
-    visuals: bool = False,
-    progress=None,
-) -> WalkRun:
+def simulate_periodic_mujoco(law: PeriodicLaw, robot, options: WalkOptions | None = None,
+                             **kwargs) -> WalkRun:
     """The periodic law in MuJoCo on the MJCF generated from the robot (module text).
 
-    Same arguments as :func:`simulate_periodic_nonlinear`; ``timestep`` is MuJoCo's step
-    (default :data:`~hinfwalk.simulate.mjcf.TIMESTEP`), a whole number of which make one
-    control period. ``run.extra['mjcf']`` is the MJCF text.
+    ``options.timestep`` is MuJoCo's step (default
+    :data:`~hinfwalk.simulate.mjcf.TIMESTEP`), a whole number of which make one control
+    period. ``run.extra['mjcf']`` is the MJCF text.
+
+    Parameters
+    ----------
+    law : PeriodicLaw
+    robot : ContactRobot
+    options : WalkOptions, optional
+        The run's settings; keywords given beside it replace its fields.
+
+    Other Parameters
+    ----------------
+    **kwargs
+        Any field of :class:`WalkOptions`.
+
+    Returns
+    -------
+    WalkRun
     """
+    return simulate_walk(law, robot, _walk_options(options, kwargs), engine="mujoco")
+
+
+def _mujoco(law: PeriodicLaw, robot, o: WalkOptions) -> WalkRun:
+    """MuJoCo's loop (:func:`simulate_periodic_mujoco`)."""
     import mujoco as mj
 
     from hinfwalk.simulate.mjcf import TIMESTEP, mjcf_map, mjcf_name, robot_mjcf
     from hinfwalk.simulate.mujoco_sim import _contact_wrenches, control_substeps, load_mjmodel
+
+    duration, q0, v0, ground, mu, push, true_robot = (
+        o.duration, o.q0, o.v0, o.ground, o.mu, o.push, o.true_robot)
+    timestep, speed, stop_on_fall, replan, visuals, progress = (
+        o.timestep, o.speed, o.stop_on_fall, o.replan, o.visuals, o.progress)
 
     plant = robot if true_robot is None else true_robot
     ground = ground or Ground()
