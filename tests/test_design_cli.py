@@ -101,11 +101,17 @@ def test_rate_warning_on_stderr(tmp_path, capsys):
         assert "NOT stable" in cap.err
 
 
-def test_no_method_is_the_library_default(tmp_path, capsys):
+def test_no_method_is_the_library_default(tmp_path, capsys, monkeypatch):
     """``hinfwalk design`` without --method gives what ``hinfwalk.design(model)`` gives: the
     robust design of the sampled loop at 1 kHz, its gain bounded by 500; a named method
-    alone (the negative control) gives the continuous design, which has no sampled law."""
+    alone (the negative control) gives the continuous design, which has no sampled law.
+
+    Both designs run on one engine of the native solver: on ``"auto"`` the compiled kernel
+    takes over once its background compile is done, and the two engines' optima differ by
+    about 1e-5 relative in K (both certified), more than the 1e-8 compared here."""
     import hinfwalk
+
+    monkeypatch.setenv("HINFWALK_NATIVE_ENGINE", "python")
 
     model = random_model(1, n_dof=2, m=2, s=3)
     save_model(model, tmp_path / "m" / "model.json")
