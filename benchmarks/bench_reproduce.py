@@ -8,7 +8,7 @@ time (``process_time``, which a loaded machine inflates less) and its share of t
 run's CPU, the import time of the package, and the total. ``--cprofile FILE`` also
 writes a cProfile of the run (``python -m pstats FILE``).
 
-    python benchmarks/bench_reproduce.py [--full] [--skip SECTION ...] [--out FILE]
+    python benchmarks/bench_reproduce.py [--full] [--skip SECTION ...] [--out FILE] [--keep DIR]
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ def main() -> None:
     p.add_argument("--skip", nargs="*", default=[], help="sections left out")
     p.add_argument("--cprofile", help="write a cProfile of the run here")
     p.add_argument("--out", help="also write the JSON here")
+    p.add_argument("--keep", help="write the report into this folder (default: a temporary one)")
     a = p.parse_args()
     open_: dict[str, tuple[float, float]] = {}
     stages: dict[str, dict[str, float]] = {}
@@ -60,8 +61,8 @@ def main() -> None:
         prof.enable()
     w0, c0 = time.perf_counter(), time.process_time()
     with tempfile.TemporaryDirectory() as tmp:
-        reproduce(os.path.join(tmp, "r"), quick=not a.full, skip=tuple(a.skip), progress=say,
-                  jobs=1)
+        reproduce(a.keep or os.path.join(tmp, "r"), quick=not a.full, skip=tuple(a.skip),
+                  progress=say, jobs=1)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     if prof is not None:
         prof.disable()

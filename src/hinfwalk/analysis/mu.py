@@ -59,21 +59,73 @@ def _mu_rs(L: UncertainLoop, M: np.ndarray, kappa: float, logx: np.ndarray) -> f
     return float(np.linalg.norm(Z, 2)) ** 2
 
 
-def _mu_at(L: UncertainLoop, w: float, kappa: float, x0: np.ndarray) -> tuple[float, np.ndarray]:
+class _Scaled:
+    """:func:`_mu_gamma` and :func:`_mu_rs` of one frequency response ``M``, with what does
+    not depend on the scalings (the blocks of ``M``, their conjugate transposes, the block
+    index of every row) computed once: the same floating-point operations on the same
+    operands, so the same values bit for bit, at a fraction of the Python overhead (the
+    Nelder-Mead searches of :func:`_mu_at` evaluate them hundreds of times per frequency).
+    """
+
+    def __init__(self, L: UncertainLoop, M: np.ndarray, kappa: float) -> None:
+        nq = sum(L.q_sizes)
+        blocks = np.arange(len(L.w_sizes))
+        self.iq = np.repeat(blocks, L.q_sizes)  # x[iq] == the concatenated np.full(b, xi)
+        self.iw = np.repeat(blocks, L.w_sizes)
+        self.Mq, Mz = M[:nq], M[nq:]
+        self.MqH, self.MzH = self.Mq.conj().T, Mz.conj().T
+        self.rest = np.ones(M.shape[1] - self.iw.size)
+        self.kappa = kappa
+        self.k2 = kappa**2
+
+    def gamma(self, logx: np.ndarray) -> float:
+        """:func:`_mu_gamma` at ``logx``."""
+        x = np.exp(np.clip(logx, -60.0, 60.0))
+        diag_in = np.concatenate([x[self.iw], self.rest])
+        Y = np.diag(diag_in) - self.k2 * (self.MqH * x[self.iq]) @ self.Mq
+        try:
+            Lc = np.linalg.cholesky((Y + Y.conj().T) / 2)
+        except np.linalg.LinAlgError:
+            return math.inf
+        Z = np.linalg.solve(Lc, self.MzH)
+        if not np.all(np.isfinite(Z)):
+            return math.inf
+        return float(np.linalg.norm(Z, 2))
+
+    def rs(self, logx: np.ndarray) -> float:
+        """:func:`_mu_rs` at ``logx``."""
+        x = np.exp(np.clip(logx, -60.0, 60.0))
+        din = np.concatenate([x[self.iw], self.rest])
+        Z = (self.kappa * np.sqrt(x[self.iq]))[:, None] * self.Mq / np.sqrt(din)[None, :]
+        if not np.all(np.isfinite(Z)):
+            return math.inf
+        return float(np.linalg.norm(Z, 2)) ** 2
+
+
+def _mu_at(L: UncertainLoop, w: float, kappa: float, x0: np.ndarray, *,
+           reference: bool = False) -> tuple[float, np.ndarray]:
     """The scaled small-gain bound at one frequency, minimized over the scalings.
 
     Nelder-Mead on ``log x`` from the warm start ``x0`` (when it proves robust stability)
     and from the minimizer of :func:`_mu_rs` (the scaling with the most robust-stability
     room; from a barely feasible start the simplex crawls); the better result is kept. Any
     ``x`` gives a valid bound: the optimizer only decides how tight it is.
+    ``reference``: evaluate through :func:`_mu_gamma` / :func:`_mu_rs` instead of
+    :class:`_Scaled` (the same values; kept as the route the fast one is tested against).
     """
     M = loop_response(L, w)
+    if reference:
+        def f(lx):
+            return _mu_gamma(L, M, kappa, lx)
 
-    def f(lx):
-        return _mu_gamma(L, M, kappa, lx)
+        def rs(lx):
+            return _mu_rs(L, M, kappa, lx)
+    else:
+        sc = _Scaled(L, M, kappa)
+        f, rs = sc.gamma, sc.rs
 
     starts = [x0] if math.isfinite(f(x0)) else []
-    r = sopt.minimize(lambda lx: _mu_rs(L, M, kappa, lx), x0, method="Nelder-Mead",
+    r = sopt.minimize(rs, x0, method="Nelder-Mead",
                       options={"xatol": 1e-3, "fatol": 1e-6, "maxiter": 150})
     if math.isfinite(f(r.x)):
         starts.append(r.x)
@@ -94,13 +146,27 @@ def mu_bound_at(L: UncertainLoop, w: float, kappa: float = 1.0) -> float:
 
 
 def mu_upper_bound(L: UncertainLoop, kappa: float = 1.0, *, points: int = 40,
-                   refine: int = 3) -> dict[str, Any]:
+                   refine: int = 3, reference: bool = False) -> dict[str, Any]:
     """Frequency-wise scaled small-gain bound (mu upper bound, one scaling per block).
 
     At each frequency ``sup_F sigma_max(G_F)`` is at most :func:`_mu_gamma` minimized over
     the scalings (``F_i`` real or complex: the bound covers both). Computed on ``points``
     log-spaced frequencies spanning the poles plus ``0`` and the poles' magnitudes, then
     ``refine`` times on a finer grid around the largest value.
+
+    Parameters
+    ----------
+    L : UncertainLoop
+        The loop.
+    kappa : float
+        The uncertainty level, ``||F_i||_2 <= kappa``.
+    points : int
+        Log-spaced frequencies of the first grid.
+    refine : int
+        Refinements around the largest value.
+    reference : bool
+        Evaluate the bound through the plain functions rather than the per-frequency
+        precomputed ones (the same numbers, slower; the cross-check of the fast route).
 
     Returns
     -------
@@ -122,7 +188,7 @@ def mu_upper_bound(L: UncertainLoop, kappa: float = 1.0, *, points: int = 40,
     x = np.zeros(len(S.w_sizes))
     vals, xs = [], []
     for w in ws:
-        v, x = _mu_at(S, float(w), kappa, x)
+        v, x = _mu_at(S, float(w), kappa, x, reference=reference)
         vals.append(v)
         xs.append(x)
     vals_a = np.array(vals)
@@ -136,7 +202,7 @@ def mu_upper_bound(L: UncertainLoop, kappa: float = 1.0, *, points: int = 40,
         fine = np.linspace(lo_w, hi_w, 9)[1:-1]
         nv = []
         for w in fine:
-            v, xx = _mu_at(S, float(w), kappa, xs[i])
+            v, xx = _mu_at(S, float(w), kappa, xs[i], reference=reference)
             nv.append(v)
             xs.append(xx)
         count += fine.size
