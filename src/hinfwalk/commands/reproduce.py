@@ -30,7 +30,10 @@ from pathlib import Path
 
 from hinfwalk.errors import InputError
 
-__all__ = ["run", "reproduce", "swap_into_place", "walking_stage"]
+__all__ = ["QUICK_DPI", "run", "reproduce", "swap_into_place", "walking_stage"]
+
+#: Resolution of the figures of ``--quick`` [dpi] (a full run: 110).
+QUICK_DPI = 60
 
 
 def _progress(t0: float):
@@ -259,7 +262,7 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
         The JSON report that was written.
     """
     from hinfwalk.experiments import figures as figs
-    from hinfwalk.experiments import fronts, paper, report, robot_urdf
+    from hinfwalk.experiments import fronts, paper, plotting, report, robot_urdf
     from hinfwalk.experiments.lanes import Lanes
 
     out = Path(out).resolve()
@@ -295,6 +298,7 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
             shutil.rmtree(stale, ignore_errors=True)
     tmp.mkdir()
     previous = _terminate_as_exit()
+    stack = contextlib.ExitStack()
     try:
         with Lanes(jobs) as lanes:
             if lanes.parallel:
@@ -318,6 +322,10 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
             meta["stages_in_workers"] = list(lanes.submitted) if lanes.parallel else []
             say("[figures] ...")
             t0 = time.perf_counter()
+            # --quick draws the same figures at a lower resolution (rendering is a tenth
+            # of a quick run; the report's numbers do not depend on it)
+            low = plotting.resolution(QUICK_DPI) if quick else contextlib.nullcontext()
+            stack.enter_context(low)
             written, skipped = figs.make_figures(results, tmp, say)
         if urdf_fig is not None:
             why = urdf_fig(tmp)
@@ -337,6 +345,7 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
                 written.update(results["walking"]["figures"])
             else:
                 skipped["walking"] = why
+        stack.close()
         for k, why in skipped.items():
             say(f"figure {k} not drawn: {why[:200]}")
         say(f"[figures] done in {time.perf_counter() - t0:.1f} s")
@@ -350,6 +359,7 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     finally:
+        stack.close()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
     if old is not None:

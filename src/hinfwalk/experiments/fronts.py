@@ -197,10 +197,13 @@ class FrontSettings:
     @classmethod
     def make(cls, *, quick: bool = False, **kw: Any) -> FrontSettings:
         """The defaults of a full or a ``quick`` run (2 points per family in the feasible
-        part of each range, engines on one point, no worst case), overridden by ``kw``."""
+        part of each range, engines on one point of the H-inf and the DLQR family only --
+        fewer than :data:`MIN_ENGINE_POINTS`, so no verdict rests on them in either case:
+        they check that the engine path runs --, no worst case), overridden by ``kw``."""
         base: dict[str, Any] = {"quick": quick}
         if quick:
             base.update(points=2, engine_points=1, worst_case_points=0,
+                        engine_families=("hinf", "dlqr"),
                         ranges={"hinf": (250.0, 1000.0), "robust": (500.0, 1000.0),
                                 "robust_integral": (500.0, 1000.0)})
         base.update(kw)

@@ -225,6 +225,8 @@ def plot_robot_urdf(sec: dict, path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from hinfwalk.experiments import plotting
+
     arrays = sec.get("_arrays") or {}
     robots = [r for r in ROBOTS if any(k[0] == r for k in arrays)]
     robots += sorted({k[0] for k in arrays} - set(robots))
@@ -247,6 +249,6 @@ def plot_robot_urdf(sec: dict, path: str | Path) -> Path:
         ax.legend(fontsize=7)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=plotting.dpi())
     plt.close(fig)
     return path

@@ -183,6 +183,8 @@ def plot_walking(res: dict, folder: Path) -> dict[str, str]:
     import matplotlib.pyplot as plt
     import pinocchio as pin
 
+    from hinfwalk.experiments import plotting
+
     written = {}
     tr = res["_traces"]
     fig, ax = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
@@ -200,7 +202,7 @@ def plot_walking(res: dict, folder: Path) -> dict[str, str]:
         ax[1, c].set_xlabel("time [s]")
     ax[0, 0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(folder / FIGURE_TIME, dpi=110)
+    fig.savefig(folder / FIGURE_TIME, dpi=plotting.dpi())
     plt.close(fig)
     written["walking_time"] = FIGURE_TIME
     # Floquet multipliers of each loop with the feet's errors as states
@@ -213,7 +215,7 @@ def plot_walking(res: dict, folder: Path) -> dict[str, str]:
     ax.set_aspect("equal")
     ax.set_title("Floquet multipliers (with the feet's errors)")
     ax.legend(fontsize=7)
-    fig.savefig(folder / FIGURE_FLOQUET, dpi=110)
+    fig.savefig(folder / FIGURE_FLOQUET, dpi=plotting.dpi())
     plt.close(fig)
     written["walking_floquet"] = FIGURE_FLOQUET
     # strip: links drawn from simulated positions (side view)
@@ -239,7 +241,7 @@ def plot_walking(res: dict, folder: Path) -> dict[str, str]:
                      "(links from the simulated positions)")
         ax.set_xlabel("x [m]")
         fig.tight_layout()
-        fig.savefig(folder / FIGURE_STRIP, dpi=110)
+        fig.savefig(folder / FIGURE_STRIP, dpi=plotting.dpi())
         plt.close(fig)
         written["walking_strip"] = FIGURE_STRIP
     return written
