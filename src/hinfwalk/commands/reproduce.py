@@ -224,6 +224,7 @@ def _walking(results: dict, task, skip: tuple[str, ...], say):
     from hinfwalk.experiments import walking
     from hinfwalk.experiments.lanes import collect
 
+    say("[walking] ...")
     try:
         res, seconds = collect(task, say)
     except Exception as exc:  # noqa: BLE001 - one section's failure is reported, not fatal
@@ -232,6 +233,7 @@ def _walking(results: dict, task, skip: tuple[str, ...], say):
         return None
     results["walking"] = walking.summary(res)
     (results.get("meta") or {}).setdefault("stage_times_s", {})["walking"] = seconds
+    say(f"[walking] done in {seconds:.1f} s")
 
     def draw(folder: Path):
         try:
