@@ -78,8 +78,10 @@ def test_reproduce_sweeps_on_a_scheduler_equal_serial(cluster, monkeypatch):
     left out here (it costs ~15 s of CPU per route; ``tests/test_worstcase.py`` tests it).
     """
     from hinfwalk.experiments import paper
+    from hinfwalk.experiments.sections import realizations as section
 
-    monkeypatch.setattr(paper, "_worst_case_bracket", lambda *a, **k: {"left_out": True})
+    # patched where the kappa sweep calls it
+    monkeypatch.setattr(section, "_worst_case_bracket", lambda *a, **k: {"left_out": True})
 
     kw = {"quick": True, "alphas": (0.1, 10.0), "betas": (1e-3,), "kappas": (0.5, 1.0),
           "count_per_kappa": 3, "sections": ()}
@@ -96,6 +98,7 @@ def test_reproduce_sweeps_on_a_scheduler_equal_serial(cluster, monkeypatch):
     ka = paper.kappa_sweep(su, designs, serial)
     kb = paper.kappa_sweep(su, designs, remote)
     assert ka["available"] and kb["gammas"] == ka["gammas"] and kb["spread"] == ka["spread"]
+    assert ka["worst_case"] == [{"left_out": True}] * len(ka["kappas"])  # the patch holds
 
 
 def test_analyze_samples_on_a_scheduler_equal_serial(plant, cluster):

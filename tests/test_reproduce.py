@@ -210,8 +210,11 @@ def test_deterministic_for_a_seed(quick_report, monkeypatch):
     _, _, _, data = quick_report
     # the realizations again; their worst-case bracket and stability margin are searches
     # without sampling (tested in test_worstcase), so they are left out of the repeats
-    monkeypatch.setattr(paper, "_worst_case_bracket", lambda *a, **k: {})
-    monkeypatch.setattr(paper, "_stability_margin", lambda *a, **k: {})
+    # (patched where the realization study calls them)
+    from hinfwalk.experiments.sections import realizations as section
+
+    monkeypatch.setattr(section, "_worst_case_bracket", lambda *a, **k: {})
+    monkeypatch.setattr(section, "_stability_margin", lambda *a, **k: {})
     # the random part (realizations) again, with the same seed and the report's gain
     from types import SimpleNamespace
 
@@ -226,9 +229,36 @@ def test_deterministic_for_a_seed(quick_report, monkeypatch):
     if rz["design"] != "robust":
         designs["robust"] = {"ok": False, "error": "failed"}
     again = paper.realizations(su, designs, settings)
+    assert again["worst_case"] == {} and again["stability_margin"] == {}  # the patches hold
     assert again["gammas"] == pytest.approx(data["realizations"]["gammas"], rel=1e-6)
     other = paper.realizations(su, designs, paper.Settings.make(seed=4, quick=True))
     assert other["gammas"] != pytest.approx(data["realizations"]["gammas"], rel=1e-6)
+
+
+def test_claims_are_one_record_per_row_built_by_section(quick_report):
+    import dataclasses
+
+    from hinfwalk.experiments.sections import claims as sections
+    from hinfwalk.experiments.sections.records import Claim
+
+    _, _, _, data = quick_report
+    records = paper.claim_records(data)
+    assert records and all(isinstance(c, Claim) for c in records)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        records[0].reproduced = True
+    rows = paper.claims(data)
+    assert rows == [c.to_dict() for c in records]
+    assert all(list(r) == ["id", "claim", "paper", "ours", "reproduced", "why"] for r in rows)
+    # the report's rows, in its order, are the sections' rows chained in SECTIONS order
+    by_section = [[c.id for c in build(data)] for build in sections.SECTIONS]
+    assert [i for ids in by_section for i in ids] == [c["id"] for c in data["claims"]]
+    assert by_section[0][:4] == ["n_variables", "solve_time", "steady_state", "clqr_weights"]
+    assert len({i for ids in by_section for i in ids}) == len(rows)  # each id once
+    # with nothing run, every section still has its rows and says why they have no verdict
+    empty = paper.claim_records({})
+    assert {c.id for c in empty} >= {"n_variables", "realizations_gap", "kappa", "alpha",
+                                      "spatial_variables", "cost"}
+    assert all(c.reproduced is None and c.why for c in empty)
 
 
 def test_markdown_renders_a_failed_run():
