@@ -62,7 +62,6 @@ def brl_vs_exact(designs: dict, settings: Settings) -> dict[str, Any]:
     return out
 
 
-
 def disturbance_claims(results: dict[str, Any]) -> list[Claim]:
     """The disturbance claim (Figs. 5-8) from the measured RMS gains."""
     out: list[Claim] = []

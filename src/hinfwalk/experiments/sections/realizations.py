@@ -177,7 +177,6 @@ def kappa_sweep(setup_: Setup, designs: dict, settings: Settings) -> dict[str, A
     }
 
 
-
 def realization_claims(results: dict[str, Any]) -> list[Claim]:
     """The claims of Fig. 9: the gap and spread of the gamma_i, and the worst case over all
     admissible F.

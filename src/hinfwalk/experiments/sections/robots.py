@@ -61,7 +61,6 @@ def spatial_section(settings: Settings) -> dict[str, Any]:
     return {"available": True, **_spatial(robot="go2", quick=settings.quick)}
 
 
-
 def robot_claims(results: dict[str, Any]) -> list[Claim]:
     """The steady-state claims like for like: the robot runs' rows
     (:func:`hinfwalk.experiments.robot_runs.claim_rows`) and the trade-off fronts' rows

@@ -82,7 +82,6 @@ def pareto(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
     return {"method": "hinf", "reference_gain_2": k_ref, "rows": rows}
 
 
-
 def alpha_claims(results: dict[str, Any]) -> list[Claim]:
     """The claims of Figs. 11-12: alpha as a slider, and the recommendation to fix beta =
     0.001.

@@ -163,7 +163,6 @@ def table2(designs: dict, resp: dict, comparison: dict | None = None) -> dict[st
                                     ("n_variables", "solve_time_s", "steady_state_error")}}
 
 
-
 def table2_claims(results: dict[str, Any]) -> list[Claim]:
     """The claims of Table 2: decision variables, solver time, steady-state error, CLQR
     weights.
