@@ -155,21 +155,67 @@ def _sweeps(plant, P_end, step, tol, max_sweeps, what):
     )
 
 
-def periodic_dlqr(plant: PeriodicPlant, *, tol: float = 1e-10, max_sweeps: int = 400):
-    """Periodic DLQR: gains ``K_k`` (``w_k = K_k xi_k``), cost matrices ``P_k``, sweeps."""
+def _periodic_start(plant: PeriodicPlant, U: list, S: list):
+    """Stabilizing fixed point of the period's Riccati map with ``G_k = U_k S_k U_k^T``.
+
+    The knots' maps ``P_k = C^T C + F^T P (I - G_k P)^-1 F`` (no cross term) compose over
+    the period (:func:`_compose_knot`) and the periodic solution at knot 0 is the
+    stabilizing solution of one DARE (scipy, with the indefinite weight of the factors of
+    the composed ``G = -B R^-1 B^T``). Raises :class:`InfeasibleError` when the DARE has
+    no solution; the caller checks the candidate by exact sweeps.
+    """
+    import scipy.linalg as sla
+
+    A, Gp, H = _period_map(plant.F, U, S, [C.T @ C for C in plant.C])
+    lam, V = np.linalg.eigh(0.5 * (Gp + Gp.T))
+    keep = np.abs(lam) > 1e-13 * max(1.0, np.abs(lam).max())
+    Bf = V[:, keep] * np.sqrt(np.abs(lam[keep]))
+    Rf = np.diag(-np.sign(lam[keep]))  # G = -B R^-1 B^T
+    try:
+        with np.errstate(all="ignore"):
+            X0 = sla.solve_discrete_are(A, Bf, H, Rf)
+    except (np.linalg.LinAlgError, ValueError):
+        raise InfeasibleError("no stabilizing periodic solution") from None
+    if not np.all(np.isfinite(X0)):
+        raise InfeasibleError("no stabilizing periodic solution")
+    return 0.5 * (X0 + X0.T)
+
+
+def _no_cross_term(plant: PeriodicPlant) -> bool:
+    return all(not np.abs(C.T @ D).max() > 0 for C, D in zip(plant.C, plant.D, strict=True))
+
+
+def periodic_dlqr(plant: PeriodicPlant, *, tol: float = 1e-10, max_sweeps: int = 400,
+                  start: str = "dare"):
+    """Periodic DLQR: gains ``K_k`` (``w_k = K_k xi_k``), cost matrices ``P_k``, sweeps.
+
+    The backward recursion is swept over the period until ``P_0`` repeats to ``tol``.
+    ``start="dare"`` starts it from the period's DARE (:func:`_periodic_start`; without
+    the cross term ``C^T D``, else from zero), so that one or two sweeps confirm the
+    periodic solution; ``start="zero"`` sweeps from ``P_N = 0`` (the independent route).
+    """
+    if start not in ("dare", "zero"):
+        raise InputError(f"start must be 'dare' or 'zero'; got {start!r}")
     QR = [(C.T @ C, D.T @ D, C.T @ D) for C, D in zip(plant.C, plant.D, strict=True)]
 
     def step(k, Pn):
         F, G = plant.F[k], plant.G[k]
         Q, R, Sx = QR[k]
-        H = R + G.T @ Pn @ G
-        L = G.T @ Pn @ F + Sx.T
+        PG = Pn @ G
+        H = R + G.T @ PG
+        L = PG.T @ F + Sx.T
         K = -np.linalg.solve(H, L)
         P = Q + F.T @ Pn @ F + L.T @ K
         return 0.5 * (P + P.T), K
 
     n0 = plant.dim(0)
-    return _sweeps(plant, np.zeros((n0, n0)), step, tol, max_sweeps, "periodic DLQR")
+    P_end = np.zeros((n0, n0))
+    if start == "dare" and _no_cross_term(plant):
+        try:
+            P_end = _periodic_start(plant, plant.G, [-np.linalg.inv(R) for _, R, _ in QR])
+        except InfeasibleError:
+            pass  # the sweeps from zero decide
+    return _sweeps(plant, P_end, step, tol, max_sweeps, "periodic DLQR")
 
 
 def _game(plant: PeriodicPlant, gamma: float, P_end, tol, max_sweeps):
@@ -205,36 +251,29 @@ def _game_fast(plant: PeriodicPlant, gamma: float, P_end=None, tol=None, max_swe
 
     With no cross term (``C_k^T D_k = 0``) each knot's game recursion is
     ``P_k = C^T C + F^T P (I - G_k P)^-1 F`` with ``G_k = E E^T / gamma^2 - G R^-1 G^T``;
-    the maps compose over the period (:func:`_compose`) and the periodic solution at knot
-    0 is the stabilizing solution of one DARE (scipy, with the indefinite weight of the
+    the maps compose over the period (:func:`_periodic_start`) and the periodic solution
+    at knot 0 is the stabilizing solution of one DARE (scipy, with the indefinite weight of the
     factors of ``G``). One sweep of the exact recursion from it must return to it with
     every knot's conditions met, and the loop under the saddle point must be stable.
     """
-    import scipy.linalg as sla
-
+    if not _no_cross_term(plant):
+        return _game(plant, gamma, np.zeros((plant.dim(0),) * 2), 1e-9, 400)
     g2 = gamma * gamma
-    trip = None
-    for k in range(plant.knots - 1, -1, -1):
-        F, G, E, C, D = plant.F[k], plant.G[k], plant.E[k], plant.C[k], plant.D[k]
-        if np.abs(C.T @ D).max() > 0:
-            return _game(plant, gamma, np.zeros((plant.dim(0),) * 2), 1e-9, 400)
-        Gk = E @ E.T / g2 - G @ np.linalg.solve(D.T @ D, G.T)
-        t = (F, Gk, C.T @ C)
-        trip = t if trip is None else _compose(t, trip)
-    A, Gp, H = trip
-    lam, V = np.linalg.eigh(0.5 * (Gp + Gp.T))
-    keep = np.abs(lam) > 1e-13 * max(1.0, np.abs(lam).max())
-    Bf = V[:, keep] * np.sqrt(np.abs(lam[keep]))
-    Rf = np.diag(-np.sign(lam[keep]))  # G = -B R^-1 B^T
+    U = [np.hstack([E, G]) for E, G in zip(plant.E, plant.G, strict=True)]
+    S = []
+    for E, D in zip(plant.E, plant.D, strict=True):
+        m = E.shape[1]
+        Sk = np.zeros((m + plant.nu,) * 2)
+        Sk[:m, :m] = np.eye(m) / g2
+        Sk[m:, m:] = -np.linalg.inv(D.T @ D)
+        S.append(Sk)
     try:
-        with np.errstate(all="ignore"):
-            X0 = sla.solve_discrete_are(A, Bf, H, Rf)
-    except (np.linalg.LinAlgError, ValueError):
+        X0 = _periodic_start(plant, U, S)
+    except InfeasibleError:
         raise InfeasibleError(f"gamma = {gamma:.6g}: no stabilizing periodic solution") from None
-    if not np.all(np.isfinite(X0)) or np.linalg.eigvalsh(0.5 * (X0 + X0.T)).min() < -1e-9 * max(
-            1.0, np.abs(X0).max()):
+    if np.linalg.eigvalsh(X0).min() < -1e-9 * max(1.0, np.abs(X0).max()):
         raise InfeasibleError(f"gamma = {gamma:.6g}: the periodic solution is not >= 0")
-    P, K, _ = _game(plant, gamma, 0.5 * (X0 + X0.T), np.inf, 1)  # one checked sweep
+    P, K, _ = _game(plant, gamma, X0, np.inf, 1)  # one checked sweep
     if np.abs(P[0] - X0).max() > 1e-6 * max(1e-300, np.abs(X0).max()):
         raise InfeasibleError(f"gamma = {gamma:.6g}: the sweep does not return to the solution")
     if np.abs(np.linalg.eigvals(monodromy(closed_loop_maps(plant, K)))).max() >= 1.0:
@@ -360,28 +399,66 @@ def _compose(a, b):
     return A2 @ WA, G2 + A2 @ WG @ A2.T, 0.5 * (H + H.T)
 
 
-def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float):
+def _compose_knot(A1, U, S, H1, trip):
+    """:func:`_compose` of one knot's map ``(A1, U S U^T, H1)`` with ``trip``, by Woodbury.
+
+    The knot's ``G = U S U^T`` has the rank of ``U`` (the disturbance's and the inputs'
+    columns, fewer than the states): ``(I - U S U^T H_2)^-1 = I + U N^-1 S U^T H_2`` with
+    ``N = I - S U^T H_2 U`` turns the ``n x n`` solve into one of ``U``'s width, and a
+    knot without columns composes by products alone. The same map as :func:`_compose`
+    to rounding.
+    """
+    if trip is None:
+        return A1, U @ S @ U.T, H1
+    A2, G2, H2 = trip
+    H = H1 + A1.T @ H2 @ A1
+    A = A2 @ A1
+    if U.shape[1] == 0:
+        return A, G2, 0.5 * (H + H.T)
+    HU = H2 @ U
+    Y = HU.T @ A1
+    Z = np.linalg.solve(np.eye(U.shape[1]) - S @ (U.T @ HU), S)  # N^-1 S, symmetric
+    Z = 0.5 * (Z + Z.T)
+    AU = A2 @ U
+    ZY = Z @ Y
+    H = H + Y.T @ ZY
+    G = G2 + AU @ Z @ AU.T
+    return A + AU @ ZY, 0.5 * (G + G.T), 0.5 * (H + H.T)
+
+
+def _period_map(A, U, S, H):
+    """The period's Riccati map: the knots' maps ``(A_k, U_k S_k U_k^T, H_k)`` composed."""
+    trip = None
+    for k in range(len(A) - 1, -1, -1):
+        trip = _compose_knot(A[k], U[k], S[k], H[k], trip)
+    return trip
+
+
+def _loop(plant: PeriodicPlant, K: list):
+    """The closed loop's maps ``Phi_k`` and weights ``C_k^T C_k`` (``C_k = C + D K_k``)."""
+    Phi = closed_loop_maps(plant, K)
+    Cc = [C + D @ Kk for C, D, Kk in zip(plant.C, plant.D, K, strict=True)]
+    return Phi, [Ck.T @ Ck for Ck in Cc]
+
+
+def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=None):
     """:func:`lifted_gain_below` through the Riccati map of the whole period.
 
     The bounded-real recursion of each knot is ``X_k = H_k + Phi_k^T X_{k+1} (I - G_k
     X_{k+1})^-1 Phi_k`` with ``G_k = E_k E_k^T / gamma^2``; the maps compose into one of
-    the same form over the period (:func:`_compose`), whose stabilizing fixed point is a
-    DARE (scipy, with ``R = -I``). The candidate is then checked knot by knot: one sweep
-    from it must return to it with ``gamma^2 I - E^T X E > 0`` everywhere, and the loop
-    under the worst disturbance ``rho_k = L_k xi_k`` must be stable (a stabilizing
-    solution: the periodic bounded-real lemma). Returns ``X_0`` or ``None``.
+    the same form over the period (:func:`_compose_knot`: the knot's ``G`` has the rank of
+    ``E_k``), whose stabilizing fixed point is a DARE (scipy, with ``R = -I``). The
+    candidate is then checked knot by knot: one sweep from it must return to it with
+    ``gamma^2 I - E^T X E > 0`` everywhere, and the loop under the worst disturbance
+    ``rho_k = L_k xi_k`` must be stable (a stabilizing solution: the periodic
+    bounded-real lemma). ``loop`` (from :func:`_loop`) spares recomputing the closed loop
+    across calls with the same gains. Returns ``X_0`` or ``None``.
     """
     import scipy.linalg as sla
 
-    Phi = closed_loop_maps(plant, K)
-    Cc = [C + D @ Kk for C, D, Kk in zip(plant.C, plant.D, K, strict=True)]
+    Phi, CtC = _loop(plant, K) if loop is None else loop
     g2 = gamma * gamma
-    trip = None
-    for k in range(plant.knots - 1, -1, -1):
-        E = plant.E[k]
-        t = (Phi[k], E @ E.T / g2, Cc[k].T @ Cc[k])
-        trip = t if trip is None else _compose(t, trip)
-    A, G, H = trip
+    A, G, H = _period_map(Phi, plant.E, [np.eye(E.shape[1]) / g2 for E in plant.E], CtC)
     lam, V = np.linalg.eigh(0.5 * (G + G.T))
     keep = lam > 1e-14 * max(1.0, lam.max(initial=0.0))
     Bg = V[:, keep] * np.sqrt(lam[keep])
@@ -397,20 +474,20 @@ def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float):
     X = X0
     worst = []
     for k in range(plant.knots - 1, -1, -1):
-        E = plant.E[k]
+        E, Pk = plant.E[k], Phi[k]
+        XP = X @ Pk
         if E.shape[1]:
             W = g2 * np.eye(E.shape[1]) - E.T @ X @ E
             try:
                 cW = np.linalg.cholesky(W)
             except np.linalg.LinAlgError:
                 return None
-            Lk = np.linalg.solve(cW.T, np.linalg.solve(cW, E.T @ X @ Phi[k]))
-            worst.append(Phi[k] + E @ Lk)
-            Ls = np.linalg.solve(cW, E.T @ X @ Phi[k])
-            X = Phi[k].T @ X @ Phi[k] + Cc[k].T @ Cc[k] + Ls.T @ Ls
+            Ls = sla.solve_triangular(cW, E.T @ XP, lower=True)
+            worst.append(Pk + E @ sla.solve_triangular(cW.T, Ls, lower=False))
+            X = Pk.T @ XP + CtC[k] + Ls.T @ Ls
         else:
-            worst.append(Phi[k])
-            X = Phi[k].T @ X @ Phi[k] + Cc[k].T @ Cc[k]
+            worst.append(Pk)
+            X = Pk.T @ XP + CtC[k]
         X = 0.5 * (X + X.T)
     if np.abs(X - X0).max() > 1e-6 * max(1e-300, np.abs(X0).max()):
         return None
@@ -440,19 +517,24 @@ def periodic_certificate(plant: PeriodicPlant, K: list, *, rtol: float = 1e-3,
         radius_full = float(np.abs(np.linalg.eigvals(monodromy(full))).max())
     norm, lo = np.nan, np.nan
     if radius < 1:
+        loop = (Phi, _loop(plant, K)[1])
+
+        def below(g):
+            return lifted_gain_below_fast(plant, K, g, loop=loop)
+
         f = 1.1 if gamma_hint else 4.0
         hi = float(gamma_hint) * (1 + rtol) if gamma_hint else 1.0
-        if lifted_gain_below_fast(plant, K, hi) is None:
+        if below(hi) is None:
             lo = hi
-            while lifted_gain_below_fast(plant, K, hi := hi * f) is None and hi < 1e12:
+            while below(hi := hi * f) is None and hi < 1e12:
                 lo = hi
         else:
             lo = hi / f
-            while lo > 1e-12 and lifted_gain_below_fast(plant, K, lo) is not None:
+            while lo > 1e-12 and below(lo) is not None:
                 hi, lo = lo, lo / f
         while hi - lo > rtol * hi:
             mid = 0.5 * (lo + hi)
-            if lifted_gain_below_fast(plant, K, mid) is not None:
+            if below(mid) is not None:
                 hi = mid
             else:
                 lo = mid
