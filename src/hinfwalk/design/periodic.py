@@ -399,14 +399,17 @@ def _compose(a, b):
     return A2 @ WA, G2 + A2 @ WG @ A2.T, 0.5 * (H + H.T)
 
 
-def _compose_knot(A1, U, S, H1, trip):
+def _compose_knot(A1, U, S, H1, trip, definite=False):
     """:func:`_compose` of one knot's map ``(A1, U S U^T, H1)`` with ``trip``, by Woodbury.
 
     The knot's ``G = U S U^T`` has the rank of ``U`` (the disturbance's and the inputs'
     columns, fewer than the states): ``(I - U S U^T H_2)^-1 = I + U N^-1 S U^T H_2`` with
     ``N = I - S U^T H_2 U`` turns the ``n x n`` solve into one of ``U``'s width, and a
     knot without columns composes by products alone. The same map as :func:`_compose`
-    to rounding.
+    to rounding. ``definite=True`` (``S > 0``, the bounded-real maps) requires ``S^-1 -
+    U^T H_2 U > 0`` and raises ``np.linalg.LinAlgError`` otherwise: ``H_2`` is the
+    recursion's value from a zero terminal cost, so the condition failing means a finite
+    horizon already has a gain of at least ``gamma``.
     """
     if trip is None:
         return A1, U @ S @ U.T, H1
@@ -417,8 +420,13 @@ def _compose_knot(A1, U, S, H1, trip):
         return A, G2, 0.5 * (H + H.T)
     HU = H2 @ U
     Y = HU.T @ A1
-    Z = np.linalg.solve(np.eye(U.shape[1]) - S @ (U.T @ HU), S)  # N^-1 S, symmetric
-    Z = 0.5 * (Z + Z.T)
+    if definite:
+        cN = np.linalg.cholesky(np.linalg.inv(S) - U.T @ HU)
+        Zi = np.linalg.inv(cN)
+        Z = Zi.T @ Zi  # N^-1 S = (S^-1 - U^T H_2 U)^-1
+    else:
+        Z = np.linalg.solve(np.eye(U.shape[1]) - S @ (U.T @ HU), S)  # N^-1 S, symmetric
+        Z = 0.5 * (Z + Z.T)
     AU = A2 @ U
     ZY = Z @ Y
     H = H + Y.T @ ZY
@@ -426,11 +434,11 @@ def _compose_knot(A1, U, S, H1, trip):
     return A + AU @ ZY, 0.5 * (G + G.T), 0.5 * (H + H.T)
 
 
-def _period_map(A, U, S, H):
+def _period_map(A, U, S, H, definite=False):
     """The period's Riccati map: the knots' maps ``(A_k, U_k S_k U_k^T, H_k)`` composed."""
     trip = None
     for k in range(len(A) - 1, -1, -1):
-        trip = _compose_knot(A[k], U[k], S[k], H[k], trip)
+        trip = _compose_knot(A[k], U[k], S[k], H[k], trip, definite)
     return trip
 
 
@@ -458,7 +466,11 @@ def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=
 
     Phi, CtC = _loop(plant, K) if loop is None else loop
     g2 = gamma * gamma
-    A, G, H = _period_map(Phi, plant.E, [np.eye(E.shape[1]) / g2 for E in plant.E], CtC)
+    try:
+        A, G, H = _period_map(Phi, plant.E, [np.eye(E.shape[1]) / g2 for E in plant.E], CtC,
+                              definite=True)
+    except np.linalg.LinAlgError:  # one period from zero already has a gain >= gamma
+        return None
     lam, V = np.linalg.eigh(0.5 * (G + G.T))
     keep = lam > 1e-14 * max(1.0, lam.max(initial=0.0))
     Bg = V[:, keep] * np.sqrt(lam[keep])
