@@ -290,3 +290,33 @@ def test_robust_design_with_the_feet_fed_back(case):
     rz = pr.check_realizations(fp, unc, K, gamma, count=10)
     assert rz["all_stable"] and rz["all_below_gamma"] and gamma > gn
     assert pr.check_realizations(fp, unc, Kn, gn, count=10)["exceeding"] > 0
+
+
+def test_low_rank_composition_and_dare_start_match_the_dense_routes(case):
+    """The Woodbury composition of the knots' maps equals the dense one (:func:`_compose`),
+    and the DLQR started from the period's DARE equals the sweeps from zero."""
+    _, _, plant, P, K = case
+    Phi, CtC = per._loop(plant, K)
+    g2 = 1.1 * per.periodic_certificate(plant, K)["lifted_hinf_norm"] ** 2
+    S = [np.eye(E.shape[1]) / g2 for E in plant.E]
+    fast = per._period_map(Phi, plant.E, S, CtC, definite=True)
+    dense = None
+    for k in range(plant.knots - 1, -1, -1):
+        t = (Phi[k], plant.E[k] @ plant.E[k].T / g2, CtC[k])
+        dense = t if dense is None else per._compose(t, dense)
+    for a, b in zip(fast, dense, strict=True):
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max()
+    # negative control: the composition with the knots' disturbance dropped differs
+    bare = per._period_map(Phi, [E[:, :0] for E in plant.E], [s[:0, :0] for s in S], CtC)
+    assert np.abs(bare[2] - dense[2]).max() > 1e-3 * np.abs(dense[2]).max()
+    # the DLQR: from the DARE (the default) against the sweeps from zero
+    Pz, Kz, sz = per.periodic_dlqr(plant, start="zero", tol=1e-13, max_sweeps=2000)
+    Pd, Kd, sd = per.periodic_dlqr(plant, tol=1e-13, max_sweeps=2000)
+    assert sd < sz
+    for a, b in zip(Kd, Kz, strict=True):
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max()
+    # negative control: the DARE start alone, unchecked by sweeps, is not returned as is
+    # when it is perturbed: one sweep from a perturbed start is rejected by the test
+    with pytest.raises(per.InfeasibleError):
+        per._sweeps(plant, 1.01 * Pd[0], lambda k, Pn: _dlqr_step(plant, k, Pn), 1e-10, 1,
+                    "one sweep")
