@@ -299,7 +299,7 @@ def test_low_rank_composition_and_dare_start_match_the_dense_routes(case):
     Phi, CtC = per._loop(plant, K)
     g2 = 1.1 * per.periodic_certificate(plant, K)["lifted_hinf_norm"] ** 2
     S = [np.eye(E.shape[1]) / g2 for E in plant.E]
-    fast = per._period_map(Phi, plant.E, S, CtC, definite=True)
+    fast = per._period_map(Phi, plant.E, S, CtC, Sinv=[g2 * np.eye(len(s)) for s in S])
     dense = None
     for k in range(plant.knots - 1, -1, -1):
         t = (Phi[k], plant.E[k] @ plant.E[k].T / g2, CtC[k])

@@ -399,14 +399,14 @@ def _compose(a, b):
     return A2 @ WA, G2 + A2 @ WG @ A2.T, 0.5 * (H + H.T)
 
 
-def _compose_knot(A1, U, S, H1, trip, definite=False):
+def _compose_knot(A1, U, S, H1, trip, Sinv=None):
     """:func:`_compose` of one knot's map ``(A1, U S U^T, H1)`` with ``trip``, by Woodbury.
 
     The knot's ``G = U S U^T`` has the rank of ``U`` (the disturbance's and the inputs'
     columns, fewer than the states): ``(I - U S U^T H_2)^-1 = I + U N^-1 S U^T H_2`` with
     ``N = I - S U^T H_2 U`` turns the ``n x n`` solve into one of ``U``'s width, and a
     knot without columns composes by products alone. The same map as :func:`_compose`
-    to rounding. ``definite=True`` (``S > 0``, the bounded-real maps) requires ``S^-1 -
+    to rounding. With ``Sinv`` (``S^-1 > 0``, the bounded-real maps) it requires ``S^-1 -
     U^T H_2 U > 0`` and raises ``np.linalg.LinAlgError`` otherwise: ``H_2`` is the
     recursion's value from a zero terminal cost, so the condition failing means a finite
     horizon already has a gain of at least ``gamma``.
@@ -420,25 +420,28 @@ def _compose_knot(A1, U, S, H1, trip, definite=False):
         return A, G2, 0.5 * (H + H.T)
     HU = H2 @ U
     Y = HU.T @ A1
-    if definite:
-        cN = np.linalg.cholesky(np.linalg.inv(S) - U.T @ HU)
-        Zi = np.linalg.inv(cN)
-        Z = Zi.T @ Zi  # N^-1 S = (S^-1 - U^T H_2 U)^-1
-    else:
-        Z = np.linalg.solve(np.eye(U.shape[1]) - S @ (U.T @ HU), S)  # N^-1 S, symmetric
-        Z = 0.5 * (Z + Z.T)
     AU = A2 @ U
+    if Sinv is not None:  # N^-1 S = (S^-1 - U^T H_2 U)^-1 = (c c^T)^-1
+        from scipy.linalg.lapack import dtrtrs
+
+        c = np.linalg.cholesky(Sinv - U.T @ HU)
+        V = dtrtrs(c, np.hstack([Y, AU.T]), lower=1)[0]
+        V1, V2 = V[:, : Y.shape[1]], V[:, Y.shape[1]:]
+        H = H + V1.T @ V1
+        return A + V2.T @ V1, G2 + V2.T @ V2, 0.5 * (H + H.T)
+    Z = np.linalg.solve(np.eye(U.shape[1]) - S @ (U.T @ HU), S)  # N^-1 S, symmetric
+    Z = 0.5 * (Z + Z.T)
     ZY = Z @ Y
     H = H + Y.T @ ZY
     G = G2 + AU @ Z @ AU.T
     return A + AU @ ZY, 0.5 * (G + G.T), 0.5 * (H + H.T)
 
 
-def _period_map(A, U, S, H, definite=False):
+def _period_map(A, U, S, H, Sinv=None):
     """The period's Riccati map: the knots' maps ``(A_k, U_k S_k U_k^T, H_k)`` composed."""
     trip = None
     for k in range(len(A) - 1, -1, -1):
-        trip = _compose_knot(A[k], U[k], S[k], H[k], trip, definite)
+        trip = _compose_knot(A[k], U[k], S[k], H[k], trip, None if Sinv is None else Sinv[k])
     return trip
 
 
@@ -463,12 +466,13 @@ def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=
     across calls with the same gains. Returns ``X_0`` or ``None``.
     """
     import scipy.linalg as sla
+    from scipy.linalg.lapack import dtrtrs
 
     Phi, CtC = _loop(plant, K) if loop is None else loop
     g2 = gamma * gamma
     try:
         A, G, H = _period_map(Phi, plant.E, [np.eye(E.shape[1]) / g2 for E in plant.E], CtC,
-                              definite=True)
+                              Sinv=[g2 * np.eye(E.shape[1]) for E in plant.E])
     except np.linalg.LinAlgError:  # one period from zero already has a gain >= gamma
         return None
     lam, V = np.linalg.eigh(0.5 * (G + G.T))
@@ -494,8 +498,8 @@ def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=
                 cW = np.linalg.cholesky(W)
             except np.linalg.LinAlgError:
                 return None
-            Ls = sla.solve_triangular(cW, E.T @ XP, lower=True)
-            worst.append(Pk + E @ sla.solve_triangular(cW.T, Ls, lower=False))
+            Ls = dtrtrs(cW, E.T @ XP, lower=1)[0]
+            worst.append(Pk + E @ dtrtrs(cW, Ls, lower=1, trans=1)[0])
             X = Pk.T @ XP + CtC[k] + Ls.T @ Ls
         else:
             worst.append(Pk)
