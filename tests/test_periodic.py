@@ -296,7 +296,7 @@ def test_low_rank_composition_and_dare_start_match_the_dense_routes(case):
     """The Woodbury composition of the knots' maps equals the dense one (:func:`_compose`),
     and the DLQR started from the period's DARE equals the sweeps from zero."""
     _, _, plant, P, K = case
-    Phi, CtC = per._loop(plant, K)
+    Phi, CtC, _ = per._loop(plant, K)
     g2 = 1.1 * per.periodic_certificate(plant, K)["lifted_hinf_norm"] ** 2
     S = [np.eye(E.shape[1]) / g2 for E in plant.E]
     fast = per._period_map(Phi, plant.E, S, CtC, Sinv=[g2 * np.eye(len(s)) for s in S])

@@ -399,57 +399,63 @@ def _compose(a, b):
     return A2 @ WA, G2 + A2 @ WG @ A2.T, 0.5 * (H + H.T)
 
 
-def _compose_knot(A1, U, S, H1, trip, Sinv=None):
+def _compose_knot(AU1, n, S, H1, trip, Sinv=None):
     """:func:`_compose` of one knot's map ``(A1, U S U^T, H1)`` with ``trip``, by Woodbury.
 
-    The knot's ``G = U S U^T`` has the rank of ``U`` (the disturbance's and the inputs'
-    columns, fewer than the states): ``(I - U S U^T H_2)^-1 = I + U N^-1 S U^T H_2`` with
-    ``N = I - S U^T H_2 U`` turns the ``n x n`` solve into one of ``U``'s width, and a
-    knot without columns composes by products alone. The same map as :func:`_compose`
-    to rounding. With ``Sinv`` (``S^-1 > 0``, the bounded-real maps) it requires ``S^-1 -
-    U^T H_2 U > 0`` and raises ``np.linalg.LinAlgError`` otherwise: ``H_2`` is the
-    recursion's value from a zero terminal cost, so the condition failing means a finite
-    horizon already has a gain of at least ``gamma``.
+    ``AU1 = [A1, U]`` (``A1`` has ``n`` columns). The knot's ``G = U S U^T`` has the rank
+    of ``U`` (the disturbance's and the inputs' columns, fewer than the states): ``(I - U
+    S U^T H_2)^-1 = I + U N^-1 S U^T H_2`` with ``N = I - S U^T H_2 U`` turns the ``n x
+    n`` solve into one of ``U``'s width, a knot without columns composes by products
+    alone, and ``[A1, U]^T H_2 [A1, U]`` gives the products with ``H_2`` in one. The same
+    map as :func:`_compose` to rounding. With ``Sinv`` (``S^-1 > 0``, the bounded-real
+    maps) it requires ``S^-1 - U^T H_2 U > 0`` and raises ``np.linalg.LinAlgError``
+    otherwise: ``H_2`` is the recursion's value from a zero terminal cost, so the
+    condition failing means a finite horizon already has a gain of at least ``gamma``.
     """
     if trip is None:
-        return A1, U @ S @ U.T, H1
+        U = AU1[:, n:]
+        return AU1[:, :n], U @ S @ U.T, H1
     A2, G2, H2 = trip
-    H = H1 + A1.T @ H2 @ A1
-    A = A2 @ A1
-    if U.shape[1] == 0:
-        return A, G2, 0.5 * (H + H.T)
-    HU = H2 @ U
-    Y = HU.T @ A1
-    AU = A2 @ U
+    if AU1.shape[1] == n:  # no columns in U
+        return A2 @ AU1, G2, H1 + AU1.T @ H2 @ AU1
+    M = AU1.T @ (H2 @ AU1)  # [[A1^T H2 A1, Y^T], [Y, U^T H2 U]]
+    P = A2 @ AU1  # [A2 A1, A2 U]
+    H, Y, T = H1 + M[:n, :n], M[n:, :n], M[n:, n:]
+    A, AU = P[:, :n], P[:, n:]
     if Sinv is not None:  # N^-1 S = (S^-1 - U^T H_2 U)^-1 = (c c^T)^-1
-        from scipy.linalg.lapack import dtrtrs
+        from scipy.linalg.lapack import dpotrf, dtrtrs
 
-        c = np.linalg.cholesky(Sinv - U.T @ HU)
+        c, info = dpotrf(Sinv - T, lower=1)
+        if info:
+            raise np.linalg.LinAlgError("S^-1 - U^T H_2 U is not positive definite")
         V = dtrtrs(c, np.hstack([Y, AU.T]), lower=1)[0]
-        V1, V2 = V[:, : Y.shape[1]], V[:, Y.shape[1]:]
-        H = H + V1.T @ V1
-        return A + V2.T @ V1, G2 + V2.T @ V2, 0.5 * (H + H.T)
-    Z = np.linalg.solve(np.eye(U.shape[1]) - S @ (U.T @ HU), S)  # N^-1 S, symmetric
+        V1, V2 = V[:, :n], V[:, n:]
+        return A + V2.T @ V1, G2 + V2.T @ V2, H + V1.T @ V1
+    Z = np.linalg.solve(np.eye(T.shape[0]) - S @ T, S)  # N^-1 S, symmetric
     Z = 0.5 * (Z + Z.T)
     ZY = Z @ Y
-    H = H + Y.T @ ZY
-    G = G2 + AU @ Z @ AU.T
-    return A + AU @ ZY, 0.5 * (G + G.T), 0.5 * (H + H.T)
+    return A + AU @ ZY, G2 + AU @ Z @ AU.T, H + Y.T @ ZY
 
 
-def _period_map(A, U, S, H, Sinv=None):
-    """The period's Riccati map: the knots' maps ``(A_k, U_k S_k U_k^T, H_k)`` composed."""
+def _period_map(A, U, S, H, Sinv=None, AU=None):
+    """The period's Riccati map: the knots' maps ``(A_k, U_k S_k U_k^T, H_k)`` composed.
+
+    ``AU`` (optional): the knots' ``[A_k, U_k]``, when they are reused across calls.
+    """
     trip = None
     for k in range(len(A) - 1, -1, -1):
-        trip = _compose_knot(A[k], U[k], S[k], H[k], trip, None if Sinv is None else Sinv[k])
-    return trip
+        AU1 = np.hstack([A[k], U[k]]) if AU is None else AU[k]
+        trip = _compose_knot(AU1, A[k].shape[1], S[k], H[k], trip,
+                             None if Sinv is None else Sinv[k])
+    Ap, G, Hp = trip
+    return Ap, 0.5 * (G + G.T), 0.5 * (Hp + Hp.T)
 
 
 def _loop(plant: PeriodicPlant, K: list):
-    """The closed loop's maps ``Phi_k`` and weights ``C_k^T C_k`` (``C_k = C + D K_k``)."""
+    """The closed loop's ``Phi_k``, weights ``C_k^T C_k`` (``C_k = C + D K_k``), ``[Phi_k, E_k]``."""
     Phi = closed_loop_maps(plant, K)
     Cc = [C + D @ Kk for C, D, Kk in zip(plant.C, plant.D, K, strict=True)]
-    return Phi, [Ck.T @ Ck for Ck in Cc]
+    return Phi, [Ck.T @ Ck for Ck in Cc], [np.hstack([P, E]) for P, E in zip(Phi, plant.E)]
 
 
 def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=None):
@@ -466,16 +472,17 @@ def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=
     across calls with the same gains. Returns ``X_0`` or ``None``.
     """
     import scipy.linalg as sla
-    from scipy.linalg.lapack import dtrtrs
+    from scipy.linalg.lapack import dpotrf, dtrtrs
 
-    Phi, CtC = _loop(plant, K) if loop is None else loop
+    Phi, CtC, PE = _loop(plant, K) if loop is None else loop
     g2 = gamma * gamma
+    g2I = [g2 * np.eye(E.shape[1]) for E in plant.E]
     try:
         A, G, H = _period_map(Phi, plant.E, [np.eye(E.shape[1]) / g2 for E in plant.E], CtC,
-                              Sinv=[g2 * np.eye(E.shape[1]) for E in plant.E])
+                              Sinv=g2I, AU=PE)
     except np.linalg.LinAlgError:  # one period from zero already has a gain >= gamma
         return None
-    lam, V = np.linalg.eigh(0.5 * (G + G.T))
+    lam, V = np.linalg.eigh(G)
     keep = lam > 1e-14 * max(1.0, lam.max(initial=0.0))
     Bg = V[:, keep] * np.sqrt(lam[keep])
     try:
@@ -490,20 +497,18 @@ def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=
     X = X0
     worst = []
     for k in range(plant.knots - 1, -1, -1):
-        E, Pk = plant.E[k], Phi[k]
-        XP = X @ Pk
-        if E.shape[1]:
-            W = g2 * np.eye(E.shape[1]) - E.T @ X @ E
-            try:
-                cW = np.linalg.cholesky(W)
-            except np.linalg.LinAlgError:
+        Pk, n = Phi[k], Phi[k].shape[1]
+        if plant.E[k].shape[1]:
+            M = PE[k].T @ (X @ PE[k])  # [[Phi^T X Phi, .], [E^T X Phi, E^T X E]]
+            cW, info = dpotrf(g2I[k] - M[n:, n:], lower=1)
+            if info:
                 return None
-            Ls = dtrtrs(cW, E.T @ XP, lower=1)[0]
-            worst.append(Pk + E @ dtrtrs(cW, Ls, lower=1, trans=1)[0])
-            X = Pk.T @ XP + CtC[k] + Ls.T @ Ls
+            Ls = dtrtrs(cW, M[n:, :n], lower=1)[0]
+            worst.append(Pk + plant.E[k] @ dtrtrs(cW, Ls, lower=1, trans=1)[0])
+            X = M[:n, :n] + CtC[k] + Ls.T @ Ls
         else:
             worst.append(Pk)
-            X = Pk.T @ XP + CtC[k]
+            X = Pk.T @ X @ Pk + CtC[k]
         X = 0.5 * (X + X.T)
     if np.abs(X - X0).max() > 1e-6 * max(1e-300, np.abs(X0).max()):
         return None
@@ -533,7 +538,7 @@ def periodic_certificate(plant: PeriodicPlant, K: list, *, rtol: float = 1e-3,
         radius_full = float(np.abs(np.linalg.eigvals(monodromy(full))).max())
     norm, lo = np.nan, np.nan
     if radius < 1:
-        loop = (Phi, _loop(plant, K)[1])
+        loop = _loop(plant, K)
 
         def below(g):
             return lifted_gain_below_fast(plant, K, g, loop=loop)
