@@ -320,3 +320,24 @@ def test_low_rank_composition_and_dare_start_match_the_dense_routes(case):
     with pytest.raises(per.InfeasibleError):
         per._sweeps(plant, 1.01 * Pd[0], lambda k, Pn: _dlqr_step(plant, k, Pn), 1e-10, 1,
                     "one sweep")
+
+
+@pytest.mark.parametrize("static", ["exogenous", "feedback"])
+def test_lifted_norm_is_python_controls_norm_of_the_dense_lifted_system(case, static):
+    """The certificate's norm (the period's DARE, bisected) against slycot's H-infinity norm
+    (``control.linfnorm``) of the loop lifted over the 25 knots as one dense system."""
+    import control
+
+    plant = case[2] if static == "exogenous" else per.periodic_plant(
+        linearize_gait(case[0]), static="feedback")
+    K = case[4] if static == "exogenous" else per.periodic_dlqr(plant)[1]
+    c = per.periodic_certificate(plant, K, rtol=1e-7)
+    A, B, C, D = per.lifted_system(plant, K)
+    # [C D] = Q R: R keeps every output's norm at every frequency, with fewer rows
+    R = np.linalg.qr(np.hstack([C, D]), mode="r")
+    C, D = R[:, :A.shape[0]], R[:, A.shape[0]:]
+    ref = control.linfnorm(control.ss(A, B, C, D, 1.0), tol=1e-10)[0]
+    assert c["lifted_hinf_norm_lower"] * (1 - 1e-6) <= ref <= c["lifted_hinf_norm"] * (1 + 1e-6)
+    # negative controls: the oracle rejects just below the reference norm, accepts above
+    assert per.lifted_gain_below_fast(plant, K, ref * (1 - 1e-4)) is None
+    assert per.lifted_gain_below_fast(plant, K, ref * (1 + 1e-4)) is not None

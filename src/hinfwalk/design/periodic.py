@@ -452,10 +452,11 @@ def _period_map(A, U, S, H, Sinv=None, AU=None):
 
 
 def _loop(plant: PeriodicPlant, K: list):
-    """The closed loop's ``Phi_k``, weights ``C_k^T C_k`` (``C_k = C + D K_k``), ``[Phi_k, E_k]``."""
+    """The closed loop: ``Phi_k``, ``C_k^T C_k`` (``C_k = C + D K_k``) and ``[Phi_k, E_k]``."""
     Phi = closed_loop_maps(plant, K)
     Cc = [C + D @ Kk for C, D, Kk in zip(plant.C, plant.D, K, strict=True)]
-    return Phi, [Ck.T @ Ck for Ck in Cc], [np.hstack([P, E]) for P, E in zip(Phi, plant.E)]
+    PE = [np.hstack([P, E]) for P, E in zip(Phi, plant.E, strict=True)]
+    return Phi, [Ck.T @ Ck for Ck in Cc], PE
 
 
 def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=None):
