@@ -417,7 +417,8 @@ def _compose_knot(AU1, n, S, H1, trip, Sinv=None):
         return AU1[:, :n], U @ S @ U.T, H1
     A2, G2, H2 = trip
     if AU1.shape[1] == n:  # no columns in U
-        return A2 @ AU1, G2, H1 + AU1.T @ H2 @ AU1
+        H = H1 + AU1.T @ H2 @ AU1
+        return A2 @ AU1, G2, 0.5 * (H + H.T)
     M = AU1.T @ (H2 @ AU1)  # [[A1^T H2 A1, Y^T], [Y, U^T H2 U]]
     P = A2 @ AU1  # [A2 A1, A2 U]
     H, Y, T = H1 + M[:n, :n], M[n:, :n], M[n:, n:]
@@ -430,11 +431,14 @@ def _compose_knot(AU1, n, S, H1, trip, Sinv=None):
             raise np.linalg.LinAlgError("S^-1 - U^T H_2 U is not positive definite")
         V = dtrtrs(c, np.hstack([Y, AU.T]), lower=1)[0]
         V1, V2 = V[:, :n], V[:, n:]
-        return A + V2.T @ V1, G2 + V2.T @ V2, H + V1.T @ V1
-    Z = np.linalg.solve(np.eye(T.shape[0]) - S @ T, S)  # N^-1 S, symmetric
-    Z = 0.5 * (Z + Z.T)
-    ZY = Z @ Y
-    return A + AU @ ZY, G2 + AU @ Z @ AU.T, H + Y.T @ ZY
+        A, G, H = A + V2.T @ V1, G2 + V2.T @ V2, H + V1.T @ V1
+    else:
+        Z = np.linalg.solve(np.eye(T.shape[0]) - S @ T, S)  # N^-1 S, symmetric
+        Z = 0.5 * (Z + Z.T)
+        ZY = Z @ Y
+        A, G, H = A + AU @ ZY, G2 + AU @ Z @ AU.T, H + Y.T @ ZY
+    # symmetric to rounding; kept symmetric at each knot (as the exact recursion's P_k)
+    return A, 0.5 * (G + G.T), 0.5 * (H + H.T)
 
 
 def _period_map(A, U, S, H, Sinv=None, AU=None):
