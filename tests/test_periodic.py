@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import control
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -326,8 +327,6 @@ def test_low_rank_composition_and_dare_start_match_the_dense_routes(case):
 def test_lifted_norm_is_python_controls_norm_of_the_dense_lifted_system(case, static):
     """The certificate's norm (the period's DARE, bisected) against slycot's H-infinity norm
     (``control.linfnorm``) of the loop lifted over the 25 knots as one dense system."""
-    import control
-
     plant = case[2] if static == "exogenous" else per.periodic_plant(
         linearize_gait(case[0]), static="feedback")
     K = case[4] if static == "exogenous" else per.periodic_dlqr(plant)[1]
