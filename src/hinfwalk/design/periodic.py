@@ -14,8 +14,9 @@ rectangular at a switch. The weights are those of the library's DLQR (``Q = 2000
 ``r``, nothing on the held torque, ``R = 0.5 I`` on the next torque).
 
 * **Periodic DLQR** (:func:`periodic_dlqr`): the backward Riccati recursion swept over the
-  period until ``P_0`` repeats (each sweep costs ``O(N n^3)``; the sweeps converge at the
-  square of the closed loop's Floquet radius per period).
+  period until ``P_0`` repeats (each sweep costs ``O(N n^3)``; from zero the sweeps
+  converge at the square of the closed loop's Floquet radius per period), started from
+  the period's DARE (:func:`_periodic_start`) so that a few sweeps confirm it.
 * **Periodic H-infinity** (:func:`periodic_hinf`): for a fixed ``gamma`` the Riccati
   recursion of the discrete H-infinity state-feedback game (inputs ``[w; rho]``, weight
   ``diag(R, -gamma^2 I)``, condition ``gamma^2 I - E^T P E > 0`` at every knot), made
