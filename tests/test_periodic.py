@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import control
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -290,3 +291,52 @@ def test_robust_design_with_the_feet_fed_back(case):
     rz = pr.check_realizations(fp, unc, K, gamma, count=10)
     assert rz["all_stable"] and rz["all_below_gamma"] and gamma > gn
     assert pr.check_realizations(fp, unc, Kn, gn, count=10)["exceeding"] > 0
+
+
+def test_low_rank_composition_and_dare_start_match_the_dense_routes(case):
+    """The Woodbury composition of the knots' maps equals the dense one (:func:`_compose`),
+    and the DLQR started from the period's DARE equals the sweeps from zero."""
+    _, _, plant, P, K = case
+    Phi, CtC, _ = per._loop(plant, K)
+    g2 = 1.1 * per.periodic_certificate(plant, K)["lifted_hinf_norm"] ** 2
+    S = [np.eye(E.shape[1]) / g2 for E in plant.E]
+    fast = per._period_map(Phi, plant.E, S, CtC, Sinv=[g2 * np.eye(len(s)) for s in S])
+    dense = None
+    for k in range(plant.knots - 1, -1, -1):
+        t = (Phi[k], plant.E[k] @ plant.E[k].T / g2, CtC[k])
+        dense = t if dense is None else per._compose(t, dense)
+    for a, b in zip(fast, dense, strict=True):
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max()
+    # negative control: the composition with the knots' disturbance dropped differs
+    bare = per._period_map(Phi, [E[:, :0] for E in plant.E], [s[:0, :0] for s in S], CtC)
+    assert np.abs(bare[2] - dense[2]).max() > 1e-3 * np.abs(dense[2]).max()
+    # the DLQR: from the DARE (the default) against the sweeps from zero
+    Pz, Kz, sz = per.periodic_dlqr(plant, start="zero", tol=1e-13, max_sweeps=2000)
+    Pd, Kd, sd = per.periodic_dlqr(plant, tol=1e-13, max_sweeps=2000)
+    assert sd < sz
+    for a, b in zip(Kd, Kz, strict=True):
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max()
+    # negative control: the DARE start alone, unchecked by sweeps, is not returned as is
+    # when it is perturbed: one sweep from a perturbed start is rejected by the test
+    with pytest.raises(per.InfeasibleError):
+        per._sweeps(plant, 1.01 * Pd[0], lambda k, Pn: _dlqr_step(plant, k, Pn), 1e-10, 1,
+                    "one sweep")
+
+
+@pytest.mark.parametrize("static", ["exogenous", "feedback"])
+def test_lifted_norm_is_python_controls_norm_of_the_dense_lifted_system(case, static):
+    """The certificate's norm (the period's DARE, bisected) against slycot's H-infinity norm
+    (``control.linfnorm``) of the loop lifted over the 25 knots as one dense system."""
+    plant = case[2] if static == "exogenous" else per.periodic_plant(
+        linearize_gait(case[0]), static="feedback")
+    K = case[4] if static == "exogenous" else per.periodic_dlqr(plant)[1]
+    c = per.periodic_certificate(plant, K, rtol=1e-7)
+    A, B, C, D = per.lifted_system(plant, K)
+    # [C D] = Q R: R keeps every output's norm at every frequency, with fewer rows
+    R = np.linalg.qr(np.hstack([C, D]), mode="r")
+    C, D = R[:, :A.shape[0]], R[:, A.shape[0]:]
+    ref = control.linfnorm(control.ss(A, B, C, D, 1.0), tol=1e-10)[0]
+    assert c["lifted_hinf_norm_lower"] * (1 - 1e-6) <= ref <= c["lifted_hinf_norm"] * (1 + 1e-6)
+    # negative controls: the oracle rejects just below the reference norm, accepts above
+    assert per.lifted_gain_below_fast(plant, K, ref * (1 - 1e-4)) is None
+    assert per.lifted_gain_below_fast(plant, K, ref * (1 + 1e-4)) is not None
