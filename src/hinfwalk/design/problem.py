@@ -230,6 +230,11 @@ class Problem:
         The scale ``z0`` of the LMI multipliers at the native solver's cold start
         (``z_j = z0 I``), where the family's optimal multipliers are known to be large;
         ``None``: the solver's default. Read by the native solver only.
+    correctors
+        The most centrality correctors per iteration of the native solver (Gondzio's
+        correctors, docs/solver.md "Centrality correctors on small problems"), where
+        they are known to save iterations on the family; ``None``: the solver's default
+        (correctors on large problems only). Read by the native solver only.
     """
 
     name: str
@@ -239,6 +244,7 @@ class Problem:
     quadratic: list[tuple[str, float, np.ndarray, np.ndarray]] = field(default_factory=list)
     constant: float = 0.0
     start_scale: float | None = None
+    correctors: int | None = None
 
     def var(self, name: str, shape: tuple[int, int] = (1, 1), kind: str = "scalar") -> str:
         if any(v.name == name for v in self.variables):

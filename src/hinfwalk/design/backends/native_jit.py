@@ -743,6 +743,8 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
     tol, tol_feas, max_iter = prm[0], prm[1], int(prm[2])
     tol_infeas, stall, stepf = prm[3], int(prm[4]), prm[5]
     refine, refine_below, fits = int(prm[6]), prm[7], prm[8] > 0.5
+    ncorr, corr_lo, corr_hi = int(prm[9]), prm[10], prm[11]
+    corr_trial, corr_add, corr_gain = prm[12], prm[13], prm[14]
     N = c.size
     nc = cinfo.shape[0]
     nu = 0
@@ -946,8 +948,71 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
             if phase == 0:
                 dsa, dza, dta, dka = dst, dzt, dtau, dkap
                 sigma = (1.0 - min(1.0, al)) ** 3
-            else:
-                a = min(1.0, stepf * al)
+        # Gondzio's centrality correctors (native's _correct, same steps): each aims the
+        # trial point at eigenvalues in [corr_lo, corr_hi] sigma mu and is kept where it
+        # lengthens the step by corr_gain
+        n_done = 0
+        while n_done < ncorr and al < 1.0 / stepf:
+            at = min(1.0, corr_trial * al + corr_add)
+            lo = corr_lo * sigma * mu
+            hi = corr_hi * sigma * mu
+            Ys = np.empty(C0b.size)
+            for j in range(nc):
+                d, mo = cinfo[j, 0], cinfo[j, 1]
+                Sh = at * dst[mo:mo + d * d].reshape((d, d))
+                Zh = at * dzt[mo:mo + d * d].reshape((d, d))
+                for i in range(d):
+                    Sh[i, i] += lamb[loff[j] + i]
+                    Zh[i, i] += lamb[loff[j] + i]
+                ev, Q = np.linalg.eigh((Sh @ Zh + Zh @ Sh) / 2)
+                tv = np.maximum(np.minimum(np.maximum(ev, lo), hi) - ev, -hi)
+                R = (Q * tv.reshape((1, d))) @ Q.T
+                for i in range(d):
+                    for k in range(d):
+                        Ys[mo + i * d + k] = 2.0 * R[i, k] / (
+                            lamb[loff[j] + i] + lamb[loff[j] + k])
+            vk = (tau + at * dtau) * (kap + at * dkap)
+            rkc = max(min(max(vk, lo), hi) - vk, -hi)
+            z1 = np.zeros(N)
+            z2 = np.zeros(C0b.size)
+            cdx, cds, cdz, cdt, cdk = _solve_full(
+                Pt, N, Lc, dg, z1, z2, 0.0, Ys, rkc, dx2, dz2t, cHx, den0, tau, kap)
+            for _ in range(refine if kap > tau else 0):
+                Gdx = _forward(Pt, cdx)
+                e1 = -(H @ cdx - _adjoint(Pt, cdz, N) + c * cdt)
+                e2t = -(cds - Gdx - C0t * cdt)
+                e3 = -(cdk + cHx @ cdx + np.sum(C0t * cdz) - xHx / tau**2 * cdt)
+                e4 = Ys - (cds + cdz)
+                e5 = rkc - (kap * cdt + tau * cdk)
+                cx_, cs_, cz_, ct_, ck_ = _solve_full(
+                    Pt, N, Lc, dg, e1, e2t, e3, e4, e5, dx2, dz2t, cHx, den0, tau, kap)
+                cdx = cdx + cx_
+                cds = cds + cs_
+                cdz = cdz + cz_
+                cdt = cdt + ct_
+                cdk = cdk + ck_
+            ndx = dx + cdx
+            nds = dst + cds
+            ndz = dzt + cdz
+            ndt = dtau + cdt
+            ndk = dkap + cdk
+            alc = 1.0 / stepf
+            if ndt < 0:
+                alc = min(alc, -tau / ndt)
+            if ndk < 0:
+                alc = min(alc, -kap / ndk)
+            for j in order:
+                d, mo = cinfo[j, 0], cinfo[j, 1]
+                lam = lamb[loff[j]:loff[j + 1]]
+                for X in (nds[mo:mo + d * d].reshape((d, d)),
+                          ndz[mo:mo + d * d].reshape((d, d))):
+                    if not _pd_at(lam, X, alc):
+                        alc = min(alc, _max_step(lam, X))
+            if alc < corr_gain * al:
+                break
+            dx, dst, dzt, dtau, dkap, al = ndx, nds, ndz, ndt, ndk, alc
+            n_done += 1
+        a = min(1.0, stepf * al)
         # the step's ds from the primal equation (native: the primal residual falls by
         # the step to rounding), dz = rti dz~ rti^T
         ds = _forward(P, dx) + C0b * dtau - (1.0 - sigma) * rz

@@ -49,6 +49,11 @@ REFERENCE_EPS = 1e-4
 #: it makes the objective bounded below by ``-kappa ETA_MAX_SCALED`` (docs/sampled.md,
 #: "A bounded objective"); the optima measured lie at ``eta~ ~ 1e-3..1e-1``.
 ETA_MAX_SCALED = 1e3
+#: The native solver's centrality correctors per iteration on the sampled-loop problems
+#: (:attr:`~hinfwalk.design.problem.Problem.correctors`): they lengthen its short steps
+#: and about halve its iterations here (docs/solver.md, "Centrality correctors on small
+#: problems").
+SAMPLED_CORRECTORS = 1
 
 # ----------------------------------------------------------------------------- LMIs
 # Each LMI is stated once, as data (:class:`hinfwalk.design.problem.Lmi`), by the
@@ -310,7 +315,8 @@ def sampled_problem(plant: AugmentedPlant, sc: Scaling, D, Sv, Ads, Bds, Eds, Cs
     D = np.asarray(D, dtype=float)
     Sm, Dm = np.diag(Sv), np.diag(D)
     pb = Problem("the robust sampled-loop design (LMI (D7))" if robust
-                 else "the sampled-loop H-infinity design (LMI (D6))")
+                 else "the sampled-loop H-infinity design (LMI (D6))",
+                 correctors=SAMPLED_CORRECTORS)
     pb.var("P", (nx, nx), "symmetric")
     pb.var("Y", (m, nx), "full")
     pb.var("gamma")

@@ -11,9 +11,20 @@ import numpy as np
 
 from hinfwalk.design.backends.native.cones import Compiled, compile_problem
 from hinfwalk.design.backends.native.loop import _solve_loop
-from hinfwalk.design.backends.native.result import NativeResult, _result, _start, cold_scale
+from hinfwalk.design.backends.native.result import (
+    NativeResult,
+    _result,
+    _start,
+    cold_scale,
+    corrector_count,
+)
 from hinfwalk.design.backends.native.settings import (
     BATCHED_N,
+    CORR_ADD,
+    CORR_GAIN,
+    CORR_HI,
+    CORR_LO,
+    CORR_TRIAL,
     DEFAULT_MAX_ITER,
     DEFAULT_TOL,
     DEFAULT_TOL_FEAS,
@@ -99,8 +110,9 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
     if engine not in ENGINES:
         raise ValueError(f"engine must be 'auto', 'python' or 'compiled', got {engine!r}")
     z0 = cold_scale(cp_)
+    n_corr = corrector_count(cp_) if settings.correctors is None else settings.correctors
     kw = dict(tol=tol, tol_feas=tol_feas, max_iter=max_iter, warm=warm, verbose=verbose,
-              qr_size=qr_size, engine=engine, t0=t0)
+              qr_size=qr_size, engine=engine, t0=t0, correctors=n_corr)
     res = _solve_from(cp_, z0=z0, **kw)
     if warm is None and z0 != 1.0 and cp_.N < Z0_LARGE_N and res.status not in _VERDICTS:
         # a cold start from the problem's larger multiplier scale that ended without a
@@ -119,8 +131,9 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
 
 def _solve_from(cp_: Compiled, *, z0: float, tol: float, tol_feas: float, max_iter: int,
                 warm: NativeResult | None, verbose: bool, qr_size: int | None,
-                engine: str, t0: float) -> NativeResult:
-    """One solve of :func:`solve` (its engine choice), cold starts from ``z0``."""
+                engine: str, t0: float, correctors: int) -> NativeResult:
+    """One solve of :func:`solve` (its engine choice), cold starts from ``z0``, at most
+    ``correctors`` centrality correctors per iteration."""
     # (the compiled kernel's size rule stays below BATCHED_N: a large problem on "auto"
     # does not import numba, ~0.25 s)
     # "auto" runs the compiled kernel only where it is loaded or cached on disk: where it
@@ -132,13 +145,14 @@ def _solve_from(cp_: Compiled, *, z0: float, tol: float, tol_feas: float, max_it
         if engine == "compiled" or (native_jit.prefer(cp_) and native_jit.ready()):
             return _solve_compiled(cp_, tol=tol, tol_feas=tol_feas, max_iter=max_iter,
                                    warm=warm, qr_size=QR_SIZE if qr_size is None else qr_size,
-                                   t0=t0, z0=z0)
+                                   t0=t0, z0=z0, correctors=correctors)
     blas = _BlasThreads() if cp_.N >= BATCHED_N else None
     if blas is not None:
         blas.few()
     try:
         return _solve_loop(cp_, tol=tol, tol_feas=tol_feas, max_iter=max_iter, warm=warm,
-                           verbose=verbose, qr_size=qr_size, t0=t0, blas=blas, z0=z0)
+                           verbose=verbose, qr_size=qr_size, t0=t0, blas=blas, z0=z0,
+                           correctors=correctors)
     finally:
         if blas is not None:
             blas.restore()
@@ -146,10 +160,11 @@ def _solve_from(cp_: Compiled, *, z0: float, tol: float, tol_feas: float, max_it
 
 def _solve_compiled(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                     warm: NativeResult | None, qr_size: int, t0: float,
-                    z0: float | None = None) -> NativeResult:
+                    z0: float | None = None, correctors: int | None = None) -> NativeResult:
     """One solve through the compiled kernel (:mod:`~hinfwalk.design.backends.native_jit`;
     same arguments and result as the numpy loop; ``z0`` the cold start's multiplier
-    scale, default :func:`cold_scale`).
+    scale, default :func:`cold_scale`; ``correctors`` the most centrality correctors
+    per iteration, default :func:`corrector_count`).
 
     Where the kernel reaches the point at which the numpy loop factors the scaled
     operator by QR, the problem is solved again from the start by the numpy loop.
@@ -159,8 +174,10 @@ def _solve_compiled(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int
     P = native_jit.pack(cp_)
     x, s, z, tau, kap = _start(cp_, warm, z0)
     fits = cp_.N * sum(cn.d**2 for cn in cp_.cones) <= qr_size
+    n_corr = corrector_count(cp_) if correctors is None else correctors
     prm = np.array([tol, tol_feas, float(max_iter), TOL_INFEAS, float(STALL), STEP,
-                    float(REFINE), REFINE_BELOW, 1.0 if fits else 0.0])
+                    float(REFINE), REFINE_BELOW, 1.0 if fits else 0.0, float(n_corr),
+                    CORR_LO, CORR_HI, CORR_TRIAL, CORR_ADD, CORR_GAIN])
     with one_blas_thread():  # (LAPACK on these sizes: threads cost more than they save)
         out = native_jit.run(P, np.array(x, float), native_jit.flat(s), native_jit.flat(z),
                              float(tau), float(kap), prm)
@@ -168,7 +185,7 @@ def _solve_compiled(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int
     if code == native_jit.QR_CODE:
         return _solve_from(cp_, z0=cold_scale(cp_) if z0 is None else z0, tol=tol,
                            tol_feas=tol_feas, max_iter=max_iter, warm=warm, verbose=False,
-                           qr_size=qr_size, engine="python", t0=t0)
+                           qr_size=qr_size, engine="python", t0=t0, correctors=n_corr)
     names = ("primal", "dual", "gap", "gap_rel", "pobj", "dobj")
     best = (bscore, bx, native_jit.unflat(bs, cp_), native_jit.unflat(bz, cp_),
             dict(zip(names, map(float, bres), strict=True)), int(bit))

@@ -31,7 +31,12 @@ from hinfwalk.design.backends.native.linalg import (
     _upper_residual,
     _upper_to_single,
 )
-from hinfwalk.design.backends.native.result import NativeResult, _result, _start
+from hinfwalk.design.backends.native.result import (
+    NativeResult,
+    _result,
+    _start,
+    corrector_count,
+)
 from hinfwalk.design.backends.native.settings import (
     BATCHED_N,
     CORR_ADD,
@@ -435,16 +440,18 @@ class _Newton:
         return a
 
 
-def _correct(nw: _Newton, d: tuple, sigma: float, mu: float) -> tuple[tuple, float]:
-    """Gondzio's centrality correctors on the direction ``d`` (large problems: the
-    factorization of M is most of an iteration, a solve with it a few percent, so
-    extra solves that lengthen the step pay; docs/solver.md, "Large problems");
-    returns the direction and its step to the boundary (capped at ``1 / STEP``)."""
+def _correct(nw: _Newton, d: tuple, sigma: float, mu: float,
+             n_max: int = CORRECTORS) -> tuple[tuple, float]:
+    """Up to ``n_max`` of Gondzio's centrality correctors on the direction ``d`` (large
+    problems: the factorization of M is most of an iteration, a solve with it a few
+    percent, so extra solves that lengthen the step pay; docs/solver.md, "Large
+    problems" and "Centrality correctors on small problems"); returns the direction and
+    its step to the boundary (capped at ``1 / STEP``)."""
     tau, kap = nw.tau, nw.kap
     cap = 1.0 / STEP  # (a step beyond this is cut to 1 anyway)
     al = nw.step_len(*d[1:], cap)
     n_corr = 0
-    while n_corr < CORRECTORS and al < cap:
+    while n_corr < n_max and al < cap:
         at = min(1.0, CORR_TRIAL * al + CORR_ADD)
         lo, hi = CORR_LO * sigma * mu, CORR_HI * sigma * mu
         rcc = [_centrality_rhs(nw.nts[k][2], d[1][k], d[2][k], at, lo, hi)
@@ -493,10 +500,12 @@ def _take_step(cp_: Compiled, C0: list[np.ndarray], rtis: list[np.ndarray], p: _
 
 def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                 warm: NativeResult | None, verbose: bool, qr_size: int | None, t0: float,
-                blas: _BlasThreads | None, z0: float | None = None) -> NativeResult:
+                blas: _BlasThreads | None, z0: float | None = None,
+                correctors: int | None = None) -> NativeResult:
     """The iteration of :func:`solve` (numpy); ``blas`` (large problems) switches the
     BLAS threads around the factorization; ``z0``: the cold start's multiplier scale
-    (default :func:`cold_scale`)."""
+    (default :func:`cold_scale`); ``correctors``: the most centrality correctors per
+    iteration (default :func:`corrector_count`)."""
     cones = cp_.cones
     nu = sum(cn.d for cn in cones)
     C0 = [cn.C0 for cn in cones]
@@ -507,6 +516,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
     rx_due = None  # after a single-precision step: the dual residual it had to reach
 
     x, s, z, tau, kap = _start(cp_, warm, z0)
+    n_corr = corrector_count(cp_) if correctors is None else correctors
 
     status, msg = "failed", "iteration limit"
     it = 0
@@ -558,10 +568,10 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
             J = (dsa[k] @ dza[k] + dza[k] @ dsa[k]) / 2
             rcs.append(sigma * mu * np.eye(len(lam)) - np.diag(lam**2) - J)
         d = nw.direction(1.0 - sigma, rcs, sigma * mu - tau * kap - dta * dka)
-        if not sc.batched:
+        if not sc.batched and n_corr == 0:
             a = min(1.0, STEP * nw.step_len(*d[1:]))
         else:
-            d, al = _correct(nw, d, sigma, mu)
+            d, al = _correct(nw, d, sigma, mu, n_corr)
             a = min(1.0, STEP * al)
             if sc.is_single():
                 if a < MIXED_MIN_STEP:

@@ -12,6 +12,8 @@ from hinfwalk.design.backends.native.cones import Compiled
 from hinfwalk.design.backends.native.settings import (
     ACCEPT_FEAS,
     ACCEPT_GAP,
+    BATCHED_N,
+    CORRECTORS,
     REDUCED_TOL,
     Z0_LARGE,
     Z0_LARGE_N,
@@ -82,6 +84,17 @@ def cold_scale(cp_: Compiled) -> float:
     if hint is not None:
         return float(hint)
     return Z0_LARGE if cp_.N >= Z0_LARGE_N else 1.0
+
+
+def corrector_count(cp_: Compiled) -> int:
+    """The most centrality correctors per iteration: the problem's
+    :attr:`~hinfwalk.design.problem.Problem.correctors`, else ``CORRECTORS`` from
+    ``BATCHED_N`` coordinates on, else none (docs/solver.md, "Centrality correctors on
+    small problems")."""
+    hint = getattr(cp_.problem, "correctors", None)
+    if hint is not None:
+        return int(hint)
+    return CORRECTORS if cp_.N >= BATCHED_N else 0
 
 
 def _start(cp_: Compiled, warm: NativeResult | None, z0: float | None = None):

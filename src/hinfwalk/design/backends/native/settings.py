@@ -157,6 +157,11 @@ class Settings:
         ``HINFWALK_NATIVE_ENGINE``, else ``"auto"``).
     verbose : bool
         Print one line per iteration (the numpy iteration).
+    correctors : int or None
+        The most centrality correctors per iteration (None: the problem's
+        :attr:`~hinfwalk.design.problem.Problem.correctors`, else :data:`CORRECTORS` on
+        problems of at least :data:`BATCHED_N` coordinates and none below; both engines
+        run them).
     """
 
     tol: float = DEFAULT_TOL
@@ -165,6 +170,7 @@ class Settings:
     qr_size: int | None = None
     engine: str | None = None
     verbose: bool = False
+    correctors: int | None = None
 
     def __post_init__(self) -> None:
         _positive("tol", self.tol)
@@ -174,5 +180,7 @@ class Settings:
             _count("qr_size", self.qr_size)
         if self.engine is not None and self.engine not in ENGINES:
             raise ValueError(f"engine must be 'auto', 'python' or 'compiled', got {self.engine!r}")
+        if self.correctors is not None:
+            _count("correctors", self.correctors)
         if not isinstance(self.verbose, bool):
             raise ValueError(f"verbose must be True or False, got {self.verbose!r}")
