@@ -299,3 +299,30 @@ def test_a_fresh_install_designs_without_compiling_in_the_foreground(tmp_path):
     before, after = r.stderr.split("-- designed --")
     assert "compiling" not in before  # the design announced no compile ...
     assert "compiling" in after  # ... which the forced compile does
+
+
+@pytest.mark.parametrize("robust", [False, True])
+def test_centrality_correctors_compiled_equals_python(robust):
+    """With centrality correctors asked for on a small problem (``Problem.correctors``,
+    docs/solver.md "Centrality correctors on small problems") the compiled kernel runs
+    the numpy loop's iteration: same status, iterations within the rounding rule of
+    :func:`_agree`, same optimum. Negative control: without them the iteration counts
+    differ (the option reaches both engines) and the optimum is the same."""
+    pb = _fq_problem(robust)
+    pb.correctors = 2
+    rp, rc = _agree(pb)
+    assert rc.status == "optimal"
+    # the same iterates to rounding (measured: equal counts, x within 4e-7 of max |x|)
+    assert rc.iterations == rp.iterations
+    np.testing.assert_allclose(rc.x, rp.x, rtol=0, atol=1e-5 * np.abs(rp.x).max())
+    pb0 = _fq_problem(robust)
+    assert pb0.correctors is None
+    r0p = native.solve(pb0, engine="python")
+    r0c = native.solve(pb0, engine="compiled")
+    assert r0p.iterations != rp.iterations and r0c.iterations != rc.iterations
+    assert abs(r0c.objective - rc.objective) <= OBJ_RTOL * max(1.0, abs(rc.objective))
+    # the Settings option overrides the problem's hint, in both engines
+    st = native.Settings(engine="compiled", correctors=0)
+    assert native.solve(pb, settings=st).iterations == r0c.iterations
+    st = native.Settings(engine="python", correctors=0)
+    assert native.solve(pb, settings=st).iterations == r0p.iterations

@@ -53,7 +53,7 @@ ETA_MAX_SCALED = 1e3
 #: (:attr:`~hinfwalk.design.problem.Problem.correctors`): they lengthen its short steps
 #: and about halve its iterations here (docs/solver.md, "Centrality correctors on small
 #: problems").
-SAMPLED_CORRECTORS = 1
+SAMPLED_CORRECTORS = 2
 
 # ----------------------------------------------------------------------------- LMIs
 # Each LMI is stated once, as data (:class:`hinfwalk.design.problem.Lmi`), by the

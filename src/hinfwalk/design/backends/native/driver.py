@@ -131,9 +131,9 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
 
 def _solve_from(cp_: Compiled, *, z0: float, tol: float, tol_feas: float, max_iter: int,
                 warm: NativeResult | None, verbose: bool, qr_size: int | None,
-                engine: str, t0: float, correctors: int) -> NativeResult:
+                engine: str, t0: float, correctors: int | None = None) -> NativeResult:
     """One solve of :func:`solve` (its engine choice), cold starts from ``z0``, at most
-    ``correctors`` centrality correctors per iteration."""
+    ``correctors`` centrality correctors per iteration (default :func:`corrector_count`)."""
     # (the compiled kernel's size rule stays below BATCHED_N: a large problem on "auto"
     # does not import numba, ~0.25 s)
     # "auto" runs the compiled kernel only where it is loaded or cached on disk: where it
