@@ -14,8 +14,9 @@ rectangular at a switch. The weights are those of the library's DLQR (``Q = 2000
 ``r``, nothing on the held torque, ``R = 0.5 I`` on the next torque).
 
 * **Periodic DLQR** (:func:`periodic_dlqr`): the backward Riccati recursion swept over the
-  period until ``P_0`` repeats (each sweep costs ``O(N n^3)``; the sweeps converge at the
-  square of the closed loop's Floquet radius per period).
+  period until ``P_0`` repeats (each sweep costs ``O(N n^3)``; from zero the sweeps
+  converge at the square of the closed loop's Floquet radius per period), started from
+  the period's DARE (:func:`_periodic_start`) so that a few sweeps confirm it.
 * **Periodic H-infinity** (:func:`periodic_hinf`): for a fixed ``gamma`` the Riccati
   recursion of the discrete H-infinity state-feedback game (inputs ``[w; rho]``, weight
   ``diag(R, -gamma^2 I)``, condition ``gamma^2 I - E^T P E > 0`` at every knot), made
@@ -155,21 +156,67 @@ def _sweeps(plant, P_end, step, tol, max_sweeps, what):
     )
 
 
-def periodic_dlqr(plant: PeriodicPlant, *, tol: float = 1e-10, max_sweeps: int = 400):
-    """Periodic DLQR: gains ``K_k`` (``w_k = K_k xi_k``), cost matrices ``P_k``, sweeps."""
+def _periodic_start(plant: PeriodicPlant, U: list, S: list):
+    """Stabilizing fixed point of the period's Riccati map with ``G_k = U_k S_k U_k^T``.
+
+    The knots' maps ``P_k = C^T C + F^T P (I - G_k P)^-1 F`` (no cross term) compose over
+    the period (:func:`_compose_knot`) and the periodic solution at knot 0 is the
+    stabilizing solution of one DARE (scipy, with the indefinite weight of the factors of
+    the composed ``G = -B R^-1 B^T``). Raises :class:`InfeasibleError` when the DARE has
+    no solution; the caller checks the candidate by exact sweeps.
+    """
+    import scipy.linalg as sla
+
+    A, Gp, H = _period_map(plant.F, U, S, [C.T @ C for C in plant.C])
+    lam, V = np.linalg.eigh(0.5 * (Gp + Gp.T))
+    keep = np.abs(lam) > 1e-13 * max(1.0, np.abs(lam).max())
+    Bf = V[:, keep] * np.sqrt(np.abs(lam[keep]))
+    Rf = np.diag(-np.sign(lam[keep]))  # G = -B R^-1 B^T
+    try:
+        with np.errstate(all="ignore"):
+            X0 = sla.solve_discrete_are(A, Bf, H, Rf)
+    except (np.linalg.LinAlgError, ValueError):
+        raise InfeasibleError("no stabilizing periodic solution") from None
+    if not np.all(np.isfinite(X0)):
+        raise InfeasibleError("no stabilizing periodic solution")
+    return 0.5 * (X0 + X0.T)
+
+
+def _no_cross_term(plant: PeriodicPlant) -> bool:
+    return all(not np.abs(C.T @ D).max() > 0 for C, D in zip(plant.C, plant.D, strict=True))
+
+
+def periodic_dlqr(plant: PeriodicPlant, *, tol: float = 1e-10, max_sweeps: int = 400,
+                  start: str = "dare"):
+    """Periodic DLQR: gains ``K_k`` (``w_k = K_k xi_k``), cost matrices ``P_k``, sweeps.
+
+    The backward recursion is swept over the period until ``P_0`` repeats to ``tol``.
+    ``start="dare"`` starts it from the period's DARE (:func:`_periodic_start`; without
+    the cross term ``C^T D``, else from zero), so that one or two sweeps confirm the
+    periodic solution; ``start="zero"`` sweeps from ``P_N = 0`` (the independent route).
+    """
+    if start not in ("dare", "zero"):
+        raise InputError(f"start must be 'dare' or 'zero'; got {start!r}")
     QR = [(C.T @ C, D.T @ D, C.T @ D) for C, D in zip(plant.C, plant.D, strict=True)]
 
     def step(k, Pn):
         F, G = plant.F[k], plant.G[k]
         Q, R, Sx = QR[k]
-        H = R + G.T @ Pn @ G
-        L = G.T @ Pn @ F + Sx.T
+        PG = Pn @ G
+        H = R + G.T @ PG
+        L = PG.T @ F + Sx.T
         K = -np.linalg.solve(H, L)
         P = Q + F.T @ Pn @ F + L.T @ K
         return 0.5 * (P + P.T), K
 
     n0 = plant.dim(0)
-    return _sweeps(plant, np.zeros((n0, n0)), step, tol, max_sweeps, "periodic DLQR")
+    P_end = np.zeros((n0, n0))
+    if start == "dare" and _no_cross_term(plant):
+        try:
+            P_end = _periodic_start(plant, plant.G, [-np.linalg.inv(R) for _, R, _ in QR])
+        except InfeasibleError:
+            pass  # the sweeps from zero decide
+    return _sweeps(plant, P_end, step, tol, max_sweeps, "periodic DLQR")
 
 
 def _game(plant: PeriodicPlant, gamma: float, P_end, tol, max_sweeps):
@@ -205,36 +252,29 @@ def _game_fast(plant: PeriodicPlant, gamma: float, P_end=None, tol=None, max_swe
 
     With no cross term (``C_k^T D_k = 0``) each knot's game recursion is
     ``P_k = C^T C + F^T P (I - G_k P)^-1 F`` with ``G_k = E E^T / gamma^2 - G R^-1 G^T``;
-    the maps compose over the period (:func:`_compose`) and the periodic solution at knot
-    0 is the stabilizing solution of one DARE (scipy, with the indefinite weight of the
+    the maps compose over the period (:func:`_periodic_start`) and the periodic solution
+    at knot 0 is the stabilizing solution of one DARE (scipy, with the indefinite weight of the
     factors of ``G``). One sweep of the exact recursion from it must return to it with
     every knot's conditions met, and the loop under the saddle point must be stable.
     """
-    import scipy.linalg as sla
-
+    if not _no_cross_term(plant):
+        return _game(plant, gamma, np.zeros((plant.dim(0),) * 2), 1e-9, 400)
     g2 = gamma * gamma
-    trip = None
-    for k in range(plant.knots - 1, -1, -1):
-        F, G, E, C, D = plant.F[k], plant.G[k], plant.E[k], plant.C[k], plant.D[k]
-        if np.abs(C.T @ D).max() > 0:
-            return _game(plant, gamma, np.zeros((plant.dim(0),) * 2), 1e-9, 400)
-        Gk = E @ E.T / g2 - G @ np.linalg.solve(D.T @ D, G.T)
-        t = (F, Gk, C.T @ C)
-        trip = t if trip is None else _compose(t, trip)
-    A, Gp, H = trip
-    lam, V = np.linalg.eigh(0.5 * (Gp + Gp.T))
-    keep = np.abs(lam) > 1e-13 * max(1.0, np.abs(lam).max())
-    Bf = V[:, keep] * np.sqrt(np.abs(lam[keep]))
-    Rf = np.diag(-np.sign(lam[keep]))  # G = -B R^-1 B^T
+    U = [np.hstack([E, G]) for E, G in zip(plant.E, plant.G, strict=True)]
+    S = []
+    for E, D in zip(plant.E, plant.D, strict=True):
+        m = E.shape[1]
+        Sk = np.zeros((m + plant.nu,) * 2)
+        Sk[:m, :m] = np.eye(m) / g2
+        Sk[m:, m:] = -np.linalg.inv(D.T @ D)
+        S.append(Sk)
     try:
-        with np.errstate(all="ignore"):
-            X0 = sla.solve_discrete_are(A, Bf, H, Rf)
-    except (np.linalg.LinAlgError, ValueError):
+        X0 = _periodic_start(plant, U, S)
+    except InfeasibleError:
         raise InfeasibleError(f"gamma = {gamma:.6g}: no stabilizing periodic solution") from None
-    if not np.all(np.isfinite(X0)) or np.linalg.eigvalsh(0.5 * (X0 + X0.T)).min() < -1e-9 * max(
-            1.0, np.abs(X0).max()):
+    if np.linalg.eigvalsh(X0).min() < -1e-9 * max(1.0, np.abs(X0).max()):
         raise InfeasibleError(f"gamma = {gamma:.6g}: the periodic solution is not >= 0")
-    P, K, _ = _game(plant, gamma, 0.5 * (X0 + X0.T), np.inf, 1)  # one checked sweep
+    P, K, _ = _game(plant, gamma, X0, np.inf, 1)  # one checked sweep
     if np.abs(P[0] - X0).max() > 1e-6 * max(1e-300, np.abs(X0).max()):
         raise InfeasibleError(f"gamma = {gamma:.6g}: the sweep does not return to the solution")
     if np.abs(np.linalg.eigvals(monodromy(closed_loop_maps(plant, K)))).max() >= 1.0:
@@ -360,29 +400,95 @@ def _compose(a, b):
     return A2 @ WA, G2 + A2 @ WG @ A2.T, 0.5 * (H + H.T)
 
 
-def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float):
+def _compose_knot(AU1, n, S, H1, trip, Sinv=None):
+    """:func:`_compose` of one knot's map ``(A1, U S U^T, H1)`` with ``trip``, by Woodbury.
+
+    ``AU1 = [A1, U]`` (``A1`` has ``n`` columns). The knot's ``G = U S U^T`` has the rank
+    of ``U`` (the disturbance's and the inputs' columns, fewer than the states): ``(I - U
+    S U^T H_2)^-1 = I + U N^-1 S U^T H_2`` with ``N = I - S U^T H_2 U`` turns the ``n x
+    n`` solve into one of ``U``'s width, a knot without columns composes by products
+    alone, and ``[A1, U]^T H_2 [A1, U]`` gives the products with ``H_2`` in one. The same
+    map as :func:`_compose` to rounding. With ``Sinv`` (``S^-1 > 0``, the bounded-real
+    maps) it requires ``S^-1 - U^T H_2 U > 0`` and raises ``np.linalg.LinAlgError``
+    otherwise: ``H_2`` is the recursion's value from a zero terminal cost, so the
+    condition failing means a finite horizon already has a gain of at least ``gamma``.
+    """
+    if trip is None:
+        U = AU1[:, n:]
+        return AU1[:, :n], U @ S @ U.T, H1
+    A2, G2, H2 = trip
+    if AU1.shape[1] == n:  # no columns in U
+        H = H1 + AU1.T @ H2 @ AU1
+        return A2 @ AU1, G2, 0.5 * (H + H.T)
+    M = AU1.T @ (H2 @ AU1)  # [[A1^T H2 A1, Y^T], [Y, U^T H2 U]]
+    P = A2 @ AU1  # [A2 A1, A2 U]
+    H, Y, T = H1 + M[:n, :n], M[n:, :n], M[n:, n:]
+    A, AU = P[:, :n], P[:, n:]
+    if Sinv is not None:  # N^-1 S = (S^-1 - U^T H_2 U)^-1 = (c c^T)^-1
+        from scipy.linalg.lapack import dpotrf, dtrtrs
+
+        c, info = dpotrf(Sinv - T, lower=1)
+        if info:
+            raise np.linalg.LinAlgError("S^-1 - U^T H_2 U is not positive definite")
+        V = dtrtrs(c, np.hstack([Y, AU.T]), lower=1)[0]
+        V1, V2 = V[:, :n], V[:, n:]
+        A, G, H = A + V2.T @ V1, G2 + V2.T @ V2, H + V1.T @ V1
+    else:
+        Z = np.linalg.solve(np.eye(T.shape[0]) - S @ T, S)  # N^-1 S, symmetric
+        Z = 0.5 * (Z + Z.T)
+        ZY = Z @ Y
+        A, G, H = A + AU @ ZY, G2 + AU @ Z @ AU.T, H + Y.T @ ZY
+    # symmetric to rounding; kept symmetric at each knot (as the exact recursion's P_k)
+    return A, 0.5 * (G + G.T), 0.5 * (H + H.T)
+
+
+def _period_map(A, U, S, H, Sinv=None, AU=None):
+    """The period's Riccati map: the knots' maps ``(A_k, U_k S_k U_k^T, H_k)`` composed.
+
+    ``AU`` (optional): the knots' ``[A_k, U_k]``, when they are reused across calls.
+    """
+    trip = None
+    for k in range(len(A) - 1, -1, -1):
+        AU1 = np.hstack([A[k], U[k]]) if AU is None else AU[k]
+        trip = _compose_knot(AU1, A[k].shape[1], S[k], H[k], trip,
+                             None if Sinv is None else Sinv[k])
+    Ap, G, Hp = trip
+    return Ap, 0.5 * (G + G.T), 0.5 * (Hp + Hp.T)
+
+
+def _loop(plant: PeriodicPlant, K: list):
+    """The closed loop: ``Phi_k``, ``C_k^T C_k`` (``C_k = C + D K_k``) and ``[Phi_k, E_k]``."""
+    Phi = closed_loop_maps(plant, K)
+    Cc = [C + D @ Kk for C, D, Kk in zip(plant.C, plant.D, K, strict=True)]
+    PE = [np.hstack([P, E]) for P, E in zip(Phi, plant.E, strict=True)]
+    return Phi, [Ck.T @ Ck for Ck in Cc], PE
+
+
+def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=None):
     """:func:`lifted_gain_below` through the Riccati map of the whole period.
 
     The bounded-real recursion of each knot is ``X_k = H_k + Phi_k^T X_{k+1} (I - G_k
     X_{k+1})^-1 Phi_k`` with ``G_k = E_k E_k^T / gamma^2``; the maps compose into one of
-    the same form over the period (:func:`_compose`), whose stabilizing fixed point is a
-    DARE (scipy, with ``R = -I``). The candidate is then checked knot by knot: one sweep
-    from it must return to it with ``gamma^2 I - E^T X E > 0`` everywhere, and the loop
-    under the worst disturbance ``rho_k = L_k xi_k`` must be stable (a stabilizing
-    solution: the periodic bounded-real lemma). Returns ``X_0`` or ``None``.
+    the same form over the period (:func:`_compose_knot`: the knot's ``G`` has the rank of
+    ``E_k``), whose stabilizing fixed point is a DARE (scipy, with ``R = -I``). The
+    candidate is then checked knot by knot: one sweep from it must return to it with
+    ``gamma^2 I - E^T X E > 0`` everywhere, and the loop under the worst disturbance
+    ``rho_k = L_k xi_k`` must be stable (a stabilizing solution: the periodic
+    bounded-real lemma). ``loop`` (from :func:`_loop`) spares recomputing the closed loop
+    across calls with the same gains. Returns ``X_0`` or ``None``.
     """
     import scipy.linalg as sla
+    from scipy.linalg.lapack import dpotrf, dtrtrs
 
-    Phi = closed_loop_maps(plant, K)
-    Cc = [C + D @ Kk for C, D, Kk in zip(plant.C, plant.D, K, strict=True)]
+    Phi, CtC, PE = _loop(plant, K) if loop is None else loop
     g2 = gamma * gamma
-    trip = None
-    for k in range(plant.knots - 1, -1, -1):
-        E = plant.E[k]
-        t = (Phi[k], E @ E.T / g2, Cc[k].T @ Cc[k])
-        trip = t if trip is None else _compose(t, trip)
-    A, G, H = trip
-    lam, V = np.linalg.eigh(0.5 * (G + G.T))
+    g2I = [g2 * np.eye(E.shape[1]) for E in plant.E]
+    try:
+        A, G, H = _period_map(Phi, plant.E, [np.eye(E.shape[1]) / g2 for E in plant.E], CtC,
+                              Sinv=g2I, AU=PE)
+    except np.linalg.LinAlgError:  # one period from zero already has a gain >= gamma
+        return None
+    lam, V = np.linalg.eigh(G)
     keep = lam > 1e-14 * max(1.0, lam.max(initial=0.0))
     Bg = V[:, keep] * np.sqrt(lam[keep])
     try:
@@ -397,20 +503,18 @@ def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float):
     X = X0
     worst = []
     for k in range(plant.knots - 1, -1, -1):
-        E = plant.E[k]
-        if E.shape[1]:
-            W = g2 * np.eye(E.shape[1]) - E.T @ X @ E
-            try:
-                cW = np.linalg.cholesky(W)
-            except np.linalg.LinAlgError:
+        Pk, n = Phi[k], Phi[k].shape[1]
+        if plant.E[k].shape[1]:
+            M = PE[k].T @ (X @ PE[k])  # [[Phi^T X Phi, .], [E^T X Phi, E^T X E]]
+            cW, info = dpotrf(g2I[k] - M[n:, n:], lower=1)
+            if info:
                 return None
-            Lk = np.linalg.solve(cW.T, np.linalg.solve(cW, E.T @ X @ Phi[k]))
-            worst.append(Phi[k] + E @ Lk)
-            Ls = np.linalg.solve(cW, E.T @ X @ Phi[k])
-            X = Phi[k].T @ X @ Phi[k] + Cc[k].T @ Cc[k] + Ls.T @ Ls
+            Ls = dtrtrs(cW, M[n:, :n], lower=1)[0]
+            worst.append(Pk + plant.E[k] @ dtrtrs(cW, Ls, lower=1, trans=1)[0])
+            X = M[:n, :n] + CtC[k] + Ls.T @ Ls
         else:
-            worst.append(Phi[k])
-            X = Phi[k].T @ X @ Phi[k] + Cc[k].T @ Cc[k]
+            worst.append(Pk)
+            X = Pk.T @ X @ Pk + CtC[k]
         X = 0.5 * (X + X.T)
     if np.abs(X - X0).max() > 1e-6 * max(1e-300, np.abs(X0).max()):
         return None
@@ -440,19 +544,24 @@ def periodic_certificate(plant: PeriodicPlant, K: list, *, rtol: float = 1e-3,
         radius_full = float(np.abs(np.linalg.eigvals(monodromy(full))).max())
     norm, lo = np.nan, np.nan
     if radius < 1:
+        loop = _loop(plant, K)
+
+        def below(g):
+            return lifted_gain_below_fast(plant, K, g, loop=loop)
+
         f = 1.1 if gamma_hint else 4.0
         hi = float(gamma_hint) * (1 + rtol) if gamma_hint else 1.0
-        if lifted_gain_below_fast(plant, K, hi) is None:
+        if below(hi) is None:
             lo = hi
-            while lifted_gain_below_fast(plant, K, hi := hi * f) is None and hi < 1e12:
+            while below(hi := hi * f) is None and hi < 1e12:
                 lo = hi
         else:
             lo = hi / f
-            while lo > 1e-12 and lifted_gain_below_fast(plant, K, lo) is not None:
+            while lo > 1e-12 and below(lo) is not None:
                 hi, lo = lo, lo / f
         while hi - lo > rtol * hi:
             mid = 0.5 * (lo + hi)
-            if lifted_gain_below_fast(plant, K, mid) is not None:
+            if below(mid) is not None:
                 hi = mid
             else:
                 lo = mid
