@@ -26,7 +26,9 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from hinfwalk.errors import InputError
 
@@ -127,34 +129,59 @@ def swap_into_place(new: Path, out: Path) -> Path | None:
     return old
 
 
-def _robot_urdf(results: dict, task, skip: tuple[str, ...], say):
-    """The URDF robots' section (go2, g1 on both robot engines) into ``results``, from
-    its ``task`` (:meth:`hinfwalk.experiments.lanes.Lanes.submit`)."""
-    if "robot-urdf" in skip:
-        results["robot_urdf"] = {"available": False, "reason": "section skipped"}
-        return None
-    from hinfwalk.experiments import robot_urdf
+def _lane_section(results: dict, key: str, label: str, task, skip: tuple[str, ...], say, *,
+                  skip_reason: str, keep: Callable[[Any], Any],
+                  draw: Callable[[Any, Path], None],
+                  after: Callable[[bool], None] | None = None):
+    """Collect one lane stage's result into ``results[key]``; return its figure writer.
+
+    Shared by the sections that run on a worker lane
+    (:meth:`hinfwalk.experiments.lanes.Lanes.submit`): a skipped section and a failed stage are recorded (the failure under
+    ``errors``, not fatal), the stage time goes to ``meta.stage_times_s``, and ``after(ok)``
+    runs once the entry is set (``ok`` False when skipped or failed). ``keep`` maps the stage's
+    result to the report entry; ``draw(result, folder)`` writes the section's figures, and
+    the returned writer gives its error text instead of raising."""
     from hinfwalk.experiments.lanes import collect
 
-    say("[robot-urdf] ...")
-    try:
-        sec, seconds = collect(task, say)
-    except Exception as exc:  # noqa: BLE001 - one section's failure is reported, not fatal
-        results["robot_urdf"] = {"available": False, "reason": f"stage failed: {exc}"}
-        results.setdefault("errors", {})["robot_urdf"] = str(exc)
+    if label in skip or task is None:
+        results[key] = {"available": False, "reason": skip_reason}
+        if after is not None:
+            after(False)
         return None
-    results["robot_urdf"] = {k: v for k, v in sec.items() if not k.startswith("_")}
-    (results.get("meta") or {}).setdefault("stage_times_s", {})["robot_urdf"] = seconds
-    say(f"[robot-urdf] done in {seconds:.1f} s")
+    say(f"[{label}] ...")
+    try:
+        res, seconds = collect(task, say)
+    except Exception as exc:  # noqa: BLE001 - one section's failure is reported, not fatal
+        results[key] = {"available": False, "reason": f"stage failed: {exc}"}
+        results.setdefault("errors", {})[key] = str(exc)
+        if after is not None:
+            after(False)
+        return None
+    results[key] = keep(res)
+    results.setdefault("meta", {}).setdefault("stage_times_s", {})[key] = seconds
+    if after is not None:
+        after(True)
+    say(f"[{label}] done in {seconds:.1f} s")
 
-    def draw(folder: Path):
+    def writer(folder: Path):
         try:
-            robot_urdf.plot_robot_urdf(sec, folder / robot_urdf.FIGURE)
+            draw(res, folder)
             return None
         except Exception as exc:  # noqa: BLE001
             return str(exc)[:200]
 
-    return draw
+    return writer
+
+
+def _robot_urdf(results: dict, task, skip: tuple[str, ...], say):
+    """The URDF robots' section (go2, g1 on both robot engines) into ``results``, from
+    its ``task`` (:meth:`hinfwalk.experiments.lanes.Lanes.submit`)."""
+    from hinfwalk.experiments import robot_urdf
+
+    return _lane_section(
+        results, "robot_urdf", "robot-urdf", task, skip, say, skip_reason="section skipped",
+        keep=lambda sec: {k: v for k, v in sec.items() if not k.startswith("_")},
+        draw=lambda sec, folder: robot_urdf.plot_robot_urdf(sec, folder / robot_urdf.FIGURE))
 
 
 def _fronts(results: dict, task, skip: tuple[str, ...], say):
@@ -162,36 +189,15 @@ def _fronts(results: dict, task, skip: tuple[str, ...], say):
     ``task``; the claim rows are recomputed with them (the steady-state rows compare the
     families at matched effort). Returns the function that draws their figure."""
     from hinfwalk.experiments import fronts, paper
-    from hinfwalk.experiments.lanes import collect
 
-    if "fronts" in skip or task is None:
-        results["fronts"] = {"available": False, "reason": "section skipped (--skip fronts)"}
-        if isinstance(results.get("claims"), list):
-            results["claims"] = paper.claims(results)  # the row says why it has no verdict
-        return None
+    def claims(ok: bool):
+        if ok or isinstance(results.get("claims"), list):
+            results["claims"] = paper.claims(results)  # a missing section's row says why
 
-    say("[fronts] ...")
-    try:
-        sec, seconds = collect(task, say)
-    except Exception as exc:  # noqa: BLE001 - one section's failure is reported, not fatal
-        results["fronts"] = {"available": False, "reason": f"stage failed: {exc}"}
-        results.setdefault("errors", {})["fronts"] = str(exc)
-        if isinstance(results.get("claims"), list):
-            results["claims"] = paper.claims(results)
-        return None
-    results["fronts"] = sec
-    results.setdefault("meta", {}).setdefault("stage_times_s", {})["fronts"] = seconds
-    results["claims"] = paper.claims(results)
-    say(f"[fronts] done in {seconds:.1f} s")
-
-    def draw(folder: Path):
-        try:
-            fronts.plot_fronts(sec, folder / fronts.FIGURE)
-            return None
-        except Exception as exc:  # noqa: BLE001
-            return str(exc)[:200]
-
-    return draw
+    return _lane_section(
+        results, "fronts", "fronts", task, skip, say,
+        skip_reason="section skipped (--skip fronts)", keep=lambda sec: sec,
+        draw=lambda sec, folder: fronts.plot_fronts(sec, folder / fronts.FIGURE), after=claims)
 
 
 def walking_stage(quick: bool, progress=None) -> dict:
@@ -218,32 +224,14 @@ def _walking(results: dict, task, skip: tuple[str, ...], say):
     """The walking section into ``results``, from its ``task``
     (:meth:`hinfwalk.experiments.lanes.Lanes.submit` of :func:`walking_stage`); returns the
     function that writes its figures and ``walking.md``."""
-    if "walking" in skip:
-        results["walking"] = {"available": False, "reason": "section skipped"}
-        return None
     from hinfwalk.experiments import walking
-    from hinfwalk.experiments.lanes import collect
 
-    say("[walking] ...")
-    try:
-        res, seconds = collect(task, say)
-    except Exception as exc:  # noqa: BLE001 - one section's failure is reported, not fatal
-        results["walking"] = {"available": False, "reason": f"stage failed: {exc}"}
-        results.setdefault("errors", {})["walking"] = str(exc)
-        return None
-    results["walking"] = walking.summary(res)
-    (results.get("meta") or {}).setdefault("stage_times_s", {})["walking"] = seconds
-    say(f"[walking] done in {seconds:.1f} s")
+    def draw(res, folder: Path):
+        results["walking"]["figures"] = walking.plot_walking(res, folder)
+        walking.write_markdown(results["walking"], folder / "walking.md")
 
-    def draw(folder: Path):
-        try:
-            results["walking"]["figures"] = walking.plot_walking(res, folder)
-            walking.write_markdown(results["walking"], folder / "walking.md")
-            return None
-        except Exception as exc:  # noqa: BLE001
-            return str(exc)[:200]
-
-    return draw
+    return _lane_section(results, "walking", "walking", task, skip, say,
+                         skip_reason="section skipped", keep=walking.summary, draw=draw)
 
 
 def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: str | None = None,
