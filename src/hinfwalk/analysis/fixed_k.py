@@ -277,9 +277,21 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
     # with the feasibility problem of largest margin t, each answer verified. The nominal
     # norm (F = 0 is admissible) is a level no feasible gamma is below.
 
+    # the feasibility problem at every level is one CVXPY problem with the level as a
+    # parameter, one copy per solver (CVXPY keeps the compiled form of the last solver
+    # only): compiled once each instead of at every level; the same LMI, the same data
+    import cvxpy as cp
+
+    level_ = cp.Parameter(name="gamma")
+    fixed = fixed_k_feasibility_problem(S, kappa)  # with "gamma", given as the parameter
+    compiled: dict[str, tuple[Any, dict[str, Any]]] = {}
+
     def feasible(level: float):
-        fprob, fvs = to_cvxpy(fixed_k_feasibility_problem(S, kappa, level))
+        level_.value = float(level)
         for name in ("CLARABEL", "CVXOPT"):
+            if name not in compiled:
+                compiled[name] = to_cvxpy(fixed, given={"gamma": level_})
+            fprob, fvs = compiled[name]
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")

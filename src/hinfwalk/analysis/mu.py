@@ -69,37 +69,48 @@ class _Scaled:
 
     def __init__(self, L: UncertainLoop, M: np.ndarray, kappa: float) -> None:
         nq = sum(L.q_sizes)
-        blocks = np.arange(len(L.w_sizes))
+        k = len(L.w_sizes)
+        blocks = np.arange(k)
         self.iq = np.repeat(blocks, L.q_sizes)  # x[iq] == the concatenated np.full(b, xi)
-        self.iw = np.repeat(blocks, L.w_sizes)
+        # diag_in == xe[din] with xe = [x, 1]: the w rows' scalings, then the ones of the
+        # performance inputs (one fancy index instead of an index and a concatenation)
+        self.din = np.concatenate([np.repeat(blocks, L.w_sizes),
+                                   np.full(M.shape[1] - sum(L.w_sizes), k)])
+        self.xe = np.ones(k + 1)
+        self.k = k
         self.Mq, Mz = M[:nq], M[nq:]
         self.MqH, self.MzH = self.Mq.conj().T, Mz.conj().T
-        self.rest = np.ones(M.shape[1] - self.iw.size)
         self.kappa = kappa
         self.k2 = kappa**2
 
+    def _scalings(self, logx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``x`` and the input-side diagonal ``diag_in`` at ``logx``."""
+        x = np.exp(np.clip(logx, -60.0, 60.0))
+        self.xe[:self.k] = x
+        return x, self.xe[self.din]
+
     def gamma(self, logx: np.ndarray) -> float:
         """:func:`_mu_gamma` at ``logx``."""
-        x = np.exp(np.clip(logx, -60.0, 60.0))
-        diag_in = np.concatenate([x[self.iw], self.rest])
+        x, diag_in = self._scalings(logx)
         Y = np.diag(diag_in) - self.k2 * (self.MqH * x[self.iq]) @ self.Mq
         try:
             Lc = np.linalg.cholesky((Y + Y.conj().T) / 2)
         except np.linalg.LinAlgError:
             return math.inf
         Z = np.linalg.solve(Lc, self.MzH)
-        if not np.all(np.isfinite(Z)):
+        if not np.isfinite(Z).all():
             return math.inf
-        return float(np.linalg.norm(Z, 2))
+        # the largest singular value, as np.linalg.norm(Z, 2) computes it (the same
+        # LAPACK call, without the norm's axis handling)
+        return float(np.linalg.svd(Z, compute_uv=False)[0])
 
     def rs(self, logx: np.ndarray) -> float:
         """:func:`_mu_rs` at ``logx``."""
-        x = np.exp(np.clip(logx, -60.0, 60.0))
-        din = np.concatenate([x[self.iw], self.rest])
+        x, din = self._scalings(logx)
         Z = (self.kappa * np.sqrt(x[self.iq]))[:, None] * self.Mq / np.sqrt(din)[None, :]
-        if not np.all(np.isfinite(Z)):
+        if not np.isfinite(Z).all():
             return math.inf
-        return float(np.linalg.norm(Z, 2)) ** 2
+        return float(np.linalg.svd(Z, compute_uv=False)[0]) ** 2
 
 
 def _mu_at(L: UncertainLoop, w: float, kappa: float, x0: np.ndarray, *,

@@ -16,6 +16,8 @@ between an **upper bound** (two of them, the smaller reported):
 and a **lower bound**: the exact H-infinity norm of a realization found by a search over
 admissible real ``F_i`` (gradient ascent on ``sigma_max`` at the peak frequency of the
 current realization, with restarts) -- attained by construction, its ``F`` is returned.
+The search runs first: where it finds a destabilizing ``F`` the worst case is infinite, no
+upper bound can be finite, and neither SDP nor grid is computed (both reported ``inf``).
 
 The **robust stability margin** ``kappa_rs`` (the largest ``kappa`` for which every
 admissible ``F`` keeps the loop stable) is bracketed the same way: the lower bound is the
@@ -234,10 +236,6 @@ def worst_case_loop(L: UncertainLoop, kappa: float = 1.0, *, design_gamma: float
     sampled = sample_norms_on(L, kappa, seed, int(samples), workers=workers,
                               scheduler=scheduler)
     finite = sampled[np.isfinite(sampled)]
-    say("fixed-K LMI (15)")
-    lmi = fixed_k_lmi_bound(L, kappa, solver=solver)
-    say("scaled small gain on a frequency grid")
-    mu = mu_upper_bound(L, kappa)
     # the search starts also from the three worst samples
     say("worst-F search")
     order = np.argsort(-np.where(np.isfinite(sampled), sampled, np.inf))[:3]
@@ -247,6 +245,20 @@ def worst_case_loop(L: UncertainLoop, kappa: float = 1.0, *, design_gamma: float
         starts.append([sample_F(a, b, kappa, rng) for a, b in zip(L.w_sizes, L.q_sizes,
                                                                      strict=True)])
     low = worst_F_search(L, kappa, restarts=restarts, seed=seed, starts=starts)
+    if math.isfinite(low["lower"]):
+        say("fixed-K LMI (15)")
+        lmi = fixed_k_lmi_bound(L, kappa, solver=solver)
+        say("scaled small gain on a frequency grid")
+        mu = mu_upper_bound(L, kappa)
+    else:
+        # an admissible F destabilizes the loop: the worst case is infinite and no upper
+        # bound can be finite (a finite one would be below the attained lower bound), so
+        # neither is solved
+        why = "not solved: an admissible F destabilizes the loop (the worst case is infinite)"
+        lmi = {"gamma": math.inf, "status": why, "solver": None, "lmi_margin": math.nan,
+               "eps": [], "message": why}
+        mu = {"gamma": math.inf, "frequency_rad_s": math.nan, "scalings": [],
+              "grid_points": 0, "status": why}
     ups = {"fixed_K_lmi": lmi["gamma"], "mu": mu["gamma"]}
     finite_ups = {k: v for k, v in ups.items() if v is not None and math.isfinite(v)}
     if finite_ups:

@@ -56,6 +56,7 @@ from hinfwalk.experiments.sections.realizations import (
     _worst_case_bracket,
     kappa_sweep,
     realizations,
+    share_bracket,
 )
 from hinfwalk.experiments.sections.records import Claim, _f, _get, _monotone
 from hinfwalk.experiments.sections.responses import responses
@@ -214,13 +215,16 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
     results["model"] = su.info
     arrays["setup"] = su
     designs = stage("designs", lambda: run_designs(su, settings, say), {}) or {}
+    # the kappa sweep takes its bracket at kappa = 1 from the realization study
+    shared = {"shared_bracket": True}
     arrays["designs"] = designs
     if lanes is not None:
-        for name, fn, wants in (("robot", robot_section, True), ("realizations", realizations,
-                                                                   False),
-                                ("kappa_sweep", kappa_sweep, False)):
+        for name, fn, wants, kw in (("robot", robot_section, True, {}),
+                                    ("realizations", realizations, False, {}),
+                                    ("kappa_sweep", kappa_sweep, False, shared)):
             if name != "robot" or "robot" in settings.sections:
-                tasks[name] = lanes.submit(name, fn, su, designs, settings, progress=wants)
+                tasks[name] = lanes.submit(name, fn, su, designs, settings, progress=wants,
+                                           **kw)
     results["designs"] = {
         n: {"label": e["label"], "method": e["method"], "ok": e["ok"], "error": e["error"],
             "warnings": e.get("warnings", []), "wall_time_s": e["wall_time_s"],
@@ -239,8 +243,9 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
     results["realizations"] = stage("realizations", laned(
         "realizations", lambda: realizations(su, designs, settings)),
         {"available": False, "reason": "stage failed"})
-    results["kappa_sweep"] = stage("kappa_sweep", laned(
-        "kappa_sweep", lambda: kappa_sweep(su, designs, settings)),
+    sweep = laned("kappa_sweep", lambda: kappa_sweep(su, designs, settings, **shared))
+    results["kappa_sweep"] = stage("kappa_sweep", lambda: share_bracket(
+        sweep(), results["realizations"], su, designs, settings),
         {"available": False, "reason": "stage failed"})
     results["alpha_sweeps"] = stage("alpha_sweeps", lambda: alpha_sweeps(su, settings, say), [])
     results["pareto"] = stage("pareto", lambda: pareto(su, designs, settings),

@@ -13,7 +13,13 @@ from hinfwalk.experiments.sections.records import Claim, _f, _get, collector
 from hinfwalk.experiments.sections.settings import Settings, Setup
 from hinfwalk.model.linear import ConstrainedLinearModel
 
-__all__ = ["realizations", "kappa_sweep", "realization_claims", "kappa_claims"]
+__all__ = ["STUDY_KAPPA", "realizations", "kappa_sweep", "share_bracket", "realization_claims",
+           "kappa_claims"]
+
+
+#: The ``kappa`` of the realization study (Fig. 9), whose worst-case bracket the kappa
+#: sweep can take from it (:func:`share_bracket`) instead of computing it a second time.
+STUDY_KAPPA = 1.0
 
 
 def _study_controller(designs: dict, setup_: Setup) -> tuple[str | None, Any, str, Any, float]:
@@ -63,7 +69,7 @@ def realizations(setup_: Setup, designs: dict, settings: Settings) -> dict[str, 
     if ctrl is None or model.uncertainty is None:
         return {"available": False, "reason": note or "the model has no uncertainty blocks"}
     solver = settings.solver or ("CLARABEL", "CVXOPT")
-    st = realization_study(model, ctrl.K, 1.0, settings.realizations, settings.seed,
+    st = realization_study(model, ctrl.K, STUDY_KAPPA, settings.realizations, settings.seed,
                            solver, with_brl=True)
     g = [x for x in st["gamma_brl"] if x is not None and math.isfinite(x)]
     ex = st["hinf_norm"]
@@ -76,7 +82,7 @@ def realizations(setup_: Setup, designs: dict, settings: Settings) -> dict[str, 
         "design": name,
         "note": note,
         "uncertainty_scale": scale,
-        "kappa": 1.0,
+        "kappa": STUDY_KAPPA,
         "gamma": gamma,
         "count": st["count"],
         "count_brl": len(g),
@@ -94,7 +100,7 @@ def realizations(setup_: Setup, designs: dict, settings: Settings) -> dict[str, 
         "gamma_over_mean": gamma / gs["mean"] if g else math.nan,
         "brl_failures": st["brl_failures"][:10],
         "n_brl_failures": len(st["brl_failures"]),
-        "worst_case": _worst_case_bracket(model, ctrl.K, 1.0, settings),
+        "worst_case": _worst_case_bracket(model, ctrl.K, STUDY_KAPPA, settings),
         "stability_margin": _stability_margin(model, ctrl.K, settings),
     }
 
@@ -131,8 +137,23 @@ def _linear_fit(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
     return {"slope": float(a), "intercept": float(b), "r2": r2}
 
 
-def kappa_sweep(setup_: Setup, designs: dict, settings: Settings) -> dict[str, Any]:
-    """Fig. 10: BRL bounds of realizations for growing ``kappa``, same K (designed for 1)."""
+def kappa_sweep(setup_: Setup, designs: dict, settings: Settings, *,
+                shared_bracket: bool = False) -> dict[str, Any]:
+    """Fig. 10: BRL bounds of realizations for growing ``kappa``, same K (designed for 1).
+
+    Parameters
+    ----------
+    setup_ : Setup
+        The model and its static states.
+    designs : dict
+        :func:`~hinfwalk.experiments.sections.designs.run_designs`'s entries.
+    settings : Settings
+        The run's settings.
+    shared_bracket : bool
+        Leave the worst-case bracket at ``kappa = 1`` (:data:`STUDY_KAPPA`) empty
+        (``None``): the realization study computes the same one (same loop, same
+        ``kappa``, same settings), and :func:`share_bracket` puts it in.
+    """
     from hinfwalk.analysis.realizations import kappa_sweep as _sweep
 
     name, ctrl, note, model, scale = _study_controller(designs, setup_)
@@ -172,9 +193,38 @@ def kappa_sweep(setup_: Setup, designs: dict, settings: Settings) -> dict[str, A
                     if int(np.sum(kap <= 1 + 1e-12)) >= 3 else None),
         "exact_fit": _linear_fit(kap, np.asarray(sw["spread"], float)),
         "nominal_hinf_norm": sw.get("nominal_hinf_norm"),
-        "worst_case": [{k: v for k, v in _worst_case_bracket(model, ctrl.K, k, settings).items()
-                        if k != "lower_F"} for k in sw["kappas"]],
+        "worst_case": [None if shared_bracket and k == STUDY_KAPPA else
+                       _without_F(_worst_case_bracket(model, ctrl.K, k, settings))
+                       for k in sw["kappas"]],
     }
+
+
+def _without_F(bracket: dict[str, Any]) -> dict[str, Any]:
+    """A bracket as the kappa sweep reports it (without the worst ``F``)."""
+    return {k: v for k, v in bracket.items() if k != "lower_F"}
+
+
+def share_bracket(sweep: dict[str, Any], study: dict[str, Any], setup_: Setup, designs: dict,
+                  settings: Settings) -> dict[str, Any]:
+    """The kappa sweep ``sweep`` with the brackets :func:`kappa_sweep` left empty
+    (``shared_bracket=True``) filled in: from the realization study ``study`` where it
+    bracketed the same loop at that ``kappa`` (the same function of the same inputs, so
+    the same numbers), else computed here (the study failed or was not run)."""
+    if not sweep.get("available"):
+        return sweep
+    wc = study.get("worst_case") if study.get("available") else None
+    same = (wc is not None and study.get("design") == sweep.get("design")
+            and study.get("uncertainty_scale") == sweep.get("uncertainty_scale"))
+    out = []
+    for k, entry in zip(sweep["kappas"], sweep["worst_case"], strict=True):
+        if entry is None:
+            if same and float(wc["kappa"]) == k:
+                entry = _without_F(wc)
+            else:
+                _, ctrl, _, model, _ = _study_controller(designs, setup_)
+                entry = _without_F(_worst_case_bracket(model, ctrl.K, k, settings))
+        out.append(entry)
+    return {**sweep, "worst_case": out}
 
 
 def realization_claims(results: dict[str, Any]) -> list[Claim]:
