@@ -76,8 +76,10 @@ def fake_pipeline(monkeypatch):
     def run_all(settings, progress=None, model=None):
         return {"seed": settings.seed}
 
-    def make_figures(results, out, say=None):
+    def make_figures(results, out, say=None, *, fork=False, then=None):
         (out / "fig.png").write_bytes(b"png")
+        if then is not None:
+            then()
         return {"fig": "fig.png"}, {}
 
     monkeypatch.setattr(paper, "run_all", run_all)
@@ -152,8 +154,8 @@ def test_failure_before_or_at_the_swap_leaves_the_old_report(tmp_path, monkeypat
     elif stage == "figures":
         real = figs.make_figures
 
-        def half(results, folder, say=None):
-            real(results, folder, say)  # one figure written, then the failure
+        def half(results, folder, say=None, **kw):
+            real(results, folder, say, **kw)  # one figure written, then the failure
             raise Boom
 
         monkeypatch.setattr(figs, "make_figures", half)

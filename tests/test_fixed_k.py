@@ -121,3 +121,27 @@ def test_beyond_the_stability_margin_both_backends_fail():
     assert quadratically_stable(S, 2.5, solver="native")
     assert not quadratically_stable(S, 3.0, solver="native")
     assert quadratic_stability_problem(S, 2.5).lmis[0].dim == 2  # x and q rows only
+
+
+def test_feasibility_with_the_level_as_a_parameter_equals_a_fresh_problem():
+    # the bisection's problem compiled once with gamma a CVXPY parameter answers at each
+    # level what the problem written at that level answers (the same data, the same t);
+    # negative control: another level gives another t
+    import cvxpy as cp
+
+    from hinfwalk.analysis.fixed_k import fixed_k_feasibility_problem
+    from hinfwalk.design.backends.cvxpy_backend import to_cvxpy
+
+    S, _ = scaled_loop(_first_order())
+    level = cp.Parameter(name="gamma")
+    prob, vs = to_cvxpy(fixed_k_feasibility_problem(S, 1.0), given={"gamma": level})
+    assert "gamma" not in vs and prob.is_dpp()
+    ts = []
+    for g in (1.5, 3.0, 6.0):
+        level.value = g
+        fresh, fvs = to_cvxpy(fixed_k_feasibility_problem(S, 1.0, g))
+        prob.solve(solver="CLARABEL")
+        fresh.solve(solver="CLARABEL")
+        assert vs["t"].value == pytest.approx(fvs["t"].value, rel=1e-9, abs=1e-12)
+        ts.append(float(vs["t"].value))
+    assert len({round(t, 6) for t in ts}) == 3

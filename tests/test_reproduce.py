@@ -370,6 +370,11 @@ def test_first_line_names_the_solvers_the_results_report(quick_report):
     assert set(listed) == used
     assert all(f"{n} (CVXPY)" in first for n in cross) and "Clarabel)" not in first
     assert "sampled-loop" not in first  # the robot section (its sampled designs) skipped
+    # the analyses' SDPs (the realizations' BRL bounds, the worst-case brackets' LMI)
+    analysis = set(data["realizations"]["brl_solvers"]) | {
+        data["realizations"]["worst_case"]["upper_fixed_K_lmi_solver"]} - {None}
+    assert analysis and first.count("realization bounds and worst-case LMI ") == 1
+    assert all(f"{n} (CVXPY)" in first.split("worst-case LMI ", 1)[1] for n in analysis)
     # negative control: other solvers in the results give another line
     fake = json.loads(json.dumps(data))
     for e in fake["designs"].values():

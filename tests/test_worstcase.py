@@ -272,3 +272,30 @@ def test_cli_analyze(tmp_path, quadruped):
     assert d["worst_case"]["lower"] <= d["worst_case"]["upper"]
     assert set(d["worst_case"]["lower_F"]) == {"F1", "F2", "F3"}
     assert (tmp_path / "a" / "analysis.png").stat().st_size > 10_000
+
+
+def test_destabilizing_F_found_first_no_upper_bound_solved(monkeypatch):
+    # the first-order hand case at kappa = 3, beyond its stability margin a / |m n| = 2.667:
+    # the search finds the destabilizing end F = kappa, so the worst case is infinite and
+    # neither upper bound is computed (each would raise here); below the margin both are
+    from test_fixed_k import _first_order
+
+    import hinfwalk.analysis.worstcase as wc
+
+    L = _first_order()
+    calls = []
+
+    def refuse(*a, **k):
+        calls.append(a)
+        raise AssertionError("an upper bound was computed for an unbounded worst case")
+
+    monkeypatch.setattr(wc, "fixed_k_lmi_bound", refuse)
+    monkeypatch.setattr(wc, "mu_upper_bound", refuse)
+    r = worst_case_loop(L, 3.0, samples=0, seed=0, restarts=1, margin=False)
+    assert r.lower == math.inf and r.upper == math.inf and r.upper_method == "none"
+    assert r.upper_fixed_K_lmi == math.inf and r.upper_mu == math.inf
+    assert "destabilizes" in r.details["lmi"]["status"] and not calls
+    # negative control: inside the margin the lower bound is finite and both are asked for
+    with pytest.raises(AssertionError, match="upper bound was computed"):
+        worst_case_loop(L, 2.0, samples=0, seed=0, restarts=1, margin=False)
+    assert calls

@@ -138,6 +138,7 @@ def realization_study_chunked(
     out["gamma_brl_stats"] = _stats([g for g in out["gamma_brl"] if g is not None])
     out["n_unstable"] = int(sum(p["n_unstable"] for p in parts))
     out["brl_failures"] = failures
+    out["brl_solvers"] = list(dict.fromkeys(n for p in parts for n in p.get("brl_solvers", [])))
     out["workers"] = [r.worker for r in res]
     return out
 

@@ -224,7 +224,8 @@ def realization_study(
         ``hinf_norm``, ``gamma_brl`` (``None`` entries without BRL or when it failed),
         ``max_real_eig``, ``F_norms`` (the three spectral norms), the summaries
         ``hinf_norm_stats`` and ``gamma_brl_stats`` (min/max/mean/std/count over the
-        finite values), ``n_unstable``, ``brl_failures`` (messages).
+        finite values), ``n_unstable``, ``brl_failures`` (messages), ``brl_solvers``
+        (the solvers whose answers were used, in order of first use).
     """
     K = as_real_matrix(K, "K", (model.n_input, model.n_active))
     reals = sample_realizations(
@@ -236,6 +237,7 @@ def realization_study(
     eigs: list[float] = []
     fnorms: list[list[float]] = []
     failures: list[str] = []
+    used: list[str] = []
     from hinfwalk._progress import track
 
     for i, (F1, F2, F3) in enumerate(track(reals, desc=f"realizations, kappa {kappa:g}")):
@@ -247,7 +249,10 @@ def realization_study(
         g: float | None = None
         if with_brl and math.isfinite(norms[-1]):
             try:
-                g = brl_bound(cl.A, cl.B, cl.C, cl.D, solver=solver, **(brl_options or {})).gamma
+                res = brl_bound(cl.A, cl.B, cl.C, cl.D, solver=solver, **(brl_options or {}))
+                g = res.gamma
+                if res.solver and res.solver not in used:
+                    used.append(res.solver)
             except HinfwalkError as exc:
                 failures.append(f"realization {i}: {exc}")
         elif with_brl:
@@ -268,6 +273,7 @@ def realization_study(
         "gamma_brl_stats": _stats([g for g in gammas if g is not None]),
         "n_unstable": int(sum(1 for e in norms if not math.isfinite(e))),
         "brl_failures": failures,
+        "brl_solvers": used,
     }
 
 

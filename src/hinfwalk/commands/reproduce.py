@@ -136,11 +136,12 @@ def _lane_section(results: dict, key: str, label: str, task, skip: tuple[str, ..
     """Collect one lane stage's result into ``results[key]``; return its figure writer.
 
     Shared by the sections that run on a worker lane
-    (:meth:`hinfwalk.experiments.lanes.Lanes.submit`): a skipped section and a failed stage are recorded (the failure under
-    ``errors``, not fatal), the stage time goes to ``meta.stage_times_s``, and ``after(ok)``
-    runs once the entry is set (``ok`` False when skipped or failed). ``keep`` maps the stage's
-    result to the report entry; ``draw(result, folder)`` writes the section's figures, and
-    the returned writer gives its error text instead of raising."""
+    (:meth:`hinfwalk.experiments.lanes.Lanes.submit`): a skipped section and a failed stage
+    are recorded (the failure under ``errors``, not fatal), the stage time goes to
+    ``meta.stage_times_s``, and ``after(ok)`` runs once the entry is set (``ok`` False when
+    skipped or failed). ``keep`` maps the stage's result to the report entry;
+    ``draw(result, folder)`` writes the section's figures, and the returned writer gives its
+    error text instead of raising."""
     from hinfwalk.experiments.lanes import collect
 
     if label in skip or task is None:
@@ -316,25 +317,30 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
             # of a quick run; the report's numbers do not depend on it)
             low = plotting.resolution(QUICK_DPI) if quick else contextlib.nullcontext()
             stack.enter_context(low)
-            written, skipped = figs.make_figures(results, tmp, say)
-        if urdf_fig is not None:
-            why = urdf_fig(tmp)
-            if why is None:
-                written["robot_urdf"] = "fig_robot_urdf.png"
-            else:
-                skipped["robot_urdf"] = why
-        if fronts_fig is not None:
-            why = fronts_fig(tmp)
-            if why is None:
-                written["fronts"] = fronts.FIGURE
-            else:
-                skipped["fronts"] = why
-        if walking_fig is not None:
-            why = walking_fig(tmp)
-            if why is None:
-                written.update(results["walking"]["figures"])
-            else:
-                skipped["walking"] = why
+            lane_written: dict[str, str] = {}
+            lane_skipped: dict[str, str] = {}
+
+            def lane_figures() -> None:
+                """The figures of the sections that ran on worker lanes (their writers
+                keep state in this process: the walking section's file list)."""
+                for key, writer, names in (
+                        ("robot_urdf", urdf_fig, lambda: {"robot_urdf": "fig_robot_urdf.png"}),
+                        ("fronts", fronts_fig, lambda: {"fronts": fronts.FIGURE}),
+                        ("walking", walking_fig, lambda: results["walking"]["figures"])):
+                    if writer is None:
+                        continue
+                    why = writer(tmp)
+                    if why is None:
+                        lane_written.update(names())
+                    else:
+                        lane_skipped[key] = why
+
+            # with worker processes, a forked process draws most of the report's figures
+            # while this one draws the rest and the lane sections' (the same files)
+            written, skipped = figs.make_figures(results, tmp, say, fork=lanes.parallel,
+                                                 then=lane_figures)
+            written.update(lane_written)
+            skipped.update(lane_skipped)
         stack.close()
         for k, why in skipped.items():
             say(f"figure {k} not drawn: {why[:200]}")

@@ -8,8 +8,9 @@ change), so the module is safe to import in scripts, notebooks and tests.
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,8 @@ from hinfwalk.experiments.plotting import save as _save
 
 __all__ = [
     "FIGURES",
+    "figure_tasks",
+    "make_figures",
     "plot_robot",
     "plot_response",
     "plot_disturbance_input",
@@ -552,38 +555,33 @@ def plot_robot_responses(robot: dict, path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def make_figures(results: dict, out: str | Path,
-                 progress=None) -> tuple[dict[str, str], dict[str, str]]:
-    """Write every figure that the results allow into ``out``.
+def figure_tasks(results: dict, out: str | Path
+                 ) -> tuple[list[tuple[str, Callable[[], None]]], dict[str, str]]:
+    """The figures that the results allow, as ``(key, draw)`` pairs in the report's order
+    (``draw()`` writes ``out / FIGURES[key]``), and the ones they do not allow, with why.
 
     Parameters
     ----------
     results : dict
         :func:`hinfwalk.experiments.paper.run_all`'s output (with ``_arrays``).
     out : path
-    progress : callable, optional
+        The folder the figures are written into.
 
     Returns
     -------
-    written : dict
-        figure key -> file name.
+    tasks : list of (str, callable)
+        figure key and the call that draws it.
     skipped : dict
-        figure key -> why it was not drawn.
+        figure key -> why it is not drawn.
     """
     out = Path(out)
     arrays = results.get("_arrays", {})
     resp = arrays.get("responses", {})
-    written: dict[str, str] = {}
+    tasks: list[tuple[str, Callable[[], None]]] = []
     skipped: dict[str, str] = {}
 
     def draw(key: str, fn, *args, **kw) -> None:
-        try:
-            fn(*args, out / FIGURES[key], **kw)
-            written[key] = FIGURES[key]
-            if progress:
-                progress(f"figure {FIGURES[key]}")
-        except Exception as exc:  # noqa: BLE001 - one figure's failure is reported, not fatal
-            skipped[key] = f"{type(exc).__name__}: {exc}"
+        tasks.append((key, functools.partial(fn, *args, out / FIGURES[key], **kw)))
 
     model = results.get("model") or {}
     if model.get("pose"):
@@ -652,4 +650,90 @@ def make_figures(results: dict, out: str | Path,
     else:
         skipped["robot_ss"] = skipped["robot_responses"] = rob.get(
             "reason", "robot section not available")
+    return tasks, skipped
+
+
+def _draw_all(tasks: Sequence[tuple[str, Callable[[], None]]]
+              ) -> tuple[list[str], dict[str, str]]:
+    """Run the draws; the keys written and the failures (one figure's failure is reported,
+    not fatal)."""
+    done: list[str] = []
+    failed: dict[str, str] = {}
+    for key, fn in tasks:
+        try:
+            fn()
+            done.append(key)
+        except Exception as exc:  # noqa: BLE001
+            failed[key] = f"{type(exc).__name__}: {exc}"
+    return done, failed
+
+
+def _child_draws(tasks, conn) -> None:
+    """In the forked process: draw ``tasks``, send back what was written and what failed."""
+    try:
+        conn.send(_draw_all(tasks))
+    finally:
+        conn.close()
+
+
+def make_figures(results: dict, out: str | Path, progress=None, *, fork: bool = False,
+                 then: Callable[[], None] | None = None
+                 ) -> tuple[dict[str, str], dict[str, str]]:
+    """Write every figure that the results allow into ``out``.
+
+    Parameters
+    ----------
+    results : dict
+        :func:`hinfwalk.experiments.paper.run_all`'s output (with ``_arrays``).
+    out : path
+        The folder.
+    progress : callable, optional
+        Told the name of each figure written.
+    fork : bool
+        Draw two thirds of the figures in a forked process while this one draws the rest
+        and runs ``then`` (the same figures, the same files: drawing is most of the
+        figures' time and needs nothing from the other process); where the platform
+        cannot fork, or the child dies, this process draws them.
+    then : callable, optional
+        Run in this process after its share of the figures (with ``fork``: while the
+        child still draws), e.g. the figures of the sections that keep state here.
+
+    Returns
+    -------
+    written : dict
+        figure key -> file name, in the report's order.
+    skipped : dict
+        figure key -> why it was not drawn.
+    """
+    import multiprocessing
+
+    tasks, skipped = figure_tasks(results, out)
+    child, conn = None, None
+    mine = tasks
+    if fork and len(tasks) > 2 and "fork" in multiprocessing.get_all_start_methods():
+        theirs = [t for i, t in enumerate(tasks) if i % 3 != 2]
+        mine = [t for i, t in enumerate(tasks) if i % 3 == 2]
+        ctx = multiprocessing.get_context("fork")
+        conn, child_end = ctx.Pipe(duplex=False)
+        child = ctx.Process(target=_child_draws, args=(theirs, child_end), daemon=True)
+        child.start()
+        child_end.close()
+    done, failed = _draw_all(mine)
+    if then is not None:
+        then()
+    if child is not None:
+        try:
+            got, bad = conn.recv()
+        except EOFError:  # the child died: its share is drawn here
+            got, bad = _draw_all(theirs)
+        child.join()
+        conn.close()
+        done, failed = done + got, {**failed, **bad}
+    order = {k: i for i, (k, _) in enumerate(tasks)}
+    written = {k: FIGURES[k] for k in sorted(done, key=order.get)}
+    for k in sorted(failed, key=order.get):
+        skipped[k] = failed[k]
+    if progress:
+        for k in written:
+            progress(f"figure {FIGURES[k]}")
     return written, skipped

@@ -141,8 +141,10 @@ def solvers_used(data: dict[str, Any]) -> str:
 
     Read from the results, not from the settings: the solvers that answered the
     continuous SDP designs (``designs``), the designs for the sampled loop
-    (``robot.sampled_designs``) and the second solver of Table 2's cross-check
-    (``table2.rows[*].solvers``), each list in order of first use.
+    (``robot.sampled_designs``), the second solver of Table 2's cross-check
+    (``table2.rows[*].solvers``) and the solvers of the analyses (the realizations' BRL
+    bounds, ``brl_solvers``, and the fixed-K LMI of the worst-case brackets,
+    ``upper_fixed_K_lmi_solver``), each list in order of first use.
     """
     s = data.get("settings") or {}
     cont = _solver_names((data.get("designs") or {}).values())
@@ -153,6 +155,13 @@ def solvers_used(data: dict[str, Any]) -> str:
             name = sv.get("solver") if isinstance(sv, dict) else None
             if name and name not in cont and name not in cross:
                 cross.append(str(name))
+    analysis: list[str] = []
+    rz, kz = data.get("realizations") or {}, data.get("kappa_sweep") or {}
+    brackets = [rz.get("worst_case")] + list(kz.get("worst_case") or [])
+    for name in [*(rz.get("brl_solvers") or []), *(kz.get("brl_solvers") or []),
+                 *((b or {}).get("upper_fixed_K_lmi_solver") for b in brackets)]:
+        if name and name not in analysis:
+            analysis.append(str(name))
     parts = []
     if cont:
         parts.append(f"continuous SDP designs {' / '.join(cont)}")
@@ -161,6 +170,9 @@ def solvers_used(data: dict[str, Any]) -> str:
     if cross:
         parts.append("Table 2 cross-check " + " / ".join(
             n if n == "NATIVE" else f"{n} (CVXPY)" for n in cross))
+    if analysis:
+        parts.append("realization bounds and worst-case LMI " + " / ".join(
+            n if n == "NATIVE" else f"{n} (CVXPY)" for n in analysis))
     asked = f" (asked: {s['solver']})" if s.get("solver") else ""
     return ("solvers: " + "; ".join(parts) + asked) if parts else f"no SDP solved{asked}"
 

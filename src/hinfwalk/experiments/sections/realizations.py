@@ -56,6 +56,7 @@ def _worst_case_bracket(model: ConstrainedLinearModel, K, kappa: float,
     return {"kappa": float(kappa), "lower": r.lower, "upper": r.upper,
             "upper_method": r.upper_method, "upper_fixed_K_lmi": r.upper_fixed_K_lmi,
             "upper_mu": r.upper_mu, "peak_frequency_rad_s": r.peak_frequency_rad_s,
+            "upper_fixed_K_lmi_solver": r.details["lmi"].get("solver"),
             "lower_F": [np.asarray(F).tolist() for F in r.lower_F]}
 
 
@@ -100,6 +101,7 @@ def realizations(setup_: Setup, designs: dict, settings: Settings) -> dict[str, 
         "gamma_over_mean": gamma / gs["mean"] if g else math.nan,
         "brl_failures": st["brl_failures"][:10],
         "n_brl_failures": len(st["brl_failures"]),
+        "brl_solvers": st.get("brl_solvers", []),
         "worst_case": _worst_case_bracket(model, ctrl.K, STUDY_KAPPA, settings),
         "stability_margin": _stability_margin(model, ctrl.K, settings),
     }
@@ -193,6 +195,8 @@ def kappa_sweep(setup_: Setup, designs: dict, settings: Settings, *,
                     if int(np.sum(kap <= 1 + 1e-12)) >= 3 else None),
         "exact_fit": _linear_fit(kap, np.asarray(sw["spread"], float)),
         "nominal_hinf_norm": sw.get("nominal_hinf_norm"),
+        "brl_solvers": list(dict.fromkeys(n for st in sw["studies"]
+                                          for n in st.get("brl_solvers", []))),
         "worst_case": [None if shared_bracket and k == STUDY_KAPPA else
                        _without_F(_worst_case_bracket(model, ctrl.K, k, settings))
                        for k in sw["kappas"]],
