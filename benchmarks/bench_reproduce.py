@@ -8,7 +8,14 @@ time (``process_time``, which a loaded machine inflates less) and its share of t
 run's CPU, the import time of the package, and the total. ``--cprofile FILE`` also
 writes a cProfile of the run (``python -m pstats FILE``).
 
+``--against SRC``: the same benchmark of the code in the source folder ``SRC`` (another
+checkout's ``src``) is started at the same moment in a second process, so that both meet
+the same load; the JSON then also holds ``against`` (that run's document) and ``ratio``
+(per stage and in total, this run's CPU and wall over that one's). With ``--keep DIR``
+that run's report goes to ``DIR-against``.
+
     python benchmarks/bench_reproduce.py [--full] [--skip SECTION ...] [--out FILE] [--keep DIR]
+                                         [--against SRC]
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ import argparse
 import json
 import os
 import re
+import subprocess
 import sys
 import tempfile
 import time
@@ -36,7 +44,16 @@ def main() -> None:
     p.add_argument("--cprofile", help="write a cProfile of the run here")
     p.add_argument("--out", help="also write the JSON here")
     p.add_argument("--keep", help="write the report into this folder (default: a temporary one)")
+    p.add_argument("--against", help="also benchmark the code of this src folder, at once")
     a = p.parse_args()
+    other = None
+    if a.against:
+        argv = [sys.executable, os.path.abspath(__file__), *(["--full"] if a.full else []),
+                *(["--skip", *a.skip] if a.skip else []),
+                *(["--keep", a.keep + "-against"] if a.keep else [])]
+        env = {**os.environ, "PYTHONPATH": os.path.abspath(a.against)}
+        other = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE,
+                                 stderr=subprocess.DEVNULL, text=True)
     open_: dict[str, tuple[float, float]] = {}
     stages: dict[str, dict[str, float]] = {}
 
@@ -78,6 +95,16 @@ def main() -> None:
         "total_s": {"wall": wall, "cpu": cpu},
         "stages": dict(sorted(stages.items(), key=lambda kv: -kv[1]["cpu_s"])),
     }
+    if other is not None:
+        out, _ = other.communicate()
+        ref = json.loads(out)
+        doc["against"] = ref
+        doc["ratio"] = {"total": {k: doc["total_s"][k] / ref["total_s"][k]
+                                  for k in ("cpu", "wall")},
+                        **{name: {"cpu": st["cpu_s"] / ref["stages"][name]["cpu_s"],
+                                  "wall": st["wall_s"] / ref["stages"][name]["wall_s"]}
+                           for name, st in doc["stages"].items()
+                           if ref["stages"].get(name, {}).get("cpu_s")}}
     text = json.dumps(doc, indent=1)
     print(text)
     if a.out:
