@@ -45,6 +45,10 @@ def quick_report(tmp_path_factory):
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Figure, "savefig", recording_savefig)
+        # one native engine for the whole run: on "auto" the compiled kernel takes over once
+        # its background compile ends, and its optimum differs from the numpy loop's by
+        # ~1e-5, which would make the Table 2 re-solve differ from the run's own design
+        mp.setenv("HINFWALK_NATIVE_ENGINE", "python")
         rc = main(["reproduce", "--out", str(out), "--quick", "--seed", "3", "--skip", "robot",
                    "spatial", "robot-urdf", "walking", "fronts"])
     data = json.loads((out / "report.json").read_text())
