@@ -33,14 +33,20 @@ class KKTDynamics:
     angular velocity (LOCAL_WORLD_ALIGNED); the Baumgarte and projection residual of a
     flat foot's orientation is the world-frame rotation vector
     ``log3(R R_target^T)``, whose derivative is the angular velocity the Jacobian's
-    angular rows give (to first order)."""
+    angular rows give (to first order).
+
+    The right-hand side of the constraint rows is formed once for all contacts
+    (elementwise, so the same floating-point operations as contact by contact), and each
+    contact's ``J_f v`` is its own product, as before: the values are equal bit for bit
+    to :meth:`dynamics_reference` (the per-contact route), which
+    ``tests/test_engine_speed.py`` checks."""
 
     def __init__(self, robot: ContactRobot) -> None:
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()
         self.fids = list(robot.frame_ids)
-        self.rows = [list(c.rows) for c in robot.contacts]
+        self.rows = [np.asarray(c.rows, dtype=np.intp) for c in robot.contacts]
         self.targets = [np.asarray(c.target, dtype=float) for c in robot.contacts]
         self.rot_targets = [np.asarray(c.target_rotation, dtype=float).T
                             if any(r >= 3 for r in c.rows) else None for c in robot.contacts]
@@ -51,9 +57,60 @@ class KKTDynamics:
         self.S = robot.S
         self.il = np.tril_indices(nv, -1)
         self.zero = np.zeros(nv)
+        # per contact: frame, rows, its rows among the constraints, target rows (a point
+        # contact) or target and rotation (a flat foot)
+        self._items = []
+        i = 0
+        for fid, rows, tgt, Rt in zip(self.fids, self.rows, self.targets, self.rot_targets,
+                                      strict=True):
+            self._items.append((fid, rows, slice(i, i + rows.size),
+                                tgt[rows] if Rt is None else None, tgt, Rt))
+            i += rows.size
+        self._acc, self._jv, self._res = np.zeros(k), np.zeros(k), np.zeros(k)
 
     def dynamics(self, q, v, tau, baumgarte=None, external=None):
         """``(qdd, lam)`` as :meth:`ContactRobot.constrained_dynamics`."""
+        model, data, nv = self.model, self.data, self.nv
+        pin.forwardKinematics(model, data, q, v, self.zero)
+        pin.updateFramePlacements(model, data)
+        pin.computeJointJacobians(model, data)
+        K, rhs, oMf = self.kkt, self.rhs, data.oMf
+        acc, jv, res = self._acc, self._jv, self._res
+        Jc = K[nv:, :nv]
+        for fid, rows, s, tr, tgt, Rt in self._items:
+            Jf = pin.getFrameJacobian(model, data, fid, _LWA)[rows]
+            Jc[s] = Jf
+            a6 = pin.getFrameClassicalAcceleration(model, data, fid, _LWA)
+            if Rt is None:
+                acc[s] = a6.linear[rows]
+            else:
+                acc[s] = np.concatenate([a6.linear, a6.angular])[rows]
+            if baumgarte is not None:
+                jv[s] = Jf @ v
+                if Rt is None:
+                    res[s] = oMf[fid].translation[rows] - tr
+                else:
+                    res[s] = self._residual(oMf[fid], rows, tgt, Rt)
+        if baumgarte is not None:
+            kp, kd = baumgarte
+            rhs[nv:] = -acc - kd * jv - kp * res
+        else:
+            rhs[nv:] = -acc
+        K[:nv, nv:] = -Jc.T
+        M = pin.crba(model, data, q)
+        K[:nv, :nv] = M
+        K[self.il] = M.T[self.il]
+        rhs[:nv] = self.S @ tau - pin.nonLinearEffects(model, data, q, v)
+        if external is not None:
+            rhs[:nv] += external
+        _, _, sol, info = dgesv(K, rhs)  # LU with partial pivoting (what np.linalg.solve does)
+        if info != 0:
+            raise np.linalg.LinAlgError("singular KKT matrix")
+        return sol[:nv], sol[nv:]
+
+    def dynamics_reference(self, q, v, tau, baumgarte=None, external=None):
+        """:meth:`dynamics` contact by contact (the route it replaced, kept as the
+        reference its tests compare with bit for bit)."""
         model, data, nv = self.model, self.data, self.nv
         pin.forwardKinematics(model, data, q, v, self.zero)
         pin.updateFramePlacements(model, data)
@@ -62,6 +119,7 @@ class KKTDynamics:
         i = nv
         for fid, rows, tgt, Rt in zip(self.fids, self.rows, self.targets, self.rot_targets,
                                       strict=True):
+            rows = list(rows)
             Jf = pin.getFrameJacobian(model, data, fid, _LWA)[rows]
             a6 = pin.getFrameClassicalAcceleration(model, data, fid, _LWA)
             acc = (a6.linear[rows] if Rt is None
@@ -81,7 +139,7 @@ class KKTDynamics:
         rhs[:nv] = self.S @ tau - pin.nonLinearEffects(model, data, q, v)
         if external is not None:
             rhs[:nv] += external
-        _, _, sol, info = dgesv(K, rhs)  # LU with partial pivoting (what np.linalg.solve does)
+        _, _, sol, info = dgesv(K, rhs)
         if info != 0:
             raise np.linalg.LinAlgError("singular KKT matrix")
         return sol[:nv], sol[nv:]
@@ -93,21 +151,25 @@ class KKTDynamics:
         return np.concatenate([M.translation - tgt, pin.log3(M.rotation @ Rt)])[rows]
 
     def constraints(self, q):
-        """``(h(q), J(q))``."""
+        """``(h(q), J(q))`` (new arrays)."""
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        hs, Js = [], []
-        for fid, rows, tgt, Rt in zip(self.fids, self.rows, self.targets, self.rot_targets,
-                                      strict=True):
-            hs.append(self._residual(data.oMf[fid], rows, tgt, Rt))
-            Js.append(pin.getFrameJacobian(model, data, fid, _LWA)[rows])
-        return np.concatenate(hs), np.vstack(Js)
+        oMf = data.oMf
+        h, J = np.empty(self.k), np.empty((self.k, self.nv))
+        for fid, rows, s, tr, tgt, Rt in self._items:
+            h[s] = (oMf[fid].translation[rows] - tr if Rt is None
+                    else self._residual(oMf[fid], rows, tgt, Rt))
+            J[s] = pin.getFrameJacobian(model, data, fid, _LWA)[rows]
+        return h, J
 
 
 def _pinv_rows(J: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Least-norm solution of ``J x = b`` for a full-row-rank ``J``."""
-    return J.T @ np.linalg.solve(J @ J.T, b)
+    _, _, x, info = dgesv(J @ J.T, b)  # LU with partial pivoting (what np.linalg.solve does)
+    if info != 0:
+        raise np.linalg.LinAlgError("singular matrix")
+    return J.T @ x
 
 
 def project_state(
@@ -129,12 +191,12 @@ def project_state(
     kkt = kkt or KKTDynamics(robot)
     h, J = kkt.constraints(q) if hJ is None else hJ
     for _ in range(max_iter):
-        if np.max(np.abs(h)) < tol:
+        if np.abs(h).max() < tol:
             break
         q = robot.integrate(q, -_pinv_rows(J, h))
         h, J = kkt.constraints(q)
     v = v - _pinv_rows(J, J @ v)
-    return q, v, float(np.max(np.abs(h))), float(np.max(np.abs(J @ v)))
+    return q, v, float(np.abs(h).max()), float(np.abs(J @ v).max())
 
 
 def consistent_state(

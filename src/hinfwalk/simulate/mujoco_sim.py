@@ -275,6 +275,12 @@ def _flat_quadruped_xml(model, scenario, robot, timestep: float) -> str:
                     feet=[(float(tg[0]), float(tg[2])) for tg in targets])
 
 
+def _cross(a: list[float], b: list[float]) -> list[float]:
+    """``a x b`` of two 3-vectors, with the operations of ``numpy.cross`` (so equal to it
+    bit for bit) and without its per-call cost."""
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
 def _contact_wrenches(mj, m, d, geoms: list[int], origins: list[np.ndarray]):
     """Per contact the ground's wrench on the robot (6,) and whether it touches."""
     W = np.zeros((len(geoms), 6))
@@ -292,7 +298,7 @@ def _contact_wrenches(mj, m, d, geoms: list[int], origins: list[np.ndarray]):
         if c.geom1 == geoms[k]:  # the force on the robot is minus that
             fw = -fw
         W[k, :3] += fw
-        W[k, 3:] += np.cross(np.asarray(c.pos) - origins[k], fw)
+        W[k, 3:] += _cross((np.asarray(c.pos) - origins[k]).tolist(), fw.tolist())
         if f6[0] > 0:
             touching[k] = True
     return W, touching
@@ -395,9 +401,15 @@ def simulate_mujoco(
     k_end = n_steps
     h = 1.0 / rate
 
+    nv = robot.nv
+
     def applied(tt, qq):
-        fext = scenario.external_force(tt, robot.nv)
-        return 0.0 if fext is None else mp.force_to_mujoco(fext, qq, m.nv)
+        """MuJoCo's applied force at ``tt`` (``qq``: the configuration, or a callable that
+        gives it, evaluated only when a force acts)."""
+        fext = scenario.external_force(tt, nv)
+        if fext is None:
+            return 0.0
+        return mp.force_to_mujoco(fext, qq() if callable(qq) else qq, m.nv)
 
     for k in range(n_steps + 1):
         tk = k * h
@@ -431,7 +443,8 @@ def simulate_mujoco(
             break
         for j in range(n_sub):
             if j:
-                d.qfrc_applied[:] = applied(tk + j * timestep, mp.to_pinocchio(d.qpos, d.qvel)[0])
+                d.qfrc_applied[:] = applied(tk + j * timestep,
+                                            lambda: mp.to_pinocchio(d.qpos, d.qvel)[0])
             mj.mj_step(m, d)
     res = rec.result("mujoco", scenario.summary(), fb.method, k_end)
     events = sorted(

@@ -219,7 +219,7 @@ def simulate_nonlinear(
                     a1, _ = f(q, v, u, ts)
                 q, v = rk4_step(robot, f, q, v, u, ts, h, a1)
                 hq, Jq = kkt.constraints(q)
-                hres, jv = float(np.max(np.abs(hq))), float(np.max(np.abs(Jq @ v)))
+                hres, jv = float(np.abs(hq).max()), float(np.abs(Jq @ v).max())
                 max_step_h, max_step_jv = max(max_step_h, hres), max(max_step_jv, jv)
                 if project:
                     q, v, hres, jv = project_state(robot, q, v, kkt=kkt, hJ=(hq, Jq))

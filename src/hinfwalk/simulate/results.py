@@ -219,8 +219,8 @@ class Records:
 def divergence(robot: ContactRobot, q0: np.ndarray, q: np.ndarray, t: float) -> dict | None:
     """The fall record ``{"time", "reason"}`` when ``q`` is non-finite or farther than
     :data:`DIVERGENCE_LIMIT` from ``q0`` (tangent-space difference), else ``None``."""
-    dq_norm = float(np.max(np.abs(robot.difference(q0, q))))
-    if not np.all(np.isfinite(q)) or dq_norm > DIVERGENCE_LIMIT:
+    dq_norm = float(np.abs(robot.difference(q0, q)).max())
+    if not np.isfinite(q).all() or dq_norm > DIVERGENCE_LIMIT:
         return {"time": t, "reason": f"max |q - q0| = {dq_norm:.3g} > {DIVERGENCE_LIMIT}"}
     return None
 
