@@ -8,6 +8,13 @@ time (``process_time``, which a loaded machine inflates less) and its share of t
 run's CPU, the import time of the package, and the total. ``--cprofile FILE`` also
 writes a cProfile of the run (``python -m pstats FILE``).
 
+``idle_estimate_s`` is what the default run (``--jobs`` = the cores) would take on an
+idle machine of 2 (and 4) cores, from the stages' CPU times and the order in which
+``reproduce`` hands them out (:data:`LANE_PLAN`): the worker stages go to the pool in
+that order (first come, first served), the main process runs its stages and waits where
+it collects a worker's, and the runnable processes share the cores equally. It leaves
+out the pool's start and the transfers, so it is a lower bound of the real run.
+
     python benchmarks/bench_reproduce.py [--full] [--skip SECTION ...] [--out FILE] [--keep DIR]
 """
 
@@ -27,6 +34,56 @@ from hinfwalk.commands.reproduce import reproduce  # noqa: E402 - timed as the i
 
 _IMPORT = (time.perf_counter() - _T0[0], time.process_time() - _T0[1])
 STAGE = re.compile(r"^\[([\w-]+)\] (\.\.\.|done|FAILED)")
+
+#: The order of ``reproduce``'s stages: the worker stages handed out at the start, those
+#: handed out once the designs exist, and the main process's sequence (``wait:`` where it
+#: collects a worker's stage).
+LANE_PLAN = {
+    "start": ("robot-urdf", "walking", "fronts", "spatial"),
+    "after_designs": ("robot", "realizations", "kappa_sweep"),
+    "main": ("model", "designs", "responses", "solver_comparison", "rms_gain", "brl_vs_exact",
+             "alpha_sweeps", "pareto", "paper_model", "wait:realizations", "wait:kappa_sweep",
+             "wait:robot", "wait:spatial", "wait:robot-urdf", "wait:fronts", "wait:walking",
+             "figures"),
+}
+
+
+def idle_estimate(cpu: dict[str, float], cores: int, jobs: int, dt: float = 0.01) -> float:
+    """Wall time of the lane plan on ``cores`` idle cores with ``jobs`` workers, each stage
+    taking its serial CPU time ``cpu[name]`` (processor sharing among the runnable
+    processes; a stage missing from ``cpu`` takes none)."""
+    left = {k: cpu.get(k, 0.0) for k in LANE_PLAN["start"] + LANE_PLAN["after_designs"]}
+    queue, running, done = list(LANE_PLAN["start"]), [], set()
+    main, i, rest, t = LANE_PLAN["main"], 0, None, 0.0
+    while True:
+        while i < len(main):  # the main process's next stage, or the stage it waits for
+            st = main[i]
+            if st.startswith("wait:"):
+                if st[5:] in done:
+                    i += 1
+                    continue
+                break
+            rest = cpu.get(st, 0.0) if rest is None else rest
+            if rest > 0:
+                break
+            rest, i = None, i + 1
+            if st == "designs":
+                queue += LANE_PLAN["after_designs"]
+        busy = i < len(main) and not main[i].startswith("wait:")
+        while len(running) < jobs and queue:
+            running.append(queue.pop(0))
+        n = len(running) + busy
+        if n == 0:
+            return t
+        rate = min(1.0, cores / n)
+        if busy:
+            rest -= rate * dt
+        for k in list(running):
+            left[k] -= rate * dt
+            if left[k] <= 0:
+                running.remove(k)
+                done.add(k)
+        t += dt
 
 
 def main() -> None:
@@ -78,6 +135,8 @@ def main() -> None:
         "total_s": {"wall": wall, "cpu": cpu},
         "stages": dict(sorted(stages.items(), key=lambda kv: -kv[1]["cpu_s"])),
     }
+    cpu_of = {k: v["cpu_s"] for k, v in stages.items()}
+    doc["idle_estimate_s"] = {f"{c}_cores": idle_estimate(cpu_of, c, c) for c in (2, 4)}
     text = json.dumps(doc, indent=1)
     print(text)
     if a.out:

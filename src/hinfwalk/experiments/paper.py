@@ -158,7 +158,9 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
     ``lanes`` (a :class:`hinfwalk.experiments.lanes.Lanes`): the spatial section, the
     realization studies and the robot section are computed in its worker processes
     while the other stages run here; each is collected at its place (same keys, same
-    order, same numbers; its time in ``stage_times_s`` is its compute time there).
+    order, same numbers; its time in ``stage_times_s`` is its compute time there). With
+    lanes, this process's own stages that need no worker's result (the alpha sweeps, the
+    Pareto front, the paper's own model) run before it waits for the first worker's.
     """
     say = progress or (lambda msg: None)
     t_start = time.perf_counter()
@@ -236,15 +238,34 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
     results["table2"] = table2(designs, resp, comp)
     results["rms_gain"] = stage("rms_gain", lambda: rms_gains(su, designs, settings), {})
     results["brl_vs_exact"] = stage("brl_vs_exact", lambda: brl_vs_exact(designs, settings), {})
+    # the main process's own later stages need no worker's result: with lanes they run now,
+    # while the workers compute (else the main process would wait idle for the realization
+    # study and the kappa sweep), and each value is put at its place below
+    own_stages: dict[str, tuple[Callable[[], Any], Any]] = {
+        "alpha_sweeps": (lambda: alpha_sweeps(su, settings, say), []),
+        "pareto": (lambda: pareto(su, designs, settings),
+                   {"method": "hinf", "rows": [], "error": "stage failed"}),
+        "paper_model": (lambda: _paper_model_stage(settings, designs, say),
+                        {"available": False, "reason": "stage failed"}),
+    }
+    early = ({name: stage(name, fn, default) for name, (fn, default) in own_stages.items()}
+             if lanes is not None else {})
+
+    def own(name: str) -> Any:
+        """Stage ``name`` of :data:`own_stages`: its early value, else run here."""
+        if name in early:
+            return early.pop(name)
+        fn, default = own_stages[name]
+        return stage(name, fn, default)
+
     results["realizations"] = stage("realizations", laned(
         "realizations", lambda: realizations(su, designs, settings)),
         {"available": False, "reason": "stage failed"})
     results["kappa_sweep"] = stage("kappa_sweep", laned(
         "kappa_sweep", lambda: kappa_sweep(su, designs, settings)),
         {"available": False, "reason": "stage failed"})
-    results["alpha_sweeps"] = stage("alpha_sweeps", lambda: alpha_sweeps(su, settings, say), [])
-    results["pareto"] = stage("pareto", lambda: pareto(su, designs, settings),
-                              {"method": "hinf", "rows": [], "error": "stage failed"})
+    results["alpha_sweeps"] = own("alpha_sweeps")
+    results["pareto"] = own("pareto")
     if "robot" in settings.sections:
         results["robot"] = stage("robot", laned(
             "robot", lambda: robot_section(su, designs, settings, say)),
@@ -256,9 +277,7 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
                                    {"available": False, "reason": "stage failed"})
     else:
         results["spatial"] = {"available": False, "reason": "section skipped (--skip spatial)"}
-    results["paper_model"] = stage(
-        "paper_model", lambda: _paper_model_stage(settings, designs, say),
-        {"available": False, "reason": "stage failed"})
+    results["paper_model"] = own("paper_model")
     for _ in bar:  # close the bar
         pass
     results["claims"] = claims(results)
