@@ -252,7 +252,7 @@ def run_all(settings: Settings, progress: Callable[[str], None] | None = None,
              if lanes is not None else {})
 
     def own(name: str) -> Any:
-        """Stage ``name`` of :data:`own_stages`: its early value, else run here."""
+        """Stage ``name`` of ``own_stages``: its early value, else run here."""
         if name in early:
             return early.pop(name)
         fn, default = own_stages[name]
