@@ -139,3 +139,25 @@ def test_engine_runs_equal_the_reference_route(model, monkeypatch):
              simulate_mujoco(ctrl, model, sc, torque_limit=up)]
     for a, b in zip(moved, runs["reference"], strict=True):
         assert not np.array_equal(a.q, b.q)
+
+
+def test_robot_runs_in_processes_equal_the_serial_runs(model):
+    """The robot table's runs on a pool of two processes give the serial rows exactly;
+    negative control: a gain 1e-12 apart gives another row."""
+    import scipy.linalg as sla
+
+    from hinfwalk.experiments.robot_runs import robot_runs
+
+    X = sla.solve_continuous_are(model.A_r, model.B, 200 * np.eye(6), np.eye(4))
+    K = -model.B.T @ X  # stable sampled at 1 kHz with one sample of delay
+    ctrls = {"lqr": K, "lqr_nudged": K * (1 + 1e-12)}
+    kw = dict(engines=("mujoco",), scenarios=("offset",), quick=True)
+    serial = robot_runs(ctrls, model, workers=1, **kw)
+    pooled = robot_runs(ctrls, model, workers=2, **kw)
+
+    def rows(res):
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in res["rows"]]
+
+    assert rows(serial) == rows(pooled) and serial["responses"] == pooled["responses"]
+    a, b = rows(serial)
+    assert a["ss_error"] != b["ss_error"]

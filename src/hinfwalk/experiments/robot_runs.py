@@ -161,7 +161,7 @@ def robot_runs(
     delay_samples: int = 1,
     fallback_rate: float | None = FALLBACK_RATE,
     progress: Callable[[str], None] | None = None,
-    workers: int = 1,
+    workers: int | None = None,
     torque_limit: float | None = None,
 ) -> dict[str, Any]:
     """Run every design on the robot engines.
@@ -183,9 +183,12 @@ def robot_runs(
         ``quick`` or ``None``).
     progress : callable, optional
         Called with a one-line message per run.
-    workers : int
-        Processes for the runs (``2`` halves the time on two free cores; the results
-        do not depend on it).
+    workers : int, optional
+        Local processes for the runs (``2`` halves the time on two free cores; the
+        results do not depend on it: each run is the same function of the same inputs in
+        a forked copy of this process). Default: one per core
+        (:func:`hinfwalk.experiments.lanes.default_jobs`) for the full run, 1 with
+        ``quick`` (its runs are short and the report's other stages keep the cores busy).
     torque_limit : float, optional
         Motor saturation [N m], the same for every design and joint (the law clips its
         command, :class:`~hinfwalk.simulate.feedback.Feedback`).
@@ -245,10 +248,17 @@ def robot_runs(
             for engine, sname, name in jobs]
     from hinfwalk._progress import track
 
-    if workers and workers > 1 and len(jobs) > 1:
+    if workers is None:
+        from hinfwalk.experiments.lanes import default_jobs
+
+        workers = 1 if quick else default_jobs()
+    if workers > 1 and len(jobs) > 1:
         from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(max_workers=int(workers)) as ex:
+        from hinfwalk.experiments.lanes import _worker_init
+
+        with ProcessPoolExecutor(max_workers=min(int(workers), len(jobs)),
+                                 initializer=_worker_init) as ex:
             outs = list(track(ex.map(_run_job, args), desc="robot runs", total=len(args),
                               unit="run"))
     else:
