@@ -111,3 +111,35 @@ def test_sigterm_ends_the_run_and_its_workers():
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+def test_run_each_on_processes_equals_the_calls_here():
+    from hinfwalk.experiments.lanes import run_each
+
+    calls = [(_stage, (s,), {}) for s in (3, 4, 5)]
+    here, there = run_each(calls, 1), run_each(calls, 2)
+    assert [v["draw"] for v in here] == [v["draw"] for v in there]  # same values, same order
+    assert {v["pid"] for v in here} == {os.getpid()}
+    assert os.getpid() not in {v["pid"] for v in there}  # computed in the workers
+    with pytest.raises(ValueError, match="this stage fails"):
+        run_each([(_stage, (1,), {}), (_fails, (), {})], 2)
+
+
+def test_urdf_section_rows_do_not_depend_on_the_workers():
+    """The URDF section's runs on two processes give the serial rows exactly (the flat
+    quadruped as the section's robot, 0.1 s runs); negative control: another duration."""
+    from hinfwalk.experiments.robot_urdf import robot_urdf_section
+    from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+    kw = dict(quick=True, robots=("flat",), models={"flat": flat_quadruped_model()},
+              gain_bounds=(500.0,))
+
+    def rows(res):
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in res["rows"]]
+
+    serial = robot_urdf_section(duration=0.1, workers=1, **kw)
+    pooled = robot_urdf_section(duration=0.1, workers=2, **kw)
+    assert len(rows(serial)) == 4 and rows(serial) == rows(pooled)
+    assert serial["agreement_max_joint_gap_rad"] == pooled["agreement_max_joint_gap_rad"]
+    other = robot_urdf_section(duration=0.11, workers=2, **kw)
+    assert rows(other) != rows(serial)

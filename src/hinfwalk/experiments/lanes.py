@@ -26,7 +26,7 @@ from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any
 
-__all__ = ["Lanes", "collect", "default_jobs"]
+__all__ = ["Lanes", "collect", "default_jobs", "run_each"]
 
 #: At most this many worker processes by default (the stages handed out are few).
 MAX_DEFAULT_JOBS = 4
@@ -140,3 +140,32 @@ def collect(task: Future | _Later, say: Callable[[str], None] | None = None
         if say is not None:
             say(line)
     return value, seconds
+
+
+#: The calls of the running :func:`run_each`, read by its forked workers (not pickled).
+_EACH: list[tuple[Callable[..., Any], tuple, dict]] | None = None
+
+
+def _call(i: int) -> Any:
+    fn, args, kwargs = _EACH[i]  # type: ignore[index]
+    return fn(*args, **kwargs)
+
+
+def run_each(calls: list[tuple[Callable[..., Any], tuple, dict]], workers: int) -> list[Any]:
+    """``[fn(*args, **kwargs) for fn, args, kwargs in calls]``, on ``workers`` local
+    processes where the platform forks (the calls' arguments are not pickled: the forked
+    workers read them from this process's memory; only the values come back), else here,
+    one after the other. The values are the same either way, in the same order.
+
+    Raises what a call raised."""
+    global _EACH
+    if workers <= 1 or len(calls) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return [fn(*args, **kwargs) for fn, args, kwargs in calls]
+    _EACH = calls
+    try:
+        ctx = multiprocessing.get_context("fork")
+        with ProcessPoolExecutor(max_workers=min(int(workers), len(calls)), mp_context=ctx,
+                                 initializer=_worker_init) as ex:
+            return list(ex.map(_call, range(len(calls))))
+    finally:
+        _EACH = None

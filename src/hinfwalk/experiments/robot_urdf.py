@@ -80,8 +80,8 @@ def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | No
                        robots: tuple[str, ...] = ROBOTS, all_bounds: bool = True,
                        methods: tuple[str, ...] | None = None,
                        gain_bounds: tuple[float, ...] = GAIN_BOUNDS,
-                       models: dict | None = None, duration: float | None = None
-                       ) -> dict[str, Any]:
+                       models: dict | None = None, duration: float | None = None,
+                       workers: int | None = None) -> dict[str, Any]:
     """Every standing design of every robot, every scenario, both engines.
 
     Per method every gain bound of :data:`GAIN_BOUNDS` but the smallest is designed (the
@@ -89,7 +89,9 @@ def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | No
     ``all_bounds=False`` (and ``quick``): only the first bound that stands. ``methods``
     (default :data:`METHODS`, ``quick``: robust) and ``gain_bounds`` choose others;
     ``models`` (name -> model) replaces ``builtin_model(name)``, ``duration`` every
-    scenario's default duration.
+    scenario's default duration. ``workers``: local processes for the simulations
+    (:func:`hinfwalk.experiments.lanes.run_each`; the rows do not depend on it), default
+    one per core for the full run and 1 with ``quick``.
 
     Returns
     -------
@@ -109,7 +111,13 @@ def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | No
     if methods is None:
         methods = ("robust",) if quick else METHODS
     scenarios = QUICK_SCENARIOS if quick else FULL_SCENARIOS
+    from hinfwalk.experiments.lanes import default_jobs, run_each
+
+    engines = (("nonlinear", simulate_nonlinear, {}),
+               ("mujoco", simulate_mujoco_robot, {"visuals": False}))
     rows, designs, agreement, arrays = [], [], {}, {}
+    plan = []  # (robot, label, scenario name), in the report's order
+    calls = []  # both engines' runs of each entry of plan
     for name in robots:
         model = (models or {}).get(name) or builtin_model(name)
         kept = []
@@ -125,32 +133,37 @@ def robot_urdf_section(quick: bool = False, progress: Callable[[str], None] | No
             for sc_name in scenarios:
                 kw = {} if duration is None else {"duration": duration}
                 sc = make_scenario(sc_name, model, quick=quick, **kw)
-                runs = {}
-                for engine, fun, kw in (("nonlinear", simulate_nonlinear, {}),
-                                        ("mujoco", simulate_mujoco_robot, {"visuals": False})):
-                    res = fun(ctrl, model, sc, rate=RATE, delay_samples=1, **kw)
-                    runs[engine] = res
-                    m = res.metrics
-                    ev = m["contact"]["events"]
-                    rows.append({
-                        "robot": name, "design": label, "engine": engine, "scenario": sc_name,
-                        "ss_error": m["ss_error"], "peak_torque": m["peak_torque"],
-                        "contact_feasible": m["contact_feasible"],
-                        "first_event": (f"{ev[0]['kind']} {ev[0]['foot']} at {ev[0]['time']:.3f} s"
-                                        if ev else None),
-                        "diverged_time": (m["divergence"] or {}).get("time"),
-                        "wall_time_s": m["wall_time_s"],
-                    })
-                a, b = runs["nonlinear"], runs["mujoco"]
-                gap = _gap(a, b)
-                rows[-1]["engine_gap_rad"] = rows[-2]["engine_gap_rad"] = gap
-                if gap is not None:
-                    agreement[name] = max(agreement.get(name, 0.0), gap)
-                if sc_name == "offset":
-                    arrays[(name, label)] = {e: (r.t, np.linalg.norm(r.r, axis=1))
-                                             for e, r in runs.items()}
-                say(f"[robot-urdf] {name} {label} {sc_name}: ss {a.metrics['ss_error']:.3g} / "
-                    f"{b.metrics['ss_error']:.3g} (nonlinear / MuJoCo)")
+                plan.append((name, label, sc_name))
+                calls += [(fun, (ctrl, model, sc), {"rate": RATE, "delay_samples": 1, **ekw})
+                          for _, fun, ekw in engines]
+    outs = iter(run_each(calls, (1 if quick else default_jobs()) if workers is None
+                         else int(workers)))
+    for name, label, sc_name in plan:  # both engines' runs of each entry
+        runs = {}
+        for engine, _, _ in engines:
+            res = next(outs)
+            runs[engine] = res
+            m = res.metrics
+            ev = m["contact"]["events"]
+            rows.append({
+                "robot": name, "design": label, "engine": engine, "scenario": sc_name,
+                "ss_error": m["ss_error"], "peak_torque": m["peak_torque"],
+                "contact_feasible": m["contact_feasible"],
+                "first_event": (f"{ev[0]['kind']} {ev[0]['foot']} at {ev[0]['time']:.3f} s"
+                                if ev else None),
+                "diverged_time": (m["divergence"] or {}).get("time"),
+                "wall_time_s": m["wall_time_s"],
+            })
+        a, b = runs["nonlinear"], runs["mujoco"]
+        gap = _gap(a, b)
+        rows[-1]["engine_gap_rad"] = rows[-2]["engine_gap_rad"] = gap
+        if gap is not None:
+            agreement[name] = max(agreement.get(name, 0.0), gap)
+        if sc_name == "offset":
+            arrays[(name, label)] = {e: (r.t, np.linalg.norm(r.r, axis=1))
+                                     for e, r in runs.items()}
+        say(f"[robot-urdf] {name} {label} {sc_name}: ss {a.metrics['ss_error']:.3g} / "
+            f"{b.metrics['ss_error']:.3g} (nonlinear / MuJoCo)")
     out = {
         "available": True,
         "rows": rows,
