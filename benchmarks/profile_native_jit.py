@@ -1,7 +1,7 @@
 """Where the compiled iteration of the native solver spends its time: not a test.
 
 Runs ``hinfwalk.design`` on a model through an instrumented copy of
-:mod:`hinfwalk.design.backends.native_jit` (clock reads at the section boundaries of
+:mod:`hinfwalk.design.backends.native.kernel` (clock reads at the section boundaries of
 ``_kernel``, through ``numba.objmode``; the copy is compiled in this process, uncached,
 ~40 s) and prints the kernel's time per iteration split by section: residuals, NT
 scaling, scaled data, Schur complement, equilibration + Cholesky, the setup of the
@@ -53,7 +53,7 @@ def instrumented_source(src: str) -> tuple[str, list[str]]:
                       '__all__ = [', 1)
     marker = "# " + "-" * 76 + " kernels"
     if marker not in src:
-        raise SystemExit(f"no {marker!r} line in native_jit.py: update this script")
+        raise SystemExit(f"no {marker!r} line in native/kernel.py: update this script")
     src = src.replace(marker, "@_njit\ndef _now():\n    with _nb.objmode(t='float64'):\n"
                       "        t = time.perf_counter()\n    return t\n\n\n" + marker, 1)
     out, inkern, seen = [], False, set()
@@ -106,6 +106,7 @@ def main() -> None:
         sys.modules[native_jit.__name__] = mod
         spec.loader.exec_module(mod)
         backends.native_jit = mod
+        backends.native.kernel = mod  # the name the driver imports
         from bench_design import _model
 
         @mod._njit

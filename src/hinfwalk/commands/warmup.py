@@ -15,13 +15,14 @@ __all__ = ["run"]
 
 
 def run(args: argparse.Namespace) -> int:
-    from hinfwalk.design.backends import native, native_jit
+    from hinfwalk.design.backends import native
+    from hinfwalk.design.backends.native import kernel
 
-    if not native_jit.AVAILABLE:
+    if not kernel.AVAILABLE:
         print("numba is not installed: the native solver runs its numpy iteration "
               "(nothing to compile)")
         return 0
-    cached = native_jit.cached_on_disk()
+    cached = kernel.cached_on_disk()
     seconds = native.warm_up()
     how = "loaded from numba's on-disk cache" if cached else "compiled and cached on disk"
     print(f"native solver's compiled iteration {how} in {seconds:.1f} s")

@@ -520,11 +520,11 @@ _KNOWN_OPTIONS = set(ObserverOptions.names())
 def _grid_workers(value: Any, n_points: int, solver: Sequence[str]) -> int:
     """How many warm-start chains the grid runs in parallel (``grid_workers``)."""
     if value == "auto":
-        from hinfwalk.design.backends import native_jit
+        from hinfwalk.design.backends.native import kernel
 
         # two chains where there are two cores and the compiled native iteration (which
         # releases the GIL) answers first; else the one chain of the paper's method
-        return 2 if ((os.cpu_count() or 1) >= 2 and n_points >= 4 and native_jit.AVAILABLE
+        return 2 if ((os.cpu_count() or 1) >= 2 and n_points >= 4 and kernel.AVAILABLE
                      and list(solver)[:1] == [DEFAULT_SOLVER]) else 1
     if value not in (1, 2) or isinstance(value, bool):
         raise InputError(f"grid_workers must be 1, 2 or 'auto', got {value!r}")

@@ -90,12 +90,13 @@ def run_designs(setup_: Setup, settings: Settings,
         the message.
     """
     from hinfwalk.design import design
-    from hinfwalk.design.backends import native, native_jit
+    from hinfwalk.design.backends import native
+    from hinfwalk.design.backends.native import kernel
 
     # load the native solver's compiled iteration before the first timed design (the
     # first solve of a process would otherwise carry its 0.25-0.6 s load); where it is
     # not compiled yet, a background process compiles it and the numpy loop answers
-    t_load = native.warm_up() if native_jit.ready() else 0.0
+    t_load = native.warm_up() if kernel.ready() else 0.0
     if progress and t_load > 1.0:
         progress(f"native solver's compiled iteration loaded in {t_load:.1f} s")
     out: dict[str, dict[str, Any]] = {}

@@ -64,12 +64,13 @@ def solver_comparison(designs: dict, progress: Callable[[str], None] | None = No
         failed on the problem.
     """
     from hinfwalk.design import design
-    from hinfwalk.design.backends import native, native_jit
+    from hinfwalk.design.backends import native
+    from hinfwalk.design.backends.native import kernel
 
     # the native times are the compiled iteration's: a compile started in the background
     # by the designs stage is waited for (the numpy loop answered the designs meanwhile)
-    if native_jit.AVAILABLE:
-        native_jit.wait_for_background()
+    if kernel.AVAILABLE:
+        kernel.wait_for_background()
         native.warm_up()
 
     out: dict[str, dict[str, Any]] = {}

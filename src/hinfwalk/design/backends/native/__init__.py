@@ -35,8 +35,8 @@ The package's modules: :mod:`.settings` (tolerances, limits, switches, and the v
 :class:`~hinfwalk.design.backends.native.settings.Settings` of one solve), :mod:`.cones`
 (the compiled problem and its operators), :mod:`.linalg` (scaling, factorizations, step
 lengths), :mod:`.threads` (BLAS threads), :mod:`.result` (start and result of an
-iteration), :mod:`.loop` (the numpy iteration) and :mod:`.driver` (:func:`solve`); the
-compiled iteration is :mod:`hinfwalk.design.backends.native_jit`.
+iteration), :mod:`.loop` (the numpy iteration), :mod:`.driver` (:func:`solve`) and
+:mod:`.kernel` (the same iteration compiled with numba; imported on first use, not here).
 
 Every name of those modules is also a name of this package, and one namespace: setting
 one here (``monkeypatch.setattr(native, "BATCHED_N", 0)`` in a test, or a study that

@@ -75,7 +75,7 @@ def solve(pb: Problem | Compiled, *, tol: float = DEFAULT_TOL,
         the iteration.
     engine
         ``"compiled"``: the same iteration compiled with numba
-        (:mod:`~hinfwalk.design.backends.native_jit`; same iterates to rounding);
+        (:mod:`~hinfwalk.design.backends.native.kernel`; same iterates to rounding);
         ``"python"``: this function's numpy loop; ``"auto"`` (default, or the
         environment variable ``HINFWALK_NATIVE_ENGINE``): the compiled one where numba
         is importable and the problem is within its size rule, unless ``verbose``.
@@ -138,11 +138,11 @@ def _solve_from(cp_: Compiled, *, z0: float, tol: float, tol_feas: float, max_it
     # does not import numba, ~0.25 s)
     # "auto" runs the compiled kernel only where it is loaded or cached on disk: where it
     # is not (first use after an install), the numpy loop answers and the kernel is
-    # compiled by a background process (native_jit.ready), so no solve waits for numba
+    # compiled by a background process (kernel.ready), so no solve waits for numba
     if engine == "compiled" or (engine == "auto" and not verbose and cp_.N < BATCHED_N):
-        from hinfwalk.design.backends import native_jit
+        from hinfwalk.design.backends.native import kernel
 
-        if engine == "compiled" or (native_jit.prefer(cp_) and native_jit.ready()):
+        if engine == "compiled" or (kernel.prefer(cp_) and kernel.ready()):
             return _solve_compiled(cp_, tol=tol, tol_feas=tol_feas, max_iter=max_iter,
                                    warm=warm, qr_size=QR_SIZE if qr_size is None else qr_size,
                                    t0=t0, z0=z0, correctors=correctors)
@@ -161,7 +161,7 @@ def _solve_from(cp_: Compiled, *, z0: float, tol: float, tol_feas: float, max_it
 def _solve_compiled(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
                     warm: NativeResult | None, qr_size: int, t0: float,
                     z0: float | None = None, correctors: int | None = None) -> NativeResult:
-    """One solve through the compiled kernel (:mod:`~hinfwalk.design.backends.native_jit`;
+    """One solve through the compiled kernel (:mod:`~hinfwalk.design.backends.native.kernel`;
     same arguments and result as the numpy loop; ``z0`` the cold start's multiplier
     scale, default :func:`cold_scale`; ``correctors`` the most centrality correctors
     per iteration, default :func:`corrector_count`).
@@ -169,9 +169,9 @@ def _solve_compiled(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int
     Where the kernel reaches the point at which the numpy loop factors the scaled
     operator by QR, the problem is solved again from the start by the numpy loop.
     """
-    from hinfwalk.design.backends import native_jit
+    from hinfwalk.design.backends.native import kernel
 
-    P = native_jit.pack(cp_)
+    P = kernel.pack(cp_)
     x, s, z, tau, kap = _start(cp_, warm, z0)
     fits = cp_.N * sum(cn.d**2 for cn in cp_.cones) <= qr_size
     n_corr = corrector_count(cp_) if correctors is None else correctors
@@ -179,20 +179,20 @@ def _solve_compiled(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int
                     float(REFINE), REFINE_BELOW, 1.0 if fits else 0.0, float(n_corr),
                     CORR_LO, CORR_HI, CORR_TRIAL, CORR_ADD, CORR_GAIN])
     with one_blas_thread():  # (LAPACK on these sizes: threads cost more than they save)
-        out = native_jit.run(P, np.array(x, float), native_jit.flat(s), native_jit.flat(z),
+        out = kernel.run(P, np.array(x, float), kernel.flat(s), kernel.flat(z),
                              float(tau), float(kap), prm)
     (code, it, x, s, z, tau, kap, res, bscore, bx, bs, bz, bres, bit) = out
-    if code == native_jit.QR_CODE:
+    if code == kernel.QR_CODE:
         return _solve_from(cp_, z0=cold_scale(cp_) if z0 is None else z0, tol=tol,
                            tol_feas=tol_feas, max_iter=max_iter, warm=warm, verbose=False,
                            qr_size=qr_size, engine="python", t0=t0, correctors=n_corr)
     names = ("primal", "dual", "gap", "gap_rel", "pobj", "dobj")
-    best = (bscore, bx, native_jit.unflat(bs, cp_), native_jit.unflat(bz, cp_),
+    best = (bscore, bx, kernel.unflat(bs, cp_), kernel.unflat(bz, cp_),
             dict(zip(names, map(float, bres), strict=True)), int(bit))
     resd: dict[str, Any] = dict(zip(names, map(float, res), strict=True))
-    result = _result(cp_, native_jit.STATUS.get(int(code), "failed"),
-                     native_jit.message(int(code), STALL), int(it), x,
-                     native_jit.unflat(s, cp_), native_jit.unflat(z, cp_), float(tau),
+    result = _result(cp_, kernel.STATUS.get(int(code), "failed"),
+                     kernel.message(int(code), STALL), int(it), x,
+                     kernel.unflat(s, cp_), kernel.unflat(z, cp_), float(tau),
                      float(kap), best, resd, time.perf_counter() - t0)
     result.engine = "compiled"
     return result
@@ -202,14 +202,14 @@ def warm_up() -> float:
     """Load the compiled kernel now (from the on-disk cache, or compile it), so that a
     solve that is timed afterwards does not pay for it; returns the seconds it took (0
     without numba, or when this process has already loaded it). ``hinfwalk warmup`` and
-    the background compile (:func:`~hinfwalk.design.backends.native_jit.ready`) call it.
+    the background compile (:func:`~hinfwalk.design.backends.native.kernel.ready`) call it.
 
     A 2 x 2 LMI and a scalar bound: the same argument types as every problem, so the
     kernel it loads is the one every later solve runs.
     """
-    from hinfwalk.design.backends import native_jit
+    from hinfwalk.design.backends.native import kernel
 
-    if not native_jit.AVAILABLE or native_jit._kernel.signatures:
+    if not kernel.AVAILABLE or kernel._kernel.signatures:
         return 0.0
     from hinfwalk.design.problem import Lmi
 
