@@ -36,7 +36,7 @@ def test_dc_closed_form_equals_the_simulated_steady_state(fq):
     A, E, Cz, _ = fr.sampled_loop_of(ctrl, fq, 1000.0)
     z_closed = fr.dc_response(A, E, Cz, rho)
     rad = float(np.max(np.abs(np.linalg.eigvals(A))))
-    sim = fr.simulate_linear_loop(ctrl, fq, rho, 1000.0, steps=fr._settling_steps(rad))
+    sim = fr.simulate_linear_loop(ctrl, fq, rho, 1000.0, steps=fr.settling_steps(rad))
     err = abs(sim["ss_error"] - np.linalg.norm(z_closed)) / np.linalg.norm(rho)
     assert err < 1e-9
     # negative control: the continuous closed form u = K r (no K_u, no delay) is a
@@ -170,5 +170,5 @@ def test_a_dominated_point_is_not_on_the_front():
     """More effort and more error: off the Pareto front (so a knob that is not monotone in
     the effort still gives a decreasing front)."""
     pts = [{"e": 1.0, "y": 3.0}, {"e": 2.0, "y": 1.0}, {"e": 1.5, "y": 4.0}, {"e": 3.0, "y": 2.0}]
-    xs, ys = fr._curve(pts, "e", "y")
+    xs, ys = fr.pareto_curve(pts, "e", "y")
     assert xs.tolist() == [1.0, 2.0] and ys.tolist() == [3.0, 1.0]

@@ -50,7 +50,7 @@ def collector(out: list[Claim]) -> Callable[..., None]:
 
     The keyword names are those of the rows of
     :func:`hinfwalk.experiments.robot_runs.claim_rows` and
-    :func:`hinfwalk.experiments.fronts.claim_rows` (``add(**row)``).
+    :func:`hinfwalk.experiments.fronts_compare.claim_rows` (``add(**row)``).
     """
 
     def add(cid: str, claim: str, paper: str, ours: str, ok: bool | None, why: str) -> None:

@@ -64,7 +64,7 @@ def spatial_section(settings: Settings) -> dict[str, Any]:
 def robot_claims(results: dict[str, Any]) -> list[Claim]:
     """The steady-state claims like for like: the robot runs' rows
     (:func:`hinfwalk.experiments.robot_runs.claim_rows`) and the trade-off fronts' rows
-    (:func:`hinfwalk.experiments.fronts.claim_rows`).
+    (:func:`hinfwalk.experiments.fronts_compare.claim_rows`).
     """
     out: list[Claim] = []
     add = collector(out)
