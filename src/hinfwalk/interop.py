@@ -83,8 +83,9 @@ def sampled_loop(
         z[k]   = C r[k]
 
     Without ``K_u`` and integral action any whole number of delay samples is accepted
-    (:func:`hinfwalk.lti.sampled.sampled_closed_loop`, which assembles every sampled
-    loop through :func:`hinfwalk.lti.sampled.build_sampled_loop`).
+    (the entries are read by :meth:`hinfwalk.lti.sampled_law.SampledLaw.from_sampling`;
+    the loop is :func:`hinfwalk.lti.sampled.sampled_closed_loop`, which assembles every
+    sampled loop through :func:`hinfwalk.lti.sampled.build_sampled_loop`).
 
     Parameters
     ----------
@@ -105,46 +106,15 @@ def sampled_loop(
         other than one sample.
     """
     from hinfwalk.lti.sampled import sampled_closed_loop
+    from hinfwalk.lti.sampled_law import SampledLaw
 
-    if "rate_hz" not in sampling:
-        raise InputError("the 'sampling' entry needs 'rate_hz' (the control rate in Hz)")
-    rate = float(sampling["rate_hz"])
-    if not (math.isfinite(rate) and rate > 0):
-        raise InputError(f"sampling.rate_hz must be a positive number; got {sampling['rate_hz']}")
-    d = sampling.get("delay_samples", 1)
-    if isinstance(d, bool) or int(d) != d or d < 0:
-        raise InputError(f"sampling.delay_samples must be an integer >= 0; got {d!r}")
-    d = int(d)
     n, m = model.n_active, model.n_input
     K = np.asarray(K, dtype=float)
     if K.shape != (m, n):
         raise InputError(f"K has shape {K.shape}; the model needs ({m}, {n}) (inputs x states)")
-    K_u = sampling.get("K_u")
-    K_u = np.zeros((m, m)) if K_u is None else np.asarray(K_u, dtype=float)
-    if K_u.shape != (m, m):
-        raise InputError(f"sampling.K_u has shape {K_u.shape}; expected ({m}, {m})")
-    integral = sampling.get("integral")
-    if not np.any(K_u) and not integral:
-        return sampled_closed_loop(model.A_r, model.B, model.A_rho, model.C, K, rate, d)
-    if d != 1:
-        raise InputError(
-            f"sampling.delay_samples = {d}: a law with K_u or integral action is defined for "
-            "one sample of delay (u[k+1] = K r[k] + K_u u[k] + ...)"
-        )
-    rows: list[int] = []
-    K_i = None
-    if integral:
-        if not isinstance(integral, Mapping) or "K_i" not in integral or "rows" not in integral:
-            raise InputError("sampling.integral must be null or an object with 'K_i' and 'rows'")
-        rows = [int(i) for i in integral["rows"]]
-        if any(not 0 <= i < n for i in rows):
-            raise InputError(f"sampling.integral.rows must index r (0..{n - 1}); got {rows}")
-        ni = len(rows)
-        K_i = np.asarray(integral["K_i"], dtype=float)
-        if K_i.shape != (m, ni):
-            raise InputError(f"sampling.integral.K_i has shape {K_i.shape}; expected ({m}, {ni})")
-    return sampled_closed_loop(model.A_r, model.B, model.A_rho, model.C, K, rate, d, K_u=K_u,
-                               K_i=K_i, rows=rows)
+    law = SampledLaw.from_sampling(K, sampling)  # every entry checked
+    return sampled_closed_loop(model.A_r, model.B, model.A_rho, model.C, K, law.rate,
+                               law.delay_samples, K_u=law.K_u, K_i=law.K_i, rows=law.rows)
 
 
 def controller_to_control(controller: Any, model: ConstrainedLinearModel | None = None):

@@ -25,7 +25,8 @@ from hinfwalk.analysis.lft import (
 from hinfwalk.design.problem import Lmi, Problem
 from hinfwalk.lti.norms import hinf_norm_peak
 
-__all__ = ["eps_name", "fixed_k_feasibility_problem", "fixed_k_lmi", "fixed_k_lmi_bound",
+__all__ = ["balanced_discrete_loop", "eps_name", "fixed_k_delta_lmi", "fixed_k_delta_problem",
+           "fixed_k_feasibility_problem", "fixed_k_lmi", "fixed_k_lmi_bound",
            "fixed_k_problem", "quadratic_stability_problem"]
 
 #: The group of the fixed-K problems' LMIs (the name an infeasibility message gives).
@@ -114,6 +115,113 @@ def fixed_k_lmi(L: UncertainLoop, kappa: float, *, performance: bool = True,
         for b, k in enumerate(sizes):
             lm.scalar(b, b, slack, np.eye(k))
     return lm
+
+
+def fixed_k_delta_lmi(L: UncertainLoop, kappa: float, *, margin: float = 0.0) -> Lmi:
+    """The fixed-K robust LMI of a discrete loop (a sampled law), in delta form (``F < 0``).
+
+    The discrete loop ``x[k+1] = A x + Bw w + Bp rho`` of period ``T = L.dt`` is written
+    as ``x[k+1] = x + T (A_d x + Bw_d w + Bp_d rho)`` (``A_d = (A - I)/T``,
+    ``Bw_d = Bw / T``, ``Bp_d = Bp / T``, as the sampled design's (D5)). With
+    ``V = x^T P x`` and one Young scalar ``eps_i`` per block (``||w_i|| <= kappa ||q_i||``),
+    the dissipation ``(V(x[k+1]) - V(x)) / T + sum_i eps_i (kappa^2 ||q_i||^2 -
+    ||w_i||^2) + ||z||^2 / gamma - gamma ||rho||^2 < 0`` is, by Schur complements, the
+    LMI on the rows ``x, w, rho, x', q, z``::
+
+        [ He(P A_d)   P Bw_d    P Bp_d    sqrt(T) A_d^T P    kappa Cq^T E    Cz^T  ]
+        [ .           -E_w      0         sqrt(T) Bw_d^T P   kappa Dqw^T E   Dzw^T ]
+        [ .           .         -gamma I  sqrt(T) Bp_d^T P   kappa Dqp^T E   Dzp^T ]
+        [ .           .         .         -P                 0               0     ]
+        [ .           .         .         .                  -E              0     ]
+        [ .           .         .         .                  .               -gamma I ]
+
+    (``E = diag(eps_i I)`` on the ``q`` rows, ``E_w`` on the ``w`` rows). Feasible:
+    every realization ``||F_i|| <= kappa`` is Schur stable with ``||G_F||_inf < gamma``
+    (the discrete Bounded-Real Lemma of the ``F``-closed loop); ``T -> 0`` gives the
+    continuous primal form of (15). The delta form keeps the LMI's entries of order one
+    at fast rates, where ``A^T P A - P`` would cancel.
+
+    Returns
+    -------
+    Lmi
+        Over ``"P"``, ``"gamma"`` and ``eps_name(i)`` per block.
+    """
+    n, T = L.A.shape[0], float(L.dt)
+    eye = np.eye(n)
+    Ad, Bwd, Bpd = (L.A - eye) / T, L.Bw / T, L.Bp / T
+    nw, s = L.Bw.shape[1], L.Bp.shape[1]
+    nq, p = L.Cq.shape[0], L.Cz.shape[0]
+    rt = math.sqrt(T)
+    lm = Lmi("(15) on the sampled loop, delta form", [n, nw, s, n, nq, p], "<<", margin, GROUP)
+    lm.mat(0, 0, "P", eye, Ad, he=True)
+    lm.mat(0, 1, "P", eye, Bwd)
+    lm.mat(0, 2, "P", eye, Bpd)
+    lm.mat(0, 3, "P", rt * Ad.T, eye)
+    lm.mat(1, 3, "P", rt * Bwd.T, eye)
+    lm.mat(2, 3, "P", rt * Bpd.T, eye)
+    lm.mat(3, 3, "P", -eye, eye)
+    lm.scalar(2, 2, "gamma", -np.eye(s))
+    lm.scalar(5, 5, "gamma", -np.eye(p))
+    for i, (ws, qs) in enumerate(L.blocks()):
+        sel_w = np.zeros((nw, nw))
+        sel_w[ws, ws] = np.eye(ws.stop - ws.start)
+        sel_q = np.zeros((nq, nq))
+        sel_q[qs, qs] = np.eye(qs.stop - qs.start)
+        if ws.stop > ws.start:
+            lm.scalar(1, 1, eps_name(i), -sel_w)
+        if qs.stop > qs.start:
+            lm.scalar(4, 4, eps_name(i), -sel_q)
+            lm.scalar(0, 4, eps_name(i), kappa * L.Cq.T @ sel_q)
+            lm.scalar(1, 4, eps_name(i), kappa * L.Dqw.T @ sel_q)
+            lm.scalar(2, 4, eps_name(i), kappa * L.Dqp.T @ sel_q)
+    lm.const(0, 5, L.Cz.T)
+    lm.const(1, 5, L.Dzw.T)
+    lm.const(2, 5, L.Dzp.T)
+    return lm
+
+
+def balanced_discrete_loop(L: UncertainLoop) -> UncertainLoop:
+    """A discrete loop with the same realizations' norms, better scaled for an SDP: a
+    diagonal state similarity balancing its delta form ``((A - I)/T, Bw/T, Bp/T)``
+    (:func:`hinfwalk.lti.norms.balance_states`), then per block ``w_i -> c w_i``,
+    ``q_i -> q_i / c`` with the two channels of equal size (every realization is the
+    same loop)."""
+    from hinfwalk.lti.norms import balance_states
+
+    n, T = L.A.shape[0], float(L.dt)
+    t = balance_states((L.A - np.eye(n)) / T, np.hstack([L.Bw, L.Bp]) / T,
+                       np.vstack([L.Cq, L.Cz]))
+    A = L.A / t[:, None] * t[None, :]
+    Bw, Bp = L.Bw / t[:, None], L.Bp / t[:, None]
+    Cq, Cz = L.Cq * t[None, :], L.Cz * t[None, :]
+    Dqp, Dqw, Dzw = L.Dqp.copy(), L.Dqw.copy(), L.Dzw.copy()
+    for ws, qs in L.blocks():
+        nb = float(np.linalg.norm(Bw[:, ws])) if ws.stop > ws.start else 0.0
+        nc = float(np.linalg.norm(np.hstack([Cq[qs], Dqp[qs]]))) if qs.stop > qs.start else 0.0
+        if nb > 0 and nc > 0:
+            c = math.sqrt(nc / nb)
+            Bw[:, ws] *= c
+            Dzw[:, ws] *= c
+            Cq[qs] /= c
+            Dqp[qs] /= c
+            Dqw[qs] /= c
+            Dqw[:, ws] *= c
+    return UncertainLoop(A, Bw, Bp, Cq, Cz, Dqw, Dqp, Dzw, L.Dzp.copy(), L.w_sizes,
+                         L.q_sizes, L.dt)
+
+
+def fixed_k_delta_problem(L: UncertainLoop, kappa: float, *, margin: float = 1e-9) -> Problem:
+    """``min gamma`` s.t. :func:`fixed_k_delta_lmi` ``<= -margin I``, ``P >= margin I``,
+    ``eps_i >= margin`` (a discrete loop)."""
+    n = L.A.shape[0]
+    pb = Problem("the fixed-K robust LMI (15) on the sampled loop")
+    _variables(pb, L, gamma=True)
+    pb.add(fixed_k_delta_lmi(L, kappa, margin=margin))
+    pb.add(Lmi("P > 0", [n], ">>", margin, GROUP).mat(0, 0, "P", np.eye(n), np.eye(n)))
+    for i in range(len(L.w_sizes)):
+        pb.scalar_ge({eps_name(i): 1.0}, margin, name=f"{eps_name(i)} > 0", group=GROUP)
+    pb.linear = {"gamma": 1.0}
+    return pb
 
 
 def _variables(pb: Problem, L: UncertainLoop, *, gamma: bool) -> None:
@@ -223,15 +331,16 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
     from hinfwalk.design.sdp import solve_problem
     from hinfwalk.errors import HinfwalkError
 
-    if L.discrete:
-        return {"gamma": math.nan, "status": "not applicable (discrete loop)", "solver": None,
-                "lmi_margin": math.nan, "eps": [], "message": "the LMI (15) is continuous-time"}
     if np.any(L.Dqw) or np.any(L.Dzw):
         return {"gamma": math.nan, "status": "not applicable (Dqw or Dzw nonzero)",
                 "solver": None, "lmi_margin": math.nan, "eps": [], "message": ""}
-    S, _ = scaled_loop(L)
+    if L.discrete:
+        S = balanced_discrete_loop(L)
+        pb = fixed_k_delta_problem(S, kappa, margin=margin)
+    else:
+        S, _ = scaled_loop(L)
+        pb = fixed_k_problem(S, kappa, margin=margin)
     ne = len(S.w_sizes)
-    pb = fixed_k_problem(S, kappa, margin=margin)
     lmi = pb.lmis[0]
 
     messages = []
@@ -272,6 +381,9 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
             estimates.append(gv)
     if best is not None:
         return best
+    if L.discrete:  # (the bisection below is written for the continuous LMI)
+        return {"gamma": math.inf, "status": "failed", "solver": None, "lmi_margin": math.nan,
+                "eps": [], "message": "; ".join(messages)}
     # near the optimum the feasible set is thin and the solvers' estimates are unreliable
     # (a reported gamma can lie below the attained lower bound): bisection on gamma
     # with the feasibility problem of largest margin t, each answer verified. The nominal

@@ -12,6 +12,7 @@ import numpy as np
 from hinfwalk.errors import InputError
 from hinfwalk.lti.norms import as_real_matrix, hinf_norm_peak
 from hinfwalk.lti.sampled import discrete_hinf_norm_peak
+from hinfwalk.lti.sampled_law import SampledLaw, law_lft
 
 # ----------------------------------------------------------------------------------------
 # The uncertain closed loop as an LFT
@@ -133,6 +134,29 @@ def discrete_uncertain_loop(A, Bw, Bp, Cq, Cz, w_sizes: Sequence[int], q_sizes: 
         A, Bw, Bp, Cq, Cz, z(Dqw, nq, nw, "Dqw"), z(Dqp, nq, np_, "Dqp"),
         z(Dzw, nz, nw, "Dzw"), z(Dzp, nz, np_, "Dzp"),
         tuple(int(x) for x in w_sizes), tuple(int(x) for x in q_sizes), float(dt)))
+
+
+def sampled_uncertain_loop(model, law: SampledLaw) -> UncertainLoop:
+    """The sampled loop (D4) of ``law`` on the model (10) as a discrete LFT in ``F``.
+
+    The data of :func:`hinfwalk.lti.sampled_law.law_lft`: the uncertainty enters the ZOH
+    plant to first order in ``T`` (with its ``(T/2)`` terms), so a realization of this
+    LFT differs from the exact ZOH of the perturbed plant
+    (:func:`hinfwalk.lti.sampled_law.law_loop_realization`) at ``O(T^3 ||dA||)`` and
+    ``O(||dG||^2)``.
+
+    Raises
+    ------
+    InputError
+        If the model has no uncertainty blocks or the law does not fit it.
+    """
+    unc = getattr(model, "uncertainty", None)
+    if unc is None:
+        raise InputError("the model has no uncertainty blocks (M1..N3): nothing to analyse; "
+                         "give a model.json with an 'uncertainty' entry")
+    lf = law_lft(model.A_r, model.B, model.A_rho, model.C, law, unc)
+    return discrete_uncertain_loop(lf.A, lf.Bw, lf.Bp, lf.Cq, lf.Cz, lf.w_sizes, lf.q_sizes,
+                                   lf.dt, Dqp=lf.Dqp)
 
 
 def delta_matrix(L: UncertainLoop, Fs: Sequence[np.ndarray]) -> np.ndarray:

@@ -33,6 +33,7 @@ a sampled-data closed loop can be passed as its discrete matrices
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -46,6 +47,7 @@ from hinfwalk.analysis.lft import (
     discrete_uncertain_loop,
     realization,
     realization_norm,
+    sampled_uncertain_loop,
     uncertain_loop,
 )
 from hinfwalk.analysis.margin import stability_margin
@@ -54,13 +56,17 @@ from hinfwalk.analysis.realizations import sample_F
 from hinfwalk.analysis.worst_f import worst_F_search
 from hinfwalk.errors import InputError
 from hinfwalk.lti.norms import hinf_norm_batch
-from hinfwalk.lti.sampled import discrete_hinf_norm_peak
+from hinfwalk.lti.sampled import discrete_hinf_norm_batch, discrete_hinf_norm_peak, spectral_radius
+from hinfwalk.lti.sampled_law import SampledLaw, law_loop, law_loop_realization
 
 __all__ = [
     "UncertainLoop",
     "WorstCase",
     "uncertain_loop",
     "discrete_uncertain_loop",
+    "sampled_loop_figures",
+    "sampled_realization_norm",
+    "sampled_uncertain_loop",
     "realization",
     "realization_norm",
     "sample_norms",
@@ -167,6 +173,7 @@ class WorstCase:
     margin_F: list[np.ndarray] | None
     samples: np.ndarray
     details: dict = field(default_factory=dict)
+    loop: dict | None = None
 
     @property
     def ratio_upper_lower(self) -> float:
@@ -181,7 +188,7 @@ class WorstCase:
             return {f"F{i + 1}": np.asarray(F).tolist() for i, F in enumerate(Fs)}
 
         fin = self.samples[np.isfinite(self.samples)]
-        return {
+        out: dict[str, Any] = {
             "kappa": self.kappa,
             "design_gamma": self.design_gamma,
             "worst_case": {
@@ -203,6 +210,9 @@ class WorstCase:
                 "min": float(self.samples.min()) if self.samples.size else math.nan,
             },
         }
+        if self.loop is not None:
+            out["loop"] = self.loop
+        return out
 
 
 def _positive_kappa(kappa) -> float:
@@ -296,19 +306,119 @@ def _check_controller(model, controller) -> np.ndarray:
     return K
 
 
+def _sampled_law(model, controller) -> SampledLaw | None:
+    """The law of a sampled controller (its ``sampling`` entry), checked against the model
+    (shapes, and the stored discrete closed loop where there is one); ``None`` for a
+    continuous controller or a bare ``K``."""
+    from hinfwalk.interop import sampling_of
+
+    samp = sampling_of(controller) if hasattr(controller, "K") else None
+    if not samp:
+        return None
+    K = np.asarray(controller.K, dtype=float)
+    if K.shape != (model.n_input, model.n_active):
+        raise InputError(
+            f"the controller's K has shape {K.shape} but the model has {model.n_input} inputs "
+            f"and {model.n_active} active states: a controller for another model?")
+    law = SampledLaw.from_sampling(K, samp)
+    cl = getattr(controller, "closed_loop", None)
+    if cl is not None:
+        Acl = np.asarray(cl.A, dtype=float)
+        ref = law_loop(model.A_r, model.B, model.A_rho, model.C, law)[0]
+        if Acl.shape != ref.shape or not np.allclose(Acl, ref, rtol=1e-8,
+                                                    atol=1e-10 * max(1.0, np.abs(ref).max())):
+            raise InputError(
+                "the controller's sampled closed loop does not match this model's sampled at "
+                f"{law.rate:g} Hz: the controller was designed for another model "
+                f"({getattr(controller, 'model_name', '')!r} vs {getattr(model, 'name', '')!r})")
+    return law
+
+
+def sampled_realization_norm(model, law: SampledLaw, Fs) -> float:
+    """Exact discrete norm of the sampled loop of ``law`` on the realization ``Fs`` of (10),
+    its plant discretized exactly (:func:`hinfwalk.lti.sampled_law.law_loop_realization`;
+    ``inf`` where that loop is not Schur stable)."""
+    A, B, C, D = law_loop_realization(model.A_r, model.B, model.A_rho, model.C, law,
+                                      model.uncertainty, Fs)
+    if not spectral_radius(A) < 1.0:
+        return math.inf
+    return float(discrete_hinf_norm_peak(A, B, C, D)[0])
+
+
+def sampled_loop_figures(model, law: SampledLaw, wc: WorstCase, L: UncertainLoop, *,
+                         seed: int, samples: int) -> dict[str, Any]:
+    """What the worst case of a sampled law adds to :meth:`WorstCase.to_dict` (``loop``).
+
+    ``nominal_hinf_norm``: the exact discrete norm of the nominal sampled loop
+    (:func:`hinfwalk.lti.sampled_law.law_loop`); ``lower_exact_zoh``: the exact norm of
+    the worst ``F`` found with its plant discretized exactly (an attained value of the
+    exactly sampled uncertain loop: a lower bound on its worst case, as ``lower`` is on
+    the first-order LFT's); ``samples_exact_zoh``: the same realizations as ``samples``,
+    each discretized exactly, with their largest difference from the LFT's values.
+    """
+    A, B, C, D = law_loop(model.A_r, model.B, model.A_rho, model.C, law)
+    rad = spectral_radius(A)
+    nominal = float(discrete_hinf_norm_peak(A, B, C, D)[0]) if rad < 1.0 else math.inf
+    loops = []
+    for i in range(int(samples)):
+        rng = np.random.default_rng((int(seed), i))
+        Fs = [sample_F(a, b, wc.kappa, rng) for a, b in zip(L.w_sizes, L.q_sizes, strict=True)]
+        loops.append(law_loop_realization(model.A_r, model.B, model.A_rho, model.C, law,
+                                          model.uncertainty, Fs))
+    exact = np.full(len(loops), math.inf)
+    if loops:
+        As = np.stack([lp[0] for lp in loops])
+        ok = np.flatnonzero(np.abs(np.linalg.eigvals(As)).max(axis=1) < 1.0)
+        if ok.size:
+            exact[ok] = discrete_hinf_norm_batch(
+                As[ok], np.stack([loops[i][1] for i in ok]), np.stack([loops[i][2] for i in ok]),
+                np.stack([loops[i][3] for i in ok]))[0]
+    both = np.isfinite(exact) & np.isfinite(wc.samples)
+    fin = exact[np.isfinite(exact)]
+    return {
+        "kind": "sampled",
+        "rate_hz": law.rate,
+        "delay_samples": law.delay_samples,
+        "integral_rows": list(law.rows),
+        "held_input_feedback": bool(law.K_u is not None and np.any(law.K_u)),
+        "nominal_hinf_norm": nominal,
+        "nominal_spectral_radius": float(rad),
+        "lower_exact_zoh": (sampled_realization_norm(model, law, wc.lower_F) if wc.lower_F
+                            else math.nan),
+        "samples_exact_zoh": {
+            "count": int(exact.size),
+            "max": float(exact.max()) if exact.size else math.nan,
+            "mean": float(fin.mean()) if fin.size else math.nan,
+            "min": float(exact.min()) if exact.size else math.nan,
+            "max_relative_difference_to_lft": float(np.max(
+                np.abs(exact[both] - wc.samples[both]) / exact[both])) if both.any()
+            else math.nan,
+        },
+        "uncertainty_in_the_bracket": (
+            "the ZOH plant with (10) to first order in T (its (T/2) terms included) as an LFT; "
+            "the exact ZOH of each realization differs at O(T^3 ||dA||) and O(||dG||^2)"),
+    }
+
+
 def worst_case(model, controller, kappa: float = 1.0, *, samples: int = 200, seed: int = 0,
                restarts: int = 6, solver=None, margin: bool = True,
                progress=None, workers: int | None = None,
                scheduler: str | None = None) -> WorstCase:
     """Upper and lower bounds on the worst-case gain over ``||F_i||_2 <= kappa``.
 
+    A continuous controller (or a bare ``K``) is analysed on the loop ``u = K r``
+    (:func:`uncertain_loop`); a sampled controller (one with a ``sampling`` entry:
+    ``design(..., discrete=True)``) on its sampled loop (D4) with ``K_u``, the delay and
+    integral action (:func:`hinfwalk.analysis.lft.sampled_uncertain_loop`, on the unit
+    circle), with the exact figures of :func:`sampled_loop_figures` beside the bracket.
+
     Parameters
     ----------
     model : ConstrainedLinearModel
         With uncertainty blocks (10).
     controller : Controller or array_like
-        A state-feedback controller (its ``K``; the closed loop it stores must be this
-        model's), or ``K`` itself.
+        A state-feedback controller (its ``K``, and its sampled law where it has one; the
+        closed loop it stores must be this model's), or ``K`` itself.
     kappa : float
         Size of the uncertainty set (``kappa = 1``: the model's).
     samples : int
@@ -332,7 +442,9 @@ def worst_case(model, controller, kappa: float = 1.0, *, samples: int = 200, see
     Returns
     -------
     WorstCase
-        ``to_dict()`` gives the ``analysis.json`` document.
+        ``to_dict()`` gives the ``analysis.json`` document; a sampled controller's has a
+        ``loop`` entry besides (``kind: "sampled"``, the rate, the nominal exact discrete
+        norm and the exact-ZOH figures of :func:`sampled_loop_figures`).
 
     Raises
     ------
@@ -346,9 +458,19 @@ def worst_case(model, controller, kappa: float = 1.0, *, samples: int = 200, see
     if getattr(controller, "method", "") == "observer":
         raise InputError("worst_case analyses state feedback u = K r; the observer-based "
                          "controller's closed loop has other states")
-    K = _check_controller(model, controller)
-    L = uncertain_loop(model, K)
     gamma = float(getattr(controller, "gamma", math.nan))
-    return worst_case_loop(L, kappa, design_gamma=gamma, samples=samples, seed=seed,
-                           restarts=restarts, solver=solver, margin=margin, progress=progress,
-                           workers=workers, scheduler=scheduler)
+    law = _sampled_law(model, controller)
+    if law is not None:
+        L = sampled_uncertain_loop(model, law)
+    else:
+        K = _check_controller(model, controller)
+        L = uncertain_loop(model, K)
+    wc = worst_case_loop(L, kappa, design_gamma=gamma, samples=samples, seed=seed,
+                         restarts=restarts, solver=solver, margin=margin, progress=progress,
+                         workers=workers, scheduler=scheduler)
+    if law is None:
+        return wc
+    if progress is not None:
+        progress("exact ZOH of the realizations")
+    return dataclasses.replace(wc, loop=sampled_loop_figures(model, law, wc, L, seed=seed,
+                                                             samples=samples))

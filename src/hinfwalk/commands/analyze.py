@@ -1,7 +1,9 @@
 """``hinfwalk analyze --model M --controller C [--kappa 1] [--samples 200] [--seed 0] --out A``.
 
 Brackets the worst-case gain of the controller over the admissible uncertainty
-``||F_i||_2 <= kappa`` (:func:`hinfwalk.analysis.worst_case`) and writes
+``||F_i||_2 <= kappa`` (:func:`hinfwalk.analysis.worst_case`: a sampled controller on its
+sampled loop, with ``K_u``, the delay and integral action; a continuous one on
+``u = K r``) and writes
 ``A/analysis.json`` and ``A/analysis.png`` (the sampled gains' histogram with the lower and
 upper bounds and the design's gamma). Non-finite numbers are written as the strings
 ``"inf"`` / ``"nan"`` (strict JSON, as in controller.json). Progress goes to stderr, a summary
@@ -87,8 +89,14 @@ def run(args) -> int:
     jpath = write_atomic(out / "analysis.json",
                          json.dumps(_clean(doc), indent=2, allow_nan=False) + "\n")
     fpath = histogram_figure(res, out / "analysis.png")
-    wc, sm = doc["worst_case"], doc["stability_margin"]
+    wc, sm, lp = doc["worst_case"], doc["stability_margin"], doc.get("loop")
+    sampled_line = [] if lp is None else [
+        f"sampled loop at {lp['rate_hz']:g} Hz, {lp['delay_samples']} sample(s) late"
+        + (", integral action" if lp["integral_rows"] else "")
+        + f": nominal exact discrete norm {_fmt(lp['nominal_hinf_norm'])}; the worst F with "
+        f"its plant discretized exactly: {_fmt(lp['lower_exact_zoh'])}"]
     print("\n".join([
+        *sampled_line,
         f"worst case over ||F_i||_2 <= {res.kappa:g} for {model.name}: "
         f"[{_fmt(wc['lower'])}, {_fmt(wc['upper'])}] (upper from {wc['upper_method']}: "
         f"fixed-K LMI {_fmt(wc['upper_fixed_K_lmi'])}, scaled small gain {_fmt(wc['upper_mu'])}; "

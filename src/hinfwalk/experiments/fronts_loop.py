@@ -54,10 +54,12 @@ def sampled_loop_of(ctrl, model, rate: float) -> tuple[np.ndarray, np.ndarray, n
                                                         slice]:
     """The discrete loop ``rho -> z`` as the robot runs ``ctrl`` at ``rate`` (one sample late).
 
-    A sampled law: the loop (D4) (:func:`hinfwalk.simulate.linear.law_loop`). The
-    observer-based design: the ZOH plant, the observer discretized exactly for the held
-    input and the computed torque applied one sample later, on ``[r; xi_hat; u_held]``
-    (the loop :class:`hinfwalk.simulate.feedback.Feedback` runs).
+    A sampled law: the loop (D4) at the law's own rate
+    (:func:`hinfwalk.lti.sampled_law.law_loop`). The observer-based design: the ZOH
+    plant, the observer discretized exactly for the held input and the computed torque
+    applied one sample later, on ``[r; xi_hat; u_held]``
+    (:func:`hinfwalk.lti.sampled_law.observer_sampled_loop` with the law
+    :meth:`hinfwalk.simulate.feedback.Feedback.observer_law` that the engines run).
 
     Returns
     -------
@@ -66,13 +68,12 @@ def sampled_loop_of(ctrl, model, rate: float) -> tuple[np.ndarray, np.ndarray, n
     u_rows : slice
         The rows of ``x`` that hold the applied torque (minus ``u0``).
     """
+    from hinfwalk.lti.sampled_law import law_loop, observer_sampled_loop
+
     n, m = model.n_active, model.n_input
     if getattr(ctrl, "sampling", None):
-        from hinfwalk.simulate.linear import law_loop
-
-        _, _, sysd = law_loop(ctrl, model)
-        return (np.asarray(sysd.A, float), np.asarray(sysd.B, float), np.asarray(sysd.C, float),
-                slice(n, n + m))
+        A, E, Cz, _ = law_loop(model.A_r, model.B, model.A_rho, model.C, _law(ctrl))
+        return A, E, Cz, slice(n, n + m)
     from hinfwalk.simulate.feedback import Feedback
 
     fb = Feedback(ctrl, model, rate, delay_samples=1)
@@ -80,24 +81,18 @@ def sampled_loop_of(ctrl, model, rate: float) -> tuple[np.ndarray, np.ndarray, n
         raise InputError("sampled_loop_of: a sampled law (discrete=True) or the observer-based "
                          "design")
     Phi, Gam, Grho = _zoh(model, rate)
-    s = model.n_static
-    nx = n + s
-    Kx = np.hstack([fb.K, fb.K_rho])
-    if fb.feedback_mode == "measured":
-        Kr, Kxi = fb.K, np.hstack([np.zeros((m, n)), fb.K_rho])
-    else:
-        Kr, Kxi = np.zeros((m, n)), Kx
-    Gy, Gu = fb._Gam[:, :n], fb._Gam[:, n:]
-    A = np.block([
-        [Phi, np.zeros((n, nx)), Gam],
-        [Gy + Gu @ Kr, fb._Phi + Gu @ Kxi, np.zeros((nx, m))],
-        [Kr, Kxi, np.zeros((m, m))],
-    ])
-    E = np.zeros((A.shape[0], s))
-    E[:n] = Grho
-    Cz = np.zeros((model.C.shape[0], A.shape[0]))
-    Cz[:, :n] = np.asarray(model.C, float)
-    return A, E, Cz, slice(n + nx, n + nx + m)
+    A, E, Cz, u0 = observer_sampled_loop(Phi, Gam, Grho, np.asarray(model.C, float),
+                                         *fb.observer_law(), delay_samples=1)
+    return A, E, Cz, slice(u0, u0 + m)
+
+
+def _law(ctrl):
+    """The :class:`~hinfwalk.lti.sampled_law.SampledLaw` of a sampled controller."""
+    from hinfwalk.lti.sampled_law import SampledLaw
+
+    if not getattr(ctrl, "sampling", None):
+        raise InputError("a sampled law is needed (design it with discrete=True)")
+    return SampledLaw.from_sampling(ctrl.K, ctrl.sampling)
 
 
 def dc_response(A: np.ndarray, E: np.ndarray, Cz: np.ndarray, rho: np.ndarray | None = None
@@ -178,51 +173,20 @@ def settling_steps(rad: float, decay: float = 1e-11, cap: int = 400_000) -> int:
 
 
 def sampled_uncertain_loop(ctrl, model, rate: float):
-    """The sampled loop (D4) of a sampled law with the uncertainty (10), as an LFT.
+    """The sampled loop (D4) of a sampled law with the uncertainty (10), as an LFT
+    (:func:`hinfwalk.analysis.lft.sampled_uncertain_loop`, the loop that
+    ``hinfwalk analyze`` brackets).
 
-    The blocks enter the ZOH plant to first order in ``T`` (held like the inputs):
-    ``r[k+1] = Ad r + Bd u + Ed rho + T Phi_1 (M1 w1 + M2 w2 + M3 w3)`` with
-    ``w1 = F1 N1 r``, ``w2 = F2 N2 u`` (``u`` the held torque), ``w3 = F3 N3 rho``
-    (:func:`hinfwalk.analysis.worstcase.discrete_uncertain_loop`). The exact ZOH of a
-    realization differs at second order; :func:`evaluate_point` reports the exact-ZOH norm
-    of the worst realization found beside the bracket.
+    The blocks enter the ZOH plant to first order in ``T``, with the ``(T/2)`` terms of
+    :func:`hinfwalk.lti.sampled_law.law_lft`; the exact ZOH of a realization differs at
+    ``O(T^3 ||dA||)``. :func:`evaluate_point` reports the exact-ZOH norm of the worst
+    realization found beside the bracket. ``rate`` is the law's own (its ``sampling``).
     """
-    from hinfwalk.analysis.worstcase import discrete_uncertain_loop
-    from hinfwalk.lti.sampled import phi1
+    from hinfwalk.analysis.lft import sampled_uncertain_loop as lft_of
 
-    unc = getattr(model, "uncertainty", None)
-    if unc is None:
+    if getattr(model, "uncertainty", None) is None:
         raise InputError("the model has no uncertainty blocks (M1..N3)")
-    A, E, Cz, u_rows = sampled_loop_of(ctrl, model, rate)
-    n, N = model.n_active, A.shape[0]
-    T = 1.0 / float(rate)
-    Ph = phi1(np.asarray(model.A_r, float), T)
-    Bw = np.zeros((N, unc.M1.shape[1] + unc.M2.shape[1] + unc.M3.shape[1]))
-    Bw[:n] = T * Ph @ np.hstack([unc.M1, unc.M2, unc.M3])
-    k1, k2, k3 = unc.N1.shape[0], unc.N2.shape[0], unc.N3.shape[0]
-    Cq = np.zeros((k1 + k2 + k3, N))
-    Cq[:k1, :n] = unc.N1
-    Cq[k1:k1 + k2, u_rows] = unc.N2
-    Dqp = np.zeros((k1 + k2 + k3, E.shape[1]))
-    Dqp[k1 + k2:] = unc.N3
-    return discrete_uncertain_loop(A, Bw, E, Cq, Cz, (unc.M1.shape[1], unc.M2.shape[1],
-                                                      unc.M3.shape[1]), (k1, k2, k3), T,
-                                   Dqp=Dqp)
-
-
-def _exact_norm_at(ctrl, model, rate: float, Fs) -> float:
-    """Exact discrete norm of the sampled loop of the realization ``Fs`` (ZOH of the
-    perturbed plant)."""
-    from hinfwalk.design.sampled.plant import augmented_plant, exact_realization, law_closed_loop
-    from hinfwalk.lti.sampled import discrete_hinf_norm, spectral_radius
-    from hinfwalk.simulate.linear import law_loop
-
-    plant, Kxi, _ = law_loop(ctrl, model)
-    Ai, Bi, Ri = exact_realization(model.A_r, model.B, model.A_rho, model.uncertainty, *Fs)
-    cl = law_closed_loop(augmented_plant(Ai, Bi, Ri, model.C, rate, plant.rows), Kxi)
-    if not spectral_radius(cl.A) < 1.0:
-        return math.inf
-    return float(discrete_hinf_norm(cl.A, cl.B, cl.C, cl.D))
+    return lft_of(model, _law(ctrl))
 
 
 def _control_norm(A, E, Cz, T: float) -> float | None:
@@ -325,7 +289,7 @@ def evaluate_point(ctrl, model, rho: np.ndarray, *, rate: float = 1000.0,
                                  "1 that rho does not excite): no finite norm over all "
                                  "directions")
     if worst_case and ctrl.method != "observer" and getattr(model, "uncertainty", None):
-        from hinfwalk.analysis.worstcase import worst_case_loop
+        from hinfwalk.analysis.worstcase import sampled_realization_norm, worst_case_loop
 
         t0 = time.process_time()
         try:
@@ -334,7 +298,7 @@ def evaluate_point(ctrl, model, rho: np.ndarray, *, rate: float = 1000.0,
             out["worst_case"] = {
                 "lower": float(wc.lower), "upper": float(wc.upper),
                 "upper_method": wc.upper_method,
-                "lower_exact_zoh": _exact_norm_at(ctrl, model, rate, wc.lower_F)
+                "lower_exact_zoh": sampled_realization_norm(model, _law(ctrl), wc.lower_F)
                 if wc.lower_F else None,
                 "cpu_s": time.process_time() - t0,
             }

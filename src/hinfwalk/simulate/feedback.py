@@ -169,6 +169,27 @@ class Feedback:
         self._held = cmd
         return applied
 
+    def observer_law(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The observer-based law as the dynamic controller that :meth:`step` runs, on
+        ``c = [r_hat; rho_hat]``: ``(Kr, Kc, Ac, Bcy, Bcu)`` with the computed torque
+        ``u~ = Kr r + Kc c`` and ``c[k+1] = Ac c + Bcy r + Bcu u~`` (the observer
+        discretized exactly for the held input; the arguments of
+        :func:`hinfwalk.lti.sampled_law.observer_sampled_loop`).
+
+        Raises
+        ------
+        InputError
+            For a controller without an observer.
+        """
+        if not self.observer:
+            raise InputError("observer_law: the controller has no observer")
+        n, m = self._n, self.K.shape[0]
+        if self.feedback_mode == "measured":
+            Kr, Kc = self.K, np.hstack([np.zeros((m, n)), self.K_rho])
+        else:
+            Kr, Kc = np.zeros((m, n)), np.hstack([self.K, self.K_rho])
+        return Kr, Kc, self._Phi, self._Gam[:, :n], self._Gam[:, n:]
+
     def active_state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``r = N^T [v; difference(q0, q)]`` from the measured state."""
         return self.N.T @ np.concatenate([v, self._diff(self.q0, q)])
@@ -268,29 +289,15 @@ def sampled_spectral_radius(controller, model, rate: float, delay_samples: int =
     Phi, Gam = E[:n, :n], E[:n, n:]
     if not fb.observer:
         # state [r_k] (delay 0) or [r_k; u~_{k-1}] (delay 1)
-        if delay_samples == 0:
-            Acl = Phi + Gam @ fb.K
-        else:
-            Acl = np.block([[Phi, Gam], [fb.K, np.zeros((m, m))]])
+        from hinfwalk.lti.sampled import build_sampled_loop
+
+        Acl = build_sampled_loop(Phi, Gam, np.zeros((n, 0)), np.zeros((0, n)), fb.K,
+                                 1.0 / float(rate), delay_samples=delay_samples)[0]
     else:
-        nx = fb._n + fb._s
-        Kx = np.hstack([fb.K, fb.K_rho])  # u~ = K r_hat + K_rho rho_hat
-        Gy, Gu = fb._Gam[:, :n], fb._Gam[:, n:]
-        if fb.feedback_mode == "measured":
-            Kr, Kxi = fb.K, np.hstack([np.zeros((m, fb._n)), fb.K_rho])
-        else:
-            Kr, Kxi = np.zeros((m, n)), Kx
-        # observer update uses the computed u~_k = Kr r_k + Kxi xi_k
-        obs_r = Gy + Gu @ Kr
-        obs_xi = fb._Phi + Gu @ Kxi
-        if delay_samples == 0:
-            Acl = np.block([[Phi + Gam @ Kr, Gam @ Kxi], [obs_r, obs_xi]])
-        else:
-            Acl = np.block([
-                [Phi, np.zeros((n, nx)), Gam],
-                [obs_r, obs_xi, np.zeros((nx, m))],
-                [Kr, Kxi, np.zeros((m, m))],
-            ])
+        from hinfwalk.lti.sampled_law import observer_sampled_loop
+
+        Acl = observer_sampled_loop(Phi, Gam, np.zeros((n, 0)), np.zeros((0, n)),
+                                    *fb.observer_law(), delay_samples=delay_samples)[0]
         # rho_hat components outside the row space of A_rho are never excited (eigenvalue 1
         # of an unobservable, uncontrolled direction): drop them
         ev = np.abs(np.linalg.eigvals(Acl))
