@@ -296,7 +296,7 @@ def reproduce(out: str | Path, *, seed: int = 0, quick: bool = False, solver: st
             urdf_task = (None if "robot-urdf" in skip else lanes.submit(
                 "robot_urdf", robot_urdf.robot_urdf_section, quick=quick, progress=True))
             # the walking section depends on nothing the other stages compute: handed out
-            # at once (without lanes it runs where it is collected, as before)
+            # at once (without lanes it runs where it is collected)
             walking_task = (None if "walking" in skip else lanes.submit(
                 "walking", walking_stage, quick, progress=True))
             fronts_task = (None if "fronts" in skip else lanes.submit(

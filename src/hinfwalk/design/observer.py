@@ -586,8 +586,8 @@ def design_observer(
         default: 2 where there are two cores and the native solver is asked first, else
         1; 2 runs the grid as two warm-start chains in two threads, the first half
         upwards and the second half downwards from its largest eps: the same points,
-        each solved to the solver's tolerance, so the same winner; ~1.7x faster on two
-        idle cores).
+        each solved to the solver's tolerance, so the same winner; its timing is in
+        ``docs/observer.md``).
 
     Returns
     -------

@@ -44,7 +44,8 @@ __all__ = [
 
 #: The gain, torque, conditioning and pole bounds enter the SDP tightened by this
 #: relative amount, so that the returned K meets the stated bound despite the
-#: solver's feasibility tolerance (measured violations ~1e-6 without it).
+#: solver's feasibility tolerance (without it the bounds are violated by up to that
+#: tolerance, ~1e-6).
 BOUND_SAFETY = 1e-5
 
 

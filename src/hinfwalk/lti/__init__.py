@@ -5,7 +5,9 @@
   tests, balancing;
 * :mod:`~hinfwalk.lti.sampled`: the ZOH, the one sampled closed-loop builder
   (:func:`build_sampled_loop`), the exact discrete H-infinity norm, the delay margin and
-  the sampled certificate of a continuous gain.
+  the sampled certificate of a continuous gain;
+* :mod:`~hinfwalk.lti.sampled_law`: the sampled loop of a sampled controller (its law,
+  the nominal loop, a realization of the uncertainty discretized exactly, the LFT).
 
 Nothing here knows a robot model or a design: the functions take matrices. Submodules
 load on first use (PEP 562), so that ``import hinfwalk`` stays light.
@@ -27,6 +29,10 @@ _OFFERS = {
         "discrete_hinf_norm_batch", "discrete_hinf_norm_bisection", "discrete_hinf_norm_peak",
         "discretize_zoh", "phi1",
         "sampled_certificate", "sampled_closed_loop", "spectral_radius",
+    ),
+    "sampled_law": (
+        "LawLft", "SampledLaw", "law_lft", "law_loop", "law_loop_realization",
+        "observer_sampled_loop", "perturbed_plant", "zoh_plant",
     ),
 }
 _WHERE = {name: mod for mod, names in _OFFERS.items() for name in names}

@@ -682,7 +682,7 @@ def hinf_norm_bisection(A, B, C, D=None, *, rtol: float = 1e-8, max_iter: int = 
     def below_norm(level: float) -> bool:
         # a crossing counts only if sigma_max there reaches the level: near-tangent
         # eigenvalue pairs just above a sharp peak (damping 1e-4) sit within the axis
-        # tolerance and would otherwise be taken for crossings (errors of ~5e-5 measured)
+        # tolerance and would otherwise be taken for crossings (errors of ~5e-5)
         # (the level is then a lower bound to 1e-9 whatever the tolerance). sigma_max is
         # evaluated a little around each candidate: on the flank of a sharp peak it moves
         # by ~1e-8 relative for the error of the eigenvalue (it can never exceed the peak).

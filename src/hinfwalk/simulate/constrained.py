@@ -26,8 +26,9 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 class KKTDynamics:
     """The KKT dynamics of :meth:`ContactRobot.constrained_dynamics` with preallocated
-    buffers and one kinematics pass (the same equations, about 2-3x faster;
-    ``tests/test_nonlinear.py`` checks it against the robot's own method).
+    buffers and one kinematics pass (the same equations with fewer allocations; its timing
+    is in ``docs/simulation.md``; ``tests/test_nonlinear.py`` checks it against the robot's
+    own method).
 
     Point contacts constrain rows of the frame's linear velocity, flat feet also of its
     angular velocity (LOCAL_WORLD_ALIGNED); the Baumgarte and projection residual of a

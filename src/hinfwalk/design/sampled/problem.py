@@ -47,7 +47,7 @@ __all__ = [
 REFERENCE_EPS = 1e-4
 #: The cap on the ``-eta`` reward in the scaled coordinates, ``eta~ <= ETA_MAX_SCALED``:
 #: it makes the objective bounded below by ``-kappa ETA_MAX_SCALED`` (docs/sampled.md,
-#: "A bounded objective"); the optima measured lie at ``eta~ ~ 1e-3..1e-1``.
+#: "A bounded objective", where the designs' optima ``eta~`` are given).
 ETA_MAX_SCALED = 1e3
 #: The native solver's centrality correctors per iteration on the sampled-loop problems
 #: (:attr:`~hinfwalk.design.problem.Problem.correctors`): they lengthen its short steps
