@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from hinfwalk._io import write_atomic
-from hinfwalk.design.types import _clean
+from hinfwalk.design.types import json_safe
 from hinfwalk.errors import InputError
 
 
@@ -87,7 +87,7 @@ def run(args) -> int:
     doc = res.to_dict()
     # strict JSON: non-finite numbers as the strings "inf" / "nan" (as controller.json)
     jpath = write_atomic(out / "analysis.json",
-                         json.dumps(_clean(doc), indent=2, allow_nan=False) + "\n")
+                         json.dumps(json_safe(doc), indent=2, allow_nan=False) + "\n")
     fpath = histogram_figure(res, out / "analysis.png")
     wc, sm, lp = doc["worst_case"], doc["stability_margin"], doc.get("loop")
     sampled_line = [] if lp is None else [

@@ -38,7 +38,7 @@ LINEAR_SCENARIOS = {"rest": "none", "offset": "none", "sine": "sines", "square":
 
 
 def _clean(x):
-    from hinfwalk.design.types import _clean as clean
+    from hinfwalk.design.types import json_safe as clean
 
     return clean(x)
 

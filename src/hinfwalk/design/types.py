@@ -26,19 +26,23 @@ from hinfwalk.errors import ModelFormatError
 from hinfwalk.lti.statespace import StateSpace
 
 
-def _clean(value: Any) -> Any:
+def json_safe(value: Any) -> Any:
     """Make a value JSON-serialisable (arrays to lists, non-finite floats to strings)."""
     if isinstance(value, np.ndarray):
-        return _clean(value.tolist())
+        return json_safe(value.tolist())
     if isinstance(value, np.generic):
-        return _clean(value.item())
+        return json_safe(value.item())
     if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
+        return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
+        return [json_safe(v) for v in value]
     if isinstance(value, float) and not math.isfinite(value):
         return "inf" if value > 0 else ("-inf" if value < 0 else "nan")
     return value
+
+
+#: The former name of :func:`json_safe`.
+_clean = json_safe
 
 
 def _num(value: Any) -> float:
@@ -143,7 +147,7 @@ class Controller:
     def to_dict(self) -> dict[str, Any]:
         cert = asdict(self.certificate)
         cert.update(cert.pop("extra"))
-        return _clean(
+        return json_safe(
             {
                 "format": "hinfwalk.controller",
                 "format_version": 1,

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from hinfwalk.design.types import _clean
+from hinfwalk.design.types import json_safe
 
 __all__ = ["REPORT_KEYS", "to_json", "write_json", "render_markdown", "write_markdown",
            "solvers_used"]
@@ -38,7 +38,7 @@ def to_json(results: dict[str, Any], figures: dict[str, str] | None = None,
     data["figures"] = {"written": dict(figures or {}), "skipped": dict(skipped or {})}
     for key in REPORT_KEYS:
         data.setdefault(key, None)
-    return _clean(data)
+    return json_safe(data)
 
 
 def write_json(data: dict[str, Any], path: str | Path) -> Path:
@@ -91,7 +91,7 @@ def _generic_section(data: Any, depth: int = 0) -> list[str]:
     """Render an unknown section (robot / spatial): lists of dicts as tables, scalars as a list."""
     out: list[str] = []
     if not isinstance(data, dict):
-        return [f"`{json.dumps(_clean(data))[:2000]}`"]
+        return [f"`{json.dumps(json_safe(data))[:2000]}`"]
     scalars = [(k, v) for k, v in data.items() if not isinstance(v, dict | list)]
     if scalars:
         out += [f"- {k}: {_f(v)}" for k, v in scalars]

@@ -46,7 +46,7 @@ FORMAT_VERSION = 1
 
 
 def _clean(x: Any) -> Any:
-    from hinfwalk.design.types import _clean as clean
+    from hinfwalk.design.types import json_safe as clean
 
     return clean(x)
 
