@@ -152,6 +152,10 @@ def test_analyze_brackets_the_sampled_loop_not_the_continuous_one(sampled, tmp_p
     # the bracket: attained lower bound on the LFT, and its F on the exactly sampled plant
     wc = d["worst_case"]
     assert lp["nominal_hinf_norm"] <= wc["lower"] * (1 + 1e-9) <= wc["upper"] * (1 + 1e-9)
+    # both upper bounds on the unit circle: the delta-form fixed-K LMI and the scaled small
+    # gain, each above the attained lower bound
+    assert np.isfinite(wc["upper_fixed_K_lmi"]) and np.isfinite(wc["upper_mu"])
+    assert wc["lower"] <= min(wc["upper_fixed_K_lmi"], wc["upper_mu"]) * (1 + 1e-7)
     Fs = [np.asarray(wc["lower_F"][f"F{i}"]) for i in (1, 2, 3)]
     Ai, Bi, Ri = perturbed_plant(m.A_r, m.B, m.A_rho, m.uncertainty, Fs)
     exact = discrete_hinf_norm(*_loop_by_hand(Ai, Bi, Ri, m.C, K, K_u, T))

@@ -181,19 +181,36 @@ def fixed_k_delta_lmi(L: UncertainLoop, kappa: float, *, margin: float = 0.0) ->
 
 
 def balanced_discrete_loop(L: UncertainLoop) -> UncertainLoop:
-    """A discrete loop with the same realizations' norms, better scaled for an SDP: a
-    diagonal state similarity balancing its delta form ``((A - I)/T, Bw/T, Bp/T)``
-    (:func:`hinfwalk.lti.norms.balance_states`), then per block ``w_i -> c w_i``,
-    ``q_i -> q_i / c`` with the two channels of equal size (every realization is the
-    same loop)."""
+    """A discrete loop with the same realizations' norms, better scaled for an SDP.
+
+    Three changes that leave every realization's norm as it is: where the nominal loop is
+    Schur stable, the state similarity ``x = R^-T x~`` with ``X = R R^T`` the solution of
+    ``A^T X A - X + Cs^T Cs + delta I = 0`` (``Cs = [Cq; Cz]``), so that the Lyapunov
+    variable of the nominal loop is near ``I`` (the held torque's states otherwise sit at
+    scales 1e6 apart from ``r``'s); a diagonal similarity balancing the delta form
+    ``((A - I)/T, Bw/T, Bp/T)`` (:func:`hinfwalk.lti.norms.balance_states`); per block
+    ``w_i -> c w_i``, ``q_i -> q_i / c`` with the two channels of equal size.
+    """
+    import scipy.linalg as sla
+
     from hinfwalk.lti.norms import balance_states
 
     n, T = L.A.shape[0], float(L.dt)
-    t = balance_states((L.A - np.eye(n)) / T, np.hstack([L.Bw, L.Bp]) / T,
-                       np.vstack([L.Cq, L.Cz]))
-    A = L.A / t[:, None] * t[None, :]
-    Bw, Bp = L.Bw / t[:, None], L.Bp / t[:, None]
-    Cq, Cz = L.Cq * t[None, :], L.Cz * t[None, :]
+    A, Bw, Bp, Cq, Cz = L.A, L.Bw, L.Bp, L.Cq, L.Cz
+    if np.max(np.abs(np.linalg.eigvals(A))) < 1.0:
+        Cs = np.vstack([Cq, Cz])
+        Q = Cs.T @ Cs
+        Q = Q + 1e-6 * max(float(np.trace(Q)) / n, 1e-300) * np.eye(n)
+        try:
+            R = np.linalg.cholesky(sla.solve_discrete_lyapunov(A.T, Q))
+            Ti, Tm = R.T, np.linalg.inv(R.T)
+            A, Bw, Bp, Cq, Cz = Ti @ A @ Tm, Ti @ Bw, Ti @ Bp, Cq @ Tm, Cz @ Tm
+        except np.linalg.LinAlgError:
+            pass  # (the diagonal balancing alone)
+    t = balance_states((A - np.eye(n)) / T, np.hstack([Bw, Bp]) / T, np.vstack([Cq, Cz]))
+    A = A / t[:, None] * t[None, :]
+    Bw, Bp = Bw / t[:, None], Bp / t[:, None]
+    Cq, Cz = Cq * t[None, :], Cz * t[None, :]
     Dqp, Dqw, Dzw = L.Dqp.copy(), L.Dqw.copy(), L.Dzw.copy()
     for ws, qs in L.blocks():
         nb = float(np.linalg.norm(Bw[:, ws])) if ws.stop > ws.start else 0.0

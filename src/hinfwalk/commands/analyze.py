@@ -104,6 +104,9 @@ def run(args) -> int:
         "rad/s",
         (f"  design gamma {_fmt(res.design_gamma)} = {_fmt(res.design_gamma / res.upper)}x the "
          "upper bound" if math.isfinite(res.upper) else
+         "  no upper bound proven: neither bound certifies this kappa, and no destabilizing F "
+         f"was found below kappa = {_fmt(res.margin_upper)}"
+         if math.isfinite(res.margin_upper) and res.margin_upper > res.kappa else
          "  the worst case is unbounded: an admissible F destabilizes the loop (kappa beyond "
          "the stability margin)")
         + f"; {doc['samples']['count']} samples reach at most {_fmt(doc['samples']['max'])}",
