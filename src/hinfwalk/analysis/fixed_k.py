@@ -325,7 +325,8 @@ def _lmi_at(lm: Lmi, values: dict[str, Any], n_eps: int, gamma: float | None = N
 
 
 def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
-                      margin: float = 1e-9, bisection_rtol: float = 1e-4) -> dict[str, Any]:
+                      margin: float = 1e-9, bisection_rtol: float = 1e-4,
+                      delta_form: bool = False) -> dict[str, Any]:
     """Upper bound of Theorem 1 with ``K`` fixed: :func:`fixed_k_problem` solved through
     :func:`hinfwalk.design.sdp.solve_problem` (default Clarabel, then CVXOPT; any name it
     takes, ``"native"`` included).
@@ -336,6 +337,10 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
     (its largest eigenvalue is reported). When no solver's minimum passes that check,
     ``gamma`` is found by bisection (to ``bisection_rtol``) on
     :func:`fixed_k_feasibility_problem`, each answer verified.
+
+    A discrete loop is bounded with ``delta_form=True`` only (:func:`fixed_k_delta_problem`
+    on :func:`balanced_discrete_loop`, no bisection); otherwise it is reported as not
+    applicable (``gamma`` NaN).
 
     Returns
     -------
@@ -351,6 +356,10 @@ def fixed_k_lmi_bound(L: UncertainLoop, kappa: float = 1.0, *, solver=None,
     if np.any(L.Dqw) or np.any(L.Dzw):
         return {"gamma": math.nan, "status": "not applicable (Dqw or Dzw nonzero)",
                 "solver": None, "lmi_margin": math.nan, "eps": [], "message": ""}
+    if L.discrete and not delta_form:
+        return {"gamma": math.nan, "status": "not applicable (discrete loop)", "solver": None,
+                "lmi_margin": math.nan, "eps": [],
+                "message": "the LMI (15) is continuous-time (delta_form=True: its delta form)"}
     if L.discrete:
         S = balanced_discrete_loop(L)
         pb = fixed_k_delta_problem(S, kappa, margin=margin)

@@ -229,8 +229,10 @@ def _positive_kappa(kappa) -> float:
 def worst_case_loop(L: UncertainLoop, kappa: float = 1.0, *, design_gamma: float = math.nan,
                     samples: int = 200, seed: int = 0, restarts: int = 6, solver=None,
                     margin: bool = True, progress=None, workers: int | None = None,
-                    scheduler: str | None = None) -> WorstCase:
-    """:func:`worst_case` on an :class:`UncertainLoop` (continuous or discrete)."""
+                    scheduler: str | None = None, delta_form: bool = False) -> WorstCase:
+    """:func:`worst_case` on an :class:`UncertainLoop` (continuous or discrete; on a
+    discrete loop the fixed-K LMI bound only with ``delta_form``, its delta form
+    :func:`hinfwalk.analysis.fixed_k.fixed_k_delta_lmi`)."""
     kappa = _positive_kappa(kappa)
     if int(samples) != samples or samples < 0:
         raise InputError(f"samples must be an integer >= 0; got {samples}")
@@ -245,7 +247,7 @@ def worst_case_loop(L: UncertainLoop, kappa: float = 1.0, *, design_gamma: float
                               scheduler=scheduler)
     finite = sampled[np.isfinite(sampled)]
     say("fixed-K LMI (15)")
-    lmi = fixed_k_lmi_bound(L, kappa, solver=solver)
+    lmi = fixed_k_lmi_bound(L, kappa, solver=solver, delta_form=delta_form)
     say("scaled small gain on a frequency grid")
     mu = mu_upper_bound(L, kappa)
     # the search starts also from the three worst samples
@@ -467,7 +469,7 @@ def worst_case(model, controller, kappa: float = 1.0, *, samples: int = 200, see
         L = uncertain_loop(model, K)
     wc = worst_case_loop(L, kappa, design_gamma=gamma, samples=samples, seed=seed,
                          restarts=restarts, solver=solver, margin=margin, progress=progress,
-                         workers=workers, scheduler=scheduler)
+                         workers=workers, scheduler=scheduler, delta_form=law is not None)
     if law is None:
         return wc
     if progress is not None:

@@ -20,7 +20,9 @@ For each point (:func:`evaluate_point`):
   (``control.system_norm``, SLICOT's ``ab13dd``);
 * ``worst_case`` (a subset of points): :func:`hinfwalk.analysis.worstcase.worst_case_loop`'s
   bracket on the sampled loop with the uncertainty (10) entering to first order in
-  ``T`` (:func:`sampled_uncertain_loop`), and the exact-ZOH norm of its worst ``F``;
+  ``T`` (:func:`sampled_uncertain_loop`, the loop ``hinfwalk analyze`` brackets; its upper
+  bounds the scaled small gain and the fixed-K LMI in delta form), and the exact-ZOH norm
+  of its worst ``F``;
 * ``engines`` (a subset of points, added by :func:`hinfwalk.experiments.fronts.fronts`):
   the ``offset`` scenario's steady error and peak torque on the nonlinear robot and in
   MuJoCo.
@@ -294,7 +296,8 @@ def evaluate_point(ctrl, model, rho: np.ndarray, *, rate: float = 1000.0,
         t0 = time.process_time()
         try:
             L = sampled_uncertain_loop(ctrl, model, rate)
-            wc = worst_case_loop(L, 1.0, samples=16, seed=seed, restarts=3, margin=False)
+            wc = worst_case_loop(L, 1.0, samples=16, seed=seed, restarts=3, margin=False,
+                                 delta_form=True)
             out["worst_case"] = {
                 "lower": float(wc.lower), "upper": float(wc.upper),
                 "upper_method": wc.upper_method,
