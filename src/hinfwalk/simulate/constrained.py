@@ -40,7 +40,7 @@ class KKTDynamics:
     (elementwise, so the same floating-point operations as contact by contact), and each
     contact's ``J_f v`` is its own product, as before: the values are equal bit for bit
     to :meth:`dynamics_reference` (the per-contact route), which
-    ``tests/test_engine_speed.py`` checks."""
+    ``tests/test_engine_routes.py`` checks."""
 
     def __init__(self, robot: ContactRobot) -> None:
         self.robot = robot
