@@ -1,7 +1,9 @@
 """``hinfwalk analyze --model M --controller C [--kappa 1] [--samples 200] [--seed 0] --out A``.
 
 Brackets the worst-case gain of the controller over the admissible uncertainty
-``||F_i||_2 <= kappa`` (:func:`hinfwalk.analysis.worst_case`) and writes
+``||F_i||_2 <= kappa`` (:func:`hinfwalk.analysis.worst_case`: a sampled controller on its
+sampled loop, with ``K_u``, the delay and integral action; a continuous one on
+``u = K r``) and writes
 ``A/analysis.json`` and ``A/analysis.png`` (the sampled gains' histogram with the lower and
 upper bounds and the design's gamma). Non-finite numbers are written as the strings
 ``"inf"`` / ``"nan"`` (strict JSON, as in controller.json). Progress goes to stderr, a summary
@@ -17,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from hinfwalk._io import write_atomic
-from hinfwalk.design.types import _clean
+from hinfwalk.design.types import json_safe
 from hinfwalk.errors import InputError
 
 
@@ -85,10 +87,16 @@ def run(args) -> int:
     doc = res.to_dict()
     # strict JSON: non-finite numbers as the strings "inf" / "nan" (as controller.json)
     jpath = write_atomic(out / "analysis.json",
-                         json.dumps(_clean(doc), indent=2, allow_nan=False) + "\n")
+                         json.dumps(json_safe(doc), indent=2, allow_nan=False) + "\n")
     fpath = histogram_figure(res, out / "analysis.png")
-    wc, sm = doc["worst_case"], doc["stability_margin"]
+    wc, sm, lp = doc["worst_case"], doc["stability_margin"], doc.get("loop")
+    sampled_line = [] if lp is None else [
+        f"sampled loop at {lp['rate_hz']:g} Hz, {lp['delay_samples']} sample(s) late"
+        + (", integral action" if lp["integral_rows"] else "")
+        + f": nominal exact discrete norm {_fmt(lp['nominal_hinf_norm'])}; the worst F with "
+        f"its plant discretized exactly: {_fmt(lp['lower_exact_zoh'])}"]
     print("\n".join([
+        *sampled_line,
         f"worst case over ||F_i||_2 <= {res.kappa:g} for {model.name}: "
         f"[{_fmt(wc['lower'])}, {_fmt(wc['upper'])}] (upper from {wc['upper_method']}: "
         f"fixed-K LMI {_fmt(wc['upper_fixed_K_lmi'])}, scaled small gain {_fmt(wc['upper_mu'])}; "
@@ -96,6 +104,9 @@ def run(args) -> int:
         "rad/s",
         (f"  design gamma {_fmt(res.design_gamma)} = {_fmt(res.design_gamma / res.upper)}x the "
          "upper bound" if math.isfinite(res.upper) else
+         "  no upper bound proven: neither bound certifies this kappa, and no destabilizing F "
+         f"was found below kappa = {_fmt(res.margin_upper)}"
+         if math.isfinite(res.margin_upper) and res.margin_upper > res.kappa else
          "  the worst case is unbounded: an admissible F destabilizes the loop (kappa beyond "
          "the stability margin)")
         + f"; {doc['samples']['count']} samples reach at most {_fmt(doc['samples']['max'])}",
