@@ -1,6 +1,7 @@
 """Sampled-loop designs (docs/sampled.md): speed and conditioning on the flat quadruped at 1 kHz.
 
     python benchmarks/bench_sampled.py [--repeat 5] [--rate 1000] [--robots go2 g1]
+    python benchmarks/bench_sampled.py --baseline ../main/src [--rounds 2]   # before / after
 
 For every sampled design (hinf, robust, each with and without integral action) and the
 continuous design of the same method, in one process: the median CPU time
@@ -14,6 +15,9 @@ first call, the robust certificate's 16 exactly discretized realizations (their 
 discrete norms in one batched call against a loop of single norms), and the robots' robust
 sampled designs where example-robot-data is installed.
 Prints one JSON line per row and a table. Ratios are meaningful only within one run.
+With ``--baseline SRC`` (another checkout's ``src``, e.g. the main branch's) the script
+runs itself once per tree and round, alternating, in fresh processes with ``PYTHONPATH``
+set to each tree, and prints every row's median CPU before and after and their ratio.
 """
 
 from __future__ import annotations
@@ -154,13 +158,10 @@ def realizations_row(model, rate: float, repeat: int) -> dict[str, Any]:
             "max_rel_difference": float(np.max(np.abs(nb / np.array(ns) - 1.0)))}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--rate", type=float, default=1000.0)
-    ap.add_argument("--robots", nargs="*", default=["go2", "g1"])
-    args = ap.parse_args()
-    warnings.filterwarnings("ignore")
+def run_rows(args) -> tuple[list[dict[str, Any]], dict[str, dict[str, Any]], dict[str, Any],
+                             dict[str, Any], list[dict[str, Any]]]:
+    """Every measurement of one run in this process: the sampled rows, the continuous
+    rows, the default design, the robust realizations and the robots' rows."""
     native.warm_up()
     model = flat_quadruped_model()
     c0 = time.process_time()
@@ -181,6 +182,7 @@ def main() -> None:
     print(json.dumps(dflt), flush=True)
     real = realizations_row(model, args.rate, args.repeat)
     print(json.dumps(real), flush=True)
+    robots = []
     for name in args.robots:
         try:
             from hinfwalk.model.robots import builtin_model
@@ -190,9 +192,14 @@ def main() -> None:
             print(json.dumps({"design": f"{name} robust sampled",
                               "skipped": f"{type(exc).__name__}: {str(exc)[:120]}"}))
             continue
-        r = sampled_row(rm, "robust", False, args.rate, 1)
+        r = sampled_row(rm, "robust", False, args.rate, args.robot_repeat)
         r["design"] = f"{name} robust sampled"
+        robots.append(r)
         print(json.dumps(r, default=float), flush=True)
+    return rows, cont, dflt, real, robots
+
+
+def _table(rows, cont, dflt, real, robots) -> None:
     print(f"\n{'design':<28}{'cpu ms':>8}{'wall ms':>9}{'x cont':>8}  {'status':<32}"
           f"{'cond P~ (plain -> balanced)':>30}")
     for r in rows:
@@ -201,12 +208,93 @@ def main() -> None:
               f"{r['cond_P_scaled_plain']:>14.2e} -> {r['cond_P_scaled']:.2e}")
     for r in cont.values():
         print(f"{r['design']:<28}{1e3 * r['cpu_s']:>8.1f}{1e3 * r['wall_s']:>9.1f}")
+    for r in robots:
+        print(f"{r['design']:<28}{1e3 * r['cpu_s']:>8.1f}{1e3 * r['wall_s']:>9.1f}"
+              f"{'':>8}  {r['status']:<32}")
     print(f"{'design(model), 2nd call on':<28}{1e3 * dflt['cpu_s']:>8.1f}"
-          f"{1e3 * dflt['wall_s']:>9.1f}   (first call {1e3 * first:.0f} ms cpu)")
+          f"{1e3 * dflt['wall_s']:>9.1f}   "
+          f"(first call {1e3 * dflt['first_call_cpu_s']:.0f} ms cpu)")
     print(f"robust realizations' norms: batched {1e3 * real['cpu_norms_batched_s']:.1f} ms, "
           f"loop {1e3 * real['cpu_norms_loop_s']:.1f} ms (x{real['ratio_loop_to_batched']}), "
           f"closed loops {1e3 * real['cpu_build_s']:.1f} ms cpu; max rel. difference "
           f"{real['max_rel_difference']:.1e}")
+
+
+def _flat(rows, cont, dflt, real, robots) -> dict[str, dict[str, Any]]:
+    """Every row by its design name (the rows compared before / after)."""
+    out = {r["design"]: r for r in [*rows, *cont.values(), *robots]}
+    out["hinfwalk.design(model), 2nd call"] = dflt
+    out["robust realizations: closed loops"] = {"cpu_s": real["cpu_build_s"]}
+    out["robust realizations: norms (batched)"] = {"cpu_s": real["cpu_norms_batched_s"]}
+    return out
+
+
+def _compare(args) -> None:
+    """This source tree against ``args.baseline`` (another checkout's ``src``), each run
+    in its own process by this script, alternated ``args.rounds`` times (the median CPU
+    of each row over the rounds); prints before, after and after / before."""
+    import os
+    import pathlib
+    import subprocess
+    import sys
+    import tempfile
+
+    here = str(pathlib.Path(__file__).resolve().parents[1] / "src")
+    trees = {"before": str(pathlib.Path(args.baseline).resolve()), "after": here}
+    got: dict[str, list[dict[str, Any]]] = {"before": [], "after": []}
+    base = [sys.executable, str(pathlib.Path(__file__).resolve()), "--repeat", str(args.repeat),
+            "--rate", str(args.rate), "--robot-repeat", str(args.robot_repeat), "--robots",
+            *args.robots]
+    with tempfile.TemporaryDirectory() as tmp:
+        for rnd in range(args.rounds):
+            for label in (("before", "after") if rnd % 2 == 0 else ("after", "before")):
+                out = pathlib.Path(tmp) / f"{label}{rnd}.json"
+                env = dict(os.environ, PYTHONPATH=trees[label])
+                subprocess.run([*base, "--emit", str(out)], env=env, check=True,
+                               stdout=subprocess.DEVNULL)
+                got[label].append(json.loads(out.read_text()))
+    print(f"\nbefore: {trees['before']}\nafter:  {trees['after']}\n"
+          f"(median CPU of {args.rounds} alternated runs, each the median of "
+          f"{args.repeat} calls)\n")
+    print(f"{'design':<44}{'before ms':>10}{'after ms':>10}{'after/before':>13}"
+          f"{'iterations':>12}  status after")
+    for name in got["after"][0]:
+        b = [r[name]["cpu_s"] for r in got["before"] if name in r]
+        a = [r[name]["cpu_s"] for r in got["after"] if name in r]
+        if not a or not b:
+            continue
+        mb, ma = statistics.median(b), statistics.median(a)
+        last_a, last_b = got["after"][-1][name], got["before"][-1].get(name, {})
+        its = (f"{last_b.get('iterations', '')}->{last_a.get('iterations', '')}"
+               if "iterations" in last_a else "")
+        print(f"{name:<44}{1e3 * mb:>10.1f}{1e3 * ma:>10.1f}{ma / mb:>13.2f}{its:>12}  "
+              f"{last_a.get('status', '')}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--rate", type=float, default=1000.0)
+    ap.add_argument("--robots", nargs="*", default=["go2", "g1"])
+    ap.add_argument("--robot-repeat", type=int, default=1,
+                    help="calls per robot design (the median is reported)")
+    ap.add_argument("--baseline", default=None,
+                    help="another checkout's src directory (e.g. the main branch's): run "
+                         "both trees in turn and print before / after ratios")
+    ap.add_argument("--rounds", type=int, default=2,
+                    help="with --baseline: alternated runs of each tree")
+    ap.add_argument("--emit", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    warnings.filterwarnings("ignore")
+    if args.baseline:
+        _compare(args)
+        return
+    parts = run_rows(args)
+    if args.emit:
+        with open(args.emit, "w") as fh:
+            json.dump(_flat(*parts), fh, default=float)
+        return
+    _table(*parts)
 
 
 if __name__ == "__main__":
