@@ -3,12 +3,15 @@
 Runs ``hinfwalk.design`` on a model through an instrumented copy of
 :mod:`hinfwalk.design.backends.native_jit` (clock reads at the section boundaries of
 ``_kernel``, through ``numba.objmode``; the copy is compiled in this process, uncached,
-~40 s) and prints the kernel's time per iteration split by section: residuals, NT
-scaling, scaled data, Schur complement, equilibration + Cholesky, the setup of the
-second right-hand side, the right-hand sides, the Newton solves, iterative refinement,
-the step rule and the back-off. The clock's own cost (measured) is subtracted.
+~40 s) and prints the kernel's CPU time (``time.process_time``) per iteration split by
+section: residuals, NT scaling, scaled data, Schur complement, equilibration + Cholesky,
+the setup of the second right-hand side, the right-hand sides, the Newton solves,
+iterative refinement, the step lengths, the centrality correctors, the step's ``ds, dz``
+and the back-off. The clock's own cost (measured) is subtracted.
 
     python benchmarks/profile_native_jit.py flat-quadruped:hinf [go2:robust ...] [--runs 5]
+    python benchmarks/profile_native_jit.py flat-quadruped:robust:sampled:integral \\
+        go2:robust:sampled
 
 A section whose anchor line is no longer in the kernel is reported as missing (update
 ``SECTIONS`` with the kernel).
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import pathlib
 import re
 import sys
@@ -36,9 +40,11 @@ SECTIONS = [
     ("        dM = np.diag(Ms).copy()", "equil+chol"),
     ("        C0t = Pt[10]", "dx2 setup"),
     ("            rc = np.zeros(C0b.size)", "rhs"),
-    ("            dx, ds, dz, dtau, dkap = _solve_full(", "Newton solve"),
+    ("            dx, dst, dzt, dtau, dkap = _solve_full(", "Newton solve"),
     ("            for _ in range(nref):", "refinement"),
-    ("            dst = _congr(rtib, ds, cinfo, True)", "step rule"),
+    ("            al = 1.0 if phase == 0 else 1.0 / stepf", "step length"),
+    ("        n_done = 0", "correctors"),
+    ("        a = min(1.0, stepf * al)", "step (ds, dz)"),
     ("        s_new = s.copy()", "back-off"),
     ("    return (code, it, x, s, z", "end"),
 ]
@@ -47,15 +53,13 @@ SECTIONS = [
 def instrumented_source(src: str) -> tuple[str, list[str]]:
     """The module's source with the clock reads; returns it and the missing anchors."""
     src = src.replace("cache=True", "cache=False")
-    src = src.replace("from hinfwalk.design.backends import native as _nat",
-                      "from hinfwalk.design.backends import native as _nat\nimport numba as _nb")
     src = src.replace('__all__ = [', f'PROF = []\nNAMES = {[n for _, n in SECTIONS]!r}\n'
                       '__all__ = [', 1)
     marker = "# " + "-" * 76 + " kernels"
     if marker not in src:
         raise SystemExit(f"no {marker!r} line in native_jit.py: update this script")
-    src = src.replace(marker, "@_njit\ndef _now():\n    with _nb.objmode(t='float64'):\n"
-                      "        t = time.perf_counter()\n    return t\n\n\n" + marker, 1)
+    src = src.replace(marker, "@_njit\ndef _now():\n    with numba.objmode(t='float64'):\n"
+                      "        t = time.process_time()\n    return t\n\n\n" + marker, 1)
     out, inkern, seen = [], False, set()
     for ln in src.split("\n"):
         if ln.startswith("def _kernel("):
@@ -76,19 +80,25 @@ def instrumented_source(src: str) -> tuple[str, list[str]]:
     src = "\n".join(out)
     ret = "    return (code, it, x, s, z, tau, kap, res, bscore, bx, bs, bz, bres, bit)"
     src = src.replace(ret, ret[:-1] + ", _tacc, _tcnt)")
-    unpack = "    (code, it, x, s, z, tau, kap, res, bscore, bx, bs, bz, bres, bit) = out"
-    src = src.replace(unpack, unpack.replace(") = out", ", _ta, _tc) = out")
-                      + "\n    PROF.append((int(it), _ta, _tc))")
+    call = "    return _kernel(P, x, s, z, tau, kap, prm)"
+    if call not in src:
+        raise SystemExit(f"no {call.strip()!r} line in native_jit.py: update this script")
+    src = src.replace(call, "    out = _kernel(P, x, s, z, tau, kap, prm)\n"
+                      "    PROF.append((int(out[1]), out[-2], out[-1]))\n    return out[:-2]")
     missing = [n for i, (_, n) in enumerate(SECTIONS) if i not in seen]
     return src, missing
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("rows", nargs="+", help="model:method, e.g. go2:robust")
+    p.add_argument("rows", nargs="+",
+                   help="model:method[:sampled[:integral]], e.g. go2:robust, "
+                        "flat-quadruped:robust:sampled:integral (the sampled design at 1 kHz)")
     p.add_argument("--runs", type=int, default=5)
     a = p.parse_args()
     warnings.simplefilter("ignore")
+    # the instrumented copy is not in numba's on-disk cache, which "auto" asks for
+    os.environ["HINFWALK_NATIVE_ENGINE"] = "compiled"
     sys.path.insert(0, str(pathlib.Path(__file__).parent))
     import hinfwalk.design.backends as backends
     from hinfwalk.design import api
@@ -119,20 +129,22 @@ def main() -> None:
         _clock_cost(10)
         ov = _clock_cost(20000)
         for row in a.rows:
-            name, meth = row.split(":")
+            name, meth, *how = row.split(":")
             m = _model(name)
-            api.design(m, meth, rate=None)  # compile / warm up
+            kw = (dict(discrete=True, rate=1000.0, integral="integral" in how)
+                  if "sampled" in how else dict(rate=None))
+            api.design(m, meth, **kw)  # compile / warm up
             mod.PROF.clear()
             walls = []
             for _ in range(a.runs):
-                t = time.perf_counter()
-                api.design(m, meth, rate=None)
-                walls.append(time.perf_counter() - t)
+                t = time.process_time()
+                api.design(m, meth, **kw)
+                walls.append(time.process_time() - t)
             its = sum(q[0] for q in mod.PROF)
             tot = sum(q[1] for q in mod.PROF) - sum(q[2] for q in mod.PROF) * ov
             print(f"{row}: {len(mod.PROF) // a.runs} solve(s), {its / a.runs:.0f} iterations "
                   f"per design; kernel {tot.sum() / a.runs * 1e3:.3f} ms per design, "
-                  f"design (with the clocks) median {np.median(walls) * 1e3:.2f} ms; "
+                  f"design (with the clocks) median CPU {np.median(walls) * 1e3:.2f} ms; "
                   f"clock {ov * 1e6:.2f} us per read, subtracted")
             for n, t in zip(mod.NAMES[:-1], tot[:-1], strict=True):
                 print(f"    {n:14s} {t / its * 1e3:8.4f} ms/it  {100 * t / tot.sum():5.1f} %")
