@@ -326,3 +326,45 @@ def test_centrality_correctors_compiled_equals_python(robust):
     assert native.solve(pb, settings=st).iterations == r0c.iterations
     st = native.Settings(engine="python", correctors=0)
     assert native.solve(pb, settings=st).iterations == r0p.iterations
+
+
+def _sampled_flat_hinf_problem(monkeypatch):
+    """The problem the flat quadruped's sampled hinf design (1 kHz) solves."""
+    from hinfwalk.design.api import design
+    from hinfwalk.design.sampled import solve as sampled_solve
+    from hinfwalk.model.flat_quadruped import flat_quadruped_model
+
+    caught = []
+    orig = sampled_solve.sampled_problem
+
+    def keep(*a, **k):
+        pb, bounds = orig(*a, **k)
+        caught.append(pb)
+        return pb, bounds
+
+    monkeypatch.setattr(sampled_solve, "sampled_problem", keep)
+    design(flat_quadruped_model(), "hinf", discrete=True, rate=1000.0)
+    return caught[0]
+
+
+def test_centering_hint_compiled_equals_python(monkeypatch):
+    """The sampled-loop problems' factor on Mehrotra's centering parameter
+    (``Problem.centering``, docs/solver.md "Why the sampled-loop problems take 17–28
+    iterations") reaches both engines: with it the compiled kernel and the numpy loop
+    take the same iterations to the same optimum, fewer than without it. Negative
+    control: without the hint (factor 1) both take more iterations, to the same optimum."""
+    from hinfwalk.design.sampled.problem import SAMPLED_CENTERING
+
+    pb = _sampled_flat_hinf_problem(monkeypatch)
+    assert pb.centering == SAMPLED_CENTERING < 1.0
+    rp, rc = _agree(pb)
+    assert rc.status == "optimal"
+    assert rc.iterations == rp.iterations  # measured: 14 and 14
+    pb.centering = None
+    r0p = native.solve(pb, engine="python")
+    r0c = native.solve(pb, engine="compiled")
+    # measured: 20 (python) and 17 (compiled) iterations without the hint
+    assert r0p.iterations > rp.iterations and r0c.iterations > rc.iterations
+    assert r0c.status == "optimal"
+    # the same optimum (the gap tolerance 1e-8 relative, both stopping points)
+    assert abs(r0c.objective - rc.objective) <= 1e-7 * abs(rc.objective)

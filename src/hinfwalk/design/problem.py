@@ -235,6 +235,11 @@ class Problem:
         correctors, docs/solver.md "Centrality correctors on small problems"), where
         they are known to save iterations on the family; ``None``: the solver's default
         (correctors on large problems only). Read by the native solver only.
+    centering
+        A factor on the native solver's centering parameter ``sigma = (1 - alpha_a)^3``
+        (Mehrotra's rule), where a more aggressive target is known to save iterations on
+        the family (docs/solver.md, "Why the sampled-loop problems take 17–28
+        iterations"); ``None``: 1. Read by the native solver only.
     """
 
     name: str
@@ -245,6 +250,7 @@ class Problem:
     constant: float = 0.0
     start_scale: float | None = None
     correctors: int | None = None
+    centering: float | None = None
 
     def var(self, name: str, shape: tuple[int, int] = (1, 1), kind: str = "scalar") -> str:
         if any(v.name == name for v in self.variables):

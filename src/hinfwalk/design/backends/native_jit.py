@@ -745,6 +745,7 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
     refine, refine_below, fits = int(prm[6]), prm[7], prm[8] > 0.5
     ncorr, corr_lo, corr_hi = int(prm[9]), prm[10], prm[11]
     corr_trial, corr_add, corr_gain = prm[12], prm[13], prm[14]
+    sfac = prm[15]  # the problem's factor on sigma (native's centering_factor)
     N = c.size
     nc = cinfo.shape[0]
     nu = 0
@@ -947,7 +948,7 @@ def _kernel(P, x, s, z, tau, kap, prm):  # noqa: C901 - one transliterated loop
                         al = min(al, _max_step(lam, X))
             if phase == 0:
                 dsa, dza, dta, dka = dst, dzt, dtau, dkap
-                sigma = (1.0 - min(1.0, al)) ** 3
+                sigma = sfac * (1.0 - min(1.0, al)) ** 3
         # Gondzio's centrality correctors (native's _correct, same steps): each aims the
         # trial point at eigenvalues in [corr_lo, corr_hi] sigma mu and is kept where it
         # lengthens the step by corr_gain

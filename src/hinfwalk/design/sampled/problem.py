@@ -54,6 +54,13 @@ ETA_MAX_SCALED = 1e3
 #: and about halve its iterations here (docs/solver.md, "Centrality correctors on small
 #: problems").
 SAMPLED_CORRECTORS = 2
+#: The factor on the native solver's centering parameter on the sampled-loop problems
+#: (:attr:`~hinfwalk.design.problem.Problem.centering`): with the correctors keeping the
+#: steps long, a target 5x lower than Mehrotra's ``(1 - alpha_a)^3`` takes 1-3
+#: iterations fewer on each of the flat quadruped's four designs and go2 / g1 (factors
+#: 0.2-0.4 measured; docs/solver.md, "Why the sampled-loop problems take 17–28
+#: iterations").
+SAMPLED_CENTERING = 0.2
 
 # ----------------------------------------------------------------------------- LMIs
 # Each LMI is stated once, as data (:class:`hinfwalk.design.problem.Lmi`), by the
@@ -316,7 +323,7 @@ def sampled_problem(plant: AugmentedPlant, sc: Scaling, D, Sv, Ads, Bds, Eds, Cs
     Sm, Dm = np.diag(Sv), np.diag(D)
     pb = Problem("the robust sampled-loop design (LMI (D7))" if robust
                  else "the sampled-loop H-infinity design (LMI (D6))",
-                 correctors=SAMPLED_CORRECTORS)
+                 correctors=SAMPLED_CORRECTORS, centering=SAMPLED_CENTERING)
     pb.var("P", (nx, nx), "symmetric")
     pb.var("Y", (m, nx), "full")
     pb.var("gamma")

@@ -15,6 +15,7 @@ from hinfwalk.design.backends.native.result import (
     NativeResult,
     _result,
     _start,
+    centering_factor,
     cold_scale,
     corrector_count,
 )
@@ -177,7 +178,8 @@ def _solve_compiled(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int
     n_corr = corrector_count(cp_) if correctors is None else correctors
     prm = np.array([tol, tol_feas, float(max_iter), TOL_INFEAS, float(STALL), STEP,
                     float(REFINE), REFINE_BELOW, 1.0 if fits else 0.0, float(n_corr),
-                    CORR_LO, CORR_HI, CORR_TRIAL, CORR_ADD, CORR_GAIN])
+                    CORR_LO, CORR_HI, CORR_TRIAL, CORR_ADD, CORR_GAIN,
+                    centering_factor(cp_)])
     with one_blas_thread():  # (LAPACK on these sizes: threads cost more than they save)
         out = native_jit.run(P, np.array(x, float), native_jit.flat(s), native_jit.flat(z),
                              float(tau), float(kap), prm)

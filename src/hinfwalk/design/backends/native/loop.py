@@ -35,6 +35,7 @@ from hinfwalk.design.backends.native.result import (
     NativeResult,
     _result,
     _start,
+    centering_factor,
     corrector_count,
 )
 from hinfwalk.design.backends.native.settings import (
@@ -517,6 +518,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
 
     x, s, z, tau, kap = _start(cp_, warm, z0)
     n_corr = corrector_count(cp_) if correctors is None else correctors
+    sfac = centering_factor(cp_)
 
     status, msg = "failed", "iteration limit"
     it = 0
@@ -559,7 +561,7 @@ def _solve_loop(cp_: Compiled, *, tol: float, tol_feas: float, max_iter: int,
         # predictor (affine scaling)
         dxa, dsa, dza, dta, dka = nw.direction(1.0, nw.rc_a, -tau * kap, dx1=nw.dx1_a)
         aa = min(1.0, nw.step_len(dsa, dza, dta, dka, 1.0 if sc.batched else None))
-        sigma = (1.0 - aa) ** 3
+        sigma = sfac * (1.0 - aa) ** 3
         # corrector: sigma mu I - lambda o lambda - (ds~ o dz~)
         mu = p.mu
         rcs = []

@@ -97,6 +97,13 @@ def corrector_count(cp_: Compiled) -> int:
     return CORRECTORS if cp_.N >= BATCHED_N else 0
 
 
+def centering_factor(cp_: Compiled) -> float:
+    """The factor on the centering parameter ``sigma = (1 - alpha_a)^3``: the problem's
+    :attr:`~hinfwalk.design.problem.Problem.centering`, else 1."""
+    hint = getattr(cp_.problem, "centering", None)
+    return 1.0 if hint is None else float(hint)
+
+
 def _start(cp_: Compiled, warm: NativeResult | None, z0: float | None = None):
     """Initial ``(x, s, z, tau, kappa)``: the identities (``z`` times ``z0``, default
     :func:`cold_scale`), or ``warm``'s solution pushed into the interior."""
