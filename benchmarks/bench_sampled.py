@@ -2,6 +2,7 @@
 
     python benchmarks/bench_sampled.py [--repeat 5] [--rate 1000] [--robots go2 g1]
     python benchmarks/bench_sampled.py --baseline ../main/src [--rounds 2]   # before / after
+    python benchmarks/bench_sampled.py --centering   # + the centering factor's A/B in-process
 
 For every sampled design (hinf, robust, each with and without integral action) and the
 continuous design of the same method, in one process: the median CPU time
@@ -158,6 +159,49 @@ def realizations_row(model, rate: float, repeat: int) -> dict[str, Any]:
             "max_rel_difference": float(np.max(np.abs(nb / np.array(ns) - 1.0)))}
 
 
+def centering_rows(models: dict[str, Any], rate: float, repeat: int) -> list[dict[str, Any]]:
+    """The native solver on each sampled design's own problem with the centering factor 1
+    (Mehrotra's rule) against :data:`SAMPLED_CENTERING`, alternated in this process (the
+    before / after of that factor without the noise of separate runs): median solve CPU,
+    iterations, statuses and the objectives' relative difference."""
+    from hinfwalk.design.sampled.problem import SAMPLED_CENTERING
+
+    out = []
+    for label, (model, method, integral) in models.items():
+        caught = []
+        orig = sampled_solve.sampled_problem
+
+        def keep(*a, _orig=orig, _caught=caught, **k):
+            pb, bounds = _orig(*a, **k)
+            _caught.append(pb)
+            return pb, bounds
+
+        sampled_solve.sampled_problem = keep
+        try:
+            design(model, method, discrete=True, rate=rate, integral=integral)
+        finally:
+            sampled_solve.sampled_problem = orig
+        pb = caught[0]
+        cpu: dict[float, list[float]] = {1.0: [], SAMPLED_CENTERING: []}
+        res: dict[float, Any] = {}
+        for _ in range(repeat):
+            for f in cpu:
+                pb.centering = f
+                cp = native.compile_problem(pb)
+                c0 = time.process_time()
+                res[f] = native.solve(cp)
+                cpu[f].append(time.process_time() - c0)
+        a, b = (statistics.median(cpu[f]) for f in cpu)
+        r1, r2 = res[1.0], res[SAMPLED_CENTERING]
+        out.append({"design": f"{label}: centering 1 -> {SAMPLED_CENTERING:g}",
+                    "solve_cpu_s": [round(a, 4), round(b, 4)], "ratio": round(b / a, 2),
+                    "iterations": [r1.iterations, r2.iterations],
+                    "status": [r1.status, r2.status],
+                    "objective_rel_diff": abs(r2.objective / r1.objective - 1.0)})
+        print(json.dumps(out[-1], default=float), flush=True)
+    return out
+
+
 def run_rows(args) -> tuple[list[dict[str, Any]], dict[str, dict[str, Any]], dict[str, Any],
                              dict[str, Any], list[dict[str, Any]]]:
     """Every measurement of one run in this process: the sampled rows, the continuous
@@ -194,8 +238,23 @@ def run_rows(args) -> tuple[list[dict[str, Any]], dict[str, dict[str, Any]], dic
             continue
         r = sampled_row(rm, "robust", False, args.rate, args.robot_repeat)
         r["design"] = f"{name} robust sampled"
+        r["_model"] = rm
         robots.append(r)
-        print(json.dumps(r, default=float), flush=True)
+        print(json.dumps({k: v for k, v in r.items() if k != "_model"}, default=float),
+              flush=True)
+    if args.centering:
+        cases = {f"flat {m}" + (" integral" if i else ""): (model, m, i) for m, i in CASES}
+        cases.update({r["design"].split()[0]: (r["_model"], "robust", False) for r in robots})
+        cen = centering_rows(cases, args.rate, args.repeat)
+        print(f"\n{'problem (native solve only)':<44}{'x1 ms':>8}{'x0.2 ms':>9}{'ratio':>7}"
+              f"{'iterations':>12}  objectives' rel. diff")
+        for r in cen:
+            print(f"{r['design']:<44}{1e3 * r['solve_cpu_s'][0]:>8.1f}"
+                  f"{1e3 * r['solve_cpu_s'][1]:>9.1f}{r['ratio']:>7.2f}"
+                  f"{r['iterations'][0]:>6d} ->{r['iterations'][1]:>3d}  "
+                  f"{r['objective_rel_diff']:.1e}")
+    for r in robots:
+        r.pop("_model", None)
     return rows, cont, dflt, real, robots
 
 
@@ -283,6 +342,10 @@ def main() -> None:
                          "both trees in turn and print before / after ratios")
     ap.add_argument("--rounds", type=int, default=2,
                     help="with --baseline: alternated runs of each tree")
+    ap.add_argument("--centering", action="store_true",
+                    help="also solve each sampled design's problem with the centering "
+                         "factor 1 and the sampled problems' factor, alternated in this "
+                         "process (the factor's before / after)")
     ap.add_argument("--emit", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
