@@ -307,6 +307,24 @@ def test_low_rank_composition_and_dare_start_match_the_dense_routes(case):
         dense = t if dense is None else per._compose(t, dense)
     for a, b in zip(fast, dense, strict=True):
         assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max()
+    # the certificate's own composition (products of the disturbance's width)
+    PE = [np.hstack([P_, E]) for P_, E in zip(Phi, plant.E, strict=True)]
+    for a, b in zip(per._brl_period_map(PE, plant.E, CtC, g2), dense, strict=True):
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max()
+    # the worst-disturbance loop's monodromy (per knot, from the periodic solution X_0)
+    # is the period map's closed loop (I - G X_0)^-1 A, whose radius the oracle takes
+    X = X0 = per.lifted_gain_below_fast(plant, K, np.sqrt(g2))
+    worst = []
+    for k in range(plant.knots - 1, -1, -1):
+        E = plant.E[k]
+        Lk = np.linalg.solve(g2 * np.eye(E.shape[1]) - E.T @ X @ E, E.T @ X @ Phi[k])
+        worst.append(Phi[k] + E @ Lk)
+        X = CtC[k] + Phi[k].T @ X @ Phi[k] + (E.T @ X @ Phi[k]).T @ Lk
+    mono = per.monodromy(worst[::-1])
+    A_, G_, _ = dense
+    closed = np.linalg.solve(np.eye(A_.shape[0]) - G_ @ X0, A_)
+    assert np.abs(closed - mono).max() <= 1e-8 * np.abs(mono).max()
+    assert np.abs(closed - A_).max() > 1e-3 * np.abs(mono).max()  # the disturbance matters
     # negative control: the composition with the knots' disturbance dropped differs
     bare = per._period_map(Phi, [E[:, :0] for E in plant.E], [s[:0, :0] for s in S], CtC)
     assert np.abs(bare[2] - dense[2]).max() > 1e-3 * np.abs(dense[2]).max()

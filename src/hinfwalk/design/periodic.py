@@ -464,28 +464,76 @@ def _loop(plant: PeriodicPlant, K: list):
     return Phi, [Ck.T @ Ck for Ck in Cc], PE
 
 
+def _brl_period_map(PE: list, E: list, CtC: list, g2: float):
+    """The bounded-real maps of the closed loop's knots composed over the period.
+
+    Knot ``k``'s map is ``X -> C_k^T C_k + Phi_k^T Xh Phi_k`` with ``Xh = X + X E_k
+    (g2 I - E_k^T X E_k)^-1 E_k^T X`` (``X (I - G_k X)^-1`` for ``G_k = E_k E_k^T / g2``,
+    by Woodbury). Composed with the maps behind it, ``(A_2, G_2, H_2)``, it gives
+    ``H = C^T C + Phi^T Hh_2 Phi``, ``A = A_2 (Phi + E T^-1 E^T H_2 Phi)`` and ``G = G_2 +
+    (A_2 E) T^-1 (A_2 E)^T`` with ``T = g2 I - E^T H_2 E``: the map of :func:`_compose_knot`
+    in products of the disturbance's width (``E_k`` has 9 to 12 columns against 24 to 48
+    states) wherever they can be, with ``T`` factored by Cholesky. ``T`` not positive
+    definite raises ``np.linalg.LinAlgError``: ``H_2`` is the recursion's value from a zero
+    terminal cost, so a finite horizon already has a gain of at least ``gamma``.
+    ``PE[k] = [Phi_k, E_k]``.
+    """
+    from scipy.linalg.lapack import dpotrf, dtrtrs
+
+    trip = None
+    for k in range(len(PE) - 1, -1, -1):
+        Ek = E[k]
+        m = Ek.shape[1]
+        Pk = PE[k][:, : PE[k].shape[1] - m]
+        if trip is None:
+            trip = (Pk, Ek @ Ek.T / g2, CtC[k])
+            continue
+        A2, G2, H2 = trip
+        if m == 0:
+            H = CtC[k] + Pk.T @ H2 @ Pk
+            trip = (A2 @ Pk, G2, 0.5 * (H + H.T))
+            continue
+        HE = H2 @ Ek
+        T = -(Ek.T @ HE)
+        T.flat[:: m + 1] += g2
+        c, info = dpotrf(T, lower=1, overwrite_a=1)
+        if info:
+            raise np.linalg.LinAlgError("g2 I - E^T H_2 E is not positive definite")
+        AE = A2 @ Ek
+        n2 = HE.shape[0]
+        W = dtrtrs(c, np.vstack([HE, AE]).T, lower=1, overwrite_b=1)[0]  # c^-1 [HE; AE]^T
+        WH, WA = W[:, :n2], W[:, n2:]
+        HP = (H2 + WH.T @ WH) @ Pk
+        H = CtC[k] + Pk.T @ HP
+        A = A2 @ Pk + WA.T @ (WH @ Pk)
+        G = G2 + WA.T @ WA
+        trip = (A, 0.5 * (G + G.T), 0.5 * (H + H.T))
+    return trip
+
+
 def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=None):
     """:func:`lifted_gain_below` through the Riccati map of the whole period.
 
     The bounded-real recursion of each knot is ``X_k = H_k + Phi_k^T X_{k+1} (I - G_k
     X_{k+1})^-1 Phi_k`` with ``G_k = E_k E_k^T / gamma^2``; the maps compose into one of
-    the same form over the period (:func:`_compose_knot`: the knot's ``G`` has the rank of
-    ``E_k``), whose stabilizing fixed point is a DARE (scipy, with ``R = -I``). The
+    the same form over the period (:func:`_brl_period_map`: the knot's ``G`` has the rank
+    of ``E_k``), whose stabilizing fixed point is a DARE (scipy, with ``R = -I``). The
     candidate is then checked knot by knot: one sweep from it must return to it with
-    ``gamma^2 I - E^T X E > 0`` everywhere, and the loop under the worst disturbance
+    ``gamma^2 I - E^T X E > 0`` everywhere; and the loop under the worst disturbance
     ``rho_k = L_k xi_k`` must be stable (a stabilizing solution: the periodic
-    bounded-real lemma). ``loop`` (from :func:`_loop`) spares recomputing the closed loop
-    across calls with the same gains. Returns ``X_0`` or ``None``.
+    bounded-real lemma). That loop's monodromy is the period map's closed loop ``(I - G
+    X_0)^-1 A`` (the chain rule through the knots' maps, whose closed loops
+    ``(I - G_k X_{k+1})^-1 Phi_k`` are the worst-disturbance loop's per-knot maps), whose
+    spectral radius is taken. ``loop`` (from :func:`_loop`) spares recomputing the
+    closed loop across calls with the same gains. Returns ``X_0`` or ``None``.
     """
     import scipy.linalg as sla
     from scipy.linalg.lapack import dpotrf, dtrtrs
 
     Phi, CtC, PE = _loop(plant, K) if loop is None else loop
     g2 = gamma * gamma
-    g2I = [g2 * np.eye(E.shape[1]) for E in plant.E]
     try:
-        A, G, H = _period_map(Phi, plant.E, [np.eye(E.shape[1]) / g2 for E in plant.E], CtC,
-                              Sinv=g2I, AU=PE)
+        A, G, H = _brl_period_map(PE, plant.E, CtC, g2)
     except np.linalg.LinAlgError:  # one period from zero already has a gain >= gamma
         return None
     lam, V = np.linalg.eigh(G)
@@ -501,24 +549,28 @@ def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=
         return None
     X0 = 0.5 * (X0 + X0.T)
     X = X0
-    worst = []
     for k in range(plant.knots - 1, -1, -1):
-        Pk, n = Phi[k], Phi[k].shape[1]
-        if plant.E[k].shape[1]:
-            M = PE[k].T @ (X @ PE[k])  # [[Phi^T X Phi, .], [E^T X Phi, E^T X E]]
-            cW, info = dpotrf(g2I[k] - M[n:, n:], lower=1)
+        Pk, Ek = Phi[k], plant.E[k]
+        m = Ek.shape[1]
+        if m:
+            XE = X @ Ek
+            T = -(Ek.T @ XE)
+            T.flat[:: m + 1] += g2
+            cW, info = dpotrf(T, lower=1, overwrite_a=1)
             if info:
                 return None
-            Ls = dtrtrs(cW, M[n:, :n], lower=1)[0]
-            worst.append(Pk + plant.E[k] @ dtrtrs(cW, Ls, lower=1, trans=1)[0])
-            X = M[:n, :n] + CtC[k] + Ls.T @ Ls
+            W = dtrtrs(cW, XE.T, lower=1)[0]
+            X = CtC[k] + Pk.T @ ((X + W.T @ W) @ Pk)
         else:
-            worst.append(Pk)
-            X = Pk.T @ X @ Pk + CtC[k]
+            X = CtC[k] + Pk.T @ X @ Pk
         X = 0.5 * (X + X.T)
     if np.abs(X - X0).max() > 1e-6 * max(1e-300, np.abs(X0).max()):
         return None
-    if np.abs(np.linalg.eigvals(monodromy(worst[::-1]))).max() >= 1.0:
+    try:
+        worst = np.linalg.solve(np.eye(A.shape[0]) - G @ X0, A)
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(worst)) or np.abs(np.linalg.eigvals(worst)).max() >= 1.0:
         return None
     return X0
 
