@@ -39,8 +39,8 @@ def test_fit_covers_every_sample_with_a_unit_ball(case):
     g, lin, unc = case["g"], case["lin"], case["unc"]
     robot, _ = gait_robot(g.robot)
     rng = np.random.default_rng(0)  # the fit's own samples (same seed, same order)
-    samples = [pr._changes(lin, linearize_gait(g, perturbed_robot(robot, pr.MASS_REL, rng)))
-               for _ in range(8)]
+    samples = [pr._changes(lin, linearize_gait(
+        g, perturbed_robot(robot, pr.MASS_REL, rng, pr.LENGTH_REL), bases=lin)) for _ in range(8)]
     assert unc.info["uncovered_max"] < 1e-5
     for k in (0, 7, 12, 24):
         Mp, Np = np.linalg.pinv(unc.M[k]), np.linalg.pinv(unc.N[k])
@@ -60,6 +60,44 @@ def test_fit_covers_every_sample_with_a_unit_ball(case):
     Mp, Np = np.linalg.pinv(unc.M[k]), np.linalg.pinv(unc.N[k])
     big = 2 * max(samples, key=lambda s: np.linalg.norm(Mp @ s[k] @ Np, 2))[k]
     assert np.linalg.norm(Mp @ big @ Np, 2) > 1.5
+
+
+def _cover(unc, changes):
+    """Largest ``||F_k||`` of the least-squares ``F_k`` with ``M_k F_k N_k = D_k`` and the
+    largest relative part of ``D_k`` that no ``F_k`` reaches, over the knots."""
+    F_max, out_max = 0.0, 0.0
+    for M, N, D in zip(unc.M, unc.N, changes, strict=True):
+        F = np.linalg.pinv(M) @ D @ np.linalg.pinv(N)
+        F_max = max(F_max, np.linalg.norm(F, 2))
+        out_max = max(out_max, np.linalg.norm(D - M @ F @ N) / np.linalg.norm(D))
+    return F_max, out_max
+
+
+def test_fit_along_the_gait_covers_length_perturbations(case):
+    """The default fit samples masses and link lengths (as at a pose): fresh perturbed robots
+    (lengths alone, and both), linearized in the nominal bases, lie in its span and near
+    its unit ball; a fit to the masses alone misses the length changes (negative control)."""
+    g, lin, unc = case["g"], case["lin"], case["unc"]
+    robot, _ = gait_robot(g.robot)
+    assert unc.info["length_rel"] == pr.LENGTH_REL > 0
+    mass_only = pr.fit_gait_uncertainty(g, lin, count=8, seed=0, length_rel=0.0)
+    rng = np.random.default_rng(77)  # not the fit's draws
+    for mass_rel in (1e-12, pr.MASS_REL):  # lengths alone; masses and lengths
+        rob = perturbed_robot(robot, mass_rel, rng, pr.LENGTH_REL)
+        changes = pr._changes(lin, linearize_gait(g, rob, bases=lin))
+        F, out = _cover(unc, changes)
+        assert out < 1e-5 and F < 1.5  # 8 samples: a fresh one may exceed the ball a little
+        F0, out0 = _cover(mass_only, changes)
+        assert out0 > 1e-2 and F0 > 10
+    # the mass-only fit covers a mass-only robot (the control is about the lengths)
+    changes = pr._changes(lin, linearize_gait(g, perturbed_robot(robot, pr.MASS_REL, rng),
+                                              bases=lin))
+    F0, out0 = _cover(mass_only, changes)
+    assert out0 < 1e-4 and F0 < 1.5
+    # the nominal bases are the robot's own when only the masses change
+    rob = perturbed_robot(robot, pr.MASS_REL, np.random.default_rng(3))
+    own, nominal = linearize_gait(g, rob), linearize_gait(g, rob, bases=lin)
+    assert all(np.array_equal(a, b) for a, b in zip(own.A_r, nominal.A_r, strict=True))
 
 
 def _scaled_lifted(plant, unc, K, eps, gamma):

@@ -2,8 +2,9 @@
 
 **The per-knot uncertainty** (:func:`fit_gait_uncertainty`). As at a pose
 (:mod:`hinfwalk.model.uncertainty`): the robot is perturbed (every body's mass and
-rotational inertia by ``1 + U(-rel, rel)``, :func:`hinfwalk.gait.linear.perturbed_robot`),
-linearized along the nominal gait in the nominal coordinates, and per knot the changes of
+rotational inertia by ``1 + U(-rel, rel)``, every link length by ``1 + U(-length_rel,
+length_rel)``, :func:`hinfwalk.gait.linear.perturbed_robot`), linearized along the
+nominal gait in the nominal coordinates (bases), and per knot the changes of
 ``[A_r, B, A_rho]`` (one matrix, ``n_{k+1} x (n_k + nu + m_k)``) are fitted by
 :func:`~hinfwalk.model.uncertainty.fit_block` as ``M_k F_k [N_r,k  N_u,k  N_rho,k]`` with
 ``||F_k||_2 <= 1`` covering every sample. With the delay the controller's state is
@@ -68,11 +69,15 @@ __all__ = [
     "check_realizations",
     "check_physical",
     "MASS_REL",
+    "LENGTH_REL",
     "SAMPLES",
 ]
 
 #: default relative box on every body's mass and rotational inertia
 MASS_REL = 0.02
+#: default relative box on every link length (joint and foot placements), as at the
+#: flat quadruped's pose
+LENGTH_REL = 0.005
 #: default number of perturbed robots the per-knot uncertainty is fitted to
 SAMPLES = 8
 
@@ -153,21 +158,25 @@ def _fit_knots(D: np.ndarray, rtol: float = 1e-6):
 
 
 def fit_gait_uncertainty(g, lin, robot=None, *, count: int = SAMPLES, mass_rel: float = MASS_REL,
-                         seed: int = 0, progress=None) -> GaitUncertainty:
+                         length_rel: float = LENGTH_REL, seed: int = 0,
+                         progress=None) -> GaitUncertainty:
     """Fit the per-knot uncertainty of a gait from ``count`` perturbed robots.
 
     Each sample relinearizes the whole gait (analytical derivatives) with a perturbed robot
-    (:func:`hinfwalk.gait.linear.perturbed_robot`); per knot the samples' changes are
-    fitted as by :func:`~hinfwalk.model.uncertainty.fit_block`, batched over the knots
-    of one shape (:func:`_fit_knots`).
+    (:func:`hinfwalk.gait.linear.perturbed_robot`: masses and rotational inertias
+    ``+-mass_rel``, link lengths ``+-length_rel``) in the nominal bases (``lin``'s: the
+    controller's coordinates); per knot the samples' changes are fitted as by
+    :func:`~hinfwalk.model.uncertainty.fit_block`, batched over the knots of one shape
+    (:func:`_fit_knots`).
     """
     from hinfwalk.gait.linear import linearize_gait, perturbed_robot
     from hinfwalk.gait.reference import gait_robot
 
     if count < 2:
         raise InputError(f"the per-knot uncertainty needs at least 2 samples; got {count}")
-    if not mass_rel > 0:
-        raise InputError(f"mass_rel must be > 0; got {mass_rel}")
+    if not mass_rel > 0 or not length_rel >= 0:
+        raise InputError(f"mass_rel must be > 0 and length_rel >= 0; got {mass_rel}, "
+                         f"{length_rel}")
     if robot is None:
         robot, _ = gait_robot(g.robot)
     rng = np.random.default_rng(seed)
@@ -176,7 +185,8 @@ def fit_gait_uncertainty(g, lin, robot=None, *, count: int = SAMPLES, mass_rel: 
     for j in range(count):
         if progress:
             progress(f"per-knot uncertainty: sample {j + 1}/{count}")
-        samples.append(_changes(lin, linearize_gait(g, perturbed_robot(robot, mass_rel, rng))))
+        rob = perturbed_robot(robot, mass_rel, rng, length_rel)
+        samples.append(_changes(lin, linearize_gait(g, rob, bases=lin)))
     t_lin = time.perf_counter() - t0
     nu = lin.B[0].shape[1]
     Ms, Ns, unc = [None] * lin.knots, [None] * lin.knots, [0.0] * lin.knots
@@ -192,7 +202,7 @@ def fit_gait_uncertainty(g, lin, robot=None, *, count: int = SAMPLES, mass_rel: 
     ranks = [M.shape[1] for M in Ms]
     return GaitUncertainty(Ms, Ns, nx, {
         "source": "fitted per knot to perturbed robots linearized along the nominal gait",
-        "samples": count, "mass_rel": mass_rel, "seed": seed,
+        "samples": count, "mass_rel": mass_rel, "length_rel": length_rel, "seed": seed,
         "rank_max": int(max(ranks)), "uncovered_max": float(max(unc)),
         "sample_linearization_s": t_lin, "fit_s": time.perf_counter() - t0 - t_lin,
     })
@@ -475,8 +485,12 @@ def check_realizations(plant: PeriodicPlant, unc: GaitUncertainty, K: list, gamm
 
 
 def check_physical(g, K: list, gamma: float, *, count: int = 4, mass_rel: float = MASS_REL,
-                   seed: int = 101, robot=None, norms: bool = True, rtol: float = 1e-3) -> dict:
-    """As :func:`check_realizations` on fresh perturbed robots (not the fit's samples)."""
+                   length_rel: float = LENGTH_REL, seed: int = 101, robot=None,
+                   norms: bool = True, rtol: float = 1e-3, lin=None) -> dict:
+    """As :func:`check_realizations` on fresh perturbed robots (not the fit's samples).
+
+    Each is linearized in the nominal bases (``lin``, computed when not given).
+    """
     from hinfwalk.design.periodic import periodic_plant
     from hinfwalk.gait.linear import linearize_gait, perturbed_robot
     from hinfwalk.gait.reference import gait_robot
@@ -484,10 +498,13 @@ def check_physical(g, K: list, gamma: float, *, count: int = 4, mass_rel: float 
     t0 = time.perf_counter()
     if robot is None:
         robot, _ = gait_robot(g.robot)
+    if lin is None:
+        lin = linearize_gait(g, robot)
     rng = np.random.default_rng(seed)
     radii, below, vals = [], [], []
     for _ in range(count):
-        pl = periodic_plant(linearize_gait(g, perturbed_robot(robot, mass_rel, rng)))
+        rob = perturbed_robot(robot, mass_rel, rng, length_rel)
+        pl = periodic_plant(linearize_gait(g, rob, bases=lin))
         r, b = _is_below(pl, K, gamma)
         radii.append(r)
         below.append(b)
@@ -495,8 +512,8 @@ def check_physical(g, K: list, gamma: float, *, count: int = 4, mass_rel: float 
             vals.append(periodic_certificate(pl, K, rtol=rtol, gamma_hint=gamma)
                         ["lifted_hinf_norm"])
     return _summary(radii, below, vals, gamma, count, time.perf_counter() - t0,
-                    {"kind": "perturbed robots (mass and rotational inertia)",
-                     "mass_rel": mass_rel, "seed": seed})
+                    {"kind": "perturbed robots (mass, rotational inertia and link lengths)",
+                     "mass_rel": mass_rel, "length_rel": length_rel, "seed": seed})
 
 
 def _summary(radii, below, vals, gamma, count, t, extra) -> dict:

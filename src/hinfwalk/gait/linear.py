@@ -47,18 +47,34 @@ __all__ = ["GaitLinearization", "linearize_gait", "knot_robot", "chart_dynamics"
 _A1 = pin.ArgumentPosition.ARG1
 
 
-def perturbed_robot(robot, rel: float, rng: np.random.Generator):
-    """The robot with every body's mass and rotational inertia scaled by ``1 + U(-rel, rel)``.
+def perturbed_robot(robot, rel: float, rng: np.random.Generator, length_rel: float = 0.0):
+    """The robot with its masses (and, optionally, its link lengths) perturbed.
 
-    The kinematics (and so the contact Jacobians and the bases of the split) are the
-    nominal ones; linearized along the nominal gait (its states and torques), such a robot
-    gives one realization of the per-knot model error.
+    Every body's mass and rotational inertia is scaled by ``1 + U(-rel, rel)``. With
+    ``length_rel > 0`` every joint's placement in its parent (the hips' offsets on the
+    trunk, the thighs' on the hips, the knees') and every contact frame's placement in its
+    joint (the calf's length to the foot) is then scaled by its own ``1 + U(-length_rel,
+    length_rel)`` (the masses' draws come first, so ``length_rel = 0`` gives the same
+    robot for the same generator). Linearized along the nominal gait (its states and
+    torques; with the nominal bases, ``linearize_gait(..., bases=)``, when the lengths
+    change), such a robot gives one realization of the per-knot model error.
     """
     model = robot.model.copy()
     for i in range(1, model.njoints):
         f = 1.0 + rng.uniform(-rel, rel)
         I = model.inertias[i]
         model.inertias[i] = pin.Inertia(I.mass * f, I.lever.copy(), I.inertia * f)
+    if length_rel > 0:
+        for i in range(2, model.njoints):  # the root's placement is the world's origin
+            M = model.jointPlacements[i]
+            model.jointPlacements[i] = pin.SE3(
+                M.rotation.copy(), M.translation * (1.0 + rng.uniform(-length_rel, length_rel)))
+        for c in robot.contacts:
+            fid = model.getFrameId(c.frame)
+            fr = model.frames[fid]
+            fr.placement = pin.SE3(fr.placement.rotation.copy(), fr.placement.translation
+                                   * (1.0 + rng.uniform(-length_rel, length_rel)))
+            model.frames[fid] = fr
     return type(robot)(model, robot.contacts, robot.actuated, robot.name, robot.parameters)
 
 
@@ -223,8 +239,8 @@ class GaitLinearization:
         return F, Gu, Gr
 
 
-def linearize_gait(g: Gait, robot=None, *, knots=None,
-                   method: str = "analytical") -> GaitLinearization:
+def linearize_gait(g: Gait, robot=None, *, knots=None, method: str = "analytical",
+                   bases: GaitLinearization | None = None) -> GaitLinearization:
     """Linearize a gait at every knot (or at ``knots``, a list of knot indices).
 
     ``method``: ``"analytical"`` (Pinocchio's derivatives of the KKT dynamics,
@@ -233,7 +249,10 @@ def linearize_gait(g: Gait, robot=None, *, knots=None,
 
     ``robot`` is the gait's :class:`~hinfwalk.model.robot.ContactRobot` (rebuilt when not
     given). With ``knots`` given, the entries not asked for are ``None`` (and the bases
-    are not aligned across them).
+    are not aligned across them). ``bases``: a linearization of the same gait whose bases
+    ``N_k``, ``M_k`` are used instead of the robot's own (the nominal coordinates, in
+    which a perturbed robot's linearization is a realization of the model error: the
+    controller knows only the nominal bases).
     """
     from hinfwalk import _progress
 
@@ -244,14 +263,20 @@ def linearize_gait(g: Gait, robot=None, *, knots=None,
     h = 1.0 / g.rate
     which = range(N) if knots is None else sorted(set(int(k) % N for k in knots))
     need = sorted(set(which) | {(k + 1) % N for k in which})
+    given_bases = bases
     bases: dict[int, tuple] = {}
     for k in need:
         rk = knot_robot(robot, g, k)
+        if given_bases is not None:
+            if given_bases.N[k] is None:
+                raise ValueError(f"the given bases have no entry for knot {k}")
+            bases[k] = (given_bases.N[k], given_bases.M[k], rk)
+            continue
         _, Nk, Mk = _split(rk, g.q[k], g.v[k], int(g.contact[k].sum()))
         bases[k] = (Nk, Mk, rk)
     # smooth bases along a phase: rotate N_k onto N_{k-1} (orthogonal Procrustes)
     prev = None
-    for k in need:
+    for k in need if given_bases is None else ():
         if prev is not None and k == prev + 1 and np.array_equal(g.contact[k], g.contact[prev]):
             Nk = bases[k][0]
             U, _, Vt = np.linalg.svd(Nk.T @ bases[prev][0])
