@@ -161,6 +161,26 @@ def test_scaled_game_without_uncertainty_is_the_nominal_game(case):
     assert case["gamma"] > 1.05 * gn  # the uncertainty costs something
 
 
+def test_structured_scaled_game_is_the_dense_transcription(case):
+    """The scaled game from its block-diagonal weights (the design's route) against the
+    dense transcription (every knot's weight formed and inverted): the same gains, the
+    same verdict below the least gamma; with the cross term ``eps N_x^T N_rho`` dropped it
+    differs (negative control)."""
+    plant, unc, gamma, eps = case["plant"], case["unc"], case["gamma"], case["info"]["eps"]
+    data = pr.scaled_data(plant, unc)
+    P, K = pr.scaled_game(plant, unc, eps, 1.02 * gamma, data)
+    Pd, Kd = pr._scaled_game_dense(plant, unc, eps, 1.02 * gamma)
+    for a, b in ((P, Pd), (K, Kd)):
+        assert max(np.abs(x - y).max() / np.abs(y).max() for x, y in zip(a, b, strict=True)) < 1e-8
+    for game in (lambda g: pr.scaled_game(plant, unc, eps, g, data),
+                 lambda g: pr._scaled_game_dense(plant, unc, eps, g)):
+        with pytest.raises(pr.InfeasibleError):
+            game(case["info"]["gamma_lower_at_eps"])
+    broken = [{**d, "NrNx": 0 * d["NrNx"]} for d in data]
+    _, Kb = pr.scaled_game(plant, unc, eps, 1.02 * gamma, broken)
+    assert max(np.abs(x - y).max() / np.abs(y).max() for x, y in zip(Kb, Kd, strict=True)) > 1e-4
+
+
 def test_robust_gains_hold_on_100_realizations_and_the_nominal_do_not(case):
     plant, unc, K, gamma = case["plant"], case["unc"], case["K"], case["gamma"]
     rob = pr.check_realizations(plant, unc, K, gamma, count=100, norms=3)

@@ -65,6 +65,7 @@ __all__ = [
     "uncertainty_realizations",
     "robust_periodic_hinf",
     "scaled_game",
+    "scaled_data",
     "feedback_uncertainty",
     "check_realizations",
     "check_physical",
@@ -288,12 +289,11 @@ def _step(F, B, Ct, Dt, md, g2, Pn, nu):
     return P, KK[:nu]
 
 
-def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: float):
-    """The periodic game of the scaled problem at ``(eps, gamma)``: ``(P, K)``.
+def _scaled_game_dense(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: float):
+    """:func:`scaled_game` with every knot's weights formed and inverted densely.
 
-    Raises :class:`InfeasibleError` when it has no stabilizing periodic solution.
+    The direct transcription of the module text (the tests' independent route).
     """
-    import scipy.linalg as sla
 
     g2 = gamma * gamma
     nu = plant.nu
@@ -312,6 +312,22 @@ def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: f
         Q = Ct.T @ Ct - S @ RiS
         t = (F - B @ RiS, -B @ RiB, 0.5 * (Q + Q.T))
         trip = t if trip is None else _compose(t, trip)
+    X0 = _stabilizing_fixed_point(trip, gamma)
+    P, K = [None] * plant.knots, [None] * plant.knots
+    Pn = X0
+    for k in range(plant.knots - 1, -1, -1):
+        res = _step(*data[k], g2, Pn, nu)
+        if res is None:
+            raise InfeasibleError(f"gamma = {gamma:.6g}: a knot's condition fails")
+        P[k], K[k] = res
+        Pn = P[k]
+    return _checked(plant, P, K, X0, gamma)
+
+
+def _stabilizing_fixed_point(trip, gamma: float) -> np.ndarray:
+    """The period map's stabilizing fixed point (one DARE with the factors of ``G``)."""
+    import scipy.linalg as sla
+
     A, Gp, H = trip
     lam, V = np.linalg.eigh(0.5 * (Gp + Gp.T))
     keep = np.abs(lam) > 1e-13 * max(1.0, np.abs(lam).max())
@@ -327,14 +343,11 @@ def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: f
     X0 = 0.5 * (X0 + X0.T)
     if np.linalg.eigvalsh(X0).min() < -1e-9 * max(1.0, np.abs(X0).max()):
         raise InfeasibleError(f"gamma = {gamma:.6g}: the periodic solution is not >= 0")
-    P, K = [None] * plant.knots, [None] * plant.knots
-    Pn = X0
-    for k in range(plant.knots - 1, -1, -1):
-        res = _step(*data[k], g2, Pn, nu)
-        if res is None:
-            raise InfeasibleError(f"gamma = {gamma:.6g}: a knot's condition fails")
-        P[k], K[k] = res
-        Pn = P[k]
+    return X0
+
+
+def _checked(plant: PeriodicPlant, P: list, K: list, X0: np.ndarray, gamma: float):
+    """The sweep from ``X0`` must return to it, and the gains must stabilize the plant."""
     if np.abs(P[0] - X0).max() > 1e-6 * max(1e-300, np.abs(X0).max()):
         raise InfeasibleError(f"gamma = {gamma:.6g}: the sweep does not return to the solution")
     if np.abs(np.linalg.eigvals(monodromy(closed_loop_maps(plant, K)))).max() >= 1.0:
@@ -342,7 +355,107 @@ def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: f
     return P, K
 
 
-def _bisect(plant, unc, eps, lo, hi, rtol, hi_max):
+def scaled_data(plant: PeriodicPlant, unc: GaitUncertainty) -> list:
+    """Per knot the products of the scaled problem that depend on neither ``eps`` nor
+    ``gamma`` (for :func:`scaled_game`; computed once per design)."""
+    out = []
+    for k in range(plant.knots):
+        C, D, G = plant.C[k], plant.D[k], plant.G[k]
+        if np.abs(C.T @ D).max(initial=0.0) > 0:
+            return []  # a cross term C^T D: the dense route serves
+        Nx, Nr = unc.N[k][:, : unc.nx[k]], unc.N[k][:, unc.nx[k]:]
+        n1 = unc.M[k].shape[0]
+        Mc = unc.M[k][:, np.abs(unc.M[k]).max(axis=0) > 0]  # M's non-zero columns
+        Mh = np.zeros((plant.F[k].shape[0], Mc.shape[1]))
+        Mh[:n1] = Mc
+        Ruu = D.T @ D
+        GRG = G @ np.linalg.solve(Ruu, G.T)
+        out.append({"CtC": C.T @ C, "NxNx": Nx.T @ Nx, "NrNx": Nr.T @ Nx, "NrNr": Nr.T @ Nr,
+                    "MM": Mh @ Mh.T, "Mh": Mh, "GRG": 0.5 * (GRG + GRG.T), "Ruu": Ruu,
+                    "EMh": np.hstack([plant.E[k], Mh])})
+    return out
+
+
+def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: float,
+                data: list | None = None):
+    """The periodic game of the scaled problem at ``(eps, gamma)``: ``(P, K)``.
+
+    The weights are block diagonal (``R = diag(D^T D, eps N_rho^T N_rho - gamma^2 I,
+    -gamma^2 I)``, cross term ``S = [0, eps N_x^T N_rho, 0]``), so eliminating it needs only
+    the Cholesky factor of ``W = gamma^2 I - eps N_rho^T N_rho`` (the static states'
+    width): ``A' = F + E W^-1 eps N_rho^T N_x``, ``Q' = C^T C + eps N_x^T N_x + eps^2 N_x^T
+    N_rho W^-1 N_rho^T N_x``, ``G' = -G (D^T D)^-1 G^T + E W^-1 E^T + Mh Mh^T / eps``. The
+    knots' maps are composed into the period's (one DARE), and one exact sweep from its
+    solution checks, knot by knot, the maximizer's concavity ``diag(W, gamma^2 I) -
+    [E, g Mh]^T P [E, g Mh] > 0`` (``g = gamma / sqrt(eps)``), returns to it and gives the
+    saddle point's gains ``K = -(D^T D)^-1 G^T P (I - G' P)^-1 A'``. The same game as
+    :func:`_scaled_game_dense` (the direct transcription, which also serves a plant
+    with a cross term ``C^T D``). ``data``: :func:`scaled_data` (computed when not given).
+    Raises :class:`InfeasibleError` when it has no stabilizing periodic solution.
+    """
+    from scipy.linalg.lapack import dpotrf, dtrtrs
+
+    if data is None:
+        data = scaled_data(plant, unc)
+    if not data:
+        return _scaled_game_dense(plant, unc, eps, gamma)
+    g2 = gamma * gamma
+    g = gamma / math.sqrt(eps)
+    N = plant.knots
+    maps = [None] * N
+    for k in range(N):
+        d, E = data[k], plant.E[k]
+        m = E.shape[1]
+        Gp = d["MM"] / eps - d["GRG"]
+        Ap, Qp = plant.F[k], d["CtC"] + eps * d["NxNx"]
+        if m:
+            W = -eps * d["NrNr"]
+            W.flat[:: m + 1] += g2
+            c, info = dpotrf(W, lower=1, overwrite_a=1)
+            if info:
+                raise InfeasibleError(f"gamma = {gamma:.6g}: gamma^2 I - eps N_rho^T N_rho is "
+                                      "not positive")
+            Z = dtrtrs(c, np.hstack([eps * d["NrNx"], E.T]), lower=1)[0]
+            nx = Ap.shape[1]
+            Zx, ZE = Z[:, :nx], Z[:, nx:]
+            Ap = Ap + ZE.T @ Zx
+            Qp = Qp + Zx.T @ Zx
+            Gp = Gp + ZE.T @ ZE
+        maps[k] = (Ap, 0.5 * (Gp + Gp.T), 0.5 * (Qp + Qp.T), W if m else None)
+    trip = None
+    for k in range(N - 1, -1, -1):
+        t = maps[k][:3]
+        trip = t if trip is None else _compose(t, trip)
+    X0 = _stabilizing_fixed_point(trip, gamma)
+    P, K = [None] * N, [None] * N
+    Pn = X0
+    for k in range(N - 1, -1, -1):
+        d, (Ap, Gp, Qp, _) = data[k], maps[k]
+        E, EMh = plant.E[k], data[k]["EMh"]
+        m = E.shape[1]
+        if EMh.shape[1]:
+            Bd = EMh.copy()
+            Bd[:, m:] *= g
+            Hd = -(Bd.T @ (Pn @ Bd))
+            Hd[:m, :m] += g2 * np.eye(m) - eps * d["NrNr"]
+            Hd.flat[m * (EMh.shape[1] + 1):: EMh.shape[1] + 1] += g2
+            if dpotrf(Hd, lower=1, overwrite_a=1)[1]:
+                raise InfeasibleError(f"gamma = {gamma:.6g}: a knot's condition fails")
+        try:
+            Xp = np.linalg.solve(np.eye(Pn.shape[0]) - Gp @ Pn, Ap)  # the next state
+        except np.linalg.LinAlgError:
+            raise InfeasibleError(f"gamma = {gamma:.6g}: a knot's condition fails") from None
+        PX = Pn @ Xp
+        Pk = Qp + Ap.T @ PX
+        Pk = 0.5 * (Pk + Pk.T)
+        if not np.all(np.isfinite(Pk)):
+            raise InfeasibleError(f"gamma = {gamma:.6g}: the game Riccati diverged")
+        P[k], K[k] = Pk, -np.linalg.solve(d["Ruu"], plant.G[k].T @ PX)
+        Pn = Pk
+    return _checked(plant, P, K, X0, gamma)
+
+
+def _bisect(plant, unc, eps, lo, hi, rtol, hi_max, data=None):
     """Least ``gamma`` of the scaled game at ``eps`` to ``rtol``, in ``(lo, hi]``.
 
     ``lo`` is known infeasible (e.g. the nominal design's lower bracket); ``hi`` is grown
@@ -354,7 +467,7 @@ def _bisect(plant, unc, eps, lo, hi, rtol, hi_max):
     while hi <= hi_max:
         calls += 1
         try:
-            best = (hi, *scaled_game(plant, unc, eps, hi))
+            best = (hi, *scaled_game(plant, unc, eps, hi, data))
             break
         except InfeasibleError:
             lo, hi = hi, 2.0 * hi
@@ -364,7 +477,7 @@ def _bisect(plant, unc, eps, lo, hi, rtol, hi_max):
         mid = 0.5 * (lo + hi)
         calls += 1
         try:
-            best = (mid, *scaled_game(plant, unc, eps, mid))
+            best = (mid, *scaled_game(plant, unc, eps, mid, data))
             hi = mid
         except InfeasibleError:
             lo = mid
@@ -397,6 +510,7 @@ def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: fl
         raise InputError(f"eps_bounds must satisfy 0 < low < high; got {eps_bounds}")
     hi_max = 20.0 * gn  # a scalar whose gamma is beyond this is of no use
     cache: dict[float, tuple] = {}  # log eps -> (gamma, P, K, lo)
+    data = scaled_data(plant, unc)
     calls = 0
 
     def value(le, tol):
@@ -408,7 +522,7 @@ def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: fl
         lo = lo_n
         if le in cache and math.isfinite(cache[le][0]):
             hi, lo = cache[le][0], cache[le][3]
-        r = _bisect(plant, unc, math.exp(le), lo, hi, tol, hi_max)
+        r = _bisect(plant, unc, math.exp(le), lo, hi, tol, hi_max, data)
         if r is None:
             cache[le] = (math.inf, None, None, lo)
         else:
