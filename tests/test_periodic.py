@@ -358,3 +358,24 @@ def test_lifted_norm_is_python_controls_norm_of_the_dense_lifted_system(case, st
     # negative controls: the oracle rejects just below the reference norm, accepts above
     assert per.lifted_gain_below_fast(plant, K, ref * (1 - 1e-4)) is None
     assert per.lifted_gain_below_fast(plant, K, ref * (1 + 1e-4)) is not None
+
+
+def test_certificate_search_checks_the_bound_it_returns(case, monkeypatch):
+    """The certificate's search takes the DARE's verdicts unchecked and checks the bound it
+    returns: it equals the search with every verdict checked; and with a provisional oracle
+    that calls everything feasible (a broken DARE) the final check falls back to it."""
+    _, _, plant, _, K = case
+    checked = per._bracket_norm(lambda g: per.lifted_gain_below_fast(plant, K, g), None, 1e-3)
+    c = per.periodic_certificate(plant, K)
+    assert (c["lifted_hinf_norm"], c["lifted_hinf_norm_lower"]) == checked
+    real = per.lifted_gain_below_fast
+
+    def lying(pl, gains, gamma, *, loop=None, check=True):
+        return real(pl, gains, gamma, loop=loop) if check else np.eye(pl.dim(0))
+
+    monkeypatch.setattr(per, "lifted_gain_below_fast", lying)
+    c2 = per.periodic_certificate(plant, K)
+    assert (c2["lifted_hinf_norm"], c2["lifted_hinf_norm_lower"]) == checked
+    # negative control: the unchecked search alone would have returned a bound far too low
+    assert per._bracket_norm(lambda g: lying(plant, K, g, check=False), None, 1e-3)[0] < \
+        1e-3 * checked[0]

@@ -117,6 +117,13 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--realizations", type=int,
                    help="with --gait --method robust: realizations of the uncertainty the "
                    "gains are checked on (default 100)")
+    d.add_argument("--length-rel", type=float,
+                   help="with --gait --method robust: relative box on every link length in "
+                   "the perturbed robots (default 0.005; 0 samples the masses alone)")
+    d.add_argument("--young-scalars", choices=["period", "phase"],
+                   help="with --gait --method robust: one Young's scalar over the period, or "
+                   "one per phase of the gait, searched from the best single one (default "
+                   "phase)")
     d.add_argument("--gamma-margin", type=float,
                    help="with --gait --method hinf: the gains at (1 + margin) times the least "
                    "gamma (default 0.05; 0 takes the optimum, where the saddle-point gains "
@@ -232,7 +239,8 @@ def _schedule_parser(sub, design_parser: argparse.ArgumentParser) -> None:
     for action in design_parser._actions:  # every design option, also those added later
         own = any(o in g._option_string_actions for o in action.option_strings)
         if action.dest not in ("help", "model", "out", "gait", "static_states",
-                               "uncertainty_samples", "realizations", "gamma_margin") and not own:
+                               "uncertainty_samples", "realizations", "gamma_margin",
+                               "young_scalars", "length_rel") and not own:
             g._add_action(action)
             shared.append(action.dest)
     g.set_defaults(design_options=shared)

@@ -80,6 +80,11 @@ def _run(args) -> int:
     if args.method == "clqr":
         gamma = cert["lifted_hinf_norm"]  # as for CLQR at a pose: gamma is the exact norm
     cert["gamma"] = float(gamma)
+    if robust is not None:
+        cert["young_scalars"] = info["young_scalars"]
+        if "gamma_one_scalar" in info:
+            cert["gamma_one_scalar"] = float(info["gamma_one_scalar"])
+            cert["eps_per_phase"] = info["eps_per_phase"]
     if "gamma_optimal" in info:
         cert["gamma_optimal"] = float(info["gamma_optimal"])
         cert["gamma_margin"] = float(info["gamma_margin"])
@@ -133,6 +138,7 @@ def _run(args) -> int:
         options={"Q": per.Q_WEIGHT, "R": per.R_WEIGHT, "gait": str(Path(args.gait)),
                  **({"uncertainty_samples": cert["uncertainty"]["samples"],
                      "mass_rel": cert["uncertainty"]["mass_rel"],
+                     "length_rel": cert["uncertainty"]["length_rel"],
                      "uncertainty_scale": cert["uncertainty"].get("scale", 1.0),
                      "realizations": cert["realizations"]["count"]} if robust else {}),
                  "static_states": static,
@@ -161,7 +167,10 @@ def _run(args) -> int:
         print(f"  robust: {rz['count']} realizations of the per-knot uncertainty, Floquet "
               f"radius <= {rz['floquet_radius_max']:.4f}, lifted norm below gamma on "
               f"{rz['count'] - rz['exceeding']} ({rz['time_s']:.1f} s); nominal periodic "
-              f"H-inf gamma {info['gamma_nominal']:.5g}, Young's scalar {info['eps']:.4g}")
+              f"H-inf gamma {info['gamma_nominal']:.5g}, Young's scalar {info['eps']:.4g}"
+              + (f" (one scalar: gamma {info['gamma_one_scalar']:.5g}; per phase "
+                 + ", ".join(f"{e:.4g}" for e in info["eps_per_phase"]) + ")"
+                 if "eps_per_phase" in info else ""))
     if robust is not None and not valid:
         raise CertificateError(f"the periodic {args.method} certificate does not hold: see "
                                f"{p} (certificate.periodic)")
@@ -179,7 +188,12 @@ def _robust(args, g, lin, plant):
     _progress.say("design: nominal periodic H-infinity (the robust gamma's lower bound)")
     gn, _, _, ninfo = per.periodic_hinf(plant, progress=_progress.say)
     _progress.say(f"design: fitting the per-knot uncertainty to {samples} perturbed robots")
-    unc = per_rob.fit_gait_uncertainty(g, lin, count=samples, progress=_progress.say)
+    length_rel = getattr(args, "length_rel", None)
+    length_rel = per_rob.LENGTH_REL if length_rel is None else float(length_rel)
+    if not (math.isfinite(length_rel) and length_rel >= 0):
+        raise InputError(f"--length-rel must be >= 0, got {length_rel}")
+    unc = per_rob.fit_gait_uncertainty(g, lin, count=samples, length_rel=length_rel,
+                                       progress=_progress.say)
     if any(S is None for S in plant.S):  # --static-states feedback: rho is a state
         unc = per_rob.feedback_uncertainty(unc, plant)
     scale = getattr(args, "uncertainty_scale", None)
@@ -187,7 +201,9 @@ def _robust(args, g, lin, plant):
         if not (math.isfinite(scale) and scale >= 0):
             raise InputError(f"--uncertainty-scale must be >= 0, got {scale}")
         unc = unc.scaled(scale)
+    scalars = getattr(args, "young_scalars", None) or per_rob.YOUNG_SCALARS
     gamma, K, P, info = per_rob.robust_periodic_hinf(
-        plant, unc, nominal=(gn, ninfo["gamma_lower"]), progress=_progress.say)
+        plant, unc, nominal=(gn, ninfo["gamma_lower"]), progress=_progress.say,
+        phases=per_rob.gait_phases(lin.contact) if scalars == "phase" else None)
     info["nominal_bisection_steps"] = ninfo["bisection_steps"]
     return gamma, K, P, info, {"unc": unc, "info": unc.info, "count": count}

@@ -511,7 +511,8 @@ def _brl_period_map(PE: list, E: list, CtC: list, g2: float):
     return trip
 
 
-def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=None):
+def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=None,
+                           check: bool = True):
     """:func:`lifted_gain_below` through the Riccati map of the whole period.
 
     The bounded-real recursion of each knot is ``X_k = H_k + Phi_k^T X_{k+1} (I - G_k
@@ -525,7 +526,9 @@ def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=
     X_0)^-1 A`` (the chain rule through the knots' maps, whose closed loops
     ``(I - G_k X_{k+1})^-1 Phi_k`` are the worst-disturbance loop's per-knot maps), whose
     spectral radius is taken. ``loop`` (from :func:`_loop`) spares recomputing the
-    closed loop across calls with the same gains. Returns ``X_0`` or ``None``.
+    closed loop across calls with the same gains. ``check=False`` returns the DARE's
+    solution unchecked (a provisional verdict: :func:`periodic_certificate` checks the one
+    it returns). Returns ``X_0`` or ``None``.
     """
     import scipy.linalg as sla
     from scipy.linalg.lapack import dpotrf, dtrtrs
@@ -548,6 +551,8 @@ def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=
     if not np.all(np.isfinite(X0)):
         return None
     X0 = 0.5 * (X0 + X0.T)
+    if not check:
+        return X0
     X = X0
     for k in range(plant.knots - 1, -1, -1):
         Pk, Ek = Phi[k], plant.E[k]
@@ -575,6 +580,29 @@ def lifted_gain_below_fast(plant: PeriodicPlant, K: list, gamma: float, *, loop=
     return X0
 
 
+def _bracket_norm(below, gamma_hint: float | None, rtol: float) -> tuple[float, float]:
+    """``(hi, lo)`` with ``below(hi)`` not None and ``below(lo)`` None, ``hi - lo <= rtol
+    hi``: bracketed from ``gamma_hint`` by factors of 1.1 (else from 1 by factors of 4),
+    then bisected."""
+    f = 1.1 if gamma_hint else 4.0
+    hi = float(gamma_hint) * (1 + rtol) if gamma_hint else 1.0
+    if below(hi) is None:
+        lo = hi
+        while below(hi := hi * f) is None and hi < 1e12:
+            lo = hi
+    else:
+        lo = hi / f
+        while lo > 1e-12 and below(lo) is not None:
+            hi, lo = lo, lo / f
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        if below(mid) is not None:
+            hi = mid
+        else:
+            lo = mid
+    return hi, lo
+
+
 def periodic_certificate(plant: PeriodicPlant, K: list, *, rtol: float = 1e-3,
                          gamma_hint: float | None = None) -> dict:
     """Floquet radius (active loop and with the static states) and the lifted H-inf norm.
@@ -597,26 +625,16 @@ def periodic_certificate(plant: PeriodicPlant, K: list, *, rtol: float = 1e-3,
     norm, lo = np.nan, np.nan
     if radius < 1:
         loop = _loop(plant, K)
-
-        def below(g):
-            return lifted_gain_below_fast(plant, K, g, loop=loop)
-
-        f = 1.1 if gamma_hint else 4.0
-        hi = float(gamma_hint) * (1 + rtol) if gamma_hint else 1.0
-        if below(hi) is None:
-            lo = hi
-            while below(hi := hi * f) is None and hi < 1e12:
-                lo = hi
-        else:
-            lo = hi / f
-            while lo > 1e-12 and below(lo) is not None:
-                hi, lo = lo, lo / f
-        while hi - lo > rtol * hi:
-            mid = 0.5 * (lo + hi)
-            if below(mid) is not None:
-                hi = mid
-            else:
-                lo = mid
+        # The search takes the oracle's verdicts without its knot-by-knot check, and checks
+        # the bound it returns: where that holds, every larger gamma it found feasible is
+        # above the gain too, and its infeasible verdicts are the checked oracle's, so the
+        # search is the checked one's. Where it fails, the search is redone checked.
+        for check in (False, True):
+            hi, lo = _bracket_norm(
+                lambda g, c=check: lifted_gain_below_fast(plant, K, g, loop=loop, check=c),
+                gamma_hint, rtol)
+            if check or lifted_gain_below_fast(plant, K, hi, loop=loop) is not None:
+                break
         norm = hi
     return {
         "floquet_radius": radius,

@@ -72,6 +72,8 @@ __all__ = [
     "MASS_REL",
     "LENGTH_REL",
     "SAMPLES",
+    "YOUNG_SCALARS",
+    "gait_phases",
 ]
 
 #: default relative box on every body's mass and rotational inertia
@@ -81,6 +83,9 @@ MASS_REL = 0.02
 LENGTH_REL = 0.005
 #: default number of perturbed robots the per-knot uncertainty is fitted to
 SAMPLES = 8
+#: Young's scalars of the robust design: one per phase of the gait ("phase") or one over
+#: the period ("period")
+YOUNG_SCALARS = "phase"
 
 
 @dataclass
@@ -289,7 +294,7 @@ def _step(F, B, Ct, Dt, md, g2, Pn, nu):
     return P, KK[:nu]
 
 
-def _scaled_game_dense(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: float):
+def _scaled_game_dense(plant: PeriodicPlant, unc: GaitUncertainty, eps, gamma: float):
     """:func:`scaled_game` with every knot's weights formed and inverted densely.
 
     The direct transcription of the module text (the tests' independent route).
@@ -297,7 +302,8 @@ def _scaled_game_dense(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, g
 
     g2 = gamma * gamma
     nu = plant.nu
-    data = [_knot_data(plant, unc, k, eps, gamma) for k in range(plant.knots)]
+    eps_k = np.broadcast_to(np.asarray(eps, dtype=float), (plant.knots,))
+    data = [_knot_data(plant, unc, k, float(eps_k[k]), gamma) for k in range(plant.knots)]
     trip = None
     for k in range(plant.knots - 1, -1, -1):
         F, B, Ct, Dt, md = data[k]
@@ -376,9 +382,12 @@ def scaled_data(plant: PeriodicPlant, unc: GaitUncertainty) -> list:
     return out
 
 
-def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: float,
+def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps, gamma: float,
                 data: list | None = None):
     """The periodic game of the scaled problem at ``(eps, gamma)``: ``(P, K)``.
+
+    ``eps``: one Young's scalar, or one per knot (an array of ``plant.knots``; the
+    S-procedure holds knot by knot with any positive ``eps_k``).
 
     The weights are block diagonal (``R = diag(D^T D, eps N_rho^T N_rho - gamma^2 I,
     -gamma^2 I)``, cross term ``S = [0, eps N_x^T N_rho, 0]``), so eliminating it needs only
@@ -400,11 +409,11 @@ def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: f
     if not data:
         return _scaled_game_dense(plant, unc, eps, gamma)
     g2 = gamma * gamma
-    g = gamma / math.sqrt(eps)
     N = plant.knots
+    eps_k = np.broadcast_to(np.asarray(eps, dtype=float), (N,))
     maps = [None] * N
     for k in range(N):
-        d, E = data[k], plant.E[k]
+        d, E, eps = data[k], plant.E[k], float(eps_k[k])
         m = E.shape[1]
         Gp = d["MM"] / eps - d["GRG"]
         Ap, Qp = plant.F[k], d["CtC"] + eps * d["NxNx"]
@@ -431,7 +440,8 @@ def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: f
     Pn = X0
     for k in range(N - 1, -1, -1):
         d, (Ap, Gp, Qp, _) = data[k], maps[k]
-        E, EMh = plant.E[k], data[k]["EMh"]
+        E, EMh, eps = plant.E[k], data[k]["EMh"], float(eps_k[k])
+        g = gamma / math.sqrt(eps)
         m = E.shape[1]
         if EMh.shape[1]:
             Bd = EMh.copy()
@@ -484,9 +494,62 @@ def _bisect(plant, unc, eps, lo, hi, rtol, hi_max, data=None):
     return (*best, lo, calls)
 
 
+def gait_phases(contact: np.ndarray) -> np.ndarray:
+    """Per knot the index of its phase: the runs of knots with one contact set, the last
+    run joined to the first when the period starts inside it."""
+    contact = np.asarray(contact, dtype=bool)
+    change = np.r_[False, np.any(contact[1:] != contact[:-1], axis=1)]
+    ph = np.cumsum(change)
+    if ph[-1] > 0 and np.array_equal(contact[0], contact[-1]):
+        ph[ph == ph[-1]] = 0
+    return ph
+
+
+def _phase_search(plant, unc, data, phases, eps0: float, best: tuple, lo_n: float,
+                  rtol: float, factors=(4.0, 2.0, 2.0**0.5), progress=None):
+    """Young's scalars per phase by a pattern search from one scalar ``eps0``.
+
+    ``best = (gamma, P, K)`` at ``eps0`` everywhere. For each factor (coarse to fine) and
+    each phase, the phase's scalar is multiplied (then divided) by the factor while that
+    lowers ``gamma`` by more than ``rtol``: one game call at ``(1 - rtol)`` times the best
+    ``gamma`` says whether it does, and only then is ``gamma`` bisected. Returns ``(eps
+    per knot, gamma, P, K, calls)``.
+    """
+    eps = np.full(plant.knots, float(eps0))
+    gamma, P, K = best
+    calls = 0
+    for f in factors:
+        for j in np.unique(phases):
+            for step in (f, 1.0 / f):
+                moved = False
+                while True:
+                    trial = eps.copy()
+                    trial[phases == j] *= step
+                    target = gamma * (1 - rtol)
+                    calls += 1
+                    try:
+                        res = scaled_game(plant, unc, trial, target, data)
+                    except InfeasibleError:
+                        break
+                    r = _bisect(plant, unc, trial, max(lo_n, 0.9 * target), target, rtol,
+                                target, data)
+                    if r is None:  # 0.9 target was feasible: bisect from the nominal bound
+                        r = _bisect(plant, unc, trial, lo_n, target, rtol, target, data)
+                    gamma, P, K, _, c = r if r is not None else (target, *res, 0.0, 0)
+                    calls += c
+                    eps, moved = trial, True
+                    if progress:
+                        progress(f"robust periodic hinf: phase {j}, Young's scalar x {step:.3g}"
+                                 f": gamma = {gamma:.5g}")
+                if moved:
+                    break
+    return eps, gamma, P, K, calls
+
+
 def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: float = 1e-3,
                          nominal: tuple[float, float] | None = None, eps_bounds=None,
-                         golden_steps: int = 7, progress=None):
+                         golden_steps: int = 7, phases: np.ndarray | None = None,
+                         progress=None):
     """Robust periodic H-infinity (module text): ``(gamma, K, P, info)``.
 
     ``eps`` (one Young's scalar over the period) on a grid of 7 points in ``log eps``
@@ -495,7 +558,10 @@ def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: fl
     search around the best point (``gamma`` to 0.5 %), then ``gamma`` to ``rtol`` at the
     best ``eps``. ``nominal``: the nominal periodic H-infinity ``(gamma, lower bracket)``
     (computed when not given): the robust ``gamma`` is above it, since ``Delta = 0`` is
-    one realization. Raises :class:`InfeasibleError` when no ``eps`` is feasible.
+    one realization. ``phases`` (per knot a phase index, :func:`gait_phases`): from the
+    best single scalar, one scalar per phase by :func:`_phase_search`
+    (``info["eps_per_phase"]``, ``info["gamma_one_scalar"]``). Raises
+    :class:`InfeasibleError` when no ``eps`` is feasible.
     """
     from hinfwalk.design.periodic import periodic_hinf
 
@@ -556,11 +622,21 @@ def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: fl
     le = min(cache, key=lambda x: cache[x][0])
     value(le, rtol)
     gamma, P, K, lo = cache[le]
-    return gamma, K, P, {
+    info = {
         "eps": math.exp(le), "eps_points": len(cache), "game_calls": calls,
-        "gamma_lower_at_eps": lo, "time_s": time.perf_counter() - t0,
-        "gamma_nominal": gn,
+        "gamma_lower_at_eps": lo, "gamma_nominal": gn, "young_scalars": "period",
     }
+    if phases is not None:
+        phases = np.asarray(phases)
+        t1 = time.perf_counter()
+        eps_k, gamma, P, K, c = _phase_search(plant, unc, data, phases, math.exp(le),
+                                              (gamma, P, K), lo_n, rtol, progress=progress)
+        info.update({
+            "young_scalars": "phase", "gamma_one_scalar": float(cache[le][0]),
+            "eps_per_phase": [float(eps_k[phases == j][0]) for j in np.unique(phases)],
+            "phase_search_calls": c, "phase_search_s": time.perf_counter() - t1})
+    info["time_s"] = time.perf_counter() - t0
+    return gamma, K, P, info
 
 
 def _is_below(plant: PeriodicPlant, K: list, gamma: float) -> tuple[float, bool]:
