@@ -61,35 +61,59 @@ def _flow(g, robot, k, dx, du, sub=10, impact=True):
     return np.concatenate([v - g.v[k1], pin.difference(robot.model, g.q[k1], q)])
 
 
-def _fd(g, robot, k, eps=1e-6):
+def _fd(g, robot, k, eps=1e-6, sub=10):
     P = np.zeros((2 * NV, 2 * NV))
     Gm = np.zeros((2 * NV, 12))
     z, zu = np.zeros(2 * NV), np.zeros(12)
     for i, e in enumerate(np.eye(2 * NV)):
-        P[:, i] = (_flow(g, robot, k, eps * e, zu) - _flow(g, robot, k, -eps * e, zu)) / (2 * eps)
+        P[:, i] = (_flow(g, robot, k, eps * e, zu, sub)
+                   - _flow(g, robot, k, -eps * e, zu, sub)) / (2 * eps)
     for i, e in enumerate(np.eye(12)):
-        Gm[:, i] = (_flow(g, robot, k, z, eps * e) - _flow(g, robot, k, z, -eps * e)) / (2 * eps)
+        Gm[:, i] = (_flow(g, robot, k, z, eps * e, sub)
+                    - _flow(g, robot, k, z, -eps * e, sub)) / (2 * eps)
     return P, Gm
 
 
-def test_inside_a_phase_and_across_touchdown(setup):
-    g, robot, (k_in, k_td), L = setup
-    # the ZOH map over 10 ms, second order in the period: 0.15 % inside a phase; across a
-    # touchdown the impact map (norm ~16) amplifies the flow's part of it
-    for k, tol in ((k_in, 5e-3), (k_td, 3e-2)):
-        P, Gm = _fd(g, robot, k)
+def _phase_knots(g):
+    """A knot in the middle of each phase (the runs of one contact set) and each knot whose
+    period ends in a touchdown."""
+    from hinfwalk.design.periodic_robust import gait_phases
+
+    ph = gait_phases(g.contact)
+    inside = []
+    for j in np.unique(ph):
+        ks = [k for k in np.flatnonzero(ph == j) if ph[(k + 1) % g.knots] == j]
+        inside.append(int(ks[len(ks) // 2]))
+    td = [k for k in range(g.knots) if (g.contact[(k + 1) % g.knots] & ~g.contact[k]).any()]
+    return inside, td
+
+
+@pytest.mark.parametrize("name", ["trot", "crawl"])
+def test_inside_every_phase_and_across_every_touchdown(name, setup):
+    """The linearization against finite differences of one simulated control period at a
+    knot inside each phase (trot: 4, crawl: 8) and across each touchdown (2, 4); across
+    a touchdown without the impact it is far off (negative control, trot)."""
+    g, robot = (setup[0], setup[1]) if name == "trot" else (
+        generate_gait("go2", "crawl", rate=100.0), setup[1])
+    inside, td = _phase_knots(g)
+    assert (len(inside), len(td)) == ((4, 2) if name == "trot" else (8, 4))
+    L = linearize_gait(g, robot, knots=inside + td)
+    # the ZOH map over 10 ms, second order in the period: 0.3 % inside a phase; across a
+    # touchdown the impact map (norm ~16) amplifies the flow's part of it (the reference:
+    # RK4 in 3 steps of 3.3 ms, the impact after)
+    for k, tol in [(k, 5e-3) for k in inside] + [(k, 3e-2) for k in td]:
+        P, Gm = _fd(g, robot, k, sub=3)
+        assert L.touchdown[k] == (k in td)
         rel = np.abs(P - L.Phi[k]).max() / np.abs(P - np.eye(2 * NV)).max()
         assert rel <= tol, (k, rel)
         assert np.abs(Gm - L.Gamma[k]).max() <= tol * np.abs(Gm).max()
-        N0, N1 = L.N[k], L.N[k + 1]
+        N0, N1 = L.N[k], L.N[(k + 1) % g.knots]
         Ar = N1.T @ P @ N0
         assert np.abs(Ar - L.A_r[k]).max() <= tol * np.abs(Ar - np.eye(*Ar.shape)).max() * 2
-        # negative control: the same map without the impact is far off across a touchdown
-        if k == k_td:
-            assert L.touchdown[k] and not L.touchdown[k_in]
-            P0 = np.array([(_flow(g, robot, k, 1e-6 * e, np.zeros(12), impact=False)
-                            - _flow(g, robot, k, -1e-6 * e, np.zeros(12), impact=False)) / 2e-6
-                           for e in np.eye(2 * NV)]).T
+        if name == "trot" and k == td[0]:  # negative control: the map without the impact
+            P0 = np.array([(_flow(g, robot, k, 1e-6 * e, np.zeros(12), 3, impact=False)
+                            - _flow(g, robot, k, -1e-6 * e, np.zeros(12), 3, impact=False))
+                           / 2e-6 for e in np.eye(2 * NV)]).T
             assert np.abs(P0 - L.Phi[k]).max() > 20 * np.abs(P - L.Phi[k]).max()
 
 
