@@ -248,11 +248,14 @@ def uncertainty_realizations(unc: GaitUncertainty, count: int, rng: np.random.Ge
     """``count`` realizations: per knot a Gaussian ``Delta_k`` scaled to ``||Delta_k|| = 1``."""
     out = []
     for _ in range(count):
-        ds = []
-        for M in unc.M:
-            f = M.shape[1]
-            D = rng.standard_normal((f, f))
-            ds.append(D / max(np.linalg.norm(D, 2), 1e-300))
+        ds = [rng.standard_normal((M.shape[1],) * 2) for M in unc.M]  # the draws, in order
+        by_size: dict[int, list] = {}
+        for k, D in enumerate(ds):
+            by_size.setdefault(D.shape[0], []).append(k)
+        for ks in by_size.values():  # spectral norms batched over the knots of one size
+            norms = np.linalg.svd(np.array([ds[k] for k in ks]), compute_uv=False)[:, 0]
+            for k, nrm in zip(ks, norms, strict=True):
+                ds[k] = ds[k] / max(nrm, 1e-300)
         out.append(ds)
     return out
 
