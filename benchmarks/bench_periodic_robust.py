@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
                     "samples", "mass_rel", "length_rel", "rank_max", "uncovered_max")}
                 nominal = (gn, ni["gamma_lower"])
                 (g1, K1, _, i1), r["synthesis_one_scalar_s"] = timed(
-                    pr.robust_periodic_hinf, plant, unc, nominal=nominal)
+                    pr.robust_periodic_hinf, plant, unc, nominal=nominal, young_scalars="period")
                 r["gamma_one_scalar"], r["eps_one_scalar"] = g1, i1["eps"]
                 r["game_calls_one_scalar"] = i1["game_calls"]
                 if old is not None:
@@ -92,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
                     r["K_rel_before"] = float(max(np.abs(a - b).max() / np.abs(b).max()
                                                   for a, b in zip(K1, Ko, strict=True)))
                 (gp, Kp, _, ip), r["synthesis_per_phase_s"] = timed(
-                    pr.robust_periodic_hinf, plant, unc, nominal=nominal, phases=phases)
+                    pr.robust_periodic_hinf, plant, unc, nominal=nominal, young_scalars="phase",
+                    phases=phases)
                 r["gamma_per_phase"], r["eps_per_phase"] = gp, ip["eps_per_phase"]
                 r["phase_search_calls"] = ip["phase_search_calls"]
                 r["fit_plus_synthesis_s"] = r["fit_s"] + r["synthesis_per_phase_s"]

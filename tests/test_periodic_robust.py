@@ -27,7 +27,8 @@ def case(tmp_path_factory):
     plant = per.periodic_plant(lin)
     unc = pr.fit_gait_uncertainty(g, lin, count=8, seed=0)
     gn, Kn, _, ninfo = per.periodic_hinf(plant)
-    gamma, K, P, info = pr.robust_periodic_hinf(plant, unc, nominal=(gn, ninfo["gamma_lower"]))
+    gamma, K, P, info = pr.robust_periodic_hinf(plant, unc, nominal=(gn, ninfo["gamma_lower"]),
+                                                young_scalars="phase")
     return {"g": g, "folder": folder, "lin": lin, "plant": plant, "unc": unc, "gn": gn,
             "Kn": Kn, "gamma": gamma, "K": K, "P": P, "info": info}
 
@@ -100,10 +101,15 @@ def test_fit_along_the_gait_covers_length_perturbations(case):
     assert all(np.array_equal(a, b) for a, b in zip(own.A_r, nominal.A_r, strict=True))
 
 
+def _eps_knots(case):
+    """The design's Young's scalar of every knot (one per phase)."""
+    return np.array(case["info"]["eps_per_phase"])[case["plant"].phases]
+
+
 def _scaled_lifted(plant, unc, K, eps, gamma):
     """The closed loop of the scaled problem lifted over one period (dense, with feedthrough)."""
     N = plant.knots
-    blocks = [pr._knot_data(plant, unc, k, eps, gamma) for k in range(N)]
+    blocks = [pr._knot_data(plant, unc, k, eps[k], gamma) for k in range(N)]
     nu = plant.nu
     Phi = per.closed_loop_maps(plant, K)
     Bd = [b[1][:, nu:] for b in blocks]
@@ -141,8 +147,8 @@ def _peak(A, B, C, D, n):
 
 def test_scaled_bound_against_the_dense_lifted_scaled_loop(case):
     """The scaled problem's loop has lifted gain <= gamma, and close to it (gamma is least)."""
-    plant, unc, K, gamma, eps = case["plant"], case["unc"], case["K"], case["gamma"], \
-        case["info"]["eps"]
+    plant, unc, K, gamma = case["plant"], case["unc"], case["K"], case["gamma"]
+    eps = _eps_knots(case)
     A, B, C, D = _scaled_lifted(plant, unc, K, eps, gamma)
     assert np.abs(np.linalg.eigvals(A)).max() < 1
     peak = _peak(A, B, C, D, 4)
@@ -156,7 +162,8 @@ def test_scaled_game_without_uncertainty_is_the_nominal_game(case):
     """``M = N = 0``: the scaled game's least gamma is the nominal periodic H-inf gamma."""
     plant, unc, gn = case["plant"], case["unc"], case["gn"]
     zero = pr.GaitUncertainty([0 * M for M in unc.M], [0 * N for N in unc.N], unc.nx)
-    g0, _, _, _ = pr.robust_periodic_hinf(plant, zero, nominal=(gn, 0.5 * gn), golden_steps=0)
+    g0, _, _, _ = pr.robust_periodic_hinf(plant, zero, nominal=(gn, 0.5 * gn), golden_steps=0,
+                                          young_scalars="period")
     assert g0 == pytest.approx(gn, rel=2e-3)
     assert case["gamma"] > 1.05 * gn  # the uncertainty costs something
 
@@ -166,7 +173,7 @@ def test_structured_scaled_game_is_the_dense_transcription(case):
     dense transcription (every knot's weight formed and inverted): the same gains, the
     same verdict below the least gamma; with the cross term ``eps N_x^T N_rho`` dropped it
     differs (negative control)."""
-    plant, unc, gamma, eps = case["plant"], case["unc"], case["gamma"], case["info"]["eps"]
+    plant, unc, gamma, eps = case["plant"], case["unc"], case["gamma"], _eps_knots(case)
     data = pr.scaled_data(plant, unc)
     P, K = pr.scaled_game(plant, unc, eps, 1.02 * gamma, data)
     Pd, Kd = pr._scaled_game_dense(plant, unc, eps, 1.02 * gamma)
@@ -175,10 +182,26 @@ def test_structured_scaled_game_is_the_dense_transcription(case):
     for game in (lambda g: pr.scaled_game(plant, unc, eps, g, data),
                  lambda g: pr._scaled_game_dense(plant, unc, eps, g)):
         with pytest.raises(pr.InfeasibleError):
-            game(case["info"]["gamma_lower_at_eps"])
+            game(0.99 * gamma)
     broken = [{**d, "NrNx": 0 * d["NrNx"]} for d in data]
     _, Kb = pr.scaled_game(plant, unc, eps, 1.02 * gamma, broken)
     assert max(np.abs(x - y).max() / np.abs(y).max() for x, y in zip(Kb, Kd, strict=True)) > 1e-4
+
+
+def test_young_scalars_per_phase_lower_gamma(case):
+    """The design with one Young's scalar per phase of the gait (``--young-scalars phase``),
+    searched from the best single one: its gamma is below the single scalar's, the scaled game is feasible at
+    it with those scalars, and infeasible there with the single scalar (the control)."""
+    plant, unc, info, gamma = case["plant"], case["unc"], case["info"], case["gamma"]
+    assert info["young_scalars"] == "phase" and len(info["eps_per_phase"]) == 4
+    assert gamma < (1 - 5e-3) * info["gamma_one_scalar"]
+    eps_k = np.array(info["eps_per_phase"])[plant.phases]
+    assert len(set(info["eps_per_phase"])) > 1
+    pr.scaled_game(plant, unc, eps_k, gamma)  # feasible: raises otherwise
+    with pytest.raises(pr.InfeasibleError):
+        pr.scaled_game(plant, unc, info["eps"], gamma)
+    with pytest.raises(pr.InfeasibleError):  # and tight: 1 % below it, infeasible too
+        pr.scaled_game(plant, unc, eps_k, 0.99 * gamma)
 
 
 def test_robust_gains_hold_on_100_realizations_and_the_nominal_do_not(case):
@@ -234,6 +257,8 @@ def test_cli_robust_along_a_gait(case, tmp_path, capsys, monkeypatch):
     assert cp["realizations"]["count"] == 5 and cp["realizations"]["all_below_gamma"]
     assert cp["floquet_radius"] < 1 and cp["lifted_hinf_norm"] <= cp["gamma"] * 1.001
     assert case["gn"] < cp["gamma"] and cp["uncertainty"]["samples"] == 4
+    assert cp["young_scalars"] == pr.YOUNG_SCALARS == "period"
+    assert cp["uncertainty"]["length_rel"] == pr.LENGTH_REL
     assert math.isfinite(cp["uncertainty"]["uncovered_max"])
     z = np.load(out / "gains.npz")
     assert z["K"].shape[0] == 25

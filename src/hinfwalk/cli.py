@@ -121,9 +121,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --gait --method robust: relative box on every link length in "
                    "the perturbed robots (default 0.005; 0 samples the masses alone)")
     d.add_argument("--young-scalars", choices=["period", "phase"],
-                   help="with --gait --method robust: one Young's scalar over the period, or "
-                   "one per phase of the gait, searched from the best single one (default "
-                   "phase)")
+                   help="with --gait --method robust: one Young's scalar over the period "
+                   "(default), or one per phase of the gait, searched from the best single "
+                   "one (a lower gamma, about twice the synthesis time)")
     d.add_argument("--gamma-margin", type=float,
                    help="with --gait --method hinf: the gains at (1 + margin) times the least "
                    "gamma (default 0.05; 0 takes the optimum, where the saddle-point gains "

@@ -201,9 +201,8 @@ def _robust(args, g, lin, plant):
         if not (math.isfinite(scale) and scale >= 0):
             raise InputError(f"--uncertainty-scale must be >= 0, got {scale}")
         unc = unc.scaled(scale)
-    scalars = getattr(args, "young_scalars", None) or per_rob.YOUNG_SCALARS
     gamma, K, P, info = per_rob.robust_periodic_hinf(
         plant, unc, nominal=(gn, ninfo["gamma_lower"]), progress=_progress.say,
-        phases=per_rob.gait_phases(lin.contact) if scalars == "phase" else None)
+        young_scalars=getattr(args, "young_scalars", None))
     info["nominal_bisection_steps"] = ninfo["bisection_steps"]
     return gamma, K, P, info, {"unc": unc, "info": unc.info, "count": count}

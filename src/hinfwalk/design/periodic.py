@@ -55,6 +55,7 @@ __all__ = [
     "R_WEIGHT",
     "Q_STATIC",
     "GAMMA_MARGIN",
+    "gait_phases",
 ]
 
 Q_WEIGHT = 2000.0
@@ -79,6 +80,8 @@ class PeriodicPlant:
     S: list  #: rho_{k+1} = S_k [xi_k; rho_k] (the static states' own update)
     nu: int
     rate: float
+    #: per knot the index of its phase (:func:`gait_phases`), where the gait is known
+    phases: np.ndarray | None = None
 
     @property
     def knots(self) -> int:
@@ -131,7 +134,20 @@ def periodic_plant(lin, *, q: float = Q_WEIGHT, r: float = R_WEIGHT,
         C.append(Ck)
         D.append(Dk)
         S.append(Sk)
-    return PeriodicPlant(F, G, E, C, D, S, nu, lin.rate)
+    phases = None if lin.contact is None else gait_phases(lin.contact)
+    return PeriodicPlant(F, G, E, C, D, S, nu, lin.rate, phases)
+
+
+def gait_phases(contact: np.ndarray) -> np.ndarray:
+    """Per knot the index of its phase: the runs of knots with one contact set, the last
+    run joined to the first when the period starts inside it."""
+    contact = np.asarray(contact, dtype=bool)
+    change = np.r_[False, np.any(contact[1:] != contact[:-1], axis=1)]
+    ph = np.cumsum(change)
+    if ph[-1] > 0 and np.array_equal(contact[0], contact[-1]):
+        ph[ph == ph[-1]] = 0
+    return ph
+
 
 
 def _sweeps(plant, P_end, step, tol, max_sweeps, what):

@@ -52,6 +52,7 @@ from hinfwalk.design.periodic import (
     PeriodicPlant,
     _compose,
     closed_loop_maps,
+    gait_phases,
     monodromy,
     periodic_certificate,
 )
@@ -85,7 +86,7 @@ LENGTH_REL = 0.005
 SAMPLES = 8
 #: Young's scalars of the robust design: one per phase of the gait ("phase") or one over
 #: the period ("period")
-YOUNG_SCALARS = "phase"
+YOUNG_SCALARS = "period"
 
 
 @dataclass
@@ -241,7 +242,8 @@ def realized_plant(plant: PeriodicPlant, unc: GaitUncertainty, deltas: list) -> 
         Ek[:n1] += D[:, unc.nx[k]:]
         F.append(Fk)
         E.append(Ek)
-    return PeriodicPlant(F, plant.G, E, plant.C, plant.D, plant.S, plant.nu, plant.rate)
+    return PeriodicPlant(F, plant.G, E, plant.C, plant.D, plant.S, plant.nu, plant.rate,
+                         plant.phases)
 
 
 def uncertainty_realizations(unc: GaitUncertainty, count: int, rng: np.random.Generator):
@@ -497,17 +499,6 @@ def _bisect(plant, unc, eps, lo, hi, rtol, hi_max, data=None):
     return (*best, lo, calls)
 
 
-def gait_phases(contact: np.ndarray) -> np.ndarray:
-    """Per knot the index of its phase: the runs of knots with one contact set, the last
-    run joined to the first when the period starts inside it."""
-    contact = np.asarray(contact, dtype=bool)
-    change = np.r_[False, np.any(contact[1:] != contact[:-1], axis=1)]
-    ph = np.cumsum(change)
-    if ph[-1] > 0 and np.array_equal(contact[0], contact[-1]):
-        ph[ph == ph[-1]] = 0
-    return ph
-
-
 def _phase_search(plant, unc, data, phases, eps0: float, best: tuple, lo_n: float,
                   rtol: float, factors=(4.0, 2.0, 2.0**0.5), progress=None):
     """Young's scalars per phase by a pattern search from one scalar ``eps0``.
@@ -552,20 +543,32 @@ def _phase_search(plant, unc, data, phases, eps0: float, best: tuple, lo_n: floa
 def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: float = 1e-3,
                          nominal: tuple[float, float] | None = None, eps_bounds=None,
                          golden_steps: int = 7, phases: np.ndarray | None = None,
-                         progress=None):
+                         young_scalars: str | None = None, progress=None):
     """Robust periodic H-infinity (module text): ``(gamma, K, P, info)``.
 
     ``eps`` (one Young's scalar over the period) on a grid of 7 points in ``log eps``
     between ``eps_bounds`` (default ``1e-6 .. 1e1`` times the nominal ``gamma^2``, the
-    scale of ``|z|^2``) with ``gamma`` to 2 %, then ``golden_steps`` of golden-section
+    scale of ``|z|^2``) with ``gamma`` to 2 % (taken as unimodal: the points after an
+    infeasible one that follows a feasible one are not evaluated), then ``golden_steps`` of golden-section
     search around the best point (``gamma`` to 0.5 %), then ``gamma`` to ``rtol`` at the
     best ``eps``. ``nominal``: the nominal periodic H-infinity ``(gamma, lower bracket)``
     (computed when not given): the robust ``gamma`` is above it, since ``Delta = 0`` is
-    one realization. ``phases`` (per knot a phase index, :func:`gait_phases`): from the
-    best single scalar, one scalar per phase by :func:`_phase_search`
-    (``info["eps_per_phase"]``, ``info["gamma_one_scalar"]``). Raises
-    :class:`InfeasibleError` when no ``eps`` is feasible.
+    one realization. ``young_scalars`` (default: ``"phase"`` when ``phases`` is given,
+    else :data:`YOUNG_SCALARS`): ``"phase"``
+    searches, from the best single scalar, one scalar per phase by :func:`_phase_search`
+    (``info["eps_per_phase"]``, ``info["gamma_one_scalar"]``), the phases being
+    ``phases`` (per knot a phase index) or else the plant's (:func:`gait_phases`);
+    ``"period"`` keeps the one scalar. Raises :class:`InfeasibleError` when no ``eps``
+    is feasible.
     """
+    if young_scalars is None:
+        young_scalars = "phase" if phases is not None else YOUNG_SCALARS
+    if young_scalars not in ("phase", "period"):
+        raise InputError(f"young_scalars must be 'phase' or 'period'; got {young_scalars!r}")
+    if young_scalars == "phase" and phases is None:
+        phases = plant.phases
+    if young_scalars == "period":
+        phases = None
     from hinfwalk.design.periodic import periodic_hinf
 
     t0 = time.perf_counter()
@@ -605,7 +608,10 @@ def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: fl
 
     a, b = math.log(eps_bounds[0]), math.log(eps_bounds[1])
     grid = list(np.linspace(a, b, 7))
-    vals = [value(le, 2e-2) for le in grid]
+    vals = []
+    for le in grid:  # gamma(eps) is unimodal: an infeasible point after a feasible one ends it
+        ended = len(vals) > 1 and math.isinf(vals[-1]) and any(map(math.isfinite, vals))
+        vals.append(math.inf if ended else value(le, 2e-2))
     i = int(np.argmin(vals))
     if not math.isfinite(vals[i]):
         raise InfeasibleError(
