@@ -190,8 +190,9 @@ def test_structured_scaled_game_is_the_dense_transcription(case):
 
 def test_young_scalars_per_phase_lower_gamma(case):
     """The design with one Young's scalar per phase of the gait (``--young-scalars phase``),
-    searched from the best single one: its gamma is below the single scalar's, the scaled game is feasible at
-    it with those scalars, and infeasible there with the single scalar (the control)."""
+    searched from the best single one: its gamma is below the single scalar's, the scaled
+    game is feasible at it with those scalars, and infeasible there with the single scalar
+    (the control)."""
     plant, unc, info, gamma = case["plant"], case["unc"], case["info"], case["gamma"]
     assert info["young_scalars"] == "phase" and len(info["eps_per_phase"]) == 4
     assert gamma < (1 - 5e-3) * info["gamma_one_scalar"]

@@ -32,7 +32,10 @@ made periodic as for the nominal design (the period's map composed into one DARE
 :func:`hinfwalk.design.periodic._compose`, then one exact sweep that must return to it
 with every knot's concavity condition ``gamma^2 I - Dd^T Dd - Ed^T P Ed > 0`` and a
 stable loop under the gains). ``gamma`` by bisection, ``eps`` by a golden-section
-search on ``log eps``.
+search on ``log eps``; optionally one ``eps`` per phase of the gait (the S-procedure
+holds knot by knot with any positive ``eps_k``), by a pattern search from the best single
+one (:func:`_phase_search`). The game is formed from the weights' block structure
+(:func:`scaled_game`; :func:`_scaled_game_dense` is the direct transcription).
 
 **The check** (:func:`uncertainty_realizations`, :func:`realized_plant`): the bound is a
 sufficient condition; its ground truth is the exact lifted norm
@@ -547,19 +550,18 @@ def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: fl
     """Robust periodic H-infinity (module text): ``(gamma, K, P, info)``.
 
     ``eps`` (one Young's scalar over the period) on a grid of 7 points in ``log eps``
-    between ``eps_bounds`` (default ``1e-6 .. 1e1`` times the nominal ``gamma^2``, the
-    scale of ``|z|^2``) with ``gamma`` to 2 % (taken as unimodal: the points after an
-    infeasible one that follows a feasible one are not evaluated), then ``golden_steps`` of golden-section
-    search around the best point (``gamma`` to 0.5 %), then ``gamma`` to ``rtol`` at the
-    best ``eps``. ``nominal``: the nominal periodic H-infinity ``(gamma, lower bracket)``
-    (computed when not given): the robust ``gamma`` is above it, since ``Delta = 0`` is
-    one realization. ``young_scalars`` (default: ``"phase"`` when ``phases`` is given,
-    else :data:`YOUNG_SCALARS`): ``"phase"``
-    searches, from the best single scalar, one scalar per phase by :func:`_phase_search`
-    (``info["eps_per_phase"]``, ``info["gamma_one_scalar"]``), the phases being
-    ``phases`` (per knot a phase index) or else the plant's (:func:`gait_phases`);
-    ``"period"`` keeps the one scalar. Raises :class:`InfeasibleError` when no ``eps``
-    is feasible.
+    between ``eps_bounds`` (default ``1e-6 .. 1e1`` times the nominal ``gamma^2``, the scale
+    of ``|z|^2``) with ``gamma`` to 2 % (taken as unimodal: the points after an infeasible
+    one that follows a feasible one are not evaluated), then ``golden_steps`` of
+    golden-section search around the best point (``gamma`` to 0.5 %), then ``gamma`` to
+    ``rtol`` at the best ``eps``. ``nominal``: the nominal periodic H-infinity ``(gamma,
+    lower bracket)`` (computed when not given): the robust ``gamma`` is above it, since
+    ``Delta = 0`` is one realization. ``young_scalars`` (default: ``"phase"`` when
+    ``phases`` is given, else :data:`YOUNG_SCALARS`): ``"phase"`` searches, from the best
+    single scalar, one scalar per phase by :func:`_phase_search` (``info["eps_per_phase"]``,
+    ``info["gamma_one_scalar"]``), the phases being ``phases`` (per knot a phase index) or
+    else the plant's (:func:`gait_phases`); ``"period"`` keeps the one scalar. Raises
+    :class:`InfeasibleError` when no ``eps`` is feasible.
     """
     if young_scalars is None:
         young_scalars = "phase" if phases is not None else YOUNG_SCALARS
