@@ -185,6 +185,50 @@ def test_no_import_cycle():
         "  " + " <-> ".join(c) for c in found)
 
 
+def private_imports(pkg: Path) -> list[tuple[str, str, str]]:
+    """(importer, module, name) of every private name imported across subpackages.
+
+    A name with a leading underscore is private to its subpackage (``hinfwalk.design``,
+    ``hinfwalk.simulate``, ...): modules of one subpackage may share it, another
+    subpackage may not import it. A private *module* of the package root
+    (``hinfwalk._io``, ``hinfwalk._progress``) is the package's own and may be imported
+    from anywhere in it.
+    """
+    mods = modules(pkg)
+    top = pkg.name
+    out = []
+    for name, (path, is_pkg) in mods.items():
+        parts = name.split(".")
+        base = parts if is_pkg else parts[:-1]
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            if node.level:
+                target = base[:len(base) - (node.level - 1)] + (
+                    node.module.split(".") if node.module else [])
+            else:
+                target = (node.module or "").split(".")
+            if target[0] != top:
+                continue
+            for alias in node.names:
+                n = alias.name
+                if not n.startswith("_") or n.startswith("__"):
+                    continue
+                if ".".join([*target, n]) in mods:  # a module, not a name
+                    continue
+                own = parts[1] if len(parts) > 1 else ""
+                theirs = target[1] if len(target) > 1 else ""
+                if own != theirs:
+                    out.append((name, ".".join(target), n))
+    return out
+
+
+def test_no_private_name_crosses_a_subpackage():
+    found = private_imports(PKG)
+    assert not found, "private names imported from another subpackage (make them public):\n" + (
+        "\n".join(f"  {a} imports {m}.{n}" for a, m, n in found))
+
+
 # ----------------------------------------------------------------------------- controls
 @pytest.fixture
 def pkg_copy(tmp_path):
@@ -239,3 +283,14 @@ def test_the_reader_sees_what_grep_would_miss():
     # the root's imports are kept; imports of the root are not
     assert "hinfwalk.model.linear" in graph["hinfwalk"]
     assert "hinfwalk" not in graph["hinfwalk.distributed"]
+
+
+def test_an_added_private_import_across_subpackages_is_caught(pkg_copy):
+    assert private_imports(pkg_copy) == []  # the copy, before the edit
+    _append(pkg_copy / "simulate" / "linear.py",
+            "\n\ndef _peek():\n    from ..design.sampled.problem import _private_thing\n")
+    # within one subpackage a private name may be shared: not reported
+    _append(pkg_copy / "design" / "api.py",
+            "\n\ndef _peek2():\n    from .sampled.problem import _private_thing\n")
+    assert private_imports(pkg_copy) == [
+        ("hinfwalk.simulate.linear", "hinfwalk.design.sampled.problem", "_private_thing")]

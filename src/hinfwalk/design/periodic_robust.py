@@ -60,7 +60,7 @@ from hinfwalk.design.periodic import (
     periodic_certificate,
 )
 from hinfwalk.errors import InfeasibleError, InputError
-from hinfwalk.model.uncertainty import _sign_fixed
+from hinfwalk.model.uncertainty import sign_fixed
 
 __all__ = [
     "GaitUncertainty",
@@ -145,8 +145,8 @@ def _fit_knots(D: np.ndarray, rtol: float = 1e-6):
         sr = np.sqrt(np.maximum(lamR[k], 0.0))
         a = max(1, int(np.sum(sl > rtol * max(sl[0], 1e-300))))
         b = max(1, int(np.sum(sr > rtol * max(sr[0], 1e-300))))
-        U = _sign_fixed(UL[k][:, :a].T).T
-        V = _sign_fixed(VR[k][:, :b].T).T
+        U = sign_fixed(UL[k][:, :a].T).T
+        V = sign_fixed(VR[k][:, :b].T).T
         wl = np.sqrt(sl[:a] / max(sl[0], 1e-300))
         wr = np.sqrt(sr[:b] / max(sr[0], 1e-300))
         Phi = U.T @ D[k] @ V  # (S, a, b)

@@ -44,7 +44,7 @@ from hinfwalk.model.linear import Uncertainty
 __all__ = ["fit_block", "fit_uncertainty", "project_changes", "pin_scaled"]
 
 
-def _sign_fixed(V: np.ndarray) -> np.ndarray:
+def sign_fixed(V: np.ndarray) -> np.ndarray:
     """Rows of ``V`` with the sign that makes each row's largest-magnitude entry positive.
 
     A singular vector's sign is arbitrary; LAPACK's choice follows rounding-level
@@ -92,7 +92,7 @@ def fit_block(
     Ul, sl, _ = np.linalg.svd(D.transpose(1, 0, 2).reshape(rows, count * cols),
                               full_matrices=False)
     _, sr, Vr = np.linalg.svd(D.reshape(count * rows, cols), full_matrices=False)
-    Ul, Vr = _sign_fixed(Ul.T).T, _sign_fixed(Vr)
+    Ul, Vr = sign_fixed(Ul.T).T, sign_fixed(Vr)
     if rank is None:
         a = max(1, int(np.sum(sl > rtol * max(sl[0], 1e-300))))
         b = max(1, int(np.sum(sr > rtol * max(sr[0], 1e-300))))
