@@ -113,6 +113,112 @@ def test_sigterm_ends_the_run_and_its_workers():
             os.killpg(proc.pid, signal.SIGKILL)
 
 
+_TERM_WORKER = """
+import os, signal, time
+from hinfwalk.commands.reproduce import _terminate_as_exit
+from hinfwalk.experiments.lanes import Lanes, collect
+
+_terminate_as_exit()  # reproduce's SIGTERM -> SystemExit
+
+def slow(progress=None):
+    time.sleep(120)
+
+with Lanes(2) as lanes:
+    tasks = [lanes.submit(f"slow {i}", slow) for i in range(3)]  # two running, one queued
+    time.sleep(1.0)
+    pids = sorted(lanes._pool._processes)
+    print(" ".join(str(p) for p in pids), flush=True)
+    os.kill(pids[-1], signal.SIGTERM)  # one worker only, as `kill $(pgrep -n -f ...)`
+    for _ in range(100):  # this process's own stages meanwhile (10 s)
+        time.sleep(0.1)
+    print("went on", flush=True)
+    try:
+        collect(tasks[0])
+    except Exception as exc:  # noqa: BLE001 - as the stage runner: recorded, run goes on
+        print("recorded", type(exc).__name__, flush=True)
+"""
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads /proc")
+def test_sigterm_to_one_worker_stops_the_run():
+    """SIGTERM to one worker alone (it has the run's command line: ``pgrep -n`` finds it)
+    stops the whole run at once, as SIGTERM to the run's process does: exit status 143,
+    the other worker gone, the run's own work not gone on with. (Before: the broken pool
+    failed the stages, the stage runner recorded the failures and the run went on to
+    write a report of failed stages.)"""
+    import subprocess
+    import sys
+
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-c", _TERM_WORKER], capture_output=True,
+                          text=True, timeout=60)
+    took = time.monotonic() - t0
+    lines = proc.stdout.split("\n")
+    workers = [int(p) for p in lines[0].split()]
+    assert len(workers) == 2, proc.stdout
+    assert proc.returncode == 143, (proc.returncode, proc.stdout, proc.stderr[-2000:])
+    assert "went on" not in proc.stdout and "recorded" not in proc.stdout, proc.stdout
+    assert took < 8, took  # not the 10 s of its own work
+    deadline = time.monotonic() + 10
+    while any(_running(p) for p in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_running(p) for p in workers)
+
+
+_TERM_FIGURE_CHILD = """
+import multiprocessing, os, signal, time
+from hinfwalk.commands.reproduce import _terminate_as_exit
+from hinfwalk.experiments import figures as figs
+
+_terminate_as_exit()
+here = os.getpid()
+
+def draw():
+    if os.getpid() != here:  # the forked child's share is slow, this process's instant
+        time.sleep(0.5)
+
+tasks = [(key, draw) for key in list(figs.FIGURES)[:9]]  # six for the child, three here
+figs.figure_tasks = lambda results, out: (tasks, {})
+
+def then():  # this process's share is drawn: end the child, still drawing
+    (child,) = multiprocessing.active_children()
+    os.kill(child.pid, signal.SIGTERM)
+
+written, skipped = figs.make_figures({}, ".", fork=True, then=then)
+print("went on", len(written), flush=True)
+"""
+
+
+def test_sigterm_to_the_figure_process_stops_the_run():
+    """SIGTERM to the forked process that draws most figures stops the run (status 143)
+    instead of this process drawing the child's share itself and going on (the
+    fallback kept for a child that died otherwise)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", _TERM_FIGURE_CHILD], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 143, (proc.returncode, proc.stdout, proc.stderr[-2000:])
+    assert "went on" not in proc.stdout, proc.stdout
+
+
+def test_reproduce_sigterm_handler_raises_once():
+    """reproduce's SIGTERM handler raises SystemExit(143) once; a second SIGTERM (a worker
+    ended by the same ``kill -TERM -PGID`` passes it on) does not interrupt the clean-up."""
+    import signal
+
+    from hinfwalk.commands.reproduce import _terminate_as_exit
+
+    previous = _terminate_as_exit()
+    try:
+        with pytest.raises(SystemExit) as info:
+            signal.raise_signal(signal.SIGTERM)
+        assert info.value.code == 143
+        signal.raise_signal(signal.SIGTERM)  # ignored: no second SystemExit
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def test_run_each_on_processes_equals_the_calls_here():
     from hinfwalk.experiments.lanes import run_each
 

@@ -165,6 +165,44 @@ def test_one_blas_thread_inside_restored_after():
         assert _blas_threads() == 2
 
 
+_LATE_BLAS = """
+import threadpoolctl
+from hinfwalk.design.backends import native
+from hinfwalk.design.backends.native import threads
+
+def most():
+    return max(lib["num_threads"] for lib in threadpoolctl.threadpool_info()
+               if lib["user_api"] == "blas")
+
+threads._blas_libs()  # the first solve's search, before the module below is imported
+import slycot  # noqa: E402,F401 - brings an OpenBLAS of its own
+with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+    before = most()
+    with native.one_blas_thread():
+        inside = most()
+print(before, inside)
+"""
+
+
+def test_one_blas_thread_reaches_a_blas_loaded_after_the_first_solve():
+    """A BLAS that an import loads after the first solve (slycot's OpenBLAS, imported by
+    python-control's routines: ``hinfwalk analyze``) gets one thread inside
+    ``one_blas_thread`` too (before, the list of libraries was found once, and a test that
+    ran such a verb first saw two threads there); in a fresh process, so that the import
+    comes after the first search."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("slycot")
+    out = subprocess.run([sys.executable, "-c", _LATE_BLAS], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr[-2000:]
+    before, inside = map(int, out.stdout.split())
+    if before < 2:
+        pytest.skip("this BLAS does not take two threads")
+    assert inside == 1, (before, inside)
+
+
 def test_compiled_engine_solves_with_one_blas_thread(monkeypatch):
     import contextlib
 

@@ -58,11 +58,18 @@ def _alive(pid: int) -> bool:
 
 
 def _terminate_as_exit():
-    """Turn SIGTERM into SystemExit so that the temporary folder is cleaned up."""
+    """Turn SIGTERM into SystemExit so that the temporary folder is cleaned up.
+
+    Once: the first signal raises, later ones are ignored until the caller restores the
+    previous handler, so that a second SIGTERM (a repeated ``kill``, or the one a worker
+    ended by the same signal passes on, :func:`hinfwalk.experiments.lanes.pass_on_stop`)
+    does not interrupt the clean-up it started. Returns the previous handler (``None``
+    off the main thread, where nothing is installed)."""
     if threading.current_thread() is not threading.main_thread():
         return None
 
     def handler(signum, frame):  # noqa: ARG001
+        signal.signal(signum, signal.SIG_IGN)
         raise SystemExit(128 + signum)
 
     return signal.signal(signal.SIGTERM, handler)

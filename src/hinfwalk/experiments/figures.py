@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from matplotlib.ticker import NullFormatter
 
+from hinfwalk.experiments.lanes import pass_on_stop, release_term, term_held
 from hinfwalk.experiments.plotting import figure as _figure
 from hinfwalk.experiments.plotting import save as _save
 
@@ -669,7 +670,11 @@ def _draw_all(tasks: Sequence[tuple[str, Callable[[], None]]]
 
 
 def _child_draws(tasks, conn) -> None:
-    """In the forked process: draw ``tasks``, send back what was written and what failed."""
+    """In the forked process: draw ``tasks``, send back what was written and what failed.
+
+    SIGTERM ends it at once (not through a handler inherited from the parent), so that
+    its exit code tells the parent that the run is being stopped."""
+    release_term()
     try:
         conn.send(_draw_all(tasks))
     finally:
@@ -716,7 +721,8 @@ def make_figures(results: dict, out: str | Path, progress=None, *, fork: bool = 
         ctx = multiprocessing.get_context("fork")
         conn, child_end = ctx.Pipe(duplex=False)
         child = ctx.Process(target=_child_draws, args=(theirs, child_end), daemon=True)
-        child.start()
+        with term_held():
+            child.start()
         child_end.close()
     done, failed = _draw_all(mine)
     if then is not None:
@@ -724,7 +730,10 @@ def make_figures(results: dict, out: str | Path, progress=None, *, fork: bool = 
     if child is not None:
         try:
             got, bad = conn.recv()
-        except EOFError:  # the child died: its share is drawn here
+        except EOFError:  # the child died: its share is drawn here, unless SIGTERM ended
+            # it: then the run is being stopped and this process gets the signal too
+            child.join()
+            pass_on_stop(child.exitcode)
             got, bad = _draw_all(theirs)
         child.join()
         conn.close()

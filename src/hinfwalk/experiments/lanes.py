@@ -14,19 +14,29 @@ to change its gain and its robot runs, checked on ``reproduce --quick --seed 0``
 A task's progress lines are collected in the worker and printed when its result is
 collected (a worker draws no bar); its time in the report's timings table is its own
 compute time in the worker, as in the serial run.
+
+A worker ended by SIGTERM (``kill`` of one of the run's processes, which share the run's
+command line) stops the whole run: the signal is passed on to this process
+(:func:`pass_on_stop`), whose handler ends the run as if it had been sent there, instead
+of the stages of the broken pool being recorded as failures and the run going on.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import signal
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from multiprocessing.connection import wait
 from typing import Any
 
-__all__ = ["Lanes", "collect", "default_jobs", "run_each"]
+__all__ = ["Lanes", "collect", "default_jobs", "pass_on_stop", "release_term", "run_each",
+           "term_held"]
 
 #: At most this many worker processes by default (the stages handed out are few).
 MAX_DEFAULT_JOBS = 4
@@ -46,8 +56,87 @@ def _worker_init() -> None:
     """A worker ends on SIGTERM and leaves Ctrl-C to the main process (a forked worker
     would otherwise inherit the main process's handlers, e.g. reproduce's SIGTERM ->
     SystemExit, which a pool worker catches and outlives)."""
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    release_term()
+
+
+@contextlib.contextmanager
+def term_held() -> Iterator[None]:
+    """SIGTERM held back (blocked) in this thread inside: a process forked here starts
+    with it held and takes it once it has its own disposition (:func:`release_term`).
+
+    Without it a SIGTERM that reaches a child between the fork and its own
+    ``signal.signal`` meets the handler inherited from this process (reproduce's
+    SystemExit) inside the fork's callbacks, where the exception is printed and dropped
+    ("Exception ignored in: _after_fork") and the child goes on. A SIGTERM for this process
+    that comes inside waits until the end of the block."""
+    if not hasattr(signal, "pthread_sigmask"):  # (not on Windows: no fork there either)
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def release_term() -> None:
+    """In a forked process: SIGTERM ends it (the default action), then taken if held
+    (:func:`term_held`), so that one sent since the fork ends it now."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
+
+
+def pass_on_stop(exitcode: int | None) -> bool:
+    """Send this process's main thread the stop signal that ended a worker, if one did.
+
+    ``exitcode`` is the worker's (:attr:`multiprocessing.Process.exitcode`): ``-SIGTERM``
+    when the signal ended it, ``128 + SIGTERM`` when it ended through a ``SystemExit``
+    handler like reproduce's (a worker signalled before its initializer ran). The main
+    thread gets the signal itself, so that a blocking wait there is interrupted and its
+    handler runs at once. Only where this process handles SIGTERM with a function (as
+    reproduce does: SystemExit, its clean-up, its workers ended): under the default action
+    it would end at once and leave its other workers running, so nothing is sent and the
+    broken pool's error stands.
+
+    Returns
+    -------
+    bool
+        Whether the signal was sent.
+    """
+    if exitcode not in (-signal.SIGTERM, 128 + signal.SIGTERM):
+        return False
+    if not callable(signal.getsignal(signal.SIGTERM)):
+        return False
+    signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)
+    return True
+
+
+def _stop_with_workers(pool: ProcessPoolExecutor) -> Callable[[Future], None]:
+    """A done-callback for the futures of ``pool``: when the pool broke because a stop
+    signal ended one of its workers, that signal goes on to this process, once.
+
+    It runs in the pool's manager thread as the broken pool fails its futures, before the
+    pool terminates its other workers, so only the worker that died first has an exit
+    code (the ones the pool or :meth:`Lanes.__exit__` ends later do not count)."""
+    sent: list[int] = []
+
+    def check(fut: Future) -> None:
+        if sent or fut.cancelled() or not isinstance(fut.exception(), BrokenProcessPool):
+            return
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        ended = set(wait([p.sentinel for p in procs], timeout=0))
+        for proc in procs:
+            if proc.sentinel in ended:
+                # (its end is under way, its exit status not yet there: its files are
+                # closed before the kernel reports the exit)
+                proc.join(1.0)
+                if pass_on_stop(proc.exitcode):
+                    sent.append(proc.pid)
+                    return
+
+    return check
 
 
 def _run_task(fn: Callable[..., Any], args: tuple, kwargs: dict,
@@ -93,6 +182,7 @@ class Lanes:
     def __init__(self, jobs: int | None = None) -> None:
         self.jobs = default_jobs() if jobs is None else max(1, int(jobs))
         self._pool: ProcessPoolExecutor | None = None
+        self._watch: Callable[[Future], None] | None = None
         self.submitted: list[str] = []
 
     def __enter__(self) -> Lanes:
@@ -101,6 +191,7 @@ class Lanes:
             ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
             self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx,
                                              initializer=_worker_init)
+            self._watch = _stop_with_workers(self._pool)
         return self
 
     def __exit__(self, exc_type: object, *exc: object) -> None:
@@ -121,11 +212,16 @@ class Lanes:
                progress: bool = False, **kwargs: Any) -> Future | _Later:
         """Start stage ``name`` = ``fn(*args, **kwargs)`` in a worker (``progress``: ``fn``
         takes a ``progress`` callback, whose lines come back with the result); without a
-        pool the stage runs when :func:`collect` asks for it."""
+        pool the stage runs when :func:`collect` asks for it. A worker ended by SIGTERM
+        passes the signal on to this process (:func:`pass_on_stop`)."""
         self.submitted.append(name)
         if self._pool is None:
             return _Later(fn, args, kwargs, progress)
-        return self._pool.submit(_run_task, fn, args, kwargs, progress)
+        with term_held():  # (the first submit forks the workers)
+            fut = self._pool.submit(_run_task, fn, args, kwargs, progress)
+        if self._watch is not None:
+            fut.add_done_callback(self._watch)
+        return fut
 
 
 def collect(task: Future | _Later, say: Callable[[str], None] | None = None

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import sys
 import time
 
 import numpy as np
@@ -23,9 +24,16 @@ PROBE_GAIN = 0.85
 
 
 def _blas_libs() -> list:
-    """threadpoolctl's controllers of the loaded BLAS libraries (found once; empty
-    without threadpoolctl)."""
-    if _BlasThreads._libs is None:
+    """threadpoolctl's controllers of the loaded BLAS libraries (empty without
+    threadpoolctl).
+
+    Found again whenever modules were imported since the last search: an extension
+    module may bring its own BLAS (slycot and scs each load another OpenBLAS), which a
+    list found before it would leave at its threads. The search reads the process's
+    memory map (milliseconds, against a compiled solve's few), so the list is kept while
+    ``sys.modules`` keeps its size."""
+    key = len(sys.modules)
+    if _BlasThreads._libs is None or _BlasThreads._libs_key != key:
         try:
             from threadpoolctl import ThreadpoolController
 
@@ -33,6 +41,7 @@ def _blas_libs() -> list:
                                   if lib.user_api == "blas"]
         except Exception:  # noqa: BLE001 - no control: the BLAS as configured
             _BlasThreads._libs = []
+        _BlasThreads._libs_key = len(sys.modules)  # (after threadpoolctl's own import)
     return _BlasThreads._libs
 
 
@@ -68,6 +77,7 @@ class _BlasThreads:
     threadpoolctl nothing is changed. :meth:`restore` sets the configured numbers back."""
 
     _libs: list | None = None
+    _libs_key: int = -1  # len(sys.modules) when _libs was found
 
     def __init__(self) -> None:
         self.libs = _blas_libs()
