@@ -100,7 +100,8 @@ def test_law_applies_the_knots_gain_at_the_right_sample(designs, engine):
     laws, g, robot = designs
     sim = P.simulate_periodic_nonlinear if engine == "nonlinear" else P.simulate_periodic_mujoco
     for name in ("clqr", "clqr-feedback"):  # the feet's errors fed back in the second
-        lw = laws[name]
+        # the periodic law on every leg (the contact events' legs are checked apart)
+        lw = dataclasses.replace(laws[name], contact_events=False)
         run = sim(lw, robot, duration=0.22, speed=g.speed, mu=g.mu)  # across a touchdown
         assert np.allclose(run.u[0], np.clip(lw.u[0], -lw.torque_limit, lw.torque_limit))
         assert _law_residual(lw, robot, run) < 1e-9
@@ -111,7 +112,7 @@ def test_law_applies_the_knots_gain_at_the_right_sample(designs, engine):
             run_bad = sim(bad, robot, duration=0.22, speed=g.speed, mu=g.mu)
             assert _law_residual(lw, robot, run_bad) > 1e-3
     # the feet's errors are measured and used: without that term the records differ
-    lw = laws["clqr-feedback"]
+    lw = dataclasses.replace(laws["clqr-feedback"], contact_events=False)
     assert _law_residual(dataclasses.replace(lw, K_rho=0.0 * lw.K_rho), robot, run) > 1e-6
     if engine == "mujoco":  # the velocity's projection is applied (MuJoCo's is not on the
         # constraint; the nonlinear engine's is, and there the projection is the identity)
@@ -278,7 +279,8 @@ def test_walk_options_are_one_dataclass_for_both_engines(case):
 def test_mujoco_survives_the_measured_push_and_terrain(designs):
     """The feet-feedback DLQR in MuJoCo at the levels ``benchmarks/bench_walking_survival.py``
     found survived on every seed (a 20 N lateral push for 0.1 s; +-1 cm cells), and falls
-    far above them (150 N; +-5 cm: negative controls)."""
+    far above them (400 N; +-8 cm: negative controls; with the contact events it survives
+    150 N and +-5 cm here)."""
     laws, g, robot = designs
     law = laws["clqr-feedback"]
     opts = P.WalkOptions(duration=2.5, speed=g.speed, mu=g.mu)
@@ -290,6 +292,75 @@ def test_mujoco_survives_the_measured_push_and_terrain(designs):
         return P.simulate_walk(law, robot, dataclasses.replace(opts, **kw),
                                engine="mujoco").metrics["fell"]
 
-    assert not fell(push=push(20.0)) and fell(push=push(150.0))
+    assert not fell(push=push(20.0)) and fell(push=push(400.0))
     assert not fell(ground=P.Ground("terrain", bump=0.01, seed=0)) and \
-        fell(ground=P.Ground("terrain", bump=0.05, seed=0))
+        fell(ground=P.Ground("terrain", bump=0.08, seed=0))
+
+
+def test_contact_events_replace_a_late_and_an_early_legs_torque(designs):
+    """The contact events (``docs/walking.md``, *Contact events*): a foot in stance that is
+    not touching gets the descending foot impedance, a descending swing foot that touches
+    while its plan is still above the ground is held with the press force; the other legs
+    keep the periodic law. The foot force is recovered from the torque by the leg's
+    Jacobian and its gravity torque (negative control: without the events every leg has
+    the law's torque)."""
+    laws, g, robot = designs
+    law = laws["clqr-feedback"]
+    model = robot.model
+    desc = P._second_half_of_swing(law.contact)
+    ref_feet = np.array([robot.contact_positions(q) for q in law.q])
+    # a knot with a leg in stance now and next, and a descending leg planned high
+    k = next(k for k in range(law.knots - 1)
+             if (law.contact[k] & law.contact[k + 1]).any()
+             and (desc[k + 1] & (ref_feet[k + 1, :, 2] > 2 * law.early_height)).any())
+    late = int(np.flatnonzero(law.contact[k] & law.contact[k + 1])[0])
+    early = int(np.flatnonzero(desc[k + 1] & (ref_feet[k + 1, :, 2] > 2 * law.early_height))[0])
+    touching = law.contact[k].copy()
+    touching[late], touching[early] = False, True
+    q, v = law.q[k].copy(), law.v[k].copy()
+    q[0] += 0.01  # the base, and so the feet, 1 cm ahead of the plan
+    on = P._Clock(law, robot)
+    on(k, q, v, touching)
+    off = P._Clock(dataclasses.replace(law, contact_events=False), robot)
+    off(k, q, v, touching)
+    pin.computeJointJacobians(model, robot.data, q)
+    pin.updateFramePlacements(model, robot.data)
+    grav = pin.rnea(model, robot.data, q, np.zeros(model.nv), np.zeros(model.nv))
+    feet = np.array(robot.contact_positions(q))
+    changed = set()
+    for i in range(len(robot.contacts)):
+        cols = 3 * i + np.arange(3)  # go2: three joints per leg, in leg order
+        if np.abs(on.u_held[cols] - off.u_held[cols]).max() > 1e-9:
+            changed.add(i)
+        J = pin.getFrameJacobian(model, robot.data, robot.frame_ids[i],
+                                 pin.LOCAL_WORLD_ALIGNED)[:3, 6 + cols]
+        f = np.linalg.solve(J.T, on.u_held[cols] - grav[6 + cols])
+        vz = float((J @ v[6 + cols] + pin.getFrameJacobian(
+            model, robot.data, robot.frame_ids[i], pin.LOCAL_WORLD_ALIGNED)[:3, :6]
+            @ v[:6])[2])
+        if i == late:  # toward the planned foothold (1 cm behind), descending
+            assert f[0] == pytest.approx(-law.leg_stiffness * 0.01, rel=1e-6)
+            assert f[2] == pytest.approx(law.leg_damping * (-law.descent_speed - vz), rel=1e-6)
+        if i == early:  # held where it touched, pressing
+            assert f[2] == pytest.approx(-law.leg_damping * vz - law.press_force, rel=1e-6)
+            assert not np.allclose(feet[i], ref_feet[k + 1, i])
+    assert changed == {late, early}
+    assert {e["kind"] for e in on.events} == {"late foot", "early foot"} and not off.events
+
+
+def test_contact_events_keep_go2_walking_after_a_push(designs):
+    """The push scenario of one seed in MuJoCo: with the contact events the feet-feedback
+    DLQR walks 2.5 s (late feet recorded); the same law without them falls (a late foot
+    gets the stance torques in the air: negative control)."""
+    from hinfwalk.simulate.walk_scenarios import walk_scenario
+
+    laws, g, robot = designs
+    law = laws["clqr-feedback"]
+    runs = {}
+    for ev in (True, False):
+        lw = dataclasses.replace(law, contact_events=ev)
+        spec = walk_scenario("push", robot, lw, g, 3, 2.5)
+        runs[ev] = P.simulate_walk(lw, robot, P.WalkOptions(duration=2.5, speed=g.speed,
+                                                            **spec["kw"]), engine="mujoco")
+    assert not runs[True].metrics["fell"] and runs[True].metrics["late_feet"] > 0
+    assert runs[False].metrics["fell"] and runs[False].metrics["late_feet"] == 0

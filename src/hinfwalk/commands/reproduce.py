@@ -210,9 +210,7 @@ def walking_stage(quick: bool, progress=None) -> dict:
 
     work = Path(tempfile.mkdtemp(prefix="hinfwalk-walking-"))
     try:
-        kw = ({"duration": 2.0, "seeds": 1, "methods": ("hinf-feedback", "clqr-feedback",
-                                                           "feedforward"),
-               "scenarios": ("walk", "terrain")} if quick else {"duration": 10.0, "seeds": 5})
+        kw = walking.QUICK if quick else walking.FULL
         res = walking.walking_comparison(work, progress=progress, **kw)
         walking.floquet(res)
         return res

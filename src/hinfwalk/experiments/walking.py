@@ -23,11 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["METHODS", "SCENARIOS", "walking_comparison", "plot_walking", "claims", "table",
-           "floquet", "summary", "write_markdown"]
+__all__ = ["METHODS", "REPORT_METHODS", "FULL", "QUICK", "SCENARIOS", "walking_comparison",
+           "plot_walking", "claims", "table", "floquet", "replan_loop_maps", "summary",
+           "write_markdown"]
 
 METHODS = ("robust-feedback", "robust", "hinf-feedback", "clqr-feedback", "hinf", "clqr",
            "feedforward")
+#: The report's methods: the designs on the full loop (the feet's errors fed back), the
+#: robust design of the paper's split (static states exogenous) and feed-forward alone.
+REPORT_METHODS = ("robust-feedback", "hinf-feedback", "clqr-feedback", "robust",
+                  "feedforward")
 SCENARIOS = ("walk", "push", "mismatch", "terrain", "slip")
 SEEDED = ("push", "terrain")
 ENGINES = ("nonlinear", "mujoco")
@@ -35,40 +40,111 @@ FIGURE_TIME = "fig_walking_time.png"
 FIGURE_FLOQUET = "fig_walking_floquet.png"
 FIGURE_STRIP = "fig_walking_strip.png"
 _KEYS = ("distance_m", "fell", "time_to_fall_s", "speed_error_m_s", "max_stance_slip_m",
-         "peak_torque_nm", "base_height_rms_m", "attitude_rms_rad", "touchdown_timing_error_s")
+         "peak_torque_nm", "base_height_rms_m", "attitude_rms_rad", "touchdown_timing_error_s",
+         "late_feet", "early_feet")
+
+
+#: The report's walking section: ``reproduce`` (10 s runs, 5 seeds per seeded scenario,
+#: both engines) and ``reproduce --quick`` (2 s runs, one seed, the fed-back designs).
+FULL = {"duration": 10.0, "seeds": 5, "methods": REPORT_METHODS, "scenarios": SCENARIOS}
+QUICK = {"duration": 2.0, "seeds": 1,
+         "methods": ("hinf-feedback", "clqr-feedback", "feedforward"),
+         "scenarios": ("walk", "push", "terrain")}
+
+_WORK: dict = {}  # the designed laws and the robot, inherited by the forked run workers
+
+
+def _design(g, lin, m, lim):
+    from hinfwalk.simulate import periodic as P
+
+    with _one_blas_thread():
+        return P.design_law(g, m, lin=lin, torque_limit=lim)
+
+
+def _one_blas_thread():
+    try:
+        from threadpoolctl import threadpool_limits
+
+        return threadpool_limits(limits=1, user_api="blas")
+    except ImportError:  # pragma: no cover
+        import contextlib
+
+        return contextlib.nullcontext()
+
+
+def _run(sc: str, s: int, eng: str, m: str, duration: float) -> tuple[dict, tuple | None]:
+    """One run of the matrix (in a worker): its row and, for the figures, its trace."""
+    from hinfwalk.simulate import periodic as P
+    from hinfwalk.simulate.walk_scenarios import walk_scenario
+
+    g, robot, law = _WORK["g"], _WORK["robot"], _WORK["laws"][m]
+    sim = P.simulate_periodic_nonlinear if eng == "nonlinear" else P.simulate_periodic_mujoco
+    spec = walk_scenario(sc, robot, law, g, s, duration)
+    c0, t1 = time.process_time(), time.perf_counter()
+    with _one_blas_thread():
+        run = sim(law, robot, duration=duration, speed=g.speed, **spec["kw"])
+    row = {"method": m, "scenario": sc, "seed": s, "engine": eng,
+           "wall_s": time.perf_counter() - t1, "cpu_s": time.process_time() - c0,
+           **{k: run.metrics[k] for k in _KEYS}}
+    trace = None
+    if s == 0 and sc in ("push", "terrain"):
+        dt = np.diff(run.t)
+        vx = np.diff(run.q[:, 0]) / np.where(dt > 0, dt, 1)
+        trace = ("trace", run.t[1:], vx, run.q[1:, 2])
+    elif sc == "walk" and eng == "mujoco" and not row["fell"]:
+        trace = ("strip", run.q[:: max(1, int(law.rate * 0.5))].copy())
+    return row, trace
 
 
 def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: float = 10.0,
                        seeds: int = 5, methods=METHODS, scenarios=SCENARIOS,
-                       engines=ENGINES, progress=None) -> dict:
+                       engines=ENGINES, progress=None, jobs: int | None = None) -> dict:
     """Design the controllers along a go2 trot at ``rate`` and run the matrix.
+
+    ``jobs``: worker processes (forked) for the designs and the runs, default one per
+    core (at most :data:`~hinfwalk.experiments.lanes.MAX_DEFAULT_JOBS`); 1: all in this
+    process. The rows do not depend on it (each run is the same function of the same
+    law).
 
     Returns ``{"runs": [...], "controllers": {...}, "settings": {...}, "_traces": {...}}``
     (``_traces``: base forward speed and height over time of seed 0 in ``push`` and
-    ``terrain``, and the positions of one run for the strip).
+    ``terrain``, and the positions of one run for the strip). ``settings`` has the
+    section's CPU time (``cpu_s``: this process and its workers) and wall time.
     """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from hinfwalk.experiments.lanes import default_jobs
     from hinfwalk.gait import generate_gait, save_gait
     from hinfwalk.gait.linear import linearize_gait
     from hinfwalk.gait.reference import gait_robot
-    from hinfwalk.simulate import periodic as P
-    from hinfwalk.simulate.walk_scenarios import walk_scenario
 
     say = progress or (lambda m: None)
+    jobs = default_jobs() if jobs is None else max(1, int(jobs))
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     g = generate_gait("go2", "trot", rate=rate)
     save_gait(g, folder / "gait")
     robot, _ = gait_robot("go2")
     lim = np.asarray(robot.model.effortLimit[-robot.nu:], dtype=float)
-    laws, ctrl = {}, {}
     say(f"walking: linearizing the trot at {g.knots} knots")
     lin = linearize_gait(g, robot)
-    for m in methods:
-        if m == "feedforward":
-            continue
-        say(f"walking: designing {m}")
-        laws[m] = P.design_law(g, m, lin=lin, torque_limit=lim)
+    designed = [m for m in methods if m != "feedforward"]
+    ctx = multiprocessing.get_context("fork" if "fork" in
+                                      multiprocessing.get_all_start_methods() else "spawn")
+    worker_cpu = 0.0
+    say(f"walking: designing {', '.join(designed)} ({jobs} processes)")
+    if jobs > 1 and len(designed) > 1:
+        with ProcessPoolExecutor(min(jobs, len(designed)), mp_context=ctx) as ex:
+            futs = {m: ex.submit(_timed, _design, g, lin, m, lim) for m in designed}
+            out = {m: f.result() for m, f in futs.items()}
+        laws = {m: v[0] for m, v in out.items()}
+        worker_cpu += sum(v[1] for v in out.values())
+    else:
+        laws = {m: _design(g, lin, m, lim) for m in designed}
+    ctrl = {}
+    for m in designed:
         cert = laws[m].certificate["extra"]["periodic"]
         ctrl[m] = {k: v for k, v in cert.items() if isinstance(v, float | int | bool)}
         if "realizations" in cert:  # the robust design's check
@@ -77,38 +153,52 @@ def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: flo
     if "feedforward" in methods:
         base = next(iter(laws.values()))
         laws["feedforward"] = base.feedforward_only()
+    tasks = [(sc, s, eng, m) for sc in scenarios
+             for s in (range(seeds) if sc in SEEDED else [0])
+             for eng in engines for m in methods]
+    _WORK.update(g=g, robot=robot, laws=laws)
+    results = [None] * len(tasks)
+    if jobs > 1:
+        with ProcessPoolExecutor(jobs, mp_context=ctx) as ex:
+            futs = [ex.submit(_run, *t, duration) for t in tasks]
+            for i, f in enumerate(futs):
+                results[i] = f.result()
+                _say_row(say, results[i][0])
+    else:
+        for i, t in enumerate(tasks):
+            results[i] = _run(*t, duration)
+            _say_row(say, results[i][0])
     runs, traces = [], {}
-    for sc in scenarios:
-        for s in (range(seeds) if sc in SEEDED else [0]):
-            for eng in engines:
-                sim = (P.simulate_periodic_nonlinear if eng == "nonlinear"
-                       else P.simulate_periodic_mujoco)
-                for m in methods:
-                    law = laws[m]
-                    spec = walk_scenario(sc, robot, law, g, s, duration)
-                    t1 = time.perf_counter()
-                    run = sim(law, robot, duration=duration, speed=g.speed, **spec["kw"])
-                    row = {"method": m, "scenario": sc, "seed": s, "engine": eng,
-                           "wall_s": time.perf_counter() - t1,
-                           **{k: run.metrics[k] for k in _KEYS}}
-                    runs.append(row)
-                    state = (f"fell at {row['time_to_fall_s']:.2f} s" if row["fell"]
-                             else "walked")
-                    say(f"walking: {eng} {sc} seed {s} {m}: {state} {row['distance_m']:.2f} m")
-                    if s == 0 and sc in ("push", "terrain"):
-                        dt = np.diff(run.t)
-                        vx = np.diff(run.q[:, 0]) / np.where(dt > 0, dt, 1)
-                        traces[(sc, eng, m)] = (run.t[1:], vx, run.q[1:, 2])
-                    if (sc == "walk" and eng == "mujoco" and "strip" not in traces
-                            and not row["fell"]):  # the first method that walks
-                        traces["strip"] = run.q[:: max(1, int(law.rate * 0.5))].copy()
-                        traces["strip_method"] = m
+    for (sc, _s, eng, m), (row, trace) in zip(tasks, results, strict=True):
+        runs.append(row)
+        if jobs > 1:
+            worker_cpu += row["cpu_s"]
+        if trace is None:
+            continue
+        if trace[0] == "trace":
+            traces[(sc, eng, m)] = trace[1:]
+        elif "strip" not in traces:  # the first method that walks
+            traces["strip"] = trace[1]
+            traces["strip_method"] = m
     return {"runs": runs, "controllers": ctrl,
             "settings": {"robot": "go2", "gait": "trot", "rate_hz": rate,
                          "duration_s": duration, "seeds": seeds, "methods": list(methods),
                          "scenarios": list(scenarios), "engines": list(engines),
-                         "wall_s": time.perf_counter() - t0},
+                         "jobs": jobs, "wall_s": time.perf_counter() - t0,
+                         "cpu_s": time.process_time() - c0 + worker_cpu},
             "_traces": traces, "_laws": laws, "_robot": robot, "_lin": lin}
+
+
+def _timed(fn, *args):
+    c0 = time.process_time()
+    value = fn(*args)
+    return value, time.process_time() - c0
+
+
+def _say_row(say, row: dict) -> None:
+    state = f"fell at {row['time_to_fall_s']:.2f} s" if row["fell"] else "walked"
+    say(f"walking: {row['engine']} {row['scenario']} seed {row['seed']} {row['method']}: "
+        f"{state} {row['distance_m']:.2f} m")
 
 
 def _mean(rows, key):
@@ -145,18 +235,24 @@ def claims(res: dict) -> list[dict]:
 
     out = []
     for eng in res["settings"]["engines"]:
-        for a, b in (("hinf-feedback", "clqr-feedback"), ("hinf", "clqr"), ("robust", "clqr"),
-                     ("robust", "hinf"), ("robust-feedback", "clqr-feedback"),
-                     ("robust-feedback", "hinf-feedback")):
+        for a, b in (("robust-feedback", "clqr-feedback"), ("robust-feedback", "hinf-feedback"),
+                     ("hinf-feedback", "clqr-feedback"), ("robust", "clqr"), ("robust", "hinf"),
+                     ("hinf", "clqr"), ("robust-feedback", "robust")):
             if a not in res["settings"]["methods"] or b not in res["settings"]["methods"]:
                 continue
-            falls_a = sum(cell(sc, eng, a)["falls"] for sc in res["settings"]["scenarios"]
-                          if cell(sc, eng, a))
-            falls_b = sum(cell(sc, eng, b)["falls"] for sc in res["settings"]["scenarios"]
-                          if cell(sc, eng, b))
+            # like for like: the same scenario, seed and engine
+            fell = {(r["method"], r["scenario"], r["seed"]): r["fell"] for r in res["runs"]
+                    if r["engine"] == eng}
+            pairs = [(fell[(a, sc, s)], fell[(b, sc, s)]) for (mm, sc, s) in fell
+                     if mm == a and (b, sc, s) in fell]
+            a_only = sum(fb and not fa for fa, fb in pairs)
+            b_only = sum(fa and not fb for fa, fb in pairs)
             out.append({"claim": f"{a} walks where {b} falls ({eng})",
-                        "value": f"falls over all scenarios: {a} {falls_a}, {b} {falls_b}",
-                        "holds": falls_a < falls_b})
+                        "value": f"of {len(pairs)} runs: {a} walks where {b} falls in "
+                                 f"{a_only}, the reverse in {b_only}; falls {a} "
+                                 f"{sum(fa for fa, _ in pairs)}, {b} "
+                                 f"{sum(fb for _, fb in pairs)}",
+                        "holds": a_only > b_only})
             ta, tb = cell("terrain", eng, a), cell("terrain", eng, b)
             if ta and tb and ta["base_height_rms_m"] is not None:
                 ha, hb = ta["base_height_rms_m"], tb["base_height_rms_m"]
@@ -249,7 +345,9 @@ def plot_walking(res: dict, folder: Path) -> dict[str, str]:
 
 def floquet(res: dict) -> None:
     """The multipliers of each designed loop with the feet's errors as states (the plant
-    of ``--static-states feedback``; zero gains on them for the exogenous designs)."""
+    of ``--static-states feedback``; zero gains on them for the exogenous designs), and
+    for the exogenous designs also the loop the engines run: with the re-planned
+    footholds (:func:`replan_loop_maps`)."""
     from hinfwalk.design import periodic as per
 
     plant = per.periodic_plant(res["_lin"], static="feedback")
@@ -265,7 +363,61 @@ def floquet(res: dict) -> None:
             K.append(np.hstack([law.K[k][:, :n], law.K_u[k], Kr]))
         mono = per.monodromy(per.closed_loop_maps(plant, K))
         out[m] = {"floquet": np.linalg.eigvals(mono)}
+        if law.K_rho is None:
+            mono = per.monodromy(replan_loop_maps(plant, law, res["_robot"]))
+            out[m]["replan_radius"] = float(np.abs(np.linalg.eigvals(mono)).max())
     res["_laws_mono"] = out
+
+
+def replan_loop_maps(plant, law, robot) -> list[np.ndarray]:
+    """The closed loop of an exogenous design as the engines run it, per knot.
+
+    The re-planned footholds shift the reference by ``o``, the mean over the legs of
+    each leg's latest stance error (``_Clock``): the law then acts on
+    ``r - N_k^T T_k o`` (``T_k = d difference(q_ref + o, q) / d o``, by central
+    differences), i.e. on the feet's errors through ``-K_r N_k^T T_k``. The errors of the
+    legs in swing are held from their last stance: the state is ``[r; u; rho; e]`` with
+    ``e`` (3 per leg) those held errors, ``e^+`` the stance legs' ``rho`` and the swing
+    legs' ``e``. Its monodromy's spectral radius is the Floquet radius of the loop with
+    the static states' own update and the re-planning.
+    """
+    import pinocchio as pin
+
+    model = robot.model
+    nv, nu = model.nv, plant.nu
+    nleg = law.contact.shape[1]
+    maps = []
+    for k in range(law.knots):
+        n = int(law.n_active[k])
+        F, G = plant.F[k], plant.G[k]
+        n0, n1 = F.shape[1], F.shape[0]
+        m = n0 - n - nu
+        legs = list(np.flatnonzero(law.contact[k]))
+        T = np.zeros((2 * nv, 3))
+        for a in range(3):
+            d = np.zeros(model.nq)
+            d[a] = 1e-6
+            T[nv:, a] = (pin.difference(model, law.q[k] + d, law.q[k])
+                         - pin.difference(model, law.q[k] - d, law.q[k])) / 2e-6
+        L = -law.K[k][:, :n] @ (law.N[k][:, :n].T @ T)  # the command's change per metre of o
+        W_rho, W_e = np.zeros((3, m)), np.zeros((3, 3 * nleg))
+        held = np.zeros((3 * nleg, n0 + 3 * nleg))
+        for i in range(nleg):
+            if i in legs:
+                b = n + nu + 3 * legs.index(i)
+                W_rho[:, b - n - nu: b - n - nu + 3] = np.eye(3) / nleg
+                held[3 * i: 3 * i + 3, b: b + 3] = np.eye(3)
+            else:
+                W_e[:, 3 * i: 3 * i + 3] = np.eye(3) / nleg
+                held[3 * i: 3 * i + 3, n0 + 3 * i: n0 + 3 * i + 3] = np.eye(3)
+        A = np.zeros((n1 + 3 * nleg, n0 + 3 * nleg))
+        K = np.hstack([law.K[k][:, :n], law.K_u[k], np.zeros((nu, m))])
+        A[:n1, :n0] = F + G @ K
+        A[:n1, n + nu: n0] += G @ L @ W_rho
+        A[:n1, n0:] += G @ L @ W_e
+        A[n1:] = held
+        maps.append(A)
+    return maps
 
 
 def summary(res: dict) -> dict:
@@ -273,7 +425,10 @@ def summary(res: dict) -> dict:
     return {"available": True, "settings": res["settings"], "table": table(res),
             "claims": claims(res), "runs": res["runs"], "controllers": res["controllers"],
             "floquet_radius_with_feet": {m: float(np.abs(v["floquet"]).max())
-                                         for m, v in res.get("_laws_mono", {}).items()}}
+                                         for m, v in res.get("_laws_mono", {}).items()},
+            "floquet_radius_with_replan": {m: v["replan_radius"]
+                                           for m, v in res.get("_laws_mono", {}).items()
+                                           if "replan_radius" in v}}
 
 
 def write_markdown(sec: dict, path: Path) -> Path:
@@ -298,6 +453,13 @@ def write_markdown(sec: dict, path: Path) -> Path:
               for c in sec["claims"]]
     lines += ["", "Floquet radius with the feet's errors as states: " + ", ".join(
         f"{m} {v:.4f}" for m, v in sec.get("floquet_radius_with_feet", {}).items()), ""]
+    if sec.get("floquet_radius_with_replan"):
+        lines += ["Floquet radius of the exogenous designs as run (the re-planned "
+                  "footholds included): " + ", ".join(
+                      f"{m} {v:.4f}" for m, v in sec["floquet_radius_with_replan"].items()), ""]
+    if "cpu_s" in st:
+        lines += [f"Section cost: {st['cpu_s']:.0f} s of CPU time, {st['wall_s']:.0f} s wall "
+                  f"on {st.get('jobs', 1)} processes.", ""]
     for m, c in sec.get("controllers", {}).items():
         rz = c.get("realizations")
         if rz:

@@ -65,6 +65,19 @@ class PeriodicLaw:
     #: measure ``r`` from the velocity projected onto the scheduled contacts' constrained
     #: motion (their plastic-impact map), as the design's coordinates assume
     project_velocity: bool = True
+    #: contact events (``_Clock``): a foot scheduled in stance that is not touching (a
+    #: late touchdown, or a stance foot that lost the ground) keeps descending at
+    #: ``descent_speed`` toward its planned foothold, and a descending swing foot that
+    #: touches the ground while its plan is still ``early_height`` above it (an early
+    #: touchdown) is held where it landed, pressing with ``press_force``: that leg's
+    #: torques are a foot impedance (``leg_stiffness``, ``leg_damping``) with its gravity
+    #: torque instead of the periodic law's; ``False``: the periodic law on every leg
+    contact_events: bool = True
+    descent_speed: float = 0.6  #: [m/s]
+    early_height: float = 0.003  #: [m]
+    leg_stiffness: float = 400.0  #: [N/m]
+    leg_damping: float = 20.0  #: [N s/m]
+    press_force: float = 10.0  #: [N]
 
     @property
     def knots(self) -> int:
@@ -121,10 +134,10 @@ class PeriodicLaw:
 
     def feedforward_only(self) -> PeriodicLaw:
         """The same reference with no feedback (``K = 0``, ``K_u = 0``)."""
-        return PeriodicLaw(np.zeros_like(self.K), np.zeros_like(self.K_u), self.N,
-                           self.n_active, self.q, self.v, self.u, self.contact, self.shift,
-                           self.rate, self.torque_limit, self.delay_samples, "feedforward",
-                           {}, None, self.project_velocity)
+        import dataclasses
+
+        return dataclasses.replace(self, K=np.zeros_like(self.K), K_u=np.zeros_like(self.K_u),
+                                   method="feedforward", certificate={}, K_rho=None)
 
     def constrained_velocity(self, robot, j: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``v`` projected onto the motion allowed by the contacts scheduled at sample ``j``:
@@ -157,8 +170,42 @@ def _stance_jacobian(robot, legs: np.ndarray, q: np.ndarray) -> np.ndarray:
     return np.vstack(rows)
 
 
+def _second_half_of_swing(contact: np.ndarray) -> np.ndarray:
+    """Per knot and leg: in swing, and nearer its touchdown than its liftoff (a foot that
+    has just lifted is not landing)."""
+    N, nleg = contact.shape
+    out = np.zeros_like(contact)
+    for i in range(nleg):
+        c = contact[:, i]
+        if c.all() or not c.any():
+            continue
+        for k in range(N):
+            if c[k]:
+                continue
+            since = next(d for d in range(1, N + 1) if c[(k - d) % N])
+            until = next(d for d in range(1, N + 1) if c[(k + d) % N])
+            out[k, i] = until < since
+    return out
+
+
 class _Clock:
-    """The phase clock, the delay and the re-planned footholds of a run.
+    """The phase clock, the delay, the contact events and the re-planned footholds of a
+    run.
+
+    The clock is time-based: sample ``j`` is knot ``j mod N`` of stride ``j div N``. With
+    ``law.contact_events`` and the feet's contacts measured, the legs whose measured
+    contact disagrees with the schedule at the torque's knot get a foot impedance instead
+    of the periodic law (``docs/walking.md``, section *Contact events*):
+
+    * late (scheduled in stance at this sample and the next, not touching):
+      ``f = K_p [x_td - x, y_td - y, 0] +
+      K_d ([0, 0, -descent_speed] - v_foot)``, toward the planned foothold and down;
+    * early (in the second half of its swing, touching, its plan still above
+      ``early_height``): ``f = K_p (p_touch - p) - K_d v_foot - [0, 0, press_force]``,
+      held where it landed;
+
+    the leg's torques ``g_leg(q) + J_legᵀ f`` (its gravity torque and the foot force by
+    its Jacobian). The other legs keep the periodic law.
 
     With ``replan`` the reference is shifted by the mean over the legs of each leg's
     foothold error (its measured foot position less the reference's, taken at the leg's
@@ -172,17 +219,79 @@ class _Clock:
         self.u_held = law.clip(law.u[0].copy())
         self.feet_law = law.K_rho is not None and bool(np.any(law.K_rho))
         self.replan = replan and not self.feet_law  # a law on rho corrects the feet itself
-        self.ref_feet = np.array([robot.contact_positions(qk) for qk in law.q]) \
-            if (self.replan or self.feet_law) else None
+        self.ref_feet = np.array([robot.contact_positions(qk) for qk in law.q])
         nleg = law.contact.shape[1]
         self.errors = np.zeros((nleg, 3))
         self.offset = np.zeros(3)
+        self.descending = _second_half_of_swing(law.contact)
+        # per knot and leg: the planned foothold of the leg's next (or current) stance
+        N = law.knots
+        self.foothold = np.zeros((N, nleg, 3))
+        for i in range(nleg):
+            c = law.contact[:, i]
+            for k in range(N):
+                d = next((d for d in range(N) if c[(k + d) % N]), 0)
+                self.foothold[k, i] = self.ref_feet[(k + d) % N, i] + \
+                    ((k + d) // N) * law.shift
+        self.touch = np.full((nleg, 3), np.nan)  # where an early foot landed
+        self.events: list[dict] = []
+        self.mode = np.zeros(nleg, dtype=int)  # per leg: 0 law, 1 late, -1 early
 
-    def __call__(self, j: int, q: np.ndarray, v: np.ndarray):
-        """``(u_j, r_j)``: the torque over ``[t_j, t_{j+1})`` and the active states."""
+    def _legs(self, j: int, q: np.ndarray, v: np.ndarray, touching, u: np.ndarray
+              ) -> np.ndarray:
+        """The torque ``u`` for knot ``j + 1`` with the contact events' legs replaced."""
         law = self.law
+        k1 = law.knot(j + 1)
+        touching = np.asarray(touching, dtype=bool)
+        sched = law.contact[k1]
+        # late: in stance at this knot already (a foot scheduled to land at the next knot
+        # cannot have been sensed yet) and not touching
+        late = sched & law.contact[law.knot(j)] & ~touching
+        plan_z = self.ref_feet[k1, :, 2]
+        early = ~sched & touching & self.descending[k1] & (plan_z > law.early_height)
+        mode = np.where(late, 1, np.where(early, -1, 0))
+        for i in np.flatnonzero(mode != self.mode):
+            if mode[i]:
+                self.events.append({"kind": "late foot" if mode[i] > 0 else "early foot",
+                                    "leg": self.robot.contacts[i].frame,
+                                    "time": (j + 1) / law.rate})
+        self.mode = mode
+        if not mode.any():
+            self.touch[:] = np.nan
+            return u
+        model, data = self.model, self.robot.data
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        grav = pin.computeGeneralizedGravity(model, data, q)
+        feet = np.asarray(self.robot.contact_positions(q), dtype=float)
+        u = u.copy()
+        nv6 = model.nv - law.u.shape[1]  # the unactuated base's velocity coordinates
+        shift = (int(j + 1) // law.knots) * law.shift + (self.offset if self.replan else 0.0)
+        for i in np.flatnonzero(mode):
+            J = pin.getFrameJacobian(model, data, self.robot.frame_ids[i],
+                                     pin.LOCAL_WORLD_ALIGNED)[:3]
+            cols = np.flatnonzero(np.abs(J[:, nv6:]).sum(axis=0) > 1e-12) + nv6
+            vf = J @ v
+            if mode[i] > 0:
+                target = self.foothold[k1, i] + shift
+                f = law.leg_stiffness * np.array([target[0] - feet[i, 0],
+                                                  target[1] - feet[i, 1], 0.0]) + \
+                    law.leg_damping * (np.array([0.0, 0.0, -law.descent_speed]) - vf)
+            else:
+                if np.isnan(self.touch[i, 0]):
+                    self.touch[i] = feet[i]
+                f = law.leg_stiffness * (self.touch[i] - feet[i]) - law.leg_damping * vf
+                f[2] -= law.press_force
+            u[cols - nv6] = grav[cols] + J[:, cols].T @ f
+        self.touch[mode >= 0] = np.nan
+        return law.clip(u)
+
+    def __call__(self, j: int, q: np.ndarray, v: np.ndarray, touching=None):
+        """``(u_j, r_j)``: the torque over ``[t_j, t_{j+1})`` and the active states;
+        ``touching``: the feet measured in contact (the contact events' sensors)."""
+        law = self.law
+        k = law.knot(j)
         if self.replan:
-            k = law.knot(j)
             legs = np.flatnonzero(law.contact[k])
             if legs.size:
                 feet = np.asarray(self.robot.contact_positions(q), dtype=float)
@@ -190,23 +299,24 @@ class _Clock:
                 self.errors[legs] = feet[legs] - ref[legs]
                 self.offset = self.errors.mean(axis=0)
         off = self.offset if self.replan else None
+        v_meas = v
         if law.project_velocity:
             v = law.constrained_velocity(self.robot, j, q, v)
         r = law.active(self.model, j, q, v, off)
         rho = None
         if self.feet_law:
-            k = law.knot(j)
             legs = np.flatnonzero(law.contact[k])
             feet = np.asarray(self.robot.contact_positions(q), dtype=float)
             ref = self.ref_feet[k] + (int(j) // law.knots) * law.shift
             rho = (feet[legs] - ref[legs]).ravel()
         if law.delay_samples == 0:
-            k = law.knot(j)
             n = int(law.n_active[k])
             u = law.clip(law.u[k] + law.K[k][:, :n] @ r)
             return u, r
         u = self.u_held
         self.u_held = law.next_torque(j, r, u, rho)
+        if law.contact_events and touching is not None:
+            self.u_held = self._legs(j, q, v_meas, touching, self.u_held)
         return u, r
 
 

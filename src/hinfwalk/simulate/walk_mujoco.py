@@ -97,11 +97,12 @@ def _mujoco(law: PeriodicLaw, robot, o: WalkOptions) -> WalkRun:
     touchdowns, events, footholds = [], [], []
     pending: dict[int, dict] = {}
     was = None
+    sensed = law.contact[0].copy()  # the feet touching at the end of the last step
     fall_time = None
     for j in range(n_steps + 1):
         tj = j / law.rate
         qk, vk = mp.to_pinocchio(d.qpos, d.qvel)
-        u, r = clock(j, qk, vk)
+        u, r = clock(j, qk, vk, sensed)
         d.ctrl[:] = u
         fw = None if push is None else push(tj)
         d.xfrc_applied[:] = 0.0
@@ -111,9 +112,9 @@ def _mujoco(law: PeriodicLaw, robot, o: WalkOptions) -> WalkRun:
         origins = [d.site_xpos[s].copy() for s in sites]
         W, touching = _contact_wrenches(mj, m, d, geoms, origins)
         touching = np.array(touching)
-        sched = law.contact[law.knot(j)]
         # touchdowns: scheduled at a knot whose foot enters the schedule; measured at the
         # first contact of a foot that was in the air
+        sched = law.contact[law.knot(j)]
         if was is not None:
             prev_sched = law.contact[law.knot(j - 1)]
             for i in np.flatnonzero(sched & ~prev_sched):
@@ -163,6 +164,9 @@ def _mujoco(law: PeriodicLaw, robot, o: WalkOptions) -> WalkRun:
             break
         for _ in range(n_sub):
             mj.mj_step(m, d)
+        # the contact forces of the last physics step (the state before it, the torque
+        # applied): the feet's contact sensors for the clock's next sample
+        sensed = np.array(_contact_wrenches(mj, m, d, geoms, origins)[1])
         if progress is not None and j % int(law.rate) == 0:
             progress(tj)
     for e in pending.values():
@@ -173,6 +177,7 @@ def _mujoco(law: PeriodicLaw, robot, o: WalkOptions) -> WalkRun:
         np.array(rows["u"]), np.array(rows["r"]), np.array(rows["F"]), np.array(rows["feet"]),
         np.array(rows["c"]), touchdowns, events, footholds)
     run.offset = np.array(rows["off"])
+    run.events.extend(clock.events)
     run.metrics = walk_metrics(run, law, speed=speed, z_nominal=z_nom, fall_time=fall_time,
                                duration=duration)
     run.metrics["end_reason"] = None if fall_time is None else "fell"

@@ -9,9 +9,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from hinfwalk.simulate.periodic_law import PeriodicLaw, _Clock
+from hinfwalk.simulate.periodic_law import PeriodicLaw, _Clock, _second_half_of_swing
 from hinfwalk.simulate.walk_results import (
     EARLY_DEPTH,
+    LATE_GAP,
     TOUCHDOWN_TOL,
     Ground,
     WalkOptions,
@@ -28,24 +29,6 @@ def _stance_robot(robot, legs_in: np.ndarray, targets: list):
     cs = [Contact(c.frame, (0, 1, 2), targets[i]) for i, c in enumerate(robot.contacts)
           if legs_in[i]]
     return robot.with_contacts(cs)
-
-
-def _second_half_of_swing(contact: np.ndarray) -> np.ndarray:
-    """Per knot and leg: in swing, and nearer its touchdown than its liftoff (a foot that
-    has just lifted is not landing)."""
-    N, nleg = contact.shape
-    out = np.zeros_like(contact)
-    for i in range(nleg):
-        c = contact[:, i]
-        if c.all() or not c.any():
-            continue
-        for k in range(N):
-            if c[k]:
-                continue
-            since = next(d for d in range(1, N + 1) if c[(k - d) % N])
-            until = next(d for d in range(1, N + 1) if c[(k + d) % N])
-            out[k, i] = until < since
-    return out
 
 
 def _impact(robot, kkt, q, v):
@@ -82,6 +65,7 @@ def _nonlinear(law: PeriodicLaw, robot, o: WalkOptions) -> WalkRun:
     targets = [np.array([f[0], f[1], ground.height(f[0], f[1])]) for f in feet]
     legs = law.contact[0].copy()
     landed_early = -np.ones(nleg)  # time a swing foot met the ground, -1: it has not
+    late_since = -np.ones(nleg)  # scheduled touchdown of a foot still in the air, -1: none
     descending = _second_half_of_swing(law.contact)
     end_reason = None
     rk = _stance_robot(plant, legs, targets)
@@ -93,7 +77,7 @@ def _nonlinear(law: PeriodicLaw, robot, o: WalkOptions) -> WalkRun:
     fall_time = None
     for j in range(n_steps + 1):
         tj = j / law.rate
-        u, r = clock(j, q, v)
+        u, r = clock(j, q, v, legs)
         ext = None
         if push is not None:
             fw = push(tj)
@@ -142,41 +126,76 @@ def _nonlinear(law: PeriodicLaw, robot, o: WalkOptions) -> WalkRun:
 
                 q, v = rk4_step(rk, fdyn, q, v, u, ts, h, a1)
                 q, v, _, _ = project_state(rk, q, v, kkt=kkt)
-            # a swing foot that reached the ground lands now (an early touchdown); it
-            # stays a contact until the schedule lifts it
+            # a swing foot that reached the ground lands now (an early touchdown; with
+            # the contact events also a late foot still descending after its scheduled
+            # touchdown); it stays a contact until the schedule lifts it
             fe = _feet(plant, q)
-            nxt = law.contact[law.knot(j + 1)]
+            k0, k1 = law.knot(j), law.knot(j + 1)
+            nxt = law.contact[k1]
+            t1 = (j + 1) / law.rate
             early = np.zeros_like(legs)
-            for i in np.flatnonzero(~legs & ~nxt & descending[law.knot(j + 1)]):
+            for i in np.flatnonzero(~legs & (descending[k1] | (nxt & (late_since >= 0)))):
                 gz = ground.height(fe[i, 0], fe[i, 1])
                 if fe[i, 2] < gz - EARLY_DEPTH:
                     early[i] = True
                     targets[i] = np.array([fe[i, 0], fe[i, 1], gz])
-                    landed_early[i] = (j + 1) / law.rate
-                    events.append({"kind": "early touchdown", "leg": robot.contacts[i].frame,
-                                   "time": (j + 1) / law.rate})
-                    footholds.append({"leg": robot.contacts[i].frame, "x": float(fe[i, 0]),
+                    name = robot.contacts[i].frame
+                    if late_since[i] >= 0:  # a late foot that has now landed
+                        touchdowns.append({"leg": name, "scheduled": float(late_since[i]),
+                                           "measured": t1, "height_m": 0.0})
+                        events.append({"kind": "late touchdown", "leg": name, "time": t1,
+                                       "late_s": t1 - float(late_since[i])})
+                        late_since[i] = -1.0
+                    else:
+                        landed_early[i] = t1
+                        events.append({"kind": "early touchdown", "leg": name, "time": t1})
+                    footholds.append({"leg": name, "x": float(fe[i, 0]),
                                       "y": float(fe[i, 1]), "z": gz})
-            want = nxt | early | (legs & ~nxt & (landed_early >= 0))
+            # a scheduled touchdown: measured early, or now; with the contact events a
+            # foot more than LATE_GAP above the ground stays in the air (late)
+            new_sched = nxt & ~law.contact[k0]
+            for i in np.flatnonzero(new_sched & ~legs & ~early):
+                gz = ground.height(fe[i, 0], fe[i, 1])
+                if law.contact_events and fe[i, 2] - gz > LATE_GAP:
+                    late_since[i] = t1
+            late_since[~nxt] = -1.0  # the schedule lifted a foot that never landed
+            want = (nxt & (late_since < 0)) | early | (legs & ~nxt & (landed_early >= 0))
+            if not want.any():  # no foot would be down: these dynamics have no flight,
+                # so the late feet land now, put on the ground (as without the events)
+                for i in np.flatnonzero(nxt & (late_since >= 0) & ~new_sched):
+                    gz = ground.height(fe[i, 0], fe[i, 1])
+                    targets[i] = np.array([fe[i, 0], fe[i, 1], gz])
+                    name = robot.contacts[i].frame
+                    touchdowns.append({"leg": name, "scheduled": float(late_since[i]),
+                                       "measured": t1, "height_m": float(fe[i, 2] - gz)})
+                    events.append({"kind": "late touchdown", "leg": name, "time": t1,
+                                   "height_m": float(fe[i, 2] - gz), "put_down": True})
+                    footholds.append({"leg": name, "x": float(fe[i, 0]),
+                                      "y": float(fe[i, 1]), "z": gz})
+                late_since[nxt] = -1.0
+                want = nxt.copy()
             if not np.array_equal(want, legs):
                 new = want & ~legs
-                for i in np.flatnonzero(nxt & ~law.contact[law.knot(j)]):
-                    # a scheduled touchdown: measured early, or now (late if in the air)
-                    sched_t = (j + 1) / law.rate
+                for i in np.flatnonzero(new_sched & (late_since < 0)):
+                    if early[i] and landed_early[i] < 0:
+                        continue  # a late foot that landed: recorded above
                     if landed_early[i] >= 0 and not new[i]:
-                        td = {"leg": robot.contacts[i].frame, "scheduled": sched_t,
+                        td = {"leg": robot.contacts[i].frame, "scheduled": t1,
                               "measured": float(landed_early[i]), "height_m": 0.0}
+                    elif landed_early[i] >= 0:  # landed early at this very sample
+                        td = {"leg": robot.contacts[i].frame, "scheduled": t1,
+                              "measured": t1, "height_m": 0.0}
                     else:
                         gz = ground.height(fe[i, 0], fe[i, 1])
                         targets[i] = np.array([fe[i, 0], fe[i, 1], gz])
                         hgt = float(fe[i, 2] - gz)
                         # late by the foot's height over the base's speed (an estimate)
                         vb = float(np.linalg.norm(v[:3])) + 1e-9
-                        td = {"leg": robot.contacts[i].frame, "scheduled": sched_t,
-                              "measured": sched_t + max(hgt, 0.0) / vb, "height_m": hgt}
+                        td = {"leg": robot.contacts[i].frame, "scheduled": t1,
+                              "measured": t1 + max(hgt, 0.0) / vb, "height_m": hgt}
                         if hgt > TOUCHDOWN_TOL:
                             events.append({"kind": "late touchdown", "leg": td["leg"],
-                                           "time": sched_t, "height_m": hgt})
+                                           "time": t1, "height_m": hgt})
                         footholds.append({"leg": td["leg"], "x": float(fe[i, 0]),
                                           "y": float(fe[i, 1]), "z": gz})
                     touchdowns.append(td)
@@ -189,9 +208,8 @@ def _nonlinear(law: PeriodicLaw, robot, o: WalkOptions) -> WalkRun:
                 if new.any():
                     v = _impact(rk, kkt, q, v)
             else:
-                for i in np.flatnonzero(nxt & ~law.contact[law.knot(j)]):
-                    touchdowns.append({"leg": robot.contacts[i].frame,
-                                       "scheduled": (j + 1) / law.rate,
+                for i in np.flatnonzero(new_sched & (late_since < 0)):
+                    touchdowns.append({"leg": robot.contacts[i].frame, "scheduled": t1,
                                        "measured": float(landed_early[i]), "height_m": 0.0})
                     landed_early[i] = -1.0
         except np.linalg.LinAlgError:
@@ -205,6 +223,7 @@ def _nonlinear(law: PeriodicLaw, robot, o: WalkOptions) -> WalkRun:
         np.array(rows["u"]), np.array(rows["r"]), np.array(rows["F"]),
         np.array(rows["feet"]), np.array(rows["c"]), touchdowns, events, footholds)
     run.offset = np.array(rows["off"])
+    run.events.extend(clock.events)
     run.metrics = walk_metrics(run, law, speed=speed, z_nominal=z_nom, fall_time=fall_time,
                                duration=duration)
     run.metrics["end_reason"] = end_reason

@@ -22,6 +22,9 @@ FALL_TILT = 0.6  # rad
 TOUCHDOWN_TOL = 0.005
 #: A swing foot this far below the ground has met it (nonlinear engine) [m].
 EARLY_DEPTH = 1e-4
+#: With the contact events, a foot this high above the ground at its scheduled touchdown
+#: stays in the air and lands when it meets the ground (nonlinear engine) [m].
+LATE_GAP = 1e-3
 
 
 # ---------------------------------------------------------------------------------------
@@ -161,6 +164,8 @@ def walk_metrics(run: WalkRun, law: PeriodicLaw, *, speed: float, z_nominal: flo
         "touchdown_timing_error_mean_s": float(np.mean(td_err)) if td_err else None,
         "touchdowns": len(run.touchdowns),
         "touchdowns_missed": sum(e["measured"] is None for e in run.touchdowns),
+        "late_feet": sum(e["kind"] == "late foot" for e in run.events),
+        "early_feet": sum(e["kind"] == "early foot" for e in run.events),
         "events": run.events[:50],
         "events_total": len(run.events),
         "z_nominal_m": z_nominal,
