@@ -364,3 +364,47 @@ def test_contact_events_keep_go2_walking_after_a_push(designs):
                                                             **spec["kw"]), engine="mujoco")
     assert not runs[True].metrics["fell"] and runs[True].metrics["late_feet"] > 0
     assert runs[False].metrics["fell"] and runs[False].metrics["late_feet"] == 0
+
+
+def test_exogenous_loop_with_the_replanned_footholds(designs):
+    """The Floquet radius of an exogenous design's loop as the engines run it (the
+    re-planned footholds and the static states' own update,
+    ``walking.replan_loop_maps``) against the growth of that loop simulated knot by knot
+    through the reference shift itself (``pin.difference`` to the shifted reference, the
+    legs' held errors and their mean), renormalized each period (power iteration)."""
+    from hinfwalk.design import periodic as per
+    from hinfwalk.experiments.walking import replan_loop_maps
+
+    laws, g, robot = designs
+    law = laws["clqr"]
+    lin = linearize_gait(g, robot)
+    plant = per.periodic_plant(lin, static="feedback")
+    radius = float(np.abs(np.linalg.eigvals(per.monodromy(
+        replan_loop_maps(plant, law, robot)))).max())
+    model, nv, nu, nleg = robot.model, robot.model.nv, plant.nu, law.contact.shape[1]
+    rng = np.random.default_rng(0)
+    xi = rng.standard_normal(plant.F[0].shape[1])
+    e = rng.standard_normal((nleg, 3))
+    eps, logs = 1e-6, []
+    for _period in range(40):
+        for k in range(law.knots):
+            n = int(law.n_active[k])
+            legs = np.flatnonzero(law.contact[k])
+            r, u, rho = xi[:n], xi[n:n + nu], xi[n + nu:]
+            e[legs] = rho.reshape(-1, 3)
+            o = e.mean(axis=0)
+            # the measured state, and r taken against the reference shifted by o
+            dx = lin.N[k] @ r + lin.M[k] @ rho
+            q = pin.integrate(model, law.q[k], eps * dx[nv:])
+            q_ref = law.q[k].copy()
+            q_ref[:3] += eps * o
+            r_law = law.N[k][:, :n].T @ np.concatenate(
+                [dx[:nv], pin.difference(model, q_ref, q) / eps])
+            w = law.K[k][:, :n] @ r_law + law.K_u[k] @ u
+            xi = plant.F[k] @ xi + plant.G[k] @ w
+        s = np.linalg.norm(np.concatenate([xi, e.ravel()]))
+        logs.append(np.log(s))
+        xi, e = xi / s, e / s
+    growth = float(np.exp(np.mean(logs[-10:])))  # each period starts from a unit state
+    assert growth == pytest.approx(radius, rel=0.03)
+    assert radius > 1.2  # the exogenous loop is not stable with its static states
