@@ -7,9 +7,16 @@ back (``clqr-feedback``, ``hinf-feedback``). Three measurements, each over seeds
   error of ``--kick`` m/s or rad/s (per coordinate, Gaussian); does it walk ``--duration``?
 * ``push``: one lateral push of F newtons for 0.1 s, starting at 1 s plus a phase drawn in
   one period, direction drawn; does it walk ``--duration``?
-* ``terrain``: cells of +-b (drawn per 10 cm cell, from x = 0.4 m), no step.
+* ``terrain``: cells of +-b (drawn per 10 cm cell, from x = 0.4 m), no step;
+* ``scenarios``: the walking scenarios themselves (``hinfwalk.simulate.walk_scenarios``:
+  ``push``, ``terrain``, ``mismatch``, ``slip``), seeded for push and terrain.
+
+``--events on off`` runs each with the law's contact events and without them, in one run
+(the before/after of *Contact events* in ``docs/walking.md``).
 
 ``python benchmarks/bench_walking_survival.py [--seeds 3] [--duration 3]``
+``python benchmarks/bench_walking_survival.py --only scenarios --engines mujoco --seeds 5
+--duration 10 --methods clqr-feedback hinf-feedback robust-feedback --events on off``
 """
 
 from __future__ import annotations
@@ -33,6 +40,8 @@ def main() -> None:
     ap.add_argument("--forces", nargs="+", type=float, default=[2.0, 5.0, 10.0, 20.0, 29.2])
     ap.add_argument("--bumps", nargs="+", type=float, default=[0.001, 0.002, 0.005, 0.01])
     ap.add_argument("--only", nargs="+", default=["fragility", "push", "terrain"])
+    ap.add_argument("--scenarios", nargs="+", default=["push", "terrain", "mismatch", "slip"])
+    ap.add_argument("--events", nargs="+", default=["on"], choices=["on", "off"])
     args = ap.parse_args()
     from hinfwalk.gait import generate_gait
     from hinfwalk.gait.linear import linearize_gait
@@ -43,13 +52,23 @@ def main() -> None:
     robot, _ = gait_robot("go2")
     lim = np.asarray(robot.model.effortLimit[-robot.nu:], dtype=float)
     lin = linearize_gait(g, robot)
-    laws = {m: P.design_law(g, m, lin=lin, torque_limit=lim) for m in args.methods}
+    import dataclasses
+
+    from hinfwalk.simulate.walk_scenarios import walk_scenario
+
+    laws = {}
+    for m in args.methods:
+        law = P.design_law(g, m, lin=lin, torque_limit=lim)
+        for ev in args.events:
+            key = m if args.events == ["on"] else f"{m} events {ev}"
+            laws[key] = dataclasses.replace(law, contact_events=ev == "on")
     sims = {"nonlinear": P.simulate_periodic_nonlinear, "mujoco": P.simulate_periodic_mujoco}
     out = {"settings": vars(args), "rows": []}
 
-    def run(kind, level, eng, m, s, **kw):
+    def run(kind, level, eng, m, s, _mu=None, **kw):
         c0 = time.process_time()
-        r = sims[eng](laws[m], robot, duration=args.duration, speed=g.speed, mu=g.mu, **kw)
+        r = sims[eng](laws[m], robot, duration=args.duration, speed=g.speed,
+                      mu=g.mu if _mu is None else _mu, **kw)
         row = {"kind": kind, "level": level, "engine": eng, "method": m, "seed": s,
                "fell": r.metrics["fell"], "time_to_fall_s": r.metrics["time_to_fall_s"],
                "cpu_s": time.process_time() - c0}
@@ -57,8 +76,15 @@ def main() -> None:
         print(json.dumps(row), flush=True)
 
     for eng in args.engines:
-        for m in args.methods:
+        for m in laws:
             law = laws[m]
+            if "scenarios" in args.only:
+                for sc in args.scenarios:
+                    for s in (range(args.seeds) if sc in ("push", "terrain") else [0]):
+                        spec = walk_scenario(sc, robot, law, g, s, args.duration)
+                        kw = {k: v for k, v in spec["kw"].items() if k != "mu"}
+                        sims_mu = spec["kw"]["mu"]
+                        run("scenario", sc, eng, m, s, _mu=sims_mu, **kw)
             for s in range(args.seeds):
                 rng = np.random.default_rng(s)
                 if "fragility" in args.only:
