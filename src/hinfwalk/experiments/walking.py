@@ -34,6 +34,11 @@ METHODS = ("robust-feedback", "robust", "hinf-feedback", "clqr-feedback", "hinf"
 REPORT_METHODS = ("robust-feedback", "hinf-feedback", "clqr-feedback", "robust",
                   "feedforward")
 SCENARIOS = ("walk", "push", "mismatch", "terrain", "slip")
+#: The claim rows' pairs ``(a, b)``: "a walks where b falls", "a leaves less error" (the
+#: pairs whose methods both ran).
+CLAIM_PAIRS = (("robust-feedback", "clqr-feedback"), ("robust-feedback", "hinf-feedback"),
+               ("hinf-feedback", "clqr-feedback"), ("robust", "clqr"), ("robust", "hinf"),
+               ("hinf", "clqr"), ("robust-feedback", "robust"))
 SEEDED = ("push", "terrain")
 ENGINES = ("nonlinear", "mujoco")
 FIGURE_TIME = "fig_walking_time.png"
@@ -235,9 +240,7 @@ def claims(res: dict) -> list[dict]:
 
     out = []
     for eng in res["settings"]["engines"]:
-        for a, b in (("robust-feedback", "clqr-feedback"), ("robust-feedback", "hinf-feedback"),
-                     ("hinf-feedback", "clqr-feedback"), ("robust", "clqr"), ("robust", "hinf"),
-                     ("hinf", "clqr"), ("robust-feedback", "robust")):
+        for a, b in CLAIM_PAIRS:
             if a not in res["settings"]["methods"] or b not in res["settings"]["methods"]:
                 continue
             # like for like: the same scenario, seed and engine
