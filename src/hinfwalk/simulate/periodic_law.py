@@ -65,8 +65,8 @@ class PeriodicLaw:
     #: measure ``r`` from the velocity projected onto the scheduled contacts' constrained
     #: motion (their plastic-impact map), as the design's coordinates assume
     project_velocity: bool = True
-    #: contact events (``_Clock``): a foot scheduled in stance that has not touched the
-    #: ground since its scheduled touchdown (a late touchdown) keeps descending at
+    #: contact events (``_Clock``): a foot scheduled in stance that is not touching (a
+    #: late touchdown, or a stance foot that lost the ground) keeps descending at
     #: ``descent_speed`` toward its planned foothold, and a descending swing foot that
     #: touches the ground while its plan is still ``early_height`` above it (an early
     #: touchdown) is held where it landed, pressing with ``press_force``: that leg's
@@ -197,8 +197,7 @@ class _Clock:
     contact disagrees with the schedule at the torque's knot get a foot impedance instead
     of the periodic law (``docs/walking.md``, section *Contact events*):
 
-    * late (scheduled in stance at this sample and the next, not touching since its
-      scheduled touchdown):
+    * late (scheduled in stance at this sample and the next, not touching):
       ``f = K_p [x_td - x, y_td - y, 0] +
       K_d ([0, 0, -descent_speed] - v_foot)``, toward the planned foothold and down;
     * early (in the second half of its swing, touching, its plan still above
@@ -237,7 +236,6 @@ class _Clock:
         self.touch = np.full((nleg, 3), np.nan)  # where an early foot landed
         self.events: list[dict] = []
         self.mode = np.zeros(nleg, dtype=int)  # per leg: 0 law, 1 late, -1 early
-        self.landed = law.contact[0].copy()  # touched since its scheduled touchdown
 
     def _legs(self, j: int, q: np.ndarray, v: np.ndarray, touching, u: np.ndarray
               ) -> np.ndarray:
@@ -248,11 +246,10 @@ class _Clock:
         sched = law.contact[k1]
         k0 = law.knot(j)
         # late: in stance at this knot already (a foot scheduled to land at the next knot
-        # cannot have been sensed yet) and not touching since its scheduled touchdown (a
-        # stance foot that bounces or slips keeps the law)
-        self.landed[~law.contact[k0]] = False
-        self.landed |= touching & law.contact[k0]
-        late = sched & law.contact[k0] & ~self.landed
+        # cannot have been sensed yet) and not touching: a late touchdown, or a stance
+        # foot that lost the ground (it is pushed back down too; keeping the law on such
+        # a foot made the robust design fall on every terrain seed in MuJoCo)
+        late = sched & law.contact[k0] & ~touching
         plan_z = self.ref_feet[k1, :, 2]
         early = ~sched & touching & self.descending[k1] & (plan_z > law.early_height)
         mode = np.where(late, 1, np.where(early, -1, 0))
