@@ -2,8 +2,9 @@
 
 **The per-knot uncertainty** (:func:`fit_gait_uncertainty`). As at a pose
 (:mod:`hinfwalk.model.uncertainty`): the robot is perturbed (every body's mass and
-rotational inertia by ``1 + U(-rel, rel)``, :func:`hinfwalk.gait.linear.perturbed_robot`),
-linearized along the nominal gait in the nominal coordinates, and per knot the changes of
+rotational inertia by ``1 + U(-rel, rel)``, every link length by ``1 + U(-length_rel,
+length_rel)``, :func:`hinfwalk.gait.linear.perturbed_robot`), linearized along the
+nominal gait in the nominal coordinates (bases), and per knot the changes of
 ``[A_r, B, A_rho]`` (one matrix, ``n_{k+1} x (n_k + nu + m_k)``) are fitted by
 :func:`~hinfwalk.model.uncertainty.fit_block` as ``M_k F_k [N_r,k  N_u,k  N_rho,k]`` with
 ``||F_k||_2 <= 1`` covering every sample. With the delay the controller's state is
@@ -31,7 +32,10 @@ made periodic as for the nominal design (the period's map composed into one DARE
 :func:`hinfwalk.design.periodic._compose`, then one exact sweep that must return to it
 with every knot's concavity condition ``gamma^2 I - Dd^T Dd - Ed^T P Ed > 0`` and a
 stable loop under the gains). ``gamma`` by bisection, ``eps`` by a golden-section
-search on ``log eps``.
+search on ``log eps``; optionally one ``eps`` per phase of the gait (the S-procedure
+holds knot by knot with any positive ``eps_k``), by a pattern search from the best single
+one (:func:`_phase_search`). The game is formed from the weights' block structure
+(:func:`scaled_game`; :func:`_scaled_game_dense` is the direct transcription).
 
 **The check** (:func:`uncertainty_realizations`, :func:`realized_plant`): the bound is a
 sufficient condition; its ground truth is the exact lifted norm
@@ -51,11 +55,12 @@ from hinfwalk.design.periodic import (
     PeriodicPlant,
     _compose,
     closed_loop_maps,
+    gait_phases,
     monodromy,
     periodic_certificate,
 )
 from hinfwalk.errors import InfeasibleError, InputError
-from hinfwalk.model.uncertainty import _sign_fixed
+from hinfwalk.model.uncertainty import sign_fixed
 
 __all__ = [
     "GaitUncertainty",
@@ -64,17 +69,27 @@ __all__ = [
     "uncertainty_realizations",
     "robust_periodic_hinf",
     "scaled_game",
+    "scaled_data",
     "feedback_uncertainty",
     "check_realizations",
     "check_physical",
     "MASS_REL",
+    "LENGTH_REL",
     "SAMPLES",
+    "YOUNG_SCALARS",
+    "gait_phases",
 ]
 
 #: default relative box on every body's mass and rotational inertia
 MASS_REL = 0.02
+#: default relative box on every link length (joint and foot placements), as at the
+#: flat quadruped's pose
+LENGTH_REL = 0.005
 #: default number of perturbed robots the per-knot uncertainty is fitted to
 SAMPLES = 8
+#: Young's scalars of the robust design: one per phase of the gait ("phase") or one over
+#: the period ("period")
+YOUNG_SCALARS = "period"
 
 
 @dataclass
@@ -130,8 +145,8 @@ def _fit_knots(D: np.ndarray, rtol: float = 1e-6):
         sr = np.sqrt(np.maximum(lamR[k], 0.0))
         a = max(1, int(np.sum(sl > rtol * max(sl[0], 1e-300))))
         b = max(1, int(np.sum(sr > rtol * max(sr[0], 1e-300))))
-        U = _sign_fixed(UL[k][:, :a].T).T
-        V = _sign_fixed(VR[k][:, :b].T).T
+        U = sign_fixed(UL[k][:, :a].T).T
+        V = sign_fixed(VR[k][:, :b].T).T
         wl = np.sqrt(sl[:a] / max(sl[0], 1e-300))
         wr = np.sqrt(sr[:b] / max(sr[0], 1e-300))
         Phi = U.T @ D[k] @ V  # (S, a, b)
@@ -153,21 +168,25 @@ def _fit_knots(D: np.ndarray, rtol: float = 1e-6):
 
 
 def fit_gait_uncertainty(g, lin, robot=None, *, count: int = SAMPLES, mass_rel: float = MASS_REL,
-                         seed: int = 0, progress=None) -> GaitUncertainty:
+                         length_rel: float = LENGTH_REL, seed: int = 0,
+                         progress=None) -> GaitUncertainty:
     """Fit the per-knot uncertainty of a gait from ``count`` perturbed robots.
 
     Each sample relinearizes the whole gait (analytical derivatives) with a perturbed robot
-    (:func:`hinfwalk.gait.linear.perturbed_robot`); per knot the samples' changes are
-    fitted as by :func:`~hinfwalk.model.uncertainty.fit_block`, batched over the knots
-    of one shape (:func:`_fit_knots`).
+    (:func:`hinfwalk.gait.linear.perturbed_robot`: masses and rotational inertias
+    ``+-mass_rel``, link lengths ``+-length_rel``) in the nominal bases (``lin``'s: the
+    controller's coordinates); per knot the samples' changes are fitted as by
+    :func:`~hinfwalk.model.uncertainty.fit_block`, batched over the knots of one shape
+    (:func:`_fit_knots`).
     """
     from hinfwalk.gait.linear import linearize_gait, perturbed_robot
     from hinfwalk.gait.reference import gait_robot
 
     if count < 2:
         raise InputError(f"the per-knot uncertainty needs at least 2 samples; got {count}")
-    if not mass_rel > 0:
-        raise InputError(f"mass_rel must be > 0; got {mass_rel}")
+    if not mass_rel > 0 or not length_rel >= 0:
+        raise InputError(f"mass_rel must be > 0 and length_rel >= 0; got {mass_rel}, "
+                         f"{length_rel}")
     if robot is None:
         robot, _ = gait_robot(g.robot)
     rng = np.random.default_rng(seed)
@@ -176,7 +195,8 @@ def fit_gait_uncertainty(g, lin, robot=None, *, count: int = SAMPLES, mass_rel: 
     for j in range(count):
         if progress:
             progress(f"per-knot uncertainty: sample {j + 1}/{count}")
-        samples.append(_changes(lin, linearize_gait(g, perturbed_robot(robot, mass_rel, rng))))
+        rob = perturbed_robot(robot, mass_rel, rng, length_rel)
+        samples.append(_changes(lin, linearize_gait(g, rob, bases=lin)))
     t_lin = time.perf_counter() - t0
     nu = lin.B[0].shape[1]
     Ms, Ns, unc = [None] * lin.knots, [None] * lin.knots, [0.0] * lin.knots
@@ -192,7 +212,7 @@ def fit_gait_uncertainty(g, lin, robot=None, *, count: int = SAMPLES, mass_rel: 
     ranks = [M.shape[1] for M in Ms]
     return GaitUncertainty(Ms, Ns, nx, {
         "source": "fitted per knot to perturbed robots linearized along the nominal gait",
-        "samples": count, "mass_rel": mass_rel, "seed": seed,
+        "samples": count, "mass_rel": mass_rel, "length_rel": length_rel, "seed": seed,
         "rank_max": int(max(ranks)), "uncovered_max": float(max(unc)),
         "sample_linearization_s": t_lin, "fit_s": time.perf_counter() - t0 - t_lin,
     })
@@ -225,18 +245,22 @@ def realized_plant(plant: PeriodicPlant, unc: GaitUncertainty, deltas: list) -> 
         Ek[:n1] += D[:, unc.nx[k]:]
         F.append(Fk)
         E.append(Ek)
-    return PeriodicPlant(F, plant.G, E, plant.C, plant.D, plant.S, plant.nu, plant.rate)
+    return PeriodicPlant(F, plant.G, E, plant.C, plant.D, plant.S, plant.nu, plant.rate,
+                         plant.phases)
 
 
 def uncertainty_realizations(unc: GaitUncertainty, count: int, rng: np.random.Generator):
     """``count`` realizations: per knot a Gaussian ``Delta_k`` scaled to ``||Delta_k|| = 1``."""
     out = []
     for _ in range(count):
-        ds = []
-        for M in unc.M:
-            f = M.shape[1]
-            D = rng.standard_normal((f, f))
-            ds.append(D / max(np.linalg.norm(D, 2), 1e-300))
+        ds = [rng.standard_normal((M.shape[1],) * 2) for M in unc.M]  # the draws, in order
+        by_size: dict[int, list] = {}
+        for k, D in enumerate(ds):
+            by_size.setdefault(D.shape[0], []).append(k)
+        for ks in by_size.values():  # spectral norms batched over the knots of one size
+            norms = np.linalg.svd(np.array([ds[k] for k in ks]), compute_uv=False)[:, 0]
+            for k, nrm in zip(ks, norms, strict=True):
+                ds[k] = ds[k] / max(nrm, 1e-300)
         out.append(ds)
     return out
 
@@ -278,16 +302,16 @@ def _step(F, B, Ct, Dt, md, g2, Pn, nu):
     return P, KK[:nu]
 
 
-def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: float):
-    """The periodic game of the scaled problem at ``(eps, gamma)``: ``(P, K)``.
+def _scaled_game_dense(plant: PeriodicPlant, unc: GaitUncertainty, eps, gamma: float):
+    """:func:`scaled_game` with every knot's weights formed and inverted densely.
 
-    Raises :class:`InfeasibleError` when it has no stabilizing periodic solution.
+    The direct transcription of the module text (the tests' independent route).
     """
-    import scipy.linalg as sla
 
     g2 = gamma * gamma
     nu = plant.nu
-    data = [_knot_data(plant, unc, k, eps, gamma) for k in range(plant.knots)]
+    eps_k = np.broadcast_to(np.asarray(eps, dtype=float), (plant.knots,))
+    data = [_knot_data(plant, unc, k, float(eps_k[k]), gamma) for k in range(plant.knots)]
     trip = None
     for k in range(plant.knots - 1, -1, -1):
         F, B, Ct, Dt, md = data[k]
@@ -302,6 +326,22 @@ def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: f
         Q = Ct.T @ Ct - S @ RiS
         t = (F - B @ RiS, -B @ RiB, 0.5 * (Q + Q.T))
         trip = t if trip is None else _compose(t, trip)
+    X0 = _stabilizing_fixed_point(trip, gamma)
+    P, K = [None] * plant.knots, [None] * plant.knots
+    Pn = X0
+    for k in range(plant.knots - 1, -1, -1):
+        res = _step(*data[k], g2, Pn, nu)
+        if res is None:
+            raise InfeasibleError(f"gamma = {gamma:.6g}: a knot's condition fails")
+        P[k], K[k] = res
+        Pn = P[k]
+    return _checked(plant, P, K, X0, gamma)
+
+
+def _stabilizing_fixed_point(trip, gamma: float) -> np.ndarray:
+    """The period map's stabilizing fixed point (one DARE with the factors of ``G``)."""
+    import scipy.linalg as sla
+
     A, Gp, H = trip
     lam, V = np.linalg.eigh(0.5 * (Gp + Gp.T))
     keep = np.abs(lam) > 1e-13 * max(1.0, np.abs(lam).max())
@@ -317,14 +357,11 @@ def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: f
     X0 = 0.5 * (X0 + X0.T)
     if np.linalg.eigvalsh(X0).min() < -1e-9 * max(1.0, np.abs(X0).max()):
         raise InfeasibleError(f"gamma = {gamma:.6g}: the periodic solution is not >= 0")
-    P, K = [None] * plant.knots, [None] * plant.knots
-    Pn = X0
-    for k in range(plant.knots - 1, -1, -1):
-        res = _step(*data[k], g2, Pn, nu)
-        if res is None:
-            raise InfeasibleError(f"gamma = {gamma:.6g}: a knot's condition fails")
-        P[k], K[k] = res
-        Pn = P[k]
+    return X0
+
+
+def _checked(plant: PeriodicPlant, P: list, K: list, X0: np.ndarray, gamma: float):
+    """The sweep from ``X0`` must return to it, and the gains must stabilize the plant."""
     if np.abs(P[0] - X0).max() > 1e-6 * max(1e-300, np.abs(X0).max()):
         raise InfeasibleError(f"gamma = {gamma:.6g}: the sweep does not return to the solution")
     if np.abs(np.linalg.eigvals(monodromy(closed_loop_maps(plant, K)))).max() >= 1.0:
@@ -332,7 +369,111 @@ def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps: float, gamma: f
     return P, K
 
 
-def _bisect(plant, unc, eps, lo, hi, rtol, hi_max):
+def scaled_data(plant: PeriodicPlant, unc: GaitUncertainty) -> list:
+    """Per knot the products of the scaled problem that depend on neither ``eps`` nor
+    ``gamma`` (for :func:`scaled_game`; computed once per design)."""
+    out = []
+    for k in range(plant.knots):
+        C, D, G = plant.C[k], plant.D[k], plant.G[k]
+        if np.abs(C.T @ D).max(initial=0.0) > 0:
+            return []  # a cross term C^T D: the dense route serves
+        Nx, Nr = unc.N[k][:, : unc.nx[k]], unc.N[k][:, unc.nx[k]:]
+        n1 = unc.M[k].shape[0]
+        Mc = unc.M[k][:, np.abs(unc.M[k]).max(axis=0) > 0]  # M's non-zero columns
+        Mh = np.zeros((plant.F[k].shape[0], Mc.shape[1]))
+        Mh[:n1] = Mc
+        Ruu = D.T @ D
+        GRG = G @ np.linalg.solve(Ruu, G.T)
+        out.append({"CtC": C.T @ C, "NxNx": Nx.T @ Nx, "NrNx": Nr.T @ Nx, "NrNr": Nr.T @ Nr,
+                    "MM": Mh @ Mh.T, "Mh": Mh, "GRG": 0.5 * (GRG + GRG.T), "Ruu": Ruu,
+                    "EMh": np.hstack([plant.E[k], Mh])})
+    return out
+
+
+def scaled_game(plant: PeriodicPlant, unc: GaitUncertainty, eps, gamma: float,
+                data: list | None = None):
+    """The periodic game of the scaled problem at ``(eps, gamma)``: ``(P, K)``.
+
+    ``eps``: one Young's scalar, or one per knot (an array of ``plant.knots``; the
+    S-procedure holds knot by knot with any positive ``eps_k``).
+
+    The weights are block diagonal (``R = diag(D^T D, eps N_rho^T N_rho - gamma^2 I,
+    -gamma^2 I)``, cross term ``S = [0, eps N_x^T N_rho, 0]``), so eliminating it needs only
+    the Cholesky factor of ``W = gamma^2 I - eps N_rho^T N_rho`` (the static states'
+    width): ``A' = F + E W^-1 eps N_rho^T N_x``, ``Q' = C^T C + eps N_x^T N_x + eps^2 N_x^T
+    N_rho W^-1 N_rho^T N_x``, ``G' = -G (D^T D)^-1 G^T + E W^-1 E^T + Mh Mh^T / eps``. The
+    knots' maps are composed into the period's (one DARE), and one exact sweep from its
+    solution checks, knot by knot, the maximizer's concavity ``diag(W, gamma^2 I) -
+    [E, g Mh]^T P [E, g Mh] > 0`` (``g = gamma / sqrt(eps)``), returns to it and gives the
+    saddle point's gains ``K = -(D^T D)^-1 G^T P (I - G' P)^-1 A'``. The same game as
+    :func:`_scaled_game_dense` (the direct transcription, which also serves a plant
+    with a cross term ``C^T D``). ``data``: :func:`scaled_data` (computed when not given).
+    Raises :class:`InfeasibleError` when it has no stabilizing periodic solution.
+    """
+    from scipy.linalg.lapack import dpotrf, dtrtrs
+
+    if data is None:
+        data = scaled_data(plant, unc)
+    if not data:
+        return _scaled_game_dense(plant, unc, eps, gamma)
+    g2 = gamma * gamma
+    N = plant.knots
+    eps_k = np.broadcast_to(np.asarray(eps, dtype=float), (N,))
+    maps = [None] * N
+    for k in range(N):
+        d, E, eps = data[k], plant.E[k], float(eps_k[k])
+        m = E.shape[1]
+        Gp = d["MM"] / eps - d["GRG"]
+        Ap, Qp = plant.F[k], d["CtC"] + eps * d["NxNx"]
+        if m:
+            W = -eps * d["NrNr"]
+            W.flat[:: m + 1] += g2
+            c, info = dpotrf(W, lower=1, overwrite_a=1)
+            if info:
+                raise InfeasibleError(f"gamma = {gamma:.6g}: gamma^2 I - eps N_rho^T N_rho is "
+                                      "not positive")
+            Z = dtrtrs(c, np.hstack([eps * d["NrNx"], E.T]), lower=1)[0]
+            nx = Ap.shape[1]
+            Zx, ZE = Z[:, :nx], Z[:, nx:]
+            Ap = Ap + ZE.T @ Zx
+            Qp = Qp + Zx.T @ Zx
+            Gp = Gp + ZE.T @ ZE
+        maps[k] = (Ap, 0.5 * (Gp + Gp.T), 0.5 * (Qp + Qp.T), W if m else None)
+    trip = None
+    for k in range(N - 1, -1, -1):
+        t = maps[k][:3]
+        trip = t if trip is None else _compose(t, trip)
+    X0 = _stabilizing_fixed_point(trip, gamma)
+    P, K = [None] * N, [None] * N
+    Pn = X0
+    for k in range(N - 1, -1, -1):
+        d, (Ap, Gp, Qp, _) = data[k], maps[k]
+        E, EMh, eps = plant.E[k], data[k]["EMh"], float(eps_k[k])
+        g = gamma / math.sqrt(eps)
+        m = E.shape[1]
+        if EMh.shape[1]:
+            Bd = EMh.copy()
+            Bd[:, m:] *= g
+            Hd = -(Bd.T @ (Pn @ Bd))
+            Hd[:m, :m] += g2 * np.eye(m) - eps * d["NrNr"]
+            Hd.flat[m * (EMh.shape[1] + 1):: EMh.shape[1] + 1] += g2
+            if dpotrf(Hd, lower=1, overwrite_a=1)[1]:
+                raise InfeasibleError(f"gamma = {gamma:.6g}: a knot's condition fails")
+        try:
+            Xp = np.linalg.solve(np.eye(Pn.shape[0]) - Gp @ Pn, Ap)  # the next state
+        except np.linalg.LinAlgError:
+            raise InfeasibleError(f"gamma = {gamma:.6g}: a knot's condition fails") from None
+        PX = Pn @ Xp
+        Pk = Qp + Ap.T @ PX
+        Pk = 0.5 * (Pk + Pk.T)
+        if not np.all(np.isfinite(Pk)):
+            raise InfeasibleError(f"gamma = {gamma:.6g}: the game Riccati diverged")
+        P[k], K[k] = Pk, -np.linalg.solve(d["Ruu"], plant.G[k].T @ PX)
+        Pn = Pk
+    return _checked(plant, P, K, X0, gamma)
+
+
+def _bisect(plant, unc, eps, lo, hi, rtol, hi_max, data=None):
     """Least ``gamma`` of the scaled game at ``eps`` to ``rtol``, in ``(lo, hi]``.
 
     ``lo`` is known infeasible (e.g. the nominal design's lower bracket); ``hi`` is grown
@@ -344,7 +485,7 @@ def _bisect(plant, unc, eps, lo, hi, rtol, hi_max):
     while hi <= hi_max:
         calls += 1
         try:
-            best = (hi, *scaled_game(plant, unc, eps, hi))
+            best = (hi, *scaled_game(plant, unc, eps, hi, data))
             break
         except InfeasibleError:
             lo, hi = hi, 2.0 * hi
@@ -354,26 +495,82 @@ def _bisect(plant, unc, eps, lo, hi, rtol, hi_max):
         mid = 0.5 * (lo + hi)
         calls += 1
         try:
-            best = (mid, *scaled_game(plant, unc, eps, mid))
+            best = (mid, *scaled_game(plant, unc, eps, mid, data))
             hi = mid
         except InfeasibleError:
             lo = mid
     return (*best, lo, calls)
 
 
+def _phase_search(plant, unc, data, phases, eps0: float, best: tuple, lo_n: float,
+                  rtol: float, factors=(4.0, 2.0, 2.0**0.5), progress=None):
+    """Young's scalars per phase by a pattern search from one scalar ``eps0``.
+
+    ``best = (gamma, P, K)`` at ``eps0`` everywhere. For each factor (coarse to fine) and
+    each phase, the phase's scalar is multiplied (then divided) by the factor while that
+    lowers ``gamma`` by more than ``rtol``: one game call at ``(1 - rtol)`` times the best
+    ``gamma`` says whether it does, and only then is ``gamma`` bisected. Returns ``(eps
+    per knot, gamma, P, K, calls)``.
+    """
+    eps = np.full(plant.knots, float(eps0))
+    gamma, P, K = best
+    calls = 0
+    for f in factors:
+        for j in np.unique(phases):
+            for step in (f, 1.0 / f):
+                moved = False
+                while True:
+                    trial = eps.copy()
+                    trial[phases == j] *= step
+                    target = gamma * (1 - rtol)
+                    calls += 1
+                    try:
+                        res = scaled_game(plant, unc, trial, target, data)
+                    except InfeasibleError:
+                        break
+                    r = _bisect(plant, unc, trial, max(lo_n, 0.9 * target), target, rtol,
+                                target, data)
+                    if r is None:  # 0.9 target was feasible: bisect from the nominal bound
+                        r = _bisect(plant, unc, trial, lo_n, target, rtol, target, data)
+                    gamma, P, K, _, c = r if r is not None else (target, *res, 0.0, 0)
+                    calls += c
+                    eps, moved = trial, True
+                    if progress:
+                        progress(f"robust periodic hinf: phase {j}, Young's scalar x {step:.3g}"
+                                 f": gamma = {gamma:.5g}")
+                if moved:
+                    break
+    return eps, gamma, P, K, calls
+
+
 def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: float = 1e-3,
                          nominal: tuple[float, float] | None = None, eps_bounds=None,
-                         golden_steps: int = 7, progress=None):
+                         golden_steps: int = 7, phases: np.ndarray | None = None,
+                         young_scalars: str | None = None, progress=None):
     """Robust periodic H-infinity (module text): ``(gamma, K, P, info)``.
 
     ``eps`` (one Young's scalar over the period) on a grid of 7 points in ``log eps``
-    between ``eps_bounds`` (default ``1e-6 .. 1e1`` times the nominal ``gamma^2``, the
-    scale of ``|z|^2``) with ``gamma`` to 2 %, then ``golden_steps`` of golden-section
-    search around the best point (``gamma`` to 0.5 %), then ``gamma`` to ``rtol`` at the
-    best ``eps``. ``nominal``: the nominal periodic H-infinity ``(gamma, lower bracket)``
-    (computed when not given): the robust ``gamma`` is above it, since ``Delta = 0`` is
-    one realization. Raises :class:`InfeasibleError` when no ``eps`` is feasible.
+    between ``eps_bounds`` (default ``1e-6 .. 1e1`` times the nominal ``gamma^2``, the scale
+    of ``|z|^2``) with ``gamma`` to 2 % (taken as unimodal: the points after an infeasible
+    one that follows a feasible one are not evaluated), then ``golden_steps`` of
+    golden-section search around the best point (``gamma`` to 0.5 %), then ``gamma`` to
+    ``rtol`` at the best ``eps``. ``nominal``: the nominal periodic H-infinity ``(gamma,
+    lower bracket)`` (computed when not given): the robust ``gamma`` is above it, since
+    ``Delta = 0`` is one realization. ``young_scalars`` (default: ``"phase"`` when
+    ``phases`` is given, else :data:`YOUNG_SCALARS`): ``"phase"`` searches, from the best
+    single scalar, one scalar per phase by :func:`_phase_search` (``info["eps_per_phase"]``,
+    ``info["gamma_one_scalar"]``), the phases being ``phases`` (per knot a phase index) or
+    else the plant's (:func:`gait_phases`); ``"period"`` keeps the one scalar. Raises
+    :class:`InfeasibleError` when no ``eps`` is feasible.
     """
+    if young_scalars is None:
+        young_scalars = "phase" if phases is not None else YOUNG_SCALARS
+    if young_scalars not in ("phase", "period"):
+        raise InputError(f"young_scalars must be 'phase' or 'period'; got {young_scalars!r}")
+    if young_scalars == "phase" and phases is None:
+        phases = plant.phases
+    if young_scalars == "period":
+        phases = None
     from hinfwalk.design.periodic import periodic_hinf
 
     t0 = time.perf_counter()
@@ -387,6 +584,7 @@ def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: fl
         raise InputError(f"eps_bounds must satisfy 0 < low < high; got {eps_bounds}")
     hi_max = 20.0 * gn  # a scalar whose gamma is beyond this is of no use
     cache: dict[float, tuple] = {}  # log eps -> (gamma, P, K, lo)
+    data = scaled_data(plant, unc)
     calls = 0
 
     def value(le, tol):
@@ -398,7 +596,7 @@ def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: fl
         lo = lo_n
         if le in cache and math.isfinite(cache[le][0]):
             hi, lo = cache[le][0], cache[le][3]
-        r = _bisect(plant, unc, math.exp(le), lo, hi, tol, hi_max)
+        r = _bisect(plant, unc, math.exp(le), lo, hi, tol, hi_max, data)
         if r is None:
             cache[le] = (math.inf, None, None, lo)
         else:
@@ -412,7 +610,10 @@ def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: fl
 
     a, b = math.log(eps_bounds[0]), math.log(eps_bounds[1])
     grid = list(np.linspace(a, b, 7))
-    vals = [value(le, 2e-2) for le in grid]
+    vals = []
+    for le in grid:  # gamma(eps) is unimodal: an infeasible point after a feasible one ends it
+        ended = len(vals) > 1 and math.isinf(vals[-1]) and any(map(math.isfinite, vals))
+        vals.append(math.inf if ended else value(le, 2e-2))
     i = int(np.argmin(vals))
     if not math.isfinite(vals[i]):
         raise InfeasibleError(
@@ -432,11 +633,21 @@ def robust_periodic_hinf(plant: PeriodicPlant, unc: GaitUncertainty, *, rtol: fl
     le = min(cache, key=lambda x: cache[x][0])
     value(le, rtol)
     gamma, P, K, lo = cache[le]
-    return gamma, K, P, {
+    info = {
         "eps": math.exp(le), "eps_points": len(cache), "game_calls": calls,
-        "gamma_lower_at_eps": lo, "time_s": time.perf_counter() - t0,
-        "gamma_nominal": gn,
+        "gamma_lower_at_eps": lo, "gamma_nominal": gn, "young_scalars": "period",
     }
+    if phases is not None:
+        phases = np.asarray(phases)
+        t1 = time.perf_counter()
+        eps_k, gamma, P, K, c = _phase_search(plant, unc, data, phases, math.exp(le),
+                                              (gamma, P, K), lo_n, rtol, progress=progress)
+        info.update({
+            "young_scalars": "phase", "gamma_one_scalar": float(cache[le][0]),
+            "eps_per_phase": [float(eps_k[phases == j][0]) for j in np.unique(phases)],
+            "phase_search_calls": c, "phase_search_s": time.perf_counter() - t1})
+    info["time_s"] = time.perf_counter() - t0
+    return gamma, K, P, info
 
 
 def _is_below(plant: PeriodicPlant, K: list, gamma: float) -> tuple[float, bool]:
@@ -475,8 +686,12 @@ def check_realizations(plant: PeriodicPlant, unc: GaitUncertainty, K: list, gamm
 
 
 def check_physical(g, K: list, gamma: float, *, count: int = 4, mass_rel: float = MASS_REL,
-                   seed: int = 101, robot=None, norms: bool = True, rtol: float = 1e-3) -> dict:
-    """As :func:`check_realizations` on fresh perturbed robots (not the fit's samples)."""
+                   length_rel: float = LENGTH_REL, seed: int = 101, robot=None,
+                   norms: bool = True, rtol: float = 1e-3, lin=None) -> dict:
+    """As :func:`check_realizations` on fresh perturbed robots (not the fit's samples).
+
+    Each is linearized in the nominal bases (``lin``, computed when not given).
+    """
     from hinfwalk.design.periodic import periodic_plant
     from hinfwalk.gait.linear import linearize_gait, perturbed_robot
     from hinfwalk.gait.reference import gait_robot
@@ -484,10 +699,13 @@ def check_physical(g, K: list, gamma: float, *, count: int = 4, mass_rel: float 
     t0 = time.perf_counter()
     if robot is None:
         robot, _ = gait_robot(g.robot)
+    if lin is None:
+        lin = linearize_gait(g, robot)
     rng = np.random.default_rng(seed)
     radii, below, vals = [], [], []
     for _ in range(count):
-        pl = periodic_plant(linearize_gait(g, perturbed_robot(robot, mass_rel, rng)))
+        rob = perturbed_robot(robot, mass_rel, rng, length_rel)
+        pl = periodic_plant(linearize_gait(g, rob, bases=lin))
         r, b = _is_below(pl, K, gamma)
         radii.append(r)
         below.append(b)
@@ -495,8 +713,8 @@ def check_physical(g, K: list, gamma: float, *, count: int = 4, mass_rel: float 
             vals.append(periodic_certificate(pl, K, rtol=rtol, gamma_hint=gamma)
                         ["lifted_hinf_norm"])
     return _summary(radii, below, vals, gamma, count, time.perf_counter() - t0,
-                    {"kind": "perturbed robots (mass and rotational inertia)",
-                     "mass_rel": mass_rel, "seed": seed})
+                    {"kind": "perturbed robots (mass, rotational inertia and link lengths)",
+                     "mass_rel": mass_rel, "length_rel": length_rel, "seed": seed})
 
 
 def _summary(radii, below, vals, gamma, count, t, extra) -> dict:
