@@ -20,6 +20,7 @@ import numpy as np
 
 from hinfwalk.analysis.lft import (
     UncertainLoop,
+    equalize_channels,
     scaled_loop,
 )
 from hinfwalk.design.problem import Lmi, Problem
@@ -212,17 +213,7 @@ def balanced_discrete_loop(L: UncertainLoop) -> UncertainLoop:
     Bw, Bp = Bw / t[:, None], Bp / t[:, None]
     Cq, Cz = Cq * t[None, :], Cz * t[None, :]
     Dqp, Dqw, Dzw = L.Dqp.copy(), L.Dqw.copy(), L.Dzw.copy()
-    for ws, qs in L.blocks():
-        nb = float(np.linalg.norm(Bw[:, ws])) if ws.stop > ws.start else 0.0
-        nc = float(np.linalg.norm(np.hstack([Cq[qs], Dqp[qs]]))) if qs.stop > qs.start else 0.0
-        if nb > 0 and nc > 0:
-            c = math.sqrt(nc / nb)
-            Bw[:, ws] *= c
-            Dzw[:, ws] *= c
-            Cq[qs] /= c
-            Dqp[qs] /= c
-            Dqw[qs] /= c
-            Dqw[:, ws] *= c
+    equalize_channels(L, Bw, Cq, Dqp, Dqw, Dzw)
     return UncertainLoop(A, Bw, Bp, Cq, Cz, Dqw, Dqp, Dzw, L.Dzp.copy(), L.w_sizes,
                          L.q_sizes, L.dt)
 

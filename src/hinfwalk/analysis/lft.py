@@ -213,16 +213,14 @@ def state_scaling(L: UncertainLoop) -> np.ndarray:
     return np.diag(t)
 
 
-def scaled_loop(L: UncertainLoop) -> tuple[UncertainLoop, float]:
-    """Diagonal state balancing and a unit time scale (``A / a``, ``B / a``; the bounds are
-    unchanged: ``G_a(s) = G(a s)`` has the same norm)."""
-    T = state_scaling(L)
-    Ti = np.diag(1.0 / np.diag(T))
-    A = Ti @ L.A @ T
-    a = float(np.linalg.norm(A, 2)) or 1.0
-    Bw, Cq, Dqp, Dqw, Dzw = Ti @ L.Bw / a, L.Cq @ T, L.Dqp.copy(), L.Dqw.copy(), L.Dzw.copy()
-    # per block, w_i -> c w_i and q_i -> q_i / c (Bw_i c F_i Cq_i / c: every realization
-    # is the same), with c making the two channels of equal size
+def equalize_channels(L: UncertainLoop, Bw: np.ndarray, Cq: np.ndarray, Dqp: np.ndarray,
+                      Dqw: np.ndarray, Dzw: np.ndarray) -> None:
+    """Scale each uncertainty block's two channels to equal size, in place.
+
+    Per block, ``w_i -> c w_i`` and ``q_i -> q_i / c`` (``Bw_i c F_i Cq_i / c``: every
+    realization is the same loop), with ``c`` making ``||Bw_i||`` and
+    ``||[Cq_i, Dqp_i]||`` equal. The arrays are those of ``L`` (or of a scaled copy).
+    """
     for ws, qs in L.blocks():
         nb = float(np.linalg.norm(Bw[:, ws])) if ws.stop > ws.start else 0.0
         nc = float(np.linalg.norm(np.hstack([Cq[qs], Dqp[qs]]))) if qs.stop > qs.start else 0.0
@@ -234,5 +232,16 @@ def scaled_loop(L: UncertainLoop) -> tuple[UncertainLoop, float]:
             Dqp[qs] /= c
             Dqw[qs] /= c
             Dqw[:, ws] *= c
+
+
+def scaled_loop(L: UncertainLoop) -> tuple[UncertainLoop, float]:
+    """Diagonal state balancing and a unit time scale (``A / a``, ``B / a``; the bounds are
+    unchanged: ``G_a(s) = G(a s)`` has the same norm)."""
+    T = state_scaling(L)
+    Ti = np.diag(1.0 / np.diag(T))
+    A = Ti @ L.A @ T
+    a = float(np.linalg.norm(A, 2)) or 1.0
+    Bw, Cq, Dqp, Dqw, Dzw = Ti @ L.Bw / a, L.Cq @ T, L.Dqp.copy(), L.Dqw.copy(), L.Dzw.copy()
+    equalize_channels(L, Bw, Cq, Dqp, Dqw, Dzw)
     return UncertainLoop(A / a, Bw, Ti @ L.Bp / a, Cq, L.Cz @ T, Dqw, Dqp,
                          Dzw, L.Dzp, L.w_sizes, L.q_sizes, L.dt), a
