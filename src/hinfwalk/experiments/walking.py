@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["METHODS", "REPORT_METHODS", "FULL", "QUICK", "SCENARIOS", "walking_comparison",
+__all__ = ["METHODS", "REPORT_METHODS", "FULL", "QUICK", "CRAWL_FULL", "CRAWL_QUICK",
+           "SCENARIOS", "walking_comparison",
            "plot_walking", "claims", "table", "floquet", "replan_loop_maps", "summary",
            "write_markdown"]
 
@@ -44,17 +45,35 @@ ENGINES = ("nonlinear", "mujoco")
 FIGURE_TIME = "fig_walking_time.png"
 FIGURE_FLOQUET = "fig_walking_floquet.png"
 FIGURE_STRIP = "fig_walking_strip.png"
+FIGURE_CRAWL_TIME = "fig_walking_crawl_time.png"
+FIGURE_CRAWL_STRIP = "fig_walking_crawl_strip.png"
+#: The strip's interval per gait (the crawl walks 0.1 m/s: 0.5 s would overlap).
+STRIP_EVERY_S = {"trot": 0.5, "crawl": 2.0}
 _KEYS = ("distance_m", "fell", "time_to_fall_s", "speed_error_m_s", "max_stance_slip_m",
          "peak_torque_nm", "base_height_rms_m", "attitude_rms_rad", "touchdown_timing_error_s",
          "late_feet", "early_feet")
 
 
+#: The crawl's part of the section (``walking_comparison(crawl=...)``), at the rate the
+#: crawl walks in both engines with the feet fed back (``docs/walking.md``, *Walking
+#: comparison*, *Crawl*): ``walk`` 10 s for every method; the seeded scenarios for the
+#: methods and the run length that fit the section's budget.
+CRAWL_FULL = {"rate": 500.0, "duration": 10.0, "seeds": 5,
+              "methods": ("robust-feedback", "hinf-feedback", "clqr-feedback", "feedforward"),
+              "scenarios": ("walk", "push", "terrain"),
+              "seeded_methods": ("robust-feedback", "clqr-feedback", "feedforward"),
+              "seeded_duration": 10.0}
+#: ``--quick``: the crawl's ``walk`` for 2 s, the fed-back DLQR alone, both engines.
+CRAWL_QUICK = {"rate": 500.0, "duration": 2.0, "seeds": 1, "methods": ("clqr-feedback",),
+               "scenarios": ("walk",)}
+
 #: The report's walking section: ``reproduce`` (10 s runs, 5 seeds per seeded scenario,
 #: both engines) and ``reproduce --quick`` (2 s runs, one seed, the fed-back designs).
-FULL = {"duration": 10.0, "seeds": 5, "methods": REPORT_METHODS, "scenarios": SCENARIOS}
+FULL = {"duration": 10.0, "seeds": 5, "methods": REPORT_METHODS, "scenarios": SCENARIOS,
+        "crawl": CRAWL_FULL}
 QUICK = {"duration": 2.0, "seeds": 1,
          "methods": ("hinf-feedback", "clqr-feedback", "feedforward"),
-         "scenarios": ("walk", "push", "terrain")}
+         "scenarios": ("walk", "push", "terrain"), "crawl": CRAWL_QUICK}
 
 _WORK: dict = {}  # the designed laws and the robot, inherited by the forked run workers
 
@@ -77,18 +96,20 @@ def _one_blas_thread():
         return contextlib.nullcontext()
 
 
-def _run(sc: str, s: int, eng: str, m: str, duration: float) -> tuple[dict, tuple | None]:
+def _run(sc: str, s: int, eng: str, m: str, duration: float,
+         gait: str = "trot") -> tuple[dict, tuple | None]:
     """One run of the matrix (in a worker): its row and, for the figures, its trace."""
     from hinfwalk.simulate import periodic as P
     from hinfwalk.simulate.walk_scenarios import walk_scenario
 
-    g, robot, law = _WORK["g"], _WORK["robot"], _WORK["laws"][m]
+    work = _WORK[gait]
+    g, robot, law = work["g"], work["robot"], work["laws"][m]
     sim = P.simulate_periodic_nonlinear if eng == "nonlinear" else P.simulate_periodic_mujoco
     spec = walk_scenario(sc, robot, law, g, s, duration)
     c0, t1 = time.process_time(), time.perf_counter()
     with _one_blas_thread():
         run = sim(law, robot, duration=duration, speed=g.speed, **spec["kw"])
-    row = {"method": m, "scenario": sc, "seed": s, "engine": eng,
+    row = {"method": m, "scenario": sc, "seed": s, "engine": eng, "duration_s": duration,
            "wall_s": time.perf_counter() - t1, "cpu_s": time.process_time() - c0,
            **{k: run.metrics[k] for k in _KEYS}}
     trace = None
@@ -97,13 +118,15 @@ def _run(sc: str, s: int, eng: str, m: str, duration: float) -> tuple[dict, tupl
         vx = np.diff(run.q[:, 0]) / np.where(dt > 0, dt, 1)
         trace = ("trace", run.t[1:], vx, run.q[1:, 2])
     elif sc == "walk" and eng == "mujoco" and not row["fell"]:
-        trace = ("strip", run.q[:: max(1, int(law.rate * 0.5))].copy())
+        every = STRIP_EVERY_S.get(gait, 0.5)
+        trace = ("strip", run.q[:: max(1, int(law.rate * every))].copy())
     return row, trace
 
 
 def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: float = 10.0,
                        seeds: int = 5, methods=METHODS, scenarios=SCENARIOS,
-                       engines=ENGINES, progress=None, jobs: int | None = None) -> dict:
+                       engines=ENGINES, progress=None, jobs: int | None = None,
+                       crawl: dict | None = None) -> dict:
     """Design the controllers along a go2 trot at ``rate`` and run the matrix.
 
     ``jobs``: worker processes (forked) for the designs and the runs, default one per
@@ -111,11 +134,37 @@ def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: flo
     process. The rows do not depend on it (each run is the same function of the same
     law).
 
+    ``crawl``: the crawl's matrix as well (keywords of :data:`CRAWL_FULL`: ``rate``,
+    ``duration``, ``seeds``, ``methods``, ``scenarios``, and ``seeded_methods``,
+    ``seeded_duration`` for the seeded scenarios), in the same kind of forked workers;
+    its result is under ``"crawl"``, with the same keys as the trot's. A ``crawl`` with
+    ``"skip"`` (a reason) records the reason instead.
+
     Returns ``{"runs": [...], "controllers": {...}, "settings": {...}, "_traces": {...}}``
     (``_traces``: base forward speed and height over time of seed 0 in ``push`` and
     ``terrain``, and the positions of one run for the strip). ``settings`` has the
-    section's CPU time (``cpu_s``: this process and its workers) and wall time.
+    section's CPU time (``cpu_s``: this process and its workers) and wall time, the
+    trot's alone (the crawl's are in its own ``settings``).
     """
+    res = _comparison(folder, "trot", rate=rate, duration=duration, seeds=seeds,
+                      methods=methods, scenarios=scenarios, engines=engines,
+                      progress=progress, jobs=jobs)
+    if crawl is not None and crawl.get("skip"):
+        res["crawl"] = {"skipped": str(crawl["skip"])}
+    elif crawl is not None:
+        kw = {k: v for k, v in crawl.items() if k != "skip"}
+        kw.setdefault("engines", engines)
+        res["crawl"] = _comparison(Path(folder) / "crawl", "crawl", progress=progress,
+                                   jobs=jobs, **kw)
+    return res
+
+
+def _comparison(folder: str | Path, gait: str, *, rate: float, duration: float, seeds: int,
+                methods, scenarios, engines, progress=None, jobs: int | None = None,
+                seeded_methods=None, seeded_duration: float | None = None) -> dict:
+    """One gait's matrix (:func:`walking_comparison`): the designs and the runs in forked
+    workers. ``seeded_methods``, ``seeded_duration``: the methods and the run length of
+    the seeded scenarios (default all of ``methods``, ``duration``)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
@@ -129,17 +178,17 @@ def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: flo
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     t0, c0 = time.perf_counter(), time.process_time()
-    g = generate_gait("go2", "trot", rate=rate)
+    g = generate_gait("go2", gait, rate=rate)
     save_gait(g, folder / "gait")
     robot, _ = gait_robot("go2")
     lim = np.asarray(robot.model.effortLimit[-robot.nu:], dtype=float)
-    say(f"walking: linearizing the trot at {g.knots} knots")
+    say(f"walking: linearizing the {gait} at {g.knots} knots")
     lin = linearize_gait(g, robot)
     designed = [m for m in methods if m != "feedforward"]
     ctx = multiprocessing.get_context("fork" if "fork" in
                                       multiprocessing.get_all_start_methods() else "spawn")
     worker_cpu = 0.0
-    say(f"walking: designing {', '.join(designed)} ({jobs} processes)")
+    say(f"walking: designing the {gait}'s {', '.join(designed)} ({jobs} processes)")
     if jobs > 1 and len(designed) > 1:
         with ProcessPoolExecutor(min(jobs, len(designed)), mp_context=ctx) as ex:
             futs = {m: ex.submit(_timed, _design, g, lin, m, lim) for m in designed}
@@ -158,23 +207,27 @@ def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: flo
     if "feedforward" in methods:
         base = next(iter(laws.values()))
         laws["feedforward"] = base.feedforward_only()
-    tasks = [(sc, s, eng, m) for sc in scenarios
+    seeded_methods = methods if seeded_methods is None else [
+        m for m in methods if m in seeded_methods]
+    seeded_duration = duration if seeded_duration is None else float(seeded_duration)
+    tasks = [(sc, s, eng, m, seeded_duration if sc in SEEDED else duration)
+             for sc in scenarios
              for s in (range(seeds) if sc in SEEDED else [0])
-             for eng in engines for m in methods]
-    _WORK.update(g=g, robot=robot, laws=laws)
+             for eng in engines for m in (seeded_methods if sc in SEEDED else methods)]
+    _WORK[gait] = {"g": g, "robot": robot, "laws": laws}
     results = [None] * len(tasks)
     if jobs > 1:
         with ProcessPoolExecutor(jobs, mp_context=ctx) as ex:
-            futs = [ex.submit(_run, *t, duration) for t in tasks]
+            futs = [ex.submit(_run, *t, gait) for t in tasks]
             for i, f in enumerate(futs):
                 results[i] = f.result()
-                _say_row(say, results[i][0])
+                _say_row(say, results[i][0], gait)
     else:
         for i, t in enumerate(tasks):
-            results[i] = _run(*t, duration)
-            _say_row(say, results[i][0])
+            results[i] = _run(*t, gait)
+            _say_row(say, results[i][0], gait)
     runs, traces = [], {}
-    for (sc, _s, eng, m), (row, trace) in zip(tasks, results, strict=True):
+    for (sc, _s, eng, m, _d), (row, trace) in zip(tasks, results, strict=True):
         runs.append(row)
         if jobs > 1:
             worker_cpu += row["cpu_s"]
@@ -185,12 +238,15 @@ def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: flo
         elif "strip" not in traces:  # the first method that walks
             traces["strip"] = trace[1]
             traces["strip_method"] = m
-    return {"runs": runs, "controllers": ctrl,
-            "settings": {"robot": "go2", "gait": "trot", "rate_hz": rate,
-                         "duration_s": duration, "seeds": seeds, "methods": list(methods),
-                         "scenarios": list(scenarios), "engines": list(engines),
-                         "jobs": jobs, "wall_s": time.perf_counter() - t0,
-                         "cpu_s": time.process_time() - c0 + worker_cpu},
+    settings = {"robot": "go2", "gait": gait, "rate_hz": rate,
+                "duration_s": duration, "seeds": seeds, "methods": list(methods),
+                "scenarios": list(scenarios), "engines": list(engines),
+                "jobs": jobs, "wall_s": time.perf_counter() - t0,
+                "cpu_s": time.process_time() - c0 + worker_cpu}
+    if list(seeded_methods) != list(methods) or seeded_duration != duration:
+        settings.update(seeded_methods=list(seeded_methods),
+                        seeded_duration_s=seeded_duration)
+    return {"runs": runs, "controllers": ctrl, "settings": settings,
             "_traces": traces, "_laws": laws, "_robot": robot, "_lin": lin}
 
 
@@ -200,9 +256,9 @@ def _timed(fn, *args):
     return value, time.process_time() - c0
 
 
-def _say_row(say, row: dict) -> None:
+def _say_row(say, row: dict, gait: str = "trot") -> None:
     state = f"fell at {row['time_to_fall_s']:.2f} s" if row["fell"] else "walked"
-    say(f"walking: {row['engine']} {row['scenario']} seed {row['seed']} {row['method']}: "
+    say(f"walking: {gait} {row['engine']} {row['scenario']} seed {row['seed']} {row['method']}: "
         f"{state} {row['distance_m']:.2f} m")
 
 
@@ -238,6 +294,8 @@ def claims(res: dict) -> list[dict]:
         return next((r for r in t if r["scenario"] == sc and r["engine"] == eng
                      and r["method"] == m), None)
 
+    gait = res["settings"].get("gait", "trot")
+    pre = "" if gait == "trot" else f"{gait}: "  # the trot's rows keep their text
     out = []
     for eng in res["settings"]["engines"]:
         for a, b in CLAIM_PAIRS:
@@ -250,7 +308,7 @@ def claims(res: dict) -> list[dict]:
                      if mm == a and (b, sc, s) in fell]
             a_only = sum(fb and not fa for fa, fb in pairs)
             b_only = sum(fa and not fb for fa, fb in pairs)
-            out.append({"claim": f"{a} walks where {b} falls ({eng})",
+            out.append({"claim": f"{pre}{a} walks where {b} falls ({eng})",
                         "value": f"of {len(pairs)} runs: {a} walks where {b} falls in "
                                  f"{a_only}, the reverse in {b_only}; falls {a} "
                                  f"{sum(fa for fa, _ in pairs)}, {b} "
@@ -260,14 +318,16 @@ def claims(res: dict) -> list[dict]:
             if ta and tb and ta["base_height_rms_m"] is not None:
                 ha, hb = ta["base_height_rms_m"], tb["base_height_rms_m"]
                 aa, ab = ta["attitude_rms_rad"], tb["attitude_rms_rad"]
-                out.append({"claim": f"{a} leaves less height and attitude error than {b} on "
+                out.append({"claim": f"{pre}{a} leaves less height and attitude error than "
+                                     f"{b} on "
                                      f"unknown terrain ({eng})",
                             "value": f"height rms {ha * 1e3:.2f} vs {hb * 1e3:.2f} mm, attitude "
                                      f"rms {aa * 1e3:.2f} vs {ab * 1e3:.2f} mrad",
                             "holds": ha < hb and aa < ab})
         ff = cell("walk", eng, "feedforward")
         if ff:
-            out.append({"claim": f"feed-forward alone falls in walk ({eng}; negative control)",
+            out.append({"claim": f"{pre}feed-forward alone falls in walk ({eng}; negative "
+                                 "control)",
                         "value": f"{ff['falls']} of {ff['runs']} runs fell",
                         "holds": ff["falls"] == ff["runs"]})
     return out
@@ -275,17 +335,51 @@ def claims(res: dict) -> list[dict]:
 
 def plot_walking(res: dict, folder: Path) -> dict[str, str]:
     """The figures: speed and height over time (terrain, push), Floquet multipliers, the
-    strip of link drawings."""
+    strip of link drawings; the crawl's speed, height and strip too where it ran."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import pinocchio as pin
 
     from hinfwalk.experiments import plotting
 
     written = {}
+    _plot_time(res, folder / FIGURE_TIME)
+    written["walking_time"] = FIGURE_TIME
+    # Floquet multipliers of each loop with the feet's errors as states
+    fig, ax = plt.subplots(figsize=(5, 5))
+    th = np.linspace(0, 2 * np.pi, 400)
+    ax.plot(np.cos(th), np.sin(th), "k-", lw=0.8)
+    for pre, r, mark in (("", res, "."), ("crawl ", res.get("crawl", {}), "x")):
+        for m, v in r.get("_laws_mono", {}).items():
+            mu = v["floquet"]
+            ax.plot(mu.real, mu.imag, mark, ms=4, label=pre + m)
+    ax.set_aspect("equal")
+    ax.set_title("Floquet multipliers (with the feet's errors)")
+    ax.legend(fontsize=7)
+    fig.savefig(folder / FIGURE_FLOQUET, dpi=plotting.dpi())
+    plt.close(fig)
+    written["walking_floquet"] = FIGURE_FLOQUET
+    if _plot_strip(res, folder / FIGURE_STRIP):
+        written["walking_strip"] = FIGURE_STRIP
+    cr = res.get("crawl", {})
+    if "runs" in cr:
+        if any(k[0] in ("terrain", "push") for k in cr["_traces"] if isinstance(k, tuple)):
+            _plot_time(cr, folder / FIGURE_CRAWL_TIME)
+            written["walking_crawl_time"] = FIGURE_CRAWL_TIME
+        if _plot_strip(cr, folder / FIGURE_CRAWL_STRIP):
+            written["walking_crawl_strip"] = FIGURE_CRAWL_STRIP
+    return written
+
+
+def _plot_time(res: dict, path: Path) -> None:
+    """Forward speed and base height over time, MuJoCo, seed 0 of terrain and push."""
+    import matplotlib.pyplot as plt
+
+    from hinfwalk.experiments import plotting
+
     tr = res["_traces"]
+    gait = res["settings"].get("gait", "trot")
     fig, ax = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
     for c, sc in enumerate(("terrain", "push")):
         for m in res["settings"]["methods"]:
@@ -295,55 +389,53 @@ def plot_walking(res: dict, folder: Path) -> dict[str, str]:
             t, vx, z = tr[key]
             ax[0, c].plot(t, vx, lw=0.8, label=m)
             ax[1, c].plot(t, z, lw=0.8, label=m)
-        ax[0, c].set_title(f"MuJoCo, {sc} (seed 0)")
+        ax[0, c].set_title(f"go2 {gait} in MuJoCo, {sc} (seed 0)")
         ax[0, c].set_ylabel("forward speed [m/s]")
         ax[1, c].set_ylabel("base height [m]")
         ax[1, c].set_xlabel("time [s]")
     ax[0, 0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(folder / FIGURE_TIME, dpi=plotting.dpi())
+    fig.savefig(path, dpi=plotting.dpi())
     plt.close(fig)
-    written["walking_time"] = FIGURE_TIME
-    # Floquet multipliers of each loop with the feet's errors as states
-    fig, ax = plt.subplots(figsize=(5, 5))
-    th = np.linspace(0, 2 * np.pi, 400)
-    ax.plot(np.cos(th), np.sin(th), "k-", lw=0.8)
-    for m, v in res.get("_laws_mono", {}).items():
-        mu = v["floquet"]
-        ax.plot(mu.real, mu.imag, ".", ms=4, label=m)
+
+
+def _plot_strip(res: dict, path: Path) -> bool:
+    """The strip: links drawn from the simulated positions (side view), every 0.5 s of
+    the first method that walked ``walk`` in MuJoCo; False when none did."""
+    import matplotlib.pyplot as plt
+    import pinocchio as pin
+
+    from hinfwalk.experiments import plotting
+
+    tr = res["_traces"]
+    if "strip" not in tr:
+        return False
+    robot = res["_robot"]
+    model = robot.model
+    data = model.createData()
+    fig, ax = plt.subplots(figsize=(12, 2.6))
+    feet_joint = [model.frames[f].parentJoint for f in robot.frame_ids]
+    for q in tr["strip"]:
+        pin.forwardKinematics(model, data, q)
+        for j in range(2, model.njoints):
+            a = data.oMi[model.parents[j]].translation
+            b = data.oMi[j].translation
+            ax.plot([a[0], b[0]], [a[2], b[2]], "-", color="0.3", lw=0.8)
+        for jf, p in zip(feet_joint, robot.contact_positions(q), strict=True):
+            a = data.oMi[jf].translation
+            ax.plot([a[0], p[0]], [a[2], p[2]], "-", color="0.3", lw=0.8)
+            ax.plot(p[0], p[2], "o", color="tab:red", ms=2)
+    ax.axhline(0, color="k", lw=0.5)
     ax.set_aspect("equal")
-    ax.set_title("Floquet multipliers (with the feet's errors)")
-    ax.legend(fontsize=7)
-    fig.savefig(folder / FIGURE_FLOQUET, dpi=plotting.dpi())
+    ax.set_title(f"go2 {res['settings'].get('gait', 'trot')} in MuJoCo, "
+                 f"{tr.get('strip_method', '')}, every "
+                 f"{STRIP_EVERY_S.get(res['settings'].get('gait', 'trot'), 0.5):g} s "
+                 "(links from the simulated positions)")
+    ax.set_xlabel("x [m]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=plotting.dpi())
     plt.close(fig)
-    written["walking_floquet"] = FIGURE_FLOQUET
-    # strip: links drawn from simulated positions (side view)
-    if "strip" in tr:
-        robot = res["_robot"]
-        model = robot.model
-        data = model.createData()
-        fig, ax = plt.subplots(figsize=(12, 2.6))
-        feet_joint = [model.frames[f].parentJoint for f in robot.frame_ids]
-        for q in tr["strip"]:
-            pin.forwardKinematics(model, data, q)
-            for j in range(2, model.njoints):
-                a = data.oMi[model.parents[j]].translation
-                b = data.oMi[j].translation
-                ax.plot([a[0], b[0]], [a[2], b[2]], "-", color="0.3", lw=0.8)
-            for jf, p in zip(feet_joint, robot.contact_positions(q), strict=True):
-                a = data.oMi[jf].translation
-                ax.plot([a[0], p[0]], [a[2], p[2]], "-", color="0.3", lw=0.8)
-                ax.plot(p[0], p[2], "o", color="tab:red", ms=2)
-        ax.axhline(0, color="k", lw=0.5)
-        ax.set_aspect("equal")
-        ax.set_title(f"go2 trot in MuJoCo, {tr.get('strip_method', '')}, every 0.5 s "
-                     "(links from the simulated positions)")
-        ax.set_xlabel("x [m]")
-        fig.tight_layout()
-        fig.savefig(folder / FIGURE_STRIP, dpi=plotting.dpi())
-        plt.close(fig)
-        written["walking_strip"] = FIGURE_STRIP
-    return written
+    return True
 
 
 def floquet(res: dict) -> None:
@@ -370,6 +462,8 @@ def floquet(res: dict) -> None:
             mono = per.monodromy(replan_loop_maps(plant, law, res["_robot"]))
             out[m]["replan_radius"] = float(np.abs(np.linalg.eigvals(mono)).max())
     res["_laws_mono"] = out
+    if "_laws" in res.get("crawl", {}):
+        floquet(res["crawl"])
 
 
 def replan_loop_maps(plant, law, robot) -> list[np.ndarray]:
@@ -424,7 +518,16 @@ def replan_loop_maps(plant, law, robot) -> list[np.ndarray]:
 
 
 def summary(res: dict) -> dict:
-    """The JSON part of the section: settings, table, claims, runs, certificates."""
+    """The JSON part of the section: settings, table, claims, runs, certificates; the
+    crawl's under ``"crawl"`` (the same keys, or ``{"skipped": reason}``)."""
+    out = _summary(res)
+    if "crawl" in res:
+        cr = res["crawl"]
+        out["crawl"] = dict(cr) if "skipped" in cr else _summary(cr)
+    return out
+
+
+def _summary(res: dict) -> dict:
     return {"available": True, "settings": res["settings"], "table": table(res),
             "claims": claims(res), "runs": res["runs"], "controllers": res["controllers"],
             "floquet_radius_with_feet": {m: float(np.abs(v["floquet"]).max())
@@ -435,13 +538,30 @@ def summary(res: dict) -> dict:
 
 
 def write_markdown(sec: dict, path: Path) -> Path:
-    """``walking.md``: the table method x scenario x engine and the claim rows."""
+    """``walking.md``: the table method x scenario x engine and the claim rows, the
+    trot's and then the crawl's (*Crawl*)."""
+    lines = _markdown(sec, f"# Walking: go2 {sec['settings']['gait']}")
+    cr = sec.get("crawl")
+    if cr and "skipped" in cr:
+        lines += ["## Crawl", "", f"Not run: {cr['skipped']}.", ""]
+    elif cr:
+        lines += _markdown(cr, "## Crawl: go2 crawl")
+    for key, name in sec.get("figures", {}).items():
+        lines.append(f"![{key}]({name})")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _markdown(sec: dict, title: str) -> list[str]:
     st = sec["settings"]
-    lines = [f"# Walking: go2 {st['gait']} at {st['rate_hz']:g} Hz, {st['duration_s']:g} s runs",
-             "", f"Seeds per seeded scenario (push, terrain): {st['seeds']}.", "",
-             "| scenario | engine | method | runs | falls | distance [m] | speed error [m/s] "
-             "| slip [mm] | peak torque [N m] | height rms [mm] | attitude rms [mrad] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [f"{title} at {st['rate_hz']:g} Hz, {st['duration_s']:g} s runs", "",
+             f"Seeds per seeded scenario (push, terrain): {st['seeds']}.", ""]
+    if "seeded_methods" in st:
+        lines += [f"The seeded scenarios run {', '.join(st['seeded_methods'])} for "
+                  f"{st['seeded_duration_s']:g} s.", ""]
+    lines += ["| scenario | engine | method | runs | falls | distance [m] | speed error [m/s] "
+              "| slip [mm] | peak torque [N m] | height rms [mm] | attitude rms [mrad] |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
 
     def f(x, scale=1.0, fmt=".3g"):
         return "-" if x is None else format(x * scale, fmt)
@@ -472,7 +592,4 @@ def write_markdown(sec: dict, path: Path) -> Path:
                          f"the per-knot uncertainty below gamma, Floquet radius up to "
                          f"{rz['floquet_radius_max']:.4f}.")
             lines.append("")
-    for key, name in sec.get("figures", {}).items():
-        lines.append(f"![{key}]({name})")
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return lines
