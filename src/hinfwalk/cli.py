@@ -188,9 +188,10 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["robot", "spatial", "robot-urdf", "walking", "fronts"],
         default=[],
         help="leave out the nonlinear/MuJoCo (robot), spatial-quadruped, URDF robots "
-             "(robot-urdf: go2 and g1 on both robot engines), walking (go2 trotting on "
-             "its periodic gains in both robot engines) or trade-off fronts (fronts: every "
-             "design family swept along its knob on the robot's sampled loop) section",
+             "(robot-urdf: go2 and g1 on both robot engines), walking (go2 trotting and "
+             "crawling on its periodic gains in both robot engines) or trade-off fronts "
+             "(fronts: every design family swept along its knob on the robot's sampled "
+             "loop) section",
     )
     r.add_argument("--jobs", type=int, default=None,
                    help="local worker processes for the independent stages (URDF robots, "

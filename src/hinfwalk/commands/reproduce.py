@@ -202,9 +202,10 @@ def _fronts(results: dict, task, skip: tuple[str, ...], say):
 
 
 def walking_stage(quick: bool, progress=None) -> dict:
-    """The walking comparison (go2's trot on its periodic gains in both robot engines) and
-    its Floquet analysis, in a folder of its own that is removed afterwards (a stage of
-    :class:`~hinfwalk.experiments.lanes.Lanes`: plain arguments, its result returned)."""
+    """The walking comparison (go2's trot and crawl on their periodic gains in both robot
+    engines) and its Floquet analysis, in a folder of its own that is removed afterwards
+    (a stage of :class:`~hinfwalk.experiments.lanes.Lanes`: plain arguments, its result
+    returned)."""
     import tempfile
 
     from hinfwalk.experiments import walking
