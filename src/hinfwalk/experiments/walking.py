@@ -57,12 +57,14 @@ _KEYS = ("distance_m", "fell", "time_to_fall_s", "speed_error_m_s", "max_stance_
 #: The crawl's part of the section (``walking_comparison(crawl=...)``), at the rate the
 #: crawl walks in both engines with the feet fed back (``docs/walking.md``, *Walking
 #: comparison*, *Crawl*): ``walk`` 10 s for every method; the seeded scenarios for the
-#: methods and the run length that fit the section's budget.
+#: methods and the run length that fit the section's budget (feed-forward alone falls
+#: in 1.3 s, before the first push and the terrain: its seeded runs would repeat
+#: ``walk``'s), the robust design's bound checked on 40 realizations.
 CRAWL_FULL = {"rate": 500.0, "duration": 10.0, "seeds": 5,
               "methods": ("robust-feedback", "hinf-feedback", "clqr-feedback", "feedforward"),
               "scenarios": ("walk", "push", "terrain"),
-              "seeded_methods": ("robust-feedback", "clqr-feedback", "feedforward"),
-              "seeded_duration": 4.0}
+              "seeded_methods": ("robust-feedback", "clqr-feedback"),
+              "seeded_duration": 4.0, "realizations": 40}
 #: ``--quick``: the crawl's ``walk`` for 2 s, the fed-back DLQR alone, both engines.
 CRAWL_QUICK = {"rate": 500.0, "duration": 2.0, "seeds": 1, "methods": ("clqr-feedback",),
                "scenarios": ("walk",)}
@@ -78,11 +80,11 @@ QUICK = {"duration": 2.0, "seeds": 1,
 _WORK: dict = {}  # the designed laws and the robot, inherited by the forked run workers
 
 
-def _design(g, lin, m, lim):
+def _design(g, lin, m, lim, realizations: int = 100):
     from hinfwalk.simulate import periodic as P
 
     with _one_blas_thread():
-        return P.design_law(g, m, lin=lin, torque_limit=lim)
+        return P.design_law(g, m, lin=lin, torque_limit=lim, realizations=realizations)
 
 
 def _one_blas_thread():
@@ -136,9 +138,9 @@ def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: flo
 
     ``crawl``: the crawl's matrix as well (keywords of :data:`CRAWL_FULL`: ``rate``,
     ``duration``, ``seeds``, ``methods``, ``scenarios``, and ``seeded_methods``,
-    ``seeded_duration`` for the seeded scenarios), in the same kind of forked workers;
-    its result is under ``"crawl"``, with the same keys as the trot's. A ``crawl`` with
-    ``"skip"`` (a reason) records the reason instead.
+    ``seeded_duration`` for the seeded scenarios, ``realizations``), in the same kind of
+    forked workers; its result is under ``"crawl"``, with the same keys as the trot's. A
+    ``crawl`` with ``"skip"`` (a reason) records the reason instead.
 
     Returns ``{"runs": [...], "controllers": {...}, "settings": {...}, "_traces": {...}}``
     (``_traces``: base forward speed and height over time of seed 0 in ``push`` and
@@ -161,10 +163,12 @@ def walking_comparison(folder: str | Path, *, rate: float = 500.0, duration: flo
 
 def _comparison(folder: str | Path, gait: str, *, rate: float, duration: float, seeds: int,
                 methods, scenarios, engines, progress=None, jobs: int | None = None,
-                seeded_methods=None, seeded_duration: float | None = None) -> dict:
+                seeded_methods=None, seeded_duration: float | None = None,
+                realizations: int = 100) -> dict:
     """One gait's matrix (:func:`walking_comparison`): the designs and the runs in forked
     workers. ``seeded_methods``, ``seeded_duration``: the methods and the run length of
-    the seeded scenarios (default all of ``methods``, ``duration``)."""
+    the seeded scenarios (default all of ``methods``, ``duration``); ``realizations``: of
+    the per-knot uncertainty, on which the robust designs' bound is checked."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
@@ -191,12 +195,13 @@ def _comparison(folder: str | Path, gait: str, *, rate: float, duration: float, 
     say(f"walking: designing the {gait}'s {', '.join(designed)} ({jobs} processes)")
     if jobs > 1 and len(designed) > 1:
         with ProcessPoolExecutor(min(jobs, len(designed)), mp_context=ctx) as ex:
-            futs = {m: ex.submit(_timed, _design, g, lin, m, lim) for m in designed}
+            futs = {m: ex.submit(_timed, _design, g, lin, m, lim, realizations)
+                    for m in designed}
             out = {m: f.result() for m, f in futs.items()}
         laws = {m: v[0] for m, v in out.items()}
         worker_cpu += sum(v[1] for v in out.values())
     else:
-        laws = {m: _design(g, lin, m, lim) for m in designed}
+        laws = {m: _design(g, lin, m, lim, realizations) for m in designed}
     ctrl = {}
     for m in designed:
         cert = laws[m].certificate["extra"]["periodic"]
@@ -243,6 +248,8 @@ def _comparison(folder: str | Path, gait: str, *, rate: float, duration: float, 
                 "scenarios": list(scenarios), "engines": list(engines),
                 "jobs": jobs, "wall_s": time.perf_counter() - t0,
                 "cpu_s": time.process_time() - c0 + worker_cpu}
+    if realizations != 100:
+        settings["realizations"] = realizations
     if list(seeded_methods) != list(methods) or seeded_duration != duration:
         settings.update(seeded_methods=list(seeded_methods),
                         seeded_duration_s=seeded_duration)
