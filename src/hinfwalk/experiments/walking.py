@@ -64,7 +64,7 @@ CRAWL_FULL = {"rate": 500.0, "duration": 10.0, "seeds": 5,
               "methods": ("robust-feedback", "hinf-feedback", "clqr-feedback", "feedforward"),
               "scenarios": ("walk", "push", "terrain"),
               "seeded_methods": ("robust-feedback", "clqr-feedback"),
-              "seeded_duration": 4.0, "realizations": 40}
+              "seeded_duration": 3.5, "realizations": 40}
 #: ``--quick``: the crawl's ``walk`` for 2 s, the fed-back DLQR alone, both engines.
 CRAWL_QUICK = {"rate": 500.0, "duration": 2.0, "seeds": 1, "methods": ("clqr-feedback",),
                "scenarios": ("walk",)}
