@@ -209,18 +209,17 @@ def _fronts(results: dict, task, skip: tuple[str, ...], say):
 
 
 def walking_stage(quick: bool, progress=None) -> dict:
-    """The walking comparison (go2's trot on its periodic gains in both robot engines) and
-    its Floquet analysis, in a folder of its own that is removed afterwards (a stage of
-    :class:`~hinfwalk.experiments.lanes.Lanes`: plain arguments, its result returned)."""
+    """The walking comparison (go2's trot and crawl on their periodic gains in both robot
+    engines) and its Floquet analysis, in a folder of its own that is removed afterwards
+    (a stage of :class:`~hinfwalk.experiments.lanes.Lanes`: plain arguments, its result
+    returned)."""
     import tempfile
 
     from hinfwalk.experiments import walking
 
     work = Path(tempfile.mkdtemp(prefix="hinfwalk-walking-"))
     try:
-        kw = ({"duration": 2.0, "seeds": 1, "methods": ("hinf-feedback", "clqr-feedback",
-                                                           "feedforward"),
-               "scenarios": ("walk", "terrain")} if quick else {"duration": 10.0, "seeds": 5})
+        kw = walking.QUICK if quick else walking.FULL
         res = walking.walking_comparison(work, progress=progress, **kw)
         walking.floquet(res)
         return res
