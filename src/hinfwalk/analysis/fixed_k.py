@@ -221,10 +221,16 @@ def balanced_discrete_loop(L: UncertainLoop) -> UncertainLoop:
 def fixed_k_delta_problem(L: UncertainLoop, kappa: float, *, margin: float = 1e-9) -> Problem:
     """``min gamma`` s.t. :func:`fixed_k_delta_lmi` ``<= -margin I``, ``P >= margin I``,
     ``eps_i >= margin`` (a discrete loop)."""
+    return _min_gamma_problem(L, fixed_k_delta_lmi(L, kappa, margin=margin),
+                              "the fixed-K robust LMI (15) on the sampled loop", margin)
+
+
+def _min_gamma_problem(L: UncertainLoop, lmi: Lmi, name: str, margin: float) -> Problem:
+    """``min gamma`` s.t. ``lmi``, ``P >= margin I`` and ``eps_i >= margin``."""
     n = L.A.shape[0]
-    pb = Problem("the fixed-K robust LMI (15) on the sampled loop")
+    pb = Problem(name)
     _variables(pb, L, gamma=True)
-    pb.add(fixed_k_delta_lmi(L, kappa, margin=margin))
+    pb.add(lmi)
     pb.add(Lmi("P > 0", [n], ">>", margin, GROUP).mat(0, 0, "P", np.eye(n), np.eye(n)))
     for i in range(len(L.w_sizes)):
         pb.scalar_ge({eps_name(i): 1.0}, margin, name=f"{eps_name(i)} > 0", group=GROUP)
@@ -253,15 +259,8 @@ def _trace_at_most(n: int, bound: float) -> Lmi:
 def fixed_k_problem(L: UncertainLoop, kappa: float, *, margin: float = 1e-9) -> Problem:
     """``min gamma`` s.t. :func:`fixed_k_lmi` ``<= -margin I``, ``P >= margin I``,
     ``eps_i >= margin``."""
-    n = L.A.shape[0]
-    pb = Problem("the fixed-K robust LMI (15)")
-    _variables(pb, L, gamma=True)
-    pb.add(fixed_k_lmi(L, kappa, margin=margin))
-    pb.add(Lmi("P > 0", [n], ">>", margin, GROUP).mat(0, 0, "P", np.eye(n), np.eye(n)))
-    for i in range(len(L.w_sizes)):
-        pb.scalar_ge({eps_name(i): 1.0}, margin, name=f"{eps_name(i)} > 0", group=GROUP)
-    pb.linear = {"gamma": 1.0}
-    return pb
+    return _min_gamma_problem(L, fixed_k_lmi(L, kappa, margin=margin),
+                              "the fixed-K robust LMI (15)", margin)
 
 
 def fixed_k_feasibility_problem(L: UncertainLoop, kappa: float,
