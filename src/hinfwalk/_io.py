@@ -1,4 +1,4 @@
-"""Small file helpers: readable JSON, atomic writes."""
+"""Small file helpers: readable JSON, reading JSON with clear errors, atomic writes."""
 
 from __future__ import annotations
 
@@ -9,6 +9,27 @@ import tempfile
 import uuid
 from pathlib import Path
 from typing import Any
+
+
+def read_json(path: Path, what: str, error: type[Exception]) -> Any:
+    """The JSON document in ``path``, or ``error`` with a message naming the file.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    what : str
+        What the file is, for the message (``"controller file"``: "cannot read
+        controller file PATH: ...").
+    error : type
+        The exception raised when the file cannot be read or is not JSON.
+    """
+    try:
+        return json.loads(Path(path).read_text())
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise error(f"{path} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
 
 
 def dumps(data: dict[str, Any]) -> str:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from hinfwalk._io import read_json
 from hinfwalk.errors import InputError, ModelFormatError
 from hinfwalk.model import robots
 from hinfwalk.model.linear import (
@@ -18,12 +19,7 @@ from hinfwalk.model.urdf import load_urdf, read_configuration, urdf_model
 
 
 def _user_uncertainty(path: str) -> Uncertainty:
-    try:
-        data = json.loads(Path(path).read_text())
-    except OSError as exc:
-        raise ModelFormatError(f"cannot read uncertainty file {path}: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise ModelFormatError(f"{path} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    data = read_json(Path(path), "uncertainty file", ModelFormatError)
     if isinstance(data, dict) and "uncertainty" in data:
         data = data["uncertainty"]
     keys = ("M1", "N1", "M2", "N2", "M3", "N3")

@@ -13,7 +13,6 @@ Extend compatibly: add keys, never rename or remove.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -21,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from hinfwalk._io import dumps, write_atomic
+from hinfwalk._io import dumps, read_json, write_atomic
 from hinfwalk.errors import ModelFormatError
 from hinfwalk.lti.statespace import StateSpace
 
@@ -239,10 +238,5 @@ def load_controller(path: str | Path) -> Controller:
     path = Path(path)
     if path.is_dir():
         path = path / "controller.json"
-    try:
-        data = json.loads(path.read_text())
-    except OSError as exc:
-        raise ModelFormatError(f"cannot read controller file {path}: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise ModelFormatError(f"{path} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    data = read_json(path, "controller file", ModelFormatError)
     return Controller.from_dict(data, source=str(path))

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hinfwalk._io import read_json
 from hinfwalk.errors import InputError
 
 __all__ = ["Gait", "gait_robot", "save_gait", "load_gait"]
@@ -175,12 +176,7 @@ def load_gait(path: str | Path) -> Gait:
     p = Path(path)
     if p.is_dir():
         p = p / "gait.json"
-    try:
-        meta = json.loads(p.read_text())
-    except OSError as exc:
-        raise InputError(f"cannot read the gait {p}: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{p} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    meta = read_json(p, "the gait", InputError)
     if meta.get("format") != "hinfwalk-gait":
         raise InputError(f"{p} is not a gait file written by 'hinfwalk gait'")
     try:

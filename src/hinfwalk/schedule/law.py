@@ -46,7 +46,6 @@ the continuous entries are ``None``.
 from __future__ import annotations
 
 import itertools
-import json
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -55,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from hinfwalk._io import read_json
 from hinfwalk.errors import InputError, ModelFormatError
 from hinfwalk.model.linear import ConstrainedLinearModel
 
@@ -284,13 +284,7 @@ class GainSchedule:
         path = Path(path)
         root = path.parent if path.name == "schedule.json" else path
         f = root / "schedule.json"
-        try:
-            data = json.loads(f.read_text())
-        except OSError as exc:
-            raise ModelFormatError(f"cannot read schedule file {f}: {exc.strerror}") from None
-        except json.JSONDecodeError as exc:
-            raise ModelFormatError(
-                f"{f} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+        data = read_json(f, "schedule file", ModelFormatError)
         for key in ("axes", "points"):
             if key not in data:
                 raise ModelFormatError(f"{f}: required field '{key}' is missing")
